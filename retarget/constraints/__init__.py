@@ -1,0 +1,1 @@
+"""Joint constraints for the DMIK solver's rectification step (see :mod:`retarget.constraints.compiled`)."""
