@@ -17,5 +17,6 @@ __all__ = [
     "OutputError",
     "RetargetError",
     "Skeleton",
+    "SkeletonError",
     "__version__",
 ]

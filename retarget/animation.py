@@ -49,9 +49,7 @@ class Animation:
         norms = np.linalg.norm(r, axis=-1)
         if np.any(norms < 1e-6):
             f, k = np.argwhere(norms < 1e-6)[0]
-            raise RetargetError(
-                f"zero quaternion at frame {f}, joint {self.skeleton.joint_paths[k]!r}"
-            )
+            raise RetargetError(f"zero quaternion at frame {f}, joint {self.skeleton.joint_paths[k]!r}")
         r = r / norms[..., None]
         if not self.time_codes_per_second > 0:
             raise RetargetError(f"timeCodesPerSecond must be positive, got {self.time_codes_per_second}")

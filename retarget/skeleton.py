@@ -16,9 +16,7 @@ import numpy as np
 from retarget.errors import SkeletonError
 from retarget.rotations import quat_identity, transform_from_parts, transform_points
 
-Z_UP_TO_Y_UP = np.array(
-    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-)
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 """Rotation taking a Z-up frame into the library's Y-up frame: (x, y, z) -> (x, z, -y)."""
 
 
@@ -143,9 +141,7 @@ class Skeleton:
         return out
 
     # --- kinematics --------------------------------------------------------------------------------------
-    def forward_kinematics(
-        self, translations: np.ndarray, rotations: np.ndarray, space: str = "world"
-    ) -> np.ndarray:
+    def forward_kinematics(self, translations: np.ndarray, rotations: np.ndarray, space: str = "world") -> np.ndarray:
         """Joint transforms from local poses.
 
         Args:

@@ -1,0 +1,543 @@
+"""Reading and writing UsdSkel. The only module that imports ``pxr``.
+
+USD stores row-vector matrices (``p' = p M``) in the file's own units and up axis. Everything that leaves this
+module is column-vector, in metres, with ``Skeleton.skeleton_to_world`` carrying the prim transforms and the
+up-axis change into the library's Y-up world; everything written goes back to the target file's units.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from retarget.animation import Animation
+from retarget.errors import InputFileError, OutputError, RetargetError
+from retarget.mesh import SkinnedMesh
+from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
+from retarget.skeleton import Skeleton, up_axis_matrix
+
+USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
+
+
+class UnitsWarning(UserWarning):
+    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used."""
+
+
+@dataclass(frozen=True)
+class StageInfo:
+    """Stage-level metadata, with whether each value was authored or is USD's fallback."""
+
+    up_axis: str
+    up_axis_authored: bool
+    meters_per_unit: float
+    meters_per_unit_authored: bool
+    time_codes_per_second: float
+    time_codes_per_second_authored: bool
+    start_time_code: float
+    end_time_code: float
+
+
+@dataclass(frozen=True, eq=False)
+class SkelAsset:
+    """One skeleton read from a file: the skeleton, its animation if bound, and the meshes skinned to it."""
+
+    path: str
+    skeleton: Skeleton
+    animation: Animation | None
+    meshes: tuple[SkinnedMesh, ...]
+    info: StageInfo
+    mesh_paths: tuple[str, ...] = field(default=())
+    animation_path: str = ""
+
+
+def _pxr():
+    from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+
+    return Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+
+
+def open_stage(path: str | os.PathLike):
+    """Open a USD stage, turning every failure into an :class:`InputFileError` naming the file."""
+    _, _, Tf, Usd, *_ = _pxr()
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(p, "no such file")
+    if p.is_dir():
+        raise InputFileError(p, "is a folder, not a USD file")
+    if p.suffix.lower() not in USD_EXTENSIONS:
+        raise InputFileError(p, f"not a USD file (expected one of {', '.join(USD_EXTENSIONS)})")
+    if not os.access(p, os.R_OK):
+        raise InputFileError(p, "permission denied")
+    try:
+        stage = Usd.Stage.Open(str(p), Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        first = str(exc).strip().splitlines()
+        detail = next((ln.strip() for ln in first if ln.strip() and "Error in" not in ln), "unreadable")
+        raise InputFileError(p, f"not a readable USD file ({detail[:160]})") from None
+    if stage is None:
+        raise InputFileError(p, "not a readable USD file")
+    return stage
+
+
+def stage_info(stage) -> StageInfo:
+    _, _, _, _, UsdGeom, _, _ = _pxr()
+    return StageInfo(
+        up_axis=str(UsdGeom.GetStageUpAxis(stage)),
+        up_axis_authored=stage.HasAuthoredMetadata("upAxis"),
+        meters_per_unit=float(UsdGeom.GetStageMetersPerUnit(stage)),
+        meters_per_unit_authored=stage.HasAuthoredMetadata("metersPerUnit"),
+        time_codes_per_second=float(stage.GetTimeCodesPerSecond()),
+        time_codes_per_second_authored=stage.HasAuthoredMetadata("timeCodesPerSecond")
+        or stage.HasAuthoredMetadata("framesPerSecond"),
+        start_time_code=float(stage.GetStartTimeCode()),
+        end_time_code=float(stage.GetEndTimeCode()),
+    )
+
+
+def find_skeletons(stage) -> list[str]:
+    """Paths of every Skeleton prim on the stage, in traversal order."""
+    _, _, _, Usd, _, UsdSkel, _ = _pxr()
+    return [str(p.GetPath()) for p in stage.Traverse(Usd.TraverseInstanceProxies()) if p.IsA(UsdSkel.Skeleton)]
+
+
+def _choose_skeleton(stage, path: Path, skeleton: str | None) -> str:
+    found = find_skeletons(stage)
+    if not found:
+        raise InputFileError(path, "no UsdSkel Skeleton prim in this file")
+    if skeleton is None:
+        if len(found) > 1:
+            raise InputFileError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
+        return found[0]
+    if skeleton in found:
+        return skeleton
+    ends = [f for f in found if f.endswith("/" + skeleton.strip("/"))]
+    if len(ends) == 1:
+        return ends[0]
+    raise InputFileError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
+
+
+def _matrices(vt_array) -> np.ndarray:
+    """Vt.Matrix4dArray (row-vector) -> (N, 4, 4) column-vector float64."""
+    return np.swapaxes(np.array(vt_array, dtype=np.float64).reshape(-1, 4, 4), -1, -2)
+
+
+def _metric(m: np.ndarray, mpu: float) -> np.ndarray:
+    """Express 4x4 transforms given in file units in metres (S M S^-1 with S = mpu)."""
+    out = np.array(m, dtype=np.float64)
+    out[..., :3, 3] *= mpu
+    return out
+
+
+def _warn_unauthored(path: Path, info: StageInfo) -> None:
+    missing = [
+        f"{name} (using {value})"
+        for name, value, ok in (
+            ("upAxis", info.up_axis, info.up_axis_authored),
+            ("metersPerUnit", info.meters_per_unit, info.meters_per_unit_authored),
+        )
+        if not ok
+    ]
+    if missing:
+        warnings.warn(f"{path}: no authored {', '.join(missing)}", UnitsWarning, stacklevel=3)
+
+
+def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -> Skeleton:
+    _, _, _, Usd, UsdGeom, UsdSkel, _ = _pxr()
+    skel = UsdSkel.Skeleton(skel_prim)
+    joints = skel.GetJointsAttr().Get()
+    if not joints:
+        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has no joints")
+    joints = [str(j) for j in joints]
+    topo = UsdSkel.Topology([*joints])
+    ok, why = topo.Validate()
+    if not ok:
+        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has a broken joint hierarchy: {why}")
+    parents = np.array(topo.GetParentIndices(), dtype=np.int64)
+    n = len(joints)
+    rest = skel.GetRestTransformsAttr().Get()
+    bind = skel.GetBindTransformsAttr().Get()
+    if rest is not None and len(rest) == n:
+        local = _matrices(rest)
+    elif bind is not None and len(bind) == n:
+        world = _matrices(bind)
+        local = world.copy()
+        has_parent = parents >= 0
+        local[has_parent] = np.linalg.inv(world[parents[has_parent]]) @ world[has_parent]
+    else:
+        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has neither restTransforms nor "
+                                   f"bindTransforms for its {n} joints")  # fmt: skip
+    if not np.all(np.isfinite(local)):
+        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} rest pose holds NaN or infinite values")
+    order = _topological_order(parents)
+    if not np.array_equal(order, np.arange(n)):
+        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
+    mpu = info.meters_per_unit
+    local = _metric(local, mpu)
+    xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
+    to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], mpu)
+    return Skeleton(
+        joint_paths=tuple(joints),
+        parents=parents,
+        rest_translations=local[:, :3, 3],
+        rest_rotations=matrix_to_quat(local[:, :3, :3]),
+        skeleton_to_world=to_world,
+        meters_per_unit=mpu,
+        up_axis=info.up_axis,
+        prim_path=str(skel_prim.GetPath()),
+    )
+
+
+def _topological_order(parents: np.ndarray) -> np.ndarray:
+    return np.argsort(np.where(parents < np.arange(len(parents)), 0, 1), kind="stable")
+
+
+def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: StageInfo):
+    _, _, _, _, _, UsdSkel, _ = _pxr()
+    binding = UsdSkel.BindingAPI(skel_prim)
+    anim_prim = binding.GetInheritedAnimationSource()
+    if not anim_prim or not anim_prim.IsA(UsdSkel.Animation):
+        return None, ""
+    anim = UsdSkel.Animation(anim_prim)
+    anim_joints = anim.GetJointsAttr().Get()
+    if not anim_joints:
+        return None, ""
+    anim_joints = [str(j) for j in anim_joints]
+    index = {p: i for i, p in enumerate(skeleton.joint_paths)}
+    unknown = [j for j in anim_joints if j not in index]
+    if unknown:
+        raise InputFileError(path, f"animation {anim_prim.GetPath()} names joints not in the skeleton: "
+                                   f"{', '.join(unknown[:5])}")  # fmt: skip
+    cols = np.array([index[j] for j in anim_joints], dtype=np.int64)
+    attrs = {
+        "t": anim.GetTranslationsAttr(),
+        "r": anim.GetRotationsAttr(),
+        "s": anim.GetScalesAttr(),
+    }
+    times: set[float] = set()
+    for a in attrs.values():
+        if a and a.HasAuthoredValue():
+            times.update(a.GetTimeSamples())
+    time_codes = np.array(sorted(times), dtype=np.float64)
+    default_only = len(time_codes) == 0
+    if default_only:
+        time_codes = np.array([info.start_time_code])
+    f, j = len(time_codes), skeleton.num_joints
+    trans = np.broadcast_to(skeleton.rest_translations, (f, j, 3)).copy()
+    rots = np.broadcast_to(skeleton.rest_rotations, (f, j, 4)).copy()
+    scales = np.ones((f, j, 3))
+    mpu = info.meters_per_unit
+    for key, attr in attrs.items():
+        if not (attr and attr.HasAuthoredValue()):
+            continue
+        for k, t in enumerate(time_codes):
+            value = attr.Get() if default_only else attr.Get(float(t))
+            if value is None:
+                continue
+            arr = np.array(value, dtype=np.float64)
+            if len(arr) != len(cols):
+                raise InputFileError(path, f"animation {anim_prim.GetPath()} has {len(arr)} values for "
+                                           f"{len(cols)} joints at time {t:g}")  # fmt: skip
+            if key == "t":
+                trans[k, cols] = arr * mpu
+            elif key == "r":
+                rots[k, cols] = arr
+            else:
+                scales[k, cols] = arr
+    for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
+        if not np.all(np.isfinite(arr)):
+            frame = int(np.flatnonzero(~np.isfinite(arr).all(axis=(1, 2)))[0])
+            raise InputFileError(path, f"animation {anim_prim.GetPath()} {name} hold NaN or infinite "
+                                       f"values (time {time_codes[frame]:g})")  # fmt: skip
+    norms = np.linalg.norm(rots, axis=-1)
+    if np.any(norms < 1e-6):
+        fk, jk = np.argwhere(norms < 1e-6)[0]
+        raise InputFileError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
+                                   f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
+    has_scale = not np.allclose(scales, 1.0)
+    return (
+        Animation(
+            skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second, scales if has_scale else None
+        ),  # fmt: skip
+        str(anim_prim.GetPath()),
+    )
+
+
+def _read_meshes(stage, skel_prim, skeleton: Skeleton) -> tuple[list[SkinnedMesh], list[str]]:
+    _, _, _, Usd, UsdGeom, UsdSkel, _ = _pxr()
+    root = UsdSkel.Root.Find(skel_prim)
+    if not root:
+        return [], []
+    cache = UsdSkel.Cache()
+    cache.Populate(root, Usd.TraverseInstanceProxies())
+    meshes, paths = [], []
+    mpu = skeleton.meters_per_unit
+    index = {p: i for i, p in enumerate(skeleton.joint_paths)}
+    for binding in cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies()):
+        if binding.GetSkeleton().GetPrim().GetPath() != skel_prim.GetPath():
+            continue
+        for skq in binding.GetSkinningTargets():
+            prim = skq.GetPrim()
+            if not prim.IsA(UsdGeom.Mesh):
+                continue
+            mesh = UsdGeom.Mesh(prim)
+            pts = mesh.GetPointsAttr().Get()
+            counts = mesh.GetFaceVertexCountsAttr().Get()
+            idx = mesh.GetFaceVertexIndicesAttr().Get()
+            if pts is None or counts is None or idx is None or len(pts) == 0:
+                continue
+            pts = np.array(pts, dtype=np.float64)
+            gb = _matrices([skq.GetGeomBindTransform()])[0]
+            pts = pts @ gb[:3, :3].T + gb[:3, 3]
+            ji, jw = skq.ComputeJointInfluences()
+            k = skq.GetNumInfluencesPerComponent()
+            ji = np.array(ji, dtype=np.int64).reshape(-1, k)
+            jw = np.array(jw, dtype=np.float64).reshape(-1, k)
+            order = skq.GetJointOrder()
+            if order:
+                remap = np.array([index.get(str(j), 0) for j in order], dtype=np.int64)
+                ji = remap[ji]
+            if skq.IsRigidlyDeformed() or len(ji) == 1:
+                ji = np.broadcast_to(ji[:1], (len(pts), k))
+                jw = np.broadcast_to(jw[:1], (len(pts), k))
+            jw = jw / np.maximum(jw.sum(axis=1, keepdims=True), 1e-12)
+            meshes.append(SkinnedMesh(prim.GetName(), pts * mpu, np.array(counts), np.array(idx), ji, jw))
+            paths.append(str(prim.GetPath()))
+    return meshes, paths
+
+
+def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_units: bool = True) -> SkelAsset:
+    """Read one skeleton, its bound animation (if any) and the meshes skinned to it.
+
+    Args:
+        path: a ``.usd``, ``.usda``, ``.usdc`` or ``.usdz`` file.
+        skeleton: the Skeleton prim's path (or a unique trailing part of it); needed when the file has several.
+        warn_units: emit :class:`UnitsWarning` when ``upAxis`` or ``metersPerUnit`` is not authored.
+    """
+    p = Path(path)
+    stage = open_stage(p)
+    info = stage_info(stage)
+    if warn_units:
+        _warn_unauthored(p, info)
+    skel_path = _choose_skeleton(stage, p, skeleton)
+    prim = stage.GetPrimAtPath(skel_path)
+    try:
+        skel = _read_skeleton(stage, prim, p, info, info.start_time_code)
+    except RetargetError as exc:
+        if isinstance(exc, InputFileError):
+            raise
+        raise InputFileError(p, str(exc)) from None
+    anim, anim_path = _read_animation(stage, prim, skel, p, info)
+    meshes, mesh_paths = _read_meshes(stage, prim, skel)
+    return SkelAsset(str(p), skel, anim, tuple(meshes), info, tuple(mesh_paths), anim_path)
+
+
+def read_skeleton(path: str | os.PathLike, skeleton: str | None = None) -> Skeleton:
+    """The skeleton (rest pose) of a UsdSkel file."""
+    return read_asset(path, skeleton).skeleton
+
+
+def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Animation:
+    """The animation bound to a skeleton of a UsdSkel file; an error when it has none."""
+    asset = read_asset(path, skeleton)
+    if asset.animation is None:
+        raise InputFileError(path, f"skeleton {asset.skeleton.prim_path} has no bound SkelAnimation")
+    return asset.animation
+
+
+# --- writing -------------------------------------------------------------------------------------------------
+
+
+def _check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
+    if out.suffix.lower() not in USD_EXTENSIONS:
+        raise OutputError(f"{out}: output must end in one of {', '.join(USD_EXTENSIONS)}")
+    for src in inputs:
+        if Path(src).exists() and out.exists() and os.path.samefile(src, out):
+            raise OutputError(f"{out}: refusing to overwrite an input file")
+        if Path(src).resolve() == out.resolve():
+            raise OutputError(f"{out}: refusing to overwrite an input file")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"{out}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise OutputError(f"{out}: folder {parent} is not writable")
+
+
+def _atomic_export(layer_or_stage_export, out: Path) -> None:
+    """Export to a temporary sibling with the same extension, then rename over ``out``."""
+    _, _, Tf, _, _, _, _ = _pxr()
+    suffix = out.suffix.lower()
+    tmp = out.with_name(f".{out.stem}.partial-{os.getpid()}{suffix if suffix != '.usdz' else '.usdc'}")
+    try:
+        try:
+            ok = layer_or_stage_export(str(tmp))
+        except Tf.ErrorException as exc:
+            raise OutputError(f"{out}: could not write ({str(exc).strip().splitlines()[-1][:160]})") from None
+        if not ok or not tmp.exists():
+            raise OutputError(f"{out}: could not write (disk full or not writable?)")
+        if suffix == ".usdz":
+            from pxr import UsdUtils
+
+            pkg = tmp.with_suffix(".usdz")
+            if not UsdUtils.CreateNewUsdzPackage(str(tmp), str(pkg)):
+                raise OutputError(f"{out}: could not write the usdz package")
+            tmp.unlink()
+            tmp = pkg
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
+    finally:
+        for leftover in (tmp, tmp.with_suffix(".usdz")):
+            if leftover.exists() and leftover != out:
+                leftover.unlink()
+
+
+def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | None) -> None:
+    _, _, _, _, UsdGeom, _, _ = _pxr()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up_axis == "Z" else UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    if animation is not None:
+        stage.SetTimeCodesPerSecond(animation.time_codes_per_second)
+        stage.SetFramesPerSecond(animation.time_codes_per_second)
+        stage.SetStartTimeCode(float(animation.time_codes[0]))
+        stage.SetEndTimeCode(float(animation.time_codes[-1]))
+
+
+def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
+    _, Sdf, _, _, _, UsdSkel, Vt = _pxr()
+    anim = UsdSkel.Animation.Define(stage, anim_path)
+    anim.CreateJointsAttr(Vt.TokenArray(list(animation.skeleton.joint_paths)))
+    ta, ra, sa = anim.CreateTranslationsAttr(), anim.CreateRotationsAttr(), anim.CreateScalesAttr()
+    trans = (animation.translations / mpu).astype(np.float32)
+    rots = animation.rotations.astype(np.float32)
+    scales = np.ones_like(animation.translations) if animation.scales is None else animation.scales
+    scales = scales.astype(np.float16)
+    with Sdf.ChangeBlock():
+        for k, t in enumerate(animation.time_codes):
+            tc = float(t)
+            ta.Set(Vt.Vec3fArray.FromNumpy(trans[k]), tc)
+            ra.Set(Vt.QuatfArray.FromNumpy(rots[k]), tc)
+            sa.Set(Vt.Vec3hArray.FromNumpy(scales[k]), tc)
+    return anim
+
+
+def _skeleton_space_rest(skeleton: Skeleton) -> np.ndarray:
+    return skeleton.rest_transforms(space="skeleton")
+
+
+def write_asset(
+    out: str | os.PathLike,
+    skeleton: Skeleton,
+    animation: Animation | None = None,
+    meshes: tuple[SkinnedMesh, ...] | list[SkinnedMesh] = (),
+    *,
+    root_name: str = "Root",
+    inputs: tuple[str | os.PathLike, ...] = (),
+) -> Path:
+    """Write a new UsdSkel asset: a SkelRoot with the skeleton, optional animation and skinned meshes.
+
+    The file uses the skeleton's ``meters_per_unit`` and ``up_axis``; ``skeleton_to_world`` is assumed to be
+    the pure up-axis change (prim transforms are not written). Written atomically.
+    """
+    _, Sdf, _, Usd, UsdGeom, UsdSkel, Vt = _pxr()
+    out = Path(out)
+    _check_output(out, inputs)
+    mpu = skeleton.meters_per_unit
+    stage = Usd.Stage.CreateInMemory()
+    _set_stage_metadata(stage, skeleton.up_axis, mpu, animation)
+    root = UsdSkel.Root.Define(stage, f"/{root_name}")
+    stage.SetDefaultPrim(root.GetPrim())
+    skel_path = f"/{root_name}/Skeleton"
+    skel = UsdSkel.Skeleton.Define(stage, skel_path)
+    skel.CreateJointsAttr(Vt.TokenArray(list(skeleton.joint_paths)))
+    skel.CreateJointNamesAttr(Vt.TokenArray(list(skeleton.names)))
+    rest_local = transform_from_parts(skeleton.rest_translations / mpu, skeleton.rest_rotations)
+    rest_world = _skeleton_space_rest(skeleton)
+    rest_world[:, :3, 3] /= mpu
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.swapaxes(rest_local, -1, -2).copy()))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.swapaxes(rest_world, -1, -2).copy()))
+    binding = UsdSkel.BindingAPI.Apply(skel.GetPrim())
+    if animation is not None:
+        anim = _author_animation(stage, f"{skel_path}/Animation", animation, mpu)
+        binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    for mesh in meshes:
+        _author_mesh(stage, f"/{root_name}/{mesh.name}", mesh, skel.GetPath(), mpu)
+    _atomic_export(stage.GetRootLayer().Export, out)
+    return out
+
+
+def _author_mesh(stage, path: str, mesh: SkinnedMesh, skel_path, mpu: float) -> None:
+    _, _, _, _, UsdGeom, UsdSkel, Vt = _pxr()
+    m = UsdGeom.Mesh.Define(stage, path)
+    pts = mesh.points / mpu
+    m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(mesh.face_vertex_counts.astype(np.int32)))
+    m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mesh.face_vertex_indices.astype(np.int32)))
+    m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    m.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([lo, hi]).astype(np.float32)))
+    b = UsdSkel.BindingAPI.Apply(m.GetPrim())
+    b.CreateSkeletonRel().SetTargets([skel_path])
+    k = mesh.joint_indices.shape[1]
+    b.CreateJointIndicesPrimvar(constant=False, elementSize=k).Set(
+        Vt.IntArray.FromNumpy(mesh.joint_indices.reshape(-1).astype(np.int32))
+    )
+    b.CreateJointWeightsPrimvar(constant=False, elementSize=k).Set(
+        Vt.FloatArray.FromNumpy(mesh.joint_weights.reshape(-1).astype(np.float32))
+    )
+    from pxr import Gf
+
+    b.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+
+
+def write_retargeted(
+    out: str | os.PathLike,
+    target_path: str | os.PathLike,
+    animation: Animation,
+    *,
+    inputs: tuple[str | os.PathLike, ...] = (),
+    anim_name: str = "RetargetedAnimation",
+) -> Path:
+    """Write the target asset (flattened: its SkelRoot, skeleton, meshes and skin bindings) with
+    ``animation`` authored as a new SkelAnimation bound through ``skel:animationSource``.
+
+    The animation is in metres on the target's own skeleton; it is written in the target's units, and the
+    stage takes the animation's time codes and timeCodesPerSecond. Written atomically; an input is never
+    overwritten.
+    """
+    _, Sdf, _, Usd, _, UsdSkel, _ = _pxr()
+    out = Path(out)
+    _check_output(out, (target_path, *inputs))
+    target = open_stage(target_path)
+    skel_path = animation.skeleton.prim_path
+    if not skel_path or not target.GetPrimAtPath(skel_path).IsA(UsdSkel.Skeleton):
+        raise OutputError(f"{out}: the animation's skeleton {skel_path!r} is not in {target_path}")
+    flat = target.Flatten()
+    stage = Usd.Stage.Open(flat)
+    info = stage_info(target)
+    _set_stage_metadata(stage, info.up_axis, info.meters_per_unit, animation)
+    parent = Sdf.Path(skel_path)
+    anim_path = parent.AppendChild(anim_name)
+    if stage.GetPrimAtPath(anim_path):
+        stage.RemovePrim(anim_path)
+    anim = _author_animation(stage, str(anim_path), animation, info.meters_per_unit)
+    UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    _atomic_export(stage.GetRootLayer().Export, out)
+    return out
+
+
+def validate(path: str | os.PathLike) -> list[str]:
+    """Errors reported by every registered ``UsdValidation`` validator (empty when the file is clean)."""
+    from pxr import UsdValidation
+
+    stage = open_stage(path)
+    reg = UsdValidation.ValidationRegistry()
+    ctx = UsdValidation.ValidationContext(reg.GetOrLoadAllValidators())
+    out = []
+    for err in ctx.Validate(stage):
+        if err.GetType() == UsdValidation.ValidationErrorType.Error:
+            out.append(f"{err.GetName()}: {err.GetMessage()}")
+    return out
