@@ -75,12 +75,19 @@ def open_stage(path: str | os.PathLike):
     try:
         stage = Usd.Stage.Open(str(p), Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
-        first = str(exc).strip().splitlines()
-        detail = next((ln.strip() for ln in first if ln.strip() and "Error in" not in ln), "unreadable")
-        raise InputFileError(p, f"not a readable USD file ({detail[:160]})") from None
+        raise InputFileError(p, f"not a readable USD file ({_tf_reason(exc)})") from None
     if stage is None:
         raise InputFileError(p, "not a readable USD file")
     return stage
+
+
+def _tf_reason(exc: Exception) -> str:
+    """The quoted message of the first error in a Tf.ErrorException, without USD's source locations."""
+    import re
+
+    quoted = re.findall(r": '(.*?)'\s*$", str(exc), flags=re.M)
+    reason = quoted[0] if quoted else str(exc).strip().splitlines()[-1]
+    return re.sub(r"\s+", " ", reason)[:200]
 
 
 def stage_info(stage) -> StageInfo:
@@ -375,7 +382,7 @@ def _atomic_export(layer_or_stage_export, out: Path) -> None:
         try:
             ok = layer_or_stage_export(str(tmp))
         except Tf.ErrorException as exc:
-            raise OutputError(f"{out}: could not write ({str(exc).strip().splitlines()[-1][:160]})") from None
+            raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
         if not ok or not tmp.exists():
             raise OutputError(f"{out}: could not write (disk full or not writable?)")
         if suffix == ".usdz":
@@ -541,3 +548,44 @@ def validate(path: str | os.PathLike) -> list[str]:
         if err.GetType() == UsdValidation.ValidationErrorType.Error:
             out.append(f"{err.GetName()}: {err.GetMessage()}")
     return out
+
+
+def describe(path: str | os.PathLike) -> dict:
+    """What ``retarget inspect`` shows: stage metadata and, per skeleton, joints, frames, meshes."""
+    p = Path(path)
+    stage = open_stage(p)
+    info = stage_info(stage)
+    skeletons = []
+    found = find_skeletons(stage)
+    if not found:
+        raise InputFileError(p, "no UsdSkel Skeleton prim in this file")
+    for skel_path in found:
+        asset = read_asset(p, skel_path, warn_units=False)
+        skel, anim = asset.skeleton, asset.animation
+        entry = {
+            "path": skel_path,
+            "joints": skel.num_joints,
+            "hierarchy": [
+                {"name": n, "path": jp, "parent": int(pi)}
+                for n, jp, pi in zip(skel.names, skel.joint_paths, skel.parents, strict=True)
+            ],  # fmt: skip
+            "animated": anim is not None,
+            "animation": asset.animation_path or None,
+            "meshes": list(asset.mesh_paths),
+            "height_m": round(skel.height(), 4),
+        }
+        if anim is not None:
+            entry.update(frames=anim.num_frames, first_time_code=float(anim.time_codes[0]),
+                         last_time_code=float(anim.time_codes[-1]), fps=round(anim.fps, 4))  # fmt: skip
+        skeletons.append(entry)
+    return {
+        "file": str(p),
+        "format": "usd",
+        "up_axis": info.up_axis,
+        "up_axis_authored": info.up_axis_authored,
+        "meters_per_unit": info.meters_per_unit,
+        "meters_per_unit_authored": info.meters_per_unit_authored,
+        "time_codes_per_second": info.time_codes_per_second,
+        "time_codes_per_second_authored": info.time_codes_per_second_authored,
+        "skeletons": skeletons,
+    }

@@ -1,0 +1,28 @@
+"""``retarget convert IN.bvh OUT.usd[a|c|z]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli._common import INPUT
+
+
+@click.command("convert")
+@click.argument("source", type=INPUT)
+@click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--meters-per-unit", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Metres per BVH unit (default: guessed from the skeleton's height).")  # fmt: skip
+@click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
+def command(source: Path, out: Path, meters_per_unit: float | None, force: bool) -> None:
+    """Convert a BVH clip SOURCE to a UsdSkel file OUT (format from its extension), metres, Y-up."""
+    from retarget.io.bvh import read_bvh
+    from retarget.io.usd import write_asset
+
+    if out.exists() and not force:
+        raise click.ClickException(f"{out}: exists (use --force to overwrite)")
+    anim = read_bvh(source, meters_per_unit)
+    write_asset(out, anim.skeleton, anim, inputs=(source,))
+    click.echo(f"wrote {out}: {anim.skeleton.num_joints} joints, {anim.num_frames} frames at "
+               f"{anim.time_codes_per_second:g} fps, {anim.skeleton.height():.2f} m tall")  # fmt: skip

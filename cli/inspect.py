@@ -1,0 +1,43 @@
+"""``retarget inspect FILE [--json]``."""
+
+from __future__ import annotations
+
+import click
+
+from cli._common import INPUT, echo_json
+
+
+@click.command("inspect")
+@click.argument("file", type=INPUT)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
+def command(file, as_json: bool) -> None:
+    """Show the skeletons in FILE (USD or BVH): joints and hierarchy, frames, fps, up axis, units, meshes."""
+    from retarget.io import describe
+
+    info = describe(file)
+    if as_json:
+        echo_json(info)
+        return
+
+    def authored(flag: bool) -> str:
+        return "" if flag else " (not authored: USD fallback)"
+
+    click.echo(f"{info['file']}  [{info['format']}]")
+    click.echo(f"  up axis          {info['up_axis']}{authored(info['up_axis_authored'])}")
+    click.echo(f"  metres per unit  {info['meters_per_unit']:g}{authored(info['meters_per_unit_authored'])}")
+    click.echo(f"  time codes/s     {info['time_codes_per_second']:g}"
+               f"{authored(info['time_codes_per_second_authored'])}")  # fmt: skip
+    for sk in info["skeletons"]:
+        click.echo(f"\nskeleton {sk['path']}: {sk['joints']} joints, {sk['height_m']:.3f} m tall")
+        if sk["animated"]:
+            span = f"{sk['first_time_code']:g}..{sk['last_time_code']:g}"
+            where = f"  ({sk['animation']})" if sk["animation"] else ""
+            click.echo(f"  animation  {sk['frames']} frames, time codes {span} at {sk['fps']:g} fps{where}")
+        else:
+            click.echo("  animation  none (a target skeleton)")
+        click.echo(f"  meshes     {', '.join(sk['meshes']) if sk['meshes'] else 'none'}")
+        click.echo("  joints")
+        depth: dict[int, int] = {}
+        for k, j in enumerate(sk["hierarchy"]):
+            depth[k] = 0 if j["parent"] < 0 else depth[j["parent"]] + 1
+            click.echo(f"    {k:3d}  {'  ' * depth[k]}{j['name']}")

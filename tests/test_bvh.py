@@ -1,0 +1,138 @@
+"""The BVH reader, on the real CMU clip and on small files written here."""
+
+import numpy as np
+import pytest
+
+from retarget.errors import InputFileError
+from retarget.io import usd
+from retarget.io.bvh import guess_meters_per_unit, read_bvh
+from retarget.rotations import euler_to_quat
+
+TWO_JOINTS = """HIERARCHY
+ROOT Hips
+{{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition {order}
+  JOINT Arm
+  {{
+    OFFSET 10 0 0
+    CHANNELS 3 {order}
+    End Site
+    {{
+      OFFSET 0 5 0
+    }}
+  }}
+}}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+1 90 3 10 20 30 40 50 60
+0 90 0 0 0 0 0 0 90
+"""
+
+
+def _write(tmp_path, text, name="clip.bvh"):
+    p = tmp_path / name
+    p.write_bytes(text.encode())
+    return p
+
+
+def test_cmu_clip(cmu_bvh, tmp_path):
+    anim = read_bvh(cmu_bvh)
+    skel = anim.skeleton
+    assert skel.num_joints == 31 and anim.num_frames == 2752 and anim.time_codes_per_second == 120
+    assert skel.names[:3] == ("Hips", "LHipJoint", "LeftUpLeg")
+    # CMU units (inches / 0.45) are recognised from the height
+    assert anim.skeleton.rest_translations[3, 1] == pytest.approx(-6.72613 * 0.0254 / 0.45)
+    # the clip stands on the ground: the lowest joint touches y ~ 0 and the body is ~1.7 m with the head top
+    pos = anim.world_positions()
+    assert 0.0 < pos[..., 1].min() < 0.1
+    # joint world positions from our FK equal those usd-core computes from the written file
+    out = usd.write_asset(tmp_path / "cmu.usdc", skel, anim)
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    stage = Usd.Stage.Open(str(out))
+    sq = UsdSkel.Cache().GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath("/Root/Skeleton")))
+    assert stage.GetTimeCodesPerSecond() == 120
+    for f in (0, 1000, 2751):
+        theirs = np.array(sq.ComputeJointWorldTransforms(UsdGeom.XformCache(f)))[:, 3, :3]
+        np.testing.assert_allclose(pos[f], theirs, atol=1e-5)
+
+
+@pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"])
+def test_every_channel_order(tmp_path, order):
+    channels = " ".join(f"{a}rotation" for a in order)
+    anim = read_bvh(_write(tmp_path, TWO_JOINTS.format(order=channels)), meters_per_unit=0.01)
+    expected = euler_to_quat(np.radians([40.0, 50, 60]), order)
+    assert abs(abs(np.dot(anim.rotations[0, 1], expected)) - 1) < 1e-12
+    np.testing.assert_allclose(anim.translations[0, 0], [0.01, 0.9, 0.03])
+    np.testing.assert_allclose(anim.translations[0, 1], [0.1, 0, 0])
+    assert anim.time_codes_per_second == 30 and anim.num_frames == 2
+
+
+def test_crlf_and_tabs(tmp_path):
+    text = TWO_JOINTS.format(order="Zrotation Yrotation Xrotation").replace("  ", "\t").replace("\n", "\r\n")
+    anim = read_bvh(_write(tmp_path, text), meters_per_unit=1)
+    assert anim.num_frames == 2
+    np.testing.assert_allclose(anim.world_positions()[1, 1], [10, 90, 0], atol=1e-9)
+    np.testing.assert_allclose(
+        anim.world_positions()[0, 1][1], 90 + 10 * np.sin(np.radians(10)) * np.cos(np.radians(20)), atol=1e-9
+    )
+
+
+def test_zero_length_joints_and_three_channel_root(tmp_path):
+    text = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 3 Zrotation Xrotation Yrotation
+  JOINT LHipJoint
+  {
+    OFFSET 0 0 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 -1 0
+    }
+  }
+}
+MOTION
+Frames: 1
+Frame Time: 0.01
+0 0 0 0 0 0
+"""
+    anim = read_bvh(_write(tmp_path, text), meters_per_unit=1)
+    assert anim.skeleton.num_joints == 2 and anim.time_codes_per_second == 100
+    assert anim.skeleton.bone_lengths[1] == 0
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t.replace("CHANNELS 3 Xrotation", "CHANNELS 4 Xrotation"), "declares 4 channels"),
+        (lambda t: t.replace("0 90 0 0 0 0 0 0 90\n", "0 90 0 0 0 0\n"), "truncated motion"),
+        (lambda t: t.replace("Frames: 2", "Frames: 5"), "truncated motion: 5 frames"),
+        (lambda t: t.replace("1 90 3 10", "1 90 3 oops 10"), "values more than"),
+        (lambda t: t.replace("1 90 3 10", "1 90 x 10"), "not a number"),
+        (lambda t: t.replace("HIERARCHY", "HELLO"), "not a BVH file"),
+        (lambda t: t.split("MOTION")[0], "expected 'MOTION'"),
+        (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 0"), "Frame Time must be positive"),
+    ],
+)
+def test_bad_files_give_one_line_errors(tmp_path, edit, message):
+    p = _write(tmp_path, edit(TWO_JOINTS.format(order="Xrotation Yrotation Zrotation")))
+    with pytest.raises(InputFileError, match=message) as info:
+        read_bvh(p)
+    assert str(p) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(InputFileError, match="no such file"):
+        read_bvh(tmp_path / "none.bvh")
+
+
+def test_unit_guess():
+    assert guess_meters_per_unit(170) == 0.01
+    assert guess_meters_per_unit(1.7) == 1.0
+    assert guess_meters_per_unit(1700) == 0.001
+    assert guess_meters_per_unit(30) == pytest.approx(0.0254 / 0.45)
