@@ -1,0 +1,568 @@
+"""The TOML config, version 1: frozen dataclasses, strict loading, joint resolution, and writing it back.
+
+A config says which source joint drives which target joint (``[[effector]]`` tables), how hard, and how the solver
+and the retargeting steps behave. Every mistake is a :class:`~retarget.errors.ConfigError` naming the file, the key
+and what is allowed::
+
+    cfg.toml: solver.itertions: unknown key; allowed: iterations, first_frame_iterations, ...; did you mean iterations?
+    cfg.toml: effector[3].source: no joint 'LeftWrst' in the source skeleton; close matches: LeftWrist
+
+Effectors are counted from 1 in messages: ``effector[3]`` is the third ``[[effector]]`` table of the file.
+
+Example::
+
+    config = load_config("walk.toml").resolve(source_asset.skeleton, target_asset.skeleton)
+    for eff in config.effectors:
+        print(eff.label, eff.source, "->", eff.target)
+
+A file without ``[[effector]]`` tables holds settings only; its effectors come from auto-mapping.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from retarget.errors import ConfigError, InputFileError
+from retarget.skeleton import Skeleton
+
+VERSION = 1
+ROOT_MOTIONS = ("scaled", "in_place", "fixed")
+"""``scaled``: the root follows the source's path times the scale; ``in_place``: the horizontal path is removed
+(height and turns kept); ``fixed``: the root stays at its first-frame position and heading."""
+PRESETS = ("humanoid",)
+CONSTRAINT_TYPES = ("hinge", "cone", "kusudama", "twist-only")
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    """``[source]``: which Skeleton prim of the source file to read (``None``: the file's only skeleton)."""
+
+    skeleton: str | None = None
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """``[target]``: which Skeleton prim of the target file to read (``None``: the file's only skeleton)."""
+
+    skeleton: str | None = None
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """``[solver]``: the DMIK budget and step limits.
+
+    Attributes:
+        iterations: passes over the skeleton per frame (every frame after the first, warm-started).
+        first_frame_iterations: passes for the first frame, which starts from the rest-aligned pose.
+        tolerance: metres; a frame stops early when a pass improves the largest effector error by less.
+        dampening: degrees; the largest rotation one bone may take in one pass.
+        stabilize: after each bone step, undo it when it made that bone's effectors worse (one stabilising pass).
+    """
+
+    iterations: int = 20
+    first_frame_iterations: int = 200
+    tolerance: float = 1e-5
+    dampening: float = 5.0
+    stabilize: bool = True
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    """``[retarget]``: the retargeting steps around the solver.
+
+    Attributes:
+        scale: ``"auto"`` (target leg length over source leg length) or a positive factor applied to source lengths.
+        root_motion: one of :data:`ROOT_MOTIONS`.
+        contacts: hold a target foot still while the source foot is planted, and keep feet above the ground.
+        ground: ground height in the target's world (metres, up axis), or ``None`` for the target's rest feet.
+        smoothing: seconds; the standard deviation of a zero-phase Gaussian filter applied to every goal
+            trajectory before solving. ``0`` (the default) leaves goals as they are.
+        root_joint: the target joint whose effector carries root motion (name or path), or ``None`` for the
+            effector closest to the target's root.
+    """
+
+    scale: str | float = "auto"
+    root_motion: str = "scaled"
+    contacts: bool = True
+    ground: float | None = None
+    smoothing: float = 0.0
+    root_joint: str | None = None
+
+
+@dataclass(frozen=True)
+class EffectorConfig:
+    """One ``[[effector]]``: a target joint pulled towards where a source joint is, frame by frame.
+
+    Several effectors may share a target joint (with different offsets, say) and one source joint may drive
+    several effectors.
+
+    Attributes:
+        target: target joint, by name (when unique) or path.
+        source: source joint, by name (when unique) or path.
+        position_weight: weight of the position goal, ``>= 0``; ``0`` for orientation only.
+        orientation_weight: weight of the orientation goal, ``>= 0``; one number for all three basis axes of the
+            joint or three numbers, one per axis (``[1, 1, 0]`` leaves the twist about z free); ``0`` for
+            position only.
+        depth_falloff: in ``[0, 1]``; how much the effectors below this one still pull on the bones above it
+            (``0``: the chain above sees only this effector; ``1``: it sees all of them at full weight).
+        offset: ``(3,)`` metres, in the target joint's frame: the point of the joint that is pulled.
+        name: a label for reports and messages; empty for the target joint's name.
+    """
+
+    target: str
+    source: str
+    position_weight: float = 1.0
+    orientation_weight: float | Vec3 = 1.0
+    depth_falloff: float = 0.0
+    offset: Vec3 = (0.0, 0.0, 0.0)
+    name: str = ""
+
+    @property
+    def label(self) -> str:
+        return self.name or self.target.rsplit("/", 1)[-1]
+
+    @property
+    def orientation_weights(self) -> Vec3:
+        """The orientation weight of each basis axis (x, y, z)."""
+        w = self.orientation_weight
+        return (float(w),) * 3 if isinstance(w, int | float) else tuple(float(v) for v in w)
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole config file.
+
+    Attributes:
+        source, target: which skeletons to read.
+        solver, retarget: settings.
+        effectors: the effectors, in file order; empty when they are to be auto-mapped.
+        constraints: target joint -> constraint table (``{"type": "hinge", "axis": [...], ...}``), validated.
+        preset: ``"humanoid"`` to fill anatomical limits for joints recognised by name, or ``None``; a table in
+            ``constraints`` takes precedence over the preset for its joint.
+        path: the file it was read from (for messages), ``""`` when made in code.
+    """
+
+    source: SourceConfig = field(default_factory=SourceConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    retarget: RetargetConfig = field(default_factory=RetargetConfig)
+    effectors: tuple[EffectorConfig, ...] = ()
+    constraints: dict[str, dict[str, Any]] = field(default_factory=dict)
+    preset: str | None = None
+    path: str = field(default="", compare=False)
+
+    @staticmethod
+    def default() -> Config:
+        """Default settings, no effectors (to be auto-mapped), no constraints and no preset."""
+        return Config()
+
+    def resolve(self, source: Skeleton, target: Skeleton) -> Config:
+        """This config with every joint reference checked and replaced by the joint's full path.
+
+        Raises:
+            ConfigError: a joint is not in its skeleton (with close matches) or its name is ambiguous.
+        """
+        effectors = tuple(
+            replace(e, target=_joint(self.path, f"effector[{k}].target", e.target, target, "target"),
+                    source=_joint(self.path, f"effector[{k}].source", e.source, source, "source"))
+            for k, e in enumerate(self.effectors, start=1)
+        )  # fmt: skip
+        constraints = {}
+        for joint, table in self.constraints.items():
+            constraints[_joint(self.path, f"constraints.{_key(joint)}", joint, target, "target")] = table
+        root = self.retarget.root_joint
+        if root is not None:
+            root = _joint(self.path, "retarget.root_joint", root, target, "target")
+            if effectors and not any(e.target == root for e in effectors):
+                raise ConfigError(self.path, "retarget.root_joint",
+                                  f"no [[effector]] has target {self.retarget.root_joint!r}; "
+                                  f"root motion needs an effector on that joint")  # fmt: skip
+        return replace(self, effectors=effectors, constraints=constraints,
+                       retarget=replace(self.retarget, root_joint=root))  # fmt: skip
+
+
+# --- reading -------------------------------------------------------------------------------------------------
+
+
+def load_config(path: str | os.PathLike) -> Config:
+    """Read and validate a config file.
+
+    Raises:
+        InputFileError: the file is missing or unreadable.
+        ConfigError: the file is not TOML (with the line), or it breaks a rule of version 1.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(p, "no such file")
+    if p.is_dir():
+        raise InputFileError(p, "is a folder, not a config file")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(p, f"byte {exc.start}", "not UTF-8 text; a config is a UTF-8 TOML file") from None
+    return parse_config(loads_toml(text, p), p)
+
+
+def loads_toml(text: str, path: str | os.PathLike = "") -> dict:
+    """Parse TOML text, turning a syntax error into a :class:`ConfigError` that names the line."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = re.search(r"\s*\(at (?:line (\d+), column (\d+)|end of document)\)$", msg)
+        where = f"line {m.group(1)}, column {m.group(2)}" if m and m.group(1) else "end of file"
+        reason = msg[: m.start()] if m else msg
+        raise ConfigError(path, where, f"invalid TOML: {reason[:1].lower()}{reason[1:]}") from None
+
+
+def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
+    """Validate a parsed TOML document (a ``dict``) into a :class:`Config`; ``path`` is named in messages."""
+    path = str(path)
+    top = _Table(data, "", path)
+    version = top.get("version", None)
+    if version is None:
+        raise ConfigError(path, "version", f"missing; the first line of a config is `version = {VERSION}`")
+    if type(version) is not int or version != VERSION:
+        raise ConfigError(path, "version", f"unsupported version {version!r}; this retarget reads version {VERSION}")
+    source = top.table("source")
+    target = top.table("target")
+    solver = top.table("solver")
+    retarget = top.table("retarget")
+    effectors = top.array_of_tables("effector")
+    constraints = top.table("constraints")
+    top.finish(["version", "source", "target", "solver", "retarget", "effector", "constraints"])
+
+    config = Config(
+        source=SourceConfig(source.string("skeleton", None)),
+        target=TargetConfig(target.string("skeleton", None)),
+        solver=_solver(solver),
+        retarget=_retarget(retarget),
+        effectors=tuple(_effector(t) for t in effectors),
+        path=path,
+    )
+    source.finish(["skeleton"])
+    target.finish(["skeleton"])
+    preset, tables = _constraints(constraints)
+    return replace(config, constraints=tables, preset=preset)
+
+
+def _solver(t: _Table) -> SolverConfig:
+    d = SolverConfig()
+    out = SolverConfig(
+        iterations=t.integer("iterations", d.iterations, 1, 100_000),
+        first_frame_iterations=t.integer("first_frame_iterations", d.first_frame_iterations, 1, 1_000_000),
+        tolerance=t.number("tolerance", d.tolerance, 0.0, 1.0, "metres"),
+        dampening=t.number("dampening", d.dampening, 0.0, 180.0, "degrees", low_open=True),
+        stabilize=t.boolean("stabilize", d.stabilize),
+    )
+    t.finish(["iterations", "first_frame_iterations", "tolerance", "dampening", "stabilize"])
+    return out
+
+
+def _retarget(t: _Table) -> RetargetConfig:
+    d = RetargetConfig()
+    scale = t.get("scale", d.scale)
+    if scale != "auto":
+        if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
+            raise ConfigError(t.path, t.key("scale"), f'expected "auto" or a positive number, got {_show(scale)}')
+        scale = float(scale)
+    out = RetargetConfig(
+        scale=scale,
+        root_motion=t.choice("root_motion", d.root_motion, ROOT_MOTIONS),
+        contacts=t.boolean("contacts", d.contacts),
+        ground=t.number("ground", None, -1e4, 1e4, "metres"),
+        smoothing=t.number("smoothing", d.smoothing, 0.0, 60.0, "seconds"),
+        root_joint=t.string("root_joint", None),
+    )
+    t.finish(["scale", "root_motion", "contacts", "ground", "smoothing", "root_joint"])
+    return out
+
+
+def _effector(t: _Table) -> EffectorConfig:
+    d = EffectorConfig("", "")
+    target = t.string("target", None)
+    source = t.string("source", None)
+    for key, value in (("target", target), ("source", source)):
+        if value is None:
+            raise ConfigError(t.path, t.key(key), f"missing; every [[effector]] names its {key} joint")
+    ow = t.get("orientation_weight", d.orientation_weight)
+    if isinstance(ow, list):
+        ow = t.vector("orientation_weight", None, low=0.0)
+    else:
+        ow = t.number("orientation_weight", d.orientation_weight, 0.0, 1e6,
+                      "a weight (or three, one per basis axis)")  # fmt: skip
+    out = EffectorConfig(
+        target=target,
+        source=source,
+        position_weight=t.number("position_weight", d.position_weight, 0.0, 1e6, "a weight"),
+        orientation_weight=ow,
+        depth_falloff=t.number("depth_falloff", d.depth_falloff, 0.0, 1.0, "a fraction"),
+        offset=t.vector("offset", d.offset),
+        name=t.string("name", d.name, allow_empty=True),
+    )
+    if out.position_weight == 0 and max(out.orientation_weights) == 0:
+        raise ConfigError(t.path, t.where, "position_weight and orientation_weight are both 0; "
+                          "an effector needs a weight > 0 on one of them")  # fmt: skip
+    t.finish(["target", "source", "position_weight", "orientation_weight", "depth_falloff", "offset", "name"])
+    return out
+
+
+def _constraints(t: _Table) -> tuple[str | None, dict[str, dict[str, Any]]]:
+    preset = t.choice("preset", None, PRESETS)
+    tables: dict[str, dict[str, Any]] = {}
+    for joint, value in t.data.items():
+        if joint == "preset":
+            continue
+        key = t.key(joint)
+        if not isinstance(value, dict):
+            raise ConfigError(t.path, key, f"expected a table [constraints.{_key(joint)}] for a target joint, "
+                              f"or the key `preset` (one of {_alts(PRESETS)}); got {_show(value)}")  # fmt: skip
+        tables[joint] = _constraint_table(value, key, t.path)
+    return preset, tables
+
+
+def _constraint_table(table: dict, where: str, path: str) -> dict[str, Any]:
+    """Validate one ``[constraints.JOINT]`` table through the constraints package when it offers a validator."""
+    kind = table.get("type")
+    if kind is None:
+        raise ConfigError(path, f"{where}.type", f"missing; one of {_alts(CONSTRAINT_TYPES)}")
+    if kind not in CONSTRAINT_TYPES:
+        raise ConfigError(path, f"{where}.type", f"expected one of {_alts(CONSTRAINT_TYPES)}, got {_show(kind)}")
+    validate = _constraint_validator()
+    if validate is not None:
+        try:
+            validate(table, where)
+        except ConfigError as exc:
+            raise ConfigError(exc.path or path, exc.key, exc.reason) from None
+    return table
+
+
+def _constraint_validator():
+    try:
+        from retarget.constraints import constraint_from_table
+    except ImportError:
+        return None
+    return constraint_from_table
+
+
+class _Table:
+    """One TOML table being validated: typed getters that name the key, and a check for unknown keys."""
+
+    def __init__(self, data: Any, where: str, path: str) -> None:
+        if not isinstance(data, dict):
+            raise ConfigError(path, where, f"expected a table [{where}], got {_show(data)}")
+        self.data, self.where, self.path = data, where, path
+
+    def key(self, name: str) -> str:
+        return f"{self.where}.{_key(name)}" if self.where else _key(name)
+
+    def get(self, name: str, default: Any) -> Any:
+        return self.data.get(name, default)
+
+    def table(self, name: str) -> _Table:
+        value = self.data.get(name, {})
+        if isinstance(value, list):
+            raise ConfigError(self.path, self.key(name), f"expected one table [{self.key(name)}], "
+                              f"not an array of tables [[{self.key(name)}]]")  # fmt: skip
+        return _Table(value, self.key(name), self.path)
+
+    def array_of_tables(self, name: str) -> list[_Table]:
+        value = self.data.get(name, [])
+        if isinstance(value, dict):
+            raise ConfigError(self.path, self.key(name), f"expected an array of tables [[{name}]], "
+                              f"one per effector, not a single table [{name}]")  # fmt: skip
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise ConfigError(self.path, self.key(name), f"expected [[{name}]] tables, got {_show(value)}")
+        return [_Table(v, f"{self.key(name)}[{k}]", self.path) for k, v in enumerate(value, start=1)]
+
+    def string(self, name: str, default: str | None, allow_empty: bool = False) -> str | None:
+        if name not in self.data:
+            return default
+        value = self.data[name]
+        if not isinstance(value, str) or not (value or allow_empty):
+            raise ConfigError(self.path, self.key(name), f"expected a non-empty string, got {_show(value)}")
+        return value
+
+    def boolean(self, name: str, default: bool) -> bool:
+        value = self.data.get(name, default)
+        if not isinstance(value, bool):
+            raise ConfigError(self.path, self.key(name), f"expected true or false, got {_show(value)}")
+        return value
+
+    def choice(self, name: str, default: str | None, allowed: tuple[str, ...]) -> str | None:
+        value = self.data.get(name, default)
+        if name in self.data and value not in allowed:
+            raise ConfigError(self.path, self.key(name), f"expected one of {_alts(allowed)}, got {_show(value)}")
+        return value
+
+    def integer(self, name: str, default: int, low: int, high: int) -> int:
+        value = self.data.get(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(self.path, self.key(name), f"expected an integer {low} to {high}, got {_show(value)}")
+        if not low <= value <= high:
+            raise ConfigError(self.path, self.key(name), f"{value} is out of range; allowed: {low} to {high}")
+        return value
+
+    def number(self, name: str, default: float | None, low: float, high: float, what: str,
+               low_open: bool = False) -> float | None:  # fmt: skip
+        if name not in self.data:
+            return default
+        value = self.data[name]
+        if high >= 1e6:
+            span = f"{'more than' if low_open else 'at least'} {low:g}"
+        else:
+            span = f"{'more than ' if low_open else ''}{low:g} to {high:g}"
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ConfigError(self.path, self.key(name), f"expected a number ({what}) {span}, got {_show(value)}")
+        if not (low < value if low_open else low <= value) or value > high:
+            raise ConfigError(self.path, self.key(name), f"{value:g} is out of range; allowed: {span} ({what})")
+        return float(value)
+
+    def vector(self, name: str, default: Vec3 | None, low: float = -math.inf) -> Vec3:
+        if name not in self.data:
+            return default
+        value = self.data[name]
+        ok = isinstance(value, list) and len(value) == 3
+        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+        if not ok:
+            raise ConfigError(self.path, self.key(name), f"expected three numbers [x, y, z], got {_show(value)}")
+        if any(v < low for v in value):
+            raise ConfigError(self.path, self.key(name), f"{_show(value)} is out of range; each number >= {low:g}")
+        return tuple(float(v) for v in value)
+
+    def finish(self, allowed: list[str]) -> None:
+        """Refuse any key not in ``allowed``, suggesting the closest allowed key."""
+        for name in self.data:
+            if name not in allowed:
+                hint = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+                where = f"in [{self.where}]" if self.where else "at the top level"
+                raise ConfigError(self.path, self.key(name), f"unknown key {where}; allowed: {', '.join(allowed)}"
+                                  + (f"; did you mean {hint[0]}?" if hint else ""))  # fmt: skip
+
+
+def _joint(path: str, key: str, joint: str, skeleton: Skeleton, which: str) -> str:
+    """The full path of ``joint`` (a name or a path) in ``skeleton``, or a ConfigError naming ``key``."""
+    if joint in skeleton.joint_paths:
+        return joint
+    hits = [p for p, n in zip(skeleton.joint_paths, skeleton.names, strict=True) if n == joint]
+    if len(hits) == 1:
+        return hits[0]
+    if hits:
+        raise ConfigError(path, key, f"joint name {joint!r} is ambiguous in the {which} skeleton; "
+                          f"use its path, one of {', '.join(hits)}")  # fmt: skip
+    return _unknown_joint(path, key, joint, skeleton, which)
+
+
+def _unknown_joint(path: str, key: str, joint: str, skeleton: Skeleton, which: str):
+    candidates = skeleton.joint_paths if "/" in joint else skeleton.names
+    lower = {c.lower(): c for c in candidates}
+    close = [lower[c] for c in difflib.get_close_matches(joint.lower(), list(lower), n=3, cutoff=0.6)]
+    hint = f"close matches: {', '.join(close)}" if close else f"its joints are {_first(skeleton.names)}"
+    raise ConfigError(path, key, f"no joint {joint!r} in the {which} skeleton; {hint}")
+
+
+def _first(names: tuple[str, ...], n: int = 8) -> str:
+    return ", ".join(names[:n]) + (f", ... ({len(names)} in all)" if len(names) > n else "")
+
+
+def _alts(allowed: tuple[str, ...]) -> str:
+    return " | ".join(allowed)
+
+
+def _show(value: Any) -> str:
+    kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
+            dict: "a table"}.get(type(value), type(value).__name__)  # fmt: skip
+    text = _toml(value) if isinstance(value, bool | int | float | str | list | dict) else repr(value)
+    return f"{kind} {text if len(text) <= 40 else text[:37] + '...'}"
+
+
+# --- writing -------------------------------------------------------------------------------------------------
+
+
+def dump_config(config: Config, header: str = "") -> str:
+    """The config as commented TOML text that :func:`load_config` reads back to an equal :class:`Config`.
+
+    ``header`` (several lines allowed) goes at the top as comments, e.g. what the config was generated from.
+    """
+    s, r = config.solver, config.retarget
+    out = [f"# {line}".rstrip() for line in header.splitlines()]
+    out += [
+        "# retarget config. Lengths in metres, angles in degrees; unknown keys are errors.",
+        f"version = {VERSION}",
+        "",
+        "[source]",
+        _line("skeleton", config.source.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),
+        "",
+        "[target]",
+        _line("skeleton", config.target.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),
+        "",
+        "[solver]",
+        _line("iterations", s.iterations, "DMIK passes per frame, each frame warm-started from the previous"),
+        _line("first_frame_iterations", s.first_frame_iterations, "passes for the first frame (from the rest pose)"),
+        _line("tolerance", s.tolerance, "metres: stop a frame when a pass improves the largest error by less"),
+        _line("dampening", s.dampening, "degrees: largest rotation of one bone in one pass"),
+        _line("stabilize", s.stabilize, "undo a bone step that makes its effectors worse"),
+        "",
+        "[retarget]",
+        _line("scale", r.scale, '"auto" (target leg length / source leg length) or a factor'),
+        _line("root_motion", r.root_motion, " | ".join(ROOT_MOTIONS)),
+        _line("contacts", r.contacts, "hold planted feet still, keep feet above the ground"),
+        _line("ground", r.ground, "metres, target up axis; unset: the target's rest feet"),
+        _line("smoothing", r.smoothing, "seconds: Gaussian filter width on the goals; 0 = off"),
+        _line("root_joint", r.root_joint, "target joint carrying root motion; unset: the effector nearest the root"),
+    ]
+    if not config.effectors:
+        out += ["", "# No [[effector]] tables: the effectors are auto-mapped from the joint names and topology."]
+    for k, e in enumerate(config.effectors, start=1):
+        ow = e.orientation_weight
+        out += [
+            "",
+            f"[[effector]]  # {k}" + (f": {e.name}" if e.name else ""),
+            *([_line("name", e.name, "label in reports")] if e.name else []),
+            _line("target", e.target, "target joint (name or path)"),
+            _line("source", e.source, "source joint (name or path)"),
+            _line("position_weight", e.position_weight, "0: orientation only"),
+            _line("orientation_weight", list(ow) if isinstance(ow, tuple) else ow, "0: position only; or [x, y, z]"),
+            _line("depth_falloff", e.depth_falloff, "0..1: how much effectors below still pull the bones above"),
+            _line("offset", list(e.offset), "metres, in the target joint's frame"),
+        ]
+    out += ["", "[constraints]"]
+    out.append(_line("preset", config.preset, f"{_alts(PRESETS)}: anatomical limits for joints recognised by name"))
+    for joint, table in config.constraints.items():
+        out += ["", f"[constraints.{_key(joint)}]"]
+        out += [f"{_key(k)} = {_toml(v)}" for k, v in table.items()]
+    return "\n".join(out) + "\n"
+
+
+def _line(key: str, value: Any, comment: str) -> str:
+    if value is None:
+        return f"{f'# {key} = (unset)':<40}# {comment}"
+    return f"{f'{key} = {_toml(value)}':<40}# {comment}"
+
+
+def _key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
+def _toml(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_toml(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
