@@ -30,3 +30,69 @@ def _default(o):
 
 def is_terminal() -> bool:
     return sys.stderr.isatty()
+
+
+class FrameRange(click.ParamType):
+    """``START:STOP`` (either may be empty), Python slice semantics over frame indices."""
+
+    name = "START:STOP"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        parts = str(value).split(":")
+        if len(parts) != 2:
+            self.fail(f"{value!r} is not START:STOP (e.g. 0:100, 50:, :-10)", param, ctx)
+        try:
+            return tuple(int(p) if p.strip() else None for p in parts)
+        except ValueError:
+            self.fail(f"{value!r}: START and STOP must be whole numbers", param, ctx)
+
+
+FRAMES = FrameRange()
+
+
+def progress_printer(label: str):
+    """A ``progress(done, total)`` callback: a bar on a terminal, nothing in a pipe."""
+    if not is_terminal():
+        return None
+    state = {}
+
+    def update(done: int, total: int) -> None:
+        bar = state.get("bar")
+        if bar is None:
+            bar = state["bar"] = click.progressbar(length=total, label=label, file=sys.stderr, show_eta=True)
+            bar.__enter__()
+        bar.update(done - bar.pos)
+        if done >= total:
+            bar.__exit__(None, None, None)
+
+    return update
+
+
+def summary_lines(report: dict) -> list[str]:
+    """The closing summary of a retarget, from its report."""
+    pe, pct, oe = report["position_error_mm"], report["position_error_pct_height"], report["orientation_error_deg"]
+    return [
+        f"{report['frames']} frames in {report['seconds']:.2f} s ({report['frames_per_second']:.0f} frames/s solving)",
+        f"effector error  mean {pe['mean']:.1f} mm, max {pe['max']:.1f} mm "
+        f"({pct['mean']:.2f}% / {pct['max']:.2f}% of the target's {report['target_height_m']:.2f} m height)",
+        f"orientation     mean {oe['mean']:.2f} deg, max {oe['max']:.2f} deg",
+        f"joint limits    max violation {report['constraint_violation_deg']['max']:.3f} deg",
+    ]
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    """Write JSON to a temporary sibling, then rename it over ``path``."""
+    import os
+
+    from retarget.errors import OutputError
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        tmp.write_text(json.dumps(obj, indent=2, default=_default) + "\n")
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"{path}: could not write ({exc.strerror or exc})") from None

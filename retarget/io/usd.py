@@ -358,7 +358,9 @@ def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Anim
 # --- writing -------------------------------------------------------------------------------------------------
 
 
-def _check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
+def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
+    """Refuse an output that is not USD, would overwrite an input, or whose folder is missing or read-only."""
+    out = Path(out)
     if out.suffix.lower() not in USD_EXTENSIONS:
         raise OutputError(f"{out}: output must end in one of {', '.join(USD_EXTENSIONS)}")
     for src in inputs:
@@ -451,7 +453,7 @@ def write_asset(
     """
     _, Sdf, _, Usd, UsdGeom, UsdSkel, Vt = _pxr()
     out = Path(out)
-    _check_output(out, inputs)
+    check_output(out, inputs)
     mpu = skeleton.meters_per_unit
     stage = Usd.Stage.CreateInMemory()
     _set_stage_metadata(stage, skeleton.up_axis, mpu, animation)
@@ -517,7 +519,7 @@ def write_retargeted(
     """
     _, Sdf, _, Usd, _, UsdSkel, _ = _pxr()
     out = Path(out)
-    _check_output(out, (target_path, *inputs))
+    check_output(out, (target_path, *inputs))
     target = open_stage(target_path)
     skel_path = animation.skeleton.prim_path
     if not skel_path or not target.GetPrimAtPath(skel_path).IsA(UsdSkel.Skeleton):

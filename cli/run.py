@@ -1,0 +1,67 @@
+"""``retarget run SOURCE TARGET -o OUT.usd [-c CONFIG.toml] [--rrd OUT.rrd] [--report OUT.json] [--frames A:B]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_json_atomic
+
+
+@click.command("run")
+@click.argument("source", type=INPUT)
+@click.argument("target", type=INPUT)
+@click.option(
+    "-o",
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output USD (.usda, .usdc, .usd or .usdz): the target asset with the retargeted animation.",
+)
+@click.option(
+    "-c",
+    "--config",
+    type=INPUT,
+    default=None,
+    help="Config TOML (default: auto-map the joints and use the humanoid joint limits).",
+)
+@click.option(
+    "--rrd",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write a rerun recording of source, target, goals and errors.",
+)
+@click.option(
+    "--report",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the quality and speed figures as JSON.",
+)
+@click.option("--frames", type=FRAMES, default=None, help="Frames to retarget, as START:STOP (Python slice).")
+@click.option("--source-skeleton", default=None, help="Source Skeleton prim path, when the file has several.")
+@click.option("--target-skeleton", default=None, help="Target Skeleton prim path, when the file has several.")
+@click.option("--force", is_flag=True, help="Overwrite OUT (and the --rrd/--report files) if they exist.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
+def command(source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, quiet) -> None:
+    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT."""
+    from retarget.pipeline import retarget_files
+
+    for path in (out, rrd, report):
+        if path is not None and path.exists() and not force:
+            raise click.ClickException(f"{path}: exists (use --force to overwrite)")
+    progress = None if quiet else progress_printer("retargeting")
+    result = retarget_files(
+        source, target, out, config=config, frames=frames, progress=progress,
+        source_skeleton=source_skeleton, target_skeleton=target_skeleton,
+    )  # fmt: skip
+    if report is not None:
+        write_json_atomic(report, result.report)
+    if rrd is not None:
+        from retarget.viz.rerun_log import record_result
+
+        record_result(result, rrd, target_meshes=result.target_meshes)
+    if not quiet:
+        for line in summary_lines(result.report):
+            click.echo(line)
+        click.echo(f"wrote {out}" + "".join(f", {p}" for p in (rrd, report) if p is not None))

@@ -1,0 +1,150 @@
+"""Rest alignment between a source and a target skeleton (retargeting steps 2 and 3).
+
+Source and target rest poses differ (T-pose against A-pose, other bone axes, another facing). Three things make
+them comparable, all computed once from the rest poses and the joint pairs ``(target joint, source joint)``:
+
+* a **heading** ``H``: the turn about the vertical that best lays the source's mapped joints (relative to its
+  root) over the target's, so a character facing +Z drives one facing -X;
+* a **reference pose** of the target: its rest pose with every mapped bone turned to point where the matching
+  source rest bone points (after ``H``). Orientation goals are then
+  ``R_goal(t) = H R_src(t) R_src_rest^-1 H^-1 R_tgt_ref``, so bone axes never need to agree;
+* a **scale**: target leg length over source leg length, the leg length being the root joint's rest height above
+  the lowest joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from retarget.rotations import (
+    matrix_to_quat,
+    quat_between,
+    quat_conjugate,
+    quat_from_axis_angle,
+    quat_multiply,
+    quat_rotate,
+)
+from retarget.skeleton import Skeleton
+
+
+@dataclass(frozen=True, eq=False)
+class Alignment:
+    """What rest alignment found.
+
+    Attributes:
+        heading: ``(4,)`` xyzw turn about +Y applied to the source world.
+        heading_deg: the same as an angle, for reports.
+        reference_rotations: ``(J_target, 4)`` local rotations of the target's reference pose.
+        scale: target size over source size.
+        source_leg_length: metres.
+        target_leg_length: metres.
+    """
+
+    heading: np.ndarray
+    heading_deg: float
+    reference_rotations: np.ndarray
+    scale: float
+    source_leg_length: float
+    target_leg_length: float
+
+
+def leg_length(skeleton: Skeleton, root: int) -> float:
+    """Rest height of joint ``root`` (the hips) above the skeleton's lowest joint, metres."""
+    pos = skeleton.rest_positions()
+    return float(pos[root, 1] - pos[:, 1].min())
+
+
+def best_heading(source_points: np.ndarray, target_points: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Angle (rad) about +Y that best maps ``source_points`` onto ``target_points`` (both (N, 3), root-relative).
+
+    Two-dimensional Procrustes on the horizontal components: ``atan2(sum w (s x t)_y, sum w s.t)``.
+    """
+    s = source_points[:, [0, 2]]
+    t = target_points[:, [0, 2]]
+    w = np.ones(len(s)) if weights is None else weights
+    # rotation about +Y maps (x, z) -> (x cos + z sin, -x sin + z cos)
+    dot = np.sum(w * (s[:, 0] * t[:, 0] + s[:, 1] * t[:, 1]))
+    cross = np.sum(w * (s[:, 1] * t[:, 0] - s[:, 0] * t[:, 1]))
+    return float(np.arctan2(cross, dot))
+
+
+def _first_mapped_descendants(skeleton: Skeleton, joint: int, mapped: set[int]) -> list[int]:
+    out, stack = [], list(skeleton.children[joint])
+    while stack:
+        c = stack.pop()
+        if c in mapped:
+            out.append(c)
+        else:
+            stack.extend(skeleton.children[c])
+    return sorted(out)
+
+
+def _kabsch(u: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Rotation (xyzw) best taking directions ``u`` onto ``v`` (N, 3); shortest arc for one direction."""
+    if len(u) == 1:
+        return quat_between(u[0], v[0])
+    h = (u * w[:, None]).T @ v
+    a, _, bt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(bt.T @ a.T)) or 1.0
+    r = bt.T @ np.diag([1.0, 1.0, d]) @ a.T
+    return matrix_to_quat(r)
+
+
+def align_rest(
+    source: Skeleton,
+    target: Skeleton,
+    pairs: list[tuple[int, int]],
+    root_pair: tuple[int, int],
+    scale: float | None = None,
+) -> Alignment:
+    """Heading, reference pose and scale for joint ``pairs`` of ``(target index, source index)``.
+
+    Args:
+        source: the source skeleton (its rest pose).
+        target: the target skeleton.
+        pairs: mapped joints; a target joint listed twice uses its first source joint.
+        root_pair: the ``(target, source)`` pair that carries the root motion (the hips).
+        scale: a fixed scale, or ``None`` for the leg-length ratio.
+    """
+    mapping: dict[int, int] = {}
+    for t, s in pairs:
+        mapping.setdefault(t, s)
+    src_pos = source.rest_positions()
+    tgt_pos = target.rest_positions()
+    t_root, s_root = root_pair
+    tgt_idx = np.array(list(mapping.keys()))
+    src_idx = np.array([mapping[t] for t in tgt_idx])
+    angle = best_heading(src_pos[src_idx] - src_pos[s_root], tgt_pos[tgt_idx] - tgt_pos[t_root])
+    heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), angle)
+    src_dir_pos = quat_rotate(heading, src_pos)
+
+    ref = target.rest_rotations.copy()
+    mapped = set(mapping)
+    for j in sorted(mapped):
+        kids = _first_mapped_descendants(target, j, mapped)
+        if not kids:
+            continue
+        world = target.forward_kinematics(target.rest_translations, ref)
+        u = world[kids, :3, 3] - world[j, :3, 3]
+        v = src_dir_pos[[mapping[c] for c in kids]] - src_dir_pos[mapping[j]]
+        keep = (np.linalg.norm(u, axis=1) > 1e-6) & (np.linalg.norm(v, axis=1) > 1e-6)
+        if not np.any(keep):
+            continue
+        u, v = u[keep], v[keep]
+        w = np.linalg.norm(v, axis=1)
+        u = u / np.linalg.norm(u, axis=1, keepdims=True)
+        v = v / w[:, None]
+        turn = _kabsch(u, v, w)
+        world_rot = matrix_to_quat(world[j, :3, :3])
+        new_world = quat_multiply(turn, world_rot)
+        p = target.parents[j]
+        parent_rot = matrix_to_quat(world[p, :3, :3]) if p >= 0 else matrix_to_quat(target.skeleton_to_world[:3, :3])
+        ref[j] = quat_multiply(quat_conjugate(parent_rot), new_world)
+
+    src_leg = leg_length(source, s_root)
+    tgt_leg = leg_length(target, t_root)
+    if scale is None:
+        scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
+    return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg)

@@ -1,0 +1,182 @@
+"""Foot contacts and the ground (retargeting step 6), and the optional goal filter.
+
+**Which effectors are feet.** Those whose source joint sits, at rest, in the lowest ``FOOT_BAND`` of the leg
+length (ankles, heels, toes): no names needed.
+
+**Contact on the source.** Per foot joint and frame, from its height above its own floor level (the joint's low
+percentile height over the clip, so an ankle and a toe each have their own) and its horizontal speed, both
+relative to the leg length, with hysteresis: contact starts below the ``enter`` thresholds and lasts until a
+value passes the looser ``exit`` ones; contacts and gaps shorter than ``MIN_FRAMES`` are dropped.
+
+**On the target.** While in contact, the foot goal is held where it planted, at the joint's rest height above
+the ground; the hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor slides.
+Whatever the contact state, a foot goal never goes below its rest height above the ground.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from retarget.rotations import quat_continuous, quat_normalize
+
+FOOT_BAND = 0.15
+"""Fraction of the leg length, from the floor, in which a source joint counts as part of a foot."""
+ENTER_HEIGHT, EXIT_HEIGHT = 0.05, 0.08
+"""Height above the joint's floor level, in leg lengths, to enter and to leave a contact."""
+ENTER_SPEED, EXIT_SPEED = 0.35, 0.6
+"""Horizontal speed, in leg lengths per second, to enter and to leave a contact."""
+MIN_FRAMES = 3
+BLEND_SECONDS = 0.12
+
+
+def foot_effectors(retargeter) -> list[int]:
+    """Indices of the effectors whose source joint is part of a foot (lowest band of the leg at rest)."""
+    src = retargeter.source
+    rest = src.rest_positions()
+    floor = rest[:, 1].min()
+    leg = retargeter.alignment.source_leg_length
+    height = rest[retargeter.source_joints, 1] - floor
+    return [k for k, h in enumerate(height) if h < FOOT_BAND * leg]
+
+
+def _runs(x: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` start and stop frames of the runs of True in a 1-D bool array."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], x.astype(np.int8), [0]])))
+    return edges.reshape(-1, 2)
+
+
+def _hysteresis(low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Contact state per frame: a run of ``high`` frames that holds at least one ``low`` frame (``(F, K)``)."""
+    state = np.zeros(low.shape, dtype=bool)
+    for col in range(low.shape[1]):
+        for s, e in _runs(high[:, col]):
+            state[s:e, col] = low[s:e, col].any()
+    return state
+
+
+def _drop_short(state: np.ndarray, min_frames: int) -> np.ndarray:
+    """Fill gaps shorter than ``min_frames`` between contacts, then drop contacts shorter than that."""
+    out = state.copy()
+    f = len(out)
+    for col in range(out.shape[1]):
+        x = out[:, col]
+        for s, e in _runs(~x):
+            if s > 0 and e < f and e - s < min_frames:
+                x[s:e] = True
+        for s, e in _runs(x):
+            if e - s < min_frames:
+                x[s:e] = False
+    return out
+
+
+def detect_contacts(positions: np.ndarray, fps: float, leg_length: float) -> np.ndarray:
+    """Contact state of foot joints.
+
+    Args:
+        positions: ``(F, K, 3)`` world positions (Y up) of foot joints.
+        fps: frames per second.
+        leg_length: metres.
+
+    Returns:
+        ``(F, K)`` bool.
+    """
+    f = len(positions)
+    if f < 2:
+        return np.ones(positions.shape[:2], dtype=bool)
+    floor = np.percentile(positions[..., 1], 2, axis=0)
+    height = (positions[..., 1] - floor) / leg_length
+    step = np.linalg.norm(np.diff(positions[..., [0, 2]], axis=0), axis=-1) * fps / leg_length
+    speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]], axis=0)
+    low = (height < ENTER_HEIGHT) & (speed < ENTER_SPEED)
+    high = (height < EXIT_HEIGHT) & (speed < EXIT_SPEED)
+    return _drop_short(_hysteresis(low, high), MIN_FRAMES)
+
+
+def source_contacts(retargeter, clip) -> np.ndarray:
+    """``(F, E)`` contact state of every effector (False for effectors that are not feet)."""
+    feet = foot_effectors(retargeter)
+    out = np.zeros((clip.num_frames, len(retargeter.source_joints)), dtype=bool)
+    if feet:
+        pos = clip.world_positions()[:, retargeter.source_joints[feet]]
+        out[:, feet] = detect_contacts(pos, clip.fps, retargeter.alignment.source_leg_length)
+    return out
+
+
+def _hold_weights(contact: np.ndarray, blend: int) -> tuple[np.ndarray, np.ndarray]:
+    """Blend weight (0 free, 1 held) and the index of the contact's first frame, per frame (``(F,)``)."""
+    f = len(contact)
+    weight = np.zeros(f)
+    anchor = np.full(f, -1)
+    ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # smoothstep, 0 -> 1
+    for s, e in _runs(contact):
+        weight[s:e] = 1.0
+        anchor[s:e] = s
+        before = np.arange(max(0, s - blend), s)
+        w_in = ramp[len(ramp) - len(before) :]
+        take = w_in > weight[before]
+        weight[before[take]], anchor[before[take]] = w_in[take], s
+        after = np.arange(e, min(f, e + blend))
+        w_out = ramp[::-1][: len(after)]
+        take = w_out > weight[after]
+        weight[after[take]], anchor[after[take]] = w_out[take], s
+    return weight, anchor
+
+
+def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hold foot goals still during source contacts and keep them above the ground.
+
+    Args:
+        retargeter: the :class:`retarget.pipeline.Retargeter` (its skeletons, effectors, alignment).
+        clip: the source animation.
+        src_pos: ``(F, J_src, 3)`` source world positions (unused joints included).
+        pos_goal: ``(F, E, 3)`` effector position goals in the target world.
+
+    Returns:
+        The new goals and the ``(F, E)`` contact state.
+    """
+    contact = source_contacts(retargeter, clip)
+    feet = foot_effectors(retargeter)
+    out = pos_goal.copy()
+    if not feet:
+        return out, contact
+    ground = retargeter.ground_height()
+    rest = retargeter.target.rest_positions()
+    baseline = rest[retargeter.target_joints, 1] - rest[:, 1].min()
+    blend = max(1, int(round(BLEND_SECONDS * clip.fps)))
+    for k in feet:
+        floor = ground + baseline[k]
+        free = out[:, k].copy()
+        weight, anchor = _hold_weights(contact[:, k], blend)
+        held = free[np.maximum(anchor, 0)].copy()
+        held[:, 1] = floor
+        w = weight[:, None]
+        out[:, k] = (1.0 - w) * free + w * held
+        out[:, k, 1] = np.maximum(out[:, k, 1], floor)
+    return out, contact
+
+
+def smooth_goals(
+    positions: np.ndarray, rotations: np.ndarray, fps: float, sigma_seconds: float, hold: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-phase Gaussian filter of goal trajectories (``(F, E, 3)`` and ``(F, E, 4)``).
+
+    Goals held by a contact (``hold``, ``(F, E)``) are left as they are, so filtering never makes a planted foot
+    slide. Quaternions are made continuous in time, filtered component-wise and renormalised (accurate for the
+    small angular spread inside one filter window).
+    """
+    sigma = sigma_seconds * fps
+    if sigma <= 0 or len(positions) < 3:
+        return positions, rotations
+    radius = int(np.ceil(3 * sigma))
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    taps /= taps.sum()
+
+    def filt(x: np.ndarray) -> np.ndarray:
+        padded = np.concatenate([np.repeat(x[:1], radius, 0), x, np.repeat(x[-1:], radius, 0)], axis=0)
+        windows = np.lib.stride_tricks.sliding_window_view(padded, len(taps), axis=0)
+        return windows @ taps
+
+    pos = filt(positions)
+    rot = quat_normalize(filt(quat_continuous(rotations, axis=0)))
+    pos = np.where(hold[..., None], positions, pos)
+    return pos, rot

@@ -1,0 +1,403 @@
+"""The retargeting pipeline: a source clip onto a target skeleton (ARCHITECTURE.md, steps 1 to 6).
+
+1. units and up axis: both skeletons arrive in the library's Y-up metre world (``retarget.io``);
+2. rest alignment: heading and a target reference pose (:mod:`retarget.alignment`);
+3. scale and root motion: the root's path scaled, kept in place, or fixed;
+4. goals per frame for every effector, from source forward kinematics;
+5. DMIK, the first frame from the pose copied from the source, every later frame warm-started;
+6. contacts: planted source feet hold the target's foot goals still, never below the ground.
+
+Everything is batched over frames; the only per-frame loop is inside the compiled solver.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from retarget.alignment import Alignment, align_rest
+from retarget.animation import Animation
+from retarget.config import Config
+from retarget.errors import ConfigError, RetargetError
+from retarget.rotations import (
+    matrix_to_quat,
+    quat_conjugate,
+    quat_continuous,
+    quat_multiply,
+    quat_rotate,
+    transform_points,
+)
+from retarget.skeleton import Skeleton
+
+ROOT_MOTIONS = ("scaled", "in_place", "fixed")
+CHUNK_FRAMES = 256
+"""Frames solved per compiled call; between calls the progress callback runs."""
+
+
+@dataclass(frozen=True, eq=False)
+class Goals:
+    """Per-frame effector goals in the target's world (Y-up metres).
+
+    Attributes:
+        positions: ``(F, E, 3)``.
+        rotations: ``(F, E, 4)`` xyzw.
+        initial_rotations: ``(F, J, 4)`` target local rotations copied from the source (the solver's start).
+        root_positions: ``(F, 3)`` the root joint's goal position (world).
+        contact: ``(F, E)`` bool, effectors held by a foot contact.
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    initial_rotations: np.ndarray
+    root_positions: np.ndarray
+    contact: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What :func:`retarget` returns.
+
+    Attributes:
+        animation: the target animation (its skeleton is the target's).
+        report: quality and speed figures (see :mod:`retarget.report`), JSON-ready.
+        goals: the effector goals that were solved for.
+        source: the source animation as it was used (after ``frames``).
+        alignment: heading, reference pose and scale.
+        position_error: ``(F, E)`` metres.
+        orientation_error: ``(F, E)`` degrees.
+        passes: ``(F,)`` solver passes used per frame.
+        violation: ``(F, J)`` degrees outside the joint limits (0 inside).
+    """
+
+    animation: Animation
+    report: dict
+    goals: Goals
+    source: Animation
+    alignment: Alignment
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    passes: np.ndarray
+    violation: np.ndarray
+    effector_names: tuple[str, ...] = field(default=())
+    target_meshes: tuple = field(default=())
+
+
+ProgressCallback = Callable[[int, int], None]
+"""Called as ``progress(frames_done, frames_total)``."""
+
+
+class Retargeter:
+    """Retargets clips from one source skeleton onto one target skeleton with a fixed config.
+
+    Build it once (alignment, constraint packing and the solver's setup happen here) and call :meth:`run` for
+    every clip that shares the source skeleton.
+    """
+
+    def __init__(self, source: Skeleton, target: Skeleton, config: Config) -> None:
+        from retarget.solver import DmikSolver, Effector, SolverSettings
+
+        self.config = config.resolve(source, target)
+        self.source = source
+        self.target = target
+        effs = self.config.effectors
+        if not effs:
+            raise ConfigError(self.config.path, "effector", "no effectors: map at least one source joint")
+        self.target_joints = np.array([target.index(e.target) for e in effs], dtype=np.int64)
+        self.source_joints = np.array([source.index(e.source) for e in effs], dtype=np.int64)
+        self.effector_names = tuple(e.label for e in effs)
+        root_t = self._root_effector()
+        self.root_effector = root_t
+        pairs = list(zip(self.target_joints.tolist(), self.source_joints.tolist(), strict=True))
+        scale = self.config.retarget.scale
+        self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale))
+        kinds, params = joint_constraints(target, self.config)
+        self.constraint_kinds, self.constraint_params = kinds, params
+        s = self.config.solver
+        self.settings = SolverSettings(
+            iterations=s.iterations,
+            first_frame_iterations=s.first_frame_iterations,
+            tolerance=s.tolerance,
+            dampening=s.dampening,
+            stabilize=s.stabilize,
+        )
+        effectors = [
+            Effector(
+                joint=int(j),
+                position_weight=e.position_weight,
+                orientation_weight=e.orientation_weights,
+                depth_falloff=e.depth_falloff,
+                offset=e.offset,
+            )
+            for j, e in zip(self.target_joints, effs, strict=True)
+        ]
+        self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
+        # later chunks of a clip continue warm: their first frame gets the ordinary budget
+        warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
+        self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
+
+    def _root_effector(self) -> int:
+        """The effector carrying root motion: the configured root joint, else the one nearest the root."""
+        name = self.config.retarget.root_joint
+        if name is not None:
+            j = self.target.index(name)
+            hits = np.flatnonzero(self.target_joints == j)
+            if not len(hits):
+                raise ConfigError(self.config.path, "retarget.root_joint", f"{name!r} has no effector")
+            return int(hits[0])
+        return int(np.argmin(self.target.depth[self.target_joints]))
+
+    def ground_height(self) -> float:
+        """The ground's height in the target world: the config's, else the target's lowest joint at rest."""
+        if self.config.retarget.ground is not None:
+            return float(self.config.retarget.ground)
+        return float(self.target.rest_positions()[:, 1].min())
+
+    # --- goals ---------------------------------------------------------------------------------------------
+    def goals(self, clip: Animation) -> Goals:
+        """Effector goals for every frame of ``clip`` (target world)."""
+        from retarget.contacts import plant_feet
+
+        a = self.alignment
+        src_world = clip.world_transforms()
+        src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
+        src_rot = quat_multiply(a.heading, matrix_to_quat(src_world[..., :3, :3]))
+        rest = self.source.rest_transforms()
+        src_rest_rot = quat_multiply(a.heading, matrix_to_quat(rest[:, :3, :3]))
+        ref = self.target.forward_kinematics(self.target.rest_translations, a.reference_rotations)
+        ref_rot = matrix_to_quat(ref[:, :3, :3])
+        ref_pos = ref[:, :3, 3]
+
+        s_idx, t_idx = self.source_joints, self.target_joints
+        # R_goal = R_src(t) R_src_rest^-1 R_tgt_ref, all in the heading-aligned world
+        delta = quat_multiply(src_rot[:, s_idx], quat_conjugate(src_rest_rot[s_idx]))
+        rot_goal = quat_multiply(delta, ref_rot[t_idx])
+
+        s_root = self.source_joints[self.root_effector]
+        t_root = self.target_joints[self.root_effector]
+        # horizontally the root moves from its rest place; vertically its height above the floor is scaled
+        disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest[s_root, :3, 3]))
+        disp[:, 1] = (
+            self.ground_height() + a.scale * (src_pos[:, s_root, 1] - source_floor(src_pos)) - ref_pos[t_root, 1]
+        )
+        mode = self.config.retarget.root_motion
+        if mode == "in_place":
+            disp[:, [0, 2]] = 0.0
+        elif mode == "fixed":
+            disp[:] = 0.0
+        elif mode != "scaled":
+            raise ConfigError(self.config.path, "retarget.root_motion", f"must be one of {ROOT_MOTIONS}")
+        root_goal = ref_pos[t_root] + disp
+        pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
+        offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
+        pos_goal = pos_goal + quat_rotate(rot_goal, offsets)
+
+        contact = np.zeros(pos_goal.shape[:2], dtype=bool)
+        if self.config.retarget.contacts:
+            pos_goal, contact = plant_feet(self, clip, src_pos, pos_goal)
+        if self.config.retarget.smoothing > 0:
+            from retarget.contacts import smooth_goals
+
+            pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
+
+        init = self._copy_rotations(rot_goal)
+        return Goals(pos_goal, rot_goal, init, root_goal, contact)
+
+    def _copy_rotations(self, rot_goal: np.ndarray) -> np.ndarray:
+        """Target local rotations whose mapped joints take their goal's world rotation (a direct copy)."""
+        tgt = self.target
+        f = len(rot_goal)
+        local = np.broadcast_to(self.alignment.reference_rotations, (f, tgt.num_joints, 4)).copy()
+        world = np.empty_like(local)
+        goal_of = np.full(tgt.num_joints, -1)
+        for e, j in enumerate(self.target_joints):
+            if goal_of[j] < 0:
+                goal_of[j] = e
+        base = matrix_to_quat(tgt.skeleton_to_world[:3, :3])
+        for level in tgt._levels:
+            p = tgt.parents[level]
+            parent_world = np.where(p[None, :, None] >= 0, world[:, np.maximum(p, 0)], base)
+            world[:, level] = quat_multiply(parent_world, local[:, level])
+            mapped = goal_of[level] >= 0
+            if np.any(mapped):
+                js = level[mapped]
+                world[:, js] = rot_goal[:, goal_of[js]]
+                local[:, js] = quat_multiply(quat_conjugate(parent_world[:, mapped]), world[:, js])
+        return local
+
+    # --- solve ---------------------------------------------------------------------------------------------
+    def run(
+        self, clip: Animation, frames: tuple[int | None, int | None] | None = None,
+        progress: ProgressCallback | None = None,
+    ) -> Result:  # fmt: skip
+        """Retarget ``clip`` (an animation of the source skeleton)."""
+        if clip.skeleton.num_joints != self.source.num_joints:
+            raise RetargetError("the clip's skeleton is not the retargeter's source skeleton")
+        if frames is not None:
+            clip = clip.frames(*frames)
+        started = time.perf_counter()
+        goals = self.goals(clip)
+        tgt = self.target
+        inv = np.linalg.inv(tgt.skeleton_to_world)
+        inv_rot = matrix_to_quat(inv[:3, :3])
+        pos_skel = transform_points(inv, goals.positions)
+        rot_skel = quat_multiply(inv_rot, goals.rotations)
+        root = int(np.flatnonzero(tgt.parents < 0)[0])
+        f = clip.num_frames
+        rotations = np.empty((f, tgt.num_joints, 4))
+        translations = np.broadcast_to(tgt.rest_translations, (f, tgt.num_joints, 3)).copy()
+        pos_err = np.empty((f, len(self.target_joints)))
+        rot_err = np.empty_like(pos_err)
+        passes = np.empty(f, dtype=np.int64)
+
+        start_rot = goals.initial_rotations[0]
+        start_trans = tgt.rest_translations.copy()
+        start_trans[root] = self._root_start(goals, start_rot)
+        solve_started = time.perf_counter()
+        done = 0
+        if progress is not None:
+            progress(0, f)
+        while done < f:
+            stop = min(f, done + CHUNK_FRAMES)
+            solver = self.solver if done == 0 else self._warm_solver
+            res = solver.solve_sequence(pos_skel[done:stop], rot_skel[done:stop], start_rot, start_trans)
+            rotations[done:stop] = res.rotations
+            translations[done:stop] = res.translations
+            pos_err[done:stop] = res.position_error
+            rot_err[done:stop] = res.orientation_error
+            passes[done:stop] = res.passes
+            start_rot, start_trans = res.rotations[-1], res.translations[-1]
+            done = stop
+            if progress is not None:
+                progress(done, f)
+        solve_seconds = time.perf_counter() - solve_started
+        rotations = quat_continuous(rotations, axis=0)
+        out = Animation(tgt, translations, rotations, clip.time_codes, clip.time_codes_per_second)
+        from retarget.constraints.compiled import violation_deg
+        from retarget.report import build_report
+
+        violation = violation_deg(self.constraint_kinds, self.constraint_params, rotations)
+        seconds = time.perf_counter() - started
+        report = build_report(self, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds)
+        return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation,
+                      self.effector_names)  # fmt: skip
+
+    def _root_start(self, goals: Goals, rotations: np.ndarray) -> np.ndarray:
+        """Root local translation putting the root effector's joint on its first goal."""
+        tgt = self.target
+        root = int(np.flatnonzero(tgt.parents < 0)[0])
+        world = tgt.forward_kinematics(tgt.rest_translations, rotations)
+        j = self.target_joints[self.root_effector]
+        shift = goals.root_positions[0] - world[j, :3, 3]
+        trans = tgt.rest_translations[root].copy()
+        inv_rot = np.linalg.inv(tgt.skeleton_to_world[:3, :3])
+        return trans + inv_rot @ shift
+
+
+def source_floor(positions: np.ndarray) -> float:
+    """Floor height of a clip: a low percentile of the per-frame lowest joint (``(F, J, 3)``, Y up), metres.
+
+    The lowest joint of a standing frame (a toe, a heel) is the same kind of joint that is lowest in a
+    target's rest pose, so heights above this floor compare with heights above the target's ground.
+    """
+    return float(np.percentile(positions[..., 1].min(axis=1), 2))
+
+
+def joint_constraints(target: Skeleton, config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """The solver's ``(kinds, params)`` for the target: the preset's limits, overridden by ``[constraints.*]``."""
+    from retarget.constraints import Constraint, pack_constraints
+    from retarget.constraints.tables import constraint_from_table
+
+    limits: dict[int, Constraint] = {}
+    if config.preset == "humanoid":
+        from retarget.constraints.presets import humanoid_preset
+
+        limits.update(humanoid_preset(target))
+    for joint, table in config.constraints.items():
+        c = (
+            table
+            if isinstance(table, Constraint)
+            else constraint_from_table(table, f"constraints.{joint}", config.path)
+        )
+        limits[target.index(joint)] = c
+    return pack_constraints(target, limits)
+
+
+def retarget(
+    source: str | Path | Animation,
+    target: str | Path | Skeleton,
+    config: Config | str | Path | None = None,
+    *,
+    frames: tuple[int | None, int | None] | None = None,
+    progress: ProgressCallback | None = None,
+    source_skeleton: str | None = None,
+    target_skeleton: str | None = None,
+) -> Result:
+    """Retarget a clip onto a target skeleton.
+
+    Args:
+        source: a USD or BVH file, or an :class:`Animation`.
+        target: a USD file, or a :class:`Skeleton`.
+        config: a :class:`Config`, a TOML path, or ``None`` to auto-map with the humanoid preset.
+        frames: ``(start, stop)`` frame indices to retarget (Python slice semantics).
+        progress: called as ``progress(done, total)`` while frames are solved.
+        source_skeleton, target_skeleton: Skeleton prim paths, when a file holds several (default: the
+            config's ``[source]``/``[target]`` skeleton).
+
+    Returns:
+        A :class:`Result` with the target animation, its report and the target's meshes.
+    """
+    from retarget.config import load_config
+
+    if isinstance(config, str | Path):
+        config = load_config(config)
+    clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None))
+    tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
+    if config is None:
+        from retarget.automap import auto_map, default_config
+
+        config = default_config(auto_map(clip.skeleton, tgt), clip.skeleton, tgt)
+    result = Retargeter(clip.skeleton, tgt, config).run(clip, frames, progress)
+    return replace(result, target_meshes=meshes)
+
+
+def retarget_files(
+    source: str | Path, target: str | Path, out: str | Path, config: Config | str | Path | None = None, **kwargs
+) -> Result:
+    """:func:`retarget` a file onto a target file and write ``out``: the target asset (SkelRoot, skeleton,
+    meshes, skin bindings) with the animation bound to its skeleton. ``out`` is checked before any work, is
+    written atomically, and is never one of the inputs."""
+    from retarget.io.usd import check_output, write_retargeted
+
+    inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
+    check_output(Path(out), inputs)
+    result = retarget(source, target, config, **kwargs)
+    write_retargeted(out, target, result.animation, inputs=inputs)
+    return result
+
+
+def _load_source(source, skeleton: str | None) -> Animation:
+    if isinstance(source, Animation):
+        return source
+    from retarget.errors import InputFileError
+    from retarget.io import load
+
+    asset = load(source, skeleton)
+    if asset.animation is None:
+        raise InputFileError(source, f"skeleton {asset.skeleton.prim_path} has no animation to retarget")
+    return asset.animation
+
+
+def _load_target(target, skeleton: str | None) -> tuple[Skeleton, tuple]:
+    if isinstance(target, Skeleton):
+        return target, ()
+    from retarget.errors import InputFileError
+    from retarget.io import is_bvh, load
+
+    if is_bvh(target):
+        raise InputFileError(target, "a target must be a USD file (convert it first with `retarget convert`)")
+    asset = load(target, skeleton)
+    return asset.skeleton, asset.meshes

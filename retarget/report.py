@@ -1,0 +1,133 @@
+"""Quality and speed figures, shared by the CLI summary, the ``--report`` JSON and the rerun plots.
+
+Every metric here is a plain function of arrays, so tests and benchmarks compute the same numbers as the
+report (and tests can compute them independently of a report).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from retarget.rotations import quat_angle_between
+
+
+def stats(values: np.ndarray, scale: float = 1.0, digits: int = 3) -> dict:
+    """``{"mean", "max", "p95"}`` of ``values * scale`` (all frames and items), rounded."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1) * scale
+    if v.size == 0:
+        return {"mean": 0.0, "max": 0.0, "p95": 0.0}
+    return {
+        "mean": round(float(v.mean()), digits),
+        "max": round(float(v.max()), digits),
+        "p95": round(float(np.percentile(v, 95)), digits),
+    }
+
+
+def contact_speed(positions: np.ndarray, contact: np.ndarray, fps: float, leg_length: float) -> float:
+    """Mean horizontal speed (leg lengths per second) of points while in contact.
+
+    Args:
+        positions: ``(F, K, 3)`` world positions of the feet (Y up).
+        contact: ``(F, K)`` bool.
+    """
+    if len(positions) < 2:
+        return 0.0
+    v = np.linalg.norm(np.diff(positions[..., [0, 2]], axis=0), axis=-1) * fps  # (F-1, K)
+    both = contact[1:] & contact[:-1]
+    if not np.any(both):
+        return 0.0
+    return float(v[both].mean() / leg_length)
+
+
+def jitter(positions: np.ndarray) -> float:
+    """Mean norm of second differences of joint positions (metres per frame squared), ``(F, J, 3)``."""
+    if len(positions) < 3:
+        return 0.0
+    return float(np.linalg.norm(np.diff(positions, n=2, axis=0), axis=-1).mean())
+
+
+def max_rotation_step(rotations: np.ndarray) -> float:
+    """Largest frame-to-frame change of any joint's local rotation, degrees (``(F, J, 4)``)."""
+    if len(rotations) < 2:
+        return 0.0
+    return float(np.degrees(quat_angle_between(rotations[1:], rotations[:-1]).max()))
+
+
+def lowest_height(positions: np.ndarray, ground: float = 0.0) -> float:
+    """Lowest height of the given points above the ground, metres (negative: below)."""
+    return float(positions[..., 1].min() - ground)
+
+
+def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds) -> dict:
+    """The report of one retarget (see :class:`retarget.pipeline.Result`)."""
+    from retarget.contacts import foot_effectors
+
+    tgt = retargeter.target
+    height = tgt.height()
+    f = clip.num_frames
+    effectors = []
+    for k, e in enumerate(retargeter.config.effectors):
+        effectors.append(
+            {
+                "name": retargeter.effector_names[k],
+                "target": e.target,
+                "source": e.source,
+                "position_error_mm": stats(pos_err[:, k], 1000.0, 2),
+                "orientation_error_deg": stats(rot_err[:, k], 1.0, 3),
+                "contact_frames": int(goals.contact[:, k].sum()),
+            }
+        )
+    leaf = [k for k, j in enumerate(retargeter.target_joints) if not _has_effector_below(retargeter, j)]
+    tgt_pos = out.world_positions()
+    src_pos = clip.world_positions()
+    feet = foot_effectors(retargeter)
+    quality = {}
+    if feet:
+        a = retargeter.alignment
+        tj = retargeter.target_joints[feet]
+        sj = retargeter.source_joints[feet]
+        from retarget.contacts import source_contacts
+
+        src_contact = source_contacts(retargeter, clip)[:, feet]
+        ground = retargeter.ground_height()
+        quality = {
+            "foot_contact_speed_target": round(contact_speed(tgt_pos[:, tj], src_contact, clip.fps, a.target_leg_length), 4),
+            "foot_contact_speed_source": round(contact_speed(src_pos[:, sj], src_contact, clip.fps, a.source_leg_length), 4),
+            "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], ground), 4),
+            "source_lowest_foot_height_m": round(lowest_height(src_pos[:, sj], 0.0), 4),
+            "contact_fraction": round(float(src_contact.mean()), 3),
+        }  # fmt: skip
+    src_jitter = jitter(src_pos * retargeter.alignment.scale)
+    quality.update(
+        {
+            "jitter_ratio": round(jitter(tgt_pos) / src_jitter, 3) if src_jitter > 0 else 0.0,
+            "max_rotation_step_deg": round(max_rotation_step(out.rotations), 2),
+            "source_max_rotation_step_deg": round(max_rotation_step(clip.rotations), 2),
+        }
+    )
+    return {
+        "frames": f,
+        "fps": round(clip.fps, 3),
+        "seconds": round(seconds, 3),
+        "solve_seconds": round(solve_seconds, 3),
+        "frames_per_second": round(f / max(solve_seconds, 1e-9), 1),
+        "target_height_m": round(height, 4),
+        "scale": round(retargeter.alignment.scale, 4),
+        "heading_deg": round(retargeter.alignment.heading_deg, 2),
+        "position_error_mm": stats(pos_err, 1000.0, 2),
+        "position_error_pct_height": stats(pos_err, 100.0 / height, 3),
+        "end_effector_error_mm": stats(pos_err[:, leaf], 1000.0, 2),
+        "orientation_error_deg": stats(rot_err, 1.0, 3),
+        "passes": {"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
+        "constraint_violation_deg": stats(violation, 1.0, 4),
+        "quality": quality,
+        "effectors": effectors,
+    }
+
+
+def _has_effector_below(retargeter, joint: int) -> bool:
+    tgt = retargeter.target
+    for j in retargeter.target_joints:
+        if j != joint and joint in tgt.chain(int(j)):
+            return True
+    return False
