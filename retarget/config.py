@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from retarget.errors import ConfigError, InputFileError
+from retarget.errors import ConfigError, InputFileError, OutputError
 from retarget.skeleton import Skeleton
 
 VERSION = 1
@@ -38,7 +38,6 @@ ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 """``scaled``: the root follows the source's path times the scale; ``in_place``: the horizontal path is removed
 (height and turns kept); ``fixed``: the root stays at its first-frame position and heading."""
 PRESETS = ("humanoid",)
-CONSTRAINT_TYPES = ("hinge", "cone", "kusudama", "twist-only")
 
 Vec3 = tuple[float, float, float]
 
@@ -114,7 +113,8 @@ class EffectorConfig:
             joint or three numbers, one per axis (``[1, 1, 0]`` leaves the twist about z free); ``0`` for
             position only.
         depth_falloff: in ``[0, 1]``; how much the effectors below this one still pull on the bones above it
-            (``0``: the chain above sees only this effector; ``1``: it sees all of them at full weight).
+            (``1``, the default: at full weight; ``0``: the chain above sees only this effector). Only matters
+            for intermediary effectors (see :mod:`retarget.solver.dmik`).
         offset: ``(3,)`` metres, in the target joint's frame: the point of the joint that is pulled.
         name: a label for reports and messages; empty for the target joint's name.
     """
@@ -123,7 +123,7 @@ class EffectorConfig:
     source: str
     position_weight: float = 1.0
     orientation_weight: float | Vec3 = 1.0
-    depth_falloff: float = 0.0
+    depth_falloff: float = 1.0
     offset: Vec3 = (0.0, 0.0, 0.0)
     name: str = ""
 
@@ -332,27 +332,11 @@ def _constraints(t: _Table) -> tuple[str | None, dict[str, dict[str, Any]]]:
 
 
 def _constraint_table(table: dict, where: str, path: str) -> dict[str, Any]:
-    """Validate one ``[constraints.JOINT]`` table through the constraints package when it offers a validator."""
-    kind = table.get("type")
-    if kind is None:
-        raise ConfigError(path, f"{where}.type", f"missing; one of {_alts(CONSTRAINT_TYPES)}")
-    if kind not in CONSTRAINT_TYPES:
-        raise ConfigError(path, f"{where}.type", f"expected one of {_alts(CONSTRAINT_TYPES)}, got {_show(kind)}")
-    validate = _constraint_validator()
-    if validate is not None:
-        try:
-            validate(table, where)
-        except ConfigError as exc:
-            raise ConfigError(exc.path or path, exc.key, exc.reason) from None
+    """Validate one ``[constraints.JOINT]`` table; the table itself is kept, so the config dumps back as written."""
+    from retarget.constraints.tables import constraint_from_table
+
+    constraint_from_table(table, where, path)
     return table
-
-
-def _constraint_validator():
-    try:
-        from retarget.constraints import constraint_from_table
-    except ImportError:
-        return None
-    return constraint_from_table
 
 
 class _Table:
@@ -495,7 +479,7 @@ def dump_config(config: Config, header: str = "") -> str:
     ``header`` (several lines allowed) goes at the top as comments, e.g. what the config was generated from.
     """
     s, r = config.solver, config.retarget
-    out = [f"# {line}".rstrip() for line in header.splitlines()]
+    out = [f"# {line}".rstrip() for line in header.splitlines()] + (["#"] if header else [])
     out += [
         "# retarget config. Lengths in metres, angles in degrees; unknown keys are errors.",
         f"version = {VERSION}",
@@ -525,17 +509,13 @@ def dump_config(config: Config, header: str = "") -> str:
         out += ["", "# No [[effector]] tables: the effectors are auto-mapped from the joint names and topology."]
     for k, e in enumerate(config.effectors, start=1):
         ow = e.orientation_weight
-        out += [
-            "",
-            f"[[effector]]  # {k}" + (f": {e.name}" if e.name else ""),
-            *([_line("name", e.name, "label in reports")] if e.name else []),
-            _line("target", e.target, "target joint (name or path)"),
-            _line("source", e.source, "source joint (name or path)"),
-            _line("position_weight", e.position_weight, "0: orientation only"),
-            _line("orientation_weight", list(ow) if isinstance(ow, tuple) else ow, "0: position only; or [x, y, z]"),
-            _line("depth_falloff", e.depth_falloff, "0..1: how much effectors below still pull the bones above"),
-            _line("offset", list(e.offset), "metres, in the target joint's frame"),
-        ]
+        notes = _EFFECTOR_NOTES if k == 1 else {}  # the first effector explains its keys, the others stay short
+        out += ["", f"[[effector]]  # {k}" + (f": {e.name}" if e.name else "")]
+        out += [_line("name", e.name, notes.get("name", ""))] if e.name else []
+        values = {"target": e.target, "source": e.source, "position_weight": e.position_weight,
+                  "orientation_weight": list(ow) if isinstance(ow, tuple) else ow,
+                  "depth_falloff": e.depth_falloff, "offset": list(e.offset)}  # fmt: skip
+        out += [_line(key, value, notes.get(key, "")) for key, value in values.items()]
     out += ["", "[constraints]"]
     out.append(_line("preset", config.preset, f"{_alts(PRESETS)}: anatomical limits for joints recognised by name"))
     for joint, table in config.constraints.items():
@@ -544,10 +524,36 @@ def dump_config(config: Config, header: str = "") -> str:
     return "\n".join(out) + "\n"
 
 
+def save_config(config: Config, path: str | os.PathLike, header: str = "") -> Path:
+    """Write :func:`dump_config` text to ``path`` atomically (a temporary sibling renamed over it)."""
+    out = Path(path)
+    if not out.parent.is_dir():
+        raise OutputError(f"{out}: folder {out.parent} does not exist")
+    tmp = out.with_name(f".{out.name}.partial-{os.getpid()}")
+    try:
+        tmp.write_text(dump_config(config, header), encoding="utf-8")
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+_EFFECTOR_NOTES = {
+    "name": "label in reports",
+    "target": "target joint (name or path)",
+    "source": "source joint (name or path)",
+    "position_weight": "0: orientation only",
+    "orientation_weight": "0: position only; or [x, y, z], one weight per axis of the joint",
+    "depth_falloff": "0..1: how much effectors below still pull the bones above",
+    "offset": "metres, in the target joint's frame",
+}
+
+
 def _line(key: str, value: Any, comment: str) -> str:
-    if value is None:
-        return f"{f'# {key} = (unset)':<40}# {comment}"
-    return f"{f'{key} = {_toml(value)}':<40}# {comment}"
+    text = f"# {key} = (unset)" if value is None else f"{key} = {_toml(value)}"
+    return f"{text:<40}# {comment}" if comment else text
 
 
 def _key(key: str) -> str:
