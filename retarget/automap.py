@@ -52,27 +52,27 @@ ROLE_ORDER = (
 )  # fmt: skip
 """Roles in the order they are listed; middle spine and neck joints (``spine_2``, ``neck_2``) follow their chain."""
 
-DEFAULT_WEIGHTS: dict[str, tuple[float, float, float]] = {
-    "hips": (1.0, 1.0, 0.0),
-    "spine": (0.0, 0.3, 1.0),
-    "chest": (0.2, 0.5, 1.0),
-    "neck": (0.0, 0.3, 1.0),
-    "head": (1.0, 1.0, 1.0),
-    "clavicle": (0.0, 0.3, 1.0),
-    "upper_arm": (0.0, 0.5, 1.0),
-    "forearm": (0.3, 0.5, 1.0),
-    "hand": (1.0, 1.0, 1.0),
-    "thigh": (0.0, 0.5, 1.0),
-    "shin": (0.3, 0.5, 1.0),
-    "foot": (1.0, 1.0, 1.0),
-    "toe": (0.0, 0.3, 1.0),
+DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
+    "hips": (1.0, 1.0),
+    "spine": (0.0, 0.3),
+    "chest": (0.2, 0.5),
+    "neck": (0.0, 0.3),
+    "head": (1.0, 1.0),
+    "clavicle": (0.0, 0.3),
+    "upper_arm": (0.0, 0.5),
+    "forearm": (0.3, 0.5),
+    "hand": (1.0, 1.0),
+    "thigh": (0.0, 0.5),
+    "shin": (0.3, 0.5),
+    "foot": (1.0, 1.0),
+    "toe": (0.0, 0.3),
 }
-"""Role (without side or chain index) -> (position_weight, orientation_weight, depth_falloff) of its effector.
+"""Role (without side or chain index) -> (position_weight, orientation_weight) of its effector.
 
-End effectors (hands, feet, head) follow position and orientation fully; the hips do too, since their effector
-carries the root motion, and with falloff 0 the pelvis follows the source pelvis rather than a compromise with
-the limbs. Intermediate joints are orientation-heavy with low weights (their scaled source positions need not be
-reachable on other proportions) and falloff 1, so the hand and foot goals still pull the bones above them."""
+End effectors (hands, feet, head) follow position and orientation fully; so do the hips, whose effector carries
+the root motion. Intermediate joints are orientation-heavy with low weights: their scaled source positions need
+not be reachable on other proportions, while bone directions always are. Every depth falloff is left at 1, so
+the hand and foot goals still pull the bones above the elbows and knees."""
 
 # --- names ---------------------------------------------------------------------------------------------------
 
@@ -376,11 +376,20 @@ class JointMatch:
 
 @dataclass(frozen=True)
 class Mapping:
-    """The result of :func:`auto_map`: matched roles in :data:`ROLE_ORDER`, and every joint left over."""
+    """The result of :func:`auto_map`.
+
+    Attributes:
+        matches: the matched roles, hips and trunk first, then legs and arms (:data:`ROLE_ORDER`).
+        unmatched_source, unmatched_target: every joint of each skeleton that drives or receives nothing.
+        source_only, target_only: roles found in one skeleton but not the other (``left_toe`` on a robot
+            without toes).
+    """
 
     matches: tuple[JointMatch, ...]
     unmatched_source: tuple[str, ...]
     unmatched_target: tuple[str, ...]
+    source_only: tuple[str, ...] = ()
+    target_only: tuple[str, ...] = ()
 
     def get(self, role: str) -> JointMatch | None:
         return next((m for m in self.matches if m.role == role), None)
@@ -413,6 +422,8 @@ def auto_map(source: Skeleton, target: Skeleton) -> Mapping:
         matches,
         tuple(_ref(source, j) for j in range(source.num_joints) if j not in used_s),
         tuple(_ref(target, j) for j in range(target.num_joints) if j not in used_t),
+        tuple(r for r in ROLE_ORDER if r in src.roles and r not in tgt.roles),
+        tuple(r for r in ROLE_ORDER if r in tgt.roles and r not in src.roles),
     )
 
 
@@ -463,8 +474,8 @@ def default_config(mapping: Mapping, source: Skeleton, target: Skeleton) -> Conf
     root motion, and the humanoid constraint preset."""
     effectors = []
     for m in mapping.matches:
-        position, orientation, falloff = DEFAULT_WEIGHTS[role_kind(m.role)]
-        effectors.append(EffectorConfig(m.target, m.source, position, orientation, falloff, name=m.role))
+        position, orientation = DEFAULT_WEIGHTS[role_kind(m.role)]
+        effectors.append(EffectorConfig(m.target, m.source, position, orientation, name=m.role))
     hips = mapping.get("hips")
     root = hips.target if hips is not None else None
     if root is not None and not target.has_joint(root):

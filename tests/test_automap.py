@@ -257,7 +257,8 @@ def test_default_config_weights_and_round_trip(tmp_path):
     by_role = {e.name: e for e in config.effectors}
     assert len(by_role) == len(mapping.matches) == 22
     for role, e in by_role.items():
-        assert (e.position_weight, e.orientation_weight, e.depth_falloff) == DEFAULT_WEIGHTS[role_kind(role)]
+        assert (e.position_weight, e.orientation_weight) == DEFAULT_WEIGHTS[role_kind(role)]
+        assert e.depth_falloff == 1.0
     for end in ("left_hand", "right_foot", "head", "hips"):
         assert by_role[end].position_weight == 1.0 and by_role[end].orientation_weight == 1.0
     for middle in ("left_forearm", "right_shin", "chest", "spine"):
