@@ -26,6 +26,8 @@ ENTER_HEIGHT, EXIT_HEIGHT = 0.05, 0.08
 ENTER_SPEED, EXIT_SPEED = 0.35, 0.6
 """Horizontal speed, in leg lengths per second, to enter and to leave a contact."""
 MIN_FRAMES = 3
+SPEED_SMOOTHING = 0.02
+"""Seconds: standard deviation of the Gaussian applied to foot tracks before measuring their speed."""
 BLEND_SECONDS = 0.12
 
 
@@ -84,8 +86,10 @@ def detect_contacts(positions: np.ndarray, fps: float, leg_length: float) -> np.
     if f < 2:
         return np.ones(positions.shape[:2], dtype=bool)
     floor = np.percentile(positions[..., 1], 2, axis=0)
-    height = (positions[..., 1] - floor) / leg_length
-    step = np.linalg.norm(np.diff(positions[..., [0, 2]], axis=0), axis=-1) * fps / leg_length
+    # capture noise would read as speed: differentiate a lightly smoothed track
+    smooth = gaussian_filter(positions, SPEED_SMOOTHING * fps)
+    height = (smooth[..., 1] - floor) / leg_length
+    step = np.linalg.norm(np.diff(smooth[..., [0, 2]], axis=0), axis=-1) * fps / leg_length
     speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]], axis=0)
     low = (height < ENTER_HEIGHT) & (speed < ENTER_SPEED)
     high = (height < EXIT_HEIGHT) & (speed < EXIT_SPEED)
@@ -155,6 +159,18 @@ def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> t
     return out, contact
 
 
+def gaussian_filter(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Zero-phase Gaussian filter along axis 0 (frames), ``sigma`` in frames, ends padded by repetition."""
+    if sigma <= 0 or len(x) < 2:
+        return x
+    radius = int(np.ceil(3 * sigma))
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    taps /= taps.sum()
+    padded = np.concatenate([np.repeat(x[:1], radius, 0), x, np.repeat(x[-1:], radius, 0)], axis=0)
+    windows = np.lib.stride_tricks.sliding_window_view(padded, len(taps), axis=0)
+    return windows @ taps
+
+
 def smooth_goals(
     positions: np.ndarray, rotations: np.ndarray, fps: float, sigma_seconds: float, hold: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -167,16 +183,7 @@ def smooth_goals(
     sigma = sigma_seconds * fps
     if sigma <= 0 or len(positions) < 3:
         return positions, rotations
-    radius = int(np.ceil(3 * sigma))
-    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    taps /= taps.sum()
-
-    def filt(x: np.ndarray) -> np.ndarray:
-        padded = np.concatenate([np.repeat(x[:1], radius, 0), x, np.repeat(x[-1:], radius, 0)], axis=0)
-        windows = np.lib.stride_tricks.sliding_window_view(padded, len(taps), axis=0)
-        return windows @ taps
-
-    pos = filt(positions)
-    rot = quat_normalize(filt(quat_continuous(rotations, axis=0)))
+    pos = gaussian_filter(positions, sigma)
+    rot = quat_normalize(gaussian_filter(quat_continuous(rotations, axis=0), sigma))
     pos = np.where(hold[..., None], positions, pos)
     return pos, rot

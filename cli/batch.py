@@ -1,0 +1,87 @@
+"""``retarget batch SOURCES... --target T [-c CONFIG] --out-dir DIR [--jobs N] [--skip-existing]``."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from cli._common import INPUT, is_terminal
+
+
+@click.command("batch")
+@click.argument("sources", nargs=-1, required=True)
+@click.option("-t", "--target", type=INPUT, required=True, help="Target USD file.")
+@click.option("-c", "--config", type=INPUT, default=None, help="Config TOML (default: auto-map each source).")
+@click.option(
+    "-o",
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder for the outputs, one per clip, named after it.",
+)
+@click.option(
+    "-j",
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help=f"Worker processes (default: the number of cores, {os.cpu_count()}).",
+)
+@click.option("--skip-existing", is_flag=True, help="Leave clips whose output exists (resume a batch).")
+@click.option(
+    "--summary",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Per-clip figures as JSON, and the same as CSV beside it (default: OUT_DIR/summary.json).",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["usdc", "usda", "usd"]),
+    default="usdc",
+    show_default=True,
+    help="Output format.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run on a Dask distributed cluster (tcp://host:8786) instead of local processes.",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no table.")
+def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt, scheduler, quiet) -> None:
+    """Retarget every clip in SOURCES (files, folders, globs of USD and BVH) onto TARGET.
+
+    A clip that fails does not stop the others; the exit code is 1 at the end if any failed.
+    """
+    from retarget.batch import batch
+
+    bar = None
+    if not quiet and is_terminal():
+        bar = click.progressbar(length=1, label="clips", file=sys.stderr, show_pos=True)
+
+    def progress(done: int, total: int, clip) -> None:
+        if bar is None:
+            return
+        bar.length = total
+        bar.update(done - bar.pos)
+
+    try:
+        result = batch(sources, target, out_dir, config, jobs=jobs, skip_existing=skip_existing, ext=f".{fmt}",
+                       progress=progress, scheduler=scheduler)  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.render_finish()
+    summary = summary or out_dir / "summary.json"
+    json_path, csv_path = result.write_summary(summary)
+    counts = result.counts()
+    if not quiet:
+        click.echo(result.table())
+    click.echo(f"{counts['ok']} retargeted, {counts['skipped']} skipped, {counts['failed']} failed in "
+               f"{result.seconds:.1f} s; summary: {json_path}, {csv_path}")  # fmt: skip
+    if counts["failed"]:
+        for c in result.failed:
+            click.echo(f"failed: {c.source}: {c.error}", err=True)
+        sys.exit(1)

@@ -1,0 +1,63 @@
+"""Foot contact detection, holding and the goal filter, on synthetic foot tracks."""
+
+import numpy as np
+
+from retarget.contacts import _hold_weights, detect_contacts, smooth_goals
+from retarget.rotations import quat_from_axis_angle
+
+
+def step_track(fps=60, steps=4, stance=0.5, swing=0.4, stride=0.7, lift=0.12, noise=0.0):
+    """A foot that plants (still, on the floor at 0.08 m) and swings (up and forward) in turn."""
+    rng = np.random.default_rng(0)
+    frames, truth, x = [], [], 0.0
+    for _ in range(steps):
+        n = int(stance * fps)
+        frames += [[x, 0.08, 0.0]] * n
+        truth += [True] * n
+        m = int(swing * fps)
+        s = np.linspace(0, 1, m + 2)[1:-1]
+        frames += [[x + stride * u, 0.08 + lift * np.sin(np.pi * u), 0.0] for u in s]
+        truth += [False] * m
+        x += stride
+    pos = np.array(frames)[:, None, :] + noise * rng.normal(size=(len(frames), 1, 3))
+    return pos, np.array(truth)
+
+
+def test_detects_stance_and_swing():
+    pos, truth = step_track()
+    contact = detect_contacts(pos, 60, leg_length=0.9)[:, 0]
+    assert (contact == truth).mean() > 0.93
+    # every stance phase is found, every swing phase is mostly free
+    assert contact[truth].mean() > 0.93 and contact[~truth].mean() < 0.2
+
+
+def test_hysteresis_keeps_noisy_contacts_whole():
+    pos, truth = step_track(noise=0.004)
+    contact = detect_contacts(pos, 60, leg_length=0.9)[:, 0]
+    edges = np.flatnonzero(np.diff(contact.astype(int)))
+    assert len(edges) <= 2 * 4  # one start and one end per step at most: no flicker
+    assert contact[truth].mean() > 0.9
+
+
+def test_hold_weights_blend_in_and_out():
+    contact = np.zeros(30, bool)
+    contact[10:20] = True
+    w, anchor = _hold_weights(contact, 4)
+    assert np.all(w[10:20] == 1) and np.all(anchor[10:20] == 10)
+    assert np.all(np.diff(w[5:11]) >= 0) and np.all(np.diff(w[19:25]) <= 0)
+    assert w[5] == 0 and w[24] == 0 and 0 < w[8] < 1
+
+
+def test_smoothing_filters_noise_but_not_held_goals():
+    f = 200
+    rng = np.random.default_rng(1)
+    pos = np.cumsum(rng.normal(size=(f, 2, 3)) * 0.01, axis=0)
+    rot = quat_from_axis_angle(np.array([0, 1.0, 0]), np.linspace(0, 1, f))[:, None].repeat(2, 1)
+    hold = np.zeros((f, 2), bool)
+    hold[50:80, 1] = True
+    p2, r2 = smooth_goals(pos, rot, 60, 0.05, hold)
+    second = lambda x: np.abs(np.diff(x, n=2, axis=0)).mean()  # noqa: E731
+    assert second(p2[:, 0]) < 0.3 * second(pos[:, 0])
+    np.testing.assert_array_equal(p2[50:80, 1], pos[50:80, 1])
+    np.testing.assert_allclose(np.linalg.norm(r2, axis=-1), 1)
+    assert smooth_goals(pos, rot, 60, 0.0, hold)[0] is pos
