@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SAMPLE_DATA
 
 from retarget.automap import DEFAULT_WEIGHTS, auto_map, default_config, label_skeleton, parse_name, role_kind
 from retarget.config import dump_config, load_config
@@ -284,18 +283,37 @@ def test_cmu_file_onto_itself_and_onto_small_targets(cmu_bvh):
     assert all(m.source == m.target for m in itself.matches) and len(itself.matches) == 23
 
 
-SAMPLES = [SAMPLE_DATA / n for n in ("source_walk.usda", "target_character.usda", "target_robot.usda")]
+def test_sample_skeletons():
+    samples = pytest.importorskip("retarget.samples")
+    source, character, robot_ = samples.source_skeleton(), samples.target_character()[0], samples.target_robot()
+    mapping = auto_map(source, character)
+    expected = {"hips": ("Hips", "pelvis"), "spine": ("Spine", "spine_01"), "chest": ("Chest", "spine_03"),
+                "neck": ("Neck", "neck_01"), "head": ("Head", "head")}  # fmt: skip
+    ue = {"thigh": "thigh", "shin": "calf", "foot": "foot", "toe": "ball", "clavicle": "clavicle",
+          "upper_arm": "upperarm", "forearm": "lowerarm", "hand": "hand"}  # fmt: skip
+    src = {"thigh": "UpLeg", "shin": "Leg", "foot": "Foot", "toe": "Toe", "clavicle": "Shoulder",
+           "upper_arm": "Arm", "forearm": "ForeArm", "hand": "Hand"}  # fmt: skip
+    for side, s, t in (("left", "Left", "l"), ("right", "Right", "r")):
+        expected.update({f"{side}_{k}": (f"{s}{src[k]}", f"{ue[k]}_{t}") for k in LIMBS})
+    assert pairs(mapping) == expected
+    assert mapping.unmatched_source == () and mapping.unmatched_target == ("spine_02",)
 
-
-@pytest.mark.skipif(not all(p.exists() for p in SAMPLES), reason="sample_data not generated")
-def test_sample_files():
-    from retarget.io import load
-
-    source, character, robot_ = (load(p).skeleton for p in SAMPLES)
-    got = pairs(auto_map(source, character))
-    assert got["hips"] == ("Hips", "pelvis") and got["left_thigh"] == ("LeftUpLeg", "thigh_l")
-    assert got["left_upper_arm"] == ("LeftArm", "upperarm_l") and got["right_hand"] == ("RightHand", "hand_r")
     got = pairs(auto_map(source, robot_))
-    for role in ("hips", "head", "left_thigh", "left_shin", "left_foot", "right_upper_arm", "right_hand"):
-        assert role in got
-    assert got["left_upper_arm"][1] == "left_shoulder"
+    robot_parts = {"thigh": "hip_pitch", "shin": "knee", "foot": "ankle", "toe": "toe", "upper_arm": "shoulder",
+                   "forearm": "elbow", "hand": "wrist"}  # fmt: skip
+    expected = {"hips": ("Hips", "pelvis"), "chest": ("Chest", "torso"), "head": ("Head", "head")}
+    for side, s in (("left", "Left"), ("right", "Right")):
+        expected.update({f"{side}_{k}": (f"{s}{src[k]}", f"{side}_{v}") for k, v in robot_parts.items()})
+    assert got == expected
+
+
+def test_sample_character_sides_from_its_rest_pose():
+    # the Z-up, A-posed character with its side suffixes replaced by letters: the rest pose alone tells left
+    samples = pytest.importorskip("retarget.samples")
+    character = samples.target_character()[0]
+    paths = tuple(p.replace("_l", "A").replace("_r", "B") for p in character.joint_paths)
+    renamed = Skeleton(paths, character.parents, character.rest_translations, character.rest_rotations,
+                       character.skeleton_to_world, character.meters_per_unit, character.up_axis)  # fmt: skip
+    got = pairs(auto_map(samples.source_skeleton(), renamed))
+    assert got["left_thigh"] == ("LeftUpLeg", "thighA") and got["right_hand"] == ("RightHand", "handB")
+    assert got["left_clavicle"] == ("LeftShoulder", "clavicleA") and got["right_toe"] == ("RightToe", "ballB")
