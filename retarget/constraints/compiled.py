@@ -1,9 +1,10 @@
 """The compiled constraint interface used by the DMIK solver's rectification step.
 
-Every constrained joint is one row of two flat arrays, so the solver can stay in numba:
+Every joint is one row of two flat arrays, so the solver can stay in numba:
 
-* ``kinds``: ``(J,)`` int64, one of the ``KIND_*`` codes below (``KIND_NONE`` for a free joint);
-* ``params``: ``(J, PARAM_WIDTH)`` float64, the packed constraint of each joint.
+* ``kinds``: ``(J,)`` int64, one of the ``KIND_*`` codes (``KIND_NONE`` for a free joint);
+* ``params``: ``(J, PARAM_WIDTH)`` float64, the packed constraint of each joint
+  (:func:`retarget.constraints.pack_constraints` builds both).
 
 Common layout of a row (every kind):
 
@@ -12,11 +13,12 @@ Common layout of a row (every kind):
 * ``[4:7]`` the bone axis ``b``: the unit direction of the bone in the joint's own local frame (towards its
   child at rest).
 
-A local rotation ``q`` (relative to the parent) is measured as ``r = R0^-1 * q``; the bone direction it gives,
-in the rest frame, is ``r b``.
+A local rotation ``q`` (relative to the parent) is judged as ``r = R0^-1 * q``; the bone direction it gives, in
+the rest frame, is ``r b``. The rest of the layout is in :mod:`retarget.constraints.layout`.
 
-``rectify(kind, row, q)`` returns the nearest allowed local rotation; ``violation(kind, row, q)`` returns how
-far outside the limits ``q`` is, in radians (0 inside).
+``rectify(kind, row, q)`` returns the nearest allowed local rotation: the swing first (the bone direction
+moved by the shortest arc to the nearest allowed direction), then the twist; a hinge is projected exactly.
+``violation(kind, row, q)`` is the angle in radians between ``q`` and ``rectify(q)`` (0 inside).
 """
 
 from __future__ import annotations
@@ -24,89 +26,152 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-KIND_NONE = 0
-KIND_CONE = 1
-"""A single reach cone: ``[7:10]`` cone direction (rest frame), ``[10]`` half-angle (rad)."""
+from retarget.constraints._scalar import angle_between, arc, qconj, qmul, qnormalize, qrot, quat, vec
+from retarget.constraints.hinge import hinge_project
+from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
+from retarget.constraints.layout import (
+    KIND_CONE,
+    KIND_HINGE,
+    KIND_KUSUDAMA,
+    KIND_NONE,
+    KIND_TWIST,
+    N_CONES,
+    PARAM_WIDTH,
+)
+from retarget.constraints.twist import twist_clamp
 
-PARAM_WIDTH = 64
-
-
-@njit(cache=True)
-def _qmul(a, b):
-    out = np.empty(4)
-    out[0] = a[3] * b[0] + a[0] * b[3] + a[1] * b[2] - a[2] * b[1]
-    out[1] = a[3] * b[1] - a[0] * b[2] + a[1] * b[3] + a[2] * b[0]
-    out[2] = a[3] * b[2] + a[0] * b[1] - a[1] * b[0] + a[2] * b[3]
-    out[3] = a[3] * b[3] - a[0] * b[0] - a[1] * b[1] - a[2] * b[2]
-    return out
-
-
-@njit(cache=True)
-def _qconj(a):
-    return np.array([-a[0], -a[1], -a[2], a[3]])
-
-
-@njit(cache=True)
-def _qrot(q, v):
-    tx = 2.0 * (q[1] * v[2] - q[2] * v[1])
-    ty = 2.0 * (q[2] * v[0] - q[0] * v[2])
-    tz = 2.0 * (q[0] * v[1] - q[1] * v[0])
-    out = np.empty(3)
-    out[0] = v[0] + q[3] * tx + (q[1] * tz - q[2] * ty)
-    out[1] = v[1] + q[3] * ty + (q[2] * tx - q[0] * tz)
-    out[2] = v[2] + q[3] * tz + (q[0] * ty - q[1] * tx)
-    return out
+__all__ = [
+    "KIND_CONE",
+    "KIND_HINGE",
+    "KIND_KUSUDAMA",
+    "KIND_NONE",
+    "KIND_TWIST",
+    "PARAM_WIDTH",
+    "pack_cone",
+    "rectify",
+    "rectify_into",
+    "rectify_pose",
+    "violation",
+    "violation_deg",
+    "violations",
+]
 
 
 @njit(cache=True)
-def _cone_direction(row, q):
-    r = _qmul(_qconj(row[0:4]), q)
-    return r, _qrot(r, row[4:7])
+def _rectify_rest(kind, row, r):
+    """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
+    if kind == KIND_HINGE:
+        return hinge_project(row, r)
+    if kind == KIND_CONE or kind == KIND_KUSUDAMA or kind == KIND_TWIST:
+        x = qrot(r, vec(row, 4))
+        swung = False
+        if row[N_CONES] > 0.0:
+            inside, y = swing_nearest(row, x)
+            if not inside:
+                r = qnormalize(qmul(arc(x, y), r))
+                x = y
+                swung = True
+        r, twisted = twist_clamp(row, r, x)
+        return r, swung or twisted
+    return r, False
 
 
 @njit(cache=True)
-def violation(kind, row, q):
-    """Angle in radians by which local rotation ``q`` lies outside the joint's limits (0 inside)."""
-    if kind == KIND_CONE:
-        _, d = _cone_direction(row, q)
-        c = d[0] * row[7] + d[1] * row[8] + d[2] * row[9]
-        ang = np.arccos(min(1.0, max(-1.0, c)))
-        return max(0.0, ang - row[10])
-    return 0.0
+def _judge(kind, row, q):
+    r0 = quat(row, 0)
+    r = qnormalize(qmul(qconj(r0), (q[0], q[1], q[2], q[3])))
+    fixed, changed = _rectify_rest(kind, row, r)
+    return r0, r, fixed, changed
+
+
+@njit(cache=True)
+def rectify_into(kind, row, q, out):
+    """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
+    differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``."""
+    if kind == KIND_NONE:
+        for i in range(4):
+            out[i] = q[i]
+        return False
+    r0, _, fixed, changed = _judge(kind, row, q)
+    if not changed:
+        for i in range(4):
+            out[i] = q[i]
+        return False
+    o = qnormalize(qmul(r0, fixed))
+    sign = 1.0 if o[0] * q[0] + o[1] * q[1] + o[2] * q[2] + o[3] * q[3] >= 0.0 else -1.0
+    for i in range(4):
+        out[i] = sign * o[i]
+    return True
 
 
 @njit(cache=True)
 def rectify(kind, row, q):
     """The allowed local rotation nearest to ``q`` (xyzw, relative to the parent)."""
-    if kind == KIND_CONE:
-        r, d = _cone_direction(row, q)
-        c = row[7:10]
-        cosang = d[0] * c[0] + d[1] * c[1] + d[2] * c[2]
-        if cosang >= np.cos(row[10]):
-            return q.copy()
-        # rotate d onto the cone boundary, in the plane of d and the cone axis
-        ax = np.array([c[1] * d[2] - c[2] * d[1], c[2] * d[0] - c[0] * d[2], c[0] * d[1] - c[1] * d[0]])
-        n = np.sqrt(ax[0] ** 2 + ax[1] ** 2 + ax[2] ** 2)
-        if n < 1e-12:
-            ax = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-            ax = ax - c * (ax[0] * c[0] + ax[1] * c[1] + ax[2] * c[2])
-            n = np.sqrt(ax[0] ** 2 + ax[1] ** 2 + ax[2] ** 2)
-        ax = ax / n
-        ang = np.arccos(min(1.0, max(-1.0, cosang)))
-        corr = ang - row[10]  # rotate back towards the axis by this much, about -ax
-        h = -0.5 * corr
-        dq = np.array([ax[0] * np.sin(h), ax[1] * np.sin(h), ax[2] * np.sin(h), np.cos(h)])
-        r = _qmul(dq, r)
-        out = _qmul(row[0:4], r)
-        return out / np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
-    return q.copy()
+    out = np.empty(4)
+    rectify_into(kind, row, q, out)
+    return out
 
 
-def pack_cone(rest_rotation, bone_axis, direction, angle_rad) -> np.ndarray:
-    """A packed ``KIND_CONE`` row: the bone may swing up to ``angle_rad`` from ``direction`` (rest frame)."""
-    row = np.zeros(PARAM_WIDTH)
-    row[0:4] = rest_rotation
-    row[4:7] = np.asarray(bone_axis, float) / np.linalg.norm(bone_axis)
-    row[7:10] = np.asarray(direction, float) / np.linalg.norm(direction)
-    row[10] = angle_rad
-    return row
+@njit(cache=True)
+def violation(kind, row, q):
+    """Angle in radians by which local rotation ``q`` lies outside the joint's limits (0 inside): the angle of
+    the rotation from ``q`` to ``rectify(q)``."""
+    if kind == KIND_NONE:
+        return 0.0
+    _, r, fixed, changed = _judge(kind, row, q)
+    if not changed:
+        return 0.0
+    return angle_between(r, fixed)
+
+
+@njit(cache=True)
+def rectify_pose(kinds, params, rotations):
+    """``(N, J, 4)`` local rotations, each rectified by its joint's row."""
+    out = np.empty_like(rotations)
+    for f in range(rotations.shape[0]):
+        for j in range(rotations.shape[1]):
+            rectify_into(kinds[j], params[j], rotations[f, j], out[f, j])
+    return out
+
+
+@njit(cache=True)
+def violations(kinds, params, rotations):
+    """``(N, J)`` violation in radians of ``(N, J, 4)`` local rotations."""
+    out = np.empty(rotations.shape[:2])
+    for f in range(rotations.shape[0]):
+        for j in range(rotations.shape[1]):
+            out[f, j] = violation(kinds[j], params[j], rotations[f, j])
+    return out
+
+
+def _batch(rotations: np.ndarray, joints: int) -> np.ndarray:
+    q = np.ascontiguousarray(rotations, dtype=np.float64)
+    if q.shape[-2:] != (joints, 4):
+        raise ValueError(f"rotations must be (..., {joints}, 4), got {q.shape}")
+    return q.reshape(-1, joints, 4)
+
+
+def rectify_all(kinds, params, rotations) -> np.ndarray:
+    """Local rotations ``(..., J, 4)`` rectified joint by joint (for tests and post-processing)."""
+    kinds = np.asarray(kinds, dtype=np.int64)
+    q = _batch(rotations, len(kinds))
+    return rectify_pose(kinds, np.ascontiguousarray(params, dtype=np.float64), q).reshape(np.shape(rotations))
+
+
+def violation_deg(kinds, params, rotations) -> np.ndarray:
+    """Violation in degrees of local rotations ``(..., J, 4)``, shape ``(...,  J)``, for tests, reports and
+    plots. With a single ``kind`` and ``(PARAM_WIDTH,)`` row, ``rotations`` is ``(..., 4)``."""
+    if np.ndim(kinds) == 0:
+        q = np.asarray(rotations, dtype=np.float64)
+        out = violation_deg(np.array([kinds]), np.asarray(params)[None], q[..., None, :])
+        return out[..., 0]
+    kinds = np.asarray(kinds, dtype=np.int64)
+    q = _batch(rotations, len(kinds))
+    rad = violations(kinds, np.ascontiguousarray(params, dtype=np.float64), q)
+    return np.degrees(rad).reshape(np.shape(rotations)[:-1])
+
+
+def pack_cone(rest_rotation, bone_axis, direction, angle_rad, twist_deg=None) -> np.ndarray:
+    """A packed ``KIND_CONE`` row: the bone may swing up to ``angle_rad`` from ``direction`` (rest frame), and
+    twist within ``twist_deg = (min, max)`` degrees if given."""
+    return pack_swing_twist(rest_rotation, bone_axis, [direction], [angle_rad], twist_deg)
