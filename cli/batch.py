@@ -56,7 +56,7 @@ def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt,
 
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed.
     """
-    from retarget.batch import batch
+    from retarget.batching import batch
 
     bar = None
     if not quiet and is_terminal():

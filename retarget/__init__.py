@@ -10,6 +10,24 @@ from retarget.skeleton import Skeleton
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str):
+    # the entry points import the pipeline lazily, so ``import retarget`` stays light
+    if name == "retarget":
+        from retarget.pipeline import retarget
+
+        return retarget
+    if name == "batch":
+        from retarget.batching import batch
+
+        return batch
+    if name in ("Retargeter", "Result"):
+        from retarget import pipeline
+
+        return getattr(pipeline, name)
+    raise AttributeError(f"module 'retarget' has no attribute {name!r}")
+
+
 __all__ = [
     "Animation",
     "ConfigError",
@@ -18,5 +36,7 @@ __all__ = [
     "RetargetError",
     "Skeleton",
     "SkeletonError",
+    "batch",
+    "retarget",
     "__version__",
 ]
