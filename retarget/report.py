@@ -77,7 +77,12 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
                 "contact_frames": int(goals.contact[:, k].sum()),
             }
         )
-    leaf = [k for k, j in enumerate(retargeter.target_joints) if not _has_effector_below(retargeter, j)]
+    # an effector is judged only on what it asks for: an orientation-only effector has no position error
+    effs = retargeter.config.effectors
+    positional = np.array([e.position_weight > 0 for e in effs])
+    oriented = np.array([max(e.orientation_weights) > 0 for e in effs])
+    leaf = [k for k, j in enumerate(retargeter.target_joints)
+            if positional[k] and not _has_effector_below(retargeter, j)]  # fmt: skip
     tgt_pos = out.world_positions()
     src_pos = clip.world_positions()
     feet = foot_effectors(retargeter)
@@ -90,13 +95,15 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
 
         src_contact = source_contacts(retargeter, clip)[:, feet]
         ground = retargeter.ground_height()
+        tgt_speed = contact_speed(tgt_pos[:, tj], src_contact, clip.fps, a.target_leg_length)
+        src_speed = contact_speed(src_pos[:, sj], src_contact, clip.fps, a.source_leg_length)
         quality = {
-            "foot_contact_speed_target": round(contact_speed(tgt_pos[:, tj], src_contact, clip.fps, a.target_leg_length), 4),
-            "foot_contact_speed_source": round(contact_speed(src_pos[:, sj], src_contact, clip.fps, a.source_leg_length), 4),
+            "foot_contact_speed_target": round(tgt_speed, 4),
+            "foot_contact_speed_source": round(src_speed, 4),
             "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], ground), 4),
             "source_lowest_foot_height_m": round(lowest_height(src_pos[:, sj], 0.0), 4),
             "contact_fraction": round(float(src_contact.mean()), 3),
-        }  # fmt: skip
+        }
     src_jitter = jitter(src_pos * retargeter.alignment.scale)
     quality.update(
         {
@@ -114,10 +121,10 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
         "target_height_m": round(height, 4),
         "scale": round(retargeter.alignment.scale, 4),
         "heading_deg": round(retargeter.alignment.heading_deg, 2),
-        "position_error_mm": stats(pos_err, 1000.0, 2),
-        "position_error_pct_height": stats(pos_err, 100.0 / height, 3),
+        "position_error_mm": stats(pos_err[:, positional], 1000.0, 2),
+        "position_error_pct_height": stats(pos_err[:, positional], 100.0 / height, 3),
         "end_effector_error_mm": stats(pos_err[:, leaf], 1000.0, 2),
-        "orientation_error_deg": stats(rot_err, 1.0, 3),
+        "orientation_error_deg": stats(rot_err[:, oriented], 1.0, 3),
         "passes": {"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
         "constraint_violation_deg": stats(violation, 1.0, 4),
         "quality": quality,
