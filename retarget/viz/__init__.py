@@ -1,0 +1,1 @@
+"""Looking at skeletons and animations: rerun recordings and preview meshes."""
