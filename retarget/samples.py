@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -551,6 +552,8 @@ SAMPLE_FILES = {
     "target_character": "target_character.usda",
     "target_robot": "target_robot.usda",
 }
+BUNDLED = Path(__file__).resolve().parents[1] / "sample_data"
+"""The committed ``sample_data/`` folder of a source checkout (absent from an installed wheel)."""
 
 
 def make_samples(out_dir: str | Path = "sample_data") -> dict[str, Path]:
@@ -568,6 +571,16 @@ def make_samples(out_dir: str | Path = "sample_data") -> dict[str, Path]:
         ),
         "target_robot": write_asset(out / SAMPLE_FILES["target_robot"], target_robot(), root_name="Robot"),
     }
+
+
+def sample_paths() -> dict[str, Path]:
+    """The bundled sample files by name; made once into a temporary folder if this installation lacks them."""
+    made = Path(tempfile.gettempdir()) / "retarget-samples"
+    for folder in (BUNDLED, made):
+        paths = {name: folder / file for name, file in SAMPLE_FILES.items()}
+        if all(p.is_file() for p in paths.values()):
+            return paths
+    return make_samples(made)
 
 
 def main(argv: list[str] | None = None) -> int:

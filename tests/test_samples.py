@@ -56,6 +56,11 @@ def test_the_generator_is_deterministic(generated, tmp_path):
         assert again[name].read_bytes() == generated[name].read_bytes()
 
 
+def test_sample_paths_are_the_committed_files():
+    paths = samples.sample_paths()
+    assert paths == {name: SAMPLE_DATA / file for name, file in samples.SAMPLE_FILES.items()}
+
+
 def test_the_command_writes_into_a_folder(tmp_path, capsys):
     assert samples.main([str(tmp_path / "out")]) == 0
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(samples.SAMPLE_FILES.values())
