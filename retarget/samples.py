@@ -341,9 +341,7 @@ def source_walk() -> Animation:
     hips_ground = body + sway[:, None] * left + _keyed(_SIT_BACK, frames)[:, None] * forward
     tilt = _keyed(_TILT, frames)
     pelvis_yaw = -0.16 * stride
-    q_hips = quat_multiply(
-        quat_multiply(_rot(_Y, heading + pelvis_yaw), _rot(_Z, 1.2 * sway)), _rot(_X, tilt)
-    )  # fmt: skip
+    q_hips = quat_multiply(quat_multiply(_rot(_Y, heading + pelvis_yaw), _rot(_Z, 1.2 * sway)), _rot(_X, tilt))
 
     # Hip height: the wanted height, capped so that each leg reaches its foot, smoothed where the feet stand.
     upper, lower = float(np.linalg.norm(rest[idx["LeftLeg"]])), float(np.linalg.norm(rest[idx["LeftFoot"]]))
@@ -372,8 +370,8 @@ def source_walk() -> Animation:
     w = 3
     eroded = np.min(sliding_window_view(np.pad(cap, w, mode="edge"), 2 * w + 1), axis=-1)
     under = _smooth(eroded, w / 3, grounded)
-    jump = (frames >= _JUMP_WINDOW[0]) & (frames <= _JUMP_WINDOW[1])
-    height = np.minimum(wanted, np.where(jump, cap, under))
+    pushing = (frames >= _JUMP_WINDOW[0]) & (frames <= _JUMP_WINDOW[1])
+    height = np.minimum(wanted, np.where(pushing, cap, under))
     hips = hips_ground + height[:, None] * _Y
     for t in feet.values():
         k = np.flatnonzero(t.airborne)
