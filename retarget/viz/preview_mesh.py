@@ -100,14 +100,13 @@ def capsule_mesh(
 
     # Position of each vertex along its bone: 0 at the driving joint, 1 at the child.
     t = np.einsum("vi,vi->v", points - start[segment], axis[segment]) / np.maximum(length[segment] ** 2, _EPS)
-    weight = np.zeros(len(points))
-    partner = owner[segment].copy()
     if blend > 0:
         toward_after = np.where(after[segment] >= 0, 0.5 * _smoothstep((t - (1.0 - blend)) / blend), 0.0)
         toward_before = np.where(before[segment] >= 0, 0.5 * _smoothstep((blend - t) / blend), 0.0)
-        partner = np.where(toward_after > 0, after[segment], np.where(toward_before > 0, before[segment], partner))
+        mine = owner[segment]
+        partner = np.where(toward_after > 0, after[segment], np.where(toward_before > 0, before[segment], mine))
         weight = toward_after + toward_before
-        indices = np.stack([owner[segment], partner], axis=-1)
+        indices = np.stack([mine, partner], axis=-1)
         weights = np.stack([1.0 - weight, weight], axis=-1)
     else:
         indices = owner[segment][:, None]
