@@ -9,6 +9,7 @@ import numpy as np
 
 from retarget.constraints.frames import JointFrame, joint_frames
 from retarget.constraints.layout import KIND_NONE, PARAM_WIDTH
+from retarget.errors import ConfigError
 from retarget.skeleton import Skeleton
 
 
@@ -32,7 +33,8 @@ def pack_constraints(skeleton: Skeleton, constraints: Mapping[int | str, Constra
     """The solver's arrays for a skeleton: ``kinds`` ``(J,)`` int64 and ``params`` ``(J, PARAM_WIDTH)`` float64.
 
     ``constraints`` maps joint indices (or names or paths) to constraints; other joints are free
-    (``KIND_NONE``).
+    (``KIND_NONE``). A constraint that cannot be set on its joint (a twist axis against the bone) raises
+    :class:`~retarget.errors.ConfigError` naming the joint.
     """
     n = skeleton.num_joints
     kinds = np.full(n, KIND_NONE, dtype=np.int64)
@@ -42,5 +44,8 @@ def pack_constraints(skeleton: Skeleton, constraints: Mapping[int | str, Constra
         j = skeleton.index(joint) if isinstance(joint, str) else int(joint)
         if not 0 <= j < n:
             raise IndexError(f"joint index {j} is outside the skeleton's {n} joints")
-        kinds[j], params[j] = constraint.pack_frame(frames[j])
+        try:
+            kinds[j], params[j] = constraint.pack_frame(frames[j])
+        except ValueError as err:
+            raise ConfigError("", f"constraints.{skeleton.names[j]}", str(err)) from None
     return kinds, params

@@ -219,9 +219,10 @@ def twist_reference(directions, angles_rad, bone_axis) -> np.ndarray:
     return k if np.dot(k, b) > -0.5 else b
 
 
-def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg=None) -> np.ndarray:
-    """A swing-twist row: cones in the joint's rest frame (unit directions, half-angles in radians), and an
-    optional twist range in degrees. No cones gives a twist-only row."""
+def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg=None, twist_axis=None) -> np.ndarray:
+    """A swing-twist row: cones in the joint's rest frame (unit directions, half-angles in radians), an
+    optional twist range in degrees and the twist's reference axis (rest frame; default
+    :func:`twist_reference`, or the bone axis without cones). No cones gives a twist-only row."""
     n = len(directions)
     if n > MAX_CONES:
         raise ValueError(f"at most {MAX_CONES} cones, got {n}")
@@ -243,7 +244,12 @@ def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg
             s = o + SIDE + side * SIDE_STRIDE
             row[s : s + 3] = band.centres[side]
             row[s + 3 : s + 6], row[s + 6 : s + 9] = band.normals[side]
-    k = twist_reference(dirs, angles_rad, row[4:7]) if n else row[4:7]
+    if twist_axis is not None:
+        k = _unit(twist_axis)
+        if np.dot(k, row[4:7]) < np.cos(np.radians(150.0)):
+            raise ValueError("the twist axis points (almost) against the bone, where twist is undefined")
+    else:
+        k = twist_reference(dirs, angles_rad, row[4:7]) if n else row[4:7]
     write_twist(row, k, twist_deg)
     return row
 
@@ -270,6 +276,9 @@ class Kusudama(Constraint):
 
     cones: tuple[Cone, ...]
     twist: tuple[float, float] | None = None
+    twist_axis: tuple[float, float, float] | None = None
+    """The direction (world, rest) the twist is measured from, singular opposite it; default the middle of
+    the allowed swing."""
 
     def __post_init__(self) -> None:
         cones = tuple(c if isinstance(c, Cone) else Cone(*c) for c in self.cones)
@@ -278,10 +287,13 @@ class Kusudama(Constraint):
         object.__setattr__(self, "cones", cones)
         if self.twist is not None:
             object.__setattr__(self, "twist", check_range(*self.twist, "twist"))
+        if self.twist_axis is not None:
+            object.__setattr__(self, "twist_axis", check_axis(self.twist_axis, "twist axis"))
         check_cones([c.direction for c in cones], np.radians([c.angle_deg for c in cones]))
 
     def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
         dirs = [frame.to_rest(c.direction) for c in self.cones]
         angles = np.radians([c.angle_deg for c in self.cones])
         kind = KIND_CONE if len(self.cones) == 1 else KIND_KUSUDAMA
-        return kind, pack_swing_twist(frame.rest_rotation, frame.bone_axis, dirs, angles, self.twist)
+        k = None if self.twist_axis is None else frame.to_rest(self.twist_axis)
+        return kind, pack_swing_twist(frame.rest_rotation, frame.bone_axis, dirs, angles, self.twist, k)

@@ -5,6 +5,7 @@ The tables (directions and axes in the Y-up world with the character at rest, an
     {type = "hinge", axis = [1, 0, 0], min = 0, max = 150}
     {type = "cone", direction = [0, -1, 0], angle = 60, twist = [-30, 30]}      # twist optional
     {type = "kusudama", cones = [{direction = [0, -1, 0], angle = 60}, ...], twist = [-60, 60]}
+    # cone and kusudama also take twist_axis = [x, y, z]: where twist is measured from (see Kusudama)
     {type = "twist-only", min = -90, max = 90}                                  # or type = "twist"
 """
 
@@ -22,8 +23,8 @@ from retarget.errors import ConfigError
 
 _KEYS = {
     "hinge": ("type", "axis", "min", "max"),
-    "cone": ("type", "direction", "angle", "twist"),
-    "kusudama": ("type", "cones", "twist"),
+    "cone": ("type", "direction", "angle", "twist", "twist_axis"),
+    "kusudama": ("type", "cones", "twist", "twist_axis"),
     "twist-only": ("type", "min", "max"),
 }
 _TYPES = {"hinge": "hinge", "cone": "cone", "kusudama": "kusudama", "twist-only": "twist-only",
@@ -128,6 +129,7 @@ def constraint_from_table(table: Mapping, where: str = "", path: str = "") -> Co
         r.required(table, ("min", "max"), kind)
         return Twist(*r.angle_range(table["min"], table["max"], "min", "max"))
     twist = r.twist(table["twist"]) if "twist" in table else None
+    twist_axis = r.vector(table["twist_axis"], "twist_axis") if "twist_axis" in table else None
     if kind == "cone":
         r.required(table, ("direction", "angle"), kind)
         cones = [r.cone({key: table[key] for key in ("direction", "angle")}, "")]
@@ -140,6 +142,6 @@ def constraint_from_table(table: Mapping, where: str = "", path: str = "") -> Co
             raise r.fail("cones", f"needs 1 to {MAX_CONES} cones, got {len(items)}")
         cones = [r.cone(c, f"cones[{i}]") for i, c in enumerate(items)]
     try:
-        return Kusudama(tuple(cones), twist)
+        return Kusudama(tuple(cones), twist, twist_axis)
     except ValueError as err:
         raise r.fail("cones", str(err)) from None
