@@ -425,10 +425,10 @@ def log_series(
 def lateral_axis(skeleton: Skeleton) -> np.ndarray:
     """``(3,)`` horizontal unit vector toward the skeleton's left in its rest pose (world).
 
-    From the labelled left and right legs and arms when the skeleton is a humanoid, else from the widest
-    horizontal spread of the rest joints, else +X.
+    From the labelled left and right limbs of a humanoid, else from the joints whose names say left or
+    right, else along the widest horizontal spread of the rest joints, else +X.
     """
-    from retarget.automap import label_skeleton
+    from retarget.automap import label_skeleton, parse_name
 
     pos = skeleton.rest_positions()
     roles = label_skeleton(skeleton).roles
@@ -437,6 +437,10 @@ def lateral_axis(skeleton: Skeleton) -> np.ndarray:
         left, right = roles.get(f"left_{part}"), roles.get(f"right_{part}")
         if left is not None and right is not None:
             across += pos[left] - pos[right]
+    if np.linalg.norm(across[[0, 2]]) < 1e-6:
+        sides = np.array([parse_name(n).side for n in skeleton.names])
+        if np.any(sides == "left") and np.any(sides == "right"):
+            across = pos[sides == "left"].mean(axis=0) - pos[sides == "right"].mean(axis=0)
     across[1] = 0.0
     if np.linalg.norm(across) < 1e-6 and len(pos) > 1:
         flat = pos[:, [0, 2]] - pos[:, [0, 2]].mean(axis=0)

@@ -1,0 +1,24 @@
+"""``retarget view FILE [MORE ...] [--rrd OUT.rrd] [--axes]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli._common import INPUT
+
+
+@click.command("view")
+@click.argument("files", nargs=-1, required=True, type=INPUT)
+@click.option("--rrd", "rrd", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the recording to this .rrd file instead of opening the viewer.")  # fmt: skip
+@click.option("--axes", is_flag=True, help="Draw every joint's local x, y, z axes.")
+def command(files: tuple[Path, ...], rrd: Path | None, axes: bool) -> None:
+    """Show the skeletal animations in FILES (USD or BVH) side by side in rerun, with their own skinned meshes
+    or a capsule preview; without --rrd, the rerun viewer opens (analytics off, bound to 127.0.0.1)."""
+    from retarget.viz.rerun_log import record_files
+
+    out = record_files(files, rrd_path=rrd, spawn=rrd is None, show_axes=axes)
+    if out is not None:
+        click.echo(f"wrote {out}")

@@ -1,0 +1,60 @@
+"""`retarget view ... --rrd`, driven through click's CliRunner (the viewer itself is never spawned here)."""
+
+from __future__ import annotations
+
+import numpy as np
+from click.testing import CliRunner
+from conftest import small_skeleton, wavy_animation
+from test_viz import Rrd
+
+from cli.main import cli
+from retarget.io import usd
+
+
+def _clip(tmp_path, name="clip.usda", up_axis="Y", mpu=1.0):
+    skel = small_skeleton(up_axis=up_axis, mpu=mpu)
+    return usd.write_asset(tmp_path / name, skel, wavy_animation(skel, 8))
+
+
+def test_view_writes_a_recording(tmp_path):
+    a, b = _clip(tmp_path, "a.usda"), _clip(tmp_path, "b.usdc", "Z", 0.01)
+    out = tmp_path / "out.rrd"
+    result = CliRunner().invoke(cli, ["view", str(a), str(b), "--rrd", str(out)])
+    assert result.exit_code == 0, result.output
+    assert result.output == f"wrote {out}\n"
+    rrd = Rrd(out)
+    assert {"world/a/skeleton/joints", "world/b/skeleton/joints", "world/ground"} <= rrd.entities
+    assert not any(e.endswith("/axes") for e in rrd.entities)
+    frames, joints = rrd.temporal("world/b/skeleton/joints", "Points3D:positions")
+    np.testing.assert_array_equal(frames, np.arange(8))
+    expected = usd.read_asset(b).animation.world_positions()[7]
+    np.testing.assert_allclose(joints[7].reshape(-1, 3), expected, atol=1e-6)
+
+
+def test_view_axes(tmp_path):
+    out = tmp_path / "out.rrd"
+    result = CliRunner().invoke(cli, ["view", str(_clip(tmp_path)), "--rrd", str(out), "--axes"])
+    assert result.exit_code == 0, result.output
+    assert "world/clip/skeleton/axes" in Rrd(out).entities
+
+
+def test_view_bad_input_one_line_exit_1_nothing_written(tmp_path):
+    clip = _clip(tmp_path)
+    (tmp_path / "bad.usda").write_text("not usd at all")
+    cases = [
+        ([str(tmp_path / "missing.usda")], "out.rrd", "no such file"),
+        ([str(clip), str(tmp_path / "bad.usda")], "out.rrd", "not a readable USD file"),
+        ([str(clip)], "out.usda", "must end in .rrd"),
+        ([str(clip)], "nowhere/out.rrd", "does not exist"),
+    ]
+    before = set(tmp_path.iterdir())
+    for files, out, message in cases:
+        result = CliRunner().invoke(cli, ["view", *files, "--rrd", str(tmp_path / out)])
+        assert result.exit_code == 1, (files, result.output)
+        assert message in result.output and result.output.count("\n") == 1, result.output
+    assert set(tmp_path.iterdir()) == before
+
+
+def test_view_needs_a_file():
+    result = CliRunner().invoke(cli, ["view"])
+    assert result.exit_code == 2 and "Missing argument" in result.output

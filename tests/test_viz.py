@@ -1,0 +1,349 @@
+"""Rerun recordings, read back from the ``.rrd`` with ``rerun.chunk.RrdReader`` and checked against usd-core."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import small_skeleton, wavy_animation
+
+from retarget.errors import InputFileError, OutputError
+from retarget.io import usd
+from retarget.rotations import quat_from_axis_angle, quat_rotate
+from retarget.viz import rerun_log
+from retarget.viz.preview_mesh import capsule_mesh
+
+FRAMES = 12
+
+
+# --- reading an .rrd back -------------------------------------------------------------------------------------
+
+
+class Rrd:
+    """The chunks of an ``.rrd`` by entity path, with helpers to pull one component out per frame."""
+
+    def __init__(self, path: Path) -> None:
+        from rerun.chunk import RrdReader
+
+        reader = RrdReader(str(path))
+        self.recordings = reader.recordings()
+        self.blueprints = reader.blueprints()
+        self.chunks: dict[str, list] = defaultdict(list)
+        for chunk in reader.stream().to_chunks():
+            self.chunks[chunk.entity_path.lstrip("/")].append(chunk)
+
+    @property
+    def entities(self) -> set[str]:
+        return set(self.chunks)
+
+    def static(self, entity: str, component: str) -> np.ndarray:
+        for chunk in self.chunks[entity]:
+            batch = chunk.to_record_batch()
+            if chunk.is_static and component in batch.schema.names:
+                return _values(batch.column(component)[0])
+        raise KeyError(f"{entity} has no static {component}")
+
+    def temporal(self, entity: str, component: str, timeline: str = "frame") -> tuple[np.ndarray, list[np.ndarray]]:
+        """Time values and one array per row, sorted by time."""
+        times, rows = [], []
+        for chunk in self.chunks[entity]:
+            batch = chunk.to_record_batch()
+            if chunk.is_static or component not in batch.schema.names:
+                continue
+            times.append(_time_values(batch.column(timeline)))
+            rows.extend(_values(v) for v in batch.column(component))
+        times = np.concatenate(times)
+        order = np.argsort(times, kind="stable")
+        return times[order], [rows[i] for i in order]
+
+
+def _time_values(column) -> np.ndarray:
+    """A ``frame`` column as integers, a ``time`` column (durations, nanoseconds) as seconds."""
+    import pyarrow as pa
+
+    values = np.asarray(column.cast(pa.int64()), dtype=np.float64)
+    return values / 1e9 if pa.types.is_duration(column.type) else values
+
+
+def _values(scalar) -> np.ndarray:
+    values = scalar.values
+    while hasattr(values, "flatten") and hasattr(values.type, "value_type"):
+        values = values.flatten()
+    return np.asarray(values)
+
+
+# --- usd-core as the independent reference -----------------------------------------------------------------------
+
+
+def usd_joints_and_skin(path: Path, frame: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """World joint positions (Y-up metres) by joint path, and skinned mesh points by mesh name, at the
+    ``frame``-th time sample, computed by UsdSkel itself."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    stage = Usd.Stage.Open(str(path))
+    mpu = UsdGeom.GetStageMetersPerUnit(stage)
+    to_y_up = (lambda p: p[..., [0, 2, 1]] * [1, 1, -1]) if UsdGeom.GetStageUpAxis(stage) == "Z" else (lambda p: p)
+    cache = UsdSkel.Cache()
+    root = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Root))
+    cache.Populate(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
+    skel = UsdSkel.Skeleton(next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)))
+    query = cache.GetSkelQuery(skel)
+    time = Usd.TimeCode(sorted(query.GetAnimQuery().GetJointTransformTimeSamples())[frame])
+    xforms = np.array(query.ComputeJointSkelTransforms(time))
+    joints = dict(zip(query.GetJointOrder(), to_y_up(xforms[:, 3, :3] * mpu), strict=True))
+    skinned = {}
+    for binding in cache.ComputeSkelBindings(UsdSkel.Root(root), Usd.TraverseInstanceProxies()):
+        for target in binding.GetSkinningTargets():
+            mesh = UsdGeom.Mesh(target.GetPrim())
+            points = mesh.GetPointsAttr().Get()
+            ok = target.ComputeSkinnedPoints(query.ComputeSkinningTransforms(time), points, time)
+            assert ok
+            skinned[target.GetPrim().GetName()] = to_y_up(np.array(points) * mpu)
+    return joints, skinned
+
+
+@pytest.fixture
+def clips(tmp_path) -> tuple[Path, Path]:
+    """``walker.usda``: Y-up metres, a blended capsule mesh; ``robot.usda``: Z-up centimetres, no mesh."""
+    a = small_skeleton()
+    walker = usd.write_asset(tmp_path / "walker.usda", a, wavy_animation(a, FRAMES), [capsule_mesh(a)])
+    b = small_skeleton(up_axis="Z", mpu=0.01)
+    robot = usd.write_asset(tmp_path / "robot.usda", b, wavy_animation(b, FRAMES, fps=24.0))
+    return walker, robot
+
+
+# --- record_files --------------------------------------------------------------------------------------------
+
+
+def test_record_files_matches_usd_frame_by_frame(clips, tmp_path):
+    walker, robot = clips
+    out = rerun_log.record_files([walker, robot], tmp_path / "view.rrd")
+    assert out == tmp_path / "view.rrd" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "robot.usda",
+        "view.rrd",
+        "walker.usda",
+    ]
+    rrd = Rrd(out)
+    assert [r.application_id for r in rrd.recordings] == ["retarget"] and rrd.blueprints
+    for name in ("walker", "robot"):
+        assert {f"world/{name}/skeleton/joints", f"world/{name}/skeleton/bones"} <= rrd.entities
+    assert {"world", "world/ground", "world/ground/grid", "world/walker/mesh/Body"} <= rrd.entities
+    assert "world/walker/skeleton/axes" not in rrd.entities
+    # the preview of the mesh-less robot is rigid: one static piece per joint, moved by a transform per frame
+    robot_parts = sorted(e for e in rrd.entities if e.startswith("world/robot/mesh/Body/"))
+    assert robot_parts and "world/robot/mesh/Body/Hips" in robot_parts
+
+    skel_paths = usd.read_asset(walker).skeleton.joint_paths
+    for name, path, fps in (("walker", walker, 30.0), ("robot", robot, 24.0)):
+        frames, joints = rrd.temporal(f"world/{name}/skeleton/joints", "Points3D:positions")
+        np.testing.assert_array_equal(frames, np.arange(FRAMES))
+        seconds, _ = rrd.temporal(f"world/{name}/skeleton/joints", "Points3D:positions", "time")
+        np.testing.assert_allclose(seconds, np.arange(FRAMES) / fps)
+        _, bones = rrd.temporal(f"world/{name}/skeleton/bones", "LineStrips3D:strips")
+        assert len(bones) == FRAMES and bones[0].size == 6 * 6  # 6 bones of 2 points
+        for k in (0, 5, FRAMES - 1):
+            reference, skinned = usd_joints_and_skin(path, k)
+            expected = np.array([reference[p] for p in skel_paths])
+            np.testing.assert_allclose(joints[k].reshape(-1, 3), expected, atol=1e-5)
+            if name == "walker":
+                _, vertices = rrd.temporal("world/walker/mesh/Body", "Mesh3D:vertex_positions")
+                np.testing.assert_allclose(vertices[k].reshape(-1, 3), skinned["Body"], atol=1e-4)
+
+    # the walker's mesh: triangles and colour static, positions and unit normals per frame
+    triangles = rrd.static("world/walker/mesh/Body", "Mesh3D:triangle_indices").reshape(-1, 3)
+    assert len(triangles) == len(capsule_mesh(small_skeleton()).triangles)
+    _, normals = rrd.temporal("world/walker/mesh/Body", "Mesh3D:vertex_normals")
+    np.testing.assert_allclose(np.linalg.norm(normals[3].reshape(-1, 3), axis=1), 1.0, atol=1e-5)
+
+
+def test_rigid_preview_transforms_put_the_capsules_on_the_joints(clips, tmp_path):
+    _, robot = clips
+    rrd = Rrd(rerun_log.record_files([robot], tmp_path / "robot.rrd"))
+    asset = usd.read_asset(robot)
+    skel, anim = asset.skeleton, asset.animation
+    mesh = rerun_log.preview_mesh(skel)
+    expected = rerun_log.skinned_vertices(skel, anim, mesh)  # (F, V, 3) world
+    parts = rerun_log.rigid_parts(mesh)
+    assert parts is not None and sum(len(ids) for _, ids, _ in parts) == len(mesh.points)
+    for joint, ids, _ in parts:
+        entity = f"world/robot/mesh/Body/{skel.names[joint]}"
+        local = rrd.static(entity, "Mesh3D:vertex_positions").reshape(-1, 3)
+        np.testing.assert_allclose(local, mesh.points[ids], atol=1e-6)
+        _, translation = rrd.temporal(entity, "Transform3D:translation")
+        _, quaternion = rrd.temporal(entity, "Transform3D:quaternion")
+        for k in (0, FRAMES - 1):
+            posed = quat_rotate(quaternion[k], local) + translation[k]
+            np.testing.assert_allclose(posed, expected[k, ids], atol=1e-5)
+
+
+def test_figures_stand_side_by_side_without_overlap(clips, tmp_path):
+    walker, robot = clips
+    rrd = Rrd(rerun_log.record_files([walker, robot], tmp_path / "view.rrd"))
+    left = rerun_log.lateral_axis(small_skeleton())
+    assert left[0] > 0.5 and left[1] == 0.0  # toward the left leg, on +X (the skeleton's rest is skewed)
+    ranges = []
+    for name in ("walker", "robot"):
+        offset = rrd.static(f"world/{name}/skeleton", "Transform3D:translation")
+        np.testing.assert_array_equal(offset, rrd.static(f"world/{name}/mesh/Body", "Transform3D:translation"))
+        _, joints = rrd.temporal(f"world/{name}/skeleton/joints", "Points3D:positions")
+        across = (np.concatenate(joints).reshape(-1, 3) + offset) @ left
+        ranges.append((across.min(), across.max()))
+    assert ranges[0][1] < ranges[1][0]  # the second file stands to the first one's left, clear of it
+
+
+def test_several_skeletons_in_one_file_and_axes(clips, tmp_path):
+    from pxr import Usd
+
+    walker, _ = clips
+    stage = Usd.Stage.Open(str(walker))
+    stage.DefinePrim("/Other").GetReferences().AddReference(str(walker), "/Root")
+    stage.GetRootLayer().Export(str(tmp_path / "two.usda"))
+    rrd = Rrd(rerun_log.record_files([tmp_path / "two.usda"], tmp_path / "two.rrd", show_axes=True))
+    assert {"world/two/Skeleton/skeleton/joints", "world/two/Skeleton_2/skeleton/joints"} <= rrd.entities
+    _, vectors = rrd.temporal("world/two/Skeleton/skeleton/axes", "Arrows3D:vectors")
+    assert len(vectors) == FRAMES and vectors[0].size == 7 * 3 * 3  # 3 axes per joint
+
+
+def test_rerun_verifies_the_file(clips, tmp_path):
+    out = rerun_log.record_files(list(clips), tmp_path / "view.rrd")
+    done = subprocess.run([rerun_log.rerun_executable(), "rrd", "verify", str(out)], capture_output=True, text=True,
+                          env={**os.environ, "CI": "1"}, timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "verified without error" in done.stdout + done.stderr
+
+
+def test_bad_inputs_leave_nothing_behind(clips, tmp_path):
+    walker, _ = clips
+    before = set(tmp_path.iterdir())
+    with pytest.raises(InputFileError, match="no such file"):
+        rerun_log.record_files([walker, tmp_path / "missing.usda"], tmp_path / "out.rrd")
+    (tmp_path / "broken.usda").write_text("not usd")
+    with pytest.raises(InputFileError, match="not a readable USD file"):
+        rerun_log.record_files([tmp_path / "broken.usda"], tmp_path / "out.rrd")
+    with pytest.raises(OutputError, match="must end in .rrd"):
+        rerun_log.record_files([walker], tmp_path / "out.usda")
+    with pytest.raises(OutputError, match="does not exist"):
+        rerun_log.record_files([walker], tmp_path / "nowhere" / "out.rrd")
+    assert set(tmp_path.iterdir()) == before | {tmp_path / "broken.usda"}
+
+
+# --- record_result -------------------------------------------------------------------------------------------
+
+
+def make_result(frames: int = FRAMES):
+    """A hand-made :class:`retarget.pipeline.Result`: a Y-up source clip and a Z-up target clip."""
+    from retarget.alignment import Alignment
+    from retarget.pipeline import Goals, Result
+
+    source_skel, target_skel = small_skeleton(), small_skeleton(up_axis="Z", mpu=0.01)
+    source, target = wavy_animation(source_skel, frames), wavy_animation(target_skel, frames)
+    names = ("Hips", "Head", "LeftLeg", "RightLeg")
+    joints = [target_skel.index(n) for n in names]
+    reached = target.world_positions()[:, joints]
+    rng = np.random.default_rng(1)
+    contact = np.zeros((frames, len(names)), dtype=bool)
+    contact[: frames // 2, 2] = True
+    heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.pi / 2)
+    goals = Goals(reached + 0.01, np.zeros((frames, len(names), 4)), target.rotations, reached[:, 0], contact)
+    alignment = Alignment(heading, 90.0, target_skel.rest_rotations, 1.0, 1.0, 1.0)
+    report = {"effectors": [{"name": n, "target": n, "source": n} for n in names]}
+    return Result(target, report, goals, source, alignment, rng.random((frames, len(names))) * 0.02,
+                  rng.random((frames, len(names))) * 5.0, np.arange(frames) % 4 + 1,
+                  np.where(np.arange(target_skel.num_joints) == 4, 2.0, 0.0) * np.ones((frames, 1)), names)  # fmt: skip
+
+
+def test_record_result_logs_source_target_goals_and_plots(tmp_path):
+    result = make_result()
+    out = rerun_log.record_result(result, tmp_path / "run.rrd")
+    rrd = Rrd(out)
+    expected = {
+        "world/source/skeleton/joints",
+        "world/target/skeleton/joints",
+        "world/target/goals/points",
+        "world/target/goals/errors",
+        "world/ground",
+        "plots/position_error_mm",
+        "plots/orientation_error_deg",
+        "plots/passes",
+        "plots/violation_deg",
+    }
+    assert expected <= rrd.entities
+    assert any(e.startswith("world/target/mesh/Body/") for e in rrd.entities)  # capsule preview
+    # the source is turned by the heading and stands clear of the target
+    np.testing.assert_allclose(rrd.static("world/source/skeleton", "Transform3D:quaternion"),
+                               result.alignment.heading, atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(rrd.static("world/target/skeleton", "Transform3D:translation"), 0.0)
+    left = rerun_log.lateral_axis(result.animation.skeleton)
+    source_offset = rrd.static("world/source/skeleton", "Transform3D:translation")
+    src = quat_rotate(result.alignment.heading, result.source.world_positions()) + source_offset
+    assert (src @ left).max() < (result.animation.world_positions() @ left).min()
+
+    frames, goals = rrd.temporal("world/target/goals/points", "Points3D:positions")
+    np.testing.assert_array_equal(frames, np.arange(FRAMES))
+    _, colors = rrd.temporal("world/target/goals/points", "Points3D:colors")
+    _, strips = rrd.temporal("world/target/goals/errors", "LineStrips3D:strips")
+    reached = rerun_log.reached_positions(result)
+    for k in (0, FRAMES - 1):
+        np.testing.assert_allclose(goals[k].reshape(-1, 3), result.goals.positions[k], atol=1e-6)
+        np.testing.assert_allclose(strips[k].reshape(-1, 2, 3)[:, 1], reached[k], atol=1e-6)
+    contact_rgba = (np.array([*rerun_log.CONTACT_COLOR, 255], np.uint32) << np.array([24, 16, 8, 0])).sum()
+    assert colors[0][2] == contact_rgba and colors[-1][2] != contact_rgba
+
+    _, errors = rrd.temporal("plots/position_error_mm", "Scalars:scalars")
+    np.testing.assert_allclose(errors[4], 1000.0 * result.position_error[4])
+    _, passes = rrd.temporal("plots/passes", "Scalars:scalars")
+    np.testing.assert_array_equal(np.concatenate(passes), result.passes)
+    _, violation = rrd.temporal("plots/violation_deg", "Scalars:scalars")
+    np.testing.assert_allclose(violation[0], [2.0, 2.0])  # the max, and the one violating joint
+    names = rrd.static("plots/violation_deg", "SeriesLines:names")
+    assert list(names) == ["max", result.animation.skeleton.names[4]]
+
+
+def test_record_result_fails_without_leaving_a_file(tmp_path):
+    from dataclasses import replace
+
+    result = make_result()
+    broken = replace(result, goals=replace(result.goals, contact=np.zeros((FRAMES, 3), dtype=bool)))
+    with pytest.raises(ValueError):
+        rerun_log.record_result(broken, tmp_path / "run.rrd")
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- pieces ----------------------------------------------------------------------------------------------------
+
+
+def test_lateral_axis_points_to_the_characters_left():
+    from retarget.skeleton import Skeleton
+
+    names = ["Hips", "Spine", "Head", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot",
+             "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm", "RightHand"]  # fmt: skip
+    parents = [-1, 0, 1, 0, 3, 4, 0, 6, 7, 1, 9, 10, 1, 12, 13]
+    offsets = [[0, 1, 0], [0, 0.3, 0], [0, 0.3, 0], [0.1, 0, 0], [0, -0.45, 0], [0, -0.45, 0.05],
+               [-0.1, 0, 0], [0, -0.45, 0], [0, -0.45, 0.05], [0.2, 0.2, 0], [0.3, 0, 0], [0.25, 0, 0],
+               [-0.2, 0.2, 0], [-0.3, 0, 0], [-0.25, 0, 0]]  # fmt: skip
+    skel = Skeleton.from_offsets(names, parents, np.array(offsets, dtype=float))
+    np.testing.assert_allclose(rerun_log.lateral_axis(skel), [1, 0, 0], atol=1e-9)
+    # the same character turned to face -X in the world: its left is then +Z
+    turn = np.array([[0.0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])
+    turned = Skeleton(skel.joint_paths, skel.parents, skel.rest_translations, skel.rest_rotations, turn)
+    np.testing.assert_allclose(rerun_log.lateral_axis(turned), [0, 0, 1], atol=1e-9)
+
+
+def test_rigid_parts_only_for_unblended_meshes():
+    skel = small_skeleton()
+    assert rerun_log.rigid_parts(capsule_mesh(skel)) is None
+    parts = rerun_log.rigid_parts(capsule_mesh(skel, blend=0.0))
+    assert parts is not None
+    mesh = capsule_mesh(skel, blend=0.0)
+    assert sum(len(tri) for _, _, tri in parts) == len(mesh.triangles)
+
+
+def test_importing_the_viz_package_does_not_import_rerun():
+    code = "import sys, retarget.viz, retarget.viz.rerun_log; print('rerun' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == "False", done.stderr
