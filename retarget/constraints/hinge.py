@@ -22,7 +22,7 @@ from numba import njit
 from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.layout import HINGE_AXIS, HINGE_MAX, HINGE_MIN, KIND_HINGE, PARAM_WIDTH
-from retarget.constraints.twist import check_range, clamp_angle
+from retarget.constraints.twist import check_range, clamp_angle, in_range
 
 
 @njit(cache=True)
@@ -34,10 +34,12 @@ def hinge_project(row, r):
         x, y, z, w = -x, -y, -z, -w
     p = x * ax + y * ay + z * az
     theta = 2.0 * np.arctan2(p, w)
-    clamped = clamp_angle(theta, row[HINGE_MIN], row[HINGE_MAX])
+    lo, hi = row[HINGE_MIN], row[HINGE_MAX]
+    inside = in_range(theta, lo, hi)
     sx, sy, sz = x - p * ax, y - p * ay, z - p * az
-    if clamped == theta and sx * sx + sy * sy + sz * sz < 1e-24:
+    if inside and sx * sx + sy * sy + sz * sz < 1e-24:
         return r, False
+    clamped = theta if inside else clamp_angle(theta, lo, hi)
     h = 0.5 * clamped
     s = np.sin(h)
     return (ax * s, ay * s, az * s, np.cos(h)), True

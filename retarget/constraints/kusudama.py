@@ -15,6 +15,10 @@ and of the tangent circles, so the nearest point is ``x`` pulled radially onto a
 out of a tangent cone when ``x`` is in that cone and in its triangle; the candidate nearest to ``x`` wins. The
 rotation that fixes the swing is the shortest arc from ``x`` to it.
 
+Two cones give a boundary without corners. A longer chain has a concave corner where the tangent cones of
+two consecutive bands cross: on the inside of a sharp bend, and on both sides of a cone narrower than its two
+neighbours; near such a corner the nearest allowed direction jumps from one band's edge to the other's.
+
 Degenerate pairs: a cone inside the other (also equal directions) needs no band; opposite directions leave
 the band's side undefined and are refused, and so is a cone that barely sticks out of the other, where the
 tangent cones would cut into the band.

@@ -15,8 +15,8 @@ its cones gets an extra cone round it. The rest pose is always allowed.
 ==========  ============  ============================================================================
 role        constraint    limits (degrees)
 ==========  ============  ============================================================================
-hip         kusudama      cones out (40 abducted) 20, down 45, forward 50: flexion to ~140, extension 45,
-                          abduction 60, adduction 45; twist -60..60
+hip         kusudama      a capsule from down (tilted 10 back) 50 to forward (flexed 95) 40: flexion to
+                          135, extension 60, abduction and adduction 50; twist -60..60
 knee        hinge         the shin goes back: bend -10..150, axis normal to the shin and forward
 ankle       cone          55 round the rest direction tilted 10 down; twist -45..45
 toe         hinge         the toes go up: bend -45..70
@@ -186,7 +186,8 @@ _SHOULDER = (
     ((0.35, -1.0, -0.6), 45.0),
 )
 _SHOULDER_TWIST_AXIS = (0.3, -1.0, 0.5)
-_HIP = (((0.64, -0.77, 0.0), 20.0), ((0.0, -1.0, 0.0), 45.0), ((0.0, 0.0, 1.0), 50.0))
+# The hip's capsule along the swing forward: the leg down (tilted 10 back), and forward (flexed 95, 10 out).
+_HIP = (((0.0, -0.985, -0.174), 50.0), ((0.174, 0.086, 0.981), 40.0))
 
 # Single-axis joints of a split joint (robots): the range (degrees) about each body axis, measured from a
 # neutral bone direction. Positive pitch turns a hanging bone forward, a forward bone up and an upright bone

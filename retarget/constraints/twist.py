@@ -36,6 +36,8 @@ from retarget.constraints.layout import (
 from retarget.rotations import quat_between
 
 _TWO_PI = 2.0 * np.pi
+_SLACK = 1e-12
+"""Radians by which an angle on a limit may stray and still count as inside, so rectify is idempotent."""
 
 
 @njit(cache=True)
@@ -46,6 +48,15 @@ def clamp_angle(a, lo, hi):
     below = lo - a if a < lo else lo - a + _TWO_PI
     above = a - hi if a > hi else a - hi + _TWO_PI
     return lo if below < above else hi
+
+
+@njit(cache=True)
+def in_range(a, lo, hi):
+    """Whether angle ``a`` lies in ``[lo, hi]`` round the circle, with a slack of ``_SLACK``."""
+    for shift in (0.0, _TWO_PI, -_TWO_PI):
+        if lo - _SLACK <= a + shift <= hi + _SLACK:
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -73,7 +84,7 @@ def twist_clamp(row, r, d):
         return r, False
     tau = twist_of(row, r, d)
     lo, hi = row[TWIST_MIN], row[TWIST_MAX]
-    if lo <= tau <= hi:
+    if in_range(tau, lo, hi):
         return r, False
     h = 0.5 * (clamp_angle(tau, lo, hi) - tau)
     s = np.sin(h)
