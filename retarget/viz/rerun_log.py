@@ -64,6 +64,8 @@ FIGURE_COLORS = (TARGET_COLOR, SOURCE_COLOR, (120, 210, 120), (200, 120, 230))
 AXIS_COLORS = ((230, 50, 50), (50, 200, 50), (60, 90, 240))
 SKIN_CHUNK_BYTES = 64 * 2**20
 """Memory budget of one batch of frames while skinning a mesh."""
+LEGEND_SERIES = 8
+"""Plots with more series than this hide their legend."""
 VIOLATION_SERIES = 6
 """How many of the most violated joints get their own series beside the maximum."""
 
@@ -190,8 +192,12 @@ def skinned_vertices(skeleton: Skeleton, animation: Animation, mesh: SkinnedMesh
 
 def rest_normals(mesh: SkinnedMesh) -> np.ndarray:
     """``(V, 3)`` unit vertex normals of the mesh at rest (area-weighted face normals, from trimesh)."""
+    import logging
+
     import trimesh
 
+    # trimesh logs a traceback when it falls back from scipy's sparse matrices; the fallback is fine
+    logging.getLogger("trimesh").setLevel(logging.ERROR)
     return np.asarray(trimesh.Trimesh(mesh.points, mesh.triangles, process=False).vertex_normals, dtype=np.float64)
 
 
@@ -508,12 +514,13 @@ def _camera(lo: np.ndarray, hi: np.ndarray, left: np.ndarray, ground: float) -> 
     forward = np.cross(left, UP)
     center = 0.5 * (lo + hi)
     look = center.copy()
-    look[1] = ground + 0.45 * (hi[1] - ground)
+    look[1] = ground + 0.3 * (hi[1] - ground)
     width = float(abs((hi - lo) @ left))
     depth = float(abs((hi - lo) @ forward))
-    distance = 0.8 * max(width, 1.5 * (hi[1] - ground)) + 0.35 * depth
-    view = forward * np.cos(np.radians(28)) + left * np.sin(np.radians(28))
-    eye = look + distance * view + UP * (0.22 * distance)
+    # far enough that the figures still fit across the view when they reach the near end of their path
+    distance = 0.5 * depth + 0.95 * max(width, 1.5 * (hi[1] - ground))
+    view = forward * np.cos(np.radians(15)) + left * np.sin(np.radians(15))
+    eye = look + distance * view + UP * (0.18 * distance)
     return eye, look
 
 
@@ -702,20 +709,31 @@ def record_result(
 
     lo, hi = _scene_bounds(figures)
     spatial = _spatial_view(lo, hi, left, _ground_height(figures), "Source (blue) → target (orange)")
-    blueprint = _result_blueprint(spatial, target.fps)
+    blueprint = _result_blueprint(spatial, target.fps, len(names), np.asarray(result.passes))
     _record(path, False, blueprint, f"retarget {skel.prim_path or 'target'}", log)
     return path
 
 
-def _result_blueprint(spatial, fps: float):
+def _result_blueprint(spatial, fps: float, effectors: int, passes: np.ndarray):
     import rerun.blueprint as rrb
 
+    # with many effectors a legend would hide the lines; hovering a line names it
+    legend = rrb.PlotLegend(corner="RightTop", visible=effectors <= LEGEND_SERIES)
+    # the first frame may spend many more passes than the warm-started ones; keep those readable
+    later = passes[1:] if len(passes) > 1 else passes
+    passes_axis = rrb.ScalarAxis(range=(0.0, 1.15 * float(max(later.max(initial=1), 1))))
     plots = rrb.Vertical(
         rrb.Tabs(
-            rrb.TimeSeriesView(origin="/plots/position_error_mm", name="Effector position error (mm)"),
-            rrb.TimeSeriesView(origin="/plots/orientation_error_deg", name="Effector orientation error (°)"),
+            rrb.TimeSeriesView(
+                origin="/plots/position_error_mm", name="Effector position error (mm)", plot_legend=legend
+            ),
+            rrb.TimeSeriesView(
+                origin="/plots/orientation_error_deg", name="Effector orientation error (°)", plot_legend=legend
+            ),
         ),
-        rrb.TimeSeriesView(origin="/plots/passes", name="Solver passes"),
+        rrb.TimeSeriesView(
+            origin="/plots/passes", name="Solver passes", axis_y=passes_axis, plot_legend=rrb.PlotLegend(visible=False)
+        ),
         rrb.TimeSeriesView(origin="/plots/violation_deg", name="Joint-limit violation (°)"),
         row_shares=[2, 1, 1],
     )
