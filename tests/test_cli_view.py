@@ -58,3 +58,14 @@ def test_view_bad_input_one_line_exit_1_nothing_written(tmp_path):
 def test_view_needs_a_file():
     result = CliRunner().invoke(cli, ["view"])
     assert result.exit_code == 2 and "Missing argument" in result.output
+
+
+def test_view_bvh(cmu_bvh, tmp_path):
+    out = tmp_path / "cmu.rrd"
+    result = CliRunner().invoke(cli, ["view", str(cmu_bvh), "--rrd", str(out)])
+    assert result.exit_code == 0, result.output
+    rrd = Rrd(out)
+    frames, joints = rrd.temporal("world/cmu_01_01/skeleton/joints", "Points3D:positions")
+    assert len(frames) == 2752 and joints[0].size == 31 * 3
+    seconds, _ = rrd.temporal("world/cmu_01_01/skeleton/joints", "Points3D:positions", "time")
+    np.testing.assert_allclose(seconds[-1], 2751 / 120, atol=1e-6)  # 120 fps

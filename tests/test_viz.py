@@ -347,3 +347,28 @@ def test_importing_the_viz_package_does_not_import_rerun():
     code = "import sys, retarget.viz, retarget.viz.rerun_log; print('rerun' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip() == "False", done.stderr
+
+
+def test_record_result_of_a_real_retarget(tmp_path):
+    from conftest import SAMPLE_DATA
+
+    from retarget.io import load
+    from retarget.pipeline import retarget
+
+    source, target = SAMPLE_DATA / "source_walk.usda", SAMPLE_DATA / "target_character.usda"
+    if not (source.exists() and target.exists()):
+        from retarget.samples import make_samples
+
+        paths = make_samples(tmp_path / "samples")
+        source, target = paths["source_walk"], paths["target_character"]
+    result = retarget(source, target, frames=(0, 10))
+    out = rerun_log.record_result(result, tmp_path / "run.rrd", target_meshes=load(target).meshes)
+    rrd = Rrd(out)
+    frames, goals = rrd.temporal("world/target/goals/points", "Points3D:positions")
+    np.testing.assert_array_equal(frames, np.arange(10))
+    np.testing.assert_allclose(goals[9].reshape(-1, 3), result.goals.positions[9], atol=1e-6)
+    _, joints = rrd.temporal("world/target/skeleton/joints", "Points3D:positions")
+    np.testing.assert_allclose(joints[9].reshape(-1, 3), result.animation.world_positions()[9], atol=1e-5)
+    assert any(e.startswith("world/target/mesh/") for e in rrd.entities)
+    _, errors = rrd.temporal("plots/position_error_mm", "Scalars:scalars")
+    assert errors[0].shape == (len(result.effector_names),)

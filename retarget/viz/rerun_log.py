@@ -582,7 +582,9 @@ def _entity_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "_"
 
 
-def _check_rrd_path(path: Path, inputs: Sequence[str | os.PathLike] = ()) -> Path:
+def check_rrd_path(path: str | os.PathLike, inputs: Sequence[str | os.PathLike] = ()) -> Path:
+    """``path`` as a :class:`Path` if a recording can be written there (an ``.rrd`` in a writable folder,
+    not one of ``inputs``), else an :class:`OutputError`; call it before long work."""
     path = Path(path)
     if path.suffix.lower() != ".rrd":
         raise OutputError(f"{path}: a rerun recording must end in .rrd")
@@ -663,7 +665,7 @@ def record_result(
     preview mesh. The plots show per-effector position (mm) and orientation (degrees) error, solver passes
     and joint-limit violation. Written atomically.
     """
-    path = _check_rrd_path(Path(path))
+    path = check_rrd_path(Path(path))
     target = result.animation
     meshes = tuple(target_meshes) or (preview_mesh(target.skeleton),)
     figures = [
@@ -785,7 +787,7 @@ def record_files(
         raise RetargetError("no files to show")
     if rrd_path is None and not spawn:
         raise RetargetError("nowhere to show the files: give an .rrd path or spawn a viewer")
-    out = _check_rrd_path(Path(rrd_path), paths) if rrd_path is not None else None
+    out = check_rrd_path(Path(rrd_path), paths) if rrd_path is not None else None
     figures = _load_figures(paths)
     left = lateral_axis(figures[0].animation.skeleton)
     _place_side_by_side(figures, left)
