@@ -159,12 +159,14 @@ def _tilt(v, towards, degrees: float) -> np.ndarray:
 
 
 def _body_frame(skeleton: Skeleton, roles: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(up, left, forward)`` unit world vectors of the character at rest: +Y, from the right-side joints to
-    the left-side ones (level), and left x up."""
+    """``(up, left, forward)`` unit world vectors of the character at rest: +Y, from the right hip and shoulder
+    joints to the left ones (level), and left x up."""
     pos = skeleton.rest_positions()
     up = np.array([0.0, 1.0, 0.0])
     left = np.array([1.0, 0.0, 0.0])
-    sides = {side: [j for j, r in roles.items() if r[1] == side] for side in ("L", "R")}
+    # the joints where the limbs start, which sit left and right whatever the rest pose does with the limbs
+    proximal = {j: r for j, r in roles.items() if r[0] in ("hip", "clavicle", "shoulder")} or roles
+    sides = {side: [j for j, r in proximal.items() if r[1] == side] for side in ("L", "R")}
     if sides["L"] and sides["R"]:
         d = pos[sides["L"]].mean(axis=0) - pos[sides["R"]].mean(axis=0)
         d[1] = 0.0
