@@ -1,0 +1,107 @@
+"""Scalar quaternion helpers for compiled code (numba), on tuples so that nothing is allocated.
+
+Same conventions as :mod:`retarget.rotations` (which is the numpy home of these operations): ``(x, y, z, w)``
+Hamilton quaternions, active rotations, column-vector 3x3 matrices given as row-major 9-tuples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def get4(a, i):
+    """Row ``i`` of an ``(N, 4)`` array as an ``(x, y, z, w)`` tuple (no array view, so no reference count)."""
+    return a[i, 0], a[i, 1], a[i, 2], a[i, 3]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def put4(a, i, q):
+    """Write the 4-tuple ``q`` into row ``i`` of an ``(N, 4)`` array."""
+    a[i, 0], a[i, 1], a[i, 2], a[i, 3] = q[0], q[1], q[2], q[3]
+
+
+@njit(cache=True, error_model="numpy")
+def qmul(a, b):
+    """Hamilton product ``a * b`` (apply ``b`` first)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def qconj(a):
+    return -a[0], -a[1], -a[2], a[3]
+
+
+@njit(cache=True, error_model="numpy")
+def qnormalize(a):
+    """Unit quaternion with ``w >= 0``; a zero or non-finite quaternion becomes the identity."""
+    n = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3])
+    if not (n > 1e-300 and n < np.inf):
+        return 0.0, 0.0, 0.0, 1.0
+    if a[3] < 0.0:
+        n = -n
+    return a[0] / n, a[1] / n, a[2] / n, a[3] / n
+
+
+@njit(cache=True, error_model="numpy")
+def qrot(q, v):
+    """Rotate the 3-tuple ``v`` by unit quaternion ``q``."""
+    x, y, z, w = q
+    tx = 2.0 * (y * v[2] - z * v[1])
+    ty = 2.0 * (z * v[0] - x * v[2])
+    tz = 2.0 * (x * v[1] - y * v[0])
+    return (
+        v[0] + w * tx + (y * tz - z * ty),
+        v[1] + w * ty + (z * tx - x * tz),
+        v[2] + w * tz + (x * ty - y * tx),
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def qmatrix(q):
+    """The rotation matrix of unit quaternion ``q``, row-major 9-tuple."""
+    x, y, z, w = q
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    return (
+        1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+        2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+        2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy),
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def qangle(q):
+    """Rotation angle of ``q`` in radians, in ``[0, pi]``."""
+    s = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+    return 2.0 * np.arctan2(s, abs(q[3]))
+
+
+@njit(cache=True, error_model="numpy")
+def qscale_angle(q, factor, max_angle):
+    """``q`` with its angle multiplied by ``factor`` and then capped at ``max_angle`` (radians), same axis.
+
+    The factor over-relaxes (> 1) or under-relaxes (< 1) a step; the cap is the dampening clamp.
+    """
+    x, y, z, w = q
+    if w < 0.0:
+        x, y, z, w = -x, -y, -z, -w
+    s = np.sqrt(x * x + y * y + z * z)
+    if s <= 1e-300:
+        return 0.0, 0.0, 0.0, 1.0
+    angle = 2.0 * np.arctan2(s, w)
+    target = min(angle * factor, max_angle)
+    if target == angle:
+        return x, y, z, w
+    h = 0.5 * target
+    r = np.sin(h) / s
+    return x * r, y * r, z * r, np.cos(h)
