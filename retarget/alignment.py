@@ -6,7 +6,8 @@ them comparable, all computed once from the rest poses and the joint pairs ``(ta
 * a **heading** ``H``: the turn about the vertical that best lays the source's mapped joints (relative to its
   root) over the target's, so a character facing +Z drives one facing -X;
 * a **reference pose** of the target: its rest pose with every mapped bone turned to point where the matching
-  source rest bone points (after ``H``). Orientation goals are then
+  source rest bone points (after ``H``), except the feet, which keep their rest orientation (both rest poses
+  stand flat-footed, whatever the angle of the bone from ankle to toe). Orientation goals are then
   ``R_goal(t) = H R_src(t) R_src_rest^-1 H^-1 R_tgt_ref``, so bone axes never need to agree;
 * a **scale**: target leg length over source leg length, the leg length being the root joint's rest height above
   the lowest joint.
@@ -27,6 +28,9 @@ from retarget.rotations import (
     quat_rotate,
 )
 from retarget.skeleton import Skeleton
+
+FOOT_BAND = 0.15
+"""Fraction of the leg length above the lowest rest joint in which a joint counts as part of a foot."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,11 +126,20 @@ def align_rest(
 
     ref = target.rest_rotations.copy()
     mapped = set(mapping)
+    rest_world = target.rest_transforms()
+    floor_band = tgt_pos[:, 1].min() + FOOT_BAND * leg_length(target, t_root)
     for j in sorted(mapped):
         kids = _first_mapped_descendants(target, j, mapped)
         if not kids:
             continue
         world = target.forward_kinematics(target.rest_translations, ref)
+        p = target.parents[j]
+        parent_rot = matrix_to_quat(world[p, :3, :3]) if p >= 0 else matrix_to_quat(target.skeleton_to_world[:3, :3])
+        if tgt_pos[j, 1] < floor_band:
+            # a foot: both rests stand flat on the ground, whatever the bones' geometry, so it keeps its
+            # rest orientation in the world instead of copying the source foot's bone direction
+            ref[j] = quat_multiply(quat_conjugate(parent_rot), matrix_to_quat(rest_world[j, :3, :3]))
+            continue
         u = world[kids, :3, 3] - world[j, :3, 3]
         v = src_dir_pos[[mapping[c] for c in kids]] - src_dir_pos[mapping[j]]
         keep = (np.linalg.norm(u, axis=1) > 1e-6) & (np.linalg.norm(v, axis=1) > 1e-6)
@@ -139,8 +152,6 @@ def align_rest(
         turn = _kabsch(u, v, w)
         world_rot = matrix_to_quat(world[j, :3, :3])
         new_world = quat_multiply(turn, world_rot)
-        p = target.parents[j]
-        parent_rot = matrix_to_quat(world[p, :3, :3]) if p >= 0 else matrix_to_quat(target.skeleton_to_world[:3, :3])
         ref[j] = quat_multiply(quat_conjugate(parent_rot), new_world)
 
     src_leg = leg_length(source, s_root)

@@ -65,7 +65,7 @@ DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
     "thigh": (0.0, 0.5),
     "shin": (0.3, 0.5),
     "foot": (1.0, 1.0),
-    "toe": (0.0, 0.3),
+    "toe": (0.5, 0.3),
 }
 """Role (without side or chain index) -> (position_weight, orientation_weight) of its effector.
 

@@ -35,6 +35,7 @@ from retarget.skeleton import Skeleton
 
 VERSION = 1
 ROOT_MOTIONS = ("scaled", "in_place", "fixed")
+PROPORTIONS = ("chain", "uniform")
 """``scaled``: the root follows the source's path times the scale; ``in_place``: the horizontal path is removed
 (height and turns kept); ``fixed``: the root stays at its first-frame position and heading."""
 PRESETS = ("humanoid",)
@@ -82,6 +83,10 @@ class RetargetConfig:
     Attributes:
         scale: ``"auto"`` (target leg length over source leg length) or a positive factor applied to source lengths.
         root_motion: one of :data:`ROOT_MOTIONS`.
+        proportions: how position goals follow the target's proportions, one of :data:`PROPORTIONS`:
+            ``"chain"`` builds each goal from its parent effector's goal along the source's direction at the
+            target's own segment length (reachable by construction; a long-armed target keeps its reach);
+            ``"uniform"`` scales every goal's offset from the root by ``scale`` (the source's shape, scaled).
         contacts: hold a target foot still while the source foot is planted, and keep feet above the ground.
         ground: ground height in the target's world (metres, up axis), or ``None`` for the target's rest feet.
         smoothing: seconds; the standard deviation of a zero-phase Gaussian filter applied to every goal
@@ -92,6 +97,7 @@ class RetargetConfig:
 
     scale: str | float = "auto"
     root_motion: str = "scaled"
+    proportions: str = "chain"
     contacts: bool = True
     ground: float | None = None
     smoothing: float = 0.0
@@ -279,12 +285,13 @@ def _retarget(t: _Table) -> RetargetConfig:
     out = RetargetConfig(
         scale=scale,
         root_motion=t.choice("root_motion", d.root_motion, ROOT_MOTIONS),
+        proportions=t.choice("proportions", d.proportions, PROPORTIONS),
         contacts=t.boolean("contacts", d.contacts),
         ground=t.number("ground", None, -1e4, 1e4, "metres"),
         smoothing=t.number("smoothing", d.smoothing, 0.0, 60.0, "seconds"),
         root_joint=t.string("root_joint", None),
     )
-    t.finish(["scale", "root_motion", "contacts", "ground", "smoothing", "root_joint"])
+    t.finish(["scale", "root_motion", "proportions", "contacts", "ground", "smoothing", "root_joint"])
     return out
 
 
@@ -500,6 +507,7 @@ def dump_config(config: Config, header: str = "") -> str:
         "[retarget]",
         _line("scale", r.scale, '"auto" (target leg length / source leg length) or a factor'),
         _line("root_motion", r.root_motion, " | ".join(ROOT_MOTIONS)),
+        _line("proportions", r.proportions, "chain: target segment lengths | uniform: the source's shape scaled"),
         _line("contacts", r.contacts, "hold planted feet still, keep feet above the ground"),
         _line("ground", r.ground, "metres, target up axis; unset: the target's rest feet"),
         _line("smoothing", r.smoothing, "seconds: Gaussian filter width on the goals; 0 = off"),

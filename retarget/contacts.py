@@ -8,19 +8,20 @@ percentile height over the clip, so an ankle and a toe each have their own) and 
 relative to the leg length, with hysteresis: contact starts below the ``enter`` thresholds and lasts until a
 value passes the looser ``exit`` ones; contacts and gaps shorter than ``MIN_FRAMES`` are dropped.
 
-**On the target.** While in contact, the foot goal is held where it planted, at the joint's rest height above
-the ground; the hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor slides.
-Whatever the contact state, a foot goal never goes below its rest height above the ground.
+**On the target.** A foot goal's height is measured from the ground (:func:`foot_heights`). While in contact,
+the goal is held where it planted on the ground plane (its height still follows the source, so a heel can
+rise about a planted toe); the hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor
+slides. Whatever the contact state, a foot goal never goes below its rest height above the ground, and the
+pipeline lifts the root on a frame where the solved foot still ends below it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from retarget.alignment import FOOT_BAND
 from retarget.rotations import quat_continuous, quat_normalize
 
-FOOT_BAND = 0.15
-"""Fraction of the leg length, from the floor, in which a source joint counts as part of a foot."""
 ENTER_HEIGHT, EXIT_HEIGHT = 0.05, 0.08
 """Height above the joint's floor level, in leg lengths, to enter and to leave a contact."""
 ENTER_SPEED, EXIT_SPEED = 0.35, 0.6
@@ -126,6 +127,26 @@ def _hold_weights(contact: np.ndarray, blend: int) -> tuple[np.ndarray, np.ndarr
     return weight, anchor
 
 
+def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_floor: float) -> np.ndarray:
+    """Foot goals whose height is measured from the ground, not from the hips.
+
+    A foot joint's goal height is the target joint's rest clearance above its ground plus the source joint's
+    height above its own rest clearance (scaled): when the source foot stands on its floor, the target foot stands
+    on the target's ground, whatever the two skeletons' ankle heights and foot lengths.
+    """
+    feet = foot_effectors(retargeter)
+    out = pos_goal.copy()
+    if not feet:
+        return out
+    tgt_rest, src_rest = retargeter.target.rest_positions(), retargeter.source.rest_positions()
+    tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
+    tgt_clear = tgt_rest[tj, 1] - tgt_rest[:, 1].min()
+    src_clear = src_rest[sj, 1] - src_rest[:, 1].min()
+    lift = src_pos[:, sj, 1] - source_floor - src_clear
+    out[:, feet, 1] = retargeter.ground_height() + tgt_clear + retargeter.alignment.scale * lift
+    return out
+
+
 def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hold foot goals still during source contacts and keep them above the ground.
 
@@ -151,8 +172,10 @@ def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> t
         floor = ground + baseline[k]
         free = out[:, k].copy()
         weight, anchor = _hold_weights(contact[:, k], blend)
+        # hold where it planted on the ground plane; the height follows the source, so a heel can rise
+        # about a planted toe, and is only kept off the ground
         held = free[np.maximum(anchor, 0)].copy()
-        held[:, 1] = floor
+        held[:, 1] = free[:, 1]
         w = weight[:, None]
         out[:, k] = (1.0 - w) * free + w * held
         out[:, k, 1] = np.maximum(out[:, k, 1], floor)

@@ -180,9 +180,8 @@ class Retargeter:
         t_root = self.target_joints[self.root_effector]
         # horizontally the root moves from its rest place; vertically its height above the floor is scaled
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest[s_root, :3, 3]))
-        disp[:, 1] = (
-            self.ground_height() + a.scale * (src_pos[:, s_root, 1] - source_floor(src_pos)) - ref_pos[t_root, 1]
-        )
+        floor = source_floor(src_pos)
+        disp[:, 1] = self.ground_height() + a.scale * (src_pos[:, s_root, 1] - floor) - ref_pos[t_root, 1]
         mode = self.config.retarget.root_motion
         if mode == "in_place":
             disp[:, [0, 2]] = 0.0
@@ -191,10 +190,16 @@ class Retargeter:
         elif mode != "scaled":
             raise ConfigError(self.config.path, "retarget.root_motion", f"must be one of {ROOT_MOTIONS}")
         root_goal = ref_pos[t_root] + disp
-        pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
+        if self.config.retarget.proportions == "chain":
+            pos_goal = self._chain_goals(src_pos, root_goal)
+        else:
+            pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
         offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
         pos_goal = pos_goal + quat_rotate(rot_goal, offsets)
 
+        from retarget.contacts import foot_heights
+
+        pos_goal = foot_heights(self, src_pos, pos_goal, floor)
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, clip, src_pos, pos_goal)
@@ -205,6 +210,33 @@ class Retargeter:
 
         init = self._copy_rotations(rot_goal)
         return Goals(pos_goal, rot_goal, init, root_goal, contact)
+
+    def _chain_goals(self, src_pos: np.ndarray, root_goal: np.ndarray) -> np.ndarray:
+        """Position goals built outward from the root's: each effector's goal is its parent effector's plus the
+        source's offset between the two joints, at the target's rest distance between them.
+
+        The parent effector is the nearest effector joint above (or the root effector). Effectors are visited
+        parents first, so one pass over the effectors, each vectorised over frames, builds the tree.
+        """
+        tgt, src = self.target, self.source
+        t_rest, s_rest = tgt.rest_positions(), src.rest_positions()
+        t_idx, s_idx = self.target_joints, self.source_joints
+        e_root = self.root_effector
+        first = {}
+        for e, j in enumerate(t_idx):
+            first.setdefault(int(j), e)
+        out = np.empty((len(root_goal), len(t_idx), 3))
+        for e in np.argsort(tgt.depth[t_idx], kind="stable"):
+            if e == e_root or t_idx[e] == t_idx[e_root]:
+                out[:, e] = root_goal + self.alignment.scale * (src_pos[:, s_idx[e]] - src_pos[:, s_idx[e_root]])
+                continue
+            chain = tgt.chain(int(t_idx[e]))[1:]
+            parent = next((first[j] for j in chain if j in first), e_root)
+            d_src = np.linalg.norm(s_rest[s_idx[e]] - s_rest[s_idx[parent]])
+            d_tgt = np.linalg.norm(t_rest[t_idx[e]] - t_rest[t_idx[parent]])
+            k = d_tgt / d_src if d_src > 1e-6 else self.alignment.scale
+            out[:, e] = out[:, parent] + k * (src_pos[:, s_idx[e]] - src_pos[:, s_idx[parent]])
+        return out
 
     def _copy_rotations(self, rot_goal: np.ndarray) -> np.ndarray:
         """Target local rotations whose mapped joints take their goal's world rotation (a direct copy)."""
@@ -274,6 +306,8 @@ class Retargeter:
             if progress is not None:
                 progress(done, f)
         solve_seconds = time.perf_counter() - solve_started
+        if self.config.retarget.contacts:
+            translations = self._keep_feet_above_ground(rotations, translations)
         rotations = quat_continuous(rotations, axis=0)
         out = Animation(tgt, translations, rotations, clip.time_codes, clip.time_codes_per_second)
         from retarget.constraints.compiled import violation_deg
@@ -284,6 +318,23 @@ class Retargeter:
         report = build_report(self, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation,
                       self.effector_names)  # fmt: skip
+
+    def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+        """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""
+        from retarget.contacts import foot_effectors
+
+        feet = self.target_joints[foot_effectors(self)]
+        if not len(feet):
+            return translations
+        tgt = self.target
+        world = tgt.forward_kinematics(translations, rotations)
+        depth = np.maximum(self.ground_height() - world[:, feet, 1, 3].min(axis=1), 0.0)  # (F,) metres
+        if not np.any(depth > 0):
+            return translations
+        up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
+        out = translations.copy()
+        out[:, tgt.parents < 0] += depth[:, None, None] * up_in_skeleton
+        return out
 
     def _root_start(self, goals: Goals, rotations: np.ndarray) -> np.ndarray:
         """Root local translation putting the root effector's joint on its first goal."""
