@@ -9,10 +9,11 @@ relative to the leg length, with hysteresis: contact starts below the ``enter`` 
 value passes the looser ``exit`` ones; contacts and gaps shorter than ``MIN_FRAMES`` are dropped.
 
 **On the target.** A foot goal's height is measured from the ground (:func:`foot_heights`). While in contact,
-the goal is held where it planted on the ground plane (its height still follows the source, so a heel can
-rise about a planted toe); the hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor
-slides. Whatever the contact state, a foot goal never goes below its rest height above the ground, and the
-pipeline lifts the root on a frame where the solved foot still ends below it.
+the goal's horizontal motion loses ``SLIDE_SPEED``: a planted foot that creeps stays where it planted, while a
+foot that rolls over its heel or toe still follows the source (:func:`held_track`); its height always follows
+the source. The hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor slides.
+Whatever the contact state, a foot goal never goes below its rest height above the ground, and the pipeline
+lifts the root on a frame where the solved foot still ends below it.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ MIN_FRAMES = 3
 SPEED_SMOOTHING = 0.02
 """Seconds: standard deviation of the Gaussian applied to foot tracks before measuring their speed."""
 BLEND_SECONDS = 0.12
+SLIDE_SPEED = 0.05
+"""Leg lengths per second: horizontal foot motion during a contact slower than this is removed as sliding."""
 
 
 def foot_effectors(retargeter) -> list[int]:
@@ -107,24 +110,35 @@ def source_contacts(retargeter, clip) -> np.ndarray:
     return out
 
 
-def _hold_weights(contact: np.ndarray, blend: int) -> tuple[np.ndarray, np.ndarray]:
-    """Blend weight (0 free, 1 held) and the index of the contact's first frame, per frame (``(F,)``)."""
-    f = len(contact)
+def held_track(free: np.ndarray, contact: np.ndarray, blend: int, slide: float) -> np.ndarray:
+    """A foot goal track ``(F, 3)`` with its horizontal slide removed during contacts.
+
+    Inside a contact the goal moves by the free goal's horizontal step shrunk by ``slide`` (metres per frame):
+    creep and capture noise slower than that are removed, a real roll of the foot is still followed. Around
+    each contact the result blends into and out of the free track over ``blend`` frames (smoothstep). The
+    height is always the free goal's.
+    """
+    f = len(free)
+    out = free.copy()
     weight = np.zeros(f)
-    anchor = np.full(f, -1)
-    ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # smoothstep, 0 -> 1
+    held = free.copy()
+    ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 0 -> 1
     for s, e in _runs(contact):
+        step = np.diff(free[s:e, [0, 2]], axis=0)
+        size = np.linalg.norm(step, axis=-1, keepdims=True)
+        shrunk = step * np.maximum(size - slide, 0.0) / np.maximum(size, 1e-12)
+        held[s:e, [0, 2]] = free[s, [0, 2]] + np.concatenate([np.zeros((1, 2)), np.cumsum(shrunk, axis=0)])
         weight[s:e] = 1.0
-        anchor[s:e] = s
         before = np.arange(max(0, s - blend), s)
-        w_in = ramp[len(ramp) - len(before) :]
-        take = w_in > weight[before]
-        weight[before[take]], anchor[before[take]] = w_in[take], s
         after = np.arange(e, min(f, e + blend))
-        w_out = ramp[::-1][: len(after)]
-        take = w_out > weight[after]
-        weight[after[take]], anchor[after[take]] = w_out[take], s
-    return weight, anchor
+        for frames, w, edge in ((before, ramp[len(ramp) - len(before) :], s), (after, ramp[::-1][: len(after)], e - 1)):
+            take = w > weight[frames]
+            weight[frames[take]] = w[take]
+            held[frames[take], 0] = held[edge, 0]
+            held[frames[take], 2] = held[edge, 2]
+    w = weight[:, None]
+    out[:, [0, 2]] = (1.0 - w) * free[:, [0, 2]] + w * held[:, [0, 2]]
+    return out
 
 
 def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_floor: float) -> np.ndarray:
@@ -168,17 +182,10 @@ def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> t
     rest = retargeter.target.rest_positions()
     baseline = rest[retargeter.target_joints, 1] - rest[:, 1].min()
     blend = max(1, int(round(BLEND_SECONDS * clip.fps)))
+    slide = SLIDE_SPEED * retargeter.alignment.target_leg_length / clip.fps
     for k in feet:
-        floor = ground + baseline[k]
-        free = out[:, k].copy()
-        weight, anchor = _hold_weights(contact[:, k], blend)
-        # hold where it planted on the ground plane; the height follows the source, so a heel can rise
-        # about a planted toe, and is only kept off the ground
-        held = free[np.maximum(anchor, 0)].copy()
-        held[:, 1] = free[:, 1]
-        w = weight[:, None]
-        out[:, k] = (1.0 - w) * free + w * held
-        out[:, k, 1] = np.maximum(out[:, k, 1], floor)
+        out[:, k] = held_track(out[:, k], contact[:, k], blend, slide)
+        out[:, k, 1] = np.maximum(out[:, k, 1], ground + baseline[k])
     return out, contact
 
 

@@ -216,7 +216,9 @@ class Retargeter:
         source's offset between the two joints, at the target's rest distance between them.
 
         The parent effector is the nearest effector joint above (or the root effector). Effectors are visited
-        parents first, so one pass over the effectors, each vectorised over frames, builds the tree.
+        parents first, so one pass over the effectors, each vectorised over frames, builds the tree. The legs
+        are the exception: ``scale`` is their own length ratio, so their goals are the source's offsets from the
+        root, scaled, which keeps the stride and the contacts of the source.
         """
         tgt, src = self.target, self.source
         t_rest, s_rest = tgt.rest_positions(), src.rest_positions()
@@ -226,8 +228,9 @@ class Retargeter:
         for e, j in enumerate(t_idx):
             first.setdefault(int(j), e)
         out = np.empty((len(root_goal), len(t_idx), 3))
+        legs = self._leg_effectors()
         for e in np.argsort(tgt.depth[t_idx], kind="stable"):
-            if e == e_root or t_idx[e] == t_idx[e_root]:
+            if e == e_root or t_idx[e] == t_idx[e_root] or e in legs:
                 out[:, e] = root_goal + self.alignment.scale * (src_pos[:, s_idx[e]] - src_pos[:, s_idx[e_root]])
                 continue
             chain = tgt.chain(int(t_idx[e]))[1:]
@@ -237,6 +240,17 @@ class Retargeter:
             k = d_tgt / d_src if d_src > 1e-6 else self.alignment.scale
             out[:, e] = out[:, parent] + k * (src_pos[:, s_idx[e]] - src_pos[:, s_idx[parent]])
         return out
+
+    def _leg_effectors(self) -> set[int]:
+        """Effectors on the chains from the root effector's joint down to the feet."""
+        from retarget.contacts import foot_effectors
+
+        root_joint = int(self.target_joints[self.root_effector])
+        chain_joints: set[int] = set()
+        for k in foot_effectors(self):
+            chain = self.target.chain(int(self.target_joints[k]), root_joint)
+            chain_joints.update(j for j in chain if j != root_joint)
+        return {e for e, j in enumerate(self.target_joints) if int(j) in chain_joints}
 
     def _copy_rotations(self, rot_goal: np.ndarray) -> np.ndarray:
         """Target local rotations whose mapped joints take their goal's world rotation (a direct copy)."""

@@ -47,7 +47,7 @@ def skeletons() -> tuple[Skeleton, Skeleton]:
         ("version = 1\nfoo = 1\n", "foo", "unknown key at the top level; allowed: version, source, target"),
         ("version = 1\n[effectors]\n", "effectors", "did you mean effector?"),
         ("version = 1\n[solver]\nitertions = 3\n", "solver.itertions", "did you mean iterations?"),
-        ("version = 1\n[retarget]\nroot = 'pelvis'\n", "retarget.root", "allowed: scale, root_motion, contacts"),
+        ("version = 1\n[retarget]\nroot = 'pelvis'\n", "retarget.root", "allowed: scale, root_motion, proportions"),
         ("version = 1\n[source]\nprim = '/A'\n", "source.prim", "allowed: skeleton"),
         (f"version = 1\n{EFFECTOR}\n{EFFECTOR}weight = 2\n", "effector[2].weight", "allowed: target, source"),
     ],
@@ -216,7 +216,7 @@ def test_defaults():
     config = load_config_text("version = 1\n")
     assert config == Config.default()
     assert config.solver == SolverConfig(20, 200, 1e-5, 5.0, True)
-    assert config.retarget == RetargetConfig("auto", "scaled", True, None, 0.0, None)
+    assert config.retarget == RetargetConfig("auto", "scaled", "chain", True, None, 0.0, None)
     assert config.effectors == () and config.constraints == {} and config.preset is None
     e = EffectorConfig("a", "b")
     assert (e.position_weight, e.orientation_weights, e.depth_falloff, e.offset) == (1.0, (1, 1, 1), 1.0, (0, 0, 0))

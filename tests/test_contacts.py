@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from retarget.contacts import _hold_weights, detect_contacts, smooth_goals
+from retarget.contacts import detect_contacts, held_track, smooth_goals
 from retarget.rotations import quat_from_axis_angle
 
 
@@ -39,13 +39,22 @@ def test_hysteresis_keeps_noisy_contacts_whole():
     assert contact[truth].mean() > 0.9
 
 
-def test_hold_weights_blend_in_and_out():
-    contact = np.zeros(30, bool)
-    contact[10:20] = True
-    w, anchor = _hold_weights(contact, 4)
-    assert np.all(w[10:20] == 1) and np.all(anchor[10:20] == 10)
-    assert np.all(np.diff(w[5:11]) >= 0) and np.all(np.diff(w[19:25]) <= 0)
-    assert w[5] == 0 and w[24] == 0 and 0 < w[8] < 1
+def test_held_track_removes_creep_follows_rolls_and_blends():
+    f = 60
+    free = np.zeros((f, 3))
+    free[:, 0] = 0.001 * np.arange(f)  # creeping 1 mm per frame
+    free[40:50, 0] += 0.02 * np.arange(10)  # then a real 2 cm/frame move inside the contact
+    free[50:, 0] += 0.2
+    free[:, 1] = np.linspace(0, 0.1, f)
+    contact = np.zeros(f, bool)
+    contact[10:50] = True
+    out = held_track(free, contact, blend=4, slide=0.002)
+    np.testing.assert_array_equal(out[:, 1], free[:, 1])  # heights untouched
+    np.testing.assert_allclose(out[10:40, 0], free[10, 0])  # creep removed: still
+    np.testing.assert_allclose(np.diff(out[40:50, 0]), 0.019, atol=1e-12)  # the roll followed, less the slide
+    np.testing.assert_array_equal(out[:6, 0], free[:6, 0])  # free before the blend-in
+    np.testing.assert_array_equal(out[54:, 0], free[54:, 0])  # and after the blend-out
+    assert np.all(np.abs(np.diff(out[:, 0], n=2)) < 0.03)  # no pops
 
 
 def test_smoothing_filters_noise_but_not_held_goals():
