@@ -42,14 +42,24 @@ from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_js
 @click.option("--source-skeleton", default=None, help="Source Skeleton prim path, when the file has several.")
 @click.option("--target-skeleton", default=None, help="Target Skeleton prim path, when the file has several.")
 @click.option("--force", is_flag=True, help="Overwrite OUT (and the --rrd/--report files) if they exist.")
+@click.option("--axes", is_flag=True, help="Show joint axes in the --rrd recording.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-def command(source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, quiet) -> None:
+def command(
+    source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, axes, quiet
+) -> None:
     """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT."""
     from retarget.pipeline import retarget_files
 
     for path in (out, rrd, report):
         if path is not None and path.exists() and not force:
             raise click.ClickException(f"{path}: exists (use --force to overwrite)")
+    inputs = tuple(p for p in (source, target, config) if p is not None)
+    if rrd is not None:
+        from retarget.viz.rerun_log import check_rrd_path
+
+        check_rrd_path(rrd, inputs)
+    if report is not None and any(report.resolve() == Path(p).resolve() for p in inputs):
+        raise click.ClickException(f"{report}: refusing to overwrite an input file")
     progress = None if quiet else progress_printer("retargeting")
     result = retarget_files(
         source, target, out, config=config, frames=frames, progress=progress,
@@ -60,7 +70,7 @@ def command(source, target, out, config, rrd, report, frames, source_skeleton, t
     if rrd is not None:
         from retarget.viz.rerun_log import record_result
 
-        record_result(result, rrd, target_meshes=result.target_meshes)
+        record_result(result, rrd, target_meshes=result.target_meshes, show_axes=axes)
     if not quiet:
         for line in summary_lines(result.report):
             click.echo(line)

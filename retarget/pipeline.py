@@ -71,6 +71,9 @@ class Result:
         orientation_error: ``(F, E)`` degrees.
         passes: ``(F,)`` solver passes used per frame.
         violation: ``(F, J)`` degrees outside the joint limits (0 inside).
+        reached_positions: ``(F, E, 3)`` world positions the effector points reached.
+        ground: the ground's height in the target world, metres.
+        target_meshes: the target file's skinned meshes (empty when given a :class:`Skeleton`).
     """
 
     animation: Animation
@@ -82,6 +85,8 @@ class Result:
     orientation_error: np.ndarray
     passes: np.ndarray
     violation: np.ndarray
+    reached_positions: np.ndarray
+    ground: float
     effector_names: tuple[str, ...] = field(default=())
     target_meshes: tuple = field(default=())
 
@@ -330,8 +335,11 @@ class Retargeter:
         violation = violation_deg(self.constraint_kinds, self.constraint_params, rotations)
         seconds = time.perf_counter() - started
         report = build_report(self, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds)
-        return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation,
-                      self.effector_names)  # fmt: skip
+        world = out.world_transforms()[:, self.target_joints]
+        offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
+        reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), offsets)
+        return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,
+                      self.ground_height(), self.effector_names)  # fmt: skip
 
     def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""

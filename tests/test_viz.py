@@ -254,7 +254,8 @@ def make_result(frames: int = FRAMES):
     report = {"effectors": [{"name": n, "target": n, "source": n} for n in names]}
     return Result(target, report, goals, source, alignment, rng.random((frames, len(names))) * 0.02,
                   rng.random((frames, len(names))) * 5.0, np.arange(frames) % 4 + 1,
-                  np.where(np.arange(target_skel.num_joints) == 4, 2.0, 0.0) * np.ones((frames, 1)), names)  # fmt: skip
+                  np.where(np.arange(target_skel.num_joints) == 4, 2.0, 0.0) * np.ones((frames, 1)), reached,
+                  float(target_skel.rest_positions()[:, 1].min()), names)  # fmt: skip
 
 
 def test_record_result_logs_source_target_goals_and_plots(tmp_path):

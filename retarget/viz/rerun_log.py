@@ -648,10 +648,8 @@ def _record(rrd_path: Path | None, spawn: bool, blueprint, name: str, log) -> No
 
 
 def reached_positions(result) -> np.ndarray:
-    """``(F, E, 3)`` world positions of the target joints the effectors pull, as solved."""
-    skel = result.animation.skeleton
-    joints = [skel.index(e["target"]) for e in result.report["effectors"]]
-    return result.animation.world_positions()[:, joints]
+    """``(F, E, 3)`` world positions the effector points reached, as solved (offsets included)."""
+    return result.reached_positions
 
 
 def record_result(
