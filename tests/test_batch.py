@@ -1,0 +1,91 @@
+"""`retarget batch` and `retarget.batch`: many clips, parallel workers, failures isolated, resumable, Dask."""
+
+import json
+import shutil
+
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLE_DATA
+
+from cli.main import cli
+from retarget.batching import batch, find_clips, output_names
+from retarget.errors import InputFileError
+from retarget.io import usd
+
+SOURCE = SAMPLE_DATA / "source_walk.usda"
+ROBOT = SAMPLE_DATA / "target_robot.usda"
+
+
+@pytest.fixture
+def library(tmp_path):
+    """Three good clips (one BVH-free folder, one nested) and one broken file."""
+    lib = tmp_path / "lib"
+    (lib / "nested").mkdir(parents=True)
+    shutil.copy(SOURCE, lib / "walk_a.usda")
+    shutil.copy(SOURCE, lib / "nested" / "walk_b.usda")
+    shutil.copy(SOURCE, lib / "nested" / "walk_a.usda")  # same name as the other walk_a
+    (lib / "broken.usda").write_text("not usd")
+    return lib
+
+
+def test_find_clips_and_unique_names(library, tmp_path):
+    clips = find_clips([library])
+    assert len(clips) == 4
+    names = [p.name for p in output_names(clips, tmp_path / "out", ".usdc")]
+    assert len(set(names)) == 4 and "walk_b.usdc" in names
+    assert sorted(n for n in names if "walk_a" in n) == ["lib__walk_a.usdc", "nested__walk_a.usdc"]
+    assert find_clips([str(library / "**" / "walk_*.usda")]) == sorted(
+        find_clips([str(library / "**" / "walk_*.usda")])
+    )
+    with pytest.raises(InputFileError, match="no such file"):
+        find_clips([library / "missing.usda"])
+
+
+def test_batch_two_workers_isolates_failures_and_resumes(library, tmp_path):
+    out = tmp_path / "out"
+    seen = []
+    result = batch([library], ROBOT, out, jobs=2, progress=lambda d, n, c: seen.append((d, n, c.status)))
+    assert result.counts() == {"ok": 3, "failed": 1, "skipped": 0}
+    assert [d for d, _, _ in seen] == [1, 2, 3, 4] and all(n == 4 for _, n, _ in seen)
+    (bad,) = result.failed
+    assert "broken.usda" in bad.source and "not a readable USD file" in bad.error
+    for clip in result.clips:
+        if clip.status == "ok":
+            assert clip.frames == 151 and clip.position_error_mm_mean > 0
+            assert usd.read_animation(clip.output).num_frames == 151
+    assert not any(p.name.startswith(".") for p in out.iterdir())  # no partial files
+    again = batch([library], ROBOT, out, jobs=1, skip_existing=True)
+    assert again.counts() == {"ok": 0, "failed": 1, "skipped": 3}
+
+
+def test_batch_cli_summary_and_exit_code(library, tmp_path):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, ["batch", str(library / "walk_a.usda"), str(library / "broken.usda"),
+                                      "--target", str(ROBOT), "--out-dir", str(out), "--jobs", "1"])  # fmt: skip
+    assert result.exit_code == 1
+    assert "1 retargeted, 0 skipped, 1 failed" in result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] == 1 and summary["failed"] == 1 and len(summary["clips"]) == 2
+    csv = (out / "summary.csv").read_text().splitlines()
+    assert csv[0].startswith("source,output,status") and len(csv) == 3
+    ok = CliRunner().invoke(cli, ["batch", str(library / "walk_a.usda"), "--target", str(ROBOT),
+                                  "--out-dir", str(out), "--skip-existing"])  # fmt: skip
+    assert ok.exit_code == 0 and "0 retargeted, 1 skipped" in ok.output
+
+
+def test_batch_bad_target_or_config_fails_before_work(library, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("version = 2\n")
+    result = CliRunner().invoke(cli, ["batch", str(library), "--target", str(ROBOT), "-c", str(bad),
+                                      "--out-dir", str(tmp_path / "out")])  # fmt: skip
+    assert result.exit_code == 1 and "version" in result.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_batch_on_a_dask_local_cluster(library, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        result = batch([library / "walk_a.usda", library / "broken.usda"], ROBOT, tmp_path / "out",
+                       scheduler=cl.scheduler_address)  # fmt: skip
+    assert result.counts() == {"ok": 1, "failed": 1, "skipped": 0}
+    assert usd.read_animation(result.clips[0].output).num_frames == 151
