@@ -20,12 +20,13 @@ from retarget.constraints.compiled import (
     rectify,
     rectify_all,
     rectify_into,
+    rectify_quat,
     violation,
 )
 from retarget.constraints.frames import bone_directions, joint_frames
 from retarget.constraints.hinge import pack_hinge
 from retarget.constraints.kusudama import pack_swing_twist
-from retarget.constraints.twist import clamp_angle, twist_angle
+from retarget.constraints.twist import twist_of
 from retarget.errors import ConfigError
 from retarget.rotations import (
     quat_between,
@@ -78,7 +79,6 @@ def twist_row(lo, hi, rest=IDENTITY, bone=Y):
     ],
 )
 def test_twist_goes_to_the_nearer_end_round_the_circle(lo, hi, angle, expected):
-    assert np.isclose(np.degrees(clamp_angle(np.radians(angle), np.radians(lo), np.radians(hi))), expected)
     out = rectify(KIND_TWIST, twist_row(lo, hi), rot(Y, angle))
     assert np.degrees(angle_between(out, rot(Y, expected))) < 1e-9
 
@@ -93,9 +93,13 @@ def test_twist_leaves_the_swing_alone():
         before = quat_rotate(quat_multiply(quat_conjugate(r0), q), b)
         after = quat_rotate(quat_multiply(quat_conjugate(r0), out), b)
         assert np.allclose(before, after, atol=1e-12)
-        swing = quat_between(b, after)
-        tw = np.degrees(twist_angle(quat_multiply(quat_conjugate(swing), quat_multiply(quat_conjugate(r0), out)), b))
+        tw = np.degrees(twist_of(row, quat_multiply(quat_conjugate(r0), out), after))
         assert -20 - 1e-9 <= tw <= 35 + 1e-9
+        # the plain swing-twist decomposition agrees, the reference axis being the bone axis
+        swing = quat_between(b, after)
+        plain = quat_multiply(quat_conjugate(swing), quat_multiply(quat_conjugate(r0), out))
+        plain_deg = (np.degrees(2 * np.arctan2(plain[:3] @ b, plain[3])) + 180.0) % 360.0 - 180.0
+        assert np.isclose(plain_deg, tw, atol=1e-6)
 
 
 def test_twist_of_a_swung_bone_is_measured_from_the_reference_axis():
@@ -335,3 +339,15 @@ def test_pack_constraints_checks_joints():
         pack_constraints(arm(), {9: Twist(-10, 10)})
     with pytest.raises(ConfigError, match="constraints.elbow"):
         pack_constraints(arm(), {2: Kusudama((Cone((1, 0, 0), 10),), (-5, 5), twist_axis=(-1, 0, 0))})
+
+
+def test_the_tuple_form_matches_and_rows_of_another_layout_are_refused():
+    row = pack_cone(IDENTITY, Y, Y, np.radians(20), (-10, 10))
+    q = quat_multiply(rot(Y, 30), rot(X, 50))
+    out, changed = rectify_quat(KIND_CONE, row, tuple(q))
+    assert changed and np.allclose(out, rectify(KIND_CONE, row, q))
+    assert rectify_quat(KIND_CONE, row, out) == (out, False)
+    stale = row.copy()
+    stale[-1] = 1.0
+    with pytest.raises(ValueError, match="another layout"):
+        rectify(KIND_CONE, stale, q)

@@ -35,8 +35,10 @@ from retarget.constraints.layout import (
     KIND_KUSUDAMA,
     KIND_NONE,
     KIND_TWIST,
+    LAYOUT_VERSION,
     N_CONES,
     PARAM_WIDTH,
+    VERSION,
 )
 from retarget.constraints.twist import twist_clamp
 
@@ -51,13 +53,14 @@ __all__ = [
     "rectify",
     "rectify_into",
     "rectify_pose",
+    "rectify_quat",
     "violation",
     "violation_deg",
     "violations",
 ]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rectify_rest(kind, row, r):
     """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
     if kind == KIND_HINGE:
@@ -77,31 +80,32 @@ def _rectify_rest(kind, row, r):
 
 
 @njit(cache=True)
-def _judge(kind, row, q):
+def rectify_quat(kind, row, q):
+    """``(q', changed)`` for a local rotation given as an xyzw 4-tuple: the nearest allowed one, as a unit
+    4-tuple in the hemisphere of ``q``, and whether it differs from ``q``. Allocates nothing: the form for
+    compiled callers (the kernels are inlined here, once)."""
+    if kind == KIND_NONE:
+        return q, False
+    if row[VERSION] != LAYOUT_VERSION:
+        raise ValueError("constraint row of another layout: repack it, or clear a stale numba cache")
     r0 = quat(row, 0)
-    r = qnormalize(qmul(qconj(r0), (q[0], q[1], q[2], q[3])))
+    r = qnormalize(qmul(qconj(r0), q))
     fixed, changed = _rectify_rest(kind, row, r)
-    return r0, r, fixed, changed
+    if not changed:
+        return q, False
+    o = qnormalize(qmul(r0, fixed))
+    if o[0] * q[0] + o[1] * q[1] + o[2] * q[2] + o[3] * q[3] < 0.0:
+        o = (-o[0], -o[1], -o[2], -o[3])
+    return o, True
 
 
 @njit(cache=True)
 def rectify_into(kind, row, q, out):
     """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
     differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``."""
-    if kind == KIND_NONE:
-        for i in range(4):
-            out[i] = q[i]
-        return False
-    r0, _, fixed, changed = _judge(kind, row, q)
-    if not changed:
-        for i in range(4):
-            out[i] = q[i]
-        return False
-    o = qnormalize(qmul(r0, fixed))
-    sign = 1.0 if o[0] * q[0] + o[1] * q[1] + o[2] * q[2] + o[3] * q[3] >= 0.0 else -1.0
-    for i in range(4):
-        out[i] = sign * o[i]
-    return True
+    o, changed = rectify_quat(kind, row, (q[0], q[1], q[2], q[3]))
+    out[0], out[1], out[2], out[3] = o
+    return changed
 
 
 @njit(cache=True)
@@ -116,12 +120,9 @@ def rectify(kind, row, q):
 def violation(kind, row, q):
     """Angle in radians by which local rotation ``q`` lies outside the joint's limits (0 inside): the angle of
     the rotation from ``q`` to ``rectify(q)``."""
-    if kind == KIND_NONE:
-        return 0.0
-    _, r, fixed, changed = _judge(kind, row, q)
-    if not changed:
-        return 0.0
-    return angle_between(r, fixed)
+    qt = qnormalize((q[0], q[1], q[2], q[3]))
+    o, changed = rectify_quat(kind, row, qt)
+    return angle_between(qt, o) if changed else 0.0
 
 
 @njit(cache=True)

@@ -21,37 +21,31 @@ from numba import njit
 
 from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
-from retarget.constraints.layout import HINGE_AXIS, HINGE_MAX, HINGE_MIN, KIND_HINGE, PARAM_WIDTH
-from retarget.constraints.twist import check_range, clamp_angle, in_range
+from retarget.constraints.layout import HINGE_AXIS, HINGE_HALVES, HINGE_MAX, HINGE_MIN, KIND_HINGE, new_row
+from retarget.constraints.twist import check_range, limit_half_angle, write_halves
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hinge_project(row, r):
     """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
     ax, ay, az = row[HINGE_AXIS], row[HINGE_AXIS + 1], row[HINGE_AXIS + 2]
     x, y, z, w = r
-    if w < 0.0:
-        x, y, z, w = -x, -y, -z, -w
     p = x * ax + y * ay + z * az
-    theta = 2.0 * np.arctan2(p, w)
-    lo, hi = row[HINGE_MIN], row[HINGE_MAX]
-    inside = in_range(theta, lo, hi)
+    inside, s, c = limit_half_angle(p, w, row, HINGE_HALVES)
     sx, sy, sz = x - p * ax, y - p * ay, z - p * az
     if inside and sx * sx + sy * sy + sz * sz < 1e-24:
         return r, False
-    clamped = theta if inside else clamp_angle(theta, lo, hi)
-    h = 0.5 * clamped
-    s = np.sin(h)
-    return (ax * s, ay * s, az * s, np.cos(h)), True
+    return (ax * s, ay * s, az * s, c), True
 
 
 def pack_hinge(rest_rotation, bone_axis, axis, min_rad: float, max_rad: float) -> np.ndarray:
     """A ``KIND_HINGE`` row; ``axis`` in the joint's rest frame."""
-    row = np.zeros(PARAM_WIDTH)
+    row = new_row()
     row[0:4] = rest_rotation
     row[4:7] = np.asarray(bone_axis, float) / np.linalg.norm(bone_axis)
     row[HINGE_AXIS : HINGE_AXIS + 3] = np.asarray(axis, float) / np.linalg.norm(axis)
     row[HINGE_MIN], row[HINGE_MAX] = min_rad, max_rad
+    write_halves(row, HINGE_HALVES, min_rad, max_rad)
     return row
 
 

@@ -49,9 +49,9 @@ from retarget.constraints.layout import (
     N_CONES,
     PAIR_STRIDE,
     PAIRS,
-    PARAM_WIDTH,
     SIDE,
     SIDE_STRIDE,
+    new_row,
 )
 from retarget.constraints.twist import check_range, write_twist
 
@@ -59,7 +59,7 @@ _EPS = 1e-12
 """Slack in cosine space that counts a direction on the boundary as inside, so rectify is idempotent."""
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def swing_nearest(row, x):
     """``(inside, y)`` for unit bone direction ``x`` (rest frame): whether the row's cones allow it, and the
     nearest allowed direction (``x`` itself when inside)."""
@@ -230,7 +230,7 @@ def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg
     n = len(directions)
     if n > MAX_CONES:
         raise ValueError(f"at most {MAX_CONES} cones, got {n}")
-    row = np.zeros(PARAM_WIDTH)
+    row = new_row()
     row[0:4] = rest_rotation
     row[4:7] = _unit(bone_axis)
     row[N_CONES] = n

@@ -26,70 +26,77 @@ from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.layout import (
     KIND_TWIST,
-    PARAM_WIDTH,
     TWIST_ARC,
     TWIST_AXIS,
+    TWIST_HALVES,
     TWIST_MAX,
     TWIST_MIN,
     TWIST_ON,
 )
 from retarget.rotations import quat_between
 
-_TWO_PI = 2.0 * np.pi
 _SLACK = 1e-12
-"""Radians by which an angle on a limit may stray and still count as inside, so rectify is idempotent."""
+"""How far (sine of the half-angle) an angle on a limit may stray and still count as inside, so that rectify
+is idempotent."""
 
 
-@njit(cache=True)
-def clamp_angle(a, lo, hi):
-    """``a`` (rad, in ``(-pi, pi]``) moved to the nearer end of ``[lo, hi]`` round the circle if outside."""
-    if lo <= a <= hi:
-        return a
-    below = lo - a if a < lo else lo - a + _TWO_PI
-    above = a - hi if a > hi else a - hi + _TWO_PI
-    return lo if below < above else hi
+@njit(cache=True, inline="always")
+def limit_half_angle(p, w, row, at):
+    """``(inside, sin, cos)`` for a rotation ``(p a, w)`` about a unit axis ``a``: whether its angle is within the
+    limits whose half-angle cosines and sines are at ``row[at:at + 4]`` (min, then max), and the half-angle
+    sine and cosine of the nearest allowed rotation about ``a`` (itself, or the nearer limit)."""
+    if w < 0.0:
+        p, w = -p, -w
+    m = np.sqrt(p * p + w * w)
+    if m < 1e-150:  # no part about the axis at all (a half turn off it): read as angle 0
+        p, w, m = 0.0, 1.0, 1.0
+    p, w = p / m, w / m
+    c_lo, s_lo, c_hi, s_hi = row[at], row[at + 1], row[at + 2], row[at + 3]
+    # sin(half - half_min) >= 0 and sin(half_max - half) >= 0, all half-angles in [-pi/2, pi/2]
+    if p * c_lo - w * s_lo >= -_SLACK and w * s_hi - p * c_hi >= -_SLACK:
+        return True, p, w
+    # the nearer limit as a rotation: the larger |cos| of the half-angle difference
+    if abs(w * c_lo + p * s_lo) >= abs(w * c_hi + p * s_hi):
+        return False, s_lo, c_lo
+    return False, s_hi, c_hi
 
 
-@njit(cache=True)
-def in_range(a, lo, hi):
-    """Whether angle ``a`` lies in ``[lo, hi]`` round the circle, with a slack of ``_SLACK``."""
-    for shift in (0.0, _TWO_PI, -_TWO_PI):
-        if lo - _SLACK <= a + shift <= hi + _SLACK:
-            return True
-    return False
+@njit(cache=True, inline="always")
+def twist_frame(row, d):
+    """The rotation-from-rest without twist that points the bone along ``d``: the arc from ``b`` to ``k``,
+    then from ``k`` to ``d``."""
+    return qmul(arc(vec(row, TWIST_AXIS), d), quat(row, TWIST_ARC))
 
 
-@njit(cache=True)
-def twist_angle(q, axis):
-    """Angle in ``(-pi, pi]`` of the twist of ``q`` about unit ``axis`` (swing-twist decomposition)."""
-    p = q[0] * axis[0] + q[1] * axis[1] + q[2] * axis[2]
-    w = q[3]
+@njit(cache=True, inline="always")
+def twist_of(row, r, d):
+    """The twist in radians, in ``(-pi, pi]``, of rotation-from-rest ``r`` whose bone points along ``d``."""
+    b = vec(row, 4)
+    tw = qmul(qconj(twist_frame(row, d)), r)
+    p = tw[0] * b[0] + tw[1] * b[1] + tw[2] * b[2]
+    w = tw[3]
     if w < 0.0:
         p, w = -p, -w
     return 2.0 * np.arctan2(p, w)
 
 
-@njit(cache=True)
-def twist_of(row, r, d):
-    """The twist (rad) of rotation-from-rest ``r`` whose bone points along ``d``, measured as above."""
-    b = vec(row, 4)
-    ref = qmul(arc(vec(row, TWIST_AXIS), d), quat(row, TWIST_ARC))
-    return twist_angle(qmul(qconj(ref), r), b)
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def twist_clamp(row, r, d):
     """``(r', changed)``: ``r`` with its twist brought into the row's limits; ``d = r b``, unchanged by it."""
     if row[TWIST_ON] == 0.0:
         return r, False
-    tau = twist_of(row, r, d)
-    lo, hi = row[TWIST_MIN], row[TWIST_MAX]
-    if in_range(tau, lo, hi):
-        return r, False
-    h = 0.5 * (clamp_angle(tau, lo, hi) - tau)
-    s = np.sin(h)
+    ref = twist_frame(row, d)
+    tw = qmul(qconj(ref), r)
     b = vec(row, 4)
-    return qmul(r, (b[0] * s, b[1] * s, b[2] * s, np.cos(h))), True
+    inside, s, c = limit_half_angle(tw[0] * b[0] + tw[1] * b[1] + tw[2] * b[2], tw[3], row, TWIST_HALVES)
+    if inside:
+        return r, False
+    return qmul(ref, (b[0] * s, b[1] * s, b[2] * s, c)), True
+
+
+def write_halves(row: np.ndarray, at: int, lo_rad: float, hi_rad: float) -> None:
+    """The half-angle cosines and sines of limits ``lo_rad``, ``hi_rad`` at ``row[at:at + 4]``."""
+    row[at : at + 4] = np.cos(0.5 * lo_rad), np.sin(0.5 * lo_rad), np.cos(0.5 * hi_rad), np.sin(0.5 * hi_rad)
 
 
 def write_twist(row: np.ndarray, reference_axis, limits_deg: tuple[float, float] | None) -> None:
@@ -104,6 +111,7 @@ def write_twist(row: np.ndarray, reference_axis, limits_deg: tuple[float, float]
         return
     row[TWIST_ON] = 1.0
     row[TWIST_MIN], row[TWIST_MAX] = np.radians(limits_deg)
+    write_halves(row, TWIST_HALVES, row[TWIST_MIN], row[TWIST_MAX])
 
 
 def check_range(lo: float, hi: float, what: str) -> tuple[float, float]:
@@ -132,8 +140,7 @@ class Twist(Constraint):
         object.__setattr__(self, "max_deg", hi)
 
     def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
-        row = np.zeros(PARAM_WIDTH)
-        row[0:4] = frame.rest_rotation
-        row[4:7] = frame.bone_axis
-        write_twist(row, frame.bone_axis, (self.min_deg, self.max_deg))
-        return KIND_TWIST, row
+        from retarget.constraints.kusudama import pack_swing_twist
+
+        twist = (self.min_deg, self.max_deg)
+        return KIND_TWIST, pack_swing_twist(frame.rest_rotation, frame.bone_axis, [], [], twist)
