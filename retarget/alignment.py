@@ -9,8 +9,8 @@ them comparable, all computed once from the rest poses and the joint pairs ``(ta
   source rest bone points (after ``H``), except the feet, which keep their rest orientation (both rest poses
   stand flat-footed, whatever the angle of the bone from ankle to toe). Orientation goals are then
   ``R_goal(t) = H R_src(t) R_src_rest^-1 H^-1 R_tgt_ref``, so bone axes never need to agree;
-* a **scale**: target leg length over source leg length, the leg length being the root joint's rest height above
-  the lowest joint.
+* a **scale**: target leg length over source leg length (:func:`leg_length`, the hips' height with the legs
+  straightened).
 """
 
 from __future__ import annotations
@@ -55,9 +55,23 @@ class Alignment:
 
 
 def leg_length(skeleton: Skeleton, root: int) -> float:
-    """Rest height of joint ``root`` (the hips) above the skeleton's lowest joint, metres."""
+    """Standing height of joint ``root`` (the hips) above the ground, metres: the leg straightened.
+
+    Walks the chain from the lowest rest joint up to ``root``: a bone within 45 degrees of vertical (thigh,
+    shin, even splayed or in an A-pose) counts with its full length, any other bone (the pelvis' hip offset,
+    the foot) with its vertical extent. A rest pose with legs splayed outward, as in CMU's, then gives the
+    same leg length as the straight stance the motion stands in.
+    """
     pos = skeleton.rest_positions()
-    return float(pos[root, 1] - pos[:, 1].min())
+    lowest = int(np.argmin(pos[:, 1]))
+    chain = skeleton.chain(lowest, root)
+    if chain[-1] != root:  # the lowest joint is not below the root: fall back on the rest height
+        return float(pos[root, 1] - pos[:, 1].min())
+    bones = pos[chain[:-1]] - pos[chain[1:]]
+    length = np.linalg.norm(bones, axis=1)
+    drop = np.abs(bones[:, 1])
+    upright = drop > np.cos(np.pi / 4) * length
+    return float(np.where(upright, length, drop).sum())
 
 
 def best_heading(source_points: np.ndarray, target_points: np.ndarray, weights: np.ndarray | None = None) -> float:

@@ -34,6 +34,9 @@ from retarget.rotations import (
 from retarget.skeleton import Skeleton
 
 ROOT_MOTIONS = ("scaled", "in_place", "fixed")
+JUMP_DEGREES = 20.0
+"""A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
+again (see :meth:`Retargeter._resolve_jumps`)."""
 CHUNK_FRAMES = 256
 """Frames solved per compiled call; between calls the progress callback runs."""
 
@@ -195,8 +198,9 @@ class Retargeter:
         elif mode != "scaled":
             raise ConfigError(self.config.path, "retarget.root_motion", f"must be one of {ROOT_MOTIONS}")
         root_goal = ref_pos[t_root] + disp
+        init = self._copy_rotations(rot_goal)
         if self.config.retarget.proportions == "chain":
-            pos_goal = self._chain_goals(src_pos, root_goal)
+            pos_goal = self._chain_goals(src_pos, root_goal, init)
         else:
             pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
         offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
@@ -212,38 +216,27 @@ class Retargeter:
             from retarget.contacts import smooth_goals
 
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
-
-        init = self._copy_rotations(rot_goal)
+            init = self._copy_rotations(rot_goal)
         return Goals(pos_goal, rot_goal, init, root_goal, contact)
 
-    def _chain_goals(self, src_pos: np.ndarray, root_goal: np.ndarray) -> np.ndarray:
-        """Position goals built outward from the root's: each effector's goal is its parent effector's plus the
-        source's offset between the two joints, at the target's rest distance between them.
+    def _chain_goals(self, src_pos: np.ndarray, root_goal: np.ndarray, copied: np.ndarray) -> np.ndarray:
+        """Position goals that follow the target's own proportions: where the effector joints are when the
+        target takes the rotations copied from the source (``copied``, ``(F, J, 4)`` local) with its root
+        effector's joint on ``root_goal``.
 
-        The parent effector is the nearest effector joint above (or the root effector). Effectors are visited
-        parents first, so one pass over the effectors, each vectorised over frames, builds the tree. The legs
-        are the exception: ``scale`` is their own length ratio, so their goals are the source's offsets from the
-        root, scaled, which keeps the stride and the contacts of the source.
+        Lengths are the target's, directions the source's, and bones the source lacks (a zero-length joint, an
+        unmapped spine joint) keep their reference pose, so every goal is reachable. The legs are the exception:
+        ``scale`` is their own length ratio, so their goals are the source's offsets from the root, scaled, which
+        keeps the source's stride and contacts.
         """
-        tgt, src = self.target, self.source
-        t_rest, s_rest = tgt.rest_positions(), src.rest_positions()
-        t_idx, s_idx = self.target_joints, self.source_joints
-        e_root = self.root_effector
-        first = {}
-        for e, j in enumerate(t_idx):
-            first.setdefault(int(j), e)
-        out = np.empty((len(root_goal), len(t_idx), 3))
-        legs = self._leg_effectors()
-        for e in np.argsort(tgt.depth[t_idx], kind="stable"):
-            if e == e_root or t_idx[e] == t_idx[e_root] or e in legs:
-                out[:, e] = root_goal + self.alignment.scale * (src_pos[:, s_idx[e]] - src_pos[:, s_idx[e_root]])
-                continue
-            chain = tgt.chain(int(t_idx[e]))[1:]
-            parent = next((first[j] for j in chain if j in first), e_root)
-            d_src = np.linalg.norm(s_rest[s_idx[e]] - s_rest[s_idx[parent]])
-            d_tgt = np.linalg.norm(t_rest[t_idx[e]] - t_rest[t_idx[parent]])
-            k = d_tgt / d_src if d_src > 1e-6 else self.alignment.scale
-            out[:, e] = out[:, parent] + k * (src_pos[:, s_idx[e]] - src_pos[:, s_idx[parent]])
+        tgt = self.target
+        world = tgt.forward_kinematics(tgt.rest_translations, copied)[..., :3, 3]  # (F, J, 3)
+        t_idx, s_idx, e_root = self.target_joints, self.source_joints, self.root_effector
+        out = world[:, t_idx] + (root_goal - world[:, t_idx[e_root]])[:, None]
+        legs = sorted(self._leg_effectors())
+        if legs:
+            offset = src_pos[:, s_idx[legs]] - src_pos[:, s_idx[e_root], None]
+            out[:, legs] = root_goal[:, None] + self.alignment.scale * offset
         return out
 
     def _leg_effectors(self) -> set[int]:
@@ -324,6 +317,7 @@ class Retargeter:
             done = stop
             if progress is not None:
                 progress(done, f)
+        resolved = self._resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
@@ -335,11 +329,33 @@ class Retargeter:
         violation = violation_deg(self.constraint_kinds, self.constraint_params, rotations)
         seconds = time.perf_counter() - started
         report = build_report(self, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds)
+        report["jumps_solved_again"] = resolved
         world = out.world_transforms()[:, self.target_joints]
         offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
         reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), offsets)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,
                       self.ground_height(), self.effector_names)  # fmt: skip
+
+    def _resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
+        """Solve again, from the previous frame's pose with the first frame's budget, every frame where a joint
+        turned more than ``JUMP_DEGREES`` beyond the source's own largest turn on that frame; keep the new
+        solution when it turns less. Arrays are updated in place; returns how many frames were replaced."""
+        from retarget.rotations import quat_angle_between
+
+        if clip.num_frames < 2:
+            return 0
+        src_step = np.degrees(quat_angle_between(clip.rotations[1:], clip.rotations[:-1]).max(axis=1))
+        steps = np.degrees(quat_angle_between(rotations[1:], rotations[:-1]).max(axis=1))
+        replaced = 0
+        budget = self.settings.first_frame_iterations
+        for f in np.flatnonzero(steps > src_step + JUMP_DEGREES) + 1:
+            step = np.degrees(quat_angle_between(rotations[f], rotations[f - 1]).max())
+            res = self.solver.solve(rotations[f - 1], translations[f - 1], pos_skel[f], rot_skel[f], iterations=budget)
+            if np.degrees(quat_angle_between(res.rotations, rotations[f - 1]).max()) < step:
+                rotations[f], translations[f] = res.rotations, res.translations
+                pos_err[f], rot_err[f], passes[f] = res.position_error, res.orientation_error, res.passes
+                replaced += 1
+        return replaced
 
     def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""

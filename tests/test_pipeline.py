@@ -16,7 +16,7 @@ from retarget.alignment import leg_length
 from retarget.automap import auto_map
 from retarget.constraints.compiled import violation_deg
 from retarget.io import load
-from retarget.pipeline import joint_constraints
+from retarget.pipeline import joint_constraints, source_floor
 from retarget.rotations import quat_rotate
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
@@ -62,8 +62,18 @@ def relative_errors(result, pairs):
             ls, lt = chain_length(src_skel, se, sb), chain_length(tgt_skel, te, tb)
         rel_s = (src_pos[:, se] - src_pos[:, sb]) / ls
         rel_t = (tgt_pos[:, te] - tgt_pos[:, tb]) / lt
+        if base == "hips":
+            # feet stand on the ground: their height is measured from it, above the joint's own rest clearance
+            # (an ankle 6 cm up on the target and 5.5 cm on the source both stand flat), not from the hips
+            rel_s[:, 1] = (src_pos[:, se, 1] - source_floor(src_pos) - _clearance(src_skel, se)) / ls
+            rel_t[:, 1] = (tgt_pos[:, te, 1] - result.ground - _clearance(tgt_skel, te)) / lt
         out[end] = np.linalg.norm(rel_t - rel_s, axis=-1)
     return out
+
+
+def _clearance(skeleton, joint: int) -> float:
+    pos = skeleton.rest_positions()
+    return float(pos[joint, 1] - pos[:, 1].min())
 
 
 def reach(result, end, base):
@@ -77,7 +87,8 @@ def reach(result, end, base):
 
 @pytest.mark.parametrize("name", list(TARGETS))
 def test_feet_hands_head_follow_the_source(runs, name):
-    """Feet relative to the hips within 2% of the leg length where the source leg is not at full stretch; hands
+    """Feet relative to the hips (heights: above the ground) within 2% of the leg length where the source leg is
+    not at full stretch; hands
     relative to the shoulder within 5% of the arm's length, the head relative to the chest within 5% of the neck's
     (mean; the 95th percentile within twice that)."""
     result = runs[name]
