@@ -10,13 +10,13 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def get4(a, i):
     """Row ``i`` of an ``(N, 4)`` array as an ``(x, y, z, w)`` tuple (no array view, so no reference count)."""
     return a[i, 0], a[i, 1], a[i, 2], a[i, 3]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def put4(a, i, q):
     """Write the 4-tuple ``q`` into row ``i`` of an ``(N, 4)`` array."""
     a[i, 0], a[i, 1], a[i, 2], a[i, 3] = q[0], q[1], q[2], q[3]
@@ -87,21 +87,14 @@ def qangle(q):
 
 
 @njit(cache=True, error_model="numpy")
-def qscale_angle(q, factor, max_angle):
-    """``q`` with its angle multiplied by ``factor`` and then capped at ``max_angle`` (radians), same axis.
-
-    The factor over-relaxes (> 1) or under-relaxes (< 1) a step; the cap is the dampening clamp.
-    """
+def qclamp_angle(q, max_angle):
+    """``q`` (any sign) as the rotation about the same axis by at most ``max_angle`` radians, ``w >= 0``."""
     x, y, z, w = q
     if w < 0.0:
         x, y, z, w = -x, -y, -z, -w
-    s = np.sqrt(x * x + y * y + z * z)
-    if s <= 1e-300:
-        return 0.0, 0.0, 0.0, 1.0
-    angle = 2.0 * np.arctan2(s, w)
-    target = min(angle * factor, max_angle)
-    if target == angle:
+    h = 0.5 * max_angle
+    if w >= np.cos(h):
         return x, y, z, w
-    h = 0.5 * target
+    s = np.sqrt(x * x + y * y + z * z)
     r = np.sin(h) / s
     return x * r, y * r, z * r, np.cos(h)
