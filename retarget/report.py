@@ -64,6 +64,7 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
 
     tgt = retargeter.target
     height = tgt.height()
+    per = height if height > 1e-6 else 1.0  # a skeleton with no height (one joint): per metre
     f = clip.num_frames
     effectors = []
     for k, e in enumerate(retargeter.config.effectors):
@@ -122,7 +123,7 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
         "scale": round(retargeter.alignment.scale, 4),
         "heading_deg": round(retargeter.alignment.heading_deg, 2),
         "position_error_mm": stats(pos_err[:, positional], 1000.0, 2),
-        "position_error_pct_height": stats(pos_err[:, positional], 100.0 / height, 3),
+        "position_error_pct_height": stats(pos_err[:, positional], 100.0 / per, 3),
         "end_effector_error_mm": stats(pos_err[:, leaf], 1000.0, 2),
         "orientation_error_deg": stats(rot_err[:, oriented], 1.0, 3),
         "passes": {"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
