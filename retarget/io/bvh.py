@@ -183,7 +183,7 @@ def read_bvh(
     if len(values) > expected:
         raise InputFileError(p, f"{len(values) - expected} values more than {frames} frames of {columns} "
                                 f"channels: a joint's channel count does not match the motion")  # fmt: skip
-    _check_line_widths(p, text, columns, frames)
+    _check_line_widths(p, text, columns, frames, parser.toks[parser.pos][0] if values else 1)
     try:
         motion = np.array(values, dtype=np.float64).reshape(frames, columns)
     except ValueError:
@@ -197,11 +197,12 @@ def read_bvh(
     return _animation(p, joints, motion, frame_time, meters_per_unit)
 
 
-def _check_line_widths(path: Path, text: str, columns: int, frames: int) -> None:
-    """Frames are one per line in every BVH writer; a line of another width means a wrong channel count."""
+def _check_line_widths(path: Path, text: str, columns: int, frames: int, first_line: int) -> None:
+    """Frames are one per line in every BVH writer; a line of another width means a wrong channel count.
+
+    ``first_line`` is the (1-based) line of the first motion value."""
     lines = text.splitlines()
-    start = next(i for i, ln in enumerate(lines) if ln.strip().startswith("Frame Time")) + 1
-    body = [ln for ln in lines[start:] if ln.strip()]
+    body = [ln for ln in lines[first_line - 1 :] if ln.strip()]
     if len(body) != frames:
         return  # values wrapped over lines: counted already as a whole
     widths = np.fromiter((len(ln.split()) for ln in body), dtype=np.int64, count=len(body))
