@@ -32,6 +32,7 @@ from retarget.rotations import (
     transform_points,
 )
 from retarget.skeleton import Skeleton
+from retarget.twist_joints import find_twist_joints, spread_twist
 
 ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 JUMP_DEGREES = 20.0
@@ -143,6 +144,7 @@ class Retargeter:
             for j, e in zip(self.target_joints, effs, strict=True)
         ]
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
+        self.twist_joints = find_twist_joints(target, set(self.target_joints.tolist()))
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
         warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
@@ -321,7 +323,7 @@ class Retargeter:
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
-        rotations = quat_continuous(rotations, axis=0)
+        rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
         out = Animation(tgt, translations, rotations, clip.time_codes, clip.time_codes_per_second)
         from retarget.constraints.compiled import violation_deg
         from retarget.report import build_report
