@@ -26,6 +26,7 @@ from retarget.constraints.compiled import (
 from retarget.constraints.frames import bone_directions, joint_frames
 from retarget.constraints.hinge import pack_hinge
 from retarget.constraints.kusudama import pack_swing_twist
+from retarget.constraints.layout import VERSION
 from retarget.constraints.twist import twist_of
 from retarget.errors import ConfigError
 from retarget.rotations import (
@@ -348,6 +349,6 @@ def test_the_tuple_form_matches_and_rows_of_another_layout_are_refused():
     assert changed and np.allclose(out, rectify(KIND_CONE, row, q))
     assert rectify_quat(KIND_CONE, row, out) == (out, False)
     stale = row.copy()
-    stale[-1] = 1.0
+    stale[VERSION] = 1.0
     with pytest.raises(ValueError, match="another layout"):
         rectify(KIND_CONE, stale, q)

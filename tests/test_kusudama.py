@@ -12,6 +12,7 @@ import pytest
 
 from retarget.constraints import Cone, Kusudama
 from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
+from retarget.constraints.layout import PAIRS
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -209,7 +210,7 @@ def test_nearest_direction_is_continuous(name):
 
 def test_nested_and_parallel_cones_need_no_band():
     row = pack_swing_twist(IDENTITY, (0, 1, 0), [unit((0, 0, 1)), unit((0.3, 0, 1))], np.radians([60, 20]))
-    assert row[18 + 48] == 0.0
+    assert row[PAIRS] == 0.0  # no band
     row = pack_swing_twist(IDENTITY, (0, 1, 0), [unit((0, 1, 0))] * 2, np.radians([30, 30]))
     inside, y = swing_nearest(row, (1.0, 0.0, 0.0))
     assert not inside and np.isclose(angle(np.array(y), np.array([0, 1, 0])), np.radians(30))

@@ -11,6 +11,7 @@ from retarget.constraints import Hinge, Kusudama, pack_constraints, violation_de
 from retarget.constraints.compiled import KIND_HINGE
 from retarget.constraints.frames import joint_frames
 from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
+from retarget.constraints.layout import HINGE_AXIS
 from retarget.constraints.presets import _HIP, _SHOULDER, humanoid_preset, humanoid_roles
 from retarget.io import usd
 from retarget.io.bvh import read_bvh
@@ -203,8 +204,8 @@ def test_cmu_motion_capture_stays_inside(cmu_clip):
     for j, c in preset.items():
         if isinstance(c, Hinge):
             r = quat_multiply(quat_conjugate(frames[j].rest_rotation), cmu_clip.rotations[:, j])
-            _, twist = swing_twist(r, params[j, 7:10])
-            angle = np.degrees(2 * np.arctan2(twist[:, :3] @ params[j, 7:10], twist[:, 3]))
+            _, twist = swing_twist(r, params[j, HINGE_AXIS : HINGE_AXIS + 3])
+            angle = np.degrees(2 * np.arctan2(twist[:, :3] @ params[j, HINGE_AXIS : HINGE_AXIS + 3], twist[:, 3]))
             angle = (angle + 180) % 360 - 180
             assert c.min_deg <= angle.min() and angle.max() <= c.max_deg, skel.names[j]
         else:

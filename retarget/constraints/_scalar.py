@@ -37,8 +37,8 @@ def qrot(q, v):
 
 @njit(cache=True, inline="always")
 def qnormalize(q):
-    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+    k = 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
 
 
 @njit(cache=True, inline="always")
@@ -58,8 +58,8 @@ def any_perpendicular(v):
         p = (0.0, v[2], -v[1])
     else:
         p = (-v[2], 0.0, v[0])
-    n = np.sqrt(dot(p, p))
-    return (p[0] / n, p[1] / n, p[2] / n)
+    k = 1.0 / np.sqrt(dot(p, p))
+    return (p[0] * k, p[1] * k, p[2] * k)
 
 
 @njit(cache=True, inline="always")

@@ -71,7 +71,7 @@ def _rectify_rest(kind, row, r):
         if row[N_CONES] > 0.0:
             inside, y = swing_nearest(row, x)
             if not inside:
-                r = qnormalize(qmul(arc(x, y), r))
+                r = qmul(arc(x, y), r)
                 x = y
                 swung = True
         r, twisted = twist_clamp(row, r, x)

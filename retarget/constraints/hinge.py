@@ -32,9 +32,13 @@ def hinge_project(row, r):
     x, y, z, w = r
     p = x * ax + y * ay + z * az
     inside, s, c = limit_half_angle(p, w, row, HINGE_HALVES)
-    sx, sy, sz = x - p * ax, y - p * ay, z - p * az
-    if inside and sx * sx + sy * sy + sz * sz < 1e-24:
-        return r, False
+    if inside:
+        sx, sy, sz = x - p * ax, y - p * ay, z - p * az
+        if sx * sx + sy * sy + sz * sz < 1e-24:
+            return r, False
+        # drop the swing off the axis: what is left, made unit, is the nearest rotation about it
+        k = 1.0 / np.sqrt(s * s + c * c)
+        s, c = s * k, c * k
     return (ax * s, ay * s, az * s, c), True
 
 

@@ -114,11 +114,12 @@ def swing_nearest(row, x):
             u = (a[0] - ca * centre[0], a[1] - ca * centre[1], a[2] - ca * centre[2])
             nu = np.sqrt(dot(u, u))
             u = (u[0] / nu, u[1] / nu, u[2] / nu)
+        u = (u[0] * sin_r, u[1] * sin_r, u[2] * sin_r)
     else:
-        u = (u[0] / nu, u[1] / nu, u[2] / nu)
-    y = (centre[0] * cos_r + u[0] * sin_r, centre[1] * cos_r + u[1] * sin_r, centre[2] * cos_r + u[2] * sin_r)
-    ny = np.sqrt(dot(y, y))
-    return False, (y[0] / ny, y[1] / ny, y[2] / ny)
+        k = sin_r / nu
+        u = (u[0] * k, u[1] * k, u[2] * k)
+    # unit to rounding: u is orthogonal to the unit centre
+    return False, (centre[0] * cos_r + u[0], centre[1] * cos_r + u[1], centre[2] * cos_r + u[2])
 
 
 def _unit(v) -> np.ndarray:
@@ -238,7 +239,7 @@ def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg
     for i, (d, r) in enumerate(zip(dirs, angles_rad, strict=True)):
         o = CONES + i * CONE_STRIDE
         row[o : o + 3] = d
-        row[o + 3 : o + 6] = np.cos(r), np.sin(r), r
+        row[o + 3 : o + 5] = np.cos(r), np.sin(r)
     for i, band in enumerate(check_cones(dirs, angles_rad)):
         if band is None:
             continue

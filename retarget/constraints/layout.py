@@ -1,27 +1,29 @@
 """Kind codes and the packed row layout shared by the compiled kernels and the packers.
 
-Every joint is one row of ``PARAM_WIDTH`` float64 values. Common to every kind:
+Every joint is one row of ``PARAM_WIDTH`` float64 values, laid out so that a call reads few cache lines (the
+kinds read the start of the row, and cones and bands only as far as they have them). Common to every kind:
 
 * ``[0:4]`` ``R0``, the joint's rest local rotation (xyzw): a local rotation ``q`` is judged as
   ``r = R0^-1 q``, the rotation away from rest expressed in the joint's rest frame;
-* ``[4:7]`` ``b``, the unit bone axis in the joint's local frame (towards its children at rest).
+* ``[4:7]`` ``b``, the unit bone axis in the joint's local frame (towards its children at rest);
+* ``[7]`` the layout version.
 
 Swing-twist kinds (``KIND_CONE``, ``KIND_KUSUDAMA``, ``KIND_TWIST``), all vectors in the rest frame:
 
-* ``[7]`` number of cones ``n`` (0 for twist-only), ``[8]`` 1 when the twist is limited,
-  ``[9]`` / ``[10]`` twist min / max (rad);
-* ``[11:14]`` ``k``, the twist reference axis, and ``[14:18]`` the shortest arc from ``b`` to ``k``: the twist
+* ``[8]`` number of cones ``n`` (0 for twist-only), ``[9]`` 1 when the twist is limited, ``[10:14]`` cos and
+  sin of half the twist min, then of half the twist max;
+* ``[14:17]`` ``k``, the twist reference axis, and ``[17:21]`` the shortest arc from ``b`` to ``k``: the twist
   of a bone pointing along ``d`` is measured against the rest frame swung from ``b`` to ``k`` and then from
   ``k`` to ``d`` (EWBIK's twist frame, dmik-notes 6.1), which moves the twist singularity to ``-k``, far
-  from the allowed swing; ``[18:22]`` cos and sin of half the twist min, then of half the twist max;
-* cone ``i`` at ``CONES + i * CONE_STRIDE``: direction (3), cos and sin of the half-angle, the half-angle;
+  from the allowed swing; ``[21]`` / ``[22]`` twist min / max (rad), for reading back;
+* cone ``i`` at ``CONES + i * CONE_STRIDE``: direction (3), cos and sin of the half-angle;
 * the pair of cones ``i, i + 1`` at ``PAIRS + i * PAIR_STRIDE``: ``[0]`` 1 when a band joins them,
   ``[1:3]`` cos and sin of the tangent radius, ``[3:6]`` ``A x B``, then for each side (``A x B`` negative,
   positive) the tangent-cone centre ``T`` (3) and the inward normals of the triangle's edges ``A-T`` and
   ``T-B`` (3 + 3).
 
-``KIND_HINGE``: ``[7:10]`` the unit hinge axis (rest frame), ``[10]`` / ``[11]`` min / max angle (rad),
-``[12:16]`` cos and sin of half the min, then of half the max.
+``KIND_HINGE``: ``[8:11]`` the unit hinge axis (rest frame), ``[11:15]`` cos and sin of half the min, then of
+half the max, ``[15]`` / ``[16]`` min / max angle (rad).
 
 Half-angle cosines and sines let the kernels test and clamp angles without trigonometry: a rotation
 ``(p a, w)`` about ``a`` with ``w >= 0`` has the half-angle ``atan2(p, w)`` in ``[-pi/2, pi/2]``.
@@ -47,32 +49,32 @@ KIND_NAMES = {KIND_NONE: "none", KIND_CONE: "cone", KIND_KUSUDAMA: "kusudama", K
 
 MAX_CONES = 8
 
-N_CONES = 7
-TWIST_ON = 8
-TWIST_MIN = 9
-TWIST_MAX = 10
-TWIST_AXIS = 11
-TWIST_ARC = 14
-TWIST_HALVES = 18
-CONES = 22
-CONE_STRIDE = 6
+VERSION = 7
+"""Slot of the layout version: the kernels refuse rows of another layout, which is what a stale numba cache
+(compiled code from before a layout change, kept by a caller in another file) would otherwise misread."""
+LAYOUT_VERSION = 3.0
+
+N_CONES = 8
+TWIST_ON = 9
+TWIST_HALVES = 10
+TWIST_AXIS = 14
+TWIST_ARC = 17
+TWIST_MIN = 21
+TWIST_MAX = 22
+CONES = 23
+CONE_STRIDE = 5
 PAIRS = CONES + MAX_CONES * CONE_STRIDE
 PAIR_STRIDE = 24
 SIDE = 6
 SIDE_STRIDE = 9
 
-HINGE_AXIS = 7
-HINGE_MIN = 10
-HINGE_MAX = 11
-HINGE_HALVES = 12
+HINGE_AXIS = 8
+HINGE_HALVES = 11
+HINGE_MIN = 15
+HINGE_MAX = 16
 
-VERSION = PAIRS + (MAX_CONES - 1) * PAIR_STRIDE
-"""Slot of the layout version: the kernels refuse rows of another layout, which is what a stale numba cache
-(compiled code from before a layout change, kept by a caller in another file) would otherwise misread."""
-LAYOUT_VERSION = 2.0
-
-PARAM_WIDTH = VERSION + 1
-"""Floats per packed row."""
+PARAM_WIDTH = PAIRS + (MAX_CONES - 1) * PAIR_STRIDE + 1
+"""Floats per packed row (rows of a C-contiguous ``(J, PARAM_WIDTH)`` array stay 64-byte aligned)."""
 
 
 def new_row() -> np.ndarray:

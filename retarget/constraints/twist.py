@@ -42,18 +42,22 @@ is idempotent."""
 
 @njit(cache=True, inline="always")
 def limit_half_angle(p, w, row, at):
-    """``(inside, sin, cos)`` for a rotation ``(p a, w)`` about a unit axis ``a``: whether its angle is within the
-    limits whose half-angle cosines and sines are at ``row[at:at + 4]`` (min, then max), and the half-angle
-    sine and cosine of the nearest allowed rotation about ``a`` (itself, or the nearer limit)."""
+    """``(inside, s, c)`` for a rotation ``(p a, w)`` about a unit axis ``a`` (``p``, ``w`` need not be
+    normalised): whether its angle is within the limits whose half-angle cosines and sines are at
+    ``row[at:at + 4]`` (min, then max); outside, ``s``, ``c`` are the half-angle sine and cosine of the nearer
+    limit, inside they are ``p``, ``w`` (with ``w >= 0``). No square root, no division."""
     if w < 0.0:
         p, w = -p, -w
-    m = np.sqrt(p * p + w * w)
-    if m < 1e-150:  # no part about the axis at all (a half turn off it): read as angle 0
-        p, w, m = 0.0, 1.0, 1.0
-    p, w = p / m, w / m
+    m2 = p * p + w * w
+    if m2 < 1e-24:  # (almost) no part about the axis (a half turn off it): the angle is undefined, read 0
+        p, w, m2 = 0.0, 1.0, 1.0
     c_lo, s_lo, c_hi, s_hi = row[at], row[at + 1], row[at + 2], row[at + 3]
-    # sin(half - half_min) >= 0 and sin(half_max - half) >= 0, all half-angles in [-pi/2, pi/2]
-    if p * c_lo - w * s_lo >= -_SLACK and w * s_hi - p * c_hi >= -_SLACK:
+    # sin(half - half_min) >= 0 and sin(half_max - half) >= 0 (times the length m of (p, w)), with half-angles
+    # in [-pi/2, pi/2]; a value v counts as >= 0 when v >= -_SLACK m, tested squared
+    above = p * c_lo - w * s_lo
+    below = w * s_hi - p * c_hi
+    slack2 = _SLACK * _SLACK * m2
+    if (above >= 0.0 or above * above <= slack2) and (below >= 0.0 or below * below <= slack2):
         return True, p, w
     # the nearer limit as a rotation: the larger |cos| of the half-angle difference
     if abs(w * c_lo + p * s_lo) >= abs(w * c_hi + p * s_hi):
