@@ -33,6 +33,8 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
 
 import numpy as np  # noqa: E402
 
+from retarget.constraints import pack_constraints  # noqa: E402
+from retarget.constraints.presets import humanoid_preset  # noqa: E402
 from retarget.io.bvh import read_bvh  # noqa: E402
 from retarget.rotations import matrix_to_quat  # noqa: E402
 from retarget.skeleton import Skeleton  # noqa: E402
@@ -59,6 +61,12 @@ def effectors(falloff: float = 1.0, intermediary_weight: float = 0.5) -> list[Ef
     out += [Effector(name, intermediary_weight, 1.0, depth_falloff=falloff) for name in ORIENTED]
     out += [Effector(name, intermediary_weight, 0.0, depth_falloff=falloff) for name in POSITIONS]
     return out
+
+
+def make(skeleton: Skeleton, settings: SolverSettings, limits: bool = False, **kw) -> DmikSolver:
+    """A solver with the benchmark's effectors, optionally with the humanoid preset's joint limits."""
+    constraints = pack_constraints(skeleton, humanoid_preset(skeleton)) if limits else None
+    return DmikSolver(skeleton, effectors(**kw), constraints, settings)
 
 
 def other_proportions(skeleton: Skeleton) -> Skeleton:
@@ -125,13 +133,14 @@ def main() -> None:
         ("20, falloff 0.5", SolverSettings(tolerance=0.0), {"falloff": 0.5}),
         ("20, intermediary weight 1", SolverSettings(tolerance=0.0), {"intermediary_weight": 1.0}),
         ("20, acceleration depth 5", SolverSettings(tolerance=0.0, acceleration=5), {}),
+        ("20, humanoid preset limits", SolverSettings(tolerance=0.0), {"limits": True}),
     ]
 
     print("\nreachable goals (the clip on its own skeleton): residuals against the goals")
     print(f"{'variant':30s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'ends deg':>9s} "
           f"{'passes':>7s}")  # fmt: skip
     for label, settings, kw in rows:
-        solver = DmikSolver(skeleton, effectors(**kw), settings=settings)
+        solver = make(skeleton, settings, **kw)
         result, fps = timed(solver, pos, rot, args.repeats)
         err = result.position_error[1:] * 1e3
         ends_deg = result.orientation_error[1:, :n_ends].mean()
@@ -148,14 +157,13 @@ def main() -> None:
     for label, settings, kw in rows:
         key = tuple(sorted(kw.items()))
         if key not in references:
-            ref_solver = DmikSolver(target, effectors(**kw), settings=SolverSettings(iterations=args.reference,
-                                                                                    tolerance=0.0))  # fmt: skip
+            ref_solver = make(target, SolverSettings(iterations=args.reference, tolerance=0.0), **kw)
             ref = ref_solver.solve_sequence(tpos, rot)
             references[key] = (effector_points(ref_solver, ref), ref)
             gerr = ref.position_error[1:] * 1e3
             print(f"{'  converged ' + str(dict(kw) or ''):30s} {'':9s} {'':8s} {'':8s} {'':8s} {gerr.mean():8.2f} "
                   f"{gerr[:, :n_ends].mean():9.2f} {args.reference:7d}")  # fmt: skip
-        solver = DmikSolver(target, effectors(**kw), settings=settings)
+        solver = make(target, settings, **kw)
         result, fps = timed(solver, tpos, rot, args.repeats)
         d = np.linalg.norm(effector_points(solver, result) - references[key][0], axis=-1)[1:] * 1e3
         gerr = result.position_error[1:] * 1e3

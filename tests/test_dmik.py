@@ -267,10 +267,10 @@ def test_warm_start_from_its_own_solution_converges_within_two_passes():
                 pos, rot = goals_of(sk, random_pose(sk, rng, 0.4), ["l3", "r3", "r2"])
             else:
                 pos, rot = rng.normal(size=(3, 3)), quat_from_rotvec(rng.normal(size=(3, 3)))
-            first = solver.solve(None, None, pos, rot, iterations=2000)
+            first = solver.solve(None, None, pos, rot, iterations=3000, tolerance=0.0)
             again = solver.solve(first.rotations, first.translations, pos, rot, iterations=50)
             assert int(again.passes) <= 2
-            assert np.allclose(again.position_error, first.position_error, atol=1e-4)
+            assert np.allclose(again.position_error, first.position_error, atol=1e-6)
 
 
 def test_box_sweep_has_no_jumps():
@@ -401,24 +401,23 @@ def test_uniform_basis_length_descends():
 
 
 def test_default_basis_length_makes_the_solve_independent_of_units():
-    # the same rig and conflicting goals in metres and in centimetres give the same pose with the skeleton's own
-    # basis length; with the seed's unit basis vectors ("no normalisation") the orientation goals weigh 10^4
-    # times less in centimetres and the poses part
-    rng = np.random.default_rng(9)
-    pose = random_pose(chain(4), rng, 0.5)
-    pos = np.array([[0.5, 0.5, 0.1]])
-    rot = quat_from_rotvec(np.array([[1.5, 0.0, 0.5]]))
+    # a point beyond the tip, pulled out of reach while its frame is asked to turn away: position and orientation
+    # conflict, and the basis length sets the trade. The same rig and goals in metres and in centimetres give the
+    # same pose with the skeleton's own basis length; with the seed's unit basis vectors ("no normalisation")
+    # the orientation goal weighs 10^4 times less in centimetres and the poses part.
+    pos = np.array([[3.0, 0.5, 0.0]])
+    rot = quat_from_rotvec(np.array([[np.pi / 2, 0.0, 0.0]]))
     results = {}
     for scale in (1.0, 100.0):
         sk = chain(4, 0.25 * scale)
         for name, length in (("auto", None), ("unit", 1.0)):
             settings = SolverSettings(translate_root=False, basis_length=length)
-            solver = DmikSolver(sk, [Effector("j4")], settings=settings)
-            results[name, scale] = solver.solve(pose, None, pos * scale, rot, iterations=500, tolerance=0.0)
-    auto = np.degrees(quat_angle_between(results["auto", 1.0].rotations, results["auto", 100.0].rotations))
-    unit = np.degrees(quat_angle_between(results["unit", 1.0].rotations, results["unit", 100.0].rotations))
-    assert auto.max() < 1e-5
-    assert unit.max() > 5.0
+            solver = DmikSolver(sk, [Effector("j4", offset=(0.0, 0.25 * scale, 0.0))], settings=settings)
+            results[name, scale] = solver.solve(None, None, pos * scale, rot, iterations=500, tolerance=0.0)
+    auto = angle(results["auto", 1.0].rotations, results["auto", 100.0].rotations)
+    unit = angle(results["unit", 1.0].rotations, results["unit", 100.0].rotations)
+    assert np.degrees(auto).max() < 1e-5
+    assert np.degrees(unit).max() > 5.0
     assert results["unit", 100.0].orientation_error[0] > 2 * results["unit", 1.0].orientation_error[0]
 
 

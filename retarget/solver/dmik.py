@@ -11,7 +11,9 @@ the position term as well), and the ``+/-`` keeps them out of the centroid that 
 minimises one objective for the whole skeleton,
 
 .. math:: F = \sum_e \Big( w^{pos}_e \lVert p_e - t_e \rVert^2
-          + s^2 \sum_A w^{ori}_{e,A} \lVert X_{e,A} - Y_{e,A} \rVert^2 \Big),
+          + s^2 \sum_A w^{ori}_{e,A} \lVert X_{e,A} - Y_{e,A} \rVert^2 \Big)
+
+(each ``+/-`` basis pair carries half the axis weight).
 
 Normalisation of the basis length (the seed's footnote 2). :math:`s` is the same for every bone and every
 effector (``SolverSettings.basis_length``, by default the skeleton's mean bone length, so the result does
@@ -27,9 +29,9 @@ it: a bone sees an effector with its weights times the product of the ``depth_fa
 effectors on the joints strictly between the two. The default 1 shields nothing and keeps the single
 objective :math:`F`. A falloff below 1 converges a little faster on exactly reachable goals, but when goals
 conflict or cannot all be reached (the normal case when retargeting between different proportions) its fixed
-point is no minimum of anything: on the CMU benchmark with other proportions falloff 0.5 leaves the hands and
-feet 50% further from their goals than falloff 1 (``benchmarks/bench_solver.py``). With a shielding falloff
-the passes simply run to their fixed point: no acceleration, and the last pass is returned.
+point is no minimum of anything: on the CMU benchmark with other proportions falloff 0.5 leaves the hands,
+feet and head about 50% further from their goals than falloff 1 (``benchmarks/bench_solver.py``). With a
+shielding falloff the passes simply run to their fixed point: no acceleration, and the last pass is returned.
 
 A pass. Bones that have effectors at or below them are visited children first (reverse topological order),
 each exactly once, and each sees every effector of its subtree exactly once; bones with no effector below
@@ -410,184 +412,200 @@ def _traversal(parents, joints, falloff, offset, wori):
 
 
 # --- the compiled solver ---------------------------------------------------------------------------------
+# Numba reference-counts every array passed to a compiled function, with an atomic operation that does not go
+# away when the function is inlined. The hot code therefore keeps the state in a few packed arrays and makes
+# one call per pass (``_pass``), not one per bone; below a pass only scalar and tuple helpers are called.
 
-_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL = range(7)
+_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL = range(7)  # cfg entries
+# glob (J, 7): a joint's skeleton-space rotation (xyzw) and position
+# goal (E, 14): position weight, summed orientation weight, goal point (3), diag(w) G^T (row-major 3x3)
+# eff (E, 12): the effector point (3) and its orientation covariance R diag(w) G^T (row-major 3x3)
+_WP, _WSUM, _T, _WG = 0, 1, 2, 5
+_P, _N = 0, 3
 
 
 @njit(cache=True, error_model="numpy")
-def _forward(parents, rot, trans, gq, gp):
-    """Skeleton-space rotations ``gq`` and positions ``gp`` of all joints from local ``rot``, ``trans``."""
+def _forward(parents, rot, trans, glob):
+    """Skeleton-space rotation and position of every joint (``glob``) from local ``rot``, ``trans``."""
     for j in range(parents.shape[0]):
         p = parents[j]
         q = get4(rot, j)
         if p < 0:
-            put4(gq, j, q)
-            gp[j, 0], gp[j, 1], gp[j, 2] = trans[j, 0], trans[j, 1], trans[j, 2]
+            put4(glob, j, q)
+            glob[j, 4], glob[j, 5], glob[j, 6] = trans[j, 0], trans[j, 1], trans[j, 2]
         else:
-            qp = get4(gq, p)
-            put4(gq, j, qmul(qp, q))
+            qp = get4(glob, p)
+            put4(glob, j, qmul(qp, q))
             d = qrot(qp, (trans[j, 0], trans[j, 1], trans[j, 2]))
-            gp[j, 0], gp[j, 1], gp[j, 2] = gp[p, 0] + d[0], gp[p, 1] + d[1], gp[p, 2] + d[2]
+            glob[j, 4], glob[j, 5], glob[j, 6] = glob[p, 4] + d[0], glob[p, 5] + d[1], glob[p, 6] + d[2]
 
 
 @njit(cache=True, error_model="numpy")
-def _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en):
-    """Effector points ``ep`` and orientation covariances ``en = R_joint diag(w) G^T`` from joint frames."""
+def _place_effectors(eff_joint, eff_offset, goal, glob, eff):
+    """Effector points and orientation covariances ``R_joint diag(w) G^T`` from the joint frames."""
     for e in range(eff_joint.shape[0]):
         j = eff_joint[e]
-        q = get4(gq, j)
+        q = get4(glob, j)
         d = qrot(q, (eff_offset[e, 0], eff_offset[e, 1], eff_offset[e, 2]))
-        ep[e, 0], ep[e, 1], ep[e, 2] = gp[j, 0] + d[0], gp[j, 1] + d[1], gp[j, 2] + d[2]
+        eff[e, _P], eff[e, _P + 1], eff[e, _P + 2] = glob[j, 4] + d[0], glob[j, 5] + d[1], glob[j, 6] + d[2]
         r = qmatrix(q)
         for i in range(3):
             for k in range(3):
-                en[e, i, k] = r[3 * i] * wgt[e, 0, k] + r[3 * i + 1] * wgt[e, 1, k] + r[3 * i + 2] * wgt[e, 2, k]
+                eff[e, _N + 3 * i + k] = (
+                    r[3 * i] * goal[e, _WG + k]
+                    + r[3 * i + 1] * goal[e, _WG + 3 + k]
+                    + r[3 * i + 2] * goal[e, _WG + 6 + k]
+                )
 
 
 @njit(cache=True, error_model="numpy")
-def _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, pos_ok, ori_ok, wp, wsum, tgt, wgt):
-    """Per-frame effector weights, goal points and ``diag(w) G^T``. A goal position or orientation that is not
-    finite switches that part of the effector off for the frame."""
+def _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal):
+    """Per-frame weights, goal points and ``diag(w) G^T`` (``goal``). A goal position or orientation that is not
+    finite switches that part of the effector off for the frame (``ok[e] = (position, orientation)``)."""
     for e in range(eff_wpos.shape[0]):
-        pos_ok[e] = np.isfinite(goal_pos[e, 0]) and np.isfinite(goal_pos[e, 1]) and np.isfinite(goal_pos[e, 2])
-        ori_ok[e] = True
+        ok[e, 0] = np.isfinite(goal_pos[e, 0]) and np.isfinite(goal_pos[e, 1]) and np.isfinite(goal_pos[e, 2])
+        ok[e, 1] = True
         for a in range(4):
-            ori_ok[e] = ori_ok[e] and np.isfinite(goal_rot[e, a])
+            ok[e, 1] = ok[e, 1] and np.isfinite(goal_rot[e, a])
         for a in range(3):
-            tgt[e, a] = goal_pos[e, a] if pos_ok[e] else 0.0
-        wp[e] = eff_wpos[e] if pos_ok[e] else 0.0
-        g = qmatrix(qnormalize(get4(goal_rot, e)) if ori_ok[e] else (0.0, 0.0, 0.0, 1.0))
-        wsum[e] = 0.0
+            goal[e, _T + a] = goal_pos[e, a] if ok[e, 0] else 0.0
+        goal[e, _WP] = eff_wpos[e] if ok[e, 0] else 0.0
+        g = qmatrix(qnormalize(get4(goal_rot, e)) if ok[e, 1] else (0.0, 0.0, 0.0, 1.0))
+        goal[e, _WSUM] = 0.0
         for a in range(3):
-            w = eff_wori[e, a] if ori_ok[e] else 0.0
-            wsum[e] += w
+            w = eff_wori[e, a] if ok[e, 1] else 0.0
+            goal[e, _WSUM] += w
             for k in range(3):
-                wgt[e, a, k] = w * g[3 * k + a]
+                goal[e, _WG + 3 * a + k] = w * g[3 * k + a]
 
 
 @njit(cache=True, error_model="numpy")
-def _effector_errors(wp, wsum, tgt, ep, en, s2, err):
+def _effector_errors(goal, eff, s2, err):
     """The objective F and each effector's error: the weighted RMS distance of its point pairs (metres)."""
     total = 0.0
-    for e in range(wp.shape[0]):
-        dx, dy, dz = ep[e, 0] - tgt[e, 0], ep[e, 1] - tgt[e, 1], ep[e, 2] - tgt[e, 2]
-        fe = wp[e] * (dx * dx + dy * dy + dz * dz)
-        if wsum[e] > 0.0:
-            fe += 2.0 * s2 * max(0.0, wsum[e] - (en[e, 0, 0] + en[e, 1, 1] + en[e, 2, 2]))
+    for e in range(goal.shape[0]):
+        dx, dy, dz = eff[e, _P] - goal[e, _T], eff[e, _P + 1] - goal[e, _T + 1], eff[e, _P + 2] - goal[e, _T + 2]
+        fe = goal[e, _WP] * (dx * dx + dy * dy + dz * dz)
+        if goal[e, _WSUM] > 0.0:
+            fe += 2.0 * s2 * max(0.0, goal[e, _WSUM] - (eff[e, _N] + eff[e, _N + 4] + eff[e, _N + 8]))
         total += fe
-        w = wp[e] + wsum[e]
+        w = goal[e, _WP] + goal[e, _WSUM]
         err[e] = np.sqrt(fe / w) if w > 0.0 else 0.0
     return total
 
 
 @njit(cache=True, error_model="numpy")
-def _bone_step(b, lo, hi, parents, list_eff, list_factor, kinds, params, cfg, wp, wsum, tgt, rot, trans, gq,
-               gp, ep, en, qbuf):  # fmt: skip
-    """One bone's step: best rotation (and, for a free root, translation), clamp, rectify, apply."""
+def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff, qbuf):
+    """One pass: each visited bone, children first, takes its step (best rotation and, for a free root,
+    translation; clamp; rectify; keep unless it makes the bone's deviation worse); effectors follow each step."""
     s2 = cfg[_BASIS] * cfg[_BASIS]
-    ox, oy, oz = gp[b, 0], gp[b, 1], gp[b, 2]
-    # covariance M = sum w u v^T of the bone-centred pairs, E0, and the position pairs' centroid sums
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
-    e0 = wtot = 0.0
-    cux = cuy = cuz = cvx = cvy = cvz = 0.0
-    for li in range(lo, hi):
-        f = list_factor[li]
-        if f <= 0.0:
+    half_damp_cos = np.cos(0.5 * cfg[_DAMP])
+    for bi in range(order.shape[0]):
+        b = order[bi]
+        lo, hi = start[bi], start[bi + 1]
+        ox, oy, oz = glob[b, 4], glob[b, 5], glob[b, 6]
+        # covariance M = sum w u v^T of the bone-centred pairs, E0, and the position pairs' centroid sums
+        m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+        e0 = wtot = 0.0
+        cux = cuy = cuz = cvx = cvy = cvz = 0.0
+        for li in range(lo, hi):
+            f = list_factor[li]
+            if f <= 0.0:
+                continue
+            e = list_eff[li]
+            w = f * goal[e, _WP]
+            if w > 0.0:
+                ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
+                bx, by, bz = goal[e, _T] - ox, goal[e, _T + 1] - oy, goal[e, _T + 2] - oz
+                wax, way, waz = w * ax, w * ay, w * az
+                m00 += wax * bx
+                m01 += wax * by
+                m02 += wax * bz
+                m10 += way * bx
+                m11 += way * by
+                m12 += way * bz
+                m20 += waz * bx
+                m21 += waz * by
+                m22 += waz * bz
+                e0 += 0.5 * w * (ax * ax + ay * ay + az * az + bx * bx + by * by + bz * bz)
+                wtot += w
+                cux += wax
+                cuy += way
+                cuz += waz
+                cvx += w * bx
+                cvy += w * by
+                cvz += w * bz
+            if goal[e, _WSUM] > 0.0:
+                fs = f * s2
+                m00 += fs * eff[e, _N]
+                m01 += fs * eff[e, _N + 1]
+                m02 += fs * eff[e, _N + 2]
+                m10 += fs * eff[e, _N + 3]
+                m11 += fs * eff[e, _N + 4]
+                m12 += fs * eff[e, _N + 5]
+                m20 += fs * eff[e, _N + 6]
+                m21 += fs * eff[e, _N + 7]
+                m22 += fs * eff[e, _N + 8]
+                e0 += fs * goal[e, _WSUM]
+        is_root = parents[b] < 0
+        free_root = is_root and cfg[_TRANSLATE] > 0.0
+        translate = free_root and wtot > 0.0
+        gap = 0.0
+        if translate:
+            # centre both point sets on their weighted centroids: the rotation is then about the centroid
+            cux, cuy, cuz = cux / wtot, cuy / wtot, cuz / wtot
+            cvx, cvy, cvz = cvx / wtot, cvy / wtot, cvz / wtot
+            m00 -= wtot * cux * cvx
+            m01 -= wtot * cux * cvy
+            m02 -= wtot * cux * cvz
+            m10 -= wtot * cuy * cvx
+            m11 -= wtot * cuy * cvy
+            m12 -= wtot * cuy * cvz
+            m20 -= wtot * cuz * cvx
+            m21 -= wtot * cuz * cvy
+            m22 -= wtot * cuz * cvz
+            e0 -= 0.5 * wtot * (cux * cux + cuy * cuy + cuz * cuz + cvx * cvx + cvy * cvy + cvz * cvz)
+            gap = wtot * ((cux - cvx) ** 2 + (cuy - cvy) ** 2 + (cuz - cvz) ** 2)
+        q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
+        if not free_root and q[3] < half_damp_cos:
+            q = qclamp_angle(q, cfg[_DAMP])
+        qb = get4(glob, b)
+        qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(glob, parents[b])
+        local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
+        if kinds[b] != KIND_NONE:
+            local = _rectified(kinds[b], params[b], local, qbuf)
+        new = qmul(qp, local)
+        d0, d1, d2, d3, d4, d5, d6, d7, d8 = qmatrix(qmul(new, qconj(qb)))
+        # tr(D M) - tr(M): half the decrease of the bone's weighted deviation (plus the centroid term for a root)
+        gain = d0 * m00 + d1 * m10 + d2 * m20 + d3 * m01 + d4 * m11 + d5 * m21 + d6 * m02 + d7 * m12 + d8 * m22
+        gain -= m00 + m11 + m22
+        if cfg[_STABILIZE] > 0.0 and 2.0 * gain + gap < -1e-12 * (e0 + gap):
             continue
-        e = list_eff[li]
-        w = f * wp[e]
-        if w > 0.0:
-            ax, ay, az = ep[e, 0] - ox, ep[e, 1] - oy, ep[e, 2] - oz
-            bx, by, bz = tgt[e, 0] - ox, tgt[e, 1] - oy, tgt[e, 2] - oz
-            wax, way, waz = w * ax, w * ay, w * az
-            m00 += wax * bx
-            m01 += wax * by
-            m02 += wax * bz
-            m10 += way * bx
-            m11 += way * by
-            m12 += way * bz
-            m20 += waz * bx
-            m21 += waz * by
-            m22 += waz * bz
-            e0 += 0.5 * w * (ax * ax + ay * ay + az * az + bx * bx + by * by + bz * bz)
-            wtot += w
-            cux += wax
-            cuy += way
-            cuz += waz
-            cvx += w * bx
-            cvy += w * by
-            cvz += w * bz
-        if wsum[e] > 0.0:
-            fs = f * s2
-            m00 += fs * en[e, 0, 0]
-            m01 += fs * en[e, 0, 1]
-            m02 += fs * en[e, 0, 2]
-            m10 += fs * en[e, 1, 0]
-            m11 += fs * en[e, 1, 1]
-            m12 += fs * en[e, 1, 2]
-            m20 += fs * en[e, 2, 0]
-            m21 += fs * en[e, 2, 1]
-            m22 += fs * en[e, 2, 2]
-            e0 += fs * wsum[e]
-    is_root = parents[b] < 0
-    free_root = is_root and cfg[_TRANSLATE] > 0.0
-    translate = free_root and wtot > 0.0
-    gap = 0.0
-    if translate:
-        # centre both point sets on their weighted centroids: the rotation is then about the centroid
-        cux, cuy, cuz = cux / wtot, cuy / wtot, cuz / wtot
-        cvx, cvy, cvz = cvx / wtot, cvy / wtot, cvz / wtot
-        m00 -= wtot * cux * cvx
-        m01 -= wtot * cux * cvy
-        m02 -= wtot * cux * cvz
-        m10 -= wtot * cuy * cvx
-        m11 -= wtot * cuy * cvy
-        m12 -= wtot * cuy * cvz
-        m20 -= wtot * cuz * cvx
-        m21 -= wtot * cuz * cvy
-        m22 -= wtot * cuz * cvz
-        e0 -= 0.5 * wtot * (cux * cux + cuy * cuy + cuz * cuz + cvx * cvx + cvy * cvy + cvz * cvz)
-        gap = wtot * ((cux - cvx) ** 2 + (cuy - cvy) ** 2 + (cuz - cvz) ** 2)
-    q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
-    if not free_root:
-        q = qclamp_angle(q, cfg[_DAMP])
-    qb = get4(gq, b)
-    qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(gq, parents[b])
-    local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
-    if kinds[b] != KIND_NONE:
-        local = _rectified(kinds[b], params[b], local, qbuf)
-    glob = qmul(qp, local)
-    d0, d1, d2, d3, d4, d5, d6, d7, d8 = qmatrix(qmul(glob, qconj(qb)))
-    # tr(D M) - tr(M): half the decrease of the bone's weighted deviation (plus the centroid term for a root)
-    gain = d0 * m00 + d1 * m10 + d2 * m20 + d3 * m01 + d4 * m11 + d5 * m21 + d6 * m02 + d7 * m12 + d8 * m22
-    gain -= m00 + m11 + m22
-    if cfg[_STABILIZE] > 0.0 and 2.0 * gain + gap < -1e-12 * (e0 + gap):
-        return
-    tx = ty = tz = 0.0
-    if translate:
-        tx = cvx - (d0 * cux + d1 * cuy + d2 * cuz)
-        ty = cvy - (d3 * cux + d4 * cuy + d5 * cuz)
-        tz = cvz - (d6 * cux + d7 * cuy + d8 * cuz)
-        trans[b, 0] += tx
-        trans[b, 1] += ty
-        trans[b, 2] += tz
-        gp[b, 0] += tx
-        gp[b, 1] += ty
-        gp[b, 2] += tz
-    put4(rot, b, local)
-    put4(gq, b, glob)
-    for li in range(lo, hi):
-        e = list_eff[li]
-        ax, ay, az = ep[e, 0] - ox, ep[e, 1] - oy, ep[e, 2] - oz
-        ep[e, 0] = ox + tx + d0 * ax + d1 * ay + d2 * az
-        ep[e, 1] = oy + ty + d3 * ax + d4 * ay + d5 * az
-        ep[e, 2] = oz + tz + d6 * ax + d7 * ay + d8 * az
-        if wsum[e] > 0.0:
-            for k in range(3):
-                n0, n1, n2 = en[e, 0, k], en[e, 1, k], en[e, 2, k]
-                en[e, 0, k] = d0 * n0 + d1 * n1 + d2 * n2
-                en[e, 1, k] = d3 * n0 + d4 * n1 + d5 * n2
-                en[e, 2, k] = d6 * n0 + d7 * n1 + d8 * n2
+        tx = ty = tz = 0.0
+        if translate:
+            tx = cvx - (d0 * cux + d1 * cuy + d2 * cuz)
+            ty = cvy - (d3 * cux + d4 * cuy + d5 * cuz)
+            tz = cvz - (d6 * cux + d7 * cuy + d8 * cuz)
+            trans[b, 0] += tx
+            trans[b, 1] += ty
+            trans[b, 2] += tz
+            glob[b, 4] += tx
+            glob[b, 5] += ty
+            glob[b, 6] += tz
+        put4(rot, b, local)
+        put4(glob, b, new)
+        for li in range(lo, hi):
+            e = list_eff[li]
+            ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
+            eff[e, _P] = ox + tx + d0 * ax + d1 * ay + d2 * az
+            eff[e, _P + 1] = oy + ty + d3 * ax + d4 * ay + d5 * az
+            eff[e, _P + 2] = oz + tz + d6 * ax + d7 * ay + d8 * az
+            if goal[e, _WSUM] > 0.0:
+                for k in range(3):
+                    n0, n1, n2 = eff[e, _N + k], eff[e, _N + 3 + k], eff[e, _N + 6 + k]
+                    eff[e, _N + k] = d0 * n0 + d1 * n1 + d2 * n2
+                    eff[e, _N + 3 + k] = d3 * n0 + d4 * n1 + d5 * n2
+                    eff[e, _N + 6 + k] = d6 * n0 + d7 * n1 + d8 * n2
 
 
 @njit(cache=True, error_model="numpy")
@@ -609,12 +627,12 @@ def _rectify_pose(kinds, params, rot, qbuf):
 
 
 @njit(cache=True, error_model="numpy")
-def _final_errors(eff_joint, eff_wori, goal_rot, pos_ok, ori_ok, tgt, ep, gq, pos_err, ori_err):
+def _final_errors(eff_joint, eff_wori, goal_rot, ok, goal, eff, glob, pos_err, ori_err):
     """Distance (metres) and angle (degrees) of each effector from its goal; NaN for a goal that was not
     finite, 0 degrees for an effector with no orientation weight."""
     for e in range(eff_joint.shape[0]):
-        dx, dy, dz = ep[e, 0] - tgt[e, 0], ep[e, 1] - tgt[e, 1], ep[e, 2] - tgt[e, 2]
-        pos_err[e] = np.sqrt(dx * dx + dy * dy + dz * dz) if pos_ok[e] else np.nan
+        dx, dy, dz = eff[e, _P] - goal[e, _T], eff[e, _P + 1] - goal[e, _T + 1], eff[e, _P + 2] - goal[e, _T + 2]
+        pos_err[e] = np.sqrt(dx * dx + dy * dy + dz * dz) if ok[e, 0] else np.nan
         axes = 0
         one = 0
         for a in range(3):
@@ -623,10 +641,10 @@ def _final_errors(eff_joint, eff_wori, goal_rot, pos_ok, ori_ok, tgt, ep, gq, po
                 one = a
         if axes == 0:
             ori_err[e] = 0.0
-        elif not ori_ok[e]:
+        elif not ok[e, 1]:
             ori_err[e] = np.nan
         else:
-            r = qmul(qconj(qnormalize(get4(goal_rot, e))), get4(gq, eff_joint[e]))
+            r = qmul(qconj(qnormalize(get4(goal_rot, e))), get4(glob, eff_joint[e]))
             if axes >= 2:
                 s = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
                 ori_err[e] = np.degrees(2.0 * np.arctan2(s, abs(r[3])))
@@ -752,25 +770,19 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
     """
     n = parents.shape[0]
     ne = eff_joint.shape[0]
-    wp = np.empty(ne)
-    wsum = np.empty(ne)
-    tgt = np.empty((ne, 3))
-    wgt = np.empty((ne, 3, 3))
-    pos_ok = np.empty(ne, dtype=np.bool_)
-    ori_ok = np.empty(ne, dtype=np.bool_)
-    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, pos_ok, ori_ok, wp, wsum, tgt, wgt)
-    gq = np.empty((n, 4))
-    gp = np.empty((n, 3))
-    ep = np.empty((ne, 3))
-    en = np.empty((ne, 3, 3))
+    ok = np.empty((ne, 2), dtype=np.bool_)
+    goal = np.empty((ne, 14))
+    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal)
+    glob = np.empty((n, 7))
+    eff = np.empty((ne, 12))
     err = np.empty(ne)
     prev = np.empty(ne)
     s2 = cfg[_BASIS] * cfg[_BASIS]
     qbuf = np.empty(4)
     _rectify_pose(kinds, params, rot, qbuf)
-    _forward(parents, rot, trans, gq, gp)
-    _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en)
-    best = _effector_errors(wp, wsum, tgt, ep, en, s2, prev)
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    best = _effector_errors(goal, eff, s2, prev)
     best_rot = rot.copy()
     best_trans = trans.copy()
     # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart)
@@ -780,7 +792,8 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
         if parents[order[i]] < 0:
             dim += 3
     base = rot.copy()
-    x = np.zeros(dim)
+    x = np.empty(dim)
+    _chart(order, parents, base, rot, trans, x)
     g = np.empty(dim)
     cand = np.empty(dim)
     f_prev = np.empty(dim)
@@ -792,17 +805,18 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
     coef = np.empty(rows)
     plain_rot = rot.copy()
     plain_trans = trans.copy()
+    plain_eff = eff.copy()
     cand_err = np.empty(ne)
     count = -1
     passes = 0
+    current = True  # whether glob holds the frames of rot/trans (a pass leaves its descendants' frames stale)
     for _ in range(iterations):
-        for bi in range(order.shape[0]):
-            _bone_step(order[bi], start[bi], start[bi + 1], parents, list_eff, list_factor, kinds, params, cfg,
-                       wp, wsum, tgt, rot, trans, gq, gp, ep, en, qbuf)  # fmt: skip
+        if not current:
+            _forward(parents, rot, trans, glob)
+        _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff, qbuf)
+        current = False
         passes += 1
-        _forward(parents, rot, trans, gq, gp)
-        _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en)
-        total = _effector_errors(wp, wsum, tgt, ep, en, s2, err)
+        total = _effector_errors(goal, eff, s2, err)  # the effectors followed every step
         if depth > 0:
             _chart(order, parents, base, rot, trans, g)
             count = _anderson(x, g, f_prev, g_prev, d_f, d_g, count, gram, coef, cand)
@@ -811,20 +825,23 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
             else:
                 plain_rot[:, :] = rot
                 plain_trans[:, :] = trans
+                plain_eff[:, :] = eff
                 _unchart(order, parents, base, cand, rot, trans)
-                _rectify_pose(kinds, params, rot, qbuf)
-                _forward(parents, rot, trans, gq, gp)
-                _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en)
-                cand_total = _effector_errors(wp, wsum, tgt, ep, en, s2, cand_err)
+                for b in order:
+                    if kinds[b] != KIND_NONE:
+                        put4(rot, b, _rectified(kinds[b], params[b], get4(rot, b), qbuf))
+                _forward(parents, rot, trans, glob)
+                _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                cand_total = _effector_errors(goal, eff, s2, cand_err)
                 if cand_total < total:
                     total = cand_total
                     err[:] = cand_err
+                    current = True
                 else:
                     # the extrapolation did not pay: keep the plain pass and restart the history about it
                     rot[:, :] = plain_rot
                     trans[:, :] = plain_trans
-                    _forward(parents, rot, trans, gq, gp)
-                    _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en)
+                    eff[:, :] = plain_eff
                     base[:, :] = rot
                     count = -1
                 _chart(order, parents, base, rot, trans, x)
@@ -840,9 +857,9 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
             break
     rot[:, :] = best_rot
     trans[:, :] = best_trans
-    _forward(parents, rot, trans, gq, gp)
-    _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en)
-    _final_errors(eff_joint, eff_wori, goal_rot, pos_ok, ori_ok, tgt, ep, gq, pos_err, ori_err)
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    _final_errors(eff_joint, eff_wori, goal_rot, ok, goal, eff, glob, pos_err, ori_err)
     return passes
 
 
@@ -850,22 +867,15 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
 def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
              params, cfg, goal_pos, goal_rot, rot, trans):  # fmt: skip
     """The objective F (square metres) of a pose (``rot`` (J, 4), ``trans`` (J, 3)) for the goals."""
-    n = parents.shape[0]
     ne = eff_joint.shape[0]
-    wp = np.empty(ne)
-    wsum = np.empty(ne)
-    tgt = np.empty((ne, 3))
-    wgt = np.empty((ne, 3, 3))
-    pos_ok = np.empty(ne, dtype=np.bool_)
-    ori_ok = np.empty(ne, dtype=np.bool_)
-    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, pos_ok, ori_ok, wp, wsum, tgt, wgt)
-    gq = np.empty((n, 4))
-    gp = np.empty((n, 3))
-    ep = np.empty((ne, 3))
-    en = np.empty((ne, 3, 3))
-    _forward(parents, rot, trans, gq, gp)
-    _place_effectors(eff_joint, eff_offset, wgt, gq, gp, ep, en)
-    return _effector_errors(wp, wsum, tgt, ep, en, cfg[_BASIS] * cfg[_BASIS], np.empty(ne))
+    ok = np.empty((ne, 2), dtype=np.bool_)
+    goal = np.empty((ne, 14))
+    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal)
+    glob = np.empty((parents.shape[0], 7))
+    eff = np.empty((ne, 12))
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    return _effector_errors(goal, eff, cfg[_BASIS] * cfg[_BASIS], np.empty(ne))
 
 
 @njit(cache=True, error_model="numpy")
