@@ -60,7 +60,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rectify_rest(kind, row, r):
     """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
     if kind == KIND_HINGE:
@@ -79,11 +79,8 @@ def _rectify_rest(kind, row, r):
     return r, False
 
 
-@njit(cache=True)
-def rectify_quat(kind, row, q):
-    """``(q', changed)`` for a local rotation given as an xyzw 4-tuple: the nearest allowed one, as a unit
-    4-tuple in the hemisphere of ``q``, and whether it differs from ``q``. Allocates nothing: the form for
-    compiled callers (the kernels are inlined here, once)."""
+@njit(cache=True, inline="always", error_model="numpy")
+def _rectify_tuple(kind, row, q):
     if kind == KIND_NONE:
         return q, False
     if row[VERSION] != LAYOUT_VERSION:
@@ -99,16 +96,24 @@ def rectify_quat(kind, row, q):
     return o, True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def rectify_quat(kind, row, q):
+    """``(q', changed)`` for a local rotation given as an xyzw 4-tuple: the nearest allowed one, as a unit
+    4-tuple in the hemisphere of ``q``, and whether it differs from ``q``. Allocates nothing: the fastest form
+    for compiled callers."""
+    return _rectify_tuple(kind, row, q)
+
+
+@njit(cache=True, error_model="numpy")
 def rectify_into(kind, row, q, out):
     """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
     differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``."""
-    o, changed = rectify_quat(kind, row, (q[0], q[1], q[2], q[3]))
+    o, changed = _rectify_tuple(kind, row, (q[0], q[1], q[2], q[3]))
     out[0], out[1], out[2], out[3] = o
     return changed
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rectify(kind, row, q):
     """The allowed local rotation nearest to ``q`` (xyzw, relative to the parent)."""
     out = np.empty(4)
@@ -116,7 +121,7 @@ def rectify(kind, row, q):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def violation(kind, row, q):
     """Angle in radians by which local rotation ``q`` lies outside the joint's limits (0 inside): the angle of
     the rotation from ``q`` to ``rectify(q)``."""
@@ -125,7 +130,7 @@ def violation(kind, row, q):
     return angle_between(qt, o) if changed else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rectify_pose(kinds, params, rotations):
     """``(N, J, 4)`` local rotations, each rectified by its joint's row."""
     out = np.empty_like(rotations)
@@ -135,7 +140,7 @@ def rectify_pose(kinds, params, rotations):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def violations(kinds, params, rotations):
     """``(N, J)`` violation in radians of ``(N, J, 4)`` local rotations."""
     out = np.empty(rotations.shape[:2])

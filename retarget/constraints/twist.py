@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from retarget.constraints._scalar import arc, qconj, qmul, quat, vec
+from retarget.constraints._scalar import arc, arc_scaled, qconj, qmul, qnormalize, quat, vec
 from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.layout import (
@@ -40,7 +40,7 @@ _SLACK = 1e-12
 is idempotent."""
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def limit_half_angle(p, w, row, at):
     """``(inside, s, c)`` for a rotation ``(p a, w)`` about a unit axis ``a`` (``p``, ``w`` need not be
     normalised): whether its angle is within the limits whose half-angle cosines and sines are at
@@ -65,14 +65,14 @@ def limit_half_angle(p, w, row, at):
     return False, s_hi, c_hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def twist_frame(row, d):
     """The rotation-from-rest without twist that points the bone along ``d``: the arc from ``b`` to ``k``,
     then from ``k`` to ``d``."""
     return qmul(arc(vec(row, TWIST_AXIS), d), quat(row, TWIST_ARC))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def twist_of(row, r, d):
     """The twist in radians, in ``(-pi, pi]``, of rotation-from-rest ``r`` whose bone points along ``d``."""
     b = vec(row, 4)
@@ -84,18 +84,19 @@ def twist_of(row, r, d):
     return 2.0 * np.arctan2(p, w)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def twist_clamp(row, r, d):
     """``(r', changed)``: ``r`` with its twist brought into the row's limits; ``d = r b``, unchanged by it."""
     if row[TWIST_ON] == 0.0:
         return r, False
-    ref = twist_frame(row, d)
+    # the twist frame times a positive number: the limit test does not need it normalised
+    ref = qmul(arc_scaled(vec(row, TWIST_AXIS), d), quat(row, TWIST_ARC))
     tw = qmul(qconj(ref), r)
     b = vec(row, 4)
     inside, s, c = limit_half_angle(tw[0] * b[0] + tw[1] * b[1] + tw[2] * b[2], tw[3], row, TWIST_HALVES)
     if inside:
         return r, False
-    return qmul(ref, (b[0] * s, b[1] * s, b[2] * s, c)), True
+    return qmul(qnormalize(ref), (b[0] * s, b[1] * s, b[2] * s, c)), True
 
 
 def write_halves(row: np.ndarray, at: int, lo_rad: float, hi_rad: float) -> None:
