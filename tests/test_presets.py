@@ -149,17 +149,27 @@ def test_the_rest_pose_is_allowed(name):
     assert np.all(violation_deg(kinds, params, skel.rest_rotations) == 0.0)
 
 
-def test_a_rest_pose_at_a_limit_is_still_allowed():
-    # arms folded across the chest at rest: outside the shoulder's cones, so a cone is added round rest
+@pytest.mark.parametrize("pose", ["arms folded", "arms up"])
+def test_a_rest_pose_at_a_limit_is_still_allowed(pose):
+    # arms folded across the chest: outside the shoulder's cones, so a cone is added round rest; arms up:
+    # opposite the shoulder's twist axis, so the twist is measured from the middle of the cones instead
     rows = [list(r) for r in _ROWS]
-    rows[6][2], rows[10][2] = (0.0, 0.0, 0.12), (0.0, 0.0, 0.12)
-    rows[7][2], rows[11][2] = (-0.28, 0.0, 0.0), (0.28, 0.0, 0.0)
-    rows[8][2], rows[12][2] = (-0.25, 0.0, 0.0), (0.25, 0.0, 0.0)
+    if pose == "arms folded":
+        rows[6][2], rows[10][2] = (0.0, 0.0, 0.12), (0.0, 0.0, 0.12)
+        rows[7][2], rows[11][2] = (-0.28, 0.0, 0.0), (0.28, 0.0, 0.0)
+        rows[8][2], rows[12][2] = (-0.25, 0.0, 0.0), (0.25, 0.0, 0.0)
+    else:
+        rows[7][2], rows[11][2] = (0.0, 0.28, 0.0), (0.0, 0.28, 0.0)
+        rows[8][2], rows[12][2] = (0.0, 0.25, 0.0), (0.0, 0.25, 0.0)
     skel = Skeleton.from_offsets(CONVENTIONS["cmu"], [r[1] for r in rows], np.array([r[2] for r in rows], float))
     preset = humanoid_preset(skel)
     kinds, params = pack_constraints(skel, preset)
     assert np.all(violation_deg(kinds, params, skel.rest_rotations) == 0.0)
-    assert len(preset[skel.index("LeftArm")].cones) == len(_SHOULDER) + 1
+    arm = preset[skel.index("LeftArm")]
+    if pose == "arms folded":
+        assert len(arm.cones) == len(_SHOULDER) + 1
+    else:
+        assert arm.twist_axis is None
 
 
 def test_knees_bend_back_and_elbows_forward():

@@ -12,6 +12,8 @@ from retarget.constraints.base import Constraint, pack_constraints
 from retarget.constraints.compiled import rectify, rectify_all, violation, violation_deg
 from retarget.constraints.hinge import Hinge
 from retarget.constraints.kusudama import Cone, Kusudama
+from retarget.constraints.presets import humanoid_preset
+from retarget.constraints.tables import constraint_from_table
 from retarget.constraints.twist import Twist
 
 __all__ = [
@@ -20,6 +22,8 @@ __all__ = [
     "Hinge",
     "Kusudama",
     "Twist",
+    "constraint_from_table",
+    "humanoid_preset",
     "pack_constraints",
     "rectify",
     "rectify_all",

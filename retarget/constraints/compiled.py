@@ -19,6 +19,11 @@ the rest frame, is ``r b``. The rest of the layout is in :mod:`retarget.constrai
 ``rectify(kind, row, q)`` returns the nearest allowed local rotation: the swing first (the bone direction
 moved by the shortest arc to the nearest allowed direction), then the twist; a hinge is projected exactly.
 ``violation(kind, row, q)`` is the angle in radians between ``q`` and ``rectify(q)`` (0 inside).
+
+For compiled callers, ``rectify_quat(kind, row, (x, y, z, w)) -> ((x, y, z, w), changed)`` allocates nothing
+and is the fastest form (about 50 ns a call, see ``benchmarks/bench_constraints.py``); ``rectify_into`` writes
+into a buffer. A row packed for another layout raises ``ValueError``: numba's cache does not notice when a
+cached caller in another file (the solver) holds an older copy of these kernels.
 """
 
 from __future__ import annotations

@@ -92,8 +92,3 @@ def joint_frames(skeleton: Skeleton) -> list[JointFrame]:
     local /= np.linalg.norm(local, axis=-1, keepdims=True)
     return [JointFrame(skeleton.rest_rotations[j].copy(), world[j], local[j], dirs[j])
             for j in range(skeleton.num_joints)]  # fmt: skip
-
-
-def joint_frame(skeleton: Skeleton, joint: int) -> JointFrame:
-    """The rest frame of one joint."""
-    return joint_frames(skeleton)[joint]

@@ -7,8 +7,8 @@ cone of radius :math:`t = (\pi - r_A - r_B) / 2` touching both, centred at the u
 :math:`T \cdot A = \cos(r_A + t)`, :math:`T \cdot B = \cos(r_B + t)`. A direction ``x`` is allowed when it is
 inside a cone, or inside the spherical triangle ``(A, T, B)`` of either side and outside that side's tangent
 cone. For equal radii the band is the strip of half-width ``r`` along the arc from ``A`` to ``B``; in general it
-is a tapered strip whose edges are arcs of the tangent circles, so the boundary has no corners. One cone is a
-plain reach cone.
+is a tapered strip whose edges are arcs of the tangent circles, tangent to both cones, so the boundary of a
+pair has no corners. One cone is a plain reach cone.
 
 The nearest allowed direction to an outside ``x`` is exact: the boundary is made of arcs of the cone circles
 and of the tangent circles, so the nearest point is ``x`` pulled radially onto a cone circle, or pushed radially

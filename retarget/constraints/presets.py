@@ -212,7 +212,10 @@ def _ball(cones, out, up, fwd, twist, rest_dir, twist_axis=None) -> Kusudama:
     def world(w):
         return tuple(_unit(w[0] * out + w[1] * up + w[2] * fwd))
 
-    k = Kusudama(tuple(Cone(world(w), a) for w, a in cones), twist, None if twist_axis is None else world(twist_axis))
+    axis = None if twist_axis is None else world(twist_axis)
+    if axis is not None and np.dot(axis, rest_dir) < -0.5:  # a rest pose far from it (arms up): the default
+        axis = None
+    k = Kusudama(tuple(Cone(world(w), a) for w, a in cones), twist, axis)
     return _with_rest(k, rest_dir)
 
 
