@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from retarget.constraints import pack_constraints
-from retarget.constraints.compiled import rectify_into
+from retarget.constraints.compiled import rectify_into, rectify_quat
 from retarget.constraints.layout import KIND_NAMES
 from retarget.constraints.presets import humanoid_preset
 from retarget.rotations import quat_normalize
@@ -31,11 +31,31 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @njit  # not cached: a cached copy would keep a stale rectify after the constraint kernels change
-def _loop(kind, row, qs, out):
+def _loop_into(kind, row, qs, out):
     moved = 0
     for i in range(qs.shape[0]):
         moved += rectify_into(kind, row, qs[i], out[i])
     return moved
+
+
+@njit
+def _loop_quat(kind, row, qs, out):
+    moved = 0
+    for i in range(qs.shape[0]):
+        o, changed = rectify_quat(kind, row, (qs[i, 0], qs[i, 1], qs[i, 2], qs[i, 3]))
+        out[i, 0] = o[0]
+        moved += changed
+    return moved
+
+
+def _best_ns(loop, kind, row, qs, out, repeats: int = 3) -> tuple[float, int]:
+    loop(kind, row, qs[:10], out[:10])
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        moved = loop(kind, row, qs, out)
+        best = min(best, time.perf_counter() - t)
+    return best / len(qs) * 1e9, moved
 
 
 def rectify_costs(n: int = 200_000) -> None:
@@ -46,15 +66,12 @@ def rectify_costs(n: int = 200_000) -> None:
     # rotations a solver would see: mostly near rest, some far off
     qs = quat_normalize(np.array([0, 0, 0, 1.0]) + 0.6 * rng.normal(size=(n, 4)))
     out = np.empty_like(qs)
-    print(f"rectify, {n} random local rotations per joint (robot with the humanoid preset)")
-    print(f"{'joint':<18}{'kind':<10}{'ns/call':>9}{'moved':>8}")
+    print(f"rectify, {n} random local rotations per joint (robot with the humanoid preset), best of 3")
+    print(f"{'joint':<18}{'kind':<10}{'rectify_quat ns':>16}{'rectify_into ns':>16}{'moved':>8}")
     for j in sorted(preset):
-        row = params[j]
-        _loop(kinds[j], row, qs[:10], out[:10])
-        t = time.perf_counter()
-        moved = _loop(kinds[j], row, qs, out)
-        ns = (time.perf_counter() - t) / n * 1e9
-        print(f"{skel.names[j]:<18}{KIND_NAMES[int(kinds[j])]:<10}{ns:9.1f}{moved / n:8.0%}")
+        quat_ns, moved = _best_ns(_loop_quat, kinds[j], params[j], qs, out)
+        into_ns, _ = _best_ns(_loop_into, kinds[j], params[j], qs, out)
+        print(f"{skel.names[j]:<18}{KIND_NAMES[int(kinds[j])]:<10}{quat_ns:16.1f}{into_ns:16.1f}{moved / n:8.0%}")
 
 
 def retarget_costs(repeats: int) -> None:
