@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from retarget.constraints.compiled import KIND_CONE, PARAM_WIDTH, pack_cone, violation_deg
 from retarget.rotations import (
@@ -254,6 +256,28 @@ def test_cone_constraints_hold_for_every_result():
     path = np.array([[0.3 * np.cos(a), 0.9, 0.3 * np.sin(a)] for a in np.linspace(0, 6, 40)])
     result = solver.solve_sequence(path[:, None])
     assert violation_deg(kinds, params, result.rotations).max() < 1e-7
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    angle=st.floats(2.0, 120.0),
+    budget=st.integers(0, 40),
+    acceleration=st.sampled_from([0, 3]),
+)
+def test_a_solve_never_leaves_a_constraint_nor_worsens_the_start(seed, angle, budget, acceleration):
+    rng = np.random.default_rng(seed)
+    sk = branched()
+    kinds, params = cones(sk, angle)
+    effectors = [Effector("l3"), Effector("r3", 1.0, (1.0, 0.0, 1.0)), Effector("l2", 0.5, 0.0)]
+    solver = DmikSolver(sk, effectors, (kinds, params), SolverSettings(acceleration=acceleration))
+    start = random_pose(sk, rng, 1.0)
+    pos, rot = rng.normal(size=(3, 3)), quat_from_rotvec(rng.normal(size=(3, 3)) * 2)
+    inside = solver.solve(start, None, pos, rot, iterations=0)
+    result = solver.solve(start, None, pos, rot, iterations=budget)
+    assert violation_deg(kinds, params, result.rotations).max() < 1e-7
+    before = solver.objective(inside.rotations, inside.translations, pos, rot)
+    assert solver.objective(result.rotations, result.translations, pos, rot) <= before * (1 + 1e-12)
 
 
 def test_warm_start_from_its_own_solution_converges_within_two_passes():
