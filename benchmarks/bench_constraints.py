@@ -4,10 +4,11 @@ humanoid preset.
     .venv/bin/python benchmarks/bench_constraints.py [--repeats N]
 
 Prints one table per measurement. The rectify figures come from a compiled loop over 200 000 random local
-rotations per constraint (the call the solver makes per bone per pass); "outside" counts only the calls that
-had to move the rotation. The retarget figures solve ``sample_data/source_walk.usda`` onto the robot and the
-character (and the CMU clip beside the project, if there), best of ``--repeats`` runs, compile time
-excluded; the passes per frame show how much of a difference comes from the solver converging differently.
+rotations per constraint (the call the solver makes per bone per pass), through the tuple form and the
+buffer form; "moved" is the share of calls that had to move the rotation. The retarget figures solve
+``sample_data/source_walk.usda`` (and the CMU clip beside the project, if there) onto the robot and the
+character, best of ``--repeats`` interleaved runs, compile time excluded; the passes per frame show how much
+of a difference comes from the solver converging differently.
 """
 
 from __future__ import annotations
