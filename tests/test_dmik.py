@@ -144,6 +144,9 @@ def test_free_root_moves_rigidly_onto_moved_goals():
     assert result.position_error.max() < 1e-12
     assert np.allclose(result.root_translation, t, atol=1e-12)
     assert np.degrees(quat_angle_between(result.rotations[0], q)) < 1e-6
+    # a bare point at the root: nothing turns it, the root's translation moves it
+    solver = DmikSolver(sk, [Effector("root", orientation_weight=0.0)])
+    assert solver.solve(None, None, t[None], iterations=1).position_error[0] < 1e-12
     # the whole skeleton's rest pose moved rigidly: reached exactly, by the root
     names = ["l3", "r3", "trunk"]
     solver = DmikSolver(sk, [Effector(n) for n in names])
@@ -461,4 +464,5 @@ def test_bad_input_is_refused_with_the_expected_shape():
         Effector("j2", orientation_weight=(1.0, -1.0, 0.0))
     with pytest.raises(ValueError, match="constraints should be"):
         DmikSolver(sk, [Effector("j2")], (np.zeros(2, dtype=np.int64), np.zeros((2, PARAM_WIDTH))))
-    assert _traversal(sk.parents, np.array([2]), np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)))[0].tolist() == [1, 0]
+    no_turn = (np.array([2]), np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)))
+    assert _traversal(sk.parents, *no_turn, True)[0].tolist() == [1, 0]

@@ -234,7 +234,7 @@ class DmikSolver:
         self._wori = np.array([e.orientation_weight for e in self.effectors], dtype=np.float64)
         falloff = np.array([e.depth_falloff for e in self.effectors], dtype=np.float64)
         self._order, self._start, self._list_eff, self._list_factor = _traversal(
-            np.asarray(skeleton.parents), joints, falloff, self._offset, self._wori
+            np.asarray(skeleton.parents), joints, falloff, self._offset, self._wori, self.settings.translate_root
         )
         # with every falloff factor 1 all bones descend on the one objective F; a shielding falloff gives each
         # bone its own, and then F is no merit function for the acceleration or for picking the best pass
@@ -376,7 +376,7 @@ class DmikSolver:
         return float(evaluate(*self._model(), self._config(), gp, gr, r, t))
 
 
-def _traversal(parents, joints, falloff, offset, wori):
+def _traversal(parents, joints, falloff, offset, wori, translate_root):
     """Bones to visit (children first) and, per bone, the effectors of its subtree with their falloff factor.
 
     Returns ``order (T,)``, ``start (T + 1,)`` and the flattened lists ``effector (L,)``, ``factor (L,)``
@@ -399,8 +399,11 @@ def _traversal(parents, joints, falloff, offset, wori):
     order, start, eff, fac = [], [0], [], []
     for b in range(n - 1, -1, -1):
         entries = lists[b]
-        # a bone turning about its own origin moves nothing that is only a point at that origin
-        moves = any(joints[e] != b or wori[e].any() or np.any(offset[e] != 0) for e, _ in entries)
+        # a bone turning about its own origin moves nothing that is only a point at that origin (a free root
+        # moves it all the same)
+        moves = (parents[b] < 0 and translate_root) or any(
+            joints[e] != b or wori[e].any() or np.any(offset[e] != 0) for e, _ in entries
+        )
         if not entries or not moves or not any(f > 0 for _, f in entries):
             continue
         order.append(b)
