@@ -77,11 +77,15 @@ def twist_row(lo, hi, rest=IDENTITY, bone=Y):
         (100, 180, -170, 180),  # a range ending at 180: -170 is 10 past it
         (-180, -100, 170, -180),
         (-180, 180, 179, 179),
+        (0, 180, -180, 180),  # a half turn is on the limit whichever sign it is written with
+        (-180, 0, 180, -180),
     ],
 )
 def test_twist_goes_to_the_nearer_end_round_the_circle(lo, hi, angle, expected):
-    out = rectify(KIND_TWIST, twist_row(lo, hi), rot(Y, angle))
+    row = twist_row(lo, hi)
+    out = rectify(KIND_TWIST, row, rot(Y, angle))
     assert np.degrees(angle_between(out, rot(Y, expected))) < 1e-9
+    assert np.array_equal(rectify(KIND_TWIST, row, out), out)
 
 
 def test_twist_leaves_the_swing_alone():

@@ -59,6 +59,9 @@ def limit_half_angle(p, w, row, at):
     slack2 = _SLACK * _SLACK * m2
     if (above >= 0.0 or above * above <= slack2) and (below >= 0.0 or below * below <= slack2):
         return True, p, w
+    # a half turn is both half-angles pi/2 and -pi/2: near one, try (-p, -w), the other way of writing it
+    if w * w <= slack2 and (above <= 0.0 or above * above <= slack2) and (below <= 0.0 or below * below <= slack2):
+        return True, -p, -w
     # the nearer limit as a rotation: the larger |cos| of the half-angle difference
     if abs(w * c_lo + p * s_lo) >= abs(w * c_hi + p * s_hi):
         return False, s_lo, c_lo
