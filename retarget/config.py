@@ -64,7 +64,7 @@ class SolverConfig:
     Attributes:
         iterations: passes over the skeleton per frame (every frame after the first, warm-started).
         first_frame_iterations: passes for the first frame, which starts from the rest-aligned pose.
-        tolerance: metres; a frame stops early when a pass improves the largest effector error by less.
+        tolerance: metres; a frame stops early once a pass changes no effector's error by more than this.
         dampening: degrees; the largest rotation one bone may take in one pass.
         stabilize: after each bone step, undo it when it made that bone's effectors worse (one stabilising pass).
     """
@@ -500,7 +500,7 @@ def dump_config(config: Config, header: str = "") -> str:
         "[solver]",
         _line("iterations", s.iterations, "DMIK passes per frame, each frame warm-started from the previous"),
         _line("first_frame_iterations", s.first_frame_iterations, "passes for the first frame (from the rest pose)"),
-        _line("tolerance", s.tolerance, "metres: stop a frame when a pass improves the largest error by less"),
+        _line("tolerance", s.tolerance, "metres: stop a frame once a pass changes no effector error by more"),
         _line("dampening", s.dampening, "degrees: largest rotation of one bone in one pass"),
         _line("stabilize", s.stabilize, "undo a bone step that makes its effectors worse"),
         "",
