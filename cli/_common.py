@@ -84,15 +84,6 @@ def summary_lines(report: dict) -> list[str]:
 
 def write_json_atomic(path: Path, obj) -> None:
     """Write JSON to a temporary sibling, then rename it over ``path``."""
-    import os
+    from retarget.outputs import write_text_atomic
 
-    from retarget.errors import OutputError
-
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
-    try:
-        tmp.write_text(json.dumps(obj, indent=2, default=_default) + "\n")
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OutputError(f"{path}: could not write ({exc.strerror or exc})") from None
+    write_text_atomic(path, json.dumps(obj, indent=2, default=_default) + "\n")

@@ -81,15 +81,13 @@ class BatchResult:
 
     def write_summary(self, path: str | os.PathLike) -> tuple[Path, Path]:
         """Write ``path`` (JSON) and the same name with ``.csv``, each atomically."""
+        from retarget.outputs import write_text_atomic
+
         path = Path(path)
-        written = []
-        for target, text in ((path, json.dumps(self.to_json(), indent=2) + "\n"),
-                             (path.with_suffix(".csv"), self.to_csv())):  # fmt: skip
-            tmp = target.with_name(f".{target.name}.partial-{os.getpid()}")
-            tmp.write_text(text)
-            os.replace(tmp, target)
-            written.append(target)
-        return written[0], written[1]
+        return (
+            write_text_atomic(path, json.dumps(self.to_json(), indent=2) + "\n"),
+            write_text_atomic(path.with_suffix(".csv"), self.to_csv()),
+        )
 
 
 def find_clips(sources: Iterable[str | os.PathLike]) -> list[Path]:

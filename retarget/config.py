@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from retarget.errors import ConfigError, InputFileError, OutputError
+from retarget.errors import ConfigError, InputFileError
 from retarget.skeleton import Skeleton
 
 VERSION = 1
@@ -534,18 +534,9 @@ def dump_config(config: Config, header: str = "") -> str:
 
 def save_config(config: Config, path: str | os.PathLike, header: str = "") -> Path:
     """Write :func:`dump_config` text to ``path`` atomically (a temporary sibling renamed over it)."""
-    out = Path(path)
-    if not out.parent.is_dir():
-        raise OutputError(f"{out}: folder {out.parent} does not exist")
-    tmp = out.with_name(f".{out.name}.partial-{os.getpid()}")
-    try:
-        tmp.write_text(dump_config(config, header), encoding="utf-8")
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return out
+    from retarget.outputs import check_output_path, write_text_atomic
+
+    return write_text_atomic(check_output_path(path), dump_config(config, header))
 
 
 _EFFECTOR_NOTES = {

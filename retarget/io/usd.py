@@ -17,6 +17,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputFileError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
+from retarget.outputs import check_output_path, partial_path
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -360,26 +361,14 @@ def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Anim
 
 def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
     """Refuse an output that is not USD, would overwrite an input, or whose folder is missing or read-only."""
-    out = Path(out)
-    if out.suffix.lower() not in USD_EXTENSIONS:
-        raise OutputError(f"{out}: output must end in one of {', '.join(USD_EXTENSIONS)}")
-    for src in inputs:
-        if Path(src).exists() and out.exists() and os.path.samefile(src, out):
-            raise OutputError(f"{out}: refusing to overwrite an input file")
-        if Path(src).resolve() == out.resolve():
-            raise OutputError(f"{out}: refusing to overwrite an input file")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"{out}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise OutputError(f"{out}: folder {parent} is not writable")
+    check_output_path(out, inputs, USD_EXTENSIONS)
 
 
 def _atomic_export(layer_or_stage_export, out: Path) -> None:
     """Export to a temporary sibling with the same extension, then rename over ``out``."""
     _, _, Tf, _, _, _, _ = _pxr()
     suffix = out.suffix.lower()
-    tmp = out.with_name(f".{out.stem}.partial-{os.getpid()}{suffix if suffix != '.usdz' else '.usdc'}")
+    tmp = partial_path(out, ".usdc" if suffix == ".usdz" else None)
     try:
         try:
             ok = layer_or_stage_export(str(tmp))

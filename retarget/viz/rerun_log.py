@@ -45,6 +45,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
+from retarget.outputs import check_output_path, partial_path
 from retarget.skeleton import Skeleton
 
 APPLICATION_ID = "retarget"
@@ -585,20 +586,7 @@ def _entity_name(name: str) -> str:
 def check_rrd_path(path: str | os.PathLike, inputs: Sequence[str | os.PathLike] = ()) -> Path:
     """``path`` as a :class:`Path` if a recording can be written there (an ``.rrd`` in a writable folder,
     not one of ``inputs``), else an :class:`OutputError`; call it before long work."""
-    path = Path(path)
-    if path.suffix.lower() != ".rrd":
-        raise OutputError(f"{path}: a rerun recording must end in .rrd")
-    for src in inputs:
-        if Path(src).resolve() == path.resolve():
-            raise OutputError(f"{path}: refusing to overwrite an input file")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"{path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise OutputError(f"{path}: folder {parent} is not writable")
-    if path.is_dir():
-        raise OutputError(f"{path}: is a folder")
-    return path
+    return check_output_path(path, inputs, (".rrd",))
 
 
 class _Sink:
@@ -612,7 +600,7 @@ class _Sink:
         self.tmp = None
         sinks = []
         if rrd_path is not None:
-            self.tmp = rrd_path.with_name(f".{rrd_path.stem}.partial-{os.getpid()}.rrd")
+            self.tmp = partial_path(rrd_path)
             sinks.append(rr.FileSink(str(self.tmp)))
         if spawn:
             sinks.append(rr.GrpcSink(_viewer_url()))
