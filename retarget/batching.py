@@ -16,12 +16,14 @@ import os
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from retarget.errors import InputFileError, RetargetError
 
 CLIP_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz", ".bvh")
+WORKER_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -260,12 +262,28 @@ def batch(
     return BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started)
 
 
+@contextmanager
+def _one_thread_each():
+    """Worker processes each run one thread of BLAS and numba: one process per core, no oversubscription."""
+    saved = {k: os.environ.get(k) for k in WORKER_THREAD_VARIABLES}
+    os.environ.update({k: "1" for k in WORKER_THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _run_processes(jobs: int, args: dict, finish) -> None:
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")  # pxr and numba are not fork-safe
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
+        with _one_thread_each():  # the workers are spawned by these submits and inherit this environment
+            pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
         try:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
