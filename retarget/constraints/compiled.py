@@ -109,10 +109,11 @@ def rectify_quat(kind, row, q):
     return _rectify_tuple(kind, row, q)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rectify_into(kind, row, q, out):
     """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
-    differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``."""
+    differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``. Inlined into compiled
+    callers."""
     o, changed = _rectify_tuple(kind, row, (q[0], q[1], q[2], q[3]))
     out[0], out[1], out[2], out[3] = o
     return changed
@@ -121,8 +122,9 @@ def rectify_into(kind, row, q, out):
 @njit(cache=True, error_model="numpy")
 def rectify(kind, row, q):
     """The allowed local rotation nearest to ``q`` (xyzw, relative to the parent)."""
+    o, _ = rectify_quat(kind, row, (q[0], q[1], q[2], q[3]))
     out = np.empty(4)
-    rectify_into(kind, row, q, out)
+    out[0], out[1], out[2], out[3] = o
     return out
 
 
@@ -141,7 +143,9 @@ def rectify_pose(kinds, params, rotations):
     out = np.empty_like(rotations)
     for f in range(rotations.shape[0]):
         for j in range(rotations.shape[1]):
-            rectify_into(kinds[j], params[j], rotations[f, j], out[f, j])
+            q = rotations[f, j]
+            o, _ = rectify_quat(kinds[j], params[j], (q[0], q[1], q[2], q[3]))
+            out[f, j, 0], out[f, j, 1], out[f, j, 2], out[f, j, 3] = o
     return out
 
 
