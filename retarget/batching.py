@@ -280,7 +280,11 @@ def _one_thread_each():
 def _run_processes(jobs: int, args: dict, finish) -> None:
     import multiprocessing
 
-    ctx = multiprocessing.get_context("spawn")  # pxr and numba are not fork-safe
+    # workers fork from a server process that has imported the heavy modules once (and started no threads),
+    # instead of each importing pxr, numpy and numba on its own
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.dmik", "retarget.io.usd",
+                                "pxr.Usd", "pxr.UsdSkel"])  # fmt: skip
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         with _one_thread_each():  # the workers are spawned by these submits and inherit this environment
             pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
