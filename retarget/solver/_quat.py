@@ -9,6 +9,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# the products and rotations are shared with the constraint kernels, which define them once
+from retarget.constraints._scalar import qconj, qmul, qrot
+
+__all__ = ["get4", "put4", "qangle", "qclamp_angle", "qconj", "qmatrix", "qmul", "qnormalize", "qrot"]
+
 
 @njit(cache=True, error_model="numpy")
 def get4(a, i):
@@ -23,24 +28,6 @@ def put4(a, i, q):
 
 
 @njit(cache=True, error_model="numpy")
-def qmul(a, b):
-    """Hamilton product ``a * b`` (apply ``b`` first)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
-@njit(cache=True, error_model="numpy")
-def qconj(a):
-    return -a[0], -a[1], -a[2], a[3]
-
-
-@njit(cache=True, error_model="numpy")
 def qnormalize(a):
     """Unit quaternion with ``w >= 0``; a zero or non-finite quaternion becomes the identity."""
     n = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3])
@@ -49,20 +36,6 @@ def qnormalize(a):
     if a[3] < 0.0:
         n = -n
     return a[0] / n, a[1] / n, a[2] / n, a[3] / n
-
-
-@njit(cache=True, error_model="numpy")
-def qrot(q, v):
-    """Rotate the 3-tuple ``v`` by unit quaternion ``q``."""
-    x, y, z, w = q
-    tx = 2.0 * (y * v[2] - z * v[1])
-    ty = 2.0 * (z * v[0] - x * v[2])
-    tz = 2.0 * (x * v[1] - y * v[0])
-    return (
-        v[0] + w * tx + (y * tz - z * ty),
-        v[1] + w * ty + (z * tx - x * tz),
-        v[2] + w * tz + (x * ty - y * tx),
-    )
 
 
 @njit(cache=True, error_model="numpy")
