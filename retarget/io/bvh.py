@@ -77,6 +77,13 @@ class _Parser:
             self.fail(f"{what} is not finite ({tok})")
         return value
 
+    def whole(self, what: str) -> int:
+        tok = self.next(what)
+        if not tok.isdigit():
+            self.pos -= 1
+            self.fail(f"expected {what}, found {tok!r}")
+        return int(tok)
+
     def hierarchy(self) -> tuple[list[_Joint], int]:
         self.expect("HIERARCHY")
         joints: list[_Joint] = []
@@ -96,11 +103,7 @@ class _Parser:
         self.expect("OFFSET")
         offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
         self.expect("CHANNELS")
-        count_tok = self.next("a channel count")
-        if not count_tok.isdigit():
-            self.pos -= 1
-            self.fail(f"expected a channel count, found {count_tok!r}")
-        count = int(count_tok)
+        count = self.whole("a channel count")
         channels = []
         for _ in range(count):
             ch = self.next("a channel name")
@@ -162,11 +165,7 @@ def read_bvh(
     joints, columns = parser.hierarchy()
     parser.expect("MOTION")
     parser.expect("Frames:")
-    n_tok = parser.next("the frame count")
-    if not n_tok.isdigit():
-        parser.pos -= 1
-        parser.fail(f"expected a whole frame count, found {n_tok!r}")
-    frames = int(n_tok)
+    frames = parser.whole("a whole frame count")
     parser.expect("Frame")
     parser.expect("Time:")
     frame_time = parser.number("Frame Time")
