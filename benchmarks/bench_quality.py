@@ -48,6 +48,28 @@ def main() -> None:
                   f"{1000 * q['lowest_foot_height_m']:9.1f} {q['jitter_ratio']:6.2f} "
                   f"{q['max_rotation_step_deg']:6.1f}/{q['source_max_rotation_step_deg']:6.1f} "
                   f"{rep['constraint_violation_deg']['max']:8.4f} {rep['frames'] / wall:8.0f}")  # fmt: skip
+    print("\nissue-5 shape figures (mean / 95th percentile): feet relative to the hips (heights above the ground)")
+    print("as a fraction of the leg length, on frames where the source leg is bent; hands relative to the shoulder")
+    print("as a fraction of the arm's length; head relative to the chest as a fraction of the neck's length")
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    import numpy as np
+    from test_pipeline import reach, relative_errors
+
+    pairs = [("left_foot", "hips"), ("right_foot", "hips"), ("left_hand", "left_upper_arm"),
+             ("right_hand", "right_upper_arm"), ("head", "chest")]  # fmt: skip
+    for sname, source in sources.items():
+        for tname in ("character", "robot"):
+            result = retarget.retarget(source, samples[f"target_{tname}"])
+            err = relative_errors(result, pairs)
+            cells = []
+            for end, _ in pairs:
+                ok = (reach(result, end, end.replace("foot", "thigh")) if end.endswith("foot")
+                      else np.ones(result.animation.num_frames, bool))  # fmt: skip
+                cells.append(f"{end} {100 * err[end][ok].mean():.1f}/{100 * np.percentile(err[end][ok], 95):.1f}%")
+            print(f"{sname:12s} {tname:10s} " + "  ".join(cells))
+
     print("\ncontact v: mean horizontal foot speed while the source foot is planted (leg lengths/s), target/source;")
     print("lowest: lowest foot joint above the ground; rot step: largest frame-to-frame joint turn, target/source;")
     print("frames/s: whole retarget (goals, solve, report) on one thread, wall clock.")
