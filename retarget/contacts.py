@@ -102,7 +102,7 @@ def detect_contacts(positions: np.ndarray, fps: float, leg_length: float) -> np.
 
 def source_contacts(retargeter, clip) -> np.ndarray:
     """``(F, E)`` contact state of every effector (False for effectors that are not feet)."""
-    feet = foot_effectors(retargeter)
+    feet = retargeter.feet
     out = np.zeros((clip.num_frames, len(retargeter.source_joints)), dtype=bool)
     if feet:
         pos = clip.world_positions()[:, retargeter.source_joints[feet]]
@@ -148,7 +148,7 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_f
     height above its own rest clearance (scaled): when the source foot stands on its floor, the target foot stands
     on the target's ground, whatever the two skeletons' ankle heights and foot lengths.
     """
-    feet = foot_effectors(retargeter)
+    feet = retargeter.feet
     out = pos_goal.copy()
     if not feet:
         return out
@@ -174,7 +174,7 @@ def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> t
         The new goals and the ``(F, E)`` contact state.
     """
     contact = source_contacts(retargeter, clip)
-    feet = foot_effectors(retargeter)
+    feet = retargeter.feet
     out = pos_goal.copy()
     if not feet:
         return out, contact

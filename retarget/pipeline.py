@@ -22,6 +22,7 @@ import numpy as np
 from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
 from retarget.config import Config
+from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_goals
 from retarget.errors import ConfigError, RetargetError
 from retarget.rotations import (
     matrix_to_quat,
@@ -123,6 +124,8 @@ class Retargeter:
         pairs = list(zip(self.target_joints.tolist(), self.source_joints.tolist(), strict=True))
         scale = self.config.retarget.scale
         self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale))
+        self.feet = foot_effectors(self)
+        """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`)."""
         kinds, params = joint_constraints(target, self.config)
         self.constraint_kinds, self.constraint_params = kinds, params
         s = self.config.solver
@@ -169,8 +172,6 @@ class Retargeter:
     # --- goals ---------------------------------------------------------------------------------------------
     def goals(self, clip: Animation) -> Goals:
         """Effector goals for every frame of ``clip`` (target world)."""
-        from retarget.contacts import plant_feet
-
         a = self.alignment
         src_world = clip.world_transforms()
         src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
@@ -208,15 +209,11 @@ class Retargeter:
         offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
         pos_goal = pos_goal + quat_rotate(rot_goal, offsets)
 
-        from retarget.contacts import foot_heights
-
         pos_goal = foot_heights(self, src_pos, pos_goal, floor)
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, clip, src_pos, pos_goal)
         if self.config.retarget.smoothing > 0:
-            from retarget.contacts import smooth_goals
-
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
             init = self._copy_rotations(rot_goal)
         return Goals(pos_goal, rot_goal, init, root_goal, contact)
@@ -243,11 +240,9 @@ class Retargeter:
 
     def _leg_effectors(self) -> set[int]:
         """Effectors on the chains from the root effector's joint down to the feet."""
-        from retarget.contacts import foot_effectors
-
         root_joint = int(self.target_joints[self.root_effector])
         chain_joints: set[int] = set()
-        for k in foot_effectors(self):
+        for k in self.feet:
             chain = self.target.chain(int(self.target_joints[k]), root_joint)
             chain_joints.update(j for j in chain if j != root_joint)
         return {e for e, j in enumerate(self.target_joints) if int(j) in chain_joints}
@@ -361,9 +356,7 @@ class Retargeter:
 
     def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""
-        from retarget.contacts import foot_effectors
-
-        feet = self.target_joints[foot_effectors(self)]
+        feet = self.target_joints[self.feet]
         if not len(feet):
             return translations
         tgt = self.target

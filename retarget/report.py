@@ -60,8 +60,6 @@ def lowest_height(positions: np.ndarray, ground: float = 0.0) -> float:
 
 def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds) -> dict:
     """The report of one retarget (see :class:`retarget.pipeline.Result`)."""
-    from retarget.contacts import foot_effectors
-
     tgt = retargeter.target
     height = tgt.height()
     per = height if height > 1e-6 else 1.0  # a skeleton with no height (one joint): per metre
@@ -86,7 +84,7 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
             if positional[k] and not _has_effector_below(retargeter, j)]  # fmt: skip
     tgt_pos = out.world_positions()
     src_pos = clip.world_positions()
-    feet = foot_effectors(retargeter)
+    feet = retargeter.feet
     quality = {}
     if feet:
         a = retargeter.alignment
