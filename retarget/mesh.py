@@ -61,5 +61,9 @@ class SkinnedMesh:
             ``(..., V, 3)`` skinned vertex positions.
         """
         skinning = joint_transforms @ np.linalg.inv(bind_transforms)  # (..., J, 4, 4)
-        m = np.einsum("vk,...vkij->...vij", self.joint_weights, skinning[..., self.joint_indices, :, :])
-        return np.einsum("...vij,vj->...vi", m[..., :3, :3], self.points) + m[..., :3, 3]
+        j = skinning.shape[-3]
+        # blend the 3x4 matrices with a dense (V, J) weight matrix: one matmul instead of a (V, K) gather
+        dense = np.zeros((len(self.points), j))
+        np.add.at(dense, (np.arange(len(self.points))[:, None], self.joint_indices), self.joint_weights)
+        m = (dense @ skinning[..., :3, :].reshape(*skinning.shape[:-2], 12)).reshape(*skinning.shape[:-3], -1, 3, 4)
+        return np.einsum("...vij,vj->...vi", m[..., :3], self.points) + m[..., 3]
