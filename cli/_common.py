@@ -79,7 +79,11 @@ def summary_lines(report: dict) -> list[str]:
         f"({pct['mean']:.2f}% / {pct['max']:.2f}% of the target's {report['target_height_m']:.2f} m height)",
         f"orientation     mean {oe['mean']:.2f} deg, max {oe['max']:.2f} deg",
         f"joint limits    max violation {report['constraint_violation_deg']['max']:.3f} deg",
-    ]
+    ] + (
+        [f"(first run: the solver was compiled in {report['warm_up_seconds']:.0f} s; numba caches it for next time)"]
+        if report.get("warm_up_seconds", 0) > 5
+        else []
+    )
 
 
 def write_json_atomic(path: Path, obj) -> None:

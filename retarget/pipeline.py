@@ -297,10 +297,11 @@ class Retargeter:
         start_rot = goals.initial_rotations[0]
         start_trans = tgt.rest_translations.copy()
         start_trans[root] = self._root_start(goals, start_rot)
-        solve_started = time.perf_counter()
-        done = 0
         if progress is not None:
             progress(0, f)
+        warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
+        solve_started = time.perf_counter()
+        done = 0
         while done < f:
             stop = min(f, done + CHUNK_FRAMES)
             solver = self.solver if done == 0 else self._warm_solver
@@ -327,11 +328,23 @@ class Retargeter:
         seconds = time.perf_counter() - started
         report = build_report(self, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds)
         report["jumps_solved_again"] = resolved
+        report["warm_up_seconds"] = round(warm_up_seconds, 3)
         world = out.world_transforms()[:, self.target_joints]
         offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
         reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), offsets)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,
                       self.ground_height(), self.effector_names)  # fmt: skip
+
+    def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
+        """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first
+        time, a cache load after) is not counted as solving time. Returns the seconds it took."""
+        started = time.perf_counter()
+        self.solver.solve_sequence(goal_positions[None], goal_rotations[None], rotations, translations)
+        self.solver.solve(rotations, translations, goal_positions, goal_rotations, iterations=1)
+        from retarget.constraints.compiled import violation_deg
+
+        violation_deg(self.constraint_kinds, self.constraint_params, rotations[None])
+        return time.perf_counter() - started
 
     def _resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
         """Solve again, from the previous frame's pose with the first frame's budget, every frame where a joint
