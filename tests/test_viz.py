@@ -161,6 +161,19 @@ def test_record_files_matches_usd_frame_by_frame(clips, tmp_path):
     np.testing.assert_allclose(np.linalg.norm(normals[3].reshape(-1, 3), axis=1), 1.0, atol=1e-5)
 
 
+def test_blended_mesh_of_a_fast_clip_is_logged_at_mesh_fps(tmp_path):
+    """A 120 Hz clip: the skeleton on every frame, the blended mesh on every 4th, each matching usd-core."""
+    skel = small_skeleton()
+    path = usd.write_asset(tmp_path / "fast.usda", skel, wavy_animation(skel, 13, fps=120.0), [capsule_mesh(skel)])
+    rrd = Rrd(rerun_log.record_files([path], tmp_path / "fast.rrd"))
+    frames, _ = rrd.temporal("world/fast/skeleton/joints", "Points3D:positions")
+    np.testing.assert_array_equal(frames, np.arange(13))
+    frames, vertices = rrd.temporal("world/fast/mesh/Body", "Mesh3D:vertex_positions")
+    np.testing.assert_array_equal(frames, [0, 4, 8, 12])
+    _, skinned = usd_joints_and_skin(path, 8)
+    np.testing.assert_allclose(vertices[2].reshape(-1, 3), skinned["Body"], atol=1e-4)
+
+
 def test_rigid_preview_transforms_put_the_capsules_on_the_joints(clips, tmp_path):
     _, robot = clips
     rrd = Rrd(rerun_log.record_files([robot], tmp_path / "robot.rrd"))

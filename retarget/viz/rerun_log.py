@@ -77,6 +77,10 @@ def _rr():
     return rr
 
 
+MESH_FPS = 30.0
+"""Largest rate, in frames per second of the clip, at which a blended mesh's vertices are logged."""
+
+
 def _indexes(seconds: np.ndarray) -> list:
     """The ``frame`` and ``time`` columns for a clip whose frames fall at ``seconds`` ``(F,)``."""
     rr = _rr()
@@ -255,10 +259,11 @@ def log_mesh(
     """``mesh`` skinned over ``animation``, with its triangles and colour logged statically.
 
     A blended mesh is one Mesh3D at ``entity`` whose ``vertex_positions`` (world, metres) and skinned
-    ``vertex_normals`` are logged per frame (linear blend skinning in numpy). A rigid mesh (see
-    :func:`rigid_parts`) gives the same picture for a fraction of the data: one static Mesh3D per joint at
-    ``entity/<joint name>``, in skeleton space, moved per frame by a ``Transform3D`` holding that joint's
-    skinning transform (posed world transform times inverse bind transform).
+    ``vertex_normals`` are logged per frame (linear blend skinning in numpy), at most ``MESH_FPS`` times a
+    second of the clip (a 120 Hz capture updates its mesh on every 4th frame; the skeleton keeps every frame).
+    A rigid mesh (see :func:`rigid_parts`) gives the same picture for a fraction of the data: one static
+    Mesh3D per joint at ``entity/<joint name>``, in skeleton space, moved per frame by a ``Transform3D``
+    holding that joint's skinning transform (posed world transform times inverse bind transform).
     """
     rr = _rr()
     f = animation.num_frames
@@ -271,11 +276,16 @@ def log_mesh(
             rr.Mesh3D.from_fields(triangle_indices=mesh.triangles.astype(np.uint32), albedo_factor=color),
             static=True,
         )
+        # every vertex every frame is the bulk of a recording: above MESH_FPS, skin every k-th frame only
+        keep = np.arange(0, f, max(1, int(round(animation.fps / MESH_FPS))))
+        some = Animation(skeleton, animation.translations[keep], animation.rotations[keep],
+                         animation.time_codes[keep], animation.time_codes_per_second)  # fmt: skip
         columns = rr.Mesh3D.columns(
-            vertex_positions=skinned_vertices(skeleton, animation, mesh).reshape(-1, 3),
-            vertex_normals=skinned_normals(skeleton, animation, mesh).reshape(-1, 3),
+            vertex_positions=skinned_vertices(skeleton, some, mesh).reshape(-1, 3),
+            vertex_normals=skinned_normals(skeleton, some, mesh).reshape(-1, 3),
         )
-        rec.send_columns(entity, indexes=idx, columns=columns.partition([len(mesh.points)] * f))
+        indexes = [rr.TimeColumn(FRAME, sequence=keep), rr.TimeColumn(TIME, duration=animation.seconds[keep])]
+        rec.send_columns(entity, indexes=indexes, columns=columns.partition([len(mesh.points)] * len(keep)))
         return
     from retarget.rotations import matrix_to_quat
 
