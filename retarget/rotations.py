@@ -236,28 +236,10 @@ def transform_from_parts(translation: np.ndarray, rotation: np.ndarray) -> np.nd
     return m
 
 
-def transform_to_parts(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Translation (..., 3), xyzw rotation (..., 4) and scale (..., 3) of 4x4 column-vector transforms."""
-    m = np.asarray(m, dtype=np.float64)
-    scale = np.linalg.norm(m[..., :3, :3], axis=-2)
-    return m[..., :3, 3].copy(), matrix_to_quat(m[..., :3, :3]), scale
-
-
 def transform_points(m: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Apply 4x4 column-vector transforms (..., 4, 4) to points (..., 3)."""
     m = np.asarray(m, dtype=np.float64)
     return np.einsum("...ij,...j->...i", m[..., :3, :3], p) + m[..., :3, 3]
-
-
-def rigid_inverse(m: np.ndarray) -> np.ndarray:
-    """Inverse of rigid (rotation plus translation) 4x4 transforms."""
-    m = np.asarray(m, dtype=np.float64)
-    out = np.zeros_like(m)
-    rt = np.swapaxes(m[..., :3, :3], -1, -2)
-    out[..., :3, :3] = rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, m[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
 
 
 def swing_twist(q: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -187,11 +187,6 @@ class Skeleton:
         y = self.rest_positions()[:, 1]
         return float(y.max() - y.min())
 
-    def with_rest(self, translations: np.ndarray, rotations: np.ndarray) -> Skeleton:
-        """A copy with another rest pose."""
-        return Skeleton(self.joint_paths, self.parents, translations, rotations, self.skeleton_to_world,
-                        self.meters_per_unit, self.up_axis, self.prim_path)  # fmt: skip
-
     @staticmethod
     def from_offsets(
         names: list[str], parents: list[int], offsets: np.ndarray, rotations: np.ndarray | None = None

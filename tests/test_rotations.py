@@ -103,8 +103,3 @@ def test_continuous_removes_sign_flips():
 def test_rotvec_round_trip():
     v = np.array([[0.1, 0.2, -0.3], [0, 0, 0], [3.0, 0, 0]])
     np.testing.assert_allclose(R.quat_to_rotvec(R.quat_from_rotvec(v)), v, atol=1e-12)
-
-
-def test_rigid_inverse():
-    m = R.transform_from_parts(np.array([1.0, 2, 3]), R.quat_normalize(np.array([0.1, 0.2, 0.3, 0.9])))
-    np.testing.assert_allclose(R.rigid_inverse(m) @ m, np.eye(4), atol=1e-12)
