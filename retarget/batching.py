@@ -221,6 +221,8 @@ def batch(
     """
     started = time.perf_counter()
     clips = find_clips(sources)
+    if scheduler is None and (jobs or os.cpu_count() or 1) > 1 and len(clips) > 1:
+        _worker_context()
     target = str(Path(target))
     config = None if config is None else str(Path(config))
     if config is not None:
@@ -277,17 +279,27 @@ def _one_thread_each():
                 os.environ[k] = v
 
 
-def _run_processes(jobs: int, args: dict, finish) -> None:
-    import multiprocessing
+def _worker_context():
+    """The multiprocessing context of the workers, its server started (idempotent).
 
-    # workers fork from a server process that has imported the heavy modules once (and started no threads),
-    # instead of each importing pxr, numpy and numba on its own
+    Workers fork from a server process that has imported the heavy modules once (and started no threads),
+    instead of each importing pxr, numpy and numba on its own. Starting it early lets its imports overlap the
+    checks :func:`batch` makes before any work.
+    """
+    import multiprocessing
+    from multiprocessing import forkserver
+
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.dmik", "retarget.io.usd",
                                 "pxr.Usd", "pxr.UsdSkel"])  # fmt: skip
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        with _one_thread_each():  # the workers are spawned by these submits and inherit this environment
-            pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
+    with _one_thread_each():  # the server's environment is the workers'
+        forkserver.ensure_running()
+    return ctx
+
+
+def _run_processes(jobs: int, args: dict, finish) -> None:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=_worker_context()) as pool:
+        pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
         try:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
