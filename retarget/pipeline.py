@@ -26,6 +26,7 @@ from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_g
 from retarget.errors import ConfigError, RetargetError
 from retarget.rotations import (
     matrix_to_quat,
+    quat_angle_between,
     quat_conjugate,
     quat_continuous,
     quat_multiply,
@@ -38,7 +39,7 @@ from retarget.twist_joints import find_twist_joints, spread_twist
 ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
-again (see :meth:`Retargeter._resolve_jumps`)."""
+again (see :meth:`Retargeter.resolve_jumps`)."""
 CHUNK_FRAMES = 256
 """Frames solved per compiled call; between calls the progress callback runs."""
 
@@ -218,6 +219,12 @@ class Retargeter:
             init = self._copy_rotations(rot_goal)
         return Goals(pos_goal, rot_goal, init, root_goal, contact)
 
+    def skeleton_space(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
+        """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in the target's skeleton space, where the
+        solver works."""
+        inv = np.linalg.inv(self.target.skeleton_to_world)
+        return transform_points(inv, goals.positions), quat_multiply(matrix_to_quat(inv[:3, :3]), goals.rotations)
+
     def _chain_goals(self, src_pos: np.ndarray, root_goal: np.ndarray, copied: np.ndarray) -> np.ndarray:
         """Position goals that follow the target's own proportions: where the effector joints are when the
         target takes the rotations copied from the source (``copied``, ``(F, J, 4)`` local) with its root
@@ -282,10 +289,7 @@ class Retargeter:
         started = time.perf_counter()
         goals = self.goals(clip)
         tgt = self.target
-        inv = np.linalg.inv(tgt.skeleton_to_world)
-        inv_rot = matrix_to_quat(inv[:3, :3])
-        pos_skel = transform_points(inv, goals.positions)
-        rot_skel = quat_multiply(inv_rot, goals.rotations)
+        pos_skel, rot_skel = self.skeleton_space(goals)
         root = int(np.flatnonzero(tgt.parents < 0)[0])
         f = clip.num_frames
         rotations = np.empty((f, tgt.num_joints, 4))
@@ -315,7 +319,7 @@ class Retargeter:
             done = stop
             if progress is not None:
                 progress(done, f)
-        resolved = self._resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
+        resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
@@ -346,12 +350,10 @@ class Retargeter:
         violation_deg(self.constraint_kinds, self.constraint_params, rotations[None])
         return time.perf_counter() - started
 
-    def _resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
+    def resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
         """Solve again, from the previous frame's pose with the first frame's budget, every frame where a joint
         turned more than ``JUMP_DEGREES`` beyond the source's own largest turn on that frame; keep the new
         solution when it turns less. Arrays are updated in place; returns how many frames were replaced."""
-        from retarget.rotations import quat_angle_between
-
         if clip.num_frames < 2:
             return 0
         src_step = np.degrees(quat_angle_between(clip.rotations[1:], clip.rotations[:-1]).max(axis=1))
@@ -360,6 +362,8 @@ class Retargeter:
         budget = self.settings.first_frame_iterations
         for f in np.flatnonzero(steps > src_step + JUMP_DEGREES) + 1:
             step = np.degrees(quat_angle_between(rotations[f], rotations[f - 1]).max())
+            if step <= src_step[f - 1] + JUMP_DEGREES:  # no longer a jump once the frame before was mended
+                continue
             res = self.solver.solve(rotations[f - 1], translations[f - 1], pos_skel[f], rot_skel[f], iterations=budget)
             if np.degrees(quat_angle_between(res.rotations, rotations[f - 1]).max()) < step:
                 rotations[f], translations[f] = res.rotations, res.translations

@@ -158,3 +158,27 @@ def test_frames_option_and_python_objects():
     result = retarget.retarget(clip, tgt, frames=(10, 40))
     assert result.animation.num_frames == 30
     assert result.animation.time_codes[0] == clip.time_codes[10]
+
+
+def test_a_frame_that_jumps_is_solved_again():
+    """A flipped joint on one frame (as a solver stuck in another basin would leave it) is solved again from the
+    frame before and replaced; frames that follow the source are left alone."""
+    from retarget.automap import default_config
+    from retarget.pipeline import Retargeter
+    from retarget.rotations import quat_angle_between, quat_from_axis_angle, quat_multiply
+
+    clip = load(SOURCE).animation.frames(0, 30)
+    tgt = load(TARGETS["robot"]).skeleton
+    retargeter = Retargeter(clip.skeleton, tgt, default_config(auto_map(clip.skeleton, tgt), clip.skeleton, tgt))
+    result = retargeter.run(clip)
+    assert result.report["jumps_solved_again"] == 0
+    rot, trans = result.animation.rotations.copy(), result.animation.translations.copy()
+    knee = tgt.index("left_knee")
+    rot[12, knee] = quat_multiply(quat_from_axis_angle(np.array([1.0, 0, 0]), 2.0), rot[12, knee])
+    pos_skel, rot_skel = retargeter.skeleton_space(result.goals)
+    err, ori, passes = result.position_error.copy(), result.orientation_error.copy(), result.passes.copy()
+    replaced = retargeter.resolve_jumps(clip, pos_skel, rot_skel, rot, trans, err, ori, passes)
+    assert replaced == 1
+    step = np.degrees(quat_angle_between(rot[12], rot[11]).max())
+    assert step < np.degrees(quat_angle_between(clip.rotations[12], clip.rotations[11]).max()) + 20
+    np.testing.assert_array_equal(rot[:12], result.animation.rotations[:12])
