@@ -100,13 +100,18 @@ def detect_contacts(positions: np.ndarray, fps: float, leg_length: float) -> np.
     return _drop_short(_hysteresis(low, high), MIN_FRAMES)
 
 
-def source_contacts(retargeter, clip) -> np.ndarray:
-    """``(F, E)`` contact state of every effector (False for effectors that are not feet)."""
+def source_contacts(retargeter, positions: np.ndarray, fps: float) -> np.ndarray:
+    """``(F, E)`` contact state of every effector (False for effectors that are not feet).
+
+    Args:
+        positions: ``(F, J_source, 3)`` source joint positions in a Y-up world (any turn about Y).
+        fps: frames per second of the clip.
+    """
     feet = retargeter.feet
-    out = np.zeros((clip.num_frames, len(retargeter.source_joints)), dtype=bool)
+    out = np.zeros((len(positions), len(retargeter.source_joints)), dtype=bool)
     if feet:
-        pos = clip.world_positions()[:, retargeter.source_joints[feet]]
-        out[:, feet] = detect_contacts(pos, clip.fps, retargeter.alignment.source_leg_length)
+        pos = positions[:, retargeter.source_joints[feet]]
+        out[:, feet] = detect_contacts(pos, fps, retargeter.alignment.source_leg_length)
     return out
 
 
@@ -161,32 +166,31 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_f
     return out
 
 
-def plant_feet(retargeter, clip, src_pos: np.ndarray, pos_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float) -> np.ndarray:
     """Hold foot goals still during source contacts and keep them above the ground.
 
     Args:
         retargeter: the :class:`retarget.pipeline.Retargeter` (its skeletons, effectors, alignment).
-        clip: the source animation.
-        src_pos: ``(F, J_src, 3)`` source world positions (unused joints included).
+        contact: ``(F, E)`` source contact state (:func:`source_contacts`).
         pos_goal: ``(F, E, 3)`` effector position goals in the target world.
+        fps: frames per second of the clip.
 
     Returns:
-        The new goals and the ``(F, E)`` contact state.
+        The new ``(F, E, 3)`` goals.
     """
-    contact = source_contacts(retargeter, clip)
     feet = retargeter.feet
     out = pos_goal.copy()
     if not feet:
-        return out, contact
+        return out
     ground = retargeter.ground_height()
     rest = retargeter.target.rest_positions()
     baseline = rest[retargeter.target_joints, 1] - rest[:, 1].min()
-    blend = max(1, int(round(BLEND_SECONDS * clip.fps)))
-    slide = SLIDE_SPEED * retargeter.alignment.target_leg_length / clip.fps
+    blend = max(1, int(round(BLEND_SECONDS * fps)))
+    slide = SLIDE_SPEED * retargeter.alignment.target_leg_length / fps
     for k in feet:
         out[:, k] = held_track(out[:, k], contact[:, k], blend, slide)
         out[:, k, 1] = np.maximum(out[:, k, 1], ground + baseline[k])
-    return out, contact
+    return out
 
 
 def gaussian_filter(x: np.ndarray, sigma: float) -> np.ndarray:

@@ -22,7 +22,7 @@ import numpy as np
 from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
 from retarget.config import Config
-from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_goals
+from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_goals, source_contacts
 from retarget.errors import ConfigError, RetargetError
 from retarget.rotations import (
     matrix_to_quat,
@@ -54,6 +54,8 @@ class Goals:
         initial_rotations: ``(F, J, 4)`` target local rotations copied from the source (the solver's start).
         root_positions: ``(F, 3)`` the root joint's goal position (world).
         contact: ``(F, E)`` bool, effectors held by a foot contact.
+        source_contact: ``(F, E)`` bool, effectors whose source foot is planted (whether or not contacts
+            hold the goals).
     """
 
     positions: np.ndarray
@@ -61,6 +63,7 @@ class Goals:
     initial_rotations: np.ndarray
     root_positions: np.ndarray
     contact: np.ndarray
+    source_contact: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +123,8 @@ class Retargeter:
         self.target_joints = np.array([target.index(e.target) for e in effs], dtype=np.int64)
         self.source_joints = np.array([source.index(e.source) for e in effs], dtype=np.int64)
         self.effector_names = tuple(e.label for e in effs)
+        self.offsets = np.array([e.offset for e in effs], dtype=np.float64)
+        """``(E, 3)`` effector offsets in their joints' frames, metres."""
         root_t = self._root_effector()
         self.root_effector = root_t
         pairs = list(zip(self.target_joints.tolist(), self.source_joints.tolist(), strict=True))
@@ -207,17 +212,17 @@ class Retargeter:
             pos_goal = self._chain_goals(src_pos, root_goal, init)
         else:
             pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
-        offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
-        pos_goal = pos_goal + quat_rotate(rot_goal, offsets)
+        pos_goal = pos_goal + quat_rotate(rot_goal, self.offsets)
 
         pos_goal = foot_heights(self, src_pos, pos_goal, floor)
+        source_contact = source_contacts(self, src_pos, clip.fps)
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
-            pos_goal, contact = plant_feet(self, clip, src_pos, pos_goal)
+            pos_goal, contact = plant_feet(self, source_contact, pos_goal, clip.fps), source_contact
         if self.config.retarget.smoothing > 0:
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
             init = self._copy_rotations(rot_goal)
-        return Goals(pos_goal, rot_goal, init, root_goal, contact)
+        return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
 
     def skeleton_space(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
         """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in the target's skeleton space, where the
@@ -330,12 +335,13 @@ class Retargeter:
 
         violation = violation_deg(self.constraint_kinds, self.constraint_params, rotations)
         seconds = time.perf_counter() - started
-        report = build_report(self, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds)
+        out_world = out.world_transforms()
+        report = build_report(self, clip, out, out_world[..., :3, 3], goals, pos_err, rot_err, passes, violation,
+                              seconds, solve_seconds)  # fmt: skip
         report["jumps_solved_again"] = resolved
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
-        world = out.world_transforms()[:, self.target_joints]
-        offsets = np.array([e.offset for e in self.config.effectors], dtype=np.float64)
-        reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), offsets)
+        world = out_world[:, self.target_joints]
+        reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), self.offsets)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,
                       self.ground_height(), self.effector_names)  # fmt: skip
 

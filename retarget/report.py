@@ -58,14 +58,18 @@ def lowest_height(positions: np.ndarray, ground: float = 0.0) -> float:
     return float(positions[..., 1].min() - ground)
 
 
-def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds) -> dict:
-    """The report of one retarget (see :class:`retarget.pipeline.Result`)."""
+def build_report(
+    retargeter, clip, out, tgt_pos, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds
+) -> dict:
+    """The report of one retarget (see :class:`retarget.pipeline.Result`); ``tgt_pos`` is ``(F, J, 3)``, the
+    output's joint positions in the world."""
     tgt = retargeter.target
     height = tgt.height()
     per = height if height > 1e-6 else 1.0  # a skeleton with no height (one joint): per metre
     f = clip.num_frames
+    effs = retargeter.config.effectors
     effectors = []
-    for k, e in enumerate(retargeter.config.effectors):
+    for k, e in enumerate(effs):
         effectors.append(
             {
                 "name": retargeter.effector_names[k],
@@ -77,12 +81,10 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
             }
         )
     # an effector is judged only on what it asks for: an orientation-only effector has no position error
-    effs = retargeter.config.effectors
     positional = np.array([e.position_weight > 0 for e in effs])
     oriented = np.array([max(e.orientation_weights) > 0 for e in effs])
     leaf = [k for k, j in enumerate(retargeter.target_joints)
             if positional[k] and not _has_effector_below(retargeter, j)]  # fmt: skip
-    tgt_pos = out.world_positions()
     src_pos = clip.world_positions()
     feet = retargeter.feet
     quality = {}
@@ -90,9 +92,7 @@ def build_report(retargeter, clip, out, goals, pos_err, rot_err, passes, violati
         a = retargeter.alignment
         tj = retargeter.target_joints[feet]
         sj = retargeter.source_joints[feet]
-        from retarget.contacts import source_contacts
-
-        src_contact = source_contacts(retargeter, clip)[:, feet]
+        src_contact = goals.source_contact[:, feet]
         ground = retargeter.ground_height()
         tgt_speed = contact_speed(tgt_pos[:, tj], src_contact, clip.fps, a.target_leg_length)
         src_speed = contact_speed(src_pos[:, sj], src_contact, clip.fps, a.source_leg_length)
