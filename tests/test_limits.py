@@ -116,12 +116,17 @@ def test_goals_far_out_of_reach_stay_finite():
 
 
 def test_several_skeletons_need_a_choice(tmp_path):
-    from pxr import Usd
+    from pxr import Usd, UsdGeom
 
-    stage = Usd.Stage.Open(str(ROBOT))
-    stage.DefinePrim("/Second").GetReferences().AddReference(str(ROBOT.resolve()), "/Robot")
+    # a new stage referencing the robot twice: editing the robot's own layer would change it for every later
+    # test in this process (USD shares open layers)
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    for name in ("Robot", "Second"):
+        stage.DefinePrim(f"/{name}").GetReferences().AddReference(str(ROBOT.resolve()), "/Robot")
     two = tmp_path / "two.usda"
-    stage.GetRootLayer().Export(str(two))
+    stage.Flatten().Export(str(two))
     result = CliRunner().invoke(cli, ["run", str(SOURCE), str(two), "-o", str(tmp_path / "o.usda")])
     assert result.exit_code == 1 and "choose one of: /Robot/Skeleton, /Second/Skeleton" in result.output
     ok = CliRunner().invoke(cli, ["run", str(SOURCE), str(two), "-o", str(tmp_path / "o.usda"),
