@@ -469,6 +469,11 @@ def role_kind(role: str) -> str:
     return re.sub(r"_\d+$", "", role)
 
 
+def auto_config(source: Skeleton, target: Skeleton) -> Config:
+    """The config ``retarget run`` uses without ``-c``: :func:`default_config` of :func:`auto_map`."""
+    return default_config(auto_map(source, target), source, target)
+
+
 def default_config(mapping: Mapping, source: Skeleton, target: Skeleton) -> Config:
     """A starting config: one effector per matched role with :data:`DEFAULT_WEIGHTS`, the hips effector carrying
     root motion, and the humanoid constraint preset."""

@@ -173,9 +173,9 @@ def retarget_clip(source: str, output: str, target: str, config: str | None) -> 
         if retargeter is None:
             cfg = state["config"]
             if cfg is None:
-                from retarget.automap import auto_map, default_config
+                from retarget.automap import auto_config
 
-                cfg = default_config(auto_map(skel, state["target"]), skel, state["target"])
+                cfg = auto_config(skel, state["target"])
             retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
         result = retargeter.run(asset.animation)
         write_retargeted(output, target, result.animation, inputs=(source,))

@@ -464,9 +464,9 @@ def retarget(
     clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None))
     tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
     if config is None:
-        from retarget.automap import auto_map, default_config
+        from retarget.automap import auto_config
 
-        config = default_config(auto_map(clip.skeleton, tgt), clip.skeleton, tgt)
+        config = auto_config(clip.skeleton, tgt)
     result = Retargeter(clip.skeleton, tgt, config).run(clip, frames, progress)
     return replace(result, target_meshes=meshes)
 

@@ -84,7 +84,7 @@ def build_report(
     positional = np.array([e.position_weight > 0 for e in effs])
     oriented = np.array([max(e.orientation_weights) > 0 for e in effs])
     leaf = [k for k, j in enumerate(retargeter.target_joints)
-            if positional[k] and not _has_effector_below(retargeter, j)]  # fmt: skip
+            if positional[k] and not set(retargeter.target_joints.tolist()) & tgt.descendants[j]]  # fmt: skip
     src_pos = clip.world_positions()
     feet = retargeter.feet
     quality = {}
@@ -129,11 +129,3 @@ def build_report(
         "quality": quality,
         "effectors": effectors,
     }
-
-
-def _has_effector_below(retargeter, joint: int) -> bool:
-    tgt = retargeter.target
-    for j in retargeter.target_joints:
-        if j != joint and joint in tgt.chain(int(j)):
-            return True
-    return False

@@ -133,6 +133,16 @@ class Skeleton:
     def _levels(self) -> tuple[np.ndarray, ...]:
         return tuple(np.flatnonzero(self.depth == k) for k in range(int(self.depth.max()) + 1))
 
+    @cached_property
+    def descendants(self) -> tuple[frozenset[int], ...]:
+        """The joints below each joint (children, their children, ...)."""
+        below: list[set[int]] = [set() for _ in range(self.num_joints)]
+        for j in range(self.num_joints - 1, -1, -1):  # children come after their parents
+            p = self.parents[j]
+            if p >= 0:
+                below[p] |= below[j] | {j}
+        return tuple(frozenset(b) for b in below)
+
     def chain(self, joint: int, ancestor: int = -1) -> list[int]:
         """Joint indices from ``joint`` up to (and including) ``ancestor``, or to the root."""
         out = [joint]

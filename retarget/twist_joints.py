@@ -41,11 +41,9 @@ def find_twist_joints(skeleton: Skeleton, driven: set[int]) -> list[TwistJoint]:
     out = []
     for j, name in enumerate(skeleton.names):
         p = int(skeleton.parents[j])
-        if p < 0 or j in driven or not TWIST_NAME.search(name) or _has_driven_below(skeleton, j, driven):
+        if p < 0 or j in driven or not TWIST_NAME.search(name) or driven & skeleton.descendants[j]:
             continue
-        drivers = [
-            c for c in skeleton.children[p] if c != j and (c in driven or _has_driven_below(skeleton, c, driven))
-        ]
+        drivers = [c for c in skeleton.children[p] if c != j and (c in driven or driven & skeleton.descendants[c])]
         if not drivers:
             continue
         c = drivers[0]
@@ -57,16 +55,6 @@ def find_twist_joints(skeleton: Skeleton, driven: set[int]) -> list[TwistJoint]:
         along = float(np.dot(skeleton.rest_translations[j], axis) / length)
         out.append(TwistJoint(j, p, c, float(np.clip(along, 0.0, 1.0)), tuple(axis)))
     return out
-
-
-def _has_driven_below(skeleton: Skeleton, joint: int, driven: set[int]) -> bool:
-    stack = list(skeleton.children[joint])
-    while stack:
-        c = stack.pop()
-        if c in driven:
-            return True
-        stack.extend(skeleton.children[c])
-    return False
 
 
 def spread_twist(skeleton: Skeleton, rotations: np.ndarray, twist_joints: list[TwistJoint]) -> np.ndarray:
