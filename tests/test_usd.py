@@ -8,7 +8,7 @@ import pytest
 from conftest import small_skeleton, wavy_animation
 
 from retarget.errors import InputFileError, OutputError
-from retarget.io import usd
+from retarget.io import describe, usd
 from retarget.mesh import SkinnedMesh
 
 
@@ -201,7 +201,7 @@ def test_describe(tmp_path):
     out = usd.write_asset(tmp_path / "a.usda", skel, wavy_animation(skel), [_box_mesh(skel)])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        info = usd.describe(out)
+        info = describe(out)
     assert info["up_axis"] == "Z" and info["meters_per_unit"] == 0.01
     (sk,) = info["skeletons"]
     assert sk["joints"] == 7 and sk["frames"] == 12 and sk["animated"] and sk["meshes"] == ["/Root/Body"]

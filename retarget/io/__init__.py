@@ -31,38 +31,45 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
 
 
 def describe(path: str | os.PathLike) -> dict:
-    """A summary of a USD or BVH file (see :func:`retarget.io.usd.describe`)."""
+    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH)."""
     from retarget.io import usd
 
-    if not is_bvh(path):
-        return usd.describe(path)
-    asset = load(path)
-    skel, anim = asset.skeleton, asset.animation
+    if is_bvh(path):
+        assets, fmt = [load(path)], "bvh"
+    else:
+        found = usd.find_skeletons(usd.open_stage(path))
+        if not found:
+            raise InputFileError(path, "no UsdSkel Skeleton prim in this file")
+        assets, fmt = [usd.read_asset(path, s, warn_units=False) for s in found], "usd"
+    info = assets[0].info
     return {
         "file": str(path),
-        "format": "bvh",
-        "up_axis": "Y",
-        "up_axis_authored": False,
-        "meters_per_unit": 1.0,
-        "meters_per_unit_authored": False,
-        "time_codes_per_second": anim.time_codes_per_second,
-        "time_codes_per_second_authored": True,
-        "skeletons": [
-            {
-                "path": "(bvh)",
-                "joints": skel.num_joints,
-                "hierarchy": [
-                    {"name": n, "path": jp, "parent": int(pi)}
-                    for n, jp, pi in zip(skel.names, skel.joint_paths, skel.parents, strict=True)
-                ],  # fmt: skip
-                "animated": True,
-                "animation": None,
-                "meshes": [],
-                "height_m": round(skel.height(), 4),
-                "frames": anim.num_frames,
-                "first_time_code": float(anim.time_codes[0]),
-                "last_time_code": float(anim.time_codes[-1]),
-                "fps": round(anim.fps, 4),
-            }
-        ],
+        "format": fmt,
+        "up_axis": info.up_axis,
+        "up_axis_authored": info.up_axis_authored,
+        "meters_per_unit": info.meters_per_unit,
+        "meters_per_unit_authored": info.meters_per_unit_authored,
+        "time_codes_per_second": info.time_codes_per_second,
+        "time_codes_per_second_authored": info.time_codes_per_second_authored,
+        "skeletons": [_skeleton_summary(a, "(bvh)" if fmt == "bvh" else a.skeleton.prim_path) for a in assets],
     }
+
+
+def _skeleton_summary(asset, label: str) -> dict:
+    skel, anim = asset.skeleton, asset.animation
+    entry = {
+        "path": label,
+        "joints": skel.num_joints,
+        "hierarchy": [
+            {"name": n, "path": jp, "parent": int(pi)}
+            for n, jp, pi in zip(skel.names, skel.joint_paths, skel.parents, strict=True)
+        ],  # fmt: skip
+        "animated": anim is not None,
+        "animation": asset.animation_path or None,
+        "meshes": list(asset.mesh_paths),
+        "height_m": round(skel.height(), 4),
+    }
+    if anim is not None:
+        entry.update(frames=anim.num_frames, first_time_code=float(anim.time_codes[0]),
+                     last_time_code=float(anim.time_codes[-1]), fps=round(anim.fps, 4))  # fmt: skip
+    return entry
