@@ -549,9 +549,18 @@ def _spatial_view(lo: np.ndarray, hi: np.ndarray, left: np.ndarray, ground: floa
 
 
 def _time_panel(fps: float):
+    """The time panel on the frame timeline, looping the whole clip.
+
+    rerun-sdk 0.45 removed ``play_state`` (the viewer starts playback by itself); older versions need it to play.
+    """
+    import inspect
+
     import rerun.blueprint as rrb
 
-    return rrb.TimePanel(timeline=FRAME, fps=fps, state="collapsed", loop_mode="all", play_state="playing")
+    options = {"timeline": FRAME, "fps": fps, "state": "collapsed", "loop_mode": "all"}
+    if "play_state" in inspect.signature(rrb.TimePanel.__init__).parameters:
+        options["play_state"] = "playing"
+    return rrb.TimePanel(**options)
 
 
 def _ground_height(figures: list[_Figure]) -> float:
