@@ -163,16 +163,25 @@ def quat_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     u = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), _EPS)
     v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), _EPS)
-    d = np.sum(u * v, axis=-1)
-    c = np.cross(u, v)
-    q = np.concatenate([c, (1.0 + d)[..., None]], axis=-1)
-    anti = d < -1.0 + 1e-9
+    q = _arc(u, v)
+    # near a half turn the half-way vector (u x v, 1 + u.v) loses its digits: go through a direction
+    # orthogonal to u instead, two well-conditioned quarter turns
+    anti = np.sum(u * v, axis=-1) < -1.0 + 1e-6
     if np.any(anti):
         ortho = np.cross(u, np.array([1.0, 0.0, 0.0]))
-        small = np.linalg.norm(ortho, axis=-1) < 1e-6
+        small = np.linalg.norm(ortho, axis=-1) < 1e-3
         ortho = np.where(small[..., None], np.cross(u, np.array([0.0, 1.0, 0.0])), ortho)
-        q = np.where(anti[..., None], np.concatenate([ortho, np.zeros_like(d)[..., None]], axis=-1), q)
-    return quat_normalize(q)
+        ortho = ortho / np.linalg.norm(ortho, axis=-1, keepdims=True)
+        q = np.where(anti[..., None], quat_multiply(_arc(ortho, v), _arc(u, ortho)), q)
+    return q
+
+
+def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The shortest arc from unit ``u`` to unit ``v`` by the half-way formula; NaN-free, but inaccurate within
+    about 1e-3 rad of a half turn (:func:`quat_between` handles that)."""
+    q = np.concatenate([np.cross(u, v), (1.0 + np.sum(u * v, axis=-1))[..., None]], axis=-1)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(n > 1e-12, q / np.maximum(n, 1e-300), np.array([0.0, 0.0, 0.0, 1.0]))
 
 
 _AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -560,15 +560,45 @@ def make_samples(out_dir: str | Path = "sample_data") -> dict[str, Path]:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    walk = source_walk()
+    walk = _rounded_animation(source_walk())
     character, skin = target_character()
+    character, skin = _rounded_skeleton(character), _rounded_mesh(skin)
     return {
         "source_walk": write_asset(out / SAMPLE_FILES["source_walk"], walk.skeleton, walk, root_name="Walker"),
         "target_character": write_asset(
             out / SAMPLE_FILES["target_character"], character, meshes=[skin], root_name="Character"
         ),
-        "target_robot": write_asset(out / SAMPLE_FILES["target_robot"], target_robot(), root_name="Robot"),
+        "target_robot": write_asset(
+            out / SAMPLE_FILES["target_robot"], _rounded_skeleton(target_robot()), root_name="Robot"
+        ),
     }
+
+
+# The files hold numbers rounded well below what matters (0.1 um, 1e-7 of a quaternion), so that the last bits
+# of float summation, which differ between numpy and BLAS builds, never reach them: the same bytes everywhere.
+_DIGITS = 7
+
+
+def _rounded_skeleton(skeleton: Skeleton) -> Skeleton:
+    return replace(
+        skeleton,
+        rest_translations=np.round(skeleton.rest_translations, _DIGITS),
+        rest_rotations=np.round(skeleton.rest_rotations, _DIGITS),
+    )
+
+
+def _rounded_animation(animation: Animation) -> Animation:
+    skeleton = _rounded_skeleton(animation.skeleton)
+    return replace(
+        animation,
+        skeleton=skeleton,
+        translations=np.round(animation.translations, _DIGITS),
+        rotations=np.round(animation.rotations, _DIGITS),
+    )
+
+
+def _rounded_mesh(mesh: SkinnedMesh) -> SkinnedMesh:
+    return replace(mesh, points=np.round(mesh.points, _DIGITS))
 
 
 def sample_paths() -> dict[str, Path]:

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import trimesh
 from conftest import small_skeleton
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -43,7 +42,8 @@ def test_vertices_lie_on_capsules_around_their_bones():
 def test_one_capsule_per_bone_and_per_leaf_without_merged_vertices():
     skel = source_skeleton()
     capsules = int(np.sum(skel.parents >= 0)) + sum(1 for k in skel.children if not k)
-    per_capsule = len(trimesh.creation.capsule(height=1.0, radius=0.1, count=[8, 12]).vertices)
+    # 8 latitude steps: two poles and 8 rings of 12 (4 per hemisphere, the two equators apart by the bone)
+    per_capsule = 2 + 8 * 12
     assert len(capsule_mesh(skel, blend=0.0, count=(8, 12)).points) == capsules * per_capsule
     # Blending adds four rings of 12 vertices along each cylinder, so the middle of a bone can stay rigid.
     mesh = capsule_mesh(skel, blend=0.25, count=(8, 12))
@@ -144,3 +144,17 @@ def test_rigid_vertices_keep_their_distance_to_their_joint_in_any_pose(seed):
     j = mesh.joint_indices[:, 0]
     np.testing.assert_allclose(np.linalg.norm(moved - posed[j, :3, 3], axis=1),
                                np.linalg.norm(mesh.points - bind[j, :3, 3], axis=1), atol=1e-9)  # fmt: skip
+
+
+def test_rest_normals_point_out_of_a_sphere():
+    from retarget.mesh import SkinnedMesh
+    from retarget.viz.preview_mesh import _capsule
+    from retarget.viz.rerun_log import rest_normals
+
+    points, triangles = _capsule(0.0, 2.0, (), (16, 24))
+    mesh = SkinnedMesh("ball", points, np.full(len(triangles), 3), triangles.reshape(-1), np.zeros(len(points)),
+                       np.ones(len(points)))  # fmt: skip
+    normals = rest_normals(mesh)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
+    radial = points / np.linalg.norm(points, axis=1, keepdims=True)
+    assert np.min(np.sum(normals * radial, axis=1)) > 0.99

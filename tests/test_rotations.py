@@ -63,6 +63,14 @@ def test_between_maps_directions(u, v):
     np.testing.assert_allclose(R.quat_rotate(q, u / np.linalg.norm(u)), v / np.linalg.norm(v), atol=1e-9)
 
 
+def test_between_nearly_antiparallel():
+    """Within 1e-4 rad of a half turn the arc still lands on v (hypothesis once found 3e-5 off here)."""
+    u = np.array([1.0, 0.0, 0.0])
+    for v in ([-495.0, 0.015625, 0.015625], [-1.0, 1e-7, 0.0], [-1.0, 0.0, 3e-9]):
+        v = np.array(v)
+        np.testing.assert_allclose(R.quat_rotate(R.quat_between(u, v), u), v / np.linalg.norm(v), atol=1e-12)
+
+
 def test_between_antiparallel():
     u = np.array([[1.0, 0, 0], [0, 1.0, 0], [0.3, 0.4, 0.5]])
     q = R.quat_between(u, -u)

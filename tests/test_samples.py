@@ -46,8 +46,17 @@ def test_committed_files_are_what_the_generator_makes(generated, committed, name
     for a, b in zip(new.meshes, old.meshes, strict=True):
         np.testing.assert_allclose(a.points, b.points, atol=1e-6)
         np.testing.assert_array_equal(a.face_vertex_indices, b.face_vertex_indices)
-        np.testing.assert_array_equal(a.joint_indices, b.joint_indices)
+        # what skinning uses: the weights, and the joints of the slots that carry weight
         np.testing.assert_allclose(a.joint_weights, b.joint_weights, atol=1e-6)
+        carries = (a.joint_weights > 1e-6) | (b.joint_weights > 1e-6)
+        np.testing.assert_array_equal(a.joint_indices[carries], b.joint_indices[carries])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_generator_makes_the_committed_bytes(generated, name):
+    """Numbers are rounded where they are written, so float noise of another numpy or BLAS build cannot reach
+    the files."""
+    assert generated[name].read_bytes() == (SAMPLE_DATA / samples.SAMPLE_FILES[name]).read_bytes()
 
 
 def test_the_generator_is_deterministic(generated, tmp_path):

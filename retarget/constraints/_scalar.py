@@ -7,7 +7,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def qmul(a, b):
     """Hamilton product ``a * b``."""
     ax, ay, az, aw = a
@@ -18,12 +18,12 @@ def qmul(a, b):
             aw * bw - ax * bx - ay * by - az * bz)  # fmt: skip
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def qconj(a):
     return (-a[0], -a[1], -a[2], a[3])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def qrot(q, v):
     """Rotate vector ``v`` by unit quaternion ``q``."""
     x, y, z, w = q
@@ -35,23 +35,23 @@ def qrot(q, v):
             v[2] + w * tz + (x * ty - y * tx))  # fmt: skip
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def qnormalize(q):
     k = 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def any_perpendicular(v):
     """A unit vector orthogonal to unit ``v`` (a fixed choice, for degenerate cases)."""
     if abs(v[0]) < 0.6:
@@ -62,7 +62,7 @@ def any_perpendicular(v):
     return (p[0] * k, p[1] * k, p[2] * k)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def arc_scaled(u, v):
     """The shortest-arc rotation taking unit ``u`` to unit ``v``, times a positive number (not normalised);
     opposite vectors turn about a fixed perpendicular axis."""
@@ -74,24 +74,24 @@ def arc_scaled(u, v):
     return (c[0], c[1], c[2], w)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def arc(u, v):
     """Shortest-arc rotation taking unit ``u`` to unit ``v``; opposite vectors turn about a fixed
     perpendicular axis."""
     return qnormalize(arc_scaled(u, v))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def vec(row, i):
     return (row[i], row[i + 1], row[i + 2])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def quat(row, i):
     return (row[i], row[i + 1], row[i + 2], row[i + 3])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def angle_between(a, b):
     """Angle in radians of the rotation taking unit quaternion ``a`` to ``b``, accurate for small angles."""
     d = qmul(qconj(a), b)

@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _rectify_rest(kind, row, r):
     """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
     if kind == KIND_HINGE:
@@ -84,7 +84,7 @@ def _rectify_rest(kind, row, r):
     return r, False
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _rectify_tuple(kind, row, q):
     if kind == KIND_NONE:
         return q, False
@@ -109,7 +109,7 @@ def rectify_quat(kind, row, q):
     return _rectify_tuple(kind, row, q)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def rectify_into(kind, row, q, out):
     """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
     differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``. Inlined into compiled

@@ -59,7 +59,7 @@ _EPS = 1e-12
 """Slack in cosine space that counts a direction on the boundary as inside, so rectify is idempotent."""
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def swing_nearest(row, x):
     """``(inside, y)`` for unit bone direction ``x`` (rest frame): whether the row's cones allow it, and the
     nearest allowed direction (``x`` itself when inside)."""

@@ -40,7 +40,7 @@ _SLACK = 1e-12
 is idempotent."""
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def limit_half_angle(p, w, row, at):
     """``(inside, s, c)`` for a rotation ``(p a, w)`` about a unit axis ``a`` (``p``, ``w`` need not be
     normalised): whether its angle is within the limits whose half-angle cosines and sines are at
@@ -68,14 +68,14 @@ def limit_half_angle(p, w, row, at):
     return False, s_hi, c_hi
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def twist_frame(row, d):
     """The rotation-from-rest without twist that points the bone along ``d``: the arc from ``b`` to ``k``,
     then from ``k`` to ``d``."""
     return qmul(arc(vec(row, TWIST_AXIS), d), quat(row, TWIST_ARC))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def twist_of(row, r, d):
     """The twist in radians, in ``(-pi, pi]``, of rotation-from-rest ``r`` whose bone points along ``d``."""
     b = vec(row, 4)
@@ -87,7 +87,7 @@ def twist_of(row, r, d):
     return 2.0 * np.arctan2(p, w)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def twist_clamp(row, r, d):
     """``(r', changed)``: ``r`` with its twist brought into the row's limits; ``d = r b``, unchanged by it."""
     if row[TWIST_ON] == 0.0:

@@ -428,6 +428,22 @@ _P, _N = 0, 3
 
 
 @njit(cache=True, error_model="numpy")
+def _copy1(src, dst):
+    """``dst[:] = src`` for (N,) arrays of one shape. Written as a loop: numba's slice assignment compiles its
+    broadcasting and error-message machinery into every kernel that uses it (seconds of first-run compile)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _copy2(src, dst):
+    """``dst[:, :] = src`` for (N, M) arrays of one shape, as a loop (see :func:`_copy1`)."""
+    for i in range(src.shape[0]):
+        for k in range(src.shape[1]):
+            dst[i, k] = src[i, k]
+
+
+@njit(cache=True, error_model="numpy")
 def _forward(parents, rot, trans, glob):
     """Skeleton-space rotation and position of every joint (``glob``) from local ``rot``, ``trans``."""
     for j in range(parents.shape[0]):
@@ -810,7 +826,7 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
     plain_trans = trans.copy()
     plain_eff = eff.copy()
     cand_err = np.empty(ne)
-    count = -1
+    count = np.int64(-1)  # not a literal: one compiled _anderson, not two
     passes = 0
     current = True  # whether glob holds the frames of rot/trans (a pass leaves its descendants' frames stale)
     for _ in range(iterations):
@@ -824,11 +840,11 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
             _chart(order, parents, base, rot, trans, g)
             count = _anderson(x, g, f_prev, g_prev, d_f, d_g, count, gram, coef, cand)
             if count == 0:
-                x[:] = g
+                _copy1(g, x)
             else:
-                plain_rot[:, :] = rot
-                plain_trans[:, :] = trans
-                plain_eff[:, :] = eff
+                _copy2(rot, plain_rot)
+                _copy2(trans, plain_trans)
+                _copy2(eff, plain_eff)
                 _unchart(order, parents, base, cand, rot, trans)
                 for b in order:
                     if kinds[b] != KIND_NONE:
@@ -838,28 +854,28 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
                 cand_total = _effector_errors(goal, eff, s2, cand_err)
                 if cand_total < total:
                     total = cand_total
-                    err[:] = cand_err
+                    _copy1(cand_err, err)
                     current = True
                 else:
                     # the extrapolation did not pay: keep the plain pass and restart the history about it
-                    rot[:, :] = plain_rot
-                    trans[:, :] = plain_trans
-                    eff[:, :] = plain_eff
-                    base[:, :] = rot
-                    count = -1
+                    _copy2(plain_rot, rot)
+                    _copy2(plain_trans, trans)
+                    _copy2(plain_eff, eff)
+                    _copy2(rot, base)
+                    count = np.int64(-1)  # not a literal: one compiled _anderson, not two
                 _chart(order, parents, base, rot, trans, x)
         if total < best or cfg[_GLOBAL] == 0.0:
             best = total
-            best_rot[:, :] = rot
-            best_trans[:, :] = trans
+            _copy2(rot, best_rot)
+            _copy2(trans, best_trans)
         change = 0.0
         for e in range(ne):
             change = max(change, abs(err[e] - prev[e]))
             prev[e] = err[e]
         if change <= cfg[_TOL]:
             break
-    rot[:, :] = best_rot
-    trans[:, :] = best_trans
+    _copy2(best_rot, rot)
+    _copy2(best_trans, trans)
     _forward(parents, rot, trans, glob)
     _place_effectors(eff_joint, eff_offset, goal, glob, eff)
     _final_errors(eff_joint, eff_wori, goal_rot, ok, goal, eff, glob, pos_err, ori_err)
@@ -890,11 +906,11 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     (F, J, 3), ``pos_err``, ``ori_err`` (F, E) and ``passes`` (F,)."""
     for f in range(goal_pos.shape[0]):
         if f == 0:
-            rot[0, :, :] = rot0
-            trans[0, :, :] = trans0
+            _copy2(rot0, rot[0])
+            _copy2(trans0, trans[0])
         else:
-            rot[f, :, :] = rot[f - 1]
-            trans[f, :, :] = trans[f - 1]
+            _copy2(rot[f - 1], rot[f])
+            _copy2(trans[f - 1], trans[f])
         budget = first_iterations if f == 0 else iterations
         passes[f] = solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos,
                                 eff_wori, kinds, params, cfg, goal_pos[f], goal_rot[f], rot[f], trans[f], budget,

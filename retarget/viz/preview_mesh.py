@@ -18,15 +18,17 @@ where ``t`` is the vertex's position along the bone (0 at ``p``, 1 at ``c``), ``
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Mapping
 
 import numpy as np
 
 from retarget.mesh import SkinnedMesh
+from retarget.rotations import quat_between, quat_to_matrix
 from retarget.skeleton import Skeleton
 
 _EPS = 1e-9
+_WEIGHT_DIGITS = 6
+"""Decimal places of the blend weights (the files store them rounded)."""
 
 
 def capsule_mesh(
@@ -52,17 +54,13 @@ def capsule_mesh(
         blend: fraction of each bone's length over which its weights blend into the neighbouring joint,
             in ``[0, 0.5]``; 0 binds every vertex rigidly to one joint (one influence per vertex).
         leaf_length: length of a childless joint's capsule, as a fraction of its parent bone; 0 makes a ball.
-        count: trimesh's ``[latitude, longitude]`` resolution of each capsule.
+        count: ``(latitude, longitude)`` resolution of each capsule (see :func:`_capsule`).
         name: the mesh prim's name.
 
     Returns:
         A :class:`SkinnedMesh` with points ``(V, 3)`` in skeleton space (metres), triangles, and ``(V, 2)``
         joint indices and weights (``(V, 1)`` when ``blend == 0``).
     """
-    import trimesh
-
-    # trimesh logs tracebacks for optional dependencies it falls back from (scipy, networkx).
-    logging.getLogger("trimesh").setLevel(logging.ERROR)
     if not 0.0 <= blend <= 0.5:
         raise ValueError(f"blend must be in [0, 0.5], got {blend}")
     if leaf_length < 0:
@@ -86,17 +84,17 @@ def capsule_mesh(
     axis = end - start
     length = np.linalg.norm(axis, axis=-1)
     rings = _ring_positions(blend)
-    parts = []
+    point_parts, face_parts, offset = [], [], 0
     for a, b, d, rad in zip(start, end, length, r, strict=True):
-        capsule = _capsule(trimesh, float(d), float(rad), rings if d > _EPS else (), count)
+        verts, tris = _capsule(float(d), float(rad), rings if d > _EPS else (), count)
         direction = (b - a) / d if d > _EPS else np.array([0.0, 0.0, 1.0])
-        placement = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], direction)
-        placement[:3, 3] = 0.5 * (a + b)
-        capsule.apply_transform(placement)
-        parts.append(capsule)
-    body = trimesh.util.concatenate(parts)
-    points = np.asarray(body.vertices, dtype=np.float64)
-    segment = np.repeat(np.arange(len(parts)), [len(p.vertices) for p in parts])
+        turn = quat_to_matrix(quat_between(np.array([0.0, 0.0, 1.0]), direction))
+        point_parts.append(verts @ turn.T + 0.5 * (a + b))
+        face_parts.append(tris + offset)
+        offset += len(verts)
+    points = np.concatenate(point_parts)
+    faces = np.concatenate(face_parts)
+    segment = np.repeat(np.arange(len(point_parts)), [len(p) for p in point_parts])
 
     # Position of each vertex along its bone: 0 at the driving joint, 1 at the child.
     t = np.einsum("vi,vi->v", points - start[segment], axis[segment]) / np.maximum(length[segment] ** 2, _EPS)
@@ -105,13 +103,15 @@ def capsule_mesh(
         toward_before = np.where(before[segment] >= 0, 0.5 * _smoothstep((blend - t) / blend), 0.0)
         mine = owner[segment]
         partner = np.where(toward_after > 0, after[segment], np.where(toward_before > 0, before[segment], mine))
-        weight = toward_after + toward_before
+        # weights are written rounded; a vertex whose share rounds to 0 keeps its own joint in both slots, so
+        # the file does not depend on which joint a float-noise share (1e-30) happened to name
+        weight = np.round(toward_after + toward_before, _WEIGHT_DIGITS)
+        partner = np.where(weight > 0.0, partner, mine)
         indices = np.stack([mine, partner], axis=-1)
         weights = np.stack([1.0 - weight, weight], axis=-1)
     else:
         indices = owner[segment][:, None]
         weights = np.ones((len(points), 1))
-    faces = np.asarray(body.faces, dtype=np.int64)
     return SkinnedMesh(name, points, np.full(len(faces), 3), faces.reshape(-1), indices, weights)
 
 
@@ -123,24 +123,48 @@ def _ring_positions(blend: float) -> tuple[float, ...]:
     return tuple(sorted({0.5 * blend, blend, 1.0 - blend, 1.0 - 0.5 * blend}))
 
 
-def _capsule(trimesh, length: float, radius: float, rings: tuple[float, ...], count: tuple[int, int]):
+def _capsule(length: float, radius: float, rings: tuple[float, ...], count: tuple[int, int]):
     """A capsule along +Z centred on the origin, hemispheres centred at ``z = +-length/2``, with extra rings at
-    the fractions ``rings`` of its length.
+    the fractions ``rings`` of its length: ``(points (V, 3), triangles (T, 3))``.
 
-    ``trimesh.creation.capsule`` has vertices only on its two hemispheres, none along the cylinder between;
-    this revolves the same profile with the rings added.
+    ``count = (latitude, longitude)``: each hemisphere has ``latitude / 2`` rings of ``longitude`` vertices from its
+    pole to the equator (both rounded up to even). Built here rather than with trimesh, so the vertex layout (and
+    the sample files written from it) is the same with every trimesh version.
     """
-    if not rings:
-        return trimesh.creation.capsule(height=length, radius=radius, count=list(count))
     lat = count[0] + count[0] % 2
     theta = np.concatenate([np.linspace(-np.pi / 2, 0.0, lat // 2 + 1), np.linspace(0.0, np.pi / 2, lat // 2 + 1)])
     cap = np.column_stack([np.cos(theta), np.sin(theta)]) * radius
     half = len(cap) // 2
     cap[:half, 1] -= 0.5 * length
     cap[half:, 1] += 0.5 * length
-    middle = np.column_stack([np.full(len(rings), radius), (np.asarray(rings) - 0.5) * length])
-    profile = np.concatenate([cap[:half], middle, cap[half:]])
-    return trimesh.creation.revolve(profile, sections=count[1] + count[1] % 2)
+    middle = np.column_stack([np.full(len(rings), radius), (np.asarray(rings, dtype=np.float64) - 0.5) * length])
+    # the two equators coincide when the capsule has no length: keep one
+    lower, upper = cap[:half], cap[half + 1 :] if length <= _EPS and not rings else cap[half:]
+    return _revolve(np.concatenate([lower, middle, upper]), count[1] + count[1] % 2)
+
+
+def _revolve(profile: np.ndarray, sections: int) -> tuple[np.ndarray, np.ndarray]:
+    """Revolve a ``(N, 2)`` profile of ``(radius, z)``, from the bottom pole (radius 0) to the top pole, about +Z
+    into ``sections`` segments: ``(points (V, 3), triangles (T, 3))``, one vertex at each pole, outward normals."""
+    rings = profile[1:-1]
+    angle = np.arange(sections) * (2.0 * np.pi / sections)
+    ring_points = np.stack(
+        [rings[:, :1] * np.cos(angle), rings[:, :1] * np.sin(angle), np.repeat(rings[:, 1:], sections, axis=1)],
+        axis=-1,
+    ).reshape(-1, 3)
+    bottom, top = np.array([[0.0, 0.0, profile[0, 1]]]), np.array([[0.0, 0.0, profile[-1, 1]]])
+    points = np.concatenate([bottom, ring_points, top])
+    k = np.arange(sections)
+    nxt = (k + 1) % sections
+    n_rings, top_index = len(rings), len(points) - 1
+    tris = [np.column_stack([np.zeros(sections, dtype=np.int64), 1 + nxt, 1 + k])]
+    for i in range(n_rings - 1):
+        a, b = 1 + i * sections, 1 + (i + 1) * sections
+        tris.append(np.column_stack([a + k, a + nxt, b + nxt]))
+        tris.append(np.column_stack([a + k, b + nxt, b + k]))
+    last = 1 + (n_rings - 1) * sections
+    tris.append(np.column_stack([last + k, last + nxt, np.full(sections, top_index)]))
+    return points, np.concatenate(tris).astype(np.int64)
 
 
 def _segments(skeleton: Skeleton, leaf_length: float):

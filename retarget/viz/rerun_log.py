@@ -196,14 +196,16 @@ def skinned_vertices(skeleton: Skeleton, animation: Animation, mesh: SkinnedMesh
 
 
 def rest_normals(mesh: SkinnedMesh) -> np.ndarray:
-    """``(V, 3)`` unit vertex normals of the mesh at rest (area-weighted face normals, from trimesh)."""
-    import logging
-
-    import trimesh
-
-    # trimesh logs a traceback when it falls back from scipy's sparse matrices; the fallback is fine
-    logging.getLogger("trimesh").setLevel(logging.ERROR)
-    return np.asarray(trimesh.Trimesh(mesh.points, mesh.triangles, process=False).vertex_normals, dtype=np.float64)
+    """``(V, 3)`` unit vertex normals of the mesh at rest: the sum of the normals of the triangles around each
+    vertex, each weighted by its area (a vertex on no triangle gets +Y)."""
+    tri = mesh.triangles
+    p = mesh.points
+    face = np.cross(p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 0]])  # length: twice the area
+    normals = np.zeros_like(p)
+    for corner in range(3):
+        np.add.at(normals, tri[:, corner], face)
+    length = np.linalg.norm(normals, axis=-1, keepdims=True)
+    return np.where(length > 1e-20, normals / np.maximum(length, 1e-300), np.array([0.0, 1.0, 0.0]))
 
 
 def skinned_normals(skeleton: Skeleton, animation: Animation, mesh: SkinnedMesh) -> np.ndarray:
