@@ -120,28 +120,42 @@ WALK_LABELS: dict[str, tuple[str, str, int]] = {
 }
 """The sample walk's joints (``sample_data/source_walk.usda``)."""
 
-_CHARACTER_PARTS = (("clavicle", "clavicle"), ("upper_arm", "upperarm"), ("forearm", "lowerarm"), ("hand", "hand"),
-                    ("thigh", "thigh"), ("shin", "calf"), ("foot", "foot"), ("toe", "ball"))  # fmt: skip
-_ROBOT_PARTS = (("upper_arm", "shoulder"), ("forearm", "elbow"), ("hand", "wrist"), ("thigh", "hip_pitch"),
-                ("shin", "knee"), ("foot", "ankle"), ("toe", "toe"))  # fmt: skip
+CHARACTER_LABELS: dict[str, tuple[str, str, int]] = {
+    "pelvis": ("hips", "", 0),
+    "spine_01": ("spine", "", 0),
+    "spine_02": ("spine", "", 1),
+    "spine_03": ("spine", "", 2),
+    "neck_01": ("neck", "", 0),
+    "head": ("head", "", 0),
+    **_sided("l", "r", {"clavicle_{S}": ("clavicle", 0), "upperarm_{S}": ("upper_arm", 0),
+                        "lowerarm_{S}": ("forearm", 0), "hand_{S}": ("hand", 0), "thigh_{S}": ("thigh", 0),
+                        "calf_{S}": ("shin", 0), "foot_{S}": ("foot", 0), "ball_{S}": ("toe", 0)}),
+}  # fmt: skip
+"""The joints of ``sample_data/target_character.usda``."""
 
-CHARACTER_ROLES: dict[str, str] = {
-    "hips": "pelvis",
-    "chest": "spine_03",
-    "neck": "neck_01",
-    "head": "head",
-    **{f"{side}_{part}": f"{name}_{side[0]}" for side in ("left", "right") for part, name in _CHARACTER_PARTS},
-}
-"""Roles of ``sample_data/target_character.usda``."""
+ROBOT_LABELS: dict[str, tuple[str, str, int]] = {
+    "pelvis": ("hips", "", 0),
+    "torso": ("spine", "", 0),
+    "head": ("head", "", 0),
+    **_sided("left", "right", {"{S}_shoulder": ("upper_arm", 0), "{S}_elbow": ("forearm", 0),
+                               "{S}_wrist": ("hand", 0), "{S}_hip_yaw": ("hip_joint", 0),
+                               "{S}_hip_roll": ("hip_joint", 1), "{S}_hip_pitch": ("thigh", 0),
+                               "{S}_knee": ("shin", 0), "{S}_ankle": ("foot", 0), "{S}_toe": ("toe", 0)}),
+}  # fmt: skip
+"""The joints of ``sample_data/target_robot.usda`` (no neck, no clavicles)."""
 
-ROBOT_ROLES: dict[str, str] = {
-    "hips": "pelvis",
-    "chest": "torso",
-    "neck": "torso",
-    "head": "head",
-    **{f"{side}_{part}": f"{side}_{name}" for side in ("left", "right") for part, name in _ROBOT_PARTS},
-}
-"""Roles of ``sample_data/target_robot.usda`` (no neck joint: the torso stands in; no clavicles)."""
+ARM_PARTS = frozenset({"clavicle", "upper_arm", "forearm", "hand", "finger", "thumb", "upper_arm_seg", "forearm_seg"})
+LEG_PARTS = frozenset({"hip_joint", "thigh", "shin", "foot", "toe", "thigh_seg", "shin_seg"})
+
+
+def limb_of(label: tuple[str, str, int]) -> str:
+    """``"left arm"``, ``"right leg"`` or ``"trunk"`` (hips, spine, neck, head, root) for a joint's label."""
+    part, side, _ = label
+    if part in ARM_PARTS:
+        return f"{side} arm"
+    if part in LEG_PARTS:
+        return f"{side} leg"
+    return "trunk"
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,7 +185,8 @@ class Variant:
 
 
 def roles_from_labels(names, labels) -> dict[str, str]:
-    """The role table of joints ``names`` labelled ``labels``; ``chest`` is the highest spine joint."""
+    """The role table of joints ``names`` labelled ``labels``; ``chest`` is the highest spine joint, ``neck`` the
+    chest when there is no neck joint."""
     out: dict[str, str] = {}
     spine = [(k, n) for n, (p, _, k) in zip(names, labels, strict=True) if p == "spine"]
     for n, (part, side, k) in zip(names, labels, strict=True):
@@ -183,6 +198,8 @@ def roles_from_labels(names, labels) -> dict[str, str]:
         out["chest"] = max(spine)[1]
     elif "hips" in out:
         out["chest"] = out["hips"]
+    if "neck" not in out and "chest" in out:
+        out["neck"] = out["chest"]  # no neck joint (a robot): the chest carries the head
     return out
 
 
