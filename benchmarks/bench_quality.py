@@ -1,78 +1,447 @@
-"""Motion quality of retargets: the figures of issue 7, on the sample clip and the CMU clip, onto both samples.
+"""Motion quality as a user would look at it (issue 14, point 7): every source onto every target, from the files.
 
-    python benchmarks/bench_quality.py [--cmu ../shared/data/cmu_01_01.bvh]
+    python benchmarks/bench_quality.py [--frames 300] [--pairs PATTERN] [--keep DIR]
 
-Prints, per source and target: effector error, foot speed during contact (target vs source, leg lengths per
-second), lowest foot height above the ground, jitter ratio (second differences of joint positions, output over
-scaled source), largest frame-to-frame joint rotation (output vs source), joint-limit violation, and speed.
+Sources: the sample walk, the CMU clip (``../shared/data/cmu_01_01.bvh``, when present) and every variant of both
+made by ``tests/variants.py`` (the same world motion re-expressed: other names, rests, root bones, axes, units).
+Each variant is written to a file (USD; BVH when its names hold characters USD joint names cannot, so the
+product sees ``mixamorig:``/``DEF-``/``.L`` as a BVH user would), retargeted with the default config exactly as
+``retarget run SOURCE TARGET -o OUT.usda`` does, and the written USD is READ BACK with usd-core
+(``UsdSkel.SkeletonQuery.ComputeJointWorldTransforms``); every figure comes from the files, computed the same way
+for every pair, with joints found by the variant generator's own ground-truth role tables (never the product's
+automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean of both sides):
+
+* bone: angle between source and output world directions of upper arm, forearm, thigh, shin (both sides),
+  hips->chest and neck->head, degrees, mean and p95 (the output turned about the vertical by the one constant
+  heading that best lines up the two hips, shown as ``head°``);
+* hands, head, feet: ``|(p - p_hips)/leg|`` source vs output, mean, % of a leg; ``copy``: the same for a rest-aware
+  rotation copy the benchmark makes itself (each target bone turned by its source joint's world rotation delta
+  from the source's reference pose, the target's own bone lengths, no IK);
+* slide: output foot (ankle) horizontal speed on source contact frames, leg/s, beside the source's (source contact:
+  foot within 3% leg of its clip minimum height and moving < 0.25 leg/s horizontally);
+* float: mean output ankle height above its standing rest height on those frames, % leg; pen: how far the lowest
+  output ankle goes below its standing height, % leg (targets whose rest stands on y = 0);
+* jit: mean |second difference| of hips, hands, feet and head / dt^2 / leg, output over source;
+* map: each product effector's source joint and target joint must be the same limb and the same part (a hand on a
+  hand, never a limb on another limb nor an upper arm on a ``.001`` segment), and hips, head, each arm and each leg
+  must be driven: otherwise ``MAP WRONG``.
+
+A row that breaks a target of issue 14 (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
+slack, feet <= 3% leg, the map right) is marked ``!`` with the reasons (B bone, H hands, D head, F feet, M map,
+E error).
+
+Then the identity check (issue 14, point 4): each clip onto its own skeleton (the same variant written rest-only to
+USD) with the default config: mean joint position error (mm) and mean bone direction error (deg) over all joints
+and frames, from the files, no heading alignment; ``!`` above 1 mm or 0.5 deg.
+
+Exits 0 always (a measuring tool); an exception in a pair is printed in its row.
 """
 
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import os
+import sys
+import tempfile
 import time
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import numpy as np  # noqa: E402
+import variants as V  # noqa: E402
+
+BONES = [
+    (f"{s}_{a}", f"{s}_{b}")
+    for s in ("left", "right")
+    for a, b in (("upper_arm", "forearm"), ("forearm", "hand"), ("thigh", "shin"), ("shin", "foot"))
+]
+BONES += [("hips", "chest"), ("neck", "head")]  # fmt: skip
+ENDS = {"hands": ("left_hand", "right_hand"), "head": ("head",), "feet": ("left_foot", "right_foot")}
+REQUIRED = ("hips", "head") + tuple(f"{s}_{p}" for s in ("left", "right")
+                                    for p in ("upper_arm", "forearm", "hand", "thigh", "shin", "foot"))  # fmt: skip
+CONTACT_HEIGHT, CONTACT_SPEED = 0.03, 0.25
+"""Source contact: within this fraction of a leg of the foot's clip minimum, moving slower (leg/s)."""
+COPY_SLACK = 0.1
+"""% of a leg: hands or head farther than the rotation copy's by more than this break issue 14's target."""
+
+
+# --- reading files back -----------------------------------------------------------------------------------------
+
+
+@dataclass
+class Motion:
+    """A skeleton's world motion read from a file: names, parents, ``world`` ``(F, J, 4, 4)`` and ``rest``
+    ``(J, 4, 4)`` column-vector transforms in the Y-up world, metres; ``fps`` frames per second."""
+
+    names: tuple[str, ...]
+    parents: np.ndarray
+    world: np.ndarray
+    rest: np.ndarray
+    fps: float
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.world[..., :3, 3]
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+
+def _to_world(rows, mpu: float, up: np.ndarray) -> np.ndarray:
+    m = np.swapaxes(np.array(rows, dtype=np.float64).reshape(-1, 4, 4), -1, -2)
+    m[..., :3, 3] *= mpu
+    return up @ m
+
+
+def read_usd(path: Path) -> Motion:
+    """World joint transforms of the file's (only) skeleton at every time sample, by usd-core's SkeletonQuery."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    from retarget.skeleton import up_axis_matrix
+
+    stage = Usd.Stage.Open(str(path))
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    up = up_axis_matrix(str(UsdGeom.GetStageUpAxis(stage)))
+    prim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton))
+    query = UsdSkel.Cache().GetSkelQuery(UsdSkel.Skeleton(prim))
+    topo = query.GetTopology()
+    parents = np.array([topo.GetParent(i) for i in range(topo.GetNumJoints())])
+    names = tuple(str(j).rsplit("/", 1)[-1] for j in query.GetJointOrder())
+    anim = query.GetAnimQuery()
+    times = list(anim.GetJointTransformTimeSamples()) if anim else []
+    xfc = UsdGeom.XformCache()
+    rest = _to_world(query.ComputeJointWorldTransforms(xfc, True), mpu, up)
+    frames = []
+    for t in times:
+        xfc.SetTime(Usd.TimeCode(t))
+        frames.append(_to_world(query.ComputeJointWorldTransforms(xfc, False), mpu, up))
+    world = np.stack(frames) if frames else rest[None]
+    return Motion(names, parents, world, rest, float(stage.GetTimeCodesPerSecond()))
+
+
+def read_source(path: Path, frames: int) -> Motion:
+    """A source file's motion: USD through usd-core, BVH through the project's reader (usd-core reads no BVH)."""
+    if path.suffix.lower() == ".bvh":
+        from retarget.io.bvh import read_bvh
+
+        a = read_bvh(path, max_frames=frames)
+        rest = a.skeleton.rest_transforms()
+        return Motion(a.skeleton.names, a.skeleton.parents, a.world_transforms(), rest, a.fps)
+    m = read_usd(path)
+    return Motion(m.names, m.parents, m.world[:frames], m.rest, m.fps)
+
+
+# --- figures ----------------------------------------------------------------------------------------------------
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.sum(_unit(a) * _unit(b), axis=-1), -1.0, 1.0)))
+
+
+def leg_length(m: Motion, roles: dict[str, str]) -> float:
+    """Rest thigh->knee + knee->ankle, mean of both sides, metres."""
+    p = m.rest[:, :3, 3]
+    legs = [np.linalg.norm(p[m.index(roles[f"{s}_shin"])] - p[m.index(roles[f"{s}_thigh"])])
+            + np.linalg.norm(p[m.index(roles[f"{s}_foot"])] - p[m.index(roles[f"{s}_shin"])])
+            for s in ("left", "right")]  # fmt: skip
+    return float(np.mean(legs))
+
+
+def _yaw(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+
+def heading_offset(src: np.ndarray, out: np.ndarray) -> float:
+    """Degrees about +y that best turn the source's left-hip direction onto the output's (circular mean)."""
+    a = np.arctan2(-src[:, 2], src[:, 0])
+    b = np.arctan2(-out[:, 2], out[:, 0])
+    d = b - a
+    return float(np.degrees(np.arctan2(np.sin(d).mean(), np.cos(d).mean())))
+
+
+def stands(m: Motion, roles: dict[str, str], pose: np.ndarray) -> bool:
+    """Whether a pose (``(J, 3)`` positions) stands: spine up, feet below the hips."""
+    p = pose
+    spine = _unit(p[m.index(roles["head"])] - p[m.index(roles["hips"])])
+    feet = [p[m.index(roles[f"{s}_foot"])][1] < p[m.index(roles["hips"])][1] for s in ("left", "right")]
+    return bool(spine[1] > 0.8 and all(feet))
+
+
+def rotation_copy(src: Motion, s_roles: dict[str, str], tgt_rest: Motion, t_roles: dict[str, str]) -> dict:
+    """A rest-aware rotation copy: ``{role: (F, 3)}`` positions relative to the hips, in target leg lengths.
+
+    Each role bone ``a -> b`` of the target is laid along ``D_a(t) v_ab``: ``v_ab`` the source's bone from ``a`` to
+    ``b`` in its reference pose (its rest when that stands, else its first frame), ``D_a(t)`` the source joint
+    ``a``'s world rotation from that reference to frame ``t``; its length is the target's rest length."""
+    sp = src.positions
+    ref_world = src.rest if stands(src, s_roles, src.rest[:, :3, 3]) else src.world[0]
+    ref_p = ref_world[:, :3, 3]
+    tp = tgt_rest.rest[:, :3, 3]
+    clav = all(f"{s}_clavicle" in r for s in ("left", "right") for r in (s_roles, t_roles))
+    edges = [("hips", "chest"), ("chest", "neck"), ("neck", "head")]
+    for s in ("left", "right"):
+        arm = [("chest", f"{s}_clavicle"), (f"{s}_clavicle", f"{s}_upper_arm")] if clav else [
+            ("chest", f"{s}_upper_arm")]  # fmt: skip
+        edges += arm + [(f"{s}_upper_arm", f"{s}_forearm"), (f"{s}_forearm", f"{s}_hand"), ("hips", f"{s}_thigh"),
+                        (f"{s}_thigh", f"{s}_shin"), (f"{s}_shin", f"{s}_foot")]  # fmt: skip
+    leg = leg_length(tgt_rest, t_roles)
+    out = {"hips": np.zeros((len(sp), 3))}
+    for a, b in edges:
+        ja, jb = src.index(s_roles[a]), src.index(s_roles[b])
+        delta = src.world[:, ja, :3, :3] @ ref_world[ja, :3, :3].T  # (F, 3, 3)
+        v = delta @ (ref_p[jb] - ref_p[ja])
+        length = np.linalg.norm(tp[tgt_rest.index(t_roles[b])] - tp[tgt_rest.index(t_roles[a])])
+        out[b] = out[a] + _unit(v) * length / leg
+    return out
+
+
+def map_problems(effectors: list[dict], s_labels: dict, t_labels: dict, s_roles: dict, t_roles: dict) -> list[str]:
+    """What is wrong with the product's map: effectors joining different limbs or parts, required roles undriven."""
+    bad = []
+    pairs = [(e["source"].rsplit("/", 1)[-1], e["target"].rsplit("/", 1)[-1]) for e in effectors]  # paths or names
+    for s, t in pairs:
+        ls, lt = s_labels.get(s), t_labels.get(t)
+        if ls is None or lt is None:
+            bad.append(f"{s}->{t} unknown joint")
+        elif V.limb_of(ls) != V.limb_of(lt):
+            bad.append(f"{s}({V.limb_of(ls)})->{t}({V.limb_of(lt)})")
+        elif (ls[0] in V.LIMB_PARTS + ("hips", "head") or lt[0] in V.LIMB_PARTS + ("hips", "head")) and ls[0] != lt[0]:
+            bad.append(f"{s}({ls[0]})->{t}({lt[0]})")
+    driven = set(pairs)
+    for role in REQUIRED:
+        if role in s_roles and role in t_roles and (s_roles[role], t_roles[role]) not in driven:
+            bad.append(f"{role} unmapped")
+    return bad
+
+
+def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dict:
+    """Every figure of one pair (see the module doc). ``out`` and ``src`` have the same frames."""
+    f = min(len(src.world), len(out.world))
+    sp, op = src.positions[:f], out.positions[:f]
+    s = {r: sp[:, src.index(n)] for r, n in s_roles.items()}
+    o = {r: op[:, out.index(n)] for r, n in t_roles.items()}
+    s_leg, t_leg = leg_length(src, s_roles), leg_length(tgt_rest, t_roles)
+    head = heading_offset(s["left_thigh"] - s["right_thigh"], o["left_thigh"] - o["right_thigh"])
+    turn = _yaw(head)
+    bone = np.concatenate([_angle((s[b] - s[a]) @ turn.T, o[b] - o[a]) for a, b in BONES if a in o and b in o])
+    rel_s = {r: ((s[r] - s["hips"]) / s_leg) for r in s}
+    rel_o = {r: (o[r] - o["hips"]) / t_leg for r in o}
+    copy = rotation_copy(_cut(src, f), s_roles, tgt_rest, t_roles)
+    row = {"frames": f, "bone_mean": float(bone.mean()), "bone_p95": float(np.percentile(bone, 95)), "heading": head}
+    for key, roles in ENDS.items():
+        row[key] = 100 * float(np.mean([np.linalg.norm(rel_s[r] @ turn.T - rel_o[r], axis=-1) for r in roles]))
+        row[f"copy_{key}"] = 100 * float(np.mean([np.linalg.norm(rel_s[r] - copy[r], axis=-1) for r in roles]))
+    # feet on the ground
+    dt = 1.0 / src.fps
+    slide_o, slide_s, floats, pens = [], [], [], []
+    rest_stands = stands(tgt_rest, t_roles, tgt_rest.rest[:, :3, 3])
+    for side in ("left", "right"):
+        foot = f"{side}_foot"
+        ys = s[foot][:, 1]
+        vs = np.linalg.norm(np.gradient(s[foot][:, [0, 2]], dt, axis=0), axis=-1) / s_leg
+        vo = np.linalg.norm(np.gradient(o[foot][:, [0, 2]], dt, axis=0), axis=-1) / t_leg
+        contact = (ys - ys.min() < CONTACT_HEIGHT * s_leg) & (vs < CONTACT_SPEED)
+        if contact.any():
+            slide_o.append(vo[contact].mean())
+            slide_s.append(vs[contact].mean())
+        if rest_stands:
+            stand = tgt_rest.rest[tgt_rest.index(t_roles[foot]), 1, 3]
+            if contact.any():
+                floats.append((o[foot][contact, 1] - stand).mean() / t_leg)
+            pens.append(max(0.0, stand - o[foot][:, 1].min()) / t_leg)
+    row["slide"] = float(np.mean(slide_o)) if slide_o else float("nan")
+    row["src_slide"] = float(np.mean(slide_s)) if slide_s else float("nan")
+    row["float"] = 100 * float(np.mean(floats)) if floats else float("nan")
+    row["pen"] = 100 * float(np.max(pens)) if pens else float("nan")
+    joints = ["hips", "head", "left_hand", "right_hand", "left_foot", "right_foot"]
+    jit_s = np.mean([np.linalg.norm(np.diff(s[r], 2, axis=0), axis=-1).mean() for r in joints]) / dt**2 / s_leg
+    jit_o = np.mean([np.linalg.norm(np.diff(o[r], 2, axis=0), axis=-1).mean() for r in joints]) / dt**2 / t_leg
+    row["jitter"] = float(jit_o / jit_s) if jit_s > 0 else float("nan")
+    return row
+
+
+def _cut(m: Motion, f: int) -> Motion:
+    return Motion(m.names, m.parents, m.world[:f], m.rest, m.fps)
+
+
+def identity_errors(src: Motion, out: Motion) -> tuple[float, float, float]:
+    """Mean joint position error (mm), the same with each frame's hips offset removed (mm: the pose without the
+    root placement), and mean bone direction error (deg) of a clip onto its own skeleton."""
+    f = min(len(src.world), len(out.world))
+    cols = [out.index(V.usd_name(n)) for n in src.names]
+    sp, op = src.positions[:f], out.positions[:f][:, cols]
+    pos = 1000 * float(np.linalg.norm(sp - op, axis=-1).mean())
+    d = sp - op
+    rel = 1000 * float(np.linalg.norm(d - d[:, :1], axis=-1).mean())  # joint 0 is the root
+    kids = [j for j, p in enumerate(src.parents) if p >= 0 and np.linalg.norm(src.rest[j, :3, 3] - src.rest[p, :3, 3])
+            > 1e-4]  # fmt: skip
+    par = src.parents[kids]
+    return pos, rel, float(_angle(sp[:, kids] - sp[:, par], op[:, kids] - op[:, par]).mean())
+
+
+# --- the pairs --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Clip:
+    """A source as a file, with its ground truth: joint name -> label, role -> joint name (names as in the file)."""
+
+    name: str
+    path: Path
+    labels: dict
+    roles: dict
+    own_target: Path | None = None  # the same skeleton written rest-only to USD, for the identity check
+
+
+def _needs_bvh(v: V.Variant) -> bool:
+    names = v.skeleton.names
+    return any(V.usd_name(n) != n for n in names) and np.allclose(v.skeleton.skeleton_to_world, np.eye(4))
+
+
+def make_clips(frames: int, folder: Path) -> list[Clip]:
+    """The sources and their variants, written to ``folder``; the originals keep their own files."""
+    clips = []
+    for base in V.load_sources(frames):
+        for v in [base, *V.make_variants(base)]:
+            tag = v.name.replace("+", "_")
+            own = V.write_usd(v, folder / f"{tag}.rest.usda", rest_only=True)
+            if v is base:
+                path = V.CMU_BVH if base.name == "cmu" else V.SAMPLE_DATA / "source_walk.usda"
+            elif _needs_bvh(v):
+                path = V.write_bvh(v, folder / f"{tag}.bvh")
+            else:
+                path = V.write_usd(v, folder / f"{tag}.usda")
+            rename = (lambda n: n) if path.suffix == ".bvh" else V.usd_name
+            labels = {rename(n): lab for n, lab in zip(v.skeleton.names, v.labels, strict=True)}
+            roles = {r: rename(n) for r, n in v.roles.items()}
+            clips.append(Clip(v.name, path, labels, roles, own))
+    return clips
+
+
+def targets() -> list[Clip]:
+    from retarget.samples import sample_paths
+
+    paths = sample_paths()
+    out = []
+    for name, labels in (("character", V.CHARACTER_LABELS), ("robot", V.ROBOT_LABELS)):
+        roles = V.roles_from_labels(tuple(labels), tuple(labels.values()))
+        out.append(Clip(name, paths[f"target_{name}"], labels, roles))
+    return out
+
+
+def _selected(name: str, pattern: str | None) -> bool:
+    if not pattern:
+        return True
+    return fnmatch.fnmatch(name, pattern) if any(c in pattern for c in "*?[") else pattern in name
+
+
+def run_pair(src: Clip, tgt_path: Path, out: Path, frames: int) -> tuple[Motion, Motion, dict, float]:
+    """Retarget as ``retarget run`` does (default config, written USD); the source and output motion read back."""
+    from retarget.pipeline import retarget_files
+
+    started = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = retarget_files(src.path, tgt_path, out, frames=(0, frames))
+    wall = time.perf_counter() - started
+    return read_source(src.path, frames), read_usd(out), result.report, wall
+
+
+def _fmt(x: float, spec: str) -> str:
+    return format(x, spec) if np.isfinite(x) else format("-", spec.split(".")[0].rstrip("f") + "s")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cmu", type=Path, default=ROOT.parent / "shared" / "data" / "cmu_01_01.bvh")
+    parser.add_argument("--frames", type=int, default=300, help="frames of each clip (default 300)")
+    parser.add_argument("--pairs", default=None, help="only pairs 'SOURCE -> TARGET' matching (glob or substring)")
+    parser.add_argument("--keep", type=Path, default=None, help="write the variants and outputs here")
+    parser.add_argument("--no-identity", action="store_true", help="skip the identity check")
     args = parser.parse_args()
 
     import retarget
-    from retarget.samples import sample_paths
 
-    samples = sample_paths()
-    sources = {"sample walk": samples["source_walk"]}
-    if args.cmu.exists():
-        sources["CMU 01_01"] = args.cmu
-    header = (f"{'source':12s} {'target':10s} {'frames':>6s} {'err mm':>7s} {'max mm':>7s} {'ori deg':>7s} "
-              f"{'contact v t/s':>13s} {'lowest mm':>9s} {'jitter':>6s} {'rot step t/s':>13s} {'viol deg':>8s} "
-              f"{'frames/s':>8s}")  # fmt: skip
-    print(header)
-    for sname, source in sources.items():
-        for tname in ("character", "robot"):
-            retarget.retarget(source, samples[f"target_{tname}"], frames=(0, 10))  # warm the compiled code
-            started = time.perf_counter()
-            rep = retarget.retarget(source, samples[f"target_{tname}"]).report
-            wall = time.perf_counter() - started
-            q = rep["quality"]
-            print(f"{sname:12s} {tname:10s} {rep['frames']:6d} {rep['position_error_mm']['mean']:7.1f} "
-                  f"{rep['position_error_mm']['max']:7.1f} {rep['orientation_error_deg']['mean']:7.2f} "
-                  f"{q['foot_contact_speed_target']:6.3f}/{q['foot_contact_speed_source']:6.3f} "
-                  f"{1000 * q['lowest_foot_height_m']:9.1f} {q['jitter_ratio']:6.2f} "
-                  f"{q['max_rotation_step_deg']:6.1f}/{q['source_max_rotation_step_deg']:6.1f} "
-                  f"{rep['constraint_violation_deg']['max']:8.4f} {rep['frames'] / wall:8.0f}")  # fmt: skip
-    print("\nissue-5 shape figures (mean / 95th percentile): feet relative to the hips (heights above the ground)")
-    print("as a fraction of the leg length, on frames where the source leg is bent; hands relative to the shoulder")
-    print("as a fraction of the arm's length; head relative to the chest as a fraction of the neck's length")
-    import sys
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = args.keep or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        clips = make_clips(args.frames, folder)
+        tgts = targets()
+        tgt_rest = {t.name: read_usd(t.path) for t in tgts}
+        retarget.retarget(V.SAMPLE_DATA / "source_walk.usda", tgts[0].path, frames=(0, 5))  # compile once
 
-    sys.path.insert(0, str(ROOT / "tests"))
-    import numpy as np
-    from test_pipeline import reach, relative_errors
+        head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} "
+                f"{'copy h/d/f %':>14s} {'slide/src leg/s':>15s} {'float%':>6s} {'pen%':>5s} {'jit':>5s} "
+                f"{'head°':>6s} {'s':>5s}  flags")  # fmt: skip
+        print(head)
+        print("-" * len(head))
+        broken = 0
+        for src in clips:
+            for tgt in tgts:
+                name = f"{src.name} -> {tgt.name}"
+                if not _selected(name, args.pairs):
+                    continue
+                out = folder / f"{src.name.replace('+', '_')}.on_{tgt.name}.usda"
+                try:
+                    s_motion, o_motion, report, wall = run_pair(src, tgt.path, out, args.frames)
+                    row = measure(s_motion, src.roles, o_motion, tgt.roles, tgt_rest[tgt.name])
+                    problems = map_problems(report["effectors"], src.labels, tgt.labels, src.roles, tgt.roles)
+                except Exception as exc:  # noqa: BLE001 - a measuring tool reports every failure in its row
+                    broken += 1
+                    print(f"{name:52s} ERROR {type(exc).__name__}: {str(exc).splitlines()[0][:150]}  ! E")
+                    continue
+                flags = []
+                if row["bone_mean"] > 5:
+                    flags.append("B")
+                if row["hands"] > row["copy_hands"] + COPY_SLACK:
+                    flags.append("H")
+                if row["head"] > row["copy_head"] + COPY_SLACK:
+                    flags.append("D")
+                if row["feet"] > 3:
+                    flags.append("F")
+                if problems:
+                    flags.append("M")
+                broken += bool(flags)
+                copy = f"{row['copy_hands']:4.1f}/{row['copy_head']:4.1f}/{row['copy_feet']:4.1f}"
+                slide = f"{_fmt(row['slide'], '6.3f')}/{_fmt(row['src_slide'], '6.3f')}"
+                print(f"{name:52s} {row['bone_mean']:5.1f} {row['bone_p95']:5.1f} {row['hands']:5.1f} "
+                      f"{row['head']:5.1f} {row['feet']:5.1f} {copy:>14s} {slide:>15s} {_fmt(row['float'], '6.1f')} "
+                      f"{_fmt(row['pen'], '5.1f')} {_fmt(row['jitter'], '5.2f')} {row['heading']:6.1f} {wall:5.2f}"
+                      + ("  ! " + "".join(flags) if flags else "")
+                      + (f"  MAP WRONG: {'; '.join(problems[:3])}" if problems else ""))  # fmt: skip
+        print(f"\n{broken} pair(s) outside issue 14's targets (! B bone mean > 5 deg, H hands / D head farther than "
+              "the rotation copy, F feet > 3% leg, M map wrong, E error)")  # fmt: skip
 
-    pairs = [("left_foot", "hips"), ("right_foot", "hips"), ("left_hand", "left_upper_arm"),
-             ("right_hand", "right_upper_arm"), ("head", "chest")]  # fmt: skip
-    for sname, source in sources.items():
-        for tname in ("character", "robot"):
-            result = retarget.retarget(source, samples[f"target_{tname}"])
-            err = relative_errors(result, pairs)
-            cells = []
-            for end, _ in pairs:
-                ok = (reach(result, end, end.replace("foot", "thigh")) if end.endswith("foot")
-                      else np.ones(result.animation.num_frames, bool))  # fmt: skip
-                cells.append(f"{end} {100 * err[end][ok].mean():.1f}/{100 * np.percentile(err[end][ok], 95):.1f}%")
-            print(f"{sname:12s} {tname:10s} " + "  ".join(cells))
-
-    print("\ncontact v: mean horizontal foot speed while the source foot is planted (leg lengths/s), target/source;")
-    print("lowest: lowest foot joint above the ground; rot step: largest frame-to-frame joint turn, target/source;")
-    print("frames/s: whole retarget (goals, solve, report) on one thread, wall clock.")
+        if args.no_identity:
+            return
+        print("\nidentity: each clip onto its own skeleton (written rest-only to USD), default config; 'root-free':")
+        print("the position error with each frame's root offset removed")
+        print(f"{'clip':52s} {'pos mm':>8s} {'root-free':>9s} {'bone deg':>8s}  flags")
+        for src in clips:
+            name = f"{src.name} -> self"
+            if not _selected(name, args.pairs):
+                continue
+            out = folder / f"{src.name.replace('+', '_')}.on_self.usda"
+            try:
+                s_motion, o_motion, _, _ = run_pair(src, src.own_target, out, args.frames)
+                pos, rel, ang = identity_errors(s_motion, o_motion)
+            except Exception as exc:  # noqa: BLE001
+                print(f"{src.name:52s} ERROR {type(exc).__name__}: {str(exc).splitlines()[0][:150]}  ! E")
+                continue
+            flag = "  !" if pos > 1.0 or ang > 0.5 else ""
+            print(f"{src.name:52s} {pos:8.2f} {rel:9.2f} {ang:8.3f}{flag}")
 
 
 if __name__ == "__main__":
