@@ -277,15 +277,16 @@ def _cut(m: Motion, f: int) -> Motion:
     return Motion(m.names, m.parents, m.world[:f], m.rest, m.fps)
 
 
-def identity_errors(src: Motion, out: Motion) -> tuple[float, float, float]:
+def identity_errors(src: Motion, out: Motion, hips: str) -> tuple[float, float, float]:
     """Mean joint position error (mm), the same with each frame's hips offset removed (mm: the pose without the
-    root placement), and mean bone direction error (deg) of a clip onto its own skeleton."""
+    root placement), and mean bone direction error (deg) of a clip onto its own skeleton (``hips``: its hips)."""
     f = min(len(src.world), len(out.world))
     cols = [out.index(V.usd_name(n)) for n in src.names]
     sp, op = src.positions[:f], out.positions[:f][:, cols]
     pos = 1000 * float(np.linalg.norm(sp - op, axis=-1).mean())
     d = sp - op
-    rel = 1000 * float(np.linalg.norm(d - d[:, :1], axis=-1).mean())  # joint 0 is the root
+    h = src.index(hips)
+    rel = 1000 * float(np.linalg.norm(d - d[:, h : h + 1], axis=-1).mean())
     kids = [j for j, p in enumerate(src.parents) if p >= 0 and np.linalg.norm(src.rest[j, :3, 3] - src.rest[p, :3, 3])
             > 1e-4]  # fmt: skip
     par = src.parents[kids]
@@ -427,7 +428,7 @@ def main() -> None:
         if args.no_identity:
             return
         print("\nidentity: each clip onto its own skeleton (written rest-only to USD), default config; 'root-free':")
-        print("the position error with each frame's root offset removed")
+        print("the position error with each frame's hips offset removed")
         print(f"{'clip':52s} {'pos mm':>8s} {'root-free':>9s} {'bone deg':>8s}  flags")
         for src in clips:
             name = f"{src.name} -> self"
@@ -436,7 +437,7 @@ def main() -> None:
             out = folder / f"{src.name.replace('+', '_')}.on_self.usda"
             try:
                 s_motion, o_motion, _, _ = run_pair(src, src.own_target, out, args.frames)
-                pos, rel, ang = identity_errors(s_motion, o_motion)
+                pos, rel, ang = identity_errors(s_motion, o_motion, src.roles["hips"])
             except Exception as exc:  # noqa: BLE001
                 print(f"{src.name:52s} ERROR {type(exc).__name__}: {str(exc).splitlines()[0][:150]}  ! E")
                 continue
