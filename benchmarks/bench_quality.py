@@ -28,7 +28,7 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
 
 A row that breaks a target of issue 14 (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
 slack, feet <= 3% leg, the map right) is marked ``!`` with the reasons (B bone, H hands, D head, F feet, M map,
-E error).
+E error, O: a variant's output differs from the original clip's by more than 1 mm or 0.5 deg, issue 14 point 6).
 
 Then the identity check (issue 14, point 4): each clip onto its own skeleton (the same variant written rest-only to
 USD) with the default config: mean joint position error (mm) and mean bone direction error (deg) over all joints
@@ -293,6 +293,32 @@ def identity_errors(src: Motion, out: Motion, hips: str) -> tuple[float, float, 
     return pos, rel, float(_angle(sp[:, kids] - sp[:, par], op[:, kids] - op[:, par]).mean())
 
 
+def output_difference(a: Motion, b: Motion, joints: list[tuple[int, int]], bones: list[tuple[int, int]]):
+    """Mean position difference (mm) of joints ``(index in a, index in b)`` and mean direction difference (deg)
+    of bones ``(joint, parent)`` given as indices into ``joints``, over the frames both have."""
+    f = min(len(a.world), len(b.world))
+    ia, ib = np.array(joints).T
+    pa, pb = a.positions[:f, ia], b.positions[:f, ib]
+    mm = 1000 * float(np.linalg.norm(pa - pb, axis=-1).mean())
+    if not bones:
+        return mm, float("nan")
+    j, p = np.array(bones).T
+    return mm, float(_angle(pa[:, j] - pa[:, p], pb[:, j] - pb[:, p]).mean())
+
+
+def _bones(m: Motion, keep: list[int]) -> list[tuple[int, int]]:
+    """Bones (child, parent) of ``m`` among the joints ``keep`` (as positions in ``keep``), non-zero length."""
+    where = {j: k for k, j in enumerate(keep)}
+    out = []
+    for j in keep:
+        p = int(m.parents[j])
+        while p >= 0 and p not in where:
+            p = int(m.parents[p])
+        if p >= 0 and np.linalg.norm(m.rest[j, :3, 3] - m.rest[p, :3, 3]) > 1e-4:
+            out.append((where[j], where[p]))
+    return out
+
+
 # --- the pairs --------------------------------------------------------------------------------------------------
 
 
@@ -305,6 +331,8 @@ class Clip:
     labels: dict
     roles: dict
     own_target: Path | None = None  # the same skeleton written rest-only to USD, for the identity check
+    base: str = ""  # the original clip this is a variant of (itself for an original)
+    origin: dict | None = None  # joint name in ``own_target`` -> the original joint's name there ("" if added)
 
 
 def _needs_bvh(v: V.Variant) -> bool:
@@ -328,7 +356,10 @@ def make_clips(frames: int, folder: Path) -> list[Clip]:
             rename = (lambda n: n) if path.suffix == ".bvh" else V.usd_name
             labels = {rename(n): lab for n, lab in zip(v.skeleton.names, v.labels, strict=True)}
             roles = {r: rename(n) for r, n in v.roles.items()}
-            clips.append(Clip(v.name, path, labels, roles, own))
+            origin = {
+                V.usd_name(n): V.usd_name(o) if o else "" for n, o in zip(v.skeleton.names, v.origin, strict=True)
+            }
+            clips.append(Clip(v.name, path, labels, roles, own, base.name, origin))
     return clips
 
 
@@ -365,12 +396,31 @@ def _fmt(x: float, spec: str) -> str:
     return format(x, spec) if np.isfinite(x) else format("-", spec.split(".")[0].rstrip("f") + "s")
 
 
+def _error_row(name: str, exc: Exception) -> str:
+    return f"{name:52s} ERROR {type(exc).__name__}: {str(exc).splitlines()[0][:150]}  ! E"
+
+
+def _flags(row: dict, problems: list[str]) -> list[str]:
+    flags = []
+    if row["bone_mean"] > 5:
+        flags.append("B")
+    if row["hands"] > row["copy_hands"] + COPY_SLACK:
+        flags.append("H")
+    if row["head"] > row["copy_head"] + COPY_SLACK:
+        flags.append("D")
+    if row["feet"] > 3:
+        flags.append("F")
+    if problems:
+        flags.append("M")
+    return flags
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300, help="frames of each clip (default 300)")
     parser.add_argument("--pairs", default=None, help="only pairs 'SOURCE -> TARGET' matching (glob or substring)")
     parser.add_argument("--keep", type=Path, default=None, help="write the variants and outputs here")
-    parser.add_argument("--no-identity", action="store_true", help="skip the identity check")
+    parser.add_argument("--no-identity", action="store_true", help="skip the identity and as-target checks")
     args = parser.parse_args()
 
     import retarget
@@ -379,13 +429,27 @@ def main() -> None:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
         clips = make_clips(args.frames, folder)
+        by_name = {c.name: c for c in clips}
         tgts = targets()
         tgt_rest = {t.name: read_usd(t.path) for t in tgts}
         retarget.retarget(V.SAMPLE_DATA / "source_walk.usda", tgts[0].path, frames=(0, 5))  # compile once
+        outputs: dict[tuple[str, str], Motion] = {}
+
+        def output(src: Clip, tgt_name: str, tgt_path: Path):
+            """Retarget once per pair; the figures' inputs, remembered for the comparisons."""
+            out = folder / f"{src.name.replace('+', '_')}.on_{tgt_name.replace('+', '_')}.usda"
+            s_motion, o_motion, report, wall = run_pair(src, tgt_path, out, args.frames)
+            outputs[src.name, tgt_name] = o_motion
+            return s_motion, o_motion, report, wall
+
+        def original_output(src: Clip, tgt_name: str, tgt_path: Path) -> Motion:
+            if (src.base, tgt_name) not in outputs:
+                output(by_name[src.base], tgt_name, tgt_path)
+            return outputs[src.base, tgt_name]
 
         head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} "
                 f"{'copy h/d/f %':>14s} {'slide/src leg/s':>15s} {'float%':>6s} {'pen%':>5s} {'jit':>5s} "
-                f"{'head°':>6s} {'s':>5s}  flags")  # fmt: skip
+                f"{'head°':>6s} {'orig mm/°':>12s} {'s':>5s}  flags")  # fmt: skip
         print(head)
         print("-" * len(head))
         broken = 0
@@ -394,52 +458,69 @@ def main() -> None:
                 name = f"{src.name} -> {tgt.name}"
                 if not _selected(name, args.pairs):
                     continue
-                out = folder / f"{src.name.replace('+', '_')}.on_{tgt.name}.usda"
                 try:
-                    s_motion, o_motion, report, wall = run_pair(src, tgt.path, out, args.frames)
+                    s_motion, o_motion, report, wall = output(src, tgt.name, tgt.path)
                     row = measure(s_motion, src.roles, o_motion, tgt.roles, tgt_rest[tgt.name])
                     problems = map_problems(report["effectors"], src.labels, tgt.labels, src.roles, tgt.roles)
+                    orig = "-"
+                    if src.base != src.name:  # the same motion: the output should be the original's
+                        joints = [(j, j) for j in range(len(o_motion.names))]
+                        mm, deg = output_difference(o_motion, original_output(src, tgt.name, tgt.path), joints,
+                                                    _bones(o_motion, list(range(len(o_motion.names)))))  # fmt: skip
+                        orig = f"{mm:6.1f}/{deg:5.2f}"
                 except Exception as exc:  # noqa: BLE001 - a measuring tool reports every failure in its row
                     broken += 1
-                    print(f"{name:52s} ERROR {type(exc).__name__}: {str(exc).splitlines()[0][:150]}  ! E")
+                    print(_error_row(name, exc))
                     continue
-                flags = []
-                if row["bone_mean"] > 5:
-                    flags.append("B")
-                if row["hands"] > row["copy_hands"] + COPY_SLACK:
-                    flags.append("H")
-                if row["head"] > row["copy_head"] + COPY_SLACK:
-                    flags.append("D")
-                if row["feet"] > 3:
-                    flags.append("F")
-                if problems:
-                    flags.append("M")
+                flags = _flags(row, problems)
+                if src.base != src.name and (mm > 1.0 or deg > 0.5):
+                    flags.append("O")
                 broken += bool(flags)
                 copy = f"{row['copy_hands']:4.1f}/{row['copy_head']:4.1f}/{row['copy_feet']:4.1f}"
                 slide = f"{_fmt(row['slide'], '6.3f')}/{_fmt(row['src_slide'], '6.3f')}"
                 print(f"{name:52s} {row['bone_mean']:5.1f} {row['bone_p95']:5.1f} {row['hands']:5.1f} "
                       f"{row['head']:5.1f} {row['feet']:5.1f} {copy:>14s} {slide:>15s} {_fmt(row['float'], '6.1f')} "
-                      f"{_fmt(row['pen'], '5.1f')} {_fmt(row['jitter'], '5.2f')} {row['heading']:6.1f} {wall:5.2f}"
+                      f"{_fmt(row['pen'], '5.1f')} {_fmt(row['jitter'], '5.2f')} {row['heading']:6.1f} {orig:>12s} "
+                      f"{wall:5.2f}"
                       + ("  ! " + "".join(flags) if flags else "")
                       + (f"  MAP WRONG: {'; '.join(problems[:3])}" if problems else ""))  # fmt: skip
         print(f"\n{broken} pair(s) outside issue 14's targets (! B bone mean > 5 deg, H hands / D head farther than "
-              "the rotation copy, F feet > 3% leg, M map wrong, E error)")  # fmt: skip
-
+              "the rotation copy, F feet > 3% leg, M map wrong, E error, O output differs from the original clip's);\n"
+              "orig: mean joint position (mm) and bone direction (deg) difference from the original clip's output on "
+              "the same target (issue 14 point 6: <= 1 mm, 0.5 deg)")  # fmt: skip
         if args.no_identity:
             return
+
+        print("\nas target: the original clip onto each variant's skeleton (rest only) vs onto the original's, over")
+        print("the original joints (issue 14 point 6: <= 1 mm and 0.5 deg)")
+        print(f"{'pair':52s} {'pos mm':>8s} {'bone deg':>8s}  flags")
+        for tgt in clips:
+            src = by_name[tgt.base]
+            name = f"{src.name} -> {tgt.name} (as target)"
+            if tgt is src or not _selected(name, args.pairs):
+                continue
+            try:
+                _, o_motion, _, _ = output(src, tgt.name, tgt.own_target)
+                ref = original_output(src, "self", src.own_target)
+                keep = [(o_motion.index(n), ref.index(o)) for n, o in tgt.origin.items() if o]
+                mm, deg = output_difference(o_motion, ref, keep, _bones(ref, [k for _, k in keep]))
+            except Exception as exc:  # noqa: BLE001
+                print(_error_row(name, exc))
+                continue
+            print(f"{name:52s} {mm:8.2f} {deg:8.3f}" + ("  !" if mm > 1.0 or deg > 0.5 else ""))
+
         print("\nidentity: each clip onto its own skeleton (written rest-only to USD), default config; 'root-free':")
-        print("the position error with each frame's hips offset removed")
+        print("the position error with each frame's hips offset removed (issue 14 point 4: <= 1 mm, 0.5 deg)")
         print(f"{'clip':52s} {'pos mm':>8s} {'root-free':>9s} {'bone deg':>8s}  flags")
         for src in clips:
             name = f"{src.name} -> self"
             if not _selected(name, args.pairs):
                 continue
-            out = folder / f"{src.name.replace('+', '_')}.on_self.usda"
             try:
-                s_motion, o_motion, _, _ = run_pair(src, src.own_target, out, args.frames)
+                s_motion, o_motion, _, _ = output(src, "self", src.own_target)
                 pos, rel, ang = identity_errors(s_motion, o_motion, src.roles["hips"])
             except Exception as exc:  # noqa: BLE001
-                print(f"{src.name:52s} ERROR {type(exc).__name__}: {str(exc).splitlines()[0][:150]}  ! E")
+                print(_error_row(src.name, exc))
                 continue
             flag = "  !" if pos > 1.0 or ang > 0.5 else ""
             print(f"{src.name:52s} {pos:8.2f} {rel:9.2f} {ang:8.3f}{flag}")

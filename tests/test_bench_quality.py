@@ -1,0 +1,82 @@
+"""The quality benchmark's own figures: zero on a clip measured against itself, the heading it removes, a wrong map
+caught, and the USD it reads back matching the project's reader."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+import variants as V
+
+from retarget.io import load
+
+sys.path.insert(0, str(V.ROOT / "benchmarks"))
+import bench_quality as B  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    base = V.load_sources(frames=60)[0]
+    path = V.write_usd(base, tmp_path_factory.mktemp("bq") / "walk.usda")
+    return base, path, B.read_usd(path)
+
+
+def _turned(m: B.Motion, deg: float) -> B.Motion:
+    r = np.eye(4)
+    r[:3, :3] = B._yaw(deg)
+    return B.Motion(m.names, m.parents, r @ m.world, r @ m.rest, m.fps)
+
+
+def test_read_usd_matches_the_project_reader(walk):
+    _, path, motion = walk
+    anim = load(path).animation
+    assert motion.names == anim.skeleton.names
+    assert np.abs(motion.positions - anim.world_positions()).max() < 1e-5
+    assert np.abs(motion.rest - anim.skeleton.rest_transforms()).max() < 1e-5
+
+
+def test_a_clip_against_itself_scores_zero(walk):
+    base, _, motion = walk
+    roles = V.usd_roles(base)
+    for deg in (0.0, 90.0, -135.0):
+        row = B.measure(motion, roles, _turned(motion, deg), roles, motion)
+        assert abs(row["heading"] - deg) < 1e-6
+        assert row["bone_mean"] < 1e-3 and row["hands"] < 1e-6 and row["head"] < 1e-6 and row["feet"] < 1e-6
+        assert row["slide"] == pytest.approx(row["src_slide"], abs=1e-9) and row["slide"] < 0.25
+        assert row["jitter"] == pytest.approx(1.0)
+    # the rotation copy of a clip onto its own skeleton is exact for the limbs
+    copy = B.rotation_copy(motion, roles, motion, roles)
+    leg = B.leg_length(motion, roles)
+    hips = motion.positions[:, motion.index(roles["hips"])]
+    for r in ("left_hand", "right_foot"):
+        assert np.abs(copy[r] - (motion.positions[:, motion.index(roles[r])] - hips) / leg).max() < 0.05
+
+
+def test_the_bone_error_sees_a_bent_arm(walk):
+    base, _, motion = walk
+    roles = V.usd_roles(base)
+    bent = B.Motion(motion.names, motion.parents, motion.world.copy(), motion.rest, motion.fps)
+    hand = motion.index(roles["left_hand"])
+    bent.world[:, hand, 1, 3] += 0.1  # the left hand 10 cm higher: the forearm turns
+    row = B.measure(motion, roles, bent, roles, motion)
+    assert row["bone_mean"] > 0.5 and row["hands"] > 1.0
+
+
+def test_a_limb_on_another_limb_is_a_wrong_map():
+    s_labels = V.WALK_LABELS
+    t_labels = V.CHARACTER_LABELS
+    s_roles = V.roles_from_labels(tuple(s_labels), tuple(s_labels.values()))
+    t_roles = V.roles_from_labels(tuple(t_labels), tuple(t_labels.values()))
+    right = [{"source": s_roles[r], "target": t_roles[r]} for r in B.REQUIRED]
+    assert B.map_problems(right, s_labels, t_labels, s_roles, t_roles) == []
+    swapped = [dict(e) for e in right]
+    for e in swapped:
+        if e["source"] == "RightArm":
+            e["target"] = "thigh_r"
+    problems = B.map_problems(swapped, s_labels, t_labels, s_roles, t_roles)
+    assert any("right arm" in p and "right leg" in p for p in problems)
+    assert "right_upper_arm unmapped" in problems
+    segment = right + [{"source": "Hips/LeftUpLeg", "target": "pelvis/spine_01"}]
+    assert any("LeftUpLeg(left leg)->spine_01(trunk)" in p for p in B.map_problems(segment, s_labels, t_labels,
+                                                                                    s_roles, t_roles))  # fmt: skip
