@@ -70,6 +70,10 @@ def _sided(left: str, right: str, table: dict[str, tuple[str, int]]) -> dict[str
     return out
 
 
+_MOCAP_LIMBS = {"{S}UpLeg": ("thigh", 0), "{S}Leg": ("shin", 0), "{S}Foot": ("foot", 0), "{S}Shoulder": ("clavicle", 0),
+                "{S}Arm": ("upper_arm", 0), "{S}ForeArm": ("forearm", 0), "{S}Hand": ("hand", 0)}  # fmt: skip
+"""``LeftUpLeg``-style limb names, shared by the CMU clip and the sample walk."""
+
 CMU_LABELS: dict[str, tuple[str, str, int]] = {
     "Hips": ("hips", "", 0),
     "LowerBack": ("spine", "", 0),
@@ -79,21 +83,7 @@ CMU_LABELS: dict[str, tuple[str, str, int]] = {
     "Neck1": ("neck", "", 1),
     "Head": ("head", "", 0),
     **_sided("L", "R", {"{S}HipJoint": ("hip_joint", 0), "{S}Fingers": ("finger", 1), "{S}Thumb": ("thumb", 0)}),
-    **_sided(
-        "Left",
-        "Right",
-        {
-            "{S}UpLeg": ("thigh", 0),
-            "{S}Leg": ("shin", 0),
-            "{S}Foot": ("foot", 0),
-            "{S}ToeBase": ("toe", 0),
-            "{S}Shoulder": ("clavicle", 0),
-            "{S}Arm": ("upper_arm", 0),
-            "{S}ForeArm": ("forearm", 0),
-            "{S}Hand": ("hand", 0),
-            "{S}FingerBase": ("finger", 0),
-        },
-    ),
+    **_sided("Left", "Right", {**_MOCAP_LIMBS, "{S}ToeBase": ("toe", 0), "{S}FingerBase": ("finger", 0)}),
 }
 """The CMU BVH's joints (``cmu_01_01.bvh``)."""
 
@@ -103,20 +93,7 @@ WALK_LABELS: dict[str, tuple[str, str, int]] = {
     "Chest": ("spine", "", 1),
     "Neck": ("neck", "", 0),
     "Head": ("head", "", 0),
-    **_sided(
-        "Left",
-        "Right",
-        {
-            "{S}UpLeg": ("thigh", 0),
-            "{S}Leg": ("shin", 0),
-            "{S}Foot": ("foot", 0),
-            "{S}Toe": ("toe", 0),
-            "{S}Shoulder": ("clavicle", 0),
-            "{S}Arm": ("upper_arm", 0),
-            "{S}ForeArm": ("forearm", 0),
-            "{S}Hand": ("hand", 0),
-        },
-    ),
+    **_sided("Left", "Right", {**_MOCAP_LIMBS, "{S}Toe": ("toe", 0)}),
 }
 """The sample walk's joints (``sample_data/source_walk.usda``)."""
 
@@ -163,7 +140,7 @@ class Variant:
     """One re-expression of a clip.
 
     Attributes:
-        name: the variant's name (``"cmu/x_rest+opaque+root"``).
+        name: the variant's name (``"cmu+x_rest+root+opaque"``: the base, then each operation in order).
         animation: the clip on the variant's skeleton; its world joint motion equals the original's.
         labels: ``(part, side, k)`` of each joint (see the module doc), in joint order.
         origin: for each joint, the name of the original joint it is (``""`` for a joint the variant added).
@@ -243,12 +220,9 @@ def _with(v: Variant, suffix: str, skel: Skeleton, t, r, labels=None, origin=Non
 
 
 def _world_rotations(skel: Skeleton, rotations: np.ndarray) -> np.ndarray:
-    """``(..., J, 4)`` world rotations (skeleton space; ``skeleton_to_world`` is identity here)."""
-    out = np.array(rotations, dtype=np.float64)
-    for j, p in enumerate(skel.parents):
-        if p >= 0:
-            out[..., j, :] = quat_multiply(out[..., p, :], rotations[..., j, :])
-    return out
+    """``(..., J, 4)`` world rotations of local ``rotations`` (skeleton space; ``skeleton_to_world`` is identity)."""
+    zero = np.zeros((*np.shape(rotations)[:-1], 3))
+    return matrix_to_quat(skel.forward_kinematics(zero, rotations, "skeleton")[..., :3, :3])
 
 
 def reframe(v: Variant, frames: np.ndarray, suffix: str, rest_rotations: np.ndarray | None = None) -> Variant:
