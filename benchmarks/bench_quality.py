@@ -185,7 +185,9 @@ def rotation_copy(src: Motion, s_roles: dict[str, str], tgt_rest: Motion, t_role
 
     Each role bone ``a -> b`` of the target is laid along ``D_a(t) v_ab``: ``v_ab`` the source's bone from ``a`` to
     ``b`` in its reference pose (its rest when that stands, else its first frame), ``D_a(t)`` the source joint
-    ``a``'s world rotation from that reference to frame ``t``; its length is the target's rest length."""
+    ``a``'s world rotation from that reference to frame ``t``; its length is the target's rest length. Where the
+    source has no such bone (CMU's clavicles and neck start where its chest joint is), the target's own rest bone,
+    turned to the source's facing, takes ``v_ab``'s place."""
     sp = src.positions
     ref_world = src.rest if stands(src, s_roles, src.rest[:, :3, 3]) else src.world[0]
     ref_p = ref_world[:, :3, 3]
@@ -198,12 +200,21 @@ def rotation_copy(src: Motion, s_roles: dict[str, str], tgt_rest: Motion, t_role
         edges += arm + [(f"{s}_upper_arm", f"{s}_forearm"), (f"{s}_forearm", f"{s}_hand"), ("hips", f"{s}_thigh"),
                         (f"{s}_thigh", f"{s}_shin"), (f"{s}_shin", f"{s}_foot")]  # fmt: skip
     leg = leg_length(tgt_rest, t_roles)
+
+    def left(p, roles, index):
+        return (p[index(roles["left_thigh"])] - p[index(roles["right_thigh"])])[None]
+
+    facing = _yaw(heading_offset(left(tp, t_roles, tgt_rest.index), left(ref_p, s_roles, src.index)))
     out = {"hips": np.zeros((len(sp), 3))}
     for a, b in edges:
         ja, jb = src.index(s_roles[a]), src.index(s_roles[b])
         delta = src.world[:, ja, :3, :3] @ ref_world[ja, :3, :3].T  # (F, 3, 3)
-        v = delta @ (ref_p[jb] - ref_p[ja])
-        length = np.linalg.norm(tp[tgt_rest.index(t_roles[b])] - tp[tgt_rest.index(t_roles[a])])
+        t_bone = tp[tgt_rest.index(t_roles[b])] - tp[tgt_rest.index(t_roles[a])]
+        s_bone = ref_p[jb] - ref_p[ja]
+        if np.linalg.norm(s_bone) < 1e-4 * leg:
+            s_bone = facing @ t_bone
+        v = delta @ s_bone
+        length = np.linalg.norm(t_bone)
         out[b] = out[a] + _unit(v) * length / leg
     return out
 
