@@ -86,6 +86,15 @@ def summary_lines(report: dict) -> list[str]:
     )
 
 
+def announce_compile() -> None:
+    """Say on stderr, before the wait, that this run compiles the solver (the first run after an install)."""
+    from retarget.solver.compile_cache import compile_notice
+
+    notice = compile_notice()
+    if notice:
+        click.echo(notice, err=True)
+
+
 def write_json_atomic(path: Path, obj) -> None:
     """Write JSON to a temporary sibling, then rename it over ``path``."""
     from retarget.outputs import write_text_atomic

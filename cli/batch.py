@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import INPUT, is_terminal
+from cli._common import INPUT, announce_compile, is_terminal
 
 
 @click.command("batch")
@@ -58,6 +58,8 @@ def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt,
     """
     from retarget.batching import batch
 
+    if not quiet:
+        announce_compile()
     bar = None
     if not quiet and is_terminal():
         bar = click.progressbar(length=1, label="clips", file=sys.stderr, show_pos=True)

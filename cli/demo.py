@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import progress_printer, summary_lines, write_json_atomic
+from cli._common import announce_compile, progress_printer, summary_lines, write_json_atomic
 
 
 @click.command("demo")
@@ -19,6 +19,7 @@ def command(out_dir: Path, no_rrd: bool) -> None:
     from retarget.samples import sample_paths
 
     samples = sample_paths()
+    announce_compile()
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("character", "robot"):
         target = samples[f"target_{name}"]

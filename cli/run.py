@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_json_atomic
+from cli._common import FRAMES, INPUT, announce_compile, progress_printer, summary_lines, write_json_atomic
 
 
 @click.command("run")
@@ -61,6 +61,7 @@ def command(
     if report is not None and any(report.resolve() == Path(p).resolve() for p in inputs):
         raise click.ClickException(f"{report}: refusing to overwrite an input file")
     progress = None if quiet else progress_printer("retargeting")
+    announce_compile()
     result = retarget_files(
         source, target, out, config=config, frames=frames, progress=progress,
         source_skeleton=source_skeleton, target_skeleton=target_skeleton,

@@ -290,7 +290,7 @@ def _worker_context():
     from multiprocessing import forkserver
 
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.dmik", "retarget.io.usd",
+    ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
                                 "pxr.Usd", "pxr.UsdSkel"])  # fmt: skip
     with _one_thread_each():  # the server's environment is the workers'
         forkserver.ensure_running()

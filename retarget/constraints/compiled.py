@@ -31,7 +31,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from retarget.constraints._scalar import angle_between, arc, qconj, qmul, qnormalize, qrot, quat, vec
 from retarget.constraints.hinge import hinge_project
 from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
 from retarget.constraints.layout import (
@@ -46,6 +45,7 @@ from retarget.constraints.layout import (
     VERSION,
 )
 from retarget.constraints.twist import twist_clamp
+from retarget.quat_kernels import angle_between, arc, qconj, qmul, qrot, quat, qunit, vec
 
 __all__ = [
     "KIND_CONE",
@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rectify_rest(kind, row, r):
     """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
     if kind == KIND_HINGE:
@@ -84,18 +84,18 @@ def _rectify_rest(kind, row, r):
     return r, False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rectify_tuple(kind, row, q):
     if kind == KIND_NONE:
         return q, False
     if row[VERSION] != LAYOUT_VERSION:
         raise ValueError("constraint row of another layout: repack it, or clear a stale numba cache")
     r0 = quat(row, 0)
-    r = qnormalize(qmul(qconj(r0), q))
+    r = qunit(qmul(qconj(r0), q))
     fixed, changed = _rectify_rest(kind, row, r)
     if not changed:
         return q, False
-    o = qnormalize(qmul(r0, fixed))
+    o = qunit(qmul(r0, fixed))
     if o[0] * q[0] + o[1] * q[1] + o[2] * q[2] + o[3] * q[3] < 0.0:
         o = (-o[0], -o[1], -o[2], -o[3])
     return o, True
@@ -109,7 +109,7 @@ def rectify_quat(kind, row, q):
     return _rectify_tuple(kind, row, q)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rectify_into(kind, row, q, out):
     """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
     differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``. Inlined into compiled
@@ -132,7 +132,7 @@ def rectify(kind, row, q):
 def violation(kind, row, q):
     """Angle in radians by which local rotation ``q`` lies outside the joint's limits (0 inside): the angle of
     the rotation from ``q`` to ``rectify(q)``."""
-    qt = qnormalize((q[0], q[1], q[2], q[3]))
+    qt = qunit((q[0], q[1], q[2], q[3]))
     o, changed = rectify_quat(kind, row, qt)
     return angle_between(qt, o) if changed else 0.0
 

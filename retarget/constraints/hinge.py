@@ -25,7 +25,7 @@ from retarget.constraints.layout import HINGE_AXIS, HINGE_HALVES, HINGE_MAX, HIN
 from retarget.constraints.twist import check_range, limit_half_angle, write_halves
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def hinge_project(row, r):
     """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
     ax, ay, az = row[HINGE_AXIS], row[HINGE_AXIS + 1], row[HINGE_AXIS + 2]

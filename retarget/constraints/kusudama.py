@@ -36,7 +36,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from retarget.constraints._scalar import any_perpendicular, dot, vec
 from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.hinge import check_axis
@@ -54,6 +53,7 @@ from retarget.constraints.layout import (
     new_row,
 )
 from retarget.constraints.twist import check_range, write_twist
+from retarget.quat_kernels import any_perpendicular, dot, vec
 
 _EPS = 1e-12
 """Slack in cosine space that counts a direction on the boundary as inside, so rectify is idempotent."""

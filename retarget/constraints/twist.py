@@ -21,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from retarget.constraints._scalar import arc, arc_scaled, qconj, qmul, qnormalize, quat, vec
 from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.layout import (
@@ -33,6 +32,7 @@ from retarget.constraints.layout import (
     TWIST_MIN,
     TWIST_ON,
 )
+from retarget.quat_kernels import arc, arc_scaled, qconj, qmul, quat, qunit, vec
 from retarget.rotations import quat_between
 
 _SLACK = 1e-12
@@ -40,7 +40,7 @@ _SLACK = 1e-12
 is idempotent."""
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def limit_half_angle(p, w, row, at):
     """``(inside, s, c)`` for a rotation ``(p a, w)`` about a unit axis ``a`` (``p``, ``w`` need not be
     normalised): whether its angle is within the limits whose half-angle cosines and sines are at
@@ -87,7 +87,7 @@ def twist_of(row, r, d):
     return 2.0 * np.arctan2(p, w)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def twist_clamp(row, r, d):
     """``(r', changed)``: ``r`` with its twist brought into the row's limits; ``d = r b``, unchanged by it."""
     if row[TWIST_ON] == 0.0:
@@ -99,7 +99,7 @@ def twist_clamp(row, r, d):
     inside, s, c = limit_half_angle(tw[0] * b[0] + tw[1] * b[1] + tw[2] * b[2], tw[3], row, TWIST_HALVES)
     if inside:
         return r, False
-    return qmul(qnormalize(ref), (b[0] * s, b[1] * s, b[2] * s, c)), True
+    return qmul(qunit(ref), (b[0] * s, b[1] * s, b[2] * s, c)), True
 
 
 def write_halves(row: np.ndarray, at: int, lo_rad: float, hi_rad: float) -> None:

@@ -1,0 +1,465 @@
+"""The compiled DMIK solver: numba kernels on the flat model arrays that :class:`retarget.solver.dmik.DmikSolver`
+builds (the algorithm is described in :mod:`retarget.solver.dmik`).
+
+Entry points: :func:`solve_frame` (one frame, in place), :func:`solve_frames` (a clip, each frame warm-started
+from the one before) and :func:`evaluate` (the objective of a pose). The model is passed as arrays:
+
+* ``parents (J,)``; ``order (T,)`` the visited bones, children first; ``start (T + 1,)``, ``list_eff (L,)``,
+  ``list_factor (L,)`` the effectors each visited bone sees (CSR) with their falloff factors;
+* ``eff_joint (E,)``, ``eff_offset (E, 3)`` metres in the joint frame, ``eff_wpos (E,)``, ``eff_wori (E, 3)``;
+* ``kinds (J,)``, ``params (J, PARAM_WIDTH)`` the packed joint constraints (:mod:`retarget.constraints.compiled`);
+* ``cfg (CFG_WIDTH,)`` the settings, indexed by the ``_BASIS ... _GLOBAL`` constants below.
+
+Per-frame state is packed into rows whose offsets are the named constants below (``GOAL_WIDTH``,
+``EFF_WIDTH``, ``GLOB_WIDTH``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from retarget.constraints.compiled import KIND_NONE, rectify_into
+from retarget.quat_kernels import get4, put4, qclamp_angle, qconj, qmatrix, qmul, qnormalize, qrot
+from retarget.solver.anderson import anderson_mix
+from retarget.solver.qcp import rotation_from_entries
+
+# Numba reference-counts every array passed to a compiled function, with an atomic operation that does not go
+# away when the function is inlined. The hot code therefore keeps the state in a few packed arrays and makes
+# one call per pass (``_pass``), not one per bone; below a pass only scalar and tuple helpers are called.
+
+# cfg (CFG_WIDTH,): basis length s (metres), dampening (radians), tolerance (metres), translate the root (0/1),
+# stabilize (0/1), Anderson history depth, one global objective (0/1)
+_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL = range(7)
+CFG_WIDTH = 7
+# glob (J, GLOB_WIDTH): a joint's skeleton-space rotation (xyzw, at 0) and position (at _GPOS)
+_GPOS = 4
+GLOB_WIDTH = 7
+# goal (E, GOAL_WIDTH): position weight (_WP), summed orientation weight (_WSUM), goal point (3, at _T),
+# diag(w) G^T (row-major 3x3, at _WG)
+_WP, _WSUM, _T, _WG = 0, 1, 2, 5
+GOAL_WIDTH = 14
+# eff (E, EFF_WIDTH): the effector point (3, at _P) and its orientation covariance R diag(w) G^T (row-major 3x3,
+# at _N)
+_P, _N = 0, 3
+EFF_WIDTH = 12
+
+
+@njit(cache=True, error_model="numpy")
+def _copy1(src, dst):
+    """``dst[:] = src`` for (N,) arrays of one shape. Written as a loop: numba's slice assignment compiles its
+    broadcasting and error-message machinery into every kernel that uses it (seconds of first-run compile)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _copy2(src, dst):
+    """``dst[:, :] = src`` for (N, M) arrays of one shape, as a loop (see :func:`_copy1`)."""
+    for i in range(src.shape[0]):
+        for k in range(src.shape[1]):
+            dst[i, k] = src[i, k]
+
+
+@njit(cache=True, error_model="numpy")
+def _forward(parents, rot, trans, glob):
+    """Skeleton-space rotation and position of every joint (``glob``) from local ``rot``, ``trans``."""
+    for j in range(parents.shape[0]):
+        p = parents[j]
+        q = get4(rot, j)
+        if p < 0:
+            put4(glob, j, q)
+            glob[j, _GPOS], glob[j, _GPOS + 1], glob[j, _GPOS + 2] = trans[j, 0], trans[j, 1], trans[j, 2]
+        else:
+            qp = get4(glob, p)
+            put4(glob, j, qmul(qp, q))
+            d = qrot(qp, (trans[j, 0], trans[j, 1], trans[j, 2]))
+            for k in range(3):
+                glob[j, _GPOS + k] = glob[p, _GPOS + k] + d[k]
+
+
+@njit(cache=True, error_model="numpy")
+def _place_effectors(eff_joint, eff_offset, goal, glob, eff):
+    """Effector points and orientation covariances ``R_joint diag(w) G^T`` from the joint frames."""
+    for e in range(eff_joint.shape[0]):
+        j = eff_joint[e]
+        q = get4(glob, j)
+        d = qrot(q, (eff_offset[e, 0], eff_offset[e, 1], eff_offset[e, 2]))
+        for k in range(3):
+            eff[e, _P + k] = glob[j, _GPOS + k] + d[k]
+        r = qmatrix(q)
+        for i in range(3):
+            for k in range(3):
+                eff[e, _N + 3 * i + k] = (
+                    r[3 * i] * goal[e, _WG + k]
+                    + r[3 * i + 1] * goal[e, _WG + 3 + k]
+                    + r[3 * i + 2] * goal[e, _WG + 6 + k]
+                )
+
+
+@njit(cache=True, error_model="numpy")
+def _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal):
+    """Per-frame weights, goal points and ``diag(w) G^T`` (``goal``). A goal position or orientation that is not
+    finite switches that part of the effector off for the frame (``ok[e] = (position, orientation)``)."""
+    for e in range(eff_wpos.shape[0]):
+        ok[e, 0] = np.isfinite(goal_pos[e, 0]) and np.isfinite(goal_pos[e, 1]) and np.isfinite(goal_pos[e, 2])
+        ok[e, 1] = True
+        for a in range(4):
+            ok[e, 1] = ok[e, 1] and np.isfinite(goal_rot[e, a])
+        for a in range(3):
+            goal[e, _T + a] = goal_pos[e, a] if ok[e, 0] else 0.0
+        goal[e, _WP] = eff_wpos[e] if ok[e, 0] else 0.0
+        g = qmatrix(qnormalize(get4(goal_rot, e)) if ok[e, 1] else (0.0, 0.0, 0.0, 1.0))
+        goal[e, _WSUM] = 0.0
+        for a in range(3):
+            w = eff_wori[e, a] if ok[e, 1] else 0.0
+            goal[e, _WSUM] += w
+            for k in range(3):
+                goal[e, _WG + 3 * a + k] = w * g[3 * k + a]
+
+
+@njit(cache=True, error_model="numpy")
+def _effector_errors(goal, eff, s2, err):
+    """The objective F and each effector's error: the weighted RMS distance of its point pairs (metres)."""
+    total = 0.0
+    for e in range(goal.shape[0]):
+        dx, dy, dz = eff[e, _P] - goal[e, _T], eff[e, _P + 1] - goal[e, _T + 1], eff[e, _P + 2] - goal[e, _T + 2]
+        fe = goal[e, _WP] * (dx * dx + dy * dy + dz * dz)
+        if goal[e, _WSUM] > 0.0:
+            fe += 2.0 * s2 * max(0.0, goal[e, _WSUM] - (eff[e, _N] + eff[e, _N + 4] + eff[e, _N + 8]))
+        total += fe
+        w = goal[e, _WP] + goal[e, _WSUM]
+        err[e] = np.sqrt(fe / w) if w > 0.0 else 0.0
+    return total
+
+
+@njit(cache=True, error_model="numpy")
+def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff, qbuf):
+    """One pass: each visited bone, children first, takes its step (best rotation and, for a free root,
+    translation; clamp; rectify; keep unless it makes the bone's deviation worse); effectors follow each step."""
+    s2 = cfg[_BASIS] * cfg[_BASIS]
+    half_damp_cos = np.cos(0.5 * cfg[_DAMP])
+    for bi in range(order.shape[0]):
+        b = order[bi]
+        lo, hi = start[bi], start[bi + 1]
+        ox, oy, oz = glob[b, _GPOS], glob[b, _GPOS + 1], glob[b, _GPOS + 2]
+        # covariance M = sum w u v^T of the bone-centred pairs, E0, and the position pairs' centroid sums
+        m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+        e0 = wtot = 0.0
+        cux = cuy = cuz = cvx = cvy = cvz = 0.0
+        for li in range(lo, hi):
+            f = list_factor[li]
+            if f <= 0.0:
+                continue
+            e = list_eff[li]
+            w = f * goal[e, _WP]
+            if w > 0.0:
+                ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
+                bx, by, bz = goal[e, _T] - ox, goal[e, _T + 1] - oy, goal[e, _T + 2] - oz
+                wax, way, waz = w * ax, w * ay, w * az
+                m00 += wax * bx
+                m01 += wax * by
+                m02 += wax * bz
+                m10 += way * bx
+                m11 += way * by
+                m12 += way * bz
+                m20 += waz * bx
+                m21 += waz * by
+                m22 += waz * bz
+                e0 += 0.5 * w * (ax * ax + ay * ay + az * az + bx * bx + by * by + bz * bz)
+                wtot += w
+                cux += wax
+                cuy += way
+                cuz += waz
+                cvx += w * bx
+                cvy += w * by
+                cvz += w * bz
+            if goal[e, _WSUM] > 0.0:
+                fs = f * s2
+                m00 += fs * eff[e, _N]
+                m01 += fs * eff[e, _N + 1]
+                m02 += fs * eff[e, _N + 2]
+                m10 += fs * eff[e, _N + 3]
+                m11 += fs * eff[e, _N + 4]
+                m12 += fs * eff[e, _N + 5]
+                m20 += fs * eff[e, _N + 6]
+                m21 += fs * eff[e, _N + 7]
+                m22 += fs * eff[e, _N + 8]
+                e0 += fs * goal[e, _WSUM]
+        is_root = parents[b] < 0
+        free_root = is_root and cfg[_TRANSLATE] > 0.0
+        translate = free_root and wtot > 0.0
+        gap = 0.0
+        if translate:
+            # centre both point sets on their weighted centroids: the rotation is then about the centroid
+            cux, cuy, cuz = cux / wtot, cuy / wtot, cuz / wtot
+            cvx, cvy, cvz = cvx / wtot, cvy / wtot, cvz / wtot
+            m00 -= wtot * cux * cvx
+            m01 -= wtot * cux * cvy
+            m02 -= wtot * cux * cvz
+            m10 -= wtot * cuy * cvx
+            m11 -= wtot * cuy * cvy
+            m12 -= wtot * cuy * cvz
+            m20 -= wtot * cuz * cvx
+            m21 -= wtot * cuz * cvy
+            m22 -= wtot * cuz * cvz
+            e0 -= 0.5 * wtot * (cux * cux + cuy * cuy + cuz * cuz + cvx * cvx + cvy * cvy + cvz * cvz)
+            gap = wtot * ((cux - cvx) ** 2 + (cuy - cvy) ** 2 + (cuz - cvz) ** 2)
+        q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
+        if not free_root and q[3] < half_damp_cos:
+            q = qclamp_angle(q, cfg[_DAMP])
+        qb = get4(glob, b)
+        qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(glob, parents[b])
+        local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
+        if kinds[b] != KIND_NONE:
+            local = _rectified(kinds[b], params[b], local, qbuf)
+        new = qmul(qp, local)
+        d0, d1, d2, d3, d4, d5, d6, d7, d8 = qmatrix(qmul(new, qconj(qb)))
+        # tr(D M) - tr(M): half the decrease of the bone's weighted deviation (plus the centroid term for a root)
+        gain = d0 * m00 + d1 * m10 + d2 * m20 + d3 * m01 + d4 * m11 + d5 * m21 + d6 * m02 + d7 * m12 + d8 * m22
+        gain -= m00 + m11 + m22
+        if cfg[_STABILIZE] > 0.0 and 2.0 * gain + gap < -1e-12 * (e0 + gap):
+            continue
+        tx = ty = tz = 0.0
+        if translate:
+            tx = cvx - (d0 * cux + d1 * cuy + d2 * cuz)
+            ty = cvy - (d3 * cux + d4 * cuy + d5 * cuz)
+            tz = cvz - (d6 * cux + d7 * cuy + d8 * cuz)
+            trans[b, 0] += tx
+            trans[b, 1] += ty
+            trans[b, 2] += tz
+            glob[b, _GPOS] += tx
+            glob[b, _GPOS + 1] += ty
+            glob[b, _GPOS + 2] += tz
+        put4(rot, b, local)
+        put4(glob, b, new)
+        for li in range(lo, hi):
+            e = list_eff[li]
+            ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
+            eff[e, _P] = ox + tx + d0 * ax + d1 * ay + d2 * az
+            eff[e, _P + 1] = oy + ty + d3 * ax + d4 * ay + d5 * az
+            eff[e, _P + 2] = oz + tz + d6 * ax + d7 * ay + d8 * az
+            if goal[e, _WSUM] > 0.0:
+                for k in range(3):
+                    n0, n1, n2 = eff[e, _N + k], eff[e, _N + 3 + k], eff[e, _N + 6 + k]
+                    eff[e, _N + k] = d0 * n0 + d1 * n1 + d2 * n2
+                    eff[e, _N + 3 + k] = d3 * n0 + d4 * n1 + d5 * n2
+                    eff[e, _N + 6 + k] = d6 * n0 + d7 * n1 + d8 * n2
+
+
+@njit(cache=True, error_model="numpy")
+def _rectified(kind, row, q, qbuf):
+    """The allowed local rotation nearest to the 4-tuple ``q`` (``qbuf``: a (4,) scratch array)."""
+    qbuf[0], qbuf[1], qbuf[2], qbuf[3] = q
+    rectify_into(kind, row, qbuf, qbuf)
+    return qnormalize((qbuf[0], qbuf[1], qbuf[2], qbuf[3]))
+
+
+@njit(cache=True, error_model="numpy")
+def _rectify_pose(kinds, params, rot, qbuf):
+    """Normalise every local rotation and bring it inside its joint's constraint."""
+    for j in range(kinds.shape[0]):
+        q = qnormalize(get4(rot, j))
+        if kinds[j] != KIND_NONE:
+            q = _rectified(kinds[j], params[j], q, qbuf)
+        put4(rot, j, q)
+
+
+@njit(cache=True, error_model="numpy")
+def _final_errors(eff_joint, eff_wori, goal_rot, ok, goal, eff, glob, pos_err, ori_err):
+    """Distance (metres) and angle (degrees) of each effector from its goal; NaN for a goal that was not
+    finite, 0 degrees for an effector with no orientation weight."""
+    for e in range(eff_joint.shape[0]):
+        dx, dy, dz = eff[e, _P] - goal[e, _T], eff[e, _P + 1] - goal[e, _T + 1], eff[e, _P + 2] - goal[e, _T + 2]
+        pos_err[e] = np.sqrt(dx * dx + dy * dy + dz * dz) if ok[e, 0] else np.nan
+        axes = 0
+        one = 0
+        for a in range(3):
+            if eff_wori[e, a] > 0.0:
+                axes += 1
+                one = a
+        if axes == 0:
+            ori_err[e] = 0.0
+        elif not ok[e, 1]:
+            ori_err[e] = np.nan
+        else:
+            r = qmul(qconj(qnormalize(get4(goal_rot, e))), get4(glob, eff_joint[e]))
+            if axes >= 2:
+                s = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+                ori_err[e] = np.degrees(2.0 * np.arctan2(s, abs(r[3])))
+            else:
+                v = qrot(r, (1.0 if one == 0 else 0.0, 1.0 if one == 1 else 0.0, 1.0 if one == 2 else 0.0))
+                ori_err[e] = np.degrees(np.arccos(min(1.0, max(-1.0, v[one]))))
+
+
+@njit(cache=True, error_model="numpy")
+def _chart(order, parents, rot0, rot, trans, x):
+    """Coordinates of a pose near ``rot0``: the vector part of ``rot0^-1 rot`` of each visited bone (``w >= 0``),
+    then the translation of each visited root."""
+    k = 0
+    for i in range(order.shape[0]):
+        b = order[i]
+        r = qmul(qconj(get4(rot0, b)), get4(rot, b))
+        sign = 1.0 if r[3] >= 0.0 else -1.0
+        x[k], x[k + 1], x[k + 2] = sign * r[0], sign * r[1], sign * r[2]
+        k += 3
+        if parents[b] < 0:
+            x[k], x[k + 1], x[k + 2] = trans[b, 0], trans[b, 1], trans[b, 2]
+            k += 3
+
+
+@njit(cache=True, error_model="numpy")
+def _unchart(order, parents, rot0, x, rot, trans):
+    """The pose of coordinates ``x`` (inverse of :func:`_chart`; a vector part longer than 1 is a half turn)."""
+    k = 0
+    for i in range(order.shape[0]):
+        b = order[i]
+        vx, vy, vz = x[k], x[k + 1], x[k + 2]
+        k += 3
+        s = vx * vx + vy * vy + vz * vz
+        if s > 1.0:
+            r = np.sqrt(s)
+            vx, vy, vz, s = vx / r, vy / r, vz / r, 1.0
+        put4(rot, b, qnormalize(qmul(get4(rot0, b), (vx, vy, vz, np.sqrt(1.0 - s)))))
+        if parents[b] < 0:
+            trans[b, 0], trans[b, 1], trans[b, 2] = x[k], x[k + 1], x[k + 2]
+            k += 3
+
+
+@njit(cache=True, error_model="numpy")
+def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
+                params, cfg, goal_pos, goal_rot, rot, trans, iterations, pos_err, ori_err):  # fmt: skip
+    """Solve one frame in place: ``rot`` (J, 4) and ``trans`` (J, 3) hold the warm start and get the result.
+
+    ``goal_pos`` (E, 3) and ``goal_rot`` (E, 4) are the goals in skeleton space; ``pos_err``, ``ori_err`` (E,)
+    receive the residuals (metres, degrees). The model arrays come from :class:`DmikSolver`. Returns the
+    number of passes used.
+    """
+    n = parents.shape[0]
+    ne = eff_joint.shape[0]
+    ok = np.empty((ne, 2), dtype=np.bool_)
+    goal = np.empty((ne, GOAL_WIDTH))
+    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal)
+    glob = np.empty((n, GLOB_WIDTH))
+    eff = np.empty((ne, EFF_WIDTH))
+    err = np.empty(ne)
+    prev = np.empty(ne)
+    s2 = cfg[_BASIS] * cfg[_BASIS]
+    qbuf = np.empty(4)
+    _rectify_pose(kinds, params, rot, qbuf)
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    best = _effector_errors(goal, eff, s2, prev)
+    best_rot = rot.copy()
+    best_trans = trans.copy()
+    # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart)
+    depth = int(cfg[_ACCEL])
+    dim = 3 * order.shape[0]
+    for i in range(order.shape[0]):
+        if parents[order[i]] < 0:
+            dim += 3
+    base = rot.copy()
+    x = np.empty(dim)
+    _chart(order, parents, base, rot, trans, x)
+    g = np.empty(dim)
+    cand = np.empty(dim)
+    f_prev = np.empty(dim)
+    g_prev = np.empty(dim)
+    rows = max(depth, 1)
+    d_f = np.empty((rows, dim))
+    d_g = np.empty((rows, dim))
+    gram = np.empty((rows, rows))
+    coef = np.empty(rows)
+    plain_rot = rot.copy()
+    plain_trans = trans.copy()
+    plain_eff = eff.copy()
+    cand_err = np.empty(ne)
+    count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
+    passes = 0
+    current = True  # whether glob holds the frames of rot/trans (a pass leaves its descendants' frames stale)
+    for _ in range(iterations):
+        if not current:
+            _forward(parents, rot, trans, glob)
+        _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff, qbuf)
+        current = False
+        passes += 1
+        total = _effector_errors(goal, eff, s2, err)  # the effectors followed every step
+        if depth > 0:
+            _chart(order, parents, base, rot, trans, g)
+            count = anderson_mix(x, g, f_prev, g_prev, d_f, d_g, count, gram, coef, cand)
+            if count == 0:
+                _copy1(g, x)
+            else:
+                _copy2(rot, plain_rot)
+                _copy2(trans, plain_trans)
+                _copy2(eff, plain_eff)
+                _unchart(order, parents, base, cand, rot, trans)
+                for b in order:
+                    if kinds[b] != KIND_NONE:
+                        put4(rot, b, _rectified(kinds[b], params[b], get4(rot, b), qbuf))
+                _forward(parents, rot, trans, glob)
+                _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                cand_total = _effector_errors(goal, eff, s2, cand_err)
+                if cand_total < total:
+                    total = cand_total
+                    _copy1(cand_err, err)
+                    current = True
+                else:
+                    # the extrapolation did not pay: keep the plain pass and restart the history about it
+                    _copy2(plain_rot, rot)
+                    _copy2(plain_trans, trans)
+                    _copy2(plain_eff, eff)
+                    _copy2(rot, base)
+                    count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
+                _chart(order, parents, base, rot, trans, x)
+        if total < best or cfg[_GLOBAL] == 0.0:
+            best = total
+            _copy2(rot, best_rot)
+            _copy2(trans, best_trans)
+        change = 0.0
+        for e in range(ne):
+            change = max(change, abs(err[e] - prev[e]))
+            prev[e] = err[e]
+        if change <= cfg[_TOL]:
+            break
+    _copy2(best_rot, rot)
+    _copy2(best_trans, trans)
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    _final_errors(eff_joint, eff_wori, goal_rot, ok, goal, eff, glob, pos_err, ori_err)
+    return passes
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
+             params, cfg, goal_pos, goal_rot, rot, trans):  # fmt: skip
+    """The objective F (square metres) of a pose (``rot`` (J, 4), ``trans`` (J, 3)) for the goals."""
+    ne = eff_joint.shape[0]
+    ok = np.empty((ne, 2), dtype=np.bool_)
+    goal = np.empty((ne, GOAL_WIDTH))
+    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal)
+    glob = np.empty((parents.shape[0], GLOB_WIDTH))
+    eff = np.empty((ne, EFF_WIDTH))
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    return _effector_errors(goal, eff, cfg[_BASIS] * cfg[_BASIS], np.empty(ne))
+
+
+@njit(cache=True, error_model="numpy")
+def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
+                 params, cfg, goal_pos, goal_rot, rot0, trans0, first_iterations, iterations, rot, trans, pos_err,
+                 ori_err, passes):  # fmt: skip
+    """Solve frames ``goal_pos`` (F, E, 3), ``goal_rot`` (F, E, 4) in order, each warm-started from the one
+    before (the first from ``rot0`` (J, 4), ``trans0`` (J, 3)); results go to ``rot`` (F, J, 4), ``trans``
+    (F, J, 3), ``pos_err``, ``ori_err`` (F, E) and ``passes`` (F,)."""
+    for f in range(goal_pos.shape[0]):
+        if f == 0:
+            _copy2(rot0, rot[0])
+            _copy2(trans0, trans[0])
+        else:
+            _copy2(rot[f - 1], rot[f])
+            _copy2(trans[f - 1], trans[f])
+        budget = first_iterations if f == 0 else iterations
+        passes[f] = solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos,
+                                eff_wori, kinds, params, cfg, goal_pos[f], goal_rot[f], rot[f], trans[f], budget,
+                                pos_err[f], ori_err[f])  # fmt: skip
