@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from retarget.constraints.compiled import KIND_NONE, rectify_into
+from retarget.constraints.compiled import KIND_NONE, rectify_quat
 from retarget.quat_kernels import get4, put4, qclamp_angle, qconj, qmatrix, qmul, qnormalize, qrot
 from retarget.solver.anderson import anderson_mix
 from retarget.solver.qcp import rotation_from_entries
@@ -134,7 +134,7 @@ def _effector_errors(goal, eff, s2, err):
 
 
 @njit(cache=True, error_model="numpy")
-def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff, qbuf):
+def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff):
     """One pass: each visited bone, children first, takes its step (best rotation and, for a free root,
     translation; clamp; rectify; keep unless it makes the bone's deviation worse); effectors follow each step."""
     s2 = cfg[_BASIS] * cfg[_BASIS]
@@ -212,7 +212,7 @@ def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal
         qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(glob, parents[b])
         local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
         if kinds[b] != KIND_NONE:
-            local = _rectified(kinds[b], params[b], local, qbuf)
+            local = _rectified(kinds[b], params[b], local)
         new = qmul(qp, local)
         d0, d1, d2, d3, d4, d5, d6, d7, d8 = qmatrix(qmul(new, qconj(qb)))
         # tr(D M) - tr(M): half the decrease of the bone's weighted deviation (plus the centroid term for a root)
@@ -248,20 +248,20 @@ def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal
 
 
 @njit(cache=True, error_model="numpy")
-def _rectified(kind, row, q, qbuf):
-    """The allowed local rotation nearest to the 4-tuple ``q`` (``qbuf``: a (4,) scratch array)."""
-    qbuf[0], qbuf[1], qbuf[2], qbuf[3] = q
-    rectify_into(kind, row, qbuf, qbuf)
-    return qnormalize((qbuf[0], qbuf[1], qbuf[2], qbuf[3]))
+def _rectified(kind, row, q):
+    """The allowed local rotation nearest to the 4-tuple ``q``, unit with ``w >= 0``. The constraint kernel is a
+    call, not inlined here: compiled once, it serves the solver and the reports' violations alike."""
+    o, _ = rectify_quat(kind, row, q)
+    return qnormalize(o)
 
 
 @njit(cache=True, error_model="numpy")
-def _rectify_pose(kinds, params, rot, qbuf):
+def _rectify_pose(kinds, params, rot):
     """Normalise every local rotation and bring it inside its joint's constraint."""
     for j in range(kinds.shape[0]):
         q = qnormalize(get4(rot, j))
         if kinds[j] != KIND_NONE:
-            q = _rectified(kinds[j], params[j], q, qbuf)
+            q = _rectified(kinds[j], params[j], q)
         put4(rot, j, q)
 
 
@@ -345,8 +345,7 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
     err = np.empty(ne)
     prev = np.empty(ne)
     s2 = cfg[_BASIS] * cfg[_BASIS]
-    qbuf = np.empty(4)
-    _rectify_pose(kinds, params, rot, qbuf)
+    _rectify_pose(kinds, params, rot)
     _forward(parents, rot, trans, glob)
     _place_effectors(eff_joint, eff_offset, goal, glob, eff)
     best = _effector_errors(goal, eff, s2, prev)
@@ -380,7 +379,7 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
     for _ in range(iterations):
         if not current:
             _forward(parents, rot, trans, glob)
-        _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff, qbuf)
+        _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff)
         current = False
         passes += 1
         total = _effector_errors(goal, eff, s2, err)  # the effectors followed every step
@@ -396,7 +395,7 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
                 _unchart(order, parents, base, cand, rot, trans)
                 for b in order:
                     if kinds[b] != KIND_NONE:
-                        put4(rot, b, _rectified(kinds[b], params[b], get4(rot, b), qbuf))
+                        put4(rot, b, _rectified(kinds[b], params[b], get4(rot, b)))
                 _forward(parents, rot, trans, glob)
                 _place_effectors(eff_joint, eff_offset, goal, glob, eff)
                 cand_total = _effector_errors(goal, eff, s2, cand_err)
