@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import time
 from pathlib import Path
 
@@ -108,6 +109,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None, help="use the first N frames (default: all)")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per row; the median is shown")
     parser.add_argument("--reference", type=int, default=400, help="passes per frame of the converged solve")
+    parser.add_argument("--rows", default=None, help="only the variants whose label matches this regex")
     args = parser.parse_args()
 
     clip = read_bvh(args.clip, meters_per_unit=CMU_METERS_PER_UNIT, max_frames=args.frames)
@@ -134,7 +136,12 @@ def main() -> None:
         ("20, intermediary weight 1", SolverSettings(tolerance=0.0), {"intermediary_weight": 1.0}),
         ("20, acceleration depth 5", SolverSettings(tolerance=0.0, acceleration=5), {}),
         ("20, humanoid preset limits", SolverSettings(tolerance=0.0), {"limits": True}),
+        ("10, limits", SolverSettings(iterations=10, tolerance=0.0), {"limits": True}),
+        ("12, limits", SolverSettings(iterations=12, tolerance=0.0), {"limits": True}),
+        ("15, limits", SolverSettings(iterations=15, tolerance=0.0), {"limits": True}),
     ]
+    if args.rows:
+        rows = [row for row in rows if re.search(args.rows, row[0])]
 
     print("\nreachable goals (the clip on its own skeleton): residuals against the goals")
     print(f"{'variant':30s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'ends deg':>9s} "
