@@ -25,6 +25,10 @@ COMMANDS = {
 }
 
 
+ARGS_KEY = "retarget.args"
+"""Where the group keeps the command line it was given (``ctx.meta``), for the internal-error line."""
+
+
 class LazyGroup(click.Group):
     """A group that imports a command's module only when that command runs (or its help is shown)."""
 
@@ -36,18 +40,28 @@ class LazyGroup(click.Group):
             return None
         return importlib.import_module(COMMANDS[name][0]).command
 
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta[ARGS_KEY] = list(args)
+        return super().parse_args(ctx, args)
+
     def invoke(self, ctx: click.Context):
         from retarget.errors import RetargetError
 
+        args = [a for a in ctx.meta.get(ARGS_KEY, []) if a != "--debug"]
         try:
             return super().invoke(ctx)
         except RetargetError as exc:
-            raise click.ClickException(str(exc)) from None
+            raise click.ClickException(_one_line(str(exc))) from None
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise
         except BrokenPipeError:
             raise
         except OSError as exc:
             where = f"{exc.filename}: " if exc.filename else ""
-            raise click.ClickException(f"{where}{exc.strerror or exc}") from None
+            raise click.ClickException(_one_line(f"{where}{exc.strerror or exc}")) from None
+        except Exception as exc:
+            report_internal_error(exc, args)
+            raise click.exceptions.Exit(EXIT_INTERNAL) from None
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
@@ -56,30 +70,128 @@ class LazyGroup(click.Group):
                 formatter.write_dl(rows)
 
 
+DEBUG_VARIABLE = "RETARGET_DEBUG"
+"""Set to 1 (like ``retarget --debug``) to see the full traceback of an internal error."""
+EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 2, 70, 130
+"""Exit codes: a mistake in the input; a malformed command line; a bug (``EX_SOFTWARE``); Ctrl-C. SIGTERM and
+SIGHUP exit 128 + the signal's number, after removing the partial files of the interrupted write."""
+
+
+class InternalError(Exception):
+    """An exception the code did not expect (a bug), raised from ``exc`` while running ``args``."""
+
+    def __init__(self, exc: BaseException, args: list[str]) -> None:
+        super().__init__(str(exc))
+        self.exc = exc
+        self.args_given = args
+
+    def line(self) -> str:
+        """One line: the command, the inputs it was given, what failed and where, and how to see more."""
+        command = self.args_given[0] if self.args_given else "(no command)"
+        inputs = [a for a in self.args_given[1:] if not a.startswith("-") and os.path.lexists(a)]
+        on = f" on {', '.join(inputs)}" if inputs else ""
+        what = f"{type(self.exc).__name__}: {_one_line(str(self.exc)) or '(no message)'}"
+        return (f"retarget {command}: internal error{on}: {what}{_where(self.exc)}. This is a bug; run "
+                f"`retarget --debug {command} ...` or set {DEBUG_VARIABLE}=1 to see the traceback")  # fmt: skip
+
+
+def report_internal_error(exc: BaseException, args: list[str]) -> None:
+    """Print the one line of an internal error on stderr (after the traceback, with ``--debug``)."""
+    if _debug():
+        import traceback
+
+        traceback.print_exception(exc)
+    click.echo(InternalError(exc, args).line(), err=True)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _where(exc: BaseException) -> str:
+    """`` (in FILE:LINE, FUNCTION)``: the innermost frame of this project's code in the traceback."""
+    import traceback
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    ours = tuple(os.path.join(root, package) + os.sep for package in ("retarget", "cli"))
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if os.path.abspath(f.filename).startswith(ours)]
+    if not frames:
+        return ""
+    f = frames[-1]
+    return f" (in {os.path.relpath(f.filename, root)}:{f.lineno}, {f.name})"
+
+
+def _debug() -> bool:
+    return os.environ.get(DEBUG_VARIABLE, "").strip().lower() not in ("", "0", "false", "no")
+
+
+def _set_debug(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
+    if value:
+        os.environ[DEBUG_VARIABLE] = "1"
+    return value
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP arrived: unwinds like Ctrl-C (partial files are removed on the way out)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated(signum)
+
+
+def _handle_termination() -> None:
+    """SIGTERM and SIGHUP unwind the stack like Ctrl-C, so every partial file is removed before exit."""
+    import signal
+
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, None):
+            signal.signal(sig, _terminate)
+
+
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="retarget")
+@click.option("--debug", is_flag=True, expose_value=False, is_eager=True, callback=_set_debug,
+              help=f"Show the full traceback of an internal error (or set {DEBUG_VARIABLE}=1).")  # fmt: skip
 def cli() -> None:
     """Move skeletal animation from one skeleton to another: UsdSkel and BVH in, DMIK-solved USD out."""
 
 
 def main() -> None:
-    """Console entry point: user mistakes print one line and exit 1, never a traceback; Ctrl-C exits 130."""
+    """Console entry point: user mistakes print one line and exit 1, never a traceback; a bug prints one line
+    and exits 70 (``--debug`` or ``RETARGET_DEBUG=1``: the traceback too); Ctrl-C exits 130."""
     import logging
 
     logging.getLogger("trimesh").setLevel(logging.ERROR)
     warnings.formatwarning = lambda message, category, *args, **kw: f"warning: {message}\n"
+    _handle_termination()
     try:
-        cli.main(prog_name="retarget", standalone_mode=False)
-    except click.exceptions.Abort:
+        code = cli.main(prog_name="retarget", standalone_mode=False)
+    except click.exceptions.Abort as exc:
+        term = exc.__cause__ or exc.__context__
+        if isinstance(term, Terminated):
+            click.echo("Terminated.", err=True)
+            sys.exit(128 + term.signum)
         click.echo("Interrupted.", err=True)
-        sys.exit(130)
+        sys.exit(EXIT_INTERRUPTED)
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
+    except Terminated as exc:
+        click.echo("Terminated.", err=True)
+        sys.exit(128 + exc.signum)
     except KeyboardInterrupt:
         click.echo("Interrupted.", err=True)
-        sys.exit(130)
+        sys.exit(EXIT_INTERRUPTED)
     except BrokenPipeError:
         # the reader went away (``| head``): stop quietly, without Python's flush error at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         sys.exit(0)
+    except Exception as exc:
+        report_internal_error(exc, sys.argv[1:])
+        sys.exit(EXIT_INTERNAL)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -5,7 +5,15 @@ skeleton with joint constraints, solve every frame with DMIK, and write USD plus
 """
 
 from retarget.animation import Animation
-from retarget.errors import ConfigError, InputFileError, OutputError, RetargetError, SkeletonError
+from retarget.errors import (
+    ConfigError,
+    InputError,
+    InputFileError,
+    OutputError,
+    RetargetError,
+    SkeletonError,
+    SolverError,
+)
 from retarget.skeleton import Skeleton
 
 __version__ = "0.1.0"
@@ -31,11 +39,13 @@ def __getattr__(name: str):
 __all__ = [
     "Animation",
     "ConfigError",
+    "InputError",
     "InputFileError",
     "OutputError",
     "RetargetError",
     "Skeleton",
     "SkeletonError",
+    "SolverError",
     "batch",
     "retarget",
     "__version__",

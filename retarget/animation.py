@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from retarget.errors import RetargetError
+from retarget.errors import InputError
 from retarget.skeleton import Skeleton
 
 
@@ -35,24 +35,24 @@ class Animation:
         t = np.asarray(self.translations, dtype=np.float64)
         r = np.asarray(self.rotations, dtype=np.float64)
         if t.ndim != 3 or t.shape[1:] != (j, 3):
-            raise RetargetError(f"translations must be (F, {j}, 3), got {t.shape}")
+            raise InputError(f"translations must be (F, {j}, 3), got {t.shape}")
         if r.shape != (*t.shape[:2], 4):
-            raise RetargetError(f"rotations must be {(*t.shape[:2], 4)}, got {r.shape}")
+            raise InputError(f"rotations must be {(*t.shape[:2], 4)}, got {r.shape}")
         if len(t) == 0:
-            raise RetargetError("an animation needs at least one frame")
+            raise InputError("an animation needs at least one frame")
         tc = np.asarray(self.time_codes, dtype=np.float64).reshape(-1)
         if len(tc) != len(t):
-            raise RetargetError(f"{len(t)} frames but {len(tc)} time codes")
+            raise InputError(f"{len(t)} frames but {len(tc)} time codes")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r))):
             bad = np.flatnonzero(~(np.isfinite(t).all(axis=(1, 2)) & np.isfinite(r).all(axis=(1, 2))))
-            raise RetargetError(f"the animation holds NaN or infinite values (first at frame {bad[0]})")
+            raise InputError(f"the animation holds NaN or infinite values (first at frame {bad[0]})")
         norms = np.linalg.norm(r, axis=-1)
         if np.any(norms < 1e-6):
             f, k = np.argwhere(norms < 1e-6)[0]
-            raise RetargetError(f"zero quaternion at frame {f}, joint {self.skeleton.joint_paths[k]!r}")
+            raise InputError(f"zero quaternion at frame {f}, joint {self.skeleton.joint_paths[k]!r}")
         r = r / norms[..., None]
         if not self.time_codes_per_second > 0:
-            raise RetargetError(f"timeCodesPerSecond must be positive, got {self.time_codes_per_second}")
+            raise InputError(f"timeCodesPerSecond must be positive, got {self.time_codes_per_second}")
         object.__setattr__(self, "translations", t)
         object.__setattr__(self, "rotations", r)
         object.__setattr__(self, "time_codes", tc)
@@ -89,7 +89,7 @@ class Animation:
         """The frames ``start:stop`` (Python slice semantics)."""
         s = slice(start, stop)
         if len(range(*s.indices(self.num_frames))) == 0:
-            raise RetargetError(f"frame range {start}:{stop} is empty for a {self.num_frames}-frame clip")
+            raise InputError(f"frame range {start}:{stop} is empty for a {self.num_frames}-frame clip")
         return Animation(self.skeleton, self.translations[s], self.rotations[s], self.time_codes[s],
                          self.time_codes_per_second, None if self.scales is None else self.scales[s])  # fmt: skip
 

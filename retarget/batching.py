@@ -20,7 +20,7 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from retarget.errors import InputFileError, RetargetError
+from retarget.errors import InputError, RetargetError
 
 CLIP_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz", ".bvh")
 WORKER_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
@@ -104,10 +104,10 @@ def find_clips(sources: Iterable[str | os.PathLike]) -> list[Path]:
             hits = sorted(Path(q) for q in glob.glob(s, recursive=True) if Path(q).suffix.lower() in CLIP_EXTENSIONS)
         else:
             if not p.exists():
-                raise InputFileError(p, "no such file or folder")
+                raise InputError(p, "no such file or folder")
             hits = [p]
         if not hits:
-            raise InputFileError(s, "matches no .usd/.usda/.usdc/.usdz/.bvh files")
+            raise InputError(s, "matches no .usd/.usda/.usdc/.usdz/.bvh files")
         out.extend(hits)
     seen, unique = set(), []
     for p in out:
@@ -166,7 +166,7 @@ def retarget_clip(source: str, output: str, target: str, config: str | None) -> 
         check_output(Path(output), (source, target))
         asset = load(source)
         if asset.animation is None:
-            raise InputFileError(source, "has no animation to retarget")
+            raise InputError(source, "has no animation to retarget")
         skel = asset.skeleton
         sig = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes())
         retargeter = state["retargeters"].get(sig)

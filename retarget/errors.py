@@ -1,4 +1,17 @@
-"""The error classes a user can cause. The CLI prints their message as one line and exits 1."""
+"""The error classes a user can cause. The CLI prints their message as one line and exits 1.
+
+One family, rooted at :class:`RetargetError`:
+
+- :class:`InputError`: an input file (or a value read from one) is missing, unreadable or unusable; the message
+  starts with the file's name when it is known (``path: reason``). :class:`SkeletonError` is the kind raised
+  where no file is known yet (the readers add the file's name).
+- :class:`ConfigError`: a config value is wrong; the message names the file and the key path.
+- :class:`SolverError`: the solver was given settings or goals it cannot work with (also a ``ValueError``).
+- :class:`OutputError`: an output cannot be written (it would overwrite an input or another output, it exists,
+  its folder is missing or read-only, the disk is full).
+
+Anything else that escapes is a bug: the CLI reports it as an internal error (exit code 70).
+"""
 
 from __future__ import annotations
 
@@ -7,13 +20,32 @@ class RetargetError(Exception):
     """Base class: a problem with the user's input, reported as one line without a traceback."""
 
 
-class InputFileError(RetargetError):
-    """A file is missing, unreadable, or not what it claims to be (``path: reason``)."""
+class InputError(RetargetError):
+    """An input is missing, unreadable, or not what it claims to be: ``InputError(path, reason)`` reads
+    ``path: reason``; ``InputError(reason)`` (no file known yet) reads ``reason``."""
 
-    def __init__(self, path: object, reason: str) -> None:
-        self.path = str(path)
-        self.reason = reason
-        super().__init__(f"{self.path}: {reason}")
+    def __init__(self, path: object, reason: str | None = None) -> None:
+        if reason is None:
+            self.path, self.reason = None, str(path)
+        else:
+            self.path, self.reason = str(path), reason
+        super().__init__(self.reason if self.path is None else f"{self.path}: {self.reason}")
+
+    def in_file(self, path: object) -> InputError:
+        """This error naming ``path`` (itself when it names a file already), of the same class."""
+        if self.path is not None:
+            return self
+        err = InputError(path, self.reason)
+        err.__class__ = type(self)
+        return err
+
+
+InputFileError = InputError
+"""The former name of :class:`InputError`."""
+
+
+class SkeletonError(InputError):
+    """A skeleton is unusable: no joints, a broken hierarchy, a joint name that is not there."""
 
 
 class ConfigError(RetargetError):
@@ -27,9 +59,10 @@ class ConfigError(RetargetError):
         super().__init__(f"{where}{key}: {reason}")
 
 
-class SkeletonError(RetargetError):
-    """A skeleton is unusable: no joints, a broken hierarchy, a joint name that is not there."""
+class SolverError(RetargetError, ValueError):
+    """The solver cannot work with its settings, effectors or goals (wrong shape, range or count)."""
 
 
 class OutputError(RetargetError):
-    """An output cannot be written: it would overwrite an input, or its folder is not writable."""
+    """An output cannot be written: it would overwrite an input or another output, it exists, or its folder is
+    missing or not writable."""

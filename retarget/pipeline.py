@@ -489,22 +489,22 @@ def retarget_files(
 def _load_source(source, skeleton: str | None) -> Animation:
     if isinstance(source, Animation):
         return source
-    from retarget.errors import InputFileError
+    from retarget.errors import InputError
     from retarget.io import load
 
     asset = load(source, skeleton)
     if asset.animation is None:
-        raise InputFileError(source, f"skeleton {asset.skeleton.prim_path} has no animation to retarget")
+        raise InputError(source, f"skeleton {asset.skeleton.prim_path} has no animation to retarget")
     return asset.animation
 
 
 def _load_target(target, skeleton: str | None) -> tuple[Skeleton, tuple]:
     if isinstance(target, Skeleton):
         return target, ()
-    from retarget.errors import InputFileError
+    from retarget.errors import InputError
     from retarget.io import is_bvh, load
 
     if is_bvh(target):
-        raise InputFileError(target, "a target must be a USD file (convert it first with `retarget convert`)")
+        raise InputError(target, "a target must be a USD file (convert it first with `retarget convert`)")
     asset = load(target, skeleton)
     return asset.skeleton, asset.meshes

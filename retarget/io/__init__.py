@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from retarget.errors import InputFileError
+from retarget.errors import InputError
 
 BVH_EXTENSIONS = (".bvh",)
 
@@ -26,7 +26,7 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
                              float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
         return usd.SkelAsset(str(path), anim.skeleton, anim, (), info)
     if meters_per_unit is not None:
-        raise InputFileError(path, "--meters-per-unit applies to BVH files; USD files carry their own units")
+        raise InputError(path, "--meters-per-unit applies to BVH files; USD files carry their own units")
     return usd.read_asset(path, skeleton)
 
 
@@ -39,7 +39,7 @@ def describe(path: str | os.PathLike) -> dict:
     else:
         found = usd.find_skeletons(usd.open_stage(path))
         if not found:
-            raise InputFileError(path, "no UsdSkel Skeleton prim in this file")
+            raise InputError(path, "no UsdSkel Skeleton prim in this file")
         assets, fmt = [usd.read_asset(path, s, warn_units=False) for s in found], "usd"
     info = assets[0].info
     return {

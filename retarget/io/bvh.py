@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from retarget.animation import Animation
-from retarget.errors import InputFileError
+from retarget.errors import InputError
 from retarget.rotations import euler_to_quat, quat_identity
 from retarget.skeleton import Skeleton
 
@@ -50,7 +50,7 @@ class _Parser:
 
     def fail(self, reason: str):
         line = self.toks[min(self.pos, len(self.toks) - 1)][0] if self.toks else 1
-        raise InputFileError(self.path, f"line {line}: {reason}")
+        raise InputError(self.path, f"line {line}: {reason}")
 
     def next(self, what: str) -> str:
         if self.pos >= len(self.toks):
@@ -152,16 +152,16 @@ def read_bvh(
     """
     p = Path(path)
     if not p.exists():
-        raise InputFileError(p, "no such file")
+        raise InputError(p, "no such file")
     if p.is_dir():
-        raise InputFileError(p, "is a folder, not a BVH file")
+        raise InputError(p, "is a folder, not a BVH file")
     try:
         text = p.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
-        raise InputFileError(p, exc.strerror or str(exc)) from None
+        raise InputError(p, exc.strerror or str(exc)) from None
     parser = _Parser(p, text)
     if not parser.toks or parser.toks[0][1] != "HIERARCHY":
-        raise InputFileError(p, "not a BVH file (it does not start with HIERARCHY)")
+        raise InputError(p, "not a BVH file (it does not start with HIERARCHY)")
     joints, columns = parser.hierarchy()
     parser.expect("MOTION")
     parser.expect("Frames:")
@@ -172,25 +172,25 @@ def read_bvh(
     if frame_time <= 0:
         parser.fail(f"Frame Time must be positive, got {frame_time}")
     if frames == 0:
-        raise InputFileError(p, "the MOTION section has 0 frames")
+        raise InputError(p, "the MOTION section has 0 frames")
     values = [t for _, t in parser.toks[parser.pos :]]
     expected = frames * columns
     if len(values) < expected:
         got_frames = len(values) / max(columns, 1)
-        raise InputFileError(p, f"truncated motion: {frames} frames of {columns} channels declared, "
+        raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, "
                                 f"found {got_frames:.4g} frames")  # fmt: skip
     if len(values) > expected:
-        raise InputFileError(p, f"{len(values) - expected} values more than {frames} frames of {columns} "
+        raise InputError(p, f"{len(values) - expected} values more than {frames} frames of {columns} "
                                 f"channels: a joint's channel count does not match the motion")  # fmt: skip
     _check_line_widths(p, text, columns, frames, parser.toks[parser.pos][0] if values else 1)
     try:
         motion = np.array(values, dtype=np.float64).reshape(frames, columns)
     except ValueError:
         bad = next(v for v in values if not re.fullmatch(r"[-+0-9.eE]+|nan|inf", v, re.I))
-        raise InputFileError(p, f"motion holds a value that is not a number: {bad!r}") from None
+        raise InputError(p, f"motion holds a value that is not a number: {bad!r}") from None
     if not np.all(np.isfinite(motion)):
         frame = int(np.flatnonzero(~np.isfinite(motion).all(axis=1))[0])
-        raise InputFileError(p, f"motion frame {frame} holds NaN or infinite values")
+        raise InputError(p, f"motion frame {frame} holds NaN or infinite values")
     if max_frames is not None:
         motion = motion[:max_frames]
     return _animation(p, joints, motion, frame_time, meters_per_unit)
@@ -207,7 +207,7 @@ def _check_line_widths(path: Path, text: str, columns: int, frames: int, first_l
     widths = np.fromiter((len(ln.split()) for ln in body), dtype=np.int64, count=len(body))
     bad = np.flatnonzero(widths != columns)
     if len(bad):
-        raise InputFileError(path, f"motion line for frame {bad[0]} has {widths[bad[0]]} values, the "
+        raise InputError(path, f"motion line for frame {bad[0]} has {widths[bad[0]]} values, the "
                                    f"hierarchy declares {columns} channels")  # fmt: skip
 
 
@@ -241,7 +241,7 @@ def _animation(path: Path, joints: list[_Joint], motion: np.ndarray, frame_time:
     if mpu is None:
         mpu = guess_meters_per_unit(_height(skel_units))
     if not mpu > 0:
-        raise InputFileError(path, f"meters per unit must be positive, got {mpu}")
+        raise InputError(path, f"meters per unit must be positive, got {mpu}")
     skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
                         meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton")  # fmt: skip
     rate = 1.0 / frame_time

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from retarget.animation import Animation
-from retarget.errors import InputFileError, OutputError, RetargetError
+from retarget.errors import InputError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import check_output_path, partial_path
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
@@ -62,23 +62,23 @@ def _pxr():
 
 
 def open_stage(path: str | os.PathLike):
-    """Open a USD stage, turning every failure into an :class:`InputFileError` naming the file."""
+    """Open a USD stage, turning every failure into an :class:`InputError` naming the file."""
     _, _, Tf, Usd, *_ = _pxr()
     p = Path(path)
     if not p.exists():
-        raise InputFileError(p, "no such file")
+        raise InputError(p, "no such file")
     if p.is_dir():
-        raise InputFileError(p, "is a folder, not a USD file")
+        raise InputError(p, "is a folder, not a USD file")
     if p.suffix.lower() not in USD_EXTENSIONS:
-        raise InputFileError(p, f"not a USD file (expected one of {', '.join(USD_EXTENSIONS)})")
+        raise InputError(p, f"not a USD file (expected one of {', '.join(USD_EXTENSIONS)})")
     if not os.access(p, os.R_OK):
-        raise InputFileError(p, "permission denied")
+        raise InputError(p, "permission denied")
     try:
         stage = Usd.Stage.Open(str(p), Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
-        raise InputFileError(p, f"not a readable USD file ({_tf_reason(exc)})") from None
+        raise InputError(p, f"not a readable USD file ({_tf_reason(exc)})") from None
     if stage is None:
-        raise InputFileError(p, "not a readable USD file")
+        raise InputError(p, "not a readable USD file")
     return stage
 
 
@@ -115,17 +115,17 @@ def find_skeletons(stage) -> list[str]:
 def _choose_skeleton(stage, path: Path, skeleton: str | None) -> str:
     found = find_skeletons(stage)
     if not found:
-        raise InputFileError(path, "no UsdSkel Skeleton prim in this file")
+        raise InputError(path, "no UsdSkel Skeleton prim in this file")
     if skeleton is None:
         if len(found) > 1:
-            raise InputFileError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
+            raise InputError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
         return found[0]
     if skeleton in found:
         return skeleton
     ends = [f for f in found if f.endswith("/" + skeleton.strip("/"))]
     if len(ends) == 1:
         return ends[0]
-    raise InputFileError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
+    raise InputError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
 
 
 def _matrices(vt_array) -> np.ndarray:
@@ -158,12 +158,12 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
     skel = UsdSkel.Skeleton(skel_prim)
     joints = skel.GetJointsAttr().Get()
     if not joints:
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has no joints")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} has no joints")
     joints = [str(j) for j in joints]
     topo = UsdSkel.Topology([*joints])
     ok, why = topo.Validate()
     if not ok:
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has a broken joint hierarchy: {why}")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} has a broken joint hierarchy: {why}")
     parents = np.array(topo.GetParentIndices(), dtype=np.int64)
     n = len(joints)
     rest = skel.GetRestTransformsAttr().Get()
@@ -176,13 +176,13 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
         has_parent = parents >= 0
         local[has_parent] = np.linalg.inv(world[parents[has_parent]]) @ world[has_parent]
     else:
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has neither restTransforms nor "
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} has neither restTransforms nor "
                                    f"bindTransforms for its {n} joints")  # fmt: skip
     if not np.all(np.isfinite(local)):
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} rest pose holds NaN or infinite values")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} rest pose holds NaN or infinite values")
     order = _topological_order(parents)
     if not np.array_equal(order, np.arange(n)):
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
     mpu = info.meters_per_unit
     local = _metric(local, mpu)
     xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
@@ -217,7 +217,7 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
     index = {p: i for i, p in enumerate(skeleton.joint_paths)}
     unknown = [j for j in anim_joints if j not in index]
     if unknown:
-        raise InputFileError(path, f"animation {anim_prim.GetPath()} names joints not in the skeleton: "
+        raise InputError(path, f"animation {anim_prim.GetPath()} names joints not in the skeleton: "
                                    f"{', '.join(unknown[:5])}")  # fmt: skip
     cols = np.array([index[j] for j in anim_joints], dtype=np.int64)
     attrs = {
@@ -247,7 +247,7 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
                 continue
             arr = np.array(value, dtype=np.float64)
             if len(arr) != len(cols):
-                raise InputFileError(path, f"animation {anim_prim.GetPath()} has {len(arr)} values for "
+                raise InputError(path, f"animation {anim_prim.GetPath()} has {len(arr)} values for "
                                            f"{len(cols)} joints at time {t:g}")  # fmt: skip
             if key == "t":
                 trans[k, cols] = arr * mpu
@@ -258,12 +258,12 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
     for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
         if not np.all(np.isfinite(arr)):
             frame = int(np.flatnonzero(~np.isfinite(arr).all(axis=(1, 2)))[0])
-            raise InputFileError(path, f"animation {anim_prim.GetPath()} {name} hold NaN or infinite "
+            raise InputError(path, f"animation {anim_prim.GetPath()} {name} hold NaN or infinite "
                                        f"values (time {time_codes[frame]:g})")  # fmt: skip
     norms = np.linalg.norm(rots, axis=-1)
     if np.any(norms < 1e-6):
         fk, jk = np.argwhere(norms < 1e-6)[0]
-        raise InputFileError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
+        raise InputError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
     has_scale = not np.allclose(scales, 1.0)
     return (
@@ -335,9 +335,9 @@ def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_uni
     try:
         skel = _read_skeleton(stage, prim, p, info, info.start_time_code)
     except RetargetError as exc:
-        if isinstance(exc, InputFileError):
+        if isinstance(exc, InputError):
             raise
-        raise InputFileError(p, str(exc)) from None
+        raise InputError(p, str(exc)) from None
     anim, anim_path = _read_animation(stage, prim, skel, p, info)
     meshes, mesh_paths = _read_meshes(stage, prim, skel)
     return SkelAsset(str(p), skel, anim, tuple(meshes), info, tuple(mesh_paths), anim_path)
@@ -352,7 +352,7 @@ def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Anim
     """The animation bound to a skeleton of a UsdSkel file; an error when it has none."""
     asset = read_asset(path, skeleton)
     if asset.animation is None:
-        raise InputFileError(path, f"skeleton {asset.skeleton.prim_path} has no bound SkelAnimation")
+        raise InputError(path, f"skeleton {asset.skeleton.prim_path} has no bound SkelAnimation")
     return asset.animation
 
 

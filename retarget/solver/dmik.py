@@ -67,6 +67,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from retarget.errors import SolverError
 from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH, rectify_into
 from retarget.skeleton import Skeleton
 from retarget.solver._quat import get4, put4, qclamp_angle, qconj, qmatrix, qmul, qnormalize, qrot
@@ -100,17 +101,17 @@ class Effector:
         ow = self.orientation_weight
         ow = (float(ow),) * 3 if np.isscalar(ow) else tuple(float(v) for v in ow)  # type: ignore[arg-type]
         if len(ow) != 3 or not all(np.isfinite(v) and v >= 0 for v in ow):
-            raise ValueError(
+            raise SolverError(
                 f"orientation_weight should be a number or 3 numbers >= 0, got {self.orientation_weight!r}"
             )
         object.__setattr__(self, "orientation_weight", ow)
         if not (np.isfinite(self.position_weight) and self.position_weight >= 0):
-            raise ValueError(f"position_weight should be a number >= 0, got {self.position_weight!r}")
+            raise SolverError(f"position_weight should be a number >= 0, got {self.position_weight!r}")
         if not 0.0 <= self.depth_falloff <= 1.0:
-            raise ValueError(f"depth_falloff should be in [0, 1], got {self.depth_falloff!r}")
+            raise SolverError(f"depth_falloff should be in [0, 1], got {self.depth_falloff!r}")
         off = tuple(float(v) for v in self.offset)
         if len(off) != 3 or not all(np.isfinite(off)):
-            raise ValueError(f"offset should be 3 finite numbers (metres), got {self.offset!r}")
+            raise SolverError(f"offset should be 3 finite numbers (metres), got {self.offset!r}")
         object.__setattr__(self, "offset", off)
 
 
@@ -142,15 +143,15 @@ class SolverSettings:
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
-            raise ValueError(f"iteration budgets should be >= 0, got {self.iterations}, {self.first_frame_iterations}")
+            raise SolverError(f"iteration budgets should be >= 0, got {self.iterations}, {self.first_frame_iterations}")
         if not (self.tolerance >= 0):
-            raise ValueError(f"tolerance should be >= 0 metres, got {self.tolerance!r}")
+            raise SolverError(f"tolerance should be >= 0 metres, got {self.tolerance!r}")
         if not (0 < self.dampening <= 180):
-            raise ValueError(f"dampening should be in (0, 180] degrees, got {self.dampening!r}")
+            raise SolverError(f"dampening should be in (0, 180] degrees, got {self.dampening!r}")
         if self.basis_length is not None and not (self.basis_length > 0):
-            raise ValueError(f"basis_length should be > 0 metres or None, got {self.basis_length!r}")
+            raise SolverError(f"basis_length should be > 0 metres or None, got {self.basis_length!r}")
         if not 0 <= self.acceleration <= 8:
-            raise ValueError(f"acceleration should be a history depth in [0, 8], got {self.acceleration!r}")
+            raise SolverError(f"acceleration should be a history depth in [0, 8], got {self.acceleration!r}")
 
 
 @dataclass(frozen=True)
@@ -208,7 +209,7 @@ class DmikSolver:
         self.effectors = tuple(effectors)
         self.settings = settings or SolverSettings()
         if not self.effectors:
-            raise ValueError("a solver needs at least one effector")
+            raise SolverError("a solver needs at least one effector")
         n = skeleton.num_joints
         if constraints is None:
             kinds = np.full(n, KIND_NONE, dtype=np.int64)
@@ -217,7 +218,7 @@ class DmikSolver:
             kinds = np.ascontiguousarray(constraints[0], dtype=np.int64)
             params = np.ascontiguousarray(constraints[1], dtype=np.float64)
             if kinds.shape != (n,) or params.shape != (n, PARAM_WIDTH):
-                raise ValueError(
+                raise SolverError(
                     f"constraints should be kinds ({n},) and params ({n}, {PARAM_WIDTH}), "
                     f"got {kinds.shape} and {params.shape}"
                 )
@@ -227,7 +228,7 @@ class DmikSolver:
             dtype=np.int64,
         )
         if np.any((joints < 0) | (joints >= n)):
-            raise ValueError(f"effector joint indices should be in [0, {n}), got {joints.tolist()}")
+            raise SolverError(f"effector joint indices should be in [0, {n}), got {joints.tolist()}")
         self.joints = joints
         self._offset = np.array([e.offset for e in self.effectors], dtype=np.float64)
         self._wpos = np.array([e.position_weight for e in self.effectors], dtype=np.float64)
@@ -283,7 +284,7 @@ class DmikSolver:
         r = np.array(r, dtype=np.float64, order="C")
         t = np.array(t, dtype=np.float64, order="C")
         if r.shape != (n, 4) or t.shape != (n, 3):
-            raise ValueError(
+            raise SolverError(
                 f"pose should be rotations ({n}, 4) and translations ({n}, 3), got {r.shape} and {t.shape}"
             )
         return r, t
@@ -293,12 +294,12 @@ class DmikSolver:
         m = self.num_effectors
         gp = np.ascontiguousarray(goal_positions, dtype=np.float64)
         if gp.shape[-2:] != (m, 3) or gp.ndim != 2 + frames:
-            raise ValueError(f"goal_positions should be {lead}{m}, 3), got {gp.shape}")
+            raise SolverError(f"goal_positions should be {lead}{m}, 3), got {gp.shape}")
         if goal_rotations is None:
             return gp, np.full((*gp.shape[:-1], 4), np.nan)
         gr = np.ascontiguousarray(goal_rotations, dtype=np.float64)
         if gr.shape != (*gp.shape[:-1], 4):
-            raise ValueError(f"goal_rotations should be {lead}{m}, 4) like the positions, got {gr.shape}")
+            raise SolverError(f"goal_rotations should be {lead}{m}, 4) like the positions, got {gr.shape}")
         return gp, gr
 
     def solve(
