@@ -67,8 +67,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from retarget.errors import SolverError
 from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH, rectify_into
+from retarget.errors import SolverError
 from retarget.skeleton import Skeleton
 from retarget.solver._quat import get4, put4, qclamp_angle, qconj, qmatrix, qmul, qnormalize, qrot
 from retarget.solver.qcp import rotation_from_entries
