@@ -13,19 +13,9 @@ INPUT = click.Path(path_type=Path)
 
 
 def echo_json(obj) -> None:
-    click.echo(json.dumps(obj, indent=2, default=_default))
+    from retarget.outputs import json_default
 
-
-def _default(o):
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o).__name__)
+    click.echo(json.dumps(obj, indent=2, default=json_default))
 
 
 def is_terminal() -> bool:
@@ -84,10 +74,3 @@ def summary_lines(report: dict) -> list[str]:
         if report.get("warm_up_seconds", 0) > 5
         else []
     )
-
-
-def write_json_atomic(path: Path, obj) -> None:
-    """Write JSON to a temporary sibling, then rename it over ``path``."""
-    from retarget.outputs import write_text_atomic
-
-    write_text_atomic(path, json.dumps(obj, indent=2, default=_default) + "\n")

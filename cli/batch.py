@@ -30,6 +30,7 @@ from cli._common import INPUT, is_terminal
     help=f"Worker processes (default: the number of cores, {os.cpu_count()}).",
 )
 @click.option("--skip-existing", is_flag=True, help="Leave clips whose output exists (resume a batch).")
+@click.option("--force", is_flag=True, help="Overwrite outputs that exist (without it or --skip-existing: refused).")
 @click.option(
     "--summary",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -51,10 +52,11 @@ from cli._common import INPUT, is_terminal
     help="Run on a Dask distributed cluster (tcp://host:8786) instead of local processes.",
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no table.")
-def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt, scheduler, quiet) -> None:
+def command(sources, target, config, out_dir, jobs, skip_existing, force, summary, fmt, scheduler, quiet) -> None:
     """Retarget every clip in SOURCES (files, folders, globs of USD and BVH) onto TARGET.
 
-    A clip that fails does not stop the others; the exit code is 1 at the end if any failed.
+    A clip that fails does not stop the others; the exit code is 1 at the end if any failed. An output that
+    exists is refused before any work unless --skip-existing (keep it) or --force (replace it).
     """
     from retarget.batching import batch
 
@@ -68,14 +70,14 @@ def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt,
         bar.length = total
         bar.update(done - bar.pos)
 
+    summary = summary or out_dir / "summary.json"
     try:
-        result = batch(sources, target, out_dir, config, jobs=jobs, skip_existing=skip_existing, ext=f".{fmt}",
-                       progress=progress, scheduler=scheduler)  # fmt: skip
+        result = batch(sources, target, out_dir, config, jobs=jobs, skip_existing=skip_existing, force=force,
+                       ext=f".{fmt}", progress=progress, scheduler=scheduler, summary=summary)  # fmt: skip
     finally:
         if bar is not None:
             bar.render_finish()
-    summary = summary or out_dir / "summary.json"
-    json_path, csv_path = result.write_summary(summary)
+    json_path, csv_path = summary, summary.with_suffix(".csv")
     counts = result.counts()
     if not quiet:
         click.echo(result.table())

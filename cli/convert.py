@@ -18,11 +18,12 @@ from cli._common import INPUT
 def command(source: Path, out: Path, meters_per_unit: float | None, force: bool) -> None:
     """Convert a BVH clip SOURCE to a UsdSkel file OUT (format from its extension), metres, Y-up."""
     from retarget.io.bvh import read_bvh
-    from retarget.io.usd import write_asset
+    from retarget.io.usd import USD_EXTENSIONS, write_asset
+    from retarget.outputs import OutputSet
 
-    if out.exists() and not force:
-        raise click.ClickException(f"{out}: exists (use --force to overwrite)")
-    anim = read_bvh(source, meters_per_unit)
-    write_asset(out, anim.skeleton, anim, inputs=(source,))
+    with OutputSet((source,), force=force) as outputs:
+        outputs.add(out, USD_EXTENSIONS)
+        anim = read_bvh(source, meters_per_unit)
+        write_asset(outputs.staged(out), anim.skeleton, anim, inputs=(source,))
     click.echo(f"wrote {out}: {anim.skeleton.num_joints} joints, {anim.num_frames} frames at "
                f"{anim.time_codes_per_second:g} fps, {anim.skeleton.height():.2f} m tall")  # fmt: skip

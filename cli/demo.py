@@ -6,33 +6,48 @@ from pathlib import Path
 
 import click
 
-from cli._common import progress_printer, summary_lines, write_json_atomic
+from cli._common import progress_printer, summary_lines
 
 
 @click.command("demo")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("retarget-demo"),
               show_default=True, help="Folder for the results (created if needed).")  # fmt: skip
 @click.option("--no-rrd", is_flag=True, help="Skip the rerun recordings.")
-def command(out_dir: Path, no_rrd: bool) -> None:
-    """Retarget the bundled walk onto the bundled character and robot: USD, rerun recording and report each."""
+@click.option("--force", is_flag=True, help="Overwrite the results of an earlier demo in the folder.")
+def command(out_dir: Path, no_rrd: bool, force: bool) -> None:
+    """Retarget the bundled walk onto the bundled character and robot: USD, rerun recording and report each.
+
+    The six files are written together or not at all; existing ones are refused unless --force."""
+    from retarget.outputs import OutputSet
     from retarget.pipeline import retarget_files
     from retarget.samples import sample_paths
 
     samples = sample_paths()
+    created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("character", "robot"):
-        target = samples[f"target_{name}"]
-        click.echo(f"\n{samples['source_walk'].name} -> {target.name}")
-        usd_out = out_dir / f"walk_on_{name}.usda"
-        result = retarget_files(samples["source_walk"], target, usd_out, progress=progress_printer(name))
-        report = out_dir / f"walk_on_{name}.report.json"
-        write_json_atomic(report, result.report)
-        written = [usd_out, report]
-        if not no_rrd:
-            from retarget.viz.rerun_log import record_result
-
-            written.append(record_result(result, out_dir / f"walk_on_{name}.rrd", target_meshes=result.target_meshes))
-        for line in summary_lines(result.report):
-            click.echo(f"  {line}")
-        click.echo("  wrote " + ", ".join(str(p) for p in written))
-    click.echo(f"\nLook at a result with:  rerun {out_dir / 'walk_on_character.rrd'}")
+    names = ("character", "robot")
+    files = {n: [out_dir / f"walk_on_{n}.usda", None if no_rrd else out_dir / f"walk_on_{n}.rrd",
+                 out_dir / f"walk_on_{n}.report.json"] for n in names}  # fmt: skip
+    outputs = OutputSet(tuple(samples.values()), force=force)
+    try:
+        with outputs:
+            for n in names:  # every output checked before any work
+                usd_out, rrd, report = files[n]
+                outputs.add(usd_out), outputs.add(rrd), outputs.add(report)
+            summaries = {}
+            for n in names:
+                target = samples[f"target_{n}"]
+                click.echo(f"\n{samples['source_walk'].name} -> {target.name}")
+                usd_out, rrd, report = files[n]
+                result = retarget_files(samples["source_walk"], target, usd_out, rrd=rrd, report=report,
+                                        outputs=outputs, progress=progress_printer(n))  # fmt: skip
+                summaries[n] = summary_lines(result.report)
+                for line in summaries[n]:
+                    click.echo(f"  {line}")
+    except BaseException:
+        if created and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
+    click.echo("\nwrote " + ", ".join(str(p) for n in names for p in files[n] if p is not None))
+    if not no_rrd:
+        click.echo(f"\nLook at a result with:  rerun {out_dir / 'walk_on_character.rrd'}")

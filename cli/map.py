@@ -29,12 +29,9 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
     from retarget.automap import auto_map, default_config
     from retarget.config import SourceConfig, TargetConfig, save_config
     from retarget.io import load
+    from retarget.outputs import check_output_path
 
-    for given in (source, target):
-        if given.exists() and out.exists() and out.resolve() == given.resolve():
-            raise click.ClickException(f"{out}: refusing to overwrite an input file")
-    if out.exists() and not force:
-        raise click.ClickException(f"{out}: exists (use --force to overwrite)")
+    check_output_path(out, (source, target), force=force)
     src = load(source, source_skeleton).skeleton
     tgt = load(target, target_skeleton).skeleton
     mapping = auto_map(src, tgt)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_json_atomic
+from cli._common import FRAMES, INPUT, progress_printer, summary_lines
 
 
 @click.command("run")
@@ -47,30 +47,16 @@ from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_js
 def command(
     source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, axes, quiet
 ) -> None:
-    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT."""
+    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT.
+
+    OUT, --rrd and --report are written together or not at all; an existing one is refused unless --force."""
     from retarget.pipeline import retarget_files
 
-    for path in (out, rrd, report):
-        if path is not None and path.exists() and not force:
-            raise click.ClickException(f"{path}: exists (use --force to overwrite)")
-    inputs = tuple(p for p in (source, target, config) if p is not None)
-    if rrd is not None:
-        from retarget.viz.rerun_log import check_rrd_path
-
-        check_rrd_path(rrd, inputs)
-    if report is not None and any(report.resolve() == Path(p).resolve() for p in inputs):
-        raise click.ClickException(f"{report}: refusing to overwrite an input file")
     progress = None if quiet else progress_printer("retargeting")
     result = retarget_files(
-        source, target, out, config=config, frames=frames, progress=progress,
-        source_skeleton=source_skeleton, target_skeleton=target_skeleton,
+        source, target, out, config=config, frames=frames, progress=progress, rrd=rrd, report=report, force=force,
+        show_axes=axes, source_skeleton=source_skeleton, target_skeleton=target_skeleton,
     )  # fmt: skip
-    if report is not None:
-        write_json_atomic(report, result.report)
-    if rrd is not None:
-        from retarget.viz.rerun_log import record_result
-
-        record_result(result, rrd, target_meshes=result.target_meshes, show_axes=axes)
     if not quiet:
         for line in summary_lines(result.report):
             click.echo(line)

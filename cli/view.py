@@ -14,11 +14,16 @@ from cli._common import INPUT
 @click.option("--rrd", "rrd", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the recording to this .rrd file instead of opening the viewer.")  # fmt: skip
 @click.option("--axes", is_flag=True, help="Draw every joint's local x, y, z axes.")
-def command(files: tuple[Path, ...], rrd: Path | None, axes: bool) -> None:
+@click.option("--force", is_flag=True, help="Overwrite the --rrd file if it exists.")
+def command(files: tuple[Path, ...], rrd: Path | None, axes: bool, force: bool) -> None:
     """Show the skeletal animations in FILES (USD or BVH) side by side in rerun, with their own skinned meshes
     or a capsule preview; without --rrd, the rerun viewer opens (analytics off, bound to 127.0.0.1)."""
+    from retarget.outputs import OutputSet
     from retarget.viz.rerun_log import record_files
 
-    out = record_files(files, rrd_path=rrd, spawn=rrd is None, show_axes=axes)
+    with OutputSet(files, force=force) as outputs:
+        outputs.add(rrd, (".rrd",))
+        staged = None if rrd is None else outputs.staged(rrd)
+        out = record_files(files, rrd_path=staged, spawn=rrd is None, show_axes=axes) and rrd
     if out is not None:
         click.echo(f"wrote {out}")

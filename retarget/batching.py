@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import glob
 import io
-import json
 import os
 import time
 from collections.abc import Callable, Iterable
@@ -81,27 +80,42 @@ class BatchResult:
             writer.writerow(asdict(c))
         return buf.getvalue()
 
-    def write_summary(self, path: str | os.PathLike) -> tuple[Path, Path]:
-        """Write ``path`` (JSON) and the same name with ``.csv``, each atomically."""
-        from retarget.outputs import write_text_atomic
+    def write_summary(
+        self, path: str | os.PathLike, *, inputs: Iterable[str | os.PathLike] = (), force: bool = True
+    ) -> tuple[Path, Path]:
+        """Write ``path`` (JSON) and the same name with ``.csv``, both or neither; neither may be one of
+        ``inputs`` (the clips, target and config), and an existing one is replaced only with ``force``."""
+        from retarget.outputs import OutputSet, write_json_atomic, write_text_atomic
 
         path = Path(path)
-        return (
-            write_text_atomic(path, json.dumps(self.to_json(), indent=2) + "\n"),
-            write_text_atomic(path.with_suffix(".csv"), self.to_csv()),
-        )
+        csv_path = path.with_suffix(".csv")
+        with OutputSet(tuple(inputs), force=force) as outputs:
+            outputs.add(path), outputs.add(csv_path)
+            write_json_atomic(outputs.staged(path), self.to_json())
+            write_text_atomic(outputs.staged(csv_path), self.to_csv())
+        return path, csv_path
 
 
-def find_clips(sources: Iterable[str | os.PathLike]) -> list[Path]:
-    """Expand files, folders (recursively) and glob patterns into clip files (USD and BVH), deduplicated."""
+def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike | None = None) -> list[Path]:
+    """Expand files, folders (recursively) and glob patterns into clip files (USD and BVH), deduplicated.
+
+    Folders and patterns skip hidden files (partial files of interrupted writes among them) and everything
+    inside ``exclude`` (a batch's own output folder, so a second run never retargets its own outputs)."""
+    skip = None if exclude is None else os.path.realpath(exclude)
+
+    def wanted(q: Path) -> bool:
+        if q.suffix.lower() not in CLIP_EXTENSIONS or q.name.startswith(".") or not q.is_file():
+            return False
+        return skip is None or not Path(os.path.realpath(q)).is_relative_to(skip)
+
     out: list[Path] = []
     for s in sources:
         s = str(s)
         p = Path(s)
         if p.is_dir():
-            hits = sorted(q for q in p.rglob("*") if q.suffix.lower() in CLIP_EXTENSIONS and q.is_file())
+            hits = sorted(q for q in p.rglob("*") if wanted(q))
         elif any(ch in s for ch in "*?["):
-            hits = sorted(Path(q) for q in glob.glob(s, recursive=True) if Path(q).suffix.lower() in CLIP_EXTENSIONS)
+            hits = sorted(q for q in map(Path, glob.glob(s, recursive=True)) if wanted(q))
         else:
             if not p.exists():
                 raise InputError(p, "no such file or folder")
@@ -118,24 +132,37 @@ def find_clips(sources: Iterable[str | os.PathLike]) -> list[Path]:
     return unique
 
 
+def _safe_part(text: str) -> str:
+    """A folder or file name usable inside an output name: no separators, never empty or hidden."""
+    part = "".join(c if c.isalnum() or c in "-_." else "_" for c in text).strip(".")
+    return part or "_"
+
+
 def output_names(clips: list[Path], out_dir: Path, ext: str) -> list[Path]:
-    """One output per clip, named after its file; clips of the same name get their folder names prefixed."""
-    names = [[p.stem] for p in clips]
-    parents = [list(p.resolve().parent.parts[::-1]) for p in clips]
-    while True:
-        joined = ["__".join(reversed(n)) for n in names]
-        dupes = {j for j in joined if joined.count(j) > 1}
-        if not dupes:
-            break
+    """One output per clip inside ``out_dir``, named after its file. Clips of the same stem get their source
+    extension added (``walk_usda``, ``walk_bvh``), then their folder names prefixed, then a number."""
+    names = [_safe_part(p.stem) for p in clips]
+
+    def dupes(joined: list[str]) -> set[str]:
+        folded = [j.casefold() for j in joined]
+        return {j for j, f in zip(joined, folded, strict=True) if folded.count(f) > 1}
+
+    clash = dupes(names)
+    kinds: dict[str, set[str]] = {}
+    for n, p in zip(names, clips, strict=True):
+        kinds.setdefault(n.casefold(), set()).add(p.suffix.lower())
+    names = [f"{n}_{_safe_part(p.suffix[1:])}" if n in clash and len(kinds[n.casefold()]) > 1 else n
+             for n, p in zip(names, clips, strict=True)]  # fmt: skip
+    parents = [[_safe_part(q) for q in p.resolve().parent.parts[::-1] if q not in ("/", "\\")] for p in clips]
+    while clash := dupes(names):
         grew = False
-        for k, j in enumerate(joined):
-            if j in dupes and parents[k]:
-                names[k].append(parents[k].pop(0))
+        for k, n in enumerate(names):
+            if n in clash and parents[k]:
+                names[k] = f"{parents[k].pop(0)}__{n}"
                 grew = True
         if not grew:
-            joined = [f"{j}_{k}" if j in dupes else j for k, j in enumerate(joined)]
-            break
-    return [out_dir / f"{j}{ext}" for j in joined]
+            names = [f"{n}_{k}" if n in clash else n for k, n in enumerate(names)]
+    return [out_dir / f"{n}{ext}" for n in names]
 
 
 # --- the worker: module-level state so each process loads the target and config once -------------------------
@@ -154,39 +181,58 @@ def _setup(target: str, config: str | None) -> dict:
     return _CACHE
 
 
-def retarget_clip(source: str, output: str, target: str, config: str | None) -> ClipResult:
-    """Retarget one clip file and write its output (runs in a worker). Never raises for bad input."""
+def retarget_clip(source: str, output: str, target: str, config: str | None, force: bool = True) -> ClipResult:
+    """Retarget one clip file and write its output (runs in a worker). Never raises: a failure of any kind is
+    the clip's ``error`` (a bug shows as ``internal error: TYPE: message``), and nothing is left written."""
     started = time.perf_counter()
     try:
         from retarget.io import load
-        from retarget.io.usd import check_output, write_retargeted
+        from retarget.io.usd import USD_EXTENSIONS, write_retargeted
+        from retarget.outputs import OutputSet
         from retarget.pipeline import Retargeter
 
-        state = _setup(target, config)
-        check_output(Path(output), (source, target))
-        asset = load(source)
-        if asset.animation is None:
-            raise InputError(source, "has no animation to retarget")
-        skel = asset.skeleton
-        sig = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes())
-        retargeter = state["retargeters"].get(sig)
-        if retargeter is None:
-            cfg = state["config"]
-            if cfg is None:
-                from retarget.automap import auto_config
+        inputs = (source, target) + ((config,) if config else ())
+        with OutputSet(inputs, force=force) as outputs:
+            outputs.add(output, USD_EXTENSIONS)
+            state = _setup(target, config)
+            asset = load(source)
+            if asset.animation is None:
+                raise InputError(source, "has no animation to retarget")
+            skel = asset.skeleton
+            sig = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes())
+            retargeter = state["retargeters"].get(sig)
+            if retargeter is None:
+                cfg = state["config"]
+                if cfg is None:
+                    from retarget.automap import auto_config
 
-                cfg = auto_config(skel, state["target"])
-            retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
-        result = retargeter.run(asset.animation)
-        write_retargeted(output, target, result.animation, inputs=(source,))
+                    cfg = auto_config(skel, state["target"])
+                retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
+            result = retargeter.run(asset.animation)
+            write_retargeted(outputs.staged(output), target, result.animation, inputs=inputs)
         rep = result.report
         return ClipResult(
             source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
             rep["frames_per_second"], rep["position_error_mm"]["mean"], rep["position_error_mm"]["max"],
             rep["orientation_error_deg"]["mean"], rep["constraint_violation_deg"]["max"],
         )  # fmt: skip
-    except (RetargetError, OSError, ValueError) as exc:
-        return ClipResult(source, output, "failed", str(exc), seconds=round(time.perf_counter() - started, 3))
+    except Exception as exc:
+        return ClipResult(source, output, "failed", clip_error(source, exc),
+                          seconds=round(time.perf_counter() - started, 3))  # fmt: skip
+
+
+def clip_error(source: str, exc: BaseException) -> str:
+    """One line for a clip's failure: the error's own message for bad input, else ``internal error: ...``."""
+    text = " ".join(str(exc).split())
+    if isinstance(exc, RetargetError):
+        return text
+    if isinstance(exc, OSError):
+        return f"{exc.filename or source}: {exc.strerror or text}"
+    if isinstance(exc, RecursionError):
+        return f"{source}: nested too deeply to read"
+    if isinstance(exc, MemoryError):
+        return f"{source}: out of memory"
+    return f"{source}: internal error: {type(exc).__name__}: {text}"
 
 
 Progress = Callable[[int, int, ClipResult], None]
@@ -201,26 +247,40 @@ def batch(
     *,
     jobs: int | None = None,
     skip_existing: bool = False,
+    force: bool = False,
     ext: str = ".usdc",
     progress: Progress | None = None,
     scheduler: str | None = None,
+    summary: str | os.PathLike | None = None,
 ) -> BatchResult:
     """Retarget many clips onto one target.
 
     Args:
-        sources: files, folders and glob patterns of USD and BVH clips.
+        sources: files, folders and glob patterns of USD and BVH clips (files inside ``out_dir`` are skipped).
         target: the target USD file.
         out_dir: where outputs go (created if needed), one file per clip named after it.
         config: a config TOML, or ``None`` to auto-map each source skeleton with the humanoid preset.
         jobs: worker processes (default: the number of cores); 1 runs in this process.
         skip_existing: leave clips whose output exists (resume an interrupted batch).
+        force: overwrite outputs that exist. With neither ``skip_existing`` nor ``force``, an existing output
+            is refused before any work.
         ext: output format, ``.usdc`` (default), ``.usda`` or ``.usd``.
         progress: called after each clip.
         scheduler: address of a Dask distributed scheduler (``tcp://host:8786``) to run on instead of local
             processes (needs ``pip install retarget[dask]``).
+        summary: also write the per-clip figures to this JSON file and the same name with ``.csv`` (checked
+            before any work like every output; replaced when ``skip_existing`` or ``force``).
     """
+    from retarget.errors import OutputError
+    from retarget.outputs import check_output_path, same_file
+
     started = time.perf_counter()
-    clips = find_clips(sources)
+    out = Path(out_dir)
+    if scheduler is not None:
+        _dask()  # refuse before touching anything
+    if os.path.lexists(out) and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    clips = find_clips(sources, exclude=out)
     if scheduler is None and (jobs or os.cpu_count() or 1) > 1 and len(clips) > 1:
         _worker_context()
     target = str(Path(target))
@@ -232,11 +292,28 @@ def batch(
     from retarget.io import load
 
     load(target)  # and on a bad target
-    out = Path(out_dir)
+    inputs = [*clips, Path(target), *([Path(config)] if config else [])]
+    outputs = output_names(clips, out, ext)
+    summaries = [] if summary is None else [Path(summary), Path(summary).with_suffix(".csv")]
+    for path in summaries:
+        for other in outputs:
+            if same_file(path, other):
+                raise OutputError(f"{path}: is also the output of a clip ({other})")
+        if out.is_dir() or Path(os.path.realpath(path.parent)) != Path(os.path.realpath(out)):
+            check_output_path(path, inputs, force=force or skip_existing)  # (in a new out-dir: after mkdir)
+    if summary is not None and Path(summary).suffix.lower() == ".csv":
+        raise OutputError(f"{summary}: the summary is JSON (a .csv of the same name is written beside it)")
+    for dst in outputs:
+        if not (skip_existing or force) and os.path.lexists(dst):
+            raise OutputError(f"{dst}: exists (use --skip-existing to keep it or --force to overwrite)")
+        for src in inputs:
+            if same_file(src, dst):
+                raise OutputError(f"{dst}: refusing to overwrite an input file ({src})")
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
-        raise RetargetError(f"{out}: folder is not writable")
-    outputs = output_names(clips, out, ext)
+        raise OutputError(f"{out}: folder is not writable")
+    for path in summaries:
+        check_output_path(path, inputs, force=force or skip_existing)
     results: list[ClipResult | None] = [None] * len(clips)
     done = 0
 
@@ -253,7 +330,7 @@ def batch(
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
-    args = {k: (str(clips[k]), str(outputs[k]), target, config) for k in todo}
+    args = {k: (str(clips[k]), str(outputs[k]), target, config, force) for k in todo}
     if scheduler is not None:
         _run_dask(scheduler, args, finish)
     elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:
@@ -261,7 +338,10 @@ def batch(
             finish(k, retarget_clip(*args[k]))
     else:
         _run_processes(min(jobs or os.cpu_count() or 1, len(todo)), args, finish)
-    return BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started)
+    result = BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started)
+    if summary is not None:
+        result.write_summary(summary, inputs=inputs, force=True)
+    return result
 
 
 @contextmanager
@@ -298,29 +378,91 @@ def _worker_context():
 
 
 def _run_processes(jobs: int, args: dict, finish) -> None:
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=_worker_context()) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=_worker_context(), initializer=_die_with_parent,
+                             initargs=(os.getpid(),)) as pool:  # fmt: skip
         pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
         try:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    finish(pending.pop(fut), fut.result())
+                    k = pending.pop(fut)
+                    try:
+                        r = fut.result()
+                    except Exception as exc:  # the worker died (killed, out of memory): this clip failed
+                        r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
+                    finish(k, r)
         except BaseException:
             for fut in pending:
                 fut.cancel()
+            _kill_workers(pool)
             raise
 
 
-def _run_dask(address: str, args: dict, finish) -> None:
+PARENT_POLL_SECONDS = 0.5
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: the worker ends when the batch's process does, whatever killed it (SIGKILL too).
+
+    The kernel sends SIGKILL when the worker's own parent (the fork server) dies (``PR_SET_PDEATHSIG``, Linux),
+    and a daemon thread ends the worker within :data:`PARENT_POLL_SECONDS` of the batch's process going away,
+    before it writes anything more; with it go the fork server and its resource tracker, which end once no
+    process holds them.
+    """
+    import signal
+    import threading
+
     try:
-        from distributed import Client, as_completed
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        while True:
+            try:
+                os.kill(parent, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:
+                pass
+            time.sleep(PARENT_POLL_SECONDS)
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
+
+
+def _kill_workers(pool: ProcessPoolExecutor) -> None:
+    """End the pool's workers now (Ctrl-C, SIGTERM): a worker must not write after the batch stopped."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        try:
+            proc.terminate()
+        except (OSError, AttributeError):
+            pass
+
+
+def _dask():
+    """The Dask client module, or a :class:`RetargetError` saying how to install it."""
+    try:
+        import distributed
     except ImportError:
         raise RetargetError("--scheduler needs Dask: pip install 'retarget[dask]'") from None
+    return distributed
+
+
+def _run_dask(address: str, args: dict, finish) -> None:
+    distributed = _dask()
     try:
-        client = Client(address, timeout="10s")
+        client = distributed.Client(address, timeout="10s")
     except (OSError, TimeoutError) as exc:
         raise RetargetError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     with client:
         futures = {client.submit(retarget_clip, *a, pure=False): k for k, a in args.items()}
-        for fut in as_completed(futures):
-            finish(futures[fut], fut.result())
+        for fut in distributed.as_completed(futures):
+            k = futures[fut]
+            try:
+                r = fut.result()
+            except Exception as exc:
+                r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
+            finish(k, r)

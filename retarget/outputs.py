@@ -1,58 +1,285 @@
 """Writing outputs safely: checked before any work, written under a temporary name, renamed when whole.
 
-Every writer in the library (USD, rerun recordings, reports, configs, batch summaries) goes through these, so
-a failure never leaves half a file and an input is never overwritten.
+Every writer in the library (USD, rerun recordings, reports, configs, batch summaries) writes through
+:func:`staging`, so a failure never leaves half a file. A command with several outputs gathers them in an
+:class:`OutputSet`: each is checked before any work (folder, extension, name length, overwrite rule, no output
+is an input or another output, through ``..``, symlinks, hard links or case), all are written to partial names
+in their own folders, and they are renamed only once every one of them is whole; a failure anywhere (or Ctrl-C,
+SIGTERM, SIGHUP) removes the partial files and leaves the inputs and any earlier files untouched.
+
+Partial names are ``.STEM.partial-PID.EXT``, hidden, in the output's own folder; leftovers of a process that was
+killed (SIGKILL) are removed the next time an output of the same name is checked.
 """
 
 from __future__ import annotations
 
+import json
 import os
-from collections.abc import Sequence
+import re
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from retarget.errors import OutputError
 
+NAME_MAX = 255
+"""Longest file name (bytes) on the file systems we write to."""
+_STAGED: set[Path] = set()
+"""Partial names an :class:`OutputSet` of this process has handed out: writers write them in place."""
+
+
+def _name_max(folder: Path) -> int:
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return NAME_MAX
+
+
+def _key(path: str | os.PathLike) -> str:
+    """A path's identity for aliasing checks: ``..`` and symlinks resolved, case folded."""
+    return os.path.realpath(path).casefold()
+
+
+def _inode(path: str | os.PathLike) -> tuple[int, int] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same path after ``..`` and symlinks, the same file (a hard
+    link), or names differing only in case (one file on a case-insensitive file system)."""
+    if _key(a) == _key(b):
+        return True
+    ia = _inode(a)
+    return ia is not None and ia == _inode(b)
+
 
 def check_output_path(
-    path: str | os.PathLike, inputs: Sequence[str | os.PathLike] = (), extensions: Sequence[str] = ()
+    path: str | os.PathLike,
+    inputs: Sequence[str | os.PathLike] = (),
+    extensions: Sequence[str] = (),
+    *,
+    force: bool = True,
 ) -> Path:
     """``path`` as a :class:`Path` if a file can be written there, else an :class:`OutputError` that says why:
-    a wrong extension (when ``extensions`` are given), one of ``inputs``, a folder, a missing or read-only
-    parent folder. Call it before long work."""
+    a wrong extension (when ``extensions`` are given), one of ``inputs`` (see :func:`same_file`), a folder or
+    anything but a regular file, a missing or read-only parent folder, a name too long, or an existing file
+    when ``force`` is false. Call it before long work."""
     out = Path(path)
     if extensions and out.suffix.lower() not in extensions:
         allowed = extensions[0] if len(extensions) == 1 else f"one of {', '.join(extensions)}"
         raise OutputError(f"{out}: output must end in {allowed}")
     for src in inputs:
-        same = Path(src).exists() and out.exists() and os.path.samefile(src, out)
-        if same or Path(src).resolve() == out.resolve():
-            raise OutputError(f"{out}: refusing to overwrite an input file")
+        if same_file(src, out):
+            raise OutputError(f"{out}: refusing to overwrite an input file ({src})")
     if out.is_dir():
         raise OutputError(f"{out}: is a folder")
+    if os.path.lexists(out) and not out.is_file():
+        raise OutputError(f"{out}: exists and is not a regular file")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"{out}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise OutputError(f"{out}: folder {parent} is not writable")
+    if len(os.fsencode(out.name)) > _name_max(parent):
+        raise OutputError(f"{out}: the file name is longer than {_name_max(parent)} bytes")
+    if not force and os.path.lexists(out):
+        raise OutputError(f"{out}: exists (use --force to overwrite)")
     return out
 
 
 def partial_path(path: str | os.PathLike, suffix: str | None = None) -> Path:
     """The temporary sibling a file is written to before it is renamed over ``path`` (hidden, per process;
-    ``suffix`` replaces the extension, for writers that choose a format from it)."""
+    ``suffix`` replaces the extension, for writers that choose a format from it). The stem is shortened when
+    the name would be too long for its folder."""
     out = Path(path)
-    return out.with_name(f".{out.stem}.partial-{os.getpid()}{out.suffix if suffix is None else suffix}")
+    ext = out.suffix if suffix is None else suffix
+    tag = f".partial-{os.getpid()}{ext}"
+    stem = out.stem
+    limit = _name_max(out.parent if str(out.parent) else Path(".")) - len(os.fsencode(tag)) - 1
+    while len(os.fsencode(stem)) > limit:
+        stem = stem[:-1]
+    return out.with_name(f".{stem}{tag}")
+
+
+def remove_leftovers(path: str | os.PathLike) -> list[Path]:
+    """Remove the partial files of ``path`` left by processes that no longer run (killed with SIGKILL, or a
+    power cut); those of running processes are left alone. Returns what was removed."""
+    out = Path(path)
+    folder = out.parent if str(out.parent) else Path(".")
+    pattern = re.compile(r"\.(.*)\.partial-(\d+)(\.[^.]*)?$")
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    mine = partial_path(out).name
+    stem = mine[1 : mine.rindex(".partial-")]
+    for name in names:
+        m = pattern.fullmatch(name)
+        if not m or m.group(1) != stem or m.group(2) == str(os.getpid()) or _alive(int(m.group(2))):
+            continue
+        try:
+            (folder / name).unlink()
+            removed.append(folder / name)
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+@contextmanager
+def staging(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
+    """Yield the temporary path to write ``path`` to; when the block ends without error it is renamed over
+    ``path``, otherwise removed. A partial name handed out by an :class:`OutputSet` is yielded as it is (the
+    set renames it with the others). ``suffix`` replaces the temporary name's extension."""
+    out = Path(path)
+    if out in _STAGED:
+        yield out
+        return
+    tmp = partial_path(out, suffix)
+    try:
+        yield tmp
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
+    finally:
+        if tmp != out:
+            tmp.unlink(missing_ok=True)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary sibling; on failure nothing is left behind."""
     out = Path(path)
-    tmp = partial_path(out)
     try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, out)
+        with staging(out) as tmp:
+            tmp.write_text(text, encoding="utf-8")
     except OSError as exc:
         raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
     return out
+
+
+def json_default(o):
+    """JSON for what ``json`` does not know: numpy scalars and arrays, paths."""
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, os.PathLike):
+        return os.fspath(o)
+    raise TypeError(type(o).__name__)
+
+
+def write_json_atomic(path: str | os.PathLike, obj) -> Path:
+    """Write ``obj`` as JSON (indented; numpy values and paths allowed) like :func:`write_text_atomic`; a NaN
+    or infinite number in it is an :class:`OutputError` (JSON has no such numbers), never written."""
+    try:
+        text = json.dumps(obj, indent=2, default=json_default, allow_nan=False)
+    except ValueError as exc:
+        raise OutputError(f"{path}: would hold a NaN or infinite number ({exc}); nothing written") from None
+    return write_text_atomic(path, text + "\n")
+
+
+class OutputSet:
+    """The outputs of one command (or one batch clip), written all or nothing.
+
+    ``with OutputSet(inputs, force=force) as outputs:`` then :meth:`add` every output before any work (each is
+    checked at once), write each to :meth:`staged` (writers using :func:`staging` write it in place); when the
+    block ends without error every output is renamed to its name, else every partial file is removed.
+
+    Overwrite rule: an output that exists is refused unless ``force``; without ``force`` the final rename
+    refuses too when another process created the file meanwhile (two runs to one output: one wins, the other
+    fails and leaves the winner's file).
+    """
+
+    def __init__(self, inputs: Sequence[str | os.PathLike] = (), *, force: bool = False) -> None:
+        self.inputs = tuple(Path(p) for p in inputs)
+        self.force = force
+        self.paths: list[Path] = []
+        self._staged: dict[Path, Path] = {}
+
+    def add(self, path: str | os.PathLike | None, extensions: Sequence[str] = ()) -> Path | None:
+        """Check ``path`` now and add it to the set (``None`` is ignored and returned)."""
+        if path is None:
+            return None
+        out = check_output_path(path, self.inputs, extensions, force=self.force)
+        for other in self.paths:
+            if same_file(other, out):
+                raise OutputError(f"{out}: given twice as an output (also as {other})")
+        remove_leftovers(out)
+        tmp = partial_path(out)
+        self.paths.append(out)
+        self._staged[out] = tmp
+        _STAGED.add(tmp)
+        return out
+
+    def staged(self, path: str | os.PathLike) -> Path:
+        """The partial name to write ``path`` (an added output) to."""
+        return self._staged[Path(path)]
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is None:
+            self.commit()
+        else:
+            self.abort()
+
+    def abort(self) -> None:
+        """Remove every partial file."""
+        for tmp in self._staged.values():
+            tmp.unlink(missing_ok=True)
+            _STAGED.discard(tmp)
+
+    def commit(self) -> list[Path]:
+        """Rename every partial file to its output; if one is missing or cannot be renamed, remove the outputs
+        renamed so far (those that did not exist before) and every partial file, and raise."""
+        done: list[Path] = []
+        try:
+            for out, tmp in self._staged.items():
+                if not tmp.is_file():
+                    raise OutputError(f"{out}: was not written")
+            for out, tmp in self._staged.items():
+                self._rename(tmp, out)
+                done.append(out)
+        except BaseException:
+            for out in done:
+                if not self.force:
+                    out.unlink(missing_ok=True)
+            self.abort()
+            raise
+        self.abort()
+        return list(self.paths)
+
+    def _rename(self, tmp: Path, out: Path) -> None:
+        try:
+            if self.force:
+                os.replace(tmp, out)
+                return
+            try:
+                os.link(tmp, out)  # fails if out exists: no run replaces another's output unasked
+            except FileExistsError:
+                raise OutputError(f"{out}: exists (written meanwhile by another process? use --force)") from None
+            except OSError:  # a file system without hard links
+                if os.path.lexists(out):
+                    raise OutputError(f"{out}: exists (use --force to overwrite)") from None
+                os.replace(tmp, out)
+                return
+            tmp.unlink()
+        except OSError as exc:
+            raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None

@@ -472,17 +472,51 @@ def retarget(
 
 
 def retarget_files(
-    source: str | Path, target: str | Path, out: str | Path, config: Config | str | Path | None = None, **kwargs
+    source: str | Path,
+    target: str | Path,
+    out: str | Path,
+    config: Config | str | Path | None = None,
+    *,
+    rrd: str | Path | None = None,
+    report: str | Path | None = None,
+    force: bool = True,
+    outputs=None,
+    show_axes: bool = False,
+    **kwargs,
 ) -> Result:
     """:func:`retarget` a file onto a target file and write ``out``: the target asset (SkelRoot, skeleton,
-    meshes, skin bindings) with the animation bound to its skeleton. ``out`` is checked before any work, is
-    written atomically, and is never one of the inputs."""
-    from retarget.io.usd import check_output, write_retargeted
+    meshes, skin bindings) with the animation bound to its skeleton; and, when given, a rerun recording
+    ``rrd`` and the JSON ``report``.
+
+    The outputs are one :class:`retarget.outputs.OutputSet` (``outputs``, to share one with other work; by
+    default a new one): all are checked before any work (an existing one is refused unless ``force``), and
+    they appear together or not at all; no output is ever an input.
+    """
+    from retarget.io.usd import USD_EXTENSIONS, write_retargeted
+    from retarget.outputs import OutputSet, write_json_atomic
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
-    check_output(Path(out), inputs)
-    result = retarget(source, target, config, **kwargs)
-    write_retargeted(out, target, result.animation, inputs=inputs)
+    own = outputs is None
+    outs = OutputSet(inputs, force=force) if own else outputs
+    outs.inputs = tuple(dict.fromkeys((*outs.inputs, *map(Path, inputs))))
+    try:
+        for path, extensions in ((out, USD_EXTENSIONS), (rrd, (".rrd",)), (report, ())):
+            if own or path is None or Path(path) not in outs.paths:  # a shared set may hold them already
+                outs.add(path, extensions)
+        result = retarget(source, target, config, **kwargs)
+        write_retargeted(outs.staged(out), target, result.animation, inputs=inputs)
+        if report is not None:
+            write_json_atomic(outs.staged(report), result.report)
+        if rrd is not None:
+            from retarget.viz.rerun_log import record_result
+
+            record_result(result, outs.staged(rrd), target_meshes=result.target_meshes, show_axes=show_axes)
+    except BaseException:
+        if own:
+            outs.abort()
+        raise
+    if own:
+        outs.commit()
     return result
 
 

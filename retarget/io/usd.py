@@ -17,7 +17,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import check_output_path, partial_path
+from retarget.outputs import check_output_path, partial_path, staging
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -364,33 +364,74 @@ def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
     check_output_path(out, inputs, USD_EXTENSIONS)
 
 
-def _atomic_export(layer_or_stage_export, out: Path) -> None:
-    """Export to a temporary sibling with the same extension, then rename over ``out``."""
+def _atomic_export(layer_or_stage_export, out: Path, dependencies_root: Path | None = None) -> None:
+    """Export through :func:`retarget.outputs.staging` (a temporary sibling renamed over ``out``). A ``.usdz``
+    is exported as ``.usdc`` first and packaged (see :func:`_package_usdz`)."""
     _, _, Tf, _, _, _, _ = _pxr()
     suffix = out.suffix.lower()
-    tmp = partial_path(out, ".usdc" if suffix == ".usdz" else None)
-    try:
+    with staging(out) as tmp:
+        layer_path = partial_path(tmp, ".usdc") if suffix == ".usdz" else tmp
         try:
-            ok = layer_or_stage_export(str(tmp))
-        except Tf.ErrorException as exc:
-            raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
-        if not ok or not tmp.exists():
-            raise OutputError(f"{out}: could not write (disk full or not writable?)")
-        if suffix == ".usdz":
-            from pxr import UsdUtils
+            try:
+                ok = layer_or_stage_export(str(layer_path))
+            except Tf.ErrorException as exc:
+                raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
+            if not ok or not layer_path.exists():
+                raise OutputError(f"{out}: could not write (disk full or not writable?)")
+            if suffix == ".usdz":
+                _package_usdz(layer_path, tmp, out, dependencies_root)
+        except OSError as exc:
+            raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
+        finally:
+            if layer_path != tmp:
+                layer_path.unlink(missing_ok=True)
 
-            pkg = tmp.with_suffix(".usdz")
-            if not UsdUtils.CreateNewUsdzPackage(str(tmp), str(pkg)):
-                raise OutputError(f"{out}: could not write the usdz package")
-            tmp.unlink()
-            tmp = pkg
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
-    finally:
-        for leftover in (tmp, tmp.with_suffix(".usdz")):
-            if leftover.exists() and leftover != out:
-                leftover.unlink()
+
+class PackagingWarning(UserWarning):
+    """An asset the output names is not packaged into a ``.usdz`` (it is outside the target's folder)."""
+
+
+def _package_usdz(layer_path: Path, pkg: Path, out: Path, root: Path | None) -> None:
+    """Package the exported layer ``layer_path`` as the ``.usdz`` ``pkg`` (named ``out`` for messages).
+
+    Only the target asset's own dependencies are copied into the package: regular files inside the target's
+    folder ``root`` (or its subfolders), whose asset paths are rewritten to their place in the package. Any
+    other asset path (an absolute path elsewhere, ``../``, a symlink leading out, a URL) is left as it is, as
+    a reference, and named in a :class:`PackagingWarning`; it is never read or copied.
+    """
+    _, Sdf, _, _, _, _, _ = _pxr()
+    from pxr import UsdUtils
+
+    layer = Sdf.Layer.FindOrOpen(str(layer_path))
+    base = Path(os.path.realpath(root)) if root is not None else None
+    packed: dict[str, Path] = {}
+    refused: list[str] = []
+
+    def place(asset: str) -> str:
+        if not asset:
+            return asset
+        real = Path(os.path.realpath(asset)) if os.path.isabs(asset) else None
+        inside = base is not None and real is not None and real.is_relative_to(base) and real.is_file()
+        if not inside:
+            refused.append(asset)
+            return asset
+        rel = real.relative_to(base).as_posix()
+        packed[rel] = real
+        return rel
+
+    UsdUtils.ModifyAssetPaths(layer, place)
+    if not layer.Save():
+        raise OutputError(f"{out}: could not write the usdz package")
+    writer = Sdf.ZipFileWriter.CreateNew(str(pkg))
+    writer.AddFile(str(layer_path), f"{out.stem}.usdc")
+    for rel, real in sorted(packed.items()):
+        writer.AddFile(str(real), rel)
+    if not writer.Save() or not pkg.is_file():
+        raise OutputError(f"{out}: could not write the usdz package")
+    if refused:
+        shown = ", ".join(sorted(set(refused))[:5])
+        warnings.warn(f"{out}: {len(set(refused))} asset path(s) outside the target's folder left as references, "
+                      f"not packaged: {shown}", PackagingWarning, stacklevel=4)  # fmt: skip
 
 
 def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | None) -> None:
@@ -523,7 +564,7 @@ def write_retargeted(
         stage.RemovePrim(anim_path)
     anim = _author_animation(stage, str(anim_path), animation, info.meters_per_unit)
     UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
-    _atomic_export(stage.GetRootLayer().Export, out)
+    _atomic_export(stage.GetRootLayer().Export, out, Path(target_path).parent)
     return out
 
 

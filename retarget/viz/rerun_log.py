@@ -45,7 +45,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import check_output_path, partial_path
+from retarget.outputs import check_output_path, staging
 from retarget.skeleton import Skeleton
 
 APPLICATION_ID = "retarget"
@@ -609,49 +609,46 @@ def check_rrd_path(path: str | os.PathLike, inputs: Sequence[str | os.PathLike] 
 
 
 class _Sink:
-    """Where a recording goes: an ``.rrd`` written under a temporary name and renamed when complete, and/or
-    a viewer. On failure the partial file is removed."""
+    """Where a recording goes: an ``.rrd`` file (the temporary name :func:`_record` gives it) and/or a viewer."""
 
     def __init__(self, rrd_path: Path | None, spawn: bool, blueprint, name: str) -> None:
         rr = _rr()
         self.rec = rr.RecordingStream(APPLICATION_ID)
-        self.rrd_path = rrd_path
-        self.tmp = None
         sinks = []
         if rrd_path is not None:
-            self.tmp = partial_path(rrd_path)
-            sinks.append(rr.FileSink(str(self.tmp)))
+            sinks.append(rr.FileSink(str(rrd_path)))
         if spawn:
             sinks.append(rr.GrpcSink(_viewer_url()))
         self.rec.set_sinks(*sinks, default_blueprint=blueprint)
         self.rec.send_recording_name(name)
 
-    def close(self, ok: bool) -> None:
+    def close(self) -> None:
         try:
             self.rec.flush(timeout_sec=60.0)
         finally:
             self.rec.disconnect()
-        if self.tmp is None:
-            return
-        if ok:
-            try:
-                os.replace(self.tmp, self.rrd_path)
-            except OSError as exc:
-                raise OutputError(f"{self.rrd_path}: could not write ({exc.strerror or exc})") from None
-            finally:
-                self.tmp.unlink(missing_ok=True)
-        else:
-            self.tmp.unlink(missing_ok=True)
 
 
 def _record(rrd_path: Path | None, spawn: bool, blueprint, name: str, log) -> None:
-    sink = _Sink(rrd_path, spawn, blueprint, name)
-    ok = False
-    try:
-        log(sink.rec)
-        ok = True
-    finally:
-        sink.close(ok)
+    """Log a recording to ``rrd_path`` (written through :func:`retarget.outputs.staging`: whole or not at all)
+    and/or a viewer. A failure of rerun's writer (a full disk) is an :class:`OutputError` naming the file."""
+    if rrd_path is None:
+        sink = _Sink(None, spawn, blueprint, name)
+        try:
+            log(sink.rec)
+        finally:
+            sink.close()
+        return
+    with staging(rrd_path) as tmp:
+        try:
+            sink = _Sink(tmp, spawn, blueprint, name)
+            try:
+                log(sink.rec)
+            finally:
+                sink.close()
+        except (RuntimeError, OSError) as exc:
+            reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
+            raise OutputError(f"{rrd_path}: could not write the recording ({reason})") from None
 
 
 def reached_positions(result) -> np.ndarray:
