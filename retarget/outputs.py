@@ -24,8 +24,16 @@ from retarget.errors import OutputError
 
 NAME_MAX = 255
 """Longest file name (bytes) on the file systems we write to."""
-_STAGED: set[Path] = set()
-"""Partial names an :class:`OutputSet` of this process has handed out: writers write them in place."""
+WRITER_HEADROOM = 48
+"""Bytes of a name left free for a writer's own temporary names beside a partial file (USD adds about 20)."""
+_STAGED: dict[Path, Path] = {}
+"""Partial names an :class:`OutputSet` of this process has handed out (writers write them in place), and the
+outputs they become."""
+
+
+def final_name(path: str | os.PathLike) -> Path:
+    """The output a partial name of an :class:`OutputSet` becomes (for messages); other paths as they are."""
+    return _STAGED.get(Path(path), Path(path))
 
 
 def _name_max(folder: Path) -> int:
@@ -69,6 +77,9 @@ def check_output_path(
     anything but a regular file, a missing or read-only parent folder, a name too long, or an existing file
     when ``force`` is false. Call it before long work."""
     out = Path(path)
+    parent = out.parent if str(out.parent) else Path(".")
+    if len(os.fsencode(out.name)) > _name_max(parent):
+        raise OutputError(f"{out}: the file name is longer than {_name_max(parent)} bytes")
     if extensions and out.suffix.lower() not in extensions:
         allowed = extensions[0] if len(extensions) == 1 else f"one of {', '.join(extensions)}"
         raise OutputError(f"{out}: output must end in {allowed}")
@@ -79,13 +90,10 @@ def check_output_path(
         raise OutputError(f"{out}: is a folder")
     if os.path.lexists(out) and not out.is_file():
         raise OutputError(f"{out}: exists and is not a regular file")
-    parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"{out}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise OutputError(f"{out}: folder {parent} is not writable")
-    if len(os.fsencode(out.name)) > _name_max(parent):
-        raise OutputError(f"{out}: the file name is longer than {_name_max(parent)} bytes")
     if not force and os.path.lexists(out):
         raise OutputError(f"{out}: exists (use --force to overwrite)")
     return out
@@ -99,7 +107,7 @@ def partial_path(path: str | os.PathLike, suffix: str | None = None) -> Path:
     ext = out.suffix if suffix is None else suffix
     tag = f".partial-{os.getpid()}{ext}"
     stem = out.stem
-    limit = _name_max(out.parent if str(out.parent) else Path(".")) - len(os.fsencode(tag)) - 1
+    limit = _name_max(out.parent if str(out.parent) else Path(".")) - len(os.fsencode(tag)) - 1 - WRITER_HEADROOM
     while len(os.fsencode(stem)) > limit:
         stem = stem[:-1]
     return out.with_name(f".{stem}{tag}")
@@ -224,7 +232,7 @@ class OutputSet:
         tmp = partial_path(out)
         self.paths.append(out)
         self._staged[out] = tmp
-        _STAGED.add(tmp)
+        _STAGED[tmp] = out
         return out
 
     def staged(self, path: str | os.PathLike) -> Path:
@@ -244,7 +252,7 @@ class OutputSet:
         """Remove every partial file."""
         for tmp in self._staged.values():
             tmp.unlink(missing_ok=True)
-            _STAGED.discard(tmp)
+            _STAGED.pop(tmp, None)
 
     def commit(self) -> list[Path]:
         """Rename every partial file to its output; if one is missing or cannot be renamed, remove the outputs

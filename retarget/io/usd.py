@@ -17,7 +17,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import check_output_path, partial_path, staging
+from retarget.outputs import check_output_path, final_name, partial_path, staging
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -369,19 +369,20 @@ def _atomic_export(layer_or_stage_export, out: Path, dependencies_root: Path | N
     is exported as ``.usdc`` first and packaged (see :func:`_package_usdz`)."""
     _, _, Tf, _, _, _, _ = _pxr()
     suffix = out.suffix.lower()
+    out, final = Path(out), final_name(out)
     with staging(out) as tmp:
         layer_path = partial_path(tmp, ".usdc") if suffix == ".usdz" else tmp
         try:
             try:
                 ok = layer_or_stage_export(str(layer_path))
             except Tf.ErrorException as exc:
-                raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
+                raise OutputError(f"{final}: could not write ({_tf_reason(exc)})") from None
             if not ok or not layer_path.exists():
-                raise OutputError(f"{out}: could not write (disk full or not writable?)")
+                raise OutputError(f"{final}: could not write (disk full or not writable?)")
             if suffix == ".usdz":
-                _package_usdz(layer_path, tmp, out, dependencies_root)
+                _package_usdz(layer_path, tmp, final, dependencies_root)
         except OSError as exc:
-            raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
+            raise OutputError(f"{final}: could not write ({exc.strerror or exc})") from None
         finally:
             if layer_path != tmp:
                 layer_path.unlink(missing_ok=True)

@@ -45,7 +45,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import check_output_path, staging
+from retarget.outputs import check_output_path, final_name, staging
 from retarget.skeleton import Skeleton
 
 APPLICATION_ID = "retarget"
@@ -648,7 +648,7 @@ def _record(rrd_path: Path | None, spawn: bool, blueprint, name: str, log) -> No
                 sink.close()
         except (RuntimeError, OSError) as exc:
             reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
-            raise OutputError(f"{rrd_path}: could not write the recording ({reason})") from None
+            raise OutputError(f"{final_name(rrd_path)}: could not write the recording ({reason})") from None
 
 
 def reached_positions(result) -> np.ndarray:

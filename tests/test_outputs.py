@@ -1,0 +1,231 @@
+"""A command's outputs are all or nothing, never an input or each other, and never overwrite unasked
+(issue 12 point 3; issue 16 items 1-4, 12, 14, 16). The CLI as a user runs it, on real files."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLE_DATA
+
+from cli.main import cli
+from retarget.errors import OutputError
+from retarget.io.usd import PackagingWarning
+from retarget.outputs import OutputSet, partial_path, write_text_atomic
+
+SOURCE = SAMPLE_DATA / "source_walk.usda"
+ROBOT = SAMPLE_DATA / "target_robot.usda"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+@pytest.fixture
+def work(tmp_path):
+    """Copies of the inputs in a folder of their own, and their bytes to compare afterwards."""
+    src, tgt = tmp_path / "src.usda", tmp_path / "robot.usda"
+    shutil.copy(SOURCE, src)
+    shutil.copy(ROBOT, tgt)
+    return tmp_path, src, tgt, {p: p.read_bytes() for p in (src, tgt)}
+
+
+def _untouched(folder, before, extra=()):
+    assert sorted(p.name for p in folder.iterdir()) == sorted([p.name for p in before] + list(extra))
+    for p, data in before.items():
+        assert p.read_bytes() == data
+
+
+def test_a_failing_recording_leaves_no_output(work, monkeypatch):
+    folder, src, tgt, before = work
+    import retarget.viz.rerun_log as rerun_log
+
+    def full_disk(result, path, **kw):
+        Path(path).write_bytes(b"half a recording")
+        raise OutputError(f"{path}: could not write (No space left on device)")
+
+    monkeypatch.setattr(rerun_log, "record_result", full_disk)
+    r = _run("run", src, tgt, "-o", folder / "o.usda", "--rrd", folder / "o.rrd", "--report", folder / "o.json",
+             "--frames", "0:3", "-q")  # fmt: skip
+    assert r.exit_code == 1 and "No space left" in r.stderr
+    _untouched(folder, before)
+
+
+def test_outputs_appear_together(work):
+    folder, src, tgt, before = work
+    r = _run("run", src, tgt, "-o", folder / "o.usda", "--rrd", folder / "o.rrd", "--report", folder / "o.json",
+             "--frames", "0:3", "-q")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    _untouched(folder, before, ["o.usda", "o.rrd", "o.json"])
+
+
+@pytest.mark.parametrize("alias", ["same", "dotdot", "symlink", "hardlink", "case"])
+def test_two_outputs_or_an_input_under_another_name_are_refused(work, alias):
+    folder, src, tgt, before = work
+    (folder / "sub").mkdir()
+    out = folder / "o.usda"
+    if alias == "same":
+        other = out
+    elif alias == "dotdot":
+        other = folder / "sub" / ".." / "o.usda"
+    elif alias == "symlink":
+        other = folder / "sub" / "link.json"
+        other.symlink_to(out)
+    elif alias == "hardlink":
+        out.write_text("earlier")
+        other = folder / "sub" / "hard.json"
+        os.link(out, other)
+    else:
+        other = folder / "O.USDA"
+    before_all = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    r = _run("run", src, tgt, "-o", out, "--report", other, "--force", "--frames", "0:3")
+    assert r.exit_code == 1, r.output
+    assert ("twice" in r.stderr or "not a regular file" in r.stderr) and len(r.stderr.strip().splitlines()) == 1
+    assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before_all
+    # an output naming an input through the same tricks
+    (folder / "sub" / "tgt.usda").symlink_to(tgt)
+    os.link(src, folder / "sub" / "src_hard.usda")
+    for target_alias in (folder / "sub" / ".." / "robot.usda", folder / "sub" / "tgt.usda",
+                         folder / "sub" / "src_hard.usda", folder / "ROBOT.usda"):  # fmt: skip
+        r = _run("run", src, tgt, "-o", folder / "fine.usda", "--report", target_alias, "--force", "--frames", "0:3")
+        assert r.exit_code == 1 and "input" in r.stderr, (target_alias, r.output)
+    for p, data in before.items():
+        assert p.read_bytes() == data
+    assert not (folder / "fine.usda").exists()
+
+
+def test_overwrite_rule_every_command(work):
+    folder, src, tgt, before = work
+    keep = folder / "keep.usda"
+    keep.write_text("mine")
+    assert _run("run", src, tgt, "-o", keep, "--frames", "0:3").exit_code == 1
+    demo = folder / "demo"
+    demo.mkdir()
+    (demo / "walk_on_robot.report.json").write_text("mine")
+    r = _run("demo", "--out", demo, "--no-rrd")
+    assert r.exit_code == 1 and "exists" in r.stderr
+    assert [p.name for p in demo.iterdir()] == ["walk_on_robot.report.json"]
+    assert (demo / "walk_on_robot.report.json").read_text() == "mine"
+    lib = folder / "lib"
+    lib.mkdir()
+    shutil.copy(SOURCE, lib / "walk.usda")
+    out = folder / "out"
+    out.mkdir()
+    (out / "walk.usdc").write_text("unrelated")
+    r = _run("batch", lib, "--target", tgt, "--out-dir", out, "--jobs", "1", "-q")
+    assert r.exit_code == 1 and "--skip-existing" in r.stderr and "--force" in r.stderr
+    assert (out / "walk.usdc").read_text() == "unrelated" and sorted(p.name for p in out.iterdir()) == ["walk.usdc"]
+    assert keep.read_text() == "mine"
+
+
+def test_a_file_written_meanwhile_is_not_replaced(tmp_path):
+    out = tmp_path / "o.json"
+    with pytest.raises(OutputError, match="exists"):
+        with OutputSet() as outputs:
+            outputs.add(out)
+            write_text_atomic(outputs.staged(out), "second")
+            out.write_text("first")  # another run finished first
+    assert out.read_text() == "first" and os.listdir(tmp_path) == ["o.json"]
+
+
+def test_batch_summary_never_overwrites_an_input(work):
+    folder, src, tgt, before = work
+    cfg = folder / "walk.csv"  # a config of any name: the summary's .csv must not land on it
+    assert _run("map", src, tgt, "-o", folder / "walk.toml").exit_code == 0
+    (folder / "walk.toml").rename(cfg)
+    before[cfg] = cfg.read_bytes()
+    lib = folder / "lib"
+    lib.mkdir()
+    clip = lib / "walk.usda"
+    shutil.copy(SOURCE, clip)
+    before[clip] = clip.read_bytes()
+    for summary in (tgt, clip, folder / "walk.json"):
+        args = ["batch", lib, "--target", tgt, "-c", cfg, "--out-dir", folder / "out", "--summary", summary, "-q"]
+        r = _run(*args, "--force")
+        assert r.exit_code == 1 and "input" in r.stderr, (summary, r.output)
+        assert not (folder / "out").exists()
+    for p, data in before.items():
+        assert p.read_bytes() == data, p
+
+
+def test_checks_come_before_any_work(work):
+    folder, src, tgt, before = work
+    r = _run("run", src, tgt, "-o", folder / "o.usda", "--report", folder / "missing" / "r.json")
+    assert r.exit_code == 1 and "does not exist" in r.stderr
+    long_name = "x" * 250 + ".usda"  # a legal name; its partial name would be too long
+    r = _run("run", src, tgt, "-o", folder / long_name, "--frames", "0:2", "-q")
+    assert r.exit_code == 0, r.output
+    assert (folder / long_name).exists()
+    assert len(partial_path(folder / long_name).name) <= 255
+    lib = folder / "lib"
+    lib.mkdir()
+    shutil.copy(SOURCE, lib / "walk.usda")
+    r = _run("batch", lib, "--target", tgt, "--out-dir", folder / "new", "--summary", folder / "no" / "s.json")
+    assert r.exit_code == 1 and not (folder / "new").exists()
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        r = _run("batch", lib, "--target", tgt, "--out-dir", folder / "new2", "--scheduler", "tcp://127.0.0.1:1")
+        assert r.exit_code == 1 and not (folder / "new2").exists()
+
+
+def test_leftovers_of_a_killed_run_are_removed(work):
+    folder, src, tgt, before = work
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = folder / f".o.partial-{dead.pid}.usda"
+    stale.write_text("half")
+    alive = folder / f".o.partial-{os.getppid()}.usda"  # a running process: not ours to remove
+    alive.write_text("busy")
+    r = _run("run", src, tgt, "-o", folder / "o.usda", "--frames", "0:2", "-q")
+    assert r.exit_code == 0
+    assert not stale.exists() and alive.exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_leave_no_partial_file(tmp_path, sig):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for k in range(4):
+        shutil.copy(SOURCE, lib / f"clip_{k}.usda")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
+                             str(out), "--jobs", "1", "--format", "usda"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "CI": "1"}, cwd=ROOT)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (out.exists() and any(out.iterdir())):
+        time.sleep(0.01)  # until the first (partial) file appears
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode in (0, 128 + sig), err
+    assert "Traceback" not in err
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_usdz_packages_only_the_targets_own_files(tmp_path):
+    secret = tmp_path / "secret"
+    secret.mkdir()
+    (secret / "private.txt").write_text("do not ship")
+    asset = tmp_path / "asset"
+    asset.mkdir()
+    (asset / "tex.png").write_bytes(b"\x89PNG texture")
+    text = ROBOT.read_text()
+    shader = ('def Shader "Leak"\n{\n    asset inputs:a = @/etc/hostname@\n'
+              '    asset inputs:b = @../secret/private.txt@\n    asset inputs:c = @./tex.png@\n}\n')  # fmt: skip
+    tgt = asset / "robot.usda"
+    tgt.write_text(text + "\n" + shader)
+    out = tmp_path / "o.usdz"
+    with pytest.warns(PackagingWarning, match=r"o\.usdz: 2 asset path.*not packaged.*private\.txt"):
+        r = _run("run", SOURCE, tgt, "-o", out, "--frames", "0:2", "-q")
+    assert r.exit_code == 0, r.output
+    names = zipfile.ZipFile(out).namelist()
+    assert "tex.png" in names
+    assert not any("private" in n or "hostname" in n for n in names), names
+    assert b"do not ship" not in out.read_bytes()
