@@ -207,13 +207,12 @@ def load_config(path: str | os.PathLike) -> Config:
         InputFileError: the file is missing or unreadable.
         ConfigError: the file is not TOML (with the line), or it breaks a rule of version 1.
     """
+    from retarget.io.bvh import check_input_file
+
     p = Path(path)
-    if not p.exists():
-        raise InputFileError(p, "no such file")
-    if p.is_dir():
-        raise InputFileError(p, "is a folder, not a config file")
+    check_input_file(p, "config")
     try:
-        text = p.read_bytes().decode("utf-8")
+        text = p.read_bytes().decode("utf-8-sig")  # a byte-order mark is allowed
     except UnicodeDecodeError as exc:
         raise ConfigError(p, f"byte {exc.start}", "not UTF-8 text; a config is a UTF-8 TOML file") from None
     return parse_config(loads_toml(text, p), p)
@@ -223,6 +222,8 @@ def loads_toml(text: str, path: str | os.PathLike = "") -> dict:
     """Parse TOML text, turning a syntax error into a :class:`ConfigError` that names the line."""
     try:
         return tomllib.loads(text)
+    except RecursionError:
+        raise ConfigError(path, "(file)", "invalid TOML: nested too deeply") from None
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc)
         m = re.search(r"\s*\(at (?:line (\d+), column (\d+)|end of document)\)$", msg)

@@ -42,6 +42,8 @@ class Skeleton:
         meters_per_unit: the source file's units, for writing back.
         up_axis: the source file's up axis, ``"Y"`` or ``"Z"``.
         prim_path: the Skeleton prim's path in its file, if it came from one.
+        joint_names: the joints' own names when they differ from the last components of their paths (a BVH
+            name like ``mixamorig:Hips`` that is not a valid USD path element; UsdSkel's ``jointNames``).
     """
 
     joint_paths: tuple[str, ...]
@@ -52,6 +54,7 @@ class Skeleton:
     meters_per_unit: float = 1.0
     up_axis: str = "Y"
     prim_path: str = ""
+    joint_names: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         paths = tuple(str(p) for p in self.joint_paths)
@@ -81,6 +84,14 @@ class Skeleton:
         m.setflags(write=False)
         object.__setattr__(self, "skeleton_to_world", m)
         object.__setattr__(self, "up_axis", self.up_axis.upper())
+        if self.joint_names is not None:
+            names = tuple(str(x) for x in self.joint_names)
+            if len(names) != n:
+                raise SkeletonError(f"{n} joints but {len(names)} joint names")
+            object.__setattr__(self, "joint_names", None if names == self._path_names() else names)
+
+    def _path_names(self) -> tuple[str, ...]:
+        return tuple(p.rsplit("/", 1)[-1] for p in self.joint_paths)
 
     # --- names -------------------------------------------------------------------------------------------
     @property
@@ -89,8 +100,8 @@ class Skeleton:
 
     @cached_property
     def names(self) -> tuple[str, ...]:
-        """The last component of each joint path."""
-        return tuple(p.rsplit("/", 1)[-1] for p in self.joint_paths)
+        """Each joint's name: ``joint_names`` when given, else the last component of its path."""
+        return self.joint_names if self.joint_names is not None else self._path_names()
 
     def index(self, joint: str) -> int:
         """Index of a joint given by full path or by name (the name must be unique)."""

@@ -35,34 +35,46 @@ class _Joint:
     first_column: int
 
 
-def _tokens(text: str):
-    """Yield (line_number, token) for every whitespace-separated token (CRLF and tabs included)."""
-    for number, line in enumerate(text.splitlines(), start=1):
-        for tok in line.split():
-            yield number, tok
+MAX_ABS_VALUE = 1e9
+"""Largest magnitude a BVH offset or channel value may have (file units); beyond it, metres overflow."""
+USD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def usd_joint_name(name: str) -> str:
+    """``name`` made a valid USD path element: every other character becomes ``_``, a leading digit gets one."""
+    valid = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return valid if USD_NAME.fullmatch(valid) else f"_{valid}"
 
 
 class _Parser:
-    def __init__(self, path: Path, text: str) -> None:
+    """The HIERARCHY section, read line by line from an open file (never the whole file at once)."""
+
+    def __init__(self, path: Path, lines) -> None:
         self.path = path
-        self.toks = list(_tokens(text))
-        self.pos = 0
+        self.lines = lines
+        self.line = 0
+        self.pending: list[str] = []
 
     def fail(self, reason: str):
-        line = self.toks[min(self.pos, len(self.toks) - 1)][0] if self.toks else 1
-        raise InputError(self.path, f"line {line}: {reason}")
+        raise InputError(self.path, f"line {max(self.line, 1)}: {reason}")
+
+    def peek(self) -> str | None:
+        while not self.pending:
+            raw = next(self.lines, None)
+            if raw is None:
+                return None
+            self.line += 1
+            self.pending = raw.split()[::-1]
+        return self.pending[-1]
 
     def next(self, what: str) -> str:
-        if self.pos >= len(self.toks):
+        if self.peek() is None:
             self.fail(f"unexpected end of file, expected {what}")
-        tok = self.toks[self.pos][1]
-        self.pos += 1
-        return tok
+        return self.pending.pop()
 
     def expect(self, word: str) -> None:
         tok = self.next(repr(word))
         if tok != word:
-            self.pos -= 1
             self.fail(f"expected {word!r}, found {tok!r}")
 
     def number(self, what: str) -> float:
@@ -70,60 +82,35 @@ class _Parser:
         try:
             value = float(tok)
         except ValueError:
-            self.pos -= 1
             self.fail(f"expected a number for {what}, found {tok!r}")
         if not np.isfinite(value):
-            self.pos -= 1
             self.fail(f"{what} is not finite ({tok})")
+        if abs(value) > MAX_ABS_VALUE:
+            self.fail(f"{what} {tok} is beyond +-{MAX_ABS_VALUE:g}")
         return value
 
     def whole(self, what: str) -> int:
         tok = self.next(what)
         if not tok.isdigit():
-            self.pos -= 1
             self.fail(f"expected {what}, found {tok!r}")
         return int(tok)
 
     def hierarchy(self) -> tuple[list[_Joint], int]:
+        """Every joint, parents first; iterative, so any nesting depth reads."""
         self.expect("HIERARCHY")
-        joints: list[_Joint] = []
-        columns = 0
         tok = self.next("ROOT")
         if tok != "ROOT":
-            self.pos -= 1
             self.fail(f"expected ROOT, found {tok!r}")
-        columns = self.joint(joints, -1, columns)
-        while self.pos < len(self.toks) and self.toks[self.pos][1] == "ROOT":
-            self.fail("several ROOT hierarchies are not supported")
-        return joints, columns
-
-    def joint(self, joints: list[_Joint], parent: int, columns: int) -> int:
-        name = self.next("a joint name")
-        self.expect("{")
-        self.expect("OFFSET")
-        offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
-        self.expect("CHANNELS")
-        count = self.whole("a channel count")
-        channels = []
-        for _ in range(count):
-            ch = self.next("a channel name")
-            if ch not in _CHANNELS:
-                self.pos -= 1
-                self.fail(f"joint {name!r} declares {count} channels but {ch!r} is not a channel name")
-            channels.append(ch)
-        if len(set(channels)) != len(channels):
-            self.fail(f"joint {name!r} repeats a channel")
-        if any(j.name == name for j in joints):
-            self.fail(f"joint name {name!r} appears twice")
-        index = len(joints)
-        joints.append(_Joint(name, parent, offset, channels, columns))
-        columns += count
-        while True:
+        joints: list[_Joint] = []
+        columns = self.joint(joints, -1, 0)
+        stack = [len(joints) - 1]  # open joints
+        while stack:
             tok = self.next("JOINT, End Site or '}'")
             if tok == "}":
-                return columns
-            if tok == "JOINT":
-                columns = self.joint(joints, index, columns)
+                stack.pop()
+            elif tok == "JOINT":
+                columns = self.joint(joints, stack[-1], columns)
+                stack.append(len(joints) - 1)
             elif tok == "End":
                 self.expect("Site")
                 self.expect("{")
@@ -132,8 +119,34 @@ class _Parser:
                     self.number(f"End Site OFFSET {axis}")
                 self.expect("}")
             else:
-                self.pos -= 1
                 self.fail(f"expected JOINT, End Site or '}}', found {tok!r}")
+        if self.peek() == "ROOT":
+            self.fail("several ROOT hierarchies are not supported")
+        return joints, columns
+
+    def joint(self, joints: list[_Joint], parent: int, columns: int) -> int:
+        name = self.next("a joint name")
+        if name in ("{", "}"):
+            self.fail("a joint has no name")
+        self.expect("{")
+        self.expect("OFFSET")
+        offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
+        self.expect("CHANNELS")
+        count = self.whole("a channel count")
+        if count > len(_CHANNELS):
+            self.fail(f"joint {name!r} declares {count} channels; at most {len(_CHANNELS)} exist")
+        channels = []
+        for _ in range(count):
+            ch = self.next("a channel name")
+            if ch not in _CHANNELS:
+                self.fail(f"joint {name!r} declares {count} channels but {ch!r} is not a channel name")
+            channels.append(ch)
+        if len(set(channels)) != len(channels):
+            self.fail(f"joint {name!r} repeats a channel")
+        if any(j.name == name for j in joints):
+            self.fail(f"joint name {name!r} appears twice")
+        joints.append(_Joint(name, parent, offset, channels, columns))
+        return columns + count
 
 
 def read_bvh(
@@ -142,73 +155,117 @@ def read_bvh(
     """Read a BVH file.
 
     Args:
-        path: the ``.bvh`` file.
+        path: the ``.bvh`` file (a regular file; UTF-8, a byte-order mark allowed).
         meters_per_unit: metres per BVH unit; ``None`` guesses it from the skeleton's height.
         max_frames: read at most this many frames.
 
     Returns:
         An :class:`Animation` in metres, Y-up, time codes ``0..F-1`` at ``round(1 / Frame Time)`` per second
-        (the exact rate when it is not close to a whole number). End Sites are not joints.
+        (the exact rate when it is not close to a whole number). End Sites are not joints. Joint names that are
+        not valid USD path elements (``mixamorig:Hips``) get valid paths (``mixamorig_Hips``); the skeleton's
+        ``names`` keep the originals.
+
+    The file is read line by line: memory holds the motion as ``(F, C)`` float64 and one line at a time, which
+    is at most about the file's size.
     """
     p = Path(path)
-    if not p.exists():
-        raise InputError(p, "no such file")
-    if p.is_dir():
-        raise InputError(p, "is a folder, not a BVH file")
+    check_input_file(p, "BVH")
+    if meters_per_unit is not None and not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
+        raise InputError(p, f"meters per unit must be a positive finite number, got {meters_per_unit}")
     try:
-        text = p.read_text(encoding="utf-8", errors="replace")
+        with open(p, encoding="utf-8-sig", errors="replace", newline=None) as f:
+            lines = iter(f)
+            parser = _Parser(p, lines)
+            if parser.peek() != "HIERARCHY":
+                raise InputError(p, "not a BVH file (it does not start with HIERARCHY)")
+            joints, columns = parser.hierarchy()
+            parser.expect("MOTION")
+            parser.expect("Frames:")
+            frames = parser.whole("a whole frame count")
+            parser.expect("Frame")
+            parser.expect("Time:")
+            frame_time = parser.number("Frame Time")
+            if not 1e-6 <= frame_time <= 3600:
+                parser.fail(f"Frame Time must be positive, from 1e-06 to 3600 seconds, got {frame_time:g}")
+            if frames == 0:
+                raise InputError(p, "the MOTION section has 0 frames")
+            if columns == 0:
+                raise InputError(p, "no joint has channels: there is no motion to read")
+            size = os.fstat(f.fileno()).st_size
+            if frames * columns > size // 2 + 1:  # every value takes at least a digit and a separator
+                raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, the "
+                                    f"file is only {size} bytes")  # fmt: skip
+            keep = frames if max_frames is None else min(frames, max_frames)
+            motion = _read_motion(p, parser, lines, frames, columns, keep)
     except OSError as exc:
         raise InputError(p, exc.strerror or str(exc)) from None
-    parser = _Parser(p, text)
-    if not parser.toks or parser.toks[0][1] != "HIERARCHY":
-        raise InputError(p, "not a BVH file (it does not start with HIERARCHY)")
-    joints, columns = parser.hierarchy()
-    parser.expect("MOTION")
-    parser.expect("Frames:")
-    frames = parser.whole("a whole frame count")
-    parser.expect("Frame")
-    parser.expect("Time:")
-    frame_time = parser.number("Frame Time")
-    if frame_time <= 0:
-        parser.fail(f"Frame Time must be positive, got {frame_time}")
-    if frames == 0:
-        raise InputError(p, "the MOTION section has 0 frames")
-    values = [t for _, t in parser.toks[parser.pos :]]
-    expected = frames * columns
-    if len(values) < expected:
-        got_frames = len(values) / max(columns, 1)
-        raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, "
-                                f"found {got_frames:.4g} frames")  # fmt: skip
-    if len(values) > expected:
-        raise InputError(p, f"{len(values) - expected} values more than {frames} frames of {columns} "
-                                f"channels: a joint's channel count does not match the motion")  # fmt: skip
-    _check_line_widths(p, text, columns, frames, parser.toks[parser.pos][0] if values else 1)
-    try:
-        motion = np.array(values, dtype=np.float64).reshape(frames, columns)
-    except ValueError:
-        bad = next(v for v in values if not re.fullmatch(r"[-+0-9.eE]+|nan|inf", v, re.I))
-        raise InputError(p, f"motion holds a value that is not a number: {bad!r}") from None
-    if not np.all(np.isfinite(motion)):
-        frame = int(np.flatnonzero(~np.isfinite(motion).all(axis=1))[0])
-        raise InputError(p, f"motion frame {frame} holds NaN or infinite values")
-    if max_frames is not None:
-        motion = motion[:max_frames]
     return _animation(p, joints, motion, frame_time, meters_per_unit)
 
 
-def _check_line_widths(path: Path, text: str, columns: int, frames: int, first_line: int) -> None:
-    """Frames are one per line in every BVH writer; a line of another width means a wrong channel count.
+def check_input_file(p: Path, kind: str) -> None:
+    """Refuse what is not a readable regular file (a folder, a FIFO, a device such as /dev/zero)."""
+    import stat
 
-    ``first_line`` is the (1-based) line of the first motion value."""
-    lines = text.splitlines()
-    body = [ln for ln in lines[first_line - 1 :] if ln.strip()]
-    if len(body) != frames:
-        return  # values wrapped over lines: counted already as a whole
-    widths = np.fromiter((len(ln.split()) for ln in body), dtype=np.int64, count=len(body))
-    bad = np.flatnonzero(widths != columns)
-    if len(bad):
-        raise InputError(path, f"motion line for frame {bad[0]} has {widths[bad[0]]} values, the "
-                                   f"hierarchy declares {columns} channels")  # fmt: skip
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError(p, "no such file") from None
+    except OSError as exc:
+        raise InputError(p, exc.strerror or str(exc)) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(p, f"is a folder, not a {kind} file")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(p, f"is not a regular file (a pipe or a device?), not a {kind} file")
+    if not os.access(p, os.R_OK):
+        raise InputError(p, "permission denied")
+
+
+def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int) -> np.ndarray:
+    """The motion values, ``(keep, columns)``. A frame may wrap over several lines, but a line never holds
+    values of two frames: that is a joint whose channel count does not match the motion."""
+    motion = np.empty((keep, columns))
+    frame, filled = 0, 0
+    pending = parser.pending[::-1]
+    parser.pending = []
+    number = parser.line
+    while True:
+        if pending:
+            values, pending = pending, []
+        else:
+            raw = next(lines, None)
+            if raw is None:
+                break
+            number += 1
+            values = raw.split()
+            if not values:
+                continue
+        if frame >= frames:
+            raise InputError(p, f"line {number}: values after the {frames} frames declared: a joint's channel "
+                                f"count does not match the motion")  # fmt: skip
+        if filled + len(values) > columns:
+            raise InputError(p, f"line {number}: {filled + len(values) - columns} values more than the {columns} "
+                                f"channels the hierarchy declares, in frame {frame}: a joint's channel count does "
+                                f"not match the motion")  # fmt: skip
+        if frame < keep:
+            try:
+                row = np.array(values, dtype=np.float64)
+            except ValueError:
+                bad = next(v for v in values if not re.fullmatch(r"[-+0-9.eE]+|nan|inf", v, re.I))
+                raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
+            if not np.all(np.isfinite(row)):
+                raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
+            if np.any(np.abs(row) > MAX_ABS_VALUE):
+                raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond "
+                                    f"+-{MAX_ABS_VALUE:g}")  # fmt: skip
+            motion[frame, filled : filled + len(values)] = row
+        filled += len(values)
+        if filled == columns:
+            frame, filled = frame + 1, 0
+    if frame < frames:
+        got = frame + filled / columns
+        raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, found "
+                            f"{got:.4g} frames")  # fmt: skip
+    return motion
 
 
 def guess_meters_per_unit(height_units: float) -> float:
@@ -237,16 +294,32 @@ def _animation(path: Path, joints: list[_Joint], motion: np.ndarray, frame_time:
                 order += "".join(a for a in "XYZ" if a not in order)[: 3 - len(rot)]
                 angles = np.concatenate([angles, np.zeros((f, 3 - len(rot)))], axis=1)
             rots[:, k] = euler_to_quat(angles, order)
-    skel_units = Skeleton.from_offsets([j.name for j in joints], parents, offsets)
+    names = [j.name for j in joints]
+    valid = [usd_joint_name(nm) for nm in names]
+    skel_units = Skeleton.from_offsets(_unique_siblings(valid, parents), parents, offsets)
     if mpu is None:
         mpu = guess_meters_per_unit(_height(skel_units))
-    if not mpu > 0:
-        raise InputError(path, f"meters per unit must be positive, got {mpu}")
+    if not (np.isfinite(mpu) and mpu > 0):
+        raise InputError(path, f"meters per unit must be a positive finite number, got {mpu}")
     skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
-                        meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton")  # fmt: skip
+                        meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton",
+                        joint_names=tuple(names))  # fmt: skip
     rate = 1.0 / frame_time
     tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
     return Animation(skeleton, trans * mpu, rots, np.arange(f, dtype=np.float64), tcps)
+
+
+def _unique_siblings(names: list[str], parents: list[int]) -> list[str]:
+    """``names`` with a number added where two children of one joint would get the same path."""
+    seen: set[tuple[int, str]] = set()
+    out = []
+    for nm, p in zip(names, parents, strict=True):
+        unique, k = nm, 2
+        while (p, unique) in seen:
+            unique, k = f"{nm}_{k}", k + 1
+        seen.add((p, unique))
+        out.append(unique)
+    return out
 
 
 def _height(skeleton: Skeleton) -> float:

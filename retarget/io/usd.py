@@ -61,18 +61,42 @@ def _pxr():
     return Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 
+MAX_METRES = 1e6
+"""Largest distance (metres) a rest pose, an animation or a transform above a skeleton may hold."""
+MAX_TIME_CODES_PER_SECOND = 1e6
+
+
+def quiet_usd(fn):
+    """Run ``fn`` with USD's own diagnostics (the ``Warning: in SdfPath at line ...`` lines USD prints on
+    stderr) trapped and dropped: what matters reaches the user as this module's one-line errors. With
+    ``RETARGET_DEBUG=1`` they are printed as usual."""
+    import functools
+
+    @functools.wraps(fn)
+    def quiet(*args, **kwargs):
+        if os.environ.get("RETARGET_DEBUG", "").strip() not in ("", "0"):
+            return fn(*args, **kwargs)
+        _, _, Tf, *_ = _pxr()
+        with Tf.DiagnosticTrap() as trap:
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                trap.ClearWarnings()
+                trap.ClearStatuses()
+
+    return quiet
+
+
+@quiet_usd
 def open_stage(path: str | os.PathLike):
     """Open a USD stage, turning every failure into an :class:`InputError` naming the file."""
     _, _, Tf, Usd, *_ = _pxr()
+    from retarget.io.bvh import check_input_file
+
     p = Path(path)
-    if not p.exists():
-        raise InputError(p, "no such file")
-    if p.is_dir():
-        raise InputError(p, "is a folder, not a USD file")
+    check_input_file(p, "USD")
     if p.suffix.lower() not in USD_EXTENSIONS:
         raise InputError(p, f"not a USD file (expected one of {', '.join(USD_EXTENSIONS)})")
-    if not os.access(p, os.R_OK):
-        raise InputError(p, "permission denied")
     try:
         stage = Usd.Stage.Open(str(p), Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
@@ -160,6 +184,8 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
     if not joints:
         raise InputError(path, f"skeleton {skel_prim.GetPath()} has no joints")
     joints = [str(j) for j in joints]
+    where = f"skeleton {skel_prim.GetPath()}"
+    _check_joint_paths(path, where, joints)
     topo = UsdSkel.Topology([*joints])
     ok, why = topo.Validate()
     if not ok:
@@ -172,8 +198,14 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
         local = _matrices(rest)
     elif bind is not None and len(bind) == n:
         world = _matrices(bind)
+        if not np.all(np.isfinite(world)):
+            raise InputError(path, f"{where} bindTransforms hold NaN or infinite values")
         local = world.copy()
         has_parent = parents >= 0
+        dets = np.linalg.det(world[:, :3, :3])
+        if np.any(np.abs(dets) < 1e-12):
+            raise InputError(path, f"{where} bindTransforms of joint {joints[int(np.argmin(np.abs(dets)))]} "
+                                   f"is singular (scaled to nothing)")  # fmt: skip
         local[has_parent] = np.linalg.inv(world[parents[has_parent]]) @ world[has_parent]
     else:
         raise InputError(path, f"skeleton {skel_prim.GetPath()} has neither restTransforms nor "
@@ -185,9 +217,14 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
         raise InputError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
     mpu = info.meters_per_unit
     local = _metric(local, mpu)
+    if np.any(np.abs(local[:, :3, 3]) > MAX_METRES):
+        raise InputError(path, f"{where} rest pose places a joint more than {MAX_METRES:g} m away")
     xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
     to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], mpu)
+    _check_placement(path, where, to_world)
+    names = skel.GetJointNamesAttr().Get()
     return Skeleton(
+        joint_names=tuple(str(x) for x in names) if names is not None and len(names) == n else None,
         joint_paths=tuple(joints),
         parents=parents,
         rest_translations=local[:, :3, 3],
@@ -197,6 +234,43 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
         up_axis=info.up_axis,
         prim_path=str(skel_prim.GetPath()),
     )
+
+
+def _check_joint_paths(path: Path, where: str, joints: list[str]) -> None:
+    """Every joint a valid, relative USD path (``Hips/Spine``: no spaces, ``:`` or empty parts), none twice."""
+    _, Sdf, *_ = _pxr()
+    for j in joints:
+        if not j or j.startswith("/") or not Sdf.Path.IsValidPathString(j) or not Sdf.Path(j).IsPrimPath():
+            raise InputError(path, f"{where} has a joint {j!r} that is not a valid USD joint path "
+                                   f"(letters, digits and _ separated by /)")  # fmt: skip
+    if len(set(joints)) != len(joints):
+        twice = next(j for j in joints if joints.count(j) > 1)
+        raise InputError(path, f"{where} lists joint {twice!r} twice")
+
+
+def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
+    """The transform above a skeleton (prim transforms, units, up axis) must be finite, not degenerate, not a
+    mirror (which would swap left and right), and keep it within :data:`MAX_METRES`."""
+    if not np.all(np.isfinite(to_world)):
+        raise InputError(path, f"the transforms above {where} hold NaN or infinite values")
+    det = float(np.linalg.det(to_world[:3, :3]))
+    if abs(det) < 1e-12:
+        raise InputError(path, f"the transforms above {where} scale it to nothing (determinant {det:g})")
+    if det < 0:
+        raise InputError(path, f"the transforms above {where} mirror it (a negative scale); mirrored "
+                               f"skeletons are not supported: apply the mirror to the joints instead")  # fmt: skip
+    if np.any(np.abs(to_world[:3, 3]) > MAX_METRES) or abs(det) > MAX_METRES**3:
+        raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
+
+
+def _check_stage(path: Path, info: StageInfo) -> None:
+    """Stage metadata in range: metersPerUnit positive and finite, timeCodesPerSecond positive and sane."""
+    mpu, tcps = info.meters_per_unit, info.time_codes_per_second
+    if not (np.isfinite(mpu) and 1e-9 <= mpu <= MAX_METRES):
+        raise InputError(path, f"metersPerUnit must be a positive number from 1e-09 to {MAX_METRES:g}, got {mpu:g}")
+    if not (np.isfinite(tcps) and 0 < tcps <= MAX_TIME_CODES_PER_SECOND):
+        raise InputError(path, f"timeCodesPerSecond must be positive and at most {MAX_TIME_CODES_PER_SECOND:g}, "
+                               f"got {tcps:g}")  # fmt: skip
 
 
 def _topological_order(parents: np.ndarray) -> np.ndarray:
@@ -214,6 +288,9 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
     if not anim_joints:
         return None, ""
     anim_joints = [str(j) for j in anim_joints]
+    if len(set(anim_joints)) != len(anim_joints):
+        twice = next(j for j in anim_joints if anim_joints.count(j) > 1)
+        raise InputError(path, f"animation {anim_prim.GetPath()} lists joint {twice!r} twice")
     index = {p: i for i, p in enumerate(skeleton.joint_paths)}
     unknown = [j for j in anim_joints if j not in index]
     if unknown:
@@ -260,6 +337,10 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
             frame = int(np.flatnonzero(~np.isfinite(arr).all(axis=(1, 2)))[0])
             raise InputError(path, f"animation {anim_prim.GetPath()} {name} hold NaN or infinite "
                                        f"values (time {time_codes[frame]:g})")  # fmt: skip
+    if np.any(np.abs(trans) > MAX_METRES):
+        raise InputError(path, f"animation {anim_prim.GetPath()} moves a joint more than {MAX_METRES:g} m")
+    if np.any(np.abs(scales) > MAX_METRES) or np.any(np.abs(rots) > 1e150):
+        raise InputError(path, f"animation {anim_prim.GetPath()} holds scales or rotations out of range")
     norms = np.linalg.norm(rots, axis=-1)
     if np.any(norms < 1e-6):
         fk, jk = np.argwhere(norms < 1e-6)[0]
@@ -317,6 +398,7 @@ def _read_meshes(stage, skel_prim, skeleton: Skeleton) -> tuple[list[SkinnedMesh
     return meshes, paths
 
 
+@quiet_usd
 def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_units: bool = True) -> SkelAsset:
     """Read one skeleton, its bound animation (if any) and the meshes skinned to it.
 
@@ -328,17 +410,18 @@ def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_uni
     p = Path(path)
     stage = open_stage(p)
     info = stage_info(stage)
+    _check_stage(p, info)
     if warn_units:
         _warn_unauthored(p, info)
     skel_path = _choose_skeleton(stage, p, skeleton)
     prim = stage.GetPrimAtPath(skel_path)
     try:
         skel = _read_skeleton(stage, prim, p, info, info.start_time_code)
+        anim, anim_path = _read_animation(stage, prim, skel, p, info)
+    except InputError as exc:
+        raise exc.in_file(p) from None
     except RetargetError as exc:
-        if isinstance(exc, InputError):
-            raise
         raise InputError(p, str(exc)) from None
-    anim, anim_path = _read_animation(stage, prim, skel, p, info)
     meshes, mesh_paths = _read_meshes(stage, prim, skel)
     return SkelAsset(str(p), skel, anim, tuple(meshes), info, tuple(mesh_paths), anim_path)
 
@@ -468,6 +551,7 @@ def _skeleton_space_rest(skeleton: Skeleton) -> np.ndarray:
     return skeleton.rest_transforms(space="skeleton")
 
 
+@quiet_usd
 def write_asset(
     out: str | os.PathLike,
     skeleton: Skeleton,
@@ -533,6 +617,7 @@ def _author_mesh(stage, path: str, mesh: SkinnedMesh, skel_path, mpu: float) -> 
     b.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
 
+@quiet_usd
 def write_retargeted(
     out: str | os.PathLike,
     target_path: str | os.PathLike,
@@ -569,6 +654,7 @@ def write_retargeted(
     return out
 
 
+@quiet_usd
 def validate(path: str | os.PathLike) -> list[str]:
     """Errors reported by every registered ``UsdValidation`` validator (empty when the file is clean)."""
     from pxr import UsdValidation
