@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from retarget.errors import ConfigError, InputFileError
+from retarget.errors import ConfigError
 from retarget.skeleton import Skeleton
 
 VERSION = 1
