@@ -280,8 +280,9 @@ def _retarget(t: _Table) -> RetargetConfig:
     d = RetargetConfig()
     scale = t.get("scale", d.scale)
     if scale != "auto":
-        if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
-            raise ConfigError(t.path, t.key("scale"), f'expected "auto" or a positive number, got {_show(scale)}')
+        if isinstance(scale, bool) or not isinstance(scale, int | float) or not (1e-4 <= scale <= 1e4):
+            raise ConfigError(t.path, t.key("scale"), f'expected "auto" or a positive number, got {_show(scale)} '
+                                                      f"(from 0.0001 to 10000)")  # fmt: skip
         scale = float(scale)
     out = RetargetConfig(
         scale=scale,
@@ -315,7 +316,7 @@ def _effector(t: _Table) -> EffectorConfig:
         position_weight=t.number("position_weight", d.position_weight, 0.0, 1e6, "a weight"),
         orientation_weight=ow,
         depth_falloff=t.number("depth_falloff", d.depth_falloff, 0.0, 1.0, "a fraction"),
-        offset=t.vector("offset", d.offset),
+        offset=t.vector("offset", d.offset, -100.0, 100.0),
         name=t.string("name", d.name, allow_empty=True),
     )
     if out.position_weight == 0 and max(out.orientation_weights) == 0:
@@ -420,7 +421,7 @@ class _Table:
             raise ConfigError(self.path, self.key(name), f"{value:g} is out of range; allowed: {span} ({what})")
         return float(value)
 
-    def vector(self, name: str, default: Vec3 | None, low: float = -math.inf) -> Vec3:
+    def vector(self, name: str, default: Vec3 | None, low: float = -1e6, high: float = 1e6) -> Vec3:
         if name not in self.data:
             return default
         value = self.data[name]
@@ -428,8 +429,9 @@ class _Table:
         ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
         if not ok:
             raise ConfigError(self.path, self.key(name), f"expected three numbers [x, y, z], got {_show(value)}")
-        if any(v < low for v in value):
-            raise ConfigError(self.path, self.key(name), f"{_show(value)} is out of range; each number >= {low:g}")
+        if any(v < low or v > high for v in value):
+            raise ConfigError(self.path, self.key(name), f"{_show(value)} is out of range; each number >= {low:g} "
+                                                          f"and <= {high:g}")  # fmt: skip
         return tuple(float(v) for v in value)
 
     def finish(self, allowed: list[str]) -> None:
@@ -565,8 +567,8 @@ def _toml(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, int | float):
         return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, str):  # TOML forbids DEL (U+007F) raw in a string, unlike JSON
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml(v) for v in value) + "]"
     if isinstance(value, dict):

@@ -538,6 +538,10 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     rots = animation.rotations.astype(np.float32)
     scales = np.ones_like(animation.translations) if animation.scales is None else animation.scales
     scales = scales.astype(np.float16)
+    for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
+        if not np.all(np.isfinite(arr)):
+            raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
+                              f"floats); nothing written")  # fmt: skip
     with Sdf.ChangeBlock():
         for k, t in enumerate(animation.time_codes):
             tc = float(t)
@@ -545,6 +549,14 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
             ra.Set(Vt.QuatfArray.FromNumpy(rots[k]), tc)
             sa.Set(Vt.Vec3hArray.FromNumpy(scales[k]), tc)
     return anim
+
+
+def _named(out: Path, fn, *args):
+    """``fn(*args)``, its :class:`OutputError` prefixed with the output's name."""
+    try:
+        return fn(*args)
+    except OutputError as exc:
+        raise OutputError(f"{final_name(out)}: {exc}") from None
 
 
 def _skeleton_space_rest(skeleton: Skeleton) -> np.ndarray:
@@ -585,7 +597,7 @@ def write_asset(
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.swapaxes(rest_world, -1, -2).copy()))
     binding = UsdSkel.BindingAPI.Apply(skel.GetPrim())
     if animation is not None:
-        anim = _author_animation(stage, f"{skel_path}/Animation", animation, mpu)
+        anim = _named(out, _author_animation, stage, f"{skel_path}/Animation", animation, mpu)
         binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     for mesh in meshes:
         _author_mesh(stage, f"/{root_name}/{mesh.name}", mesh, skel.GetPath(), mpu)
@@ -648,7 +660,7 @@ def write_retargeted(
     anim_path = parent.AppendChild(anim_name)
     if stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
-    anim = _author_animation(stage, str(anim_path), animation, info.meters_per_unit)
+    anim = _named(out, _author_animation, stage, str(anim_path), animation, info.meters_per_unit)
     UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     _atomic_export(stage.GetRootLayer().Export, out, Path(target_path).parent)
     return out

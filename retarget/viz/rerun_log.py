@@ -805,7 +805,14 @@ def record_files(
     )
     if spawn:
         start_viewer()
-    _record(out, spawn, blueprint, title, lambda rec: _log_figures(rec, figures, show_axes))
+    try:
+        _record(out, spawn, blueprint, title, lambda rec: _log_figures(rec, figures, show_axes))
+    except (RuntimeError, ConnectionError, OSError) as exc:
+        if not spawn:
+            raise
+        reason = " ".join(str(exc).split())[:200]
+        raise RetargetError(f"could not show the files in the rerun viewer on 127.0.0.1:{VIEWER_PORT} ({reason}); "
+                            f"without a display, write a recording with --rrd") from None
     return out
 
 
