@@ -167,6 +167,8 @@ def main() -> None:
     import logging
 
     logging.getLogger("trimesh").setLevel(logging.ERROR)
+    if not (_debug() or "--debug" in sys.argv[1:2]):  # rerun logging a failed file sink: not one line
+        os.environ.setdefault("RUST_LOG", "off")
     warnings.formatwarning = lambda message, category, *args, **kw: f"warning: {message}\n"
     _handle_termination()
     try:

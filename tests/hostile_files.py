@@ -1,0 +1,70 @@
+"""Tiny real input files for the hostile tests: a BVH writer with any names, depth and header values, and a
+small UsdSkel clip (written with usd-core) whose text the tests edit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import small_skeleton, wavy_animation
+
+from retarget.io.usd import write_asset
+
+NAMES = ["Hips", "Spine", "Head", "LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"]
+PARENTS = [-1, 0, 1, 0, 3, 0, 5]
+OFFSETS = ["0 0 0", "0 10 0", "0 10 0", "8 -2 0", "0 -40 0", "-8 -2 0", "0 -40 0"]
+
+
+def bvh_text(names=NAMES, parents=PARENTS, offsets=OFFSETS, frames: int = 3, frame_time: str = "0.0333333",
+             frames_field: str | None = None, motion: list[str] | None = None) -> str:  # fmt: skip
+    """A BVH of a tree (``parents`` before children), 6 channels on the root and 3 on every other joint."""
+    kids: dict[int, list[int]] = {}
+    for j, p in enumerate(parents):
+        kids.setdefault(p, []).append(j)
+    out = ["HIERARCHY"]
+    stack: list[tuple[int, bool]] = [(kids[-1][0], False)]
+    while stack:
+        j, closing = stack.pop()
+        pad = "  " * _depth(j, parents)
+        if closing:
+            out.append(f"{pad}}}")
+            continue
+        kind = "ROOT" if parents[j] < 0 else "JOINT"
+        chans = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if parents[j] < 0 else (
+            "3 Zrotation Xrotation Yrotation")  # fmt: skip
+        out += [f"{pad}{kind} {names[j]}", f"{pad}{{", f"{pad}  OFFSET {offsets[j]}", f"{pad}  CHANNELS {chans}"]
+        if j not in kids:
+            out += [f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 5 0", f"{pad}  }}"]
+        stack.append((j, True))
+        for k in reversed(kids.get(j, [])):
+            stack.append((k, False))
+    columns = 6 + 3 * (len(names) - 1)
+    if motion is None:
+        motion = [" ".join(["0", "90", "0"] + [str(5 * f)] * (columns - 3)) for f in range(frames)]
+    out += ["MOTION", f"Frames: {frames if frames_field is None else frames_field}", f"Frame Time: {frame_time}"]
+    return "\n".join(out + motion) + "\n"
+
+
+def _depth(j: int, parents) -> int:
+    d = 0
+    while parents[j] >= 0:
+        j, d = parents[j], d + 1
+    return d
+
+
+def chain_bvh(depth: int, frames: int = 2) -> str:
+    """A single chain ``depth`` joints deep."""
+    names = ["Hips"] + [f"J{k}" for k in range(1, depth)]
+    return bvh_text(names, list(range(-1, depth - 1)), ["0 0 0"] + ["0 1 0"] * (depth - 1), frames=frames)
+
+
+def usd_clip(path: Path, frames: int = 3) -> Path:
+    """A 7-joint humanoid-ish clip as ``.usda`` (metres, Y-up, 30 time codes per second)."""
+    skel = small_skeleton()
+    return write_asset(path, skel, wavy_animation(skel, frames=frames))
+
+
+def edited(path: Path, out: Path, old: str, new: str) -> Path:
+    text = path.read_text()
+    assert old in text, old
+    out.write_text(text.replace(old, new, 1))
+    return out

@@ -1,0 +1,351 @@
+"""Issue 16, items 5-11, 13, 15-17, 19 (1-4, 12 and 14 are in test_outputs.py): the CLI as a user runs it, on
+real files. Each test fails without its fix."""
+
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLE_DATA
+from hostile_files import NAMES, bvh_text, chain_bvh, edited, usd_clip
+
+from cli.main import cli
+from retarget.io import usd
+
+ROBOT = SAMPLE_DATA / "target_robot.usda"
+SOURCE = SAMPLE_DATA / "source_walk.usda"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "cli", *map(str, args)], capture_output=True, text=True,
+                          env={**os.environ, "CI": "1"}, cwd=ROOT, **kw)  # fmt: skip
+
+
+def _refused(result, path, *words):
+    """Exit 1, one line on stderr naming ``path`` and every one of ``words``."""
+    err = result.stderr
+    lines = err.strip().splitlines()
+    assert result.exit_code == 1, (result.exit_code, err)
+    assert len(lines) == 1, err
+    assert str(path) in lines[0], err
+    for w in words:
+        assert w in lines[0], err
+
+
+def test_5_mixamo_names_keep_their_hierarchy(tmp_path):
+    bvh = tmp_path / "mixamo.bvh"
+    bvh.write_text(bvh_text(names=[f"mixamorig:{n}" for n in NAMES]))
+    out = tmp_path / "mixamo.usda"
+    proc = _cli("convert", bvh, out)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr  # no USD warnings either
+    skel = usd.read_skeleton(out)
+    assert (skel.parents < 0).sum() == 1
+    assert skel.names[0] == "mixamorig:Hips" and skel.joint_paths[1] == "mixamorig_Hips/mixamorig_Spine"
+    assert skel.index("mixamorig:LeftLeg") == 4  # the original names map
+    r = _run("run", bvh, ROBOT, "-o", tmp_path / "o.usda", "-q")
+    assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ("metersPerUnit = 1", "metersPerUnit = 0", ["metersPerUnit"]),
+        ("metersPerUnit = 1", "metersPerUnit = -0.01", ["metersPerUnit"]),
+        (
+            'def SkelRoot "Root"\n{',
+            'def SkelRoot "Root"\n{\n    double3 xformOp:scale = (0, 0, 0)\n'
+            '    uniform token[] xformOpOrder = ["xformOp:scale"]',
+            ["scale it to nothing"],
+        ),
+        (
+            'def SkelRoot "Root"\n{',
+            'def SkelRoot "Root"\n{\n    double3 xformOp:scale = (-1, 1, 1)\n'
+            '    uniform token[] xformOpOrder = ["xformOp:scale"]',
+            ["mirror"],
+        ),
+        (
+            'def SkelRoot "Root"\n{',
+            'def SkelRoot "Root"\n{\n    double3 xformOp:translate = (nan, 0, 0)\n'
+            '    uniform token[] xformOpOrder = ["xformOp:translate"]',
+            ["NaN"],
+        ),
+    ],
+)
+def test_6_19_degenerate_units_and_transforms(tmp_path, old, new, words):
+    clip = edited(usd_clip(tmp_path / "ok.usda"), tmp_path / "bad.usda", old, new)
+    _refused(_run("inspect", clip), clip, *words)
+    _refused(_run("run", clip, ROBOT, "-o", tmp_path / "o.usda"), clip, *words)
+    assert not (tmp_path / "o.usda").exists()
+
+
+def test_7_an_animation_listing_a_joint_twice(tmp_path):
+    ok = usd_clip(tmp_path / "ok.usda")
+    text = ok.read_text()
+    anim_joints = text[text.index("def SkelAnimation") :].split("uniform token[] joints = ", 1)[1].split("\n", 1)[0]
+    twice = anim_joints.replace('"Hips/Spine"', '"Hips/Spine/Head"', 1)
+    clip = edited(ok, tmp_path / "bad.usda", anim_joints, twice)
+    clip.write_text(
+        clip.read_text().replace('"Hips/Spine/Head", "Hips/Spine/Head"', '"Hips/Spine/Head", "Hips/Spine/Head"')
+    )
+    _refused(_run("inspect", clip), clip, "twice")
+
+
+def test_8_huge_values_never_reach_an_output(tmp_path):
+    bvh = tmp_path / "huge.bvh"
+    text = bvh_text()
+    lines = text.splitlines()
+    lines[-1] = "1e308 " + lines[-1].split(" ", 1)[1]
+    bvh.write_text("\n".join(lines) + "\n")
+    _refused(_run("convert", bvh, tmp_path / "o.usda"), bvh, "beyond")
+    cfg = tmp_path / "c.toml"
+    assert _run("map", SOURCE, ROBOT, "-o", cfg).exit_code == 0
+    for old, new in (('scale = "auto"', "scale = 1e300"), ("offset = [0.0, 0.0, 0.0]", "offset = [1e300, 0, 0]")):
+        bad = edited(cfg, tmp_path / "bad.toml", old, new)
+        _refused(_run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", bad), bad, "out of range" if "offset"
+                 in new else "positive number")  # fmt: skip
+    big = edited(usd_clip(tmp_path / "ok.usda"), tmp_path / "big.usda", "metersPerUnit = 1", "metersPerUnit = 3e38")
+    _refused(_run("run", big, ROBOT, "-o", tmp_path / "o.usda"), big, "metersPerUnit")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "big.usda", "c.toml", "huge.bvh", "ok.usda"]
+
+
+def test_9_a_line_too_long_then_one_too_short(tmp_path):
+    columns = 6 + 3 * (len(NAMES) - 1)
+    motion = [" ".join(["0"] * (columns // 2)), " ".join(["0"] * (columns - columns // 2))]  # frame 0 wraps
+    motion += [" ".join(["1"] * (columns + 1)), " ".join(["2"] * (columns - 1))]
+    bvh = tmp_path / "shift.bvh"
+    bvh.write_text(bvh_text(frames=3, motion=motion))
+    _refused(_run("inspect", bvh), bvh, "line", "values more than")
+
+
+def test_10_a_clip_that_raises_anything_is_isolated(tmp_path, monkeypatch):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    shutil.copy(SOURCE, lib / "good.usda")
+    (lib / "bad.bvh").write_text(bvh_text())
+    import retarget.io.bvh as bvh_module
+
+    def stop(*a, **k):
+        raise StopIteration
+
+    monkeypatch.setattr(bvh_module, "read_bvh", stop)
+    r = _run("batch", lib, "--target", ROBOT, "--out-dir", tmp_path / "out", "--jobs", "1")
+    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert "1 retargeted, 0 skipped, 1 failed" in r.stdout
+    assert "bad.bvh" in r.stderr and "StopIteration" in r.stderr
+    assert (tmp_path / "out" / "summary.json").exists() and (tmp_path / "out" / "good.usdc").exists()
+
+
+def _descendants(pid: int) -> set[int]:
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    out, todo = set(), [pid]
+    while todo:
+        for k in kids.get(todo.pop(), []):
+            out.add(k)
+            todo.append(k)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_11_workers_die_with_a_killed_batch(tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for k in range(8):
+        shutil.copy(SOURCE, lib / f"clip_{k}.usda")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
+                             str(out), "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "CI": "1"}, cwd=ROOT)  # fmt: skip
+    deadline = time.monotonic() + 120
+    family: set[int] = set()
+    while time.monotonic() < deadline and len(family) < 3:  # forkserver, resource tracker, workers
+        family = _descendants(proc.pid)
+        time.sleep(0.2)
+    assert len(family) >= 3, family
+    time.sleep(1.0)
+    family |= _descendants(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_alive(p) for p in family):
+        time.sleep(0.2)
+    assert not [p for p in family if _alive(p)]
+    written = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    time.sleep(1.5)
+    assert (sorted(p.name for p in out.iterdir()) if out.exists() else []) == written  # nothing written after
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    yield mnt
+    subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_13_a_full_disk_during_the_recording(tmp_path, tiny_disk):
+    proc = _cli("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "--rrd", tiny_disk / "r.rrd", "--frames", "0:60")
+    assert proc.returncode == 1, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "r.rrd" in proc.stderr and "Traceback" not in proc.stderr
+    assert os.listdir(tiny_disk) == [] and not (tmp_path / "o.usda").exists()
+
+
+@pytest.mark.parametrize(
+    ("case", "words"),
+    [
+        ("space in a joint", ["not a valid USD joint path"]),
+        ("empty joint", ["not a valid USD joint path"]),
+        ("singular bind", ["singular"]),
+        ("tcps 1e300", ["timeCodesPerSecond"]),
+        ("tcps -30 usdc", ["timeCodesPerSecond"]),
+    ],
+)
+def test_15_19_usd_refusals_are_one_line(tmp_path, case, words):
+    ok = usd_clip(tmp_path / "ok.usda")
+    bad = tmp_path / "bad.usda"
+    if case == "space in a joint":
+        edited(ok, bad, '"Hips/Spine/Head"', '"Hips/Spine/Big Head"')
+    elif case == "empty joint":
+        edited(ok, bad, '"Hips/Spine/Head"', '""')
+    elif case == "singular bind":
+        text = ok.read_text().replace("uniform matrix4d[] restTransforms", "uniform matrix4d[] unusedRest")
+        bad.write_text(text.replace("bindTransforms = [( (0.98071734039593, -0.13209016944237542, -0.14403362587749494"
+                                    ", 0)", "bindTransforms = [( (0, 0, 0, 0)", 1))  # fmt: skip
+    elif case == "tcps 1e300":
+        edited(ok, bad, "timeCodesPerSecond = 30", "timeCodesPerSecond = 1e300")
+    else:
+        src = edited(ok, tmp_path / "neg.usda", "timeCodesPerSecond = 30", "timeCodesPerSecond = -30")
+        bad = tmp_path / "bad.usdc"
+        from pxr import Sdf
+
+        Sdf.Layer.FindOrOpen(str(src)).Export(str(bad))
+    proc = _cli("inspect", bad)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0] and all(w in lines[0] for w in words), proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("text", "code", "words"),
+    [
+        (chain_bvh(1500), 0, []),
+        (bvh_text(frame_time="1e-300"), 1, ["Frame Time"]),
+        (bvh_text(frame_time="1e300"), 1, ["Frame Time"]),
+        ("\ufeff" + bvh_text(), 0, []),
+        (bvh_text(names=["Hips", "Spi/ne", *NAMES[2:]]), 0, []),
+    ],
+)
+def test_15_19_bvh_headers(tmp_path, text, code, words):
+    bvh = tmp_path / "clip.bvh"
+    bvh.write_text(text, encoding="utf-8")
+    proc = _cli("convert", bvh, tmp_path / "o.usda")
+    assert proc.returncode == code and "Traceback" not in proc.stderr, proc.stderr
+    if code:
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and str(bvh) in lines[0] and all(w in lines[0] for w in words), proc.stderr
+    else:
+        assert proc.stderr == ""
+
+
+def test_15_19_meters_per_unit_and_toml(tmp_path):
+    bvh = tmp_path / "clip.bvh"
+    bvh.write_text(bvh_text())
+    _refused(_run("convert", bvh, tmp_path / "o.usda", "--meters-per-unit", "inf"), bvh, "meters per unit")
+    deep = tmp_path / "deep.toml"
+    deep.write_text("version = 1\nx = " + "[" * 5000 + "]" * 5000 + "\n")
+    _refused(_run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", deep), deep, "nested too deeply")
+    cfg = tmp_path / "bom.toml"
+    assert _run("map", SOURCE, ROBOT, "-o", cfg).exit_code == 0
+    cfg.write_bytes(b"\xef\xbb\xbf" + cfg.read_bytes())
+    assert _run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", cfg, "--frames", "0:2", "-q").exit_code == 0
+
+
+def test_19_map_writes_a_config_run_accepts_with_odd_names(tmp_path):
+    bvh = tmp_path / "odd.bvh"
+    bvh.write_text(bvh_text(names=["Hips", "Spine\x7f", *NAMES[2:]]))
+    cfg = tmp_path / "odd.toml"
+    assert _run("map", bvh, ROBOT, "-o", cfg).exit_code == 0
+    r = _run("run", bvh, ROBOT, "-o", tmp_path / "o.usda", "-c", cfg, "-q")
+    assert r.exit_code == 0, r.output
+
+
+def test_16_batch_names_stay_inside_the_out_dir_and_resume(tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    usd_clip(lib / "walk.usda")
+    from pxr import Sdf
+
+    Sdf.Layer.FindOrOpen(str(lib / "walk.usda")).Export(str(lib / "walk.usdc"))
+    out = lib / "out"  # inside the source folder
+    r = _run("batch", lib, "--target", ROBOT, "--out-dir", out, "--jobs", "1", "-q")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["summary.csv", "summary.json", "walk_usda.usdc", "walk_usdc.usdc"]
+    r = _run("batch", lib, "--target", ROBOT, "--out-dir", out, "--jobs", "1", "--skip-existing", "-q")
+    assert r.exit_code == 0 and "0 retargeted, 2 skipped, 0 failed" in r.stdout, r.output
+    assert not list(Path("/").glob("__*walk*"))
+
+
+def test_17_non_regular_files_are_refused(tmp_path):
+    fifo = tmp_path / "pipe.bvh"
+    os.mkfifo(fifo)
+    zero = tmp_path / "zero.bvh"
+    zero.symlink_to("/dev/zero")
+    for bad in (fifo, zero, tmp_path):
+        proc = _cli("inspect", bad, timeout=60)
+        assert proc.returncode == 1 and str(bad) in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def _peak_rss_kib(code: str) -> int:
+    proc = subprocess.run([sys.executable, "-c", code + "\nimport resource\n"
+                           "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
+                          capture_output=True, text=True, cwd=ROOT, check=True)  # fmt: skip
+    return int(proc.stdout.split()[-1])
+
+
+def test_17_bvh_memory_is_bounded(tmp_path):
+    """Reading a BVH needs at most 3x its size beyond what the reader needs for a tiny file."""
+    assert resource.RUSAGE_SELF is not None
+    frames = 12000
+    text = bvh_text(frames=1).rsplit("MOTION", 1)[0]
+    columns = 6 + 3 * (len(NAMES) - 1)
+    row = " ".join(f"{(k * 7.123456) % 180:.6f}" for k in range(columns))
+    big = tmp_path / "big.bvh"
+    with open(big, "w") as f:
+        f.write(text + f"MOTION\nFrames: {frames * 8}\nFrame Time: 0.008333\n")
+        for _ in range(frames * 8):
+            f.write(row + "\n")
+    small = tmp_path / "small.bvh"
+    small.write_text(bvh_text())
+    read = "from retarget.io.bvh import read_bvh\nread_bvh({!r})"
+    base = _peak_rss_kib(read.format(str(small)))
+    peak = _peak_rss_kib(read.format(str(big)))
+    size_kib = big.stat().st_size / 1024
+    assert size_kib > 15000
+    assert peak - base <= 3 * size_kib, (peak, base, size_kib)
