@@ -811,8 +811,10 @@ def record_files(
         if not spawn:
             raise
         reason = " ".join(str(exc).split())[:200]
-        raise RetargetError(f"could not show the files in the rerun viewer on 127.0.0.1:{VIEWER_PORT} ({reason}); "
-                            f"without a display, write a recording with --rrd") from None
+        raise RetargetError(
+            f"could not show the files in the rerun viewer on 127.0.0.1:{VIEWER_PORT} ({reason}); "
+            f"without a display, write a recording with --rrd"
+        ) from None
     return out
 
 
