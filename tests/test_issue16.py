@@ -92,13 +92,11 @@ def test_6_19_degenerate_units_and_transforms(tmp_path, old, new, words):
 def test_7_an_animation_listing_a_joint_twice(tmp_path):
     ok = usd_clip(tmp_path / "ok.usda")
     text = ok.read_text()
-    anim_joints = text[text.index("def SkelAnimation") :].split("uniform token[] joints = ", 1)[1].split("\n", 1)[0]
-    twice = anim_joints.replace('"Hips/Spine"', '"Hips/Spine/Head"', 1)
-    clip = edited(ok, tmp_path / "bad.usda", anim_joints, twice)
-    clip.write_text(
-        clip.read_text().replace('"Hips/Spine/Head", "Hips/Spine/Head"', '"Hips/Spine/Head", "Hips/Spine/Head"')
-    )
-    _refused(_run("inspect", clip), clip, "twice")
+    at = text.index("def SkelAnimation")
+    anim = text[at:].replace('"Hips/Spine", ', '"Hips/Spine/Head", ', 1)
+    clip = tmp_path / "bad.usda"
+    clip.write_text(text[:at] + anim)
+    _refused(_run("inspect", clip), clip, "animation", "lists joint 'Hips/Spine/Head' twice")
 
 
 def test_8_huge_values_never_reach_an_output(tmp_path):
