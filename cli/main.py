@@ -170,9 +170,14 @@ def main() -> None:
     if not (_debug() or "--debug" in sys.argv[1:2]):  # rerun logging a failed file sink: not one line
         os.environ.setdefault("RUST_LOG", "off")
     warnings.formatwarning = lambda message, category, *args, **kw: f"warning: {message}\n"
+    held: list[str] = []
+    if not _debug():  # warnings are shown once the command succeeded: a refusal stays one line
+        warnings.showwarning = lambda message, *args, **kw: held.append(f"warning: {message}")
     _handle_termination()
     try:
         code = cli.main(prog_name="retarget", standalone_mode=False)
+        for line in dict.fromkeys(held) if code in (0, None) else ():
+            click.echo(line, err=True)
     except click.exceptions.Abort as exc:
         term = exc.__cause__ or exc.__context__
         if isinstance(term, Terminated):

@@ -107,12 +107,20 @@ def open_stage(path: str | os.PathLike):
 
 
 def _tf_reason(exc: Exception) -> str:
-    """The quoted message of the first error in a Tf.ErrorException, without USD's source locations."""
+    """The message of the most telling error in a Tf.ErrorException, without USD's source locations: the
+    parser's (``file:line:column: invalid value for field ...``) when there is one, else the first."""
     import re
 
-    quoted = re.findall(r": '(.*?)'\s*$", str(exc), flags=re.M)
-    reason = quoted[0] if quoted else str(exc).strip().splitlines()[-1]
-    return re.sub(r"\s+", " ", reason)[:200]
+    messages = []
+    for part in re.split(r"\n\s*Error in ", str(exc)):
+        m = re.search(r" : '(.*)'\s*$", part, flags=re.S)
+        if m:
+            messages.append(" ".join(m.group(1).split()))
+    if not messages:
+        return " ".join(str(exc).split())[:200]
+    located = [m for m in messages if re.search(r":\d+:\d+: ", m)]
+    reason = (located or messages)[0]
+    return re.sub(r"^.*?:(\d+):(\d+): ", r"line \1, column \2: ", reason)[:200]
 
 
 def stage_info(stage) -> StageInfo:
@@ -253,6 +261,8 @@ def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
     mirror (which would swap left and right), and keep it within :data:`MAX_METRES`."""
     if not np.all(np.isfinite(to_world)):
         raise InputError(path, f"the transforms above {where} hold NaN or infinite values")
+    if np.any(np.abs(to_world) > MAX_METRES):
+        raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
     det = float(np.linalg.det(to_world[:3, :3]))
     if abs(det) < 1e-12:
         raise InputError(path, f"the transforms above {where} scale it to nothing (determinant {det:g})")
