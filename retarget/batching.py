@@ -277,7 +277,7 @@ def batch(
     started = time.perf_counter()
     out = Path(out_dir)
     if scheduler is not None:
-        _dask()  # refuse before touching anything
+        _dask()  # refuse at once without Dask
     if os.path.lexists(out) and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
     clips = find_clips(sources, exclude=out)
@@ -309,6 +309,7 @@ def batch(
         for src in inputs:
             if same_file(src, dst):
                 raise OutputError(f"{dst}: refusing to overwrite an input file ({src})")
+    client = None if scheduler is None else _dask_client(scheduler)  # connected before anything is written
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
         raise OutputError(f"{out}: folder is not writable")
@@ -331,8 +332,8 @@ def batch(
         else:
             todo.append(k)
     args = {k: (str(clips[k]), str(outputs[k]), target, config, force) for k in todo}
-    if scheduler is not None:
-        _run_dask(scheduler, args, finish)
+    if client is not None:
+        _run_dask(client, args, finish)
     elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:
         for k in todo:
             finish(k, retarget_clip(*args[k]))
@@ -451,12 +452,17 @@ def _dask():
     return distributed
 
 
-def _run_dask(address: str, args: dict, finish) -> None:
+def _dask_client(address: str):
+    """A Dask client connected to the scheduler at ``address``, or a :class:`RetargetError` saying why not."""
     distributed = _dask()
     try:
-        client = distributed.Client(address, timeout="10s")
+        return distributed.Client(address, timeout="10s")
     except (OSError, TimeoutError) as exc:
         raise RetargetError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+
+
+def _run_dask(client, args: dict, finish) -> None:
+    distributed = _dask()
     with client:
         futures = {client.submit(retarget_clip, *a, pure=False): k for k, a in args.items()}
         for fut in distributed.as_completed(futures):

@@ -169,11 +169,8 @@ def test_checks_come_before_any_work(work):
     shutil.copy(SOURCE, lib / "walk.usda")
     r = _run("batch", lib, "--target", tgt, "--out-dir", folder / "new", "--summary", folder / "no" / "s.json")
     assert r.exit_code == 1 and not (folder / "new").exists()
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        r = _run("batch", lib, "--target", tgt, "--out-dir", folder / "new2", "--scheduler", "tcp://127.0.0.1:1")
-        assert r.exit_code == 1 and not (folder / "new2").exists()
+    r = _run("batch", lib, "--target", tgt, "--out-dir", folder / "new2", "--scheduler", "tcp://127.0.0.1:1")
+    assert r.exit_code == 1 and not (folder / "new2").exists()  # no Dask, or no scheduler there
 
 
 def test_leftovers_of_a_killed_run_are_removed(work):
