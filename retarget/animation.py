@@ -43,14 +43,18 @@ class Animation:
         tc = np.asarray(self.time_codes, dtype=np.float64).reshape(-1)
         if len(tc) != len(t):
             raise InputError(f"{len(t)} frames but {len(tc)} time codes")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r))):
+        finite = np.isfinite(t.sum()) and np.isfinite(r.sum())  # cheap; a huge sum falls back to the exact test
+        if not finite and not (np.all(np.isfinite(t)) and np.all(np.isfinite(r))):
             bad = np.flatnonzero(~(np.isfinite(t).all(axis=(1, 2)) & np.isfinite(r).all(axis=(1, 2))))
             raise InputError(f"the animation holds NaN or infinite values (first at frame {bad[0]})")
-        norms = np.linalg.norm(r, axis=-1)
+        norms = np.einsum("...i,...i->...", r, r)  # no (F, J, 4) temporary
+        np.sqrt(norms, out=norms)
         if np.any(norms < 1e-6):
             f, k = np.argwhere(norms < 1e-6)[0]
             raise InputError(f"zero quaternion at frame {f}, joint {self.skeleton.joint_paths[k]!r}")
-        r = r / norms[..., None]
+        norms -= 1.0
+        if np.abs(norms, out=norms).max() > 1e-12:  # not unit already (a unit clip is not copied)
+            r = r / np.sqrt(np.einsum("...i,...i->...", r, r))[..., None]
         if not self.time_codes_per_second > 0:
             raise InputError(f"timeCodesPerSecond must be positive, got {self.time_codes_per_second}")
         object.__setattr__(self, "translations", t)

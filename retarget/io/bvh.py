@@ -165,8 +165,8 @@ def read_bvh(
         not valid USD path elements (``mixamorig:Hips``) get valid paths (``mixamorig_Hips``); the skeleton's
         ``names`` keep the originals.
 
-    The file is read line by line: memory holds the motion as ``(F, C)`` float64 and one line at a time, which
-    is at most about the file's size.
+    The file is read line by line and the motion turned into the animation a chunk of frames at a time: memory
+    holds the animation (``(F, J, 7)`` float64) and :data:`MOTION_CHUNK` rows, never the text or its tokens.
     """
     p = Path(path)
     check_input_file(p, "BVH")
@@ -196,10 +196,11 @@ def read_bvh(
                 raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, the "
                                     f"file is only {size} bytes")  # fmt: skip
             keep = frames if max_frames is None else min(frames, max_frames)
-            motion = _read_motion(p, parser, lines, frames, columns, keep)
+            clip = _Clip(joints, keep)
+            _read_motion(p, parser, lines, frames, columns, keep, clip.fill)
     except OSError as exc:
         raise InputError(p, exc.strerror or str(exc)) from None
-    return _animation(p, joints, motion, frame_time, meters_per_unit)
+    return clip.finish(p, frame_time, meters_per_unit)
 
 
 def check_input_file(p: Path, kind: str) -> None:
@@ -220,10 +221,15 @@ def check_input_file(p: Path, kind: str) -> None:
         raise InputError(p, "permission denied")
 
 
-def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int) -> np.ndarray:
-    """The motion values, ``(keep, columns)``. A frame may wrap over several lines, but a line never holds
-    values of two frames: that is a joint whose channel count does not match the motion."""
-    motion = np.empty((keep, columns))
+MOTION_CHUNK = 1024
+"""Frames of motion rows held at once while reading."""
+
+
+def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int, fill) -> None:
+    """Read the motion and pass it on as ``fill(rows, first_frame)``, ``rows`` ``(m, columns)`` for at most
+    :data:`MOTION_CHUNK` frames at a time, for the first ``keep`` frames. A frame may wrap over several lines,
+    but a line never holds values of two frames: that is a joint whose channel count does not match."""
+    motion = np.empty((min(keep, MOTION_CHUNK), columns))
     frame, filled = 0, 0
     pending = parser.pending[::-1]
     parser.pending = []
@@ -257,15 +263,17 @@ def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, kee
             if np.any(np.abs(row) > MAX_ABS_VALUE):
                 raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond "
                                     f"+-{MAX_ABS_VALUE:g}")  # fmt: skip
-            motion[frame, filled : filled + len(values)] = row
+            motion[frame % MOTION_CHUNK, filled : filled + len(values)] = row
         filled += len(values)
         if filled == columns:
             frame, filled = frame + 1, 0
+            if frame <= keep and (frame % MOTION_CHUNK == 0 or frame == keep):
+                rows = (frame - 1) % MOTION_CHUNK + 1
+                fill(motion[:rows], frame - rows)
     if frame < frames:
         got = frame + filled / columns
         raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, found "
                             f"{got:.4g} frames")  # fmt: skip
-    return motion
 
 
 def guess_meters_per_unit(height_units: float) -> float:
@@ -275,38 +283,51 @@ def guess_meters_per_unit(height_units: float) -> float:
     return min(COMMON_UNITS.values(), key=lambda m: abs(np.log(height_units * m / 1.7)))
 
 
-def _animation(path: Path, joints: list[_Joint], motion: np.ndarray, frame_time: float, mpu: float | None):
-    n, f = len(joints), len(motion)
-    parents = [j.parent for j in joints]
-    offsets = np.stack([j.offset for j in joints])
-    trans = np.broadcast_to(offsets, (f, n, 3)).copy()
-    rots = quat_identity((f, n))
-    for k, j in enumerate(joints):
-        pos = [c for c in j.channels if c.endswith("position")]
-        for c in pos:
-            trans[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
-        rot = [c for c in j.channels if c.endswith("rotation")]
-        if rot:
-            order = "".join(c[0] for c in rot)
-            cols = [j.first_column + j.channels.index(c) for c in rot]
-            angles = np.radians(motion[:, cols])
-            if len(rot) < 3:
-                order += "".join(a for a in "XYZ" if a not in order)[: 3 - len(rot)]
-                angles = np.concatenate([angles, np.zeros((f, 3 - len(rot)))], axis=1)
-            rots[:, k] = euler_to_quat(angles, order)
-    names = [j.name for j in joints]
-    valid = [usd_joint_name(nm) for nm in names]
-    skel_units = Skeleton.from_offsets(_unique_siblings(valid, parents), parents, offsets)
-    if mpu is None:
-        mpu = guess_meters_per_unit(_height(skel_units))
-    if not (np.isfinite(mpu) and mpu > 0):
-        raise InputError(path, f"meters per unit must be a positive finite number, got {mpu}")
-    skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
-                        meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton",
-                        joint_names=tuple(names))  # fmt: skip
-    rate = 1.0 / frame_time
-    tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
-    return Animation(skeleton, trans * mpu, rots, np.arange(f, dtype=np.float64), tcps)
+class _Clip:
+    """The animation being filled from the motion, a chunk of frames at a time: ``(F, J, 3)`` translations
+    (file units until :meth:`finish`) and ``(F, J, 4)`` rotations, never the whole motion table."""
+
+    def __init__(self, joints: list[_Joint], frames: int) -> None:
+        self.joints = joints
+        offsets = np.stack([j.offset for j in joints])
+        self.trans = np.broadcast_to(offsets, (frames, len(joints), 3)).copy()
+        self.rots = quat_identity((frames, len(joints)))
+
+    def fill(self, motion: np.ndarray, start: int) -> None:
+        """Frames ``start .. start + len(motion)`` from their motion rows ``(m, C)``, degrees and file units."""
+        f = len(motion)
+        trans, rots = self.trans[start : start + f], self.rots[start : start + f]
+        for k, j in enumerate(self.joints):
+            for c in (c for c in j.channels if c.endswith("position")):
+                trans[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
+            rot = [c for c in j.channels if c.endswith("rotation")]
+            if rot:
+                order = "".join(c[0] for c in rot)
+                angles = np.radians(motion[:, [j.first_column + j.channels.index(c) for c in rot]])
+                if len(rot) < 3:
+                    order += "".join(a for a in "XYZ" if a not in order)[: 3 - len(rot)]
+                    angles = np.concatenate([angles, np.zeros((f, 3 - len(rot)))], axis=1)
+                rots[:, k] = euler_to_quat(angles, order)
+
+    def finish(self, path: Path, frame_time: float, mpu: float | None) -> Animation:
+        joints = self.joints
+        n, f = len(joints), len(self.trans)
+        parents = [j.parent for j in joints]
+        offsets = np.stack([j.offset for j in joints])
+        names = [j.name for j in joints]
+        valid = [usd_joint_name(nm) for nm in names]
+        skel_units = Skeleton.from_offsets(_unique_siblings(valid, parents), parents, offsets)
+        if mpu is None:
+            mpu = guess_meters_per_unit(_height(skel_units))
+        if not (np.isfinite(mpu) and mpu > 0):
+            raise InputError(path, f"meters per unit must be a positive finite number, got {mpu}")
+        skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
+                            meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton",
+                            joint_names=tuple(names))  # fmt: skip
+        rate = 1.0 / frame_time
+        tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
+        self.trans *= mpu
+        return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps)
 
 
 def _unique_siblings(names: list[str], parents: list[int]) -> list[str]:
