@@ -2,7 +2,6 @@
 real files. Each test fails without its fix."""
 
 import os
-import resource
 import shutil
 import signal
 import subprocess
@@ -270,6 +269,9 @@ def test_15_19_bvh_headers(tmp_path, text, code, words):
         assert len(lines) == 1 and str(bvh) in lines[0] and all(w in lines[0] for w in words), proc.stderr
     else:
         assert proc.stderr == ""
+        skel = usd.read_skeleton(tmp_path / "o.usda")
+        assert (skel.parents < 0).sum() == 1  # the hierarchy kept (a "/" in a name would split a path)
+        assert skel.names[1] == text.split("JOINT ", 1)[1].split()[0]  # and the original name
 
 
 def test_15_19_meters_per_unit_and_toml(tmp_path):
@@ -321,15 +323,16 @@ def test_17_non_regular_files_are_refused(tmp_path):
 
 
 def _peak_rss_kib(code: str) -> int:
-    proc = subprocess.run([sys.executable, "-c", code + "\nimport resource\n"
-                           "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
-                          capture_output=True, text=True, cwd=ROOT, check=True)  # fmt: skip
+    """The peak resident memory of a fresh Python running ``code`` (VmHWM: unlike ``ru_maxrss``, not carried
+    over from the forking parent through exec)."""
+    probe = "\nprint([ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')][0].split()[1])"
+    proc = subprocess.run([sys.executable, "-c", code + probe], capture_output=True, text=True, cwd=ROOT,
+                          check=True)  # fmt: skip
     return int(proc.stdout.split()[-1])
 
 
 def test_17_bvh_memory_is_bounded(tmp_path):
     """Reading a BVH needs at most 3x its size beyond what the reader needs for a tiny file."""
-    assert resource.RUSAGE_SELF is not None
     frames = 12000
     text = bvh_text(frames=1).rsplit("MOTION", 1)[0]
     columns = 6 + 3 * (len(NAMES) - 1)
