@@ -3,6 +3,10 @@ small UsdSkel clip (written with usd-core) whose text the tests edit."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 from conftest import small_skeleton, wavy_animation
@@ -68,3 +72,16 @@ def edited(path: Path, out: Path, old: str, new: str) -> Path:
     assert old in text, old
     out.write_text(text.replace(old, new, 1))
     return out
+
+
+def start_batch(tmp_path: Path, source: Path, target: Path, clips: int, *args: str, **popen) -> tuple[Path, object]:
+    """``retarget batch`` of ``clips`` copies of ``source`` onto ``target`` started as a subprocess (the
+    project's own interpreter, CI=1); returns the out-dir and the process."""
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for k in range(clips):
+        shutil.copy(source, lib / f"clip_{k}{source.suffix}")
+    out = tmp_path / "out"
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "-m", "cli", "batch", str(lib), "--target", str(target), "--out-dir", str(out), *args]
+    return out, subprocess.Popen(cmd, env={**os.environ, "CI": "1"}, cwd=root, **popen)

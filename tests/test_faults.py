@@ -27,17 +27,6 @@ def _cli(*args, **kw):
                           env={**os.environ, "CI": "1"}, cwd=ROOT, **kw)  # fmt: skip
 
 
-@pytest.fixture
-def tiny_disk(tmp_path):
-    """A 96 KiB tmpfs: too small for a retargeted clip (needs root and mount permission)."""
-    mnt = tmp_path / "tiny"
-    mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mnt)], capture_output=True).returncode:
-        pytest.skip("cannot mount a tmpfs here")
-    yield mnt
-    subprocess.run(["umount", str(mnt)], capture_output=True)
-
-
 def test_full_disk_leaves_nothing(tiny_disk):
     proc = _cli("run", SOURCE, ROBOT, "-o", tiny_disk / "out.usda", "--report", tiny_disk / "r.json")
     assert proc.returncode == 1, proc.stderr

@@ -113,32 +113,29 @@ def _inputs(tmp_path: Path, name: str, text: str, suffix: str) -> tuple[Path, Pa
     return clip, target, {clip: clip.read_bytes(), target: target.read_bytes()}
 
 
-@pytest.mark.parametrize("case", sorted(_bvh_cases()))
-def test_hostile_bvh(tmp_path, case):
-    clip, target, before = _inputs(tmp_path, case, _bvh_cases()[case], ".bvh")
+def _inspect_and_run(tmp_path: Path, case: str, text: str, suffix: str) -> None:
+    """``inspect`` and ``run --report`` on the case's clip, each keeping the rules; the unedited clip runs."""
+    clip, target, before = _inputs(tmp_path, case, text, suffix)
     runner = CliRunner()
     _check(runner.invoke(cli, ["inspect", str(clip)]), [clip, target], before, tmp_path, clip)
-    out = tmp_path / "o.usda"
-    r = runner.invoke(cli, ["run", str(clip), str(target), "-o", str(out), "--report", str(tmp_path / "r.json"), "-q"])
+    out, report = tmp_path / "o.usda", tmp_path / "r.json"
+    r = runner.invoke(cli, ["run", str(clip), str(target), "-o", str(out), "--report", str(report), "-q"])
     _check(r, [clip, target], before, tmp_path, clip)
-    assert out.exists() == (r.exit_code == 0) == (tmp_path / "r.json").exists()
+    assert out.exists() == (r.exit_code == 0) == report.exists()
     if case == "ok":
         assert r.exit_code == 0, r.output  # so the refusals above are the hostile values' doing
+    if r.exit_code == 0:
+        assert "NaN" not in report.read_text() and "Infinity" not in report.read_text()
+
+
+@pytest.mark.parametrize("case", sorted(_bvh_cases()))
+def test_hostile_bvh(tmp_path, case):
+    _inspect_and_run(tmp_path, case, _bvh_cases()[case], ".bvh")
 
 
 @pytest.mark.parametrize("case", sorted(_usd_cases("x")))
 def test_hostile_usd(tmp_path, case, ok_usd):
-    clip, target, before = _inputs(tmp_path, case, _usd_cases(ok_usd)[case], ".usda")
-    runner = CliRunner()
-    _check(runner.invoke(cli, ["inspect", str(clip)]), [clip, target], before, tmp_path, clip)
-    out = tmp_path / "o.usda"
-    r = runner.invoke(cli, ["run", str(clip), str(target), "-o", str(out), "--report", str(tmp_path / "r.json"), "-q"])
-    _check(r, [clip, target], before, tmp_path, clip)
-    assert out.exists() == (r.exit_code == 0) == (tmp_path / "r.json").exists()
-    if case == "ok":
-        assert r.exit_code == 0, r.output  # so the refusals above are the hostile values' doing
-    if r.exit_code == 0:
-        assert "NaN" not in (tmp_path / "r.json").read_text() and "Infinity" not in (tmp_path / "r.json").read_text()
+    _inspect_and_run(tmp_path, case, _usd_cases(ok_usd)[case], ".usda")
 
 
 ALIASES = ("same", "dotdot", "symlink", "hardlink", "case")

@@ -8,39 +8,19 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from hostile_files import bvh_text
 
 from cli.main import cli
 from retarget import errors
 from retarget.io import bvh
 
 ROOT = Path(__file__).resolve().parents[1]
-CLIP = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 0 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Spine
-  {
-    OFFSET 0 10 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0 5 0
-    }
-  }
-}
-MOTION
-Frames: 2
-Frame Time: 0.0333333
-0 90 0 0 0 0 0 0 0
-0 90 0 0 0 0 0 0 10
-"""
 # an internal failure, planted in our own reader from a subprocess that then runs the real entry point
 BROKEN = (
     "import retarget.io.bvh as b\n"
     "def broken(*a, **k):\n"
     "    raise RuntimeError('planted failure')\n"
-    "b._animation = broken\n"
+    "b._read_motion = broken\n"
     "import sys\n"
     "from cli.main import main\n"
     "sys.argv = ['retarget', *sys.argv[1:]]\n"
@@ -51,7 +31,7 @@ BROKEN = (
 @pytest.fixture
 def clip(tmp_path):
     p = tmp_path / "clip.bvh"
-    p.write_text(CLIP)
+    p.write_text(bvh_text())
     return p
 
 
@@ -93,7 +73,7 @@ def test_internal_error_through_click(clip, monkeypatch):
     def broken(*a, **k):
         raise ZeroDivisionError("planted")
 
-    monkeypatch.setattr(bvh, "_animation", broken)
+    monkeypatch.setattr(bvh, "_read_motion", broken)
     result = CliRunner().invoke(cli, ["convert", str(clip), str(clip.with_suffix(".usda"))])
     assert result.exit_code == 70
     assert "internal error" in result.stderr and "ZeroDivisionError: planted" in result.stderr

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
-from hostile_files import NAMES, bvh_text, chain_bvh, edited, usd_clip
+from hostile_files import NAMES, bvh_text, chain_bvh, edited, start_batch, usd_clip
 
 from cli.main import cli
 from retarget.io import usd
@@ -170,14 +170,8 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_11_workers_die_with_a_killed_batch(tmp_path):
-    lib = tmp_path / "lib"
-    lib.mkdir()
-    for k in range(8):
-        shutil.copy(SOURCE, lib / f"clip_{k}.usda")
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
-                             str(out), "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "CI": "1"}, cwd=ROOT)  # fmt: skip
+    out, proc = start_batch(tmp_path, SOURCE, ROBOT, 8, "--jobs", "2", stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
     deadline = time.monotonic() + 120
     family: set[int] = set()
     while time.monotonic() < deadline and len(family) < 3:  # forkserver, resource tracker, workers
@@ -195,16 +189,6 @@ def test_11_workers_die_with_a_killed_batch(tmp_path):
     written = sorted(p.name for p in out.iterdir()) if out.exists() else []
     time.sleep(1.5)
     assert (sorted(p.name for p in out.iterdir()) if out.exists() else []) == written  # nothing written after
-
-
-@pytest.fixture
-def tiny_disk(tmp_path):
-    mnt = tmp_path / "tiny"
-    mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)], capture_output=True).returncode:
-        pytest.skip("cannot mount a tmpfs here")
-    yield mnt
-    subprocess.run(["umount", str(mnt)], capture_output=True)
 
 
 def test_13_a_full_disk_during_the_recording(tmp_path, tiny_disk):

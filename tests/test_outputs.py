@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
+from hostile_files import start_batch
 
 from cli.main import cli
 from retarget.errors import OutputError
@@ -188,14 +189,8 @@ def test_leftovers_of_a_killed_run_are_removed(work):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_sigterm_and_sighup_leave_no_partial_file(tmp_path, sig):
-    lib = tmp_path / "lib"
-    lib.mkdir()
-    for k in range(4):
-        shutil.copy(SOURCE, lib / f"clip_{k}.usda")
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
-                             str(out), "--jobs", "1", "--format", "usda"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "CI": "1"}, cwd=ROOT)  # fmt: skip
+    out, proc = start_batch(tmp_path, SOURCE, ROBOT, 4, "--jobs", "1", "--format", "usda", stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out.exists() and any(out.iterdir())):
         time.sleep(0.01)  # until the first (partial) file appears
