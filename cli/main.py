@@ -42,7 +42,11 @@ class LazyGroup(click.Group):
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         ctx.meta[ARGS_KEY] = list(args)
-        return super().parse_args(ctx, args)
+        try:
+            return super().parse_args(ctx, args)
+        except click.UsageError as exc:
+            exc.exit_code = EXIT_BAD_INPUT
+            raise
 
     def invoke(self, ctx: click.Context):
         from retarget.errors import RetargetError
@@ -52,6 +56,9 @@ class LazyGroup(click.Group):
             return super().invoke(ctx)
         except RetargetError as exc:
             raise click.ClickException(_one_line(str(exc))) from None
+        except click.UsageError as exc:  # a malformed command line is bad input too
+            exc.exit_code = EXIT_BAD_INPUT
+            raise
         except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
         except BrokenPipeError:
@@ -72,8 +79,8 @@ class LazyGroup(click.Group):
 
 DEBUG_VARIABLE = "RETARGET_DEBUG"
 """Set to 1 (like ``retarget --debug``) to see the full traceback of an internal error."""
-EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 2, 70, 130
-"""Exit codes: a mistake in the input; a malformed command line; a bug (``EX_SOFTWARE``); Ctrl-C. SIGTERM and
+EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 70, 130
+"""Exit codes: a mistake in the input or on the command line; a bug (``EX_SOFTWARE``); Ctrl-C. SIGTERM and
 SIGHUP exit 128 + the signal's number, after removing the partial files of the interrupted write."""
 
 

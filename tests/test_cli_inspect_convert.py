@@ -67,9 +67,9 @@ def test_bad_input_one_line_exit_1(tmp_path):
     assert not (tmp_path / "o.usda").exists()
 
 
-def test_usage_error_exit_2():
+def test_usage_error_exit_1():
     proc = _run("inspect")
-    assert proc.returncode == 2 and "Missing argument" in proc.stderr
+    assert proc.returncode == 1 and "Missing argument" in proc.stderr
 
 
 def test_help_is_fast_and_lists_commands():

@@ -92,7 +92,7 @@ def test_map_bad_input_is_one_line(files, tmp_path):
         assert result.exit_code == 1, result.output
         assert result.output.startswith("Error: ") and result.output.count("\n") == 1 and says in result.output
     assert not out.exists()
-    assert run(source, target).exit_code == 2  # -o is required: a usage error
+    assert run(source, target).exit_code == 1  # -o is required: a usage error, bad input
 
 
 def test_map_records_the_chosen_skeleton_prims(files, tmp_path):

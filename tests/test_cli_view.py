@@ -57,7 +57,7 @@ def test_view_bad_input_one_line_exit_1_nothing_written(tmp_path):
 
 def test_view_needs_a_file():
     result = CliRunner().invoke(cli, ["view"])
-    assert result.exit_code == 2 and "Missing argument" in result.output
+    assert result.exit_code == 1 and "Missing argument" in result.output
 
 
 def test_view_bvh(cmu_bvh, tmp_path):
