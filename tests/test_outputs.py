@@ -13,10 +13,11 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
-from hostile_files import start_batch
+from hostile_files import bvh_text, start_batch
 
 from cli.main import cli
 from retarget.errors import OutputError
+from retarget.io import usd
 from retarget.io.usd import PackagingWarning
 from retarget.outputs import OutputSet, partial_path, write_text_atomic
 
@@ -123,7 +124,27 @@ def test_overwrite_rule_every_command(work):
     r = _run("batch", lib, "--target", tgt, "--out-dir", out, "--jobs", "1", "-q")
     assert r.exit_code == 1 and "--skip-existing" in r.stderr and "--force" in r.stderr
     assert (out / "walk.usdc").read_text() == "unrelated" and sorted(p.name for p in out.iterdir()) == ["walk.usdc"]
-    assert keep.read_text() == "mine"
+    bvh = folder / "clip.bvh"
+    bvh.write_text(bvh_text())
+    keep_rrd = folder / "keep.rrd"
+    keep_rrd.write_text("mine too")
+    assert _run("convert", bvh, keep).exit_code == 1
+    assert _run("view", src, "--rrd", keep_rrd).exit_code == 1
+    assert keep.read_text() == "mine" and keep_rrd.read_text() == "mine too"
+
+
+def test_two_runs_to_one_output_one_wins(work):
+    folder, src, tgt, before = work
+    out = folder / "o.usda"
+    args = [sys.executable, "-m", "cli", "run", str(src), str(tgt), "-o", str(out), "--frames", "0:40", "-q"]
+    procs = [subprocess.Popen(args, stderr=subprocess.PIPE, text=True, cwd=ROOT, env={**os.environ, "CI": "1"})
+             for _ in range(2)]  # fmt: skip
+    codes = sorted(p.wait(timeout=300) for p in procs)
+    errors = [p.stderr.read() for p in procs]
+    assert codes == [0, 1], errors
+    assert any("exists" in e for e in errors)
+    assert usd.read_animation(out).num_frames == 40
+    _untouched(folder, before, ["o.usda"])
 
 
 def test_a_file_written_meanwhile_is_not_replaced(tmp_path):
