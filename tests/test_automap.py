@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from retarget.automap import DEFAULT_WEIGHTS, auto_map, default_config, label_skeleton, parse_name, role_kind
+from retarget.automap import DEFAULT_WEIGHTS, auto_map, default_config
 from retarget.config import dump_config, load_config
+from retarget.humanoid import label_skeleton, parse_name, role_kind
 from retarget.skeleton import Skeleton
 
 Row = tuple[str, str | None, tuple[float, float, float]]

@@ -445,7 +445,7 @@ def lateral_axis(skeleton: Skeleton) -> np.ndarray:
     From the labelled left and right limbs of a humanoid, else from the joints whose names say left or
     right, else along the widest horizontal spread of the rest joints, else +X.
     """
-    from retarget.automap import label_skeleton, parse_name
+    from retarget.humanoid import label_skeleton, parse_name
 
     pos = skeleton.rest_positions()
     roles = label_skeleton(skeleton).roles

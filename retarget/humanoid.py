@@ -1,0 +1,703 @@
+"""The humanoid vocabulary: side and limb words, role names, the labelling of a skeleton into roles, the body
+frame and the reference pose. Mapping (:mod:`retarget.automap`), the joint-limit preset
+(:mod:`retarget.constraints.presets`), twist joints (:mod:`retarget.twist_joints`) and the viewer's colours all
+read a skeleton through this module, so they agree on which joint is which.
+
+**Roles.** ``hips``, the spine chain (``spine`` ... ``chest``, the joint the arms hang from), the neck chain,
+``head``, and per side (``left_``/``right_``) the leg parts ``thigh shin foot toe`` and the arm parts
+``clavicle upper_arm forearm hand``. A role names the joint whose bone it is: ``left_thigh`` is the hip joint,
+``left_shin`` the knee, ``left_upper_arm`` the shoulder joint.
+
+**Labelling** (:func:`label_skeleton`) takes three kinds of evidence, in this order of authority:
+
+* **Topology** finds the limbs whatever the names and the pose: a limb is a chain of at least three joints,
+  and the limbs come in mirror pairs (two chains from one joint whose longest paths have nearly equal bone
+  length). The leg pair branches from the hips; the arm pair branches from the chest, a joint on a third
+  branch of the hips. Bone lengths do not depend on the pose, so a rest pose lying along x is labelled like a
+  standing one. Helper joints (fingers, twist and roll bones, IK targets, end sites, Rigify ``.001`` segments)
+  are never part of a chain's structure.
+* **Geometry in the reference pose** gives the body frame -- up from the hips to the chest, forward from the
+  feet's heel-to-toe direction, left = up x forward -- and so the side of each chain: the chain lying towards
+  ``left`` is the left one. Names decide only when the pose cannot (no toes to give forward).
+* **Names** say which joint of a limb chain is which part. A name is split into words
+  (``mixamorig:LeftUpLeg`` -> ``left up leg`` -> ``left upleg``, ``thigh_l``, ``LHipJoint``, ``UpperArm.R``)
+  and the words vote for parts with a strength (``thigh``/``upleg`` strongly, a sided ``hip`` weakly,
+  ``shoulder`` equally for the clavicle and the upper arm). A word that most joints of a chain carry
+  (``arm_joint_L_1`` ... ``arm_joint_L_4``) says nothing. The parts of a chain are chosen in anatomical order
+  to maximise the votes plus a geometric vote for the two longest consecutive bones (thigh and shin, upper arm
+  and forearm).
+
+A part chosen only on a weak vote is **unsure** (:attr:`Labels.unsure`): the preset gives it no limit.
+
+**Reference pose** (:func:`reference_pose`): the rest pose when it stands (spine within 35 degrees of up, both
+feet below the hips by half a leg), else the most upright frame of the motion, else the rest pose with the
+whole body turned upright about its root (a standing pose built from the skeleton's own structure).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from functools import cache
+
+import numpy as np
+
+from retarget.skeleton import Skeleton
+
+SIDES = ("left", "right")
+LEG_PARTS = ("thigh", "shin", "foot", "toe")
+ARM_PARTS = ("clavicle", "upper_arm", "forearm", "hand")
+ROLE_ORDER = (
+    "hips", "spine", "chest", "neck", "head",
+    *(f"{side}_{part}" for side in SIDES for part in LEG_PARTS),
+    *(f"{side}_{part}" for side in SIDES for part in ARM_PARTS),
+)  # fmt: skip
+"""Roles in the order they are listed; middle spine and neck joints (``spine_2``, ``neck_2``) follow their chain."""
+
+REQUIRED = {
+    "left leg": "left_foot", "right leg": "right_foot", "left arm": "left_hand", "right arm": "right_hand",
+    "spine": "hips", "head": "head",
+}  # fmt: skip
+"""The body parts a humanoid map needs, each by the role that must be matched for it."""
+
+AXIS_WORDS = ("yaw", "pitch", "roll")
+"""Words naming one single-axis joint of a joint split into several (robots: ``left_hip_pitch``)."""
+
+
+def role_kind(role: str) -> str:
+    """The role without its side or chain index: ``left_upper_arm`` -> ``upper_arm``, ``spine_2`` -> ``spine``."""
+    role = re.sub(r"^(left|right)_", "", role)
+    return re.sub(r"_\d+$", "", role)
+
+
+def role_side(role: str) -> str | None:
+    """``"left"``, ``"right"`` or ``None`` (a trunk role)."""
+    m = re.match(r"^(left|right)_", role)
+    return m.group(1) if m else None
+
+
+# --- names ---------------------------------------------------------------------------------------------------
+
+_SIDE_WORDS = {"l": "left", "left": "left", "lf": "left", "lft": "left",
+               "r": "right", "right": "right", "rt": "right", "rgt": "right"}  # fmt: skip
+_COMPOUNDS = {
+    ("up", "leg"): "upleg", ("upper", "leg"): "upleg", ("lower", "leg"): "lowerleg", ("lo", "leg"): "lowerleg",
+    ("up", "arm"): "upperarm", ("upper", "arm"): "upperarm", ("lower", "arm"): "lowerarm", ("fore", "arm"): "forearm",
+    ("lo", "arm"): "lowerarm", ("toe", "base"): "toe", ("hip", "joint"): "hipjoint", ("collar", "bone"): "clavicle",
+    ("finger", "base"): "finger", ("leg", "upper"): "upleg", ("leg", "lower"): "lowerleg",
+    ("arm", "upper"): "upperarm", ("arm", "lower"): "lowerarm",
+}  # fmt: skip
+_LIMB_WORDS: dict[str, tuple[tuple[str, float], ...]] = {
+    "thigh": (("thigh", 3.0),), "upleg": (("thigh", 3.0),), "femur": (("thigh", 3.0),),
+    "hip": (("thigh", 1.0),), "hipjoint": (("thigh", 1.0),),
+    "shin": (("shin", 3.0),), "calf": (("shin", 3.0),), "knee": (("shin", 3.0),), "lowerleg": (("shin", 3.0),),
+    "tibia": (("shin", 3.0),), "crus": (("shin", 3.0),), "leg": (("shin", 2.0),),
+    "ankle": (("foot", 3.0),), "foot": (("foot", 2.0), ("toe", 1.0)),
+    "toe": (("toe", 3.0),), "toes": (("toe", 3.0),), "ball": (("toe", 3.0),),
+    "clavicle": (("clavicle", 3.0),), "collar": (("clavicle", 3.0),), "clav": (("clavicle", 3.0),),
+    "shoulder": (("clavicle", 1.0), ("upper_arm", 1.0)),
+    "upperarm": (("upper_arm", 3.0),), "humerus": (("upper_arm", 3.0),), "arm": (("upper_arm", 2.0),),
+    "forearm": (("forearm", 3.0),), "lowerarm": (("forearm", 3.0),), "elbow": (("forearm", 3.0),),
+    "wrist": (("hand", 3.0),), "hand": (("hand", 2.0),),
+}  # fmt: skip
+_HIPS_WORDS = {"hips", "pelvis", "hip"}
+_GROUND_WORDS = {"root", "ground", "reference", "master", "world"}
+_FINGER_WORDS = {"finger", "fingers", "thumb", "index", "middle", "ring", "pinky", "pinkie", "little", "metacarpal",
+                 "digit"}  # fmt: skip
+_TWIST_WORDS = {"twist", "roll"}
+_HELPER_WORDS = {
+    "ik", "pole", "ctrl", "control", "helper", "corrective", "attach", "socket", "weapon", "prop", "mch", "org",
+    "end", "nub", "tip", "top", "site", "dummy", "null", "target", "jiggle", "offset",
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class NameInfo:
+    """What a joint name says.
+
+    Attributes:
+        side: ``"left"``, ``"right"`` or ``None``.
+        words: its lower-case words, without side words and numbers.
+        segment: a Rigify-style segment number (``upper_arm.L.001`` -> 1), 0 for the limb part itself.
+    """
+
+    side: str | None
+    words: tuple[str, ...]
+    segment: int = 0
+
+    @property
+    def finger(self) -> bool:
+        return any(w in _FINGER_WORDS for w in self.words)
+
+    @property
+    def twist(self) -> bool:
+        """A twist or roll helper bone (``lowerarm_twist_01_l``, ``forearm.roll``); a split joint's ``roll`` axis
+        counts as one unless the caller knows the skeleton splits joints by axis."""
+        return any(w in _TWIST_WORDS for w in self.words)
+
+    @property
+    def ignored(self) -> bool:
+        """A finger, twist or helper joint, or a segment bone: never given a role."""
+        return self.segment > 0 or self.finger or self.twist or any(w in _HELPER_WORDS for w in self.words)
+
+    @property
+    def axis(self) -> str | None:
+        """``yaw``, ``pitch`` or ``roll`` when the name carries one."""
+        return next((w for w in self.words if w in AXIS_WORDS), None)
+
+    def votes(self, part: str, skip: frozenset[str] = frozenset()) -> float:
+        """How strongly the name says it is ``part`` of a limb (0 when it does not); words in ``skip`` say
+        nothing."""
+        if self.ignored:
+            return 0.0
+        return max((s for w in self.words if w not in skip for p, s in _LIMB_WORDS.get(w, ()) if p == part),
+                   default=0.0)  # fmt: skip
+
+    def says(self, word: str) -> bool:
+        return not self.ignored and word in self.words
+
+
+@cache
+def parse_name(name: str, split_axes: bool = False) -> NameInfo:
+    """Split a joint name into words and a side, across naming conventions.
+
+    ``mixamorig:LeftForeArm`` -> left (fore arm -> forearm); ``upperarm_l`` -> left (upperarm);
+    ``LHipJoint`` -> left (hipjoint); ``Bip01 R Calf`` -> right (calf); ``DEF-thigh.L.001`` -> left (thigh),
+    segment 1. With ``split_axes`` a ``roll`` word names an axis of a split joint, not a roll helper bone.
+    """
+    last = name.rsplit(":", 1)[-1]
+    m = re.search(r"\.(\d{3})$", last)
+    segment = int(m.group(1)) if m else 0
+    base = re.sub(r"^mixamorig\d*_", "", last)
+    words: list[str] = []
+    for chunk in re.split(r"[^A-Za-z0-9]+", base):
+        words += [w.lower() for w in re.findall(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+", chunk)]
+    split: list[str] = []
+    for w in words:
+        # lower-case glued sides: "lefthand", "rightfoot"
+        g = re.fullmatch(r"(left|right)([a-z]+)", w)
+        split += [g.group(1), g.group(2)] if g else [w]
+    merged: list[str] = []
+    for w in split:
+        if merged and (merged[-1], w) in _COMPOUNDS:
+            merged[-1] = _COMPOUNDS[(merged[-1], w)]
+        else:
+            merged.append(w)
+    sides = {_SIDE_WORDS[w] for w in merged if w in _SIDE_WORDS}
+    side = sides.pop() if len(sides) == 1 else None
+    kept = tuple(w for w in merged if w not in _SIDE_WORDS and not w.isdigit())
+    if split_axes:
+        kept = tuple("axisroll" if w == "roll" else w for w in kept)
+    return NameInfo(side, kept, segment)
+
+
+def is_twist_joint(name: str) -> bool:
+    """A twist or roll helper bone by its name."""
+    return parse_name(name).twist
+
+
+# --- labelling -----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Labels:
+    """The humanoid structure found in one skeleton (see the module docstring).
+
+    Attributes:
+        roles: role -> joint index, for ``hips``, ``head`` and the sided limb roles (``left_thigh``, ...).
+        spine: joint indices from just above the hips up to the chest (the joint the arms hang from), bottom first.
+        neck: joint indices between the chest and the head, bottom first.
+        fraction: joint index -> relative position (0..1) along its spine or neck chain.
+        split: joint index -> (limb role, axis) for every single-axis joint of a joint split by axis (robots),
+            the role's own joint included.
+        unsure: roles chosen on weak evidence.
+        ground_root: the root joint, when it is a bone on the ground above the hips (Unreal's ``root``).
+        up, forward, left: ``(3,)`` unit world vectors of the body in the pose labelled.
+        humanoid: whether two legs were found (else the roles hold what names alone could say).
+    """
+
+    roles: dict[str, int]
+    spine: tuple[int, ...]
+    neck: tuple[int, ...]
+    fraction: dict[int, float]
+    split: dict[int, tuple[str, str]] = field(default_factory=dict)
+    unsure: frozenset[str] = frozenset()
+    ground_root: int | None = None
+    up: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
+    forward: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    left: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    humanoid: bool = True
+
+    def joint_roles(self) -> dict[int, str]:
+        """joint -> role for every labelled joint: limb parts, split joints, spine (``spine``/``chest``), neck
+        and head."""
+        out = {j: r for r, j in self.roles.items() if r != "hips"}
+        for j in self.spine:
+            out.setdefault(j, "spine")
+        for j in self.neck:
+            out.setdefault(j, "neck")
+        for j, (role, _) in self.split.items():
+            out[j] = role
+        return out
+
+    def missing(self) -> list[str]:
+        """The required body parts (:data:`REQUIRED`) with no joint."""
+        return [part for part, role in REQUIRED.items() if role not in self.roles]
+
+
+def label_skeleton(skeleton: Skeleton, positions: np.ndarray | None = None) -> Labels:
+    """Find the hips, spine, neck, head, legs and arms of a humanoid skeleton (see the module docstring).
+
+    Args:
+        skeleton: the skeleton.
+        positions: ``(J, 3)`` world joint positions of the pose to read sides and the body frame from (its
+            reference pose); default the rest pose.
+    """
+    return _Labeller(skeleton, skeleton.rest_positions() if positions is None else positions).labels()
+
+
+def _unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-9 else np.asarray(fallback, dtype=np.float64)
+
+
+class _Labeller:
+    def __init__(self, skeleton: Skeleton, positions: np.ndarray) -> None:
+        self.skel = skeleton
+        self.pos = np.asarray(positions, dtype=np.float64)
+        raw = [parse_name(n) for n in skeleton.names]
+        self.split_axes = any(i.axis in ("yaw", "pitch") for i in raw)
+        self.info = [parse_name(n, self.split_axes) for n in skeleton.names]
+        self.length = skeleton.bone_lengths
+        n = skeleton.num_joints
+        # longest path (metres) from each joint down through structural (non-helper) joints, and its end
+        self.reach = np.zeros(n)
+        self.count = np.ones(n, dtype=np.int64)
+        self.end = np.arange(n)
+        for j in range(n - 1, -1, -1):
+            kids = [c for c in skeleton.children[j] if not self.info[c].ignored]
+            if kids:
+                c = max(kids, key=lambda k: self.reach[k] + self.length[k])
+                self.reach[j] = self.reach[c] + self.length[c]
+                self.count[j] = self.count[c] + 1
+                self.end[j] = self.end[c]
+        self.size = max(self._diameter(), 1e-9)
+
+    def _diameter(self) -> float:
+        """The longest leaf-to-leaf path through the skeleton's bones, metres (pose-free size)."""
+        best = 0.0
+        for kids in self.skel.children:
+            arms = sorted((self.reach[c] + self.length[c] for c in kids if not self.info[c].ignored), reverse=True)
+            if len(arms) >= 2:
+                best = max(best, arms[0] + arms[1])
+            elif arms:
+                best = max(best, arms[0])
+        return best
+
+    # topology helpers
+    def is_under(self, joint: int, ancestor: int) -> bool:
+        return joint == ancestor or joint in self.skel.descendants[ancestor]
+
+    def lca(self, a: int, b: int) -> int:
+        above = set(self.skel.chain(a))
+        return next(j for j in self.skel.chain(b) if j in above)
+
+    def path(self, ancestor: int, joint: int) -> list[int]:
+        """Joints from just below ``ancestor`` down to ``joint``."""
+        return self.skel.chain(joint, ancestor)[-2::-1]
+
+    def bone(self, a: int, b: int) -> float:
+        return float(np.linalg.norm(self.pos[b] - self.pos[a]))
+
+    def chain_length(self, child: int) -> float:
+        return float(self.reach[child] + self.length[child])
+
+    def mirror_pairs(self) -> list[tuple[float, int, int, int]]:
+        """``(score, branch, child_a, child_b)``: two structural chains from one joint, each of three joints or
+        more and a fifth of the body or longer, of nearly equal length."""
+        out = []
+        for b, kids in enumerate(self.skel.children):
+            kids = [c for c in kids if not self.info[c].ignored and self.count[c] >= 3]
+            for i, x in enumerate(kids):
+                for y in kids[i + 1 :]:
+                    lx, ly = self.chain_length(x), self.chain_length(y)
+                    if min(lx, ly) < 0.2 * self.size:
+                        continue
+                    ratio = min(lx, ly) / max(lx, ly)
+                    score = ratio - 0.05 * abs(int(self.count[x]) - int(self.count[y]))
+                    if score > 0.8:
+                        out.append((score, b, x, y))
+        return sorted(out, reverse=True)
+
+    def find_limbs(self):
+        """``(legs, arms)``, each ``(branch joint, child a, child b)`` or ``None``."""
+        pairs = self.mirror_pairs()
+        best, best_score = (None, None), -1.0
+        for s1, b1, x1, y1 in pairs:
+            for s2, b2, x2, y2 in pairs:
+                if b2 == b1 or not self.is_under(b2, b1) or self.is_under(b2, x1) or self.is_under(b2, y1):
+                    continue
+                score = s1 + s2
+                if score > best_score:
+                    best, best_score = ((b1, x1, y1), (b2, x2, y2)), score
+        if best[0] is not None:
+            return best
+        # four limbs from one joint: the lower pair (in the pose, along the trunk) are the legs
+        for _, b1, x1, y1 in pairs:
+            for _, b2, x2, y2 in pairs:
+                if b2 == b1 and len({x1, y1, x2, y2}) == 4:
+                    low = [self.pos[self.end[c]] @ np.array([0.0, 1.0, 0.0]) for c in (x1, y1, x2, y2)]
+                    if low[0] + low[1] <= low[2] + low[3]:
+                        return (b1, x1, y1), (b2, x2, y2)
+                    return (b2, x2, y2), (b1, x1, y1)
+        if pairs:
+            s, b, x, y = pairs[0]
+            return (b, x, y), None
+        return None, None
+
+    def labels(self) -> Labels:
+        legs, arms = self.find_limbs()
+        roles: dict[str, int] = {}
+        unsure: set[str] = set()
+        hips = legs[0] if legs else self.named_hips()
+        chest = arms[0] if arms else None
+        head = self.find_head(hips, chest, legs, arms)
+        if hips is not None:
+            roles["hips"] = hips
+        if head is not None:
+            roles["head"] = head
+        leg_chains = [self.path(legs[0], self.end[c]) for c in legs[1:]] if legs else []
+        arm_chains = [self.path(arms[0], self.end[c]) for c in arms[1:]] if arms else []
+        leg_parts = [self.limb_parts(c, LEG_PARTS) for c in leg_chains]
+        arm_parts = [self.limb_parts(c, ARM_PARTS) for c in arm_chains]
+        legs_found = [found for found, _ in leg_parts]
+        up = self.up(hips, chest, head, legs_found)
+        forward, geometric = self.forward(up, legs_found, leg_chains + arm_chains)
+        left = _unit(np.cross(up, forward), (1.0, 0.0, 0.0))
+        split: dict[int, tuple[str, str]] = {}
+        for chains, parts in ((leg_chains, leg_parts), (arm_chains, arm_parts)):
+            if not chains:
+                continue
+            sides, sure = self.sides(chains, left, geometric)
+            for side, chain, (found, weak) in zip(sides, chains, parts, strict=True):
+                roles.update({f"{side}_{part}": j for part, j in found.items()})
+                unsure.update(f"{side}_{part}" for part in (found if not sure else weak))
+                split.update(self.split_joints(chain, found, side))
+        spine, neck = self.trunk(hips, chest, head)
+        neck_base = chest if chest is not None else (spine[-1] if spine else hips)
+        fraction = {**self.fractions(hips, spine), **self.fractions(neck_base, [*neck, head] if neck else [])}
+        return Labels(roles, tuple(spine), tuple(neck), fraction, split, frozenset(r for r in unsure if r in roles),
+                      self.ground_root(hips, up, legs_found), up, forward, left, legs is not None)  # fmt: skip
+
+    def named_hips(self) -> int | None:
+        named = [j for j, i in enumerate(self.info) if i.side is None and any(i.says(w) for w in _HIPS_WORDS)]
+        return min(named, key=lambda j: self.skel.depth[j]) if named else (0 if self.skel.num_joints else None)
+
+    def find_head(self, hips, chest, legs, arms) -> int | None:
+        """The head: a joint named so on the trunk, else the end of the longest other chain from the chest."""
+        excluded = [c for limb in (legs, arms) if limb for c in limb[1:]]
+        trunk_top = chest if chest is not None else hips
+        if trunk_top is None:
+            return None
+        named = [j for j, i in enumerate(self.info) if i.says("head") and i.side is None and not i.ignored
+                 and self.is_under(j, trunk_top) and not any(self.is_under(j, c) for c in excluded)]  # fmt: skip
+        if named:
+            return min(named, key=lambda j: self.skel.depth[j])
+        kids = [c for c in self.skel.children[trunk_top] if not self.info[c].ignored and c not in excluded]
+        if chest is None and hips is not None:
+            kids = [c for c in kids if not any(self.is_under(x, c) for x in excluded)]
+        if not kids:
+            return None
+        top = int(self.end[max(kids, key=self.chain_length)])
+        parent = int(self.skel.parents[top])
+        # a long last bone is the head itself (skull base to crown), not a neck bone ending in the head
+        if parent >= 0 and parent not in (hips, chest) and self.length[top] > 0.035 * self.size:
+            return parent
+        return top
+
+    def limb_parts(self, chain: list[int], parts: tuple[str, ...]) -> tuple[dict[str, int], set[str]]:
+        """Assign ``parts`` (in order) to joints of ``chain`` (in order), maximising name and geometric votes;
+        also returns the parts chosen on a weak name vote alone."""
+        n = len(chain)
+        # a word most joints of the chain carry says nothing about which part a joint is
+        counts: dict[str, int] = {}
+        for j in chain:
+            for w in set(self.info[j].words):
+                counts[w] = counts.get(w, 0) + 1
+        skip = frozenset(w for w, c in counts.items() if c >= 3 and c > n / 2)
+        names = np.array([[self.info[j].votes(p, skip) for p in parts] for j in chain])
+        votes = names.copy()
+        # geometric vote: the two longest consecutive bones are the long bones of the limb (thigh+shin,
+        # upper arm+forearm); on a near tie the more distal pair wins (a long clavicle before the upper arm)
+        structural = [k for k in range(n) if not self.info[chain[k]].ignored]
+        bones = {k: self.length[chain[k + 1]] for k in range(n - 1)}
+        first_long = 0 if parts is LEG_PARTS else 1
+        pair = {k: bones[k] + bones[k + 1] for k in range(n - 2)}
+        geometric = np.zeros_like(votes)
+        if pair:
+            longest = max(pair.values())
+            k = max(i for i, s in pair.items() if s >= 0.9 * longest)
+            for p in range(len(parts)):
+                row = k + p - first_long
+                if 0 <= row < n and row in structural:
+                    geometric[row, p] = 0.5
+        votes += geometric
+
+        @cache
+        def best(i: int, p: int) -> tuple[float, tuple[tuple[int, int], ...]]:
+            if i == n or p == len(parts):
+                return 0.0, ()
+            options = [best(i + 1, p), best(i, p + 1)]
+            if votes[i, p] > 0:
+                score, picks = best(i + 1, p + 1)
+                options.append((score + votes[i, p], ((i, p), *picks)))
+            return max(options, key=lambda o: o[0])
+
+        picks = best(0, 0)[1]
+        weak = {parts[p] for i, p in picks if names[i, p] < 2.0 and geometric[i, p] == 0.0}
+        return {parts[p]: chain[i] for i, p in picks}, weak
+
+    def split_joints(self, chain: list[int], found: dict[str, int], side: str) -> dict[int, tuple[str, str]]:
+        """Single-axis joints (``left_hip_yaw``, ``_roll``, ``_pitch``) next to a part's joint, with the same
+        words but the axis, belong to that part."""
+        if not self.split_axes:
+            return {}
+        out: dict[int, tuple[str, str]] = {}
+        for part, j in found.items():
+            info = self.info[j]
+            if info.axis is None and "axisroll" not in info.words:
+                continue
+            stem = {w for w in info.words if w not in AXIS_WORDS and w != "axisroll"}
+            k = chain.index(j)
+            group = [j]
+            for step in (-1, 1):
+                i = k + step
+                while 0 <= i < len(chain):
+                    other = self.info[chain[i]]
+                    words = {w for w in other.words if w not in AXIS_WORDS and w != "axisroll"}
+                    has_axis = other.axis is not None or "axisroll" in other.words
+                    if not has_axis or words != stem or chain[i] in found.values():
+                        break
+                    group.append(chain[i])
+                    i += step
+            for g in group:
+                axis = self.info[g].axis or "roll"
+                out[g] = (f"{side}_{part}", axis)
+        return out
+
+    def up(self, hips, chest, head, leg_parts) -> np.ndarray:
+        """Up in the pose: from the hips towards the chest (or the head), else from the feet to the hips."""
+        if hips is not None:
+            for top in (chest, head):
+                if top is not None and top != hips:
+                    d = self.pos[top] - self.pos[hips]
+                    if np.linalg.norm(d) > 1e-6:
+                        return _unit(d)
+            feet = [p[k] for p in leg_parts for k in ("foot", "shin") if k in p][:2]
+            if feet:
+                return _unit(self.pos[hips] - np.mean(self.pos[feet], axis=0), (0.0, 1.0, 0.0))
+        return np.array([0.0, 1.0, 0.0])
+
+    def forward(self, up, leg_parts, chains) -> tuple[np.ndarray, bool]:
+        """``(forward, from_geometry)``: the average heel-to-toe direction, normal to up; else from the names'
+        left and right; else +Z (made normal to up)."""
+        steps = [self.pos[p["toe"]] - self.pos[p["foot"]] for p in leg_parts if {"foot", "toe"} <= set(p)]
+        v = np.sum(steps, axis=0) if steps else np.zeros(3)
+        v = v - (v @ up) * up
+        if np.linalg.norm(v) > 1e-6:
+            return _unit(v), True
+        sided = {s: [j for ch in chains for j in ch if self.info[j].side == s] for s in SIDES}
+        if sided["left"] and sided["right"]:
+            across = self.pos[sided["left"]].mean(axis=0) - self.pos[sided["right"]].mean(axis=0)
+            f = np.cross(across, up)
+            if np.linalg.norm(f) > 1e-6:
+                return _unit(f), False
+        z = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, -1.0, 0.0])
+        return _unit(z - (z @ up) * up), False
+
+    def sides(self, chains: list[list[int]], left: np.ndarray, geometric: bool) -> tuple[list[str], bool]:
+        """The side of each of two chains and whether it is sure: from the pose when the body frame came from
+        the feet, else from the names, else from the pose with a guessed forward."""
+        reach = [float(np.mean(self.pos[ch], axis=0) @ left) for ch in chains]
+        by_pose = ["left", "right"] if reach[0] >= reach[1] else ["right", "left"]
+        apart = abs(reach[0] - reach[1]) > 0.01 * self.size
+        if geometric and apart:
+            return by_pose, True
+        named = []
+        for chain in chains:
+            said = [self.info[j].side for j in chain if self.info[j].side]
+            named.append(max(SIDES, key=said.count) if said else None)
+        if named[0] and named[1] and named[0] != named[1]:
+            return named, True
+        if named[0] or named[1]:
+            known = 0 if named[0] else 1
+            other = "right" if named[known] == "left" else "left"
+            return ([named[0], other] if known == 0 else [other, named[1]]), True
+        return by_pose, False
+
+    def trunk(self, hips: int | None, chest: int | None, head: int | None) -> tuple[list[int], list[int]]:
+        """The spine chain (above the hips, up to the chest) and the neck chain (between chest and head)."""
+        if hips is None or head is None or not self.is_under(head, hips):
+            return [], []
+        if chest is None or chest == hips or not self.is_under(head, chest):
+            above = self.path(hips, head)[:-1]
+            necks = [j for j in above if self.info[j].says("neck")]
+            cut = above.index(necks[0]) if necks else len(above)
+            return above[:cut], above[cut:]
+        return self.path(hips, chest), self.path(chest, head)[:-1]
+
+    def fractions(self, base: int | None, chain: list[int]) -> dict[int, float]:
+        """Relative arc length of each chain joint from ``base`` to the chain's last joint."""
+        if base is None or not chain:
+            return {}
+        joints = [base, *chain]
+        arc = np.cumsum([0.0] + [self.bone(a, b) for a, b in zip(joints, joints[1:], strict=False)])
+        return {j: float(arc[k + 1] / arc[-1]) if arc[-1] > 0 else (k + 1) / len(chain) for k, j in enumerate(chain)}
+
+    def ground_root(self, hips, up, leg_parts) -> int | None:
+        """The skeleton's root, when it is a separate bone above the hips lying near the feet's level (or named
+        ``root`` and at the hips' feet)."""
+        if hips is None:
+            return None
+        root = self.skel.chain(hips)[-1]
+        if root == hips:
+            return None
+        feet = [p[k] for p in leg_parts for k in ("toe", "foot") if k in p]
+        if not feet:
+            return None
+        low = min(float(self.pos[f] @ up) for f in feet)
+        leg = float(self.pos[hips] @ up) - low
+        if leg <= 1e-6:
+            return None
+        height = float(self.pos[root] @ up) - low
+        named = any(w in _GROUND_WORDS for w in self.info[root].words)
+        if height < (0.25 if named else 0.15) * leg:
+            return int(root)
+        return None
+
+
+# --- the reference pose --------------------------------------------------------------------------------------
+
+STAND_UP_DEGREES = 35.0
+"""A pose stands when its spine (hips to chest) is within this of the world's up."""
+REFERENCE_CHOICES = ("auto", "rest")
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """A skeleton's reference pose: the standing pose mapping, rest alignment and the body frame use.
+
+    Attributes:
+        skeleton: the skeleton with this pose as its rest (same joints, parents and transform to the world).
+        kind: ``"rest"``, ``"frame"`` or ``"built"``.
+        frame: the motion frame used when ``kind == "frame"``.
+    """
+
+    skeleton: Skeleton
+    kind: str
+    frame: int | None = None
+
+    def describe(self) -> str:
+        return {"rest": "its rest pose", "frame": f"frame {self.frame} of its motion",
+                "built": "a standing pose built from its rest (turned upright)"}[self.kind]  # fmt: skip
+
+
+def stands(skeleton: Skeleton, positions: np.ndarray, labels: Labels | None = None) -> bool:
+    """Whether a pose (``(J, 3)`` world positions) stands: the spine within :data:`STAND_UP_DEGREES` of +Y and
+    each foot below the hips by half the leg's bone length."""
+    labels = label_skeleton(skeleton, positions) if labels is None else labels
+    return _standing_score(skeleton, positions, labels) > 0.0
+
+
+def _standing_score(skeleton: Skeleton, positions: np.ndarray, labels: Labels) -> float:
+    """How well a pose stands: the spine's cosine to +Y plus the feet's drop below the hips in leg lengths;
+    negative when it does not stand."""
+    hips = labels.roles.get("hips")
+    top = labels.spine[-1] if labels.spine else labels.roles.get("head")
+    if hips is None or top is None or not labels.humanoid:
+        return -1.0
+    spine = _unit(positions[top] - positions[hips])
+    if spine[1] < np.cos(np.radians(STAND_UP_DEGREES)):
+        return -1.0
+    drops = []
+    for side in SIDES:
+        foot = labels.roles.get(f"{side}_foot")
+        if foot is None:
+            continue
+        chain = skeleton.chain(foot, hips)
+        leg = float(sum(skeleton.bone_lengths[j] for j in chain[:-1]))
+        drop = positions[hips, 1] - positions[foot, 1]
+        if leg <= 1e-9 or drop < 0.5 * leg:
+            return -1.0
+        drops.append(drop / leg)
+    return float(spine[1] + (np.mean(drops) if drops else 0.0))
+
+
+def reposed(skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray) -> Skeleton:
+    """``skeleton`` with the pose ``translations`` ``(J, 3)``, ``rotations`` ``(J, 4)`` as its rest."""
+    return Skeleton(skeleton.joint_paths, skeleton.parents, translations, rotations, skeleton.skeleton_to_world,
+                    skeleton.meters_per_unit, skeleton.up_axis, skeleton.prim_path)  # fmt: skip
+
+
+def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") -> Reference:
+    """The reference pose of ``skeleton`` (see the module docstring).
+
+    Args:
+        skeleton: the skeleton.
+        motion: an :class:`retarget.animation.Animation` of it, or ``None``.
+        choice: ``"auto"``, ``"rest"`` or a frame index of ``motion``.
+    """
+    from retarget.errors import ConfigError
+
+    if choice == "rest":
+        return Reference(skeleton, "rest")
+    if not isinstance(choice, str):
+        if motion is None or not -motion.num_frames <= int(choice) < motion.num_frames:
+            frames = 0 if motion is None else motion.num_frames
+            raise ConfigError(None, "reference", f"frame {choice} is not in the motion ({frames} frames)")
+        f = int(choice) % motion.num_frames
+        return Reference(reposed(skeleton, motion.translations[f], motion.rotations[f]), "frame", f)
+    if choice != "auto":
+        raise ConfigError(None, "reference", f"must be 'auto', 'rest' or a frame number, got {choice!r}")
+    rest = skeleton.rest_positions()
+    labels = label_skeleton(skeleton, rest)
+    if not labels.humanoid or _standing_score(skeleton, rest, labels) > 0.0:
+        return Reference(skeleton, "rest")
+    if motion is not None and motion.num_frames:
+        frames = np.unique(np.linspace(0, motion.num_frames - 1, min(motion.num_frames, 60)).astype(int))
+        world = motion.world_transforms()[frames, :, :3, 3]
+        scores = [_standing_score(skeleton, world[k], labels) for k in range(len(frames))]
+        k = int(np.argmax(scores))
+        if scores[k] > 0.0:
+            f = int(frames[k])
+            return Reference(reposed(skeleton, motion.translations[f], motion.rotations[f]), "frame", f)
+    return Reference(_upright(skeleton, labels), "built")
+
+
+def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
+    """The rest pose turned about the root so the body's up is +Y and its forward is level."""
+    from retarget.rotations import matrix_to_quat, quat_multiply
+
+    up, fwd = labels.up, labels.forward
+    left = _unit(np.cross(up, fwd))
+    fwd = np.cross(left, up)
+    body = np.stack([left, up, fwd], axis=1)  # columns: the body's left, up, forward in the world
+    rot = skeleton.rest_rotations.copy()
+    trans = skeleton.rest_translations.copy()
+    to_world = skeleton.skeleton_to_world[:3, :3]
+    from_world = np.linalg.inv(to_world)
+    pos = skeleton.rest_positions()
+    hips = labels.roles.get("hips", 0)
+    for r in np.flatnonzero(skeleton.parents < 0):
+        # the turn in skeleton space, about the hips
+        turn_skel = matrix_to_quat(from_world @ body.T @ to_world)
+        rot[r] = quat_multiply(turn_skel, rot[r])
+        pivot = from_world @ (pos[hips] - skeleton.skeleton_to_world[:3, 3])
+        trans[r] = pivot + from_world @ body.T @ to_world @ (trans[r] - pivot)
+    out = reposed(skeleton, trans, rot)
+    # stand the turned pose on its old floor level
+    new = out.rest_positions()
+    shift = from_world @ np.array([0.0, pos[:, 1].min() - new[:, 1].min(), 0.0])
+    trans = trans.copy()
+    trans[skeleton.parents < 0] += shift
+    return reposed(skeleton, trans, rot)
