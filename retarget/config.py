@@ -39,22 +39,29 @@ PROPORTIONS = ("chain", "uniform")
 """``scaled``: the root follows the source's path times the scale; ``in_place``: the horizontal path is removed
 (height and turns kept); ``fixed``: the root stays at its first-frame position and heading."""
 PRESETS = ("humanoid",)
+REFERENCES = ("auto", "rest")
 
 Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
 class SourceConfig:
-    """``[source]``: which Skeleton prim of the source file to read (``None``: the file's only skeleton)."""
+    """``[source]``: which Skeleton prim of the source file to read (``None``: the file's only skeleton), and
+    its reference pose: ``"auto"`` (the rest pose when it stands, else a standing frame of the motion, see
+    :func:`retarget.humanoid.reference_pose`), ``"rest"``, or a frame number."""
 
     skeleton: str | None = None
+    reference: str | int = "auto"
 
 
 @dataclass(frozen=True)
 class TargetConfig:
-    """``[target]``: which Skeleton prim of the target file to read (``None``: the file's only skeleton)."""
+    """``[target]``: which Skeleton prim of the target file to read (``None``: the file's only skeleton), and
+    its reference pose (as :class:`SourceConfig`; without motion ``"auto"`` builds a standing pose when the rest
+    does not stand)."""
 
     skeleton: str | None = None
+    reference: str | int = "auto"
 
 
 @dataclass(frozen=True)
@@ -249,15 +256,15 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
     top.finish(["version", "source", "target", "solver", "retarget", "effector", "constraints"])
 
     config = Config(
-        source=SourceConfig(source.string("skeleton", None)),
-        target=TargetConfig(target.string("skeleton", None)),
+        source=SourceConfig(source.string("skeleton", None), _reference(source)),
+        target=TargetConfig(target.string("skeleton", None), _reference(target)),
         solver=_solver(solver),
         retarget=_retarget(retarget),
         effectors=tuple(_effector(t) for t in effectors),
         path=path,
     )
-    source.finish(["skeleton"])
-    target.finish(["skeleton"])
+    source.finish(["skeleton", "reference"])
+    target.finish(["skeleton", "reference"])
     preset, tables = _constraints(constraints)
     return replace(config, constraints=tables, preset=preset)
 
@@ -344,6 +351,14 @@ def _constraint_table(table: dict, where: str, path: str) -> dict[str, Any]:
 
     constraint_from_table(table, where, path)
     return table
+
+
+def _reference(t: _Table) -> str | int:
+    """``reference``: ``"auto"``, ``"rest"`` or a frame number (0 or more)."""
+    value = t.get("reference", "auto")
+    if value in REFERENCES or (type(value) is int and value >= 0):
+        return value
+    raise ConfigError(t.path, t.key("reference"), f"expected {_alts(REFERENCES)} or a frame number, got {_show(value)}")
 
 
 class _Table:
@@ -493,9 +508,11 @@ def dump_config(config: Config, header: str = "") -> str:
         "",
         "[source]",
         _line("skeleton", config.source.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),
+        _line("reference", config.source.reference, '"auto" | "rest" | a frame: the standing pose to map from'),
         "",
         "[target]",
         _line("skeleton", config.target.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),
+        _line("reference", config.target.reference, '"auto" | "rest" | a frame: the standing pose to map onto'),
         "",
         "[solver]",
         _line("iterations", s.iterations, "DMIK passes per frame, each frame warm-started from the previous"),

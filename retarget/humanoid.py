@@ -518,9 +518,15 @@ class _Labeller:
     def sides(self, chains: list[list[int]], left: np.ndarray, geometric: bool) -> tuple[list[str], bool]:
         """The side of each of two chains and whether it is sure: from the pose when the body frame came from
         the feet, else from the names, else from the pose with a guessed forward."""
-        reach = [float(np.mean(self.pos[ch], axis=0) @ left) for ch in chains]
-        by_pose = ["left", "right"] if reach[0] >= reach[1] else ["right", "left"]
-        apart = abs(reach[0] - reach[1]) > 0.01 * self.size
+        # the first joints that sit apart decide: where the limbs start stays on its side whatever the pose
+        # does with the limbs (arms folded across the chest)
+        gap = 0.0
+        for a, b in zip(*chains, strict=False):
+            gap = float((self.pos[a] - self.pos[b]) @ left)
+            if abs(gap) > 0.01 * self.size:
+                break
+        by_pose = ["left", "right"] if gap >= 0 else ["right", "left"]
+        apart = abs(gap) > 0.01 * self.size
         if geometric and apart:
             return by_pose, True
         named = []

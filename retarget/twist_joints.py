@@ -12,15 +12,13 @@ sits at rest (a joint half way down the forearm turns half as much as the wrist)
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 import numpy as np
 
+from retarget.humanoid import is_twist_joint
 from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate, swing_twist
 from retarget.skeleton import Skeleton
-
-TWIST_NAME = re.compile(r"twist|roll", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -36,12 +34,13 @@ class TwistJoint:
 
 
 def find_twist_joints(skeleton: Skeleton, driven: set[int]) -> list[TwistJoint]:
-    """Twist joints of ``skeleton``: named like one, not among ``driven`` (the joints effectors pull), with no
+    """Twist joints of ``skeleton``: named like one (:func:`retarget.humanoid.is_twist_joint`), not among
+    ``driven`` (the joints effectors pull), with no
     driven joint below them, under a parent that has a driven child to take the twist from."""
     out = []
     for j, name in enumerate(skeleton.names):
         p = int(skeleton.parents[j])
-        if p < 0 or j in driven or not TWIST_NAME.search(name) or driven & skeleton.descendants[j]:
+        if p < 0 or j in driven or not is_twist_joint(name) or driven & skeleton.descendants[j]:
             continue
         drivers = [c for c in skeleton.children[p] if c != j and (c in driven or driven & skeleton.descendants[c])]
         if not drivers:

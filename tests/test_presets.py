@@ -8,11 +8,9 @@ import pytest
 from conftest import CMU_BVH, SAMPLE_DATA
 
 from retarget.constraints import Hinge, Kusudama, pack_constraints, violation_deg
-from retarget.constraints.compiled import KIND_HINGE
-from retarget.constraints.frames import joint_frames
 from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
-from retarget.constraints.layout import HINGE_AXIS
-from retarget.constraints.presets import _HIP, _SHOULDER, humanoid_preset, humanoid_roles
+from retarget.constraints.presets import _HIP, _SHOULDER, humanoid_preset
+from retarget.humanoid import label_skeleton
 from retarget.io import usd
 from retarget.io.bvh import read_bvh
 from retarget.rotations import (
@@ -21,7 +19,6 @@ from retarget.rotations import (
     quat_multiply,
     quat_normalize,
     quat_rotate,
-    swing_twist,
 )
 from retarget.samples import target_character, target_robot
 from retarget.skeleton import Skeleton
@@ -50,8 +47,12 @@ _ROWS = [
     ("r_foot", 18, (0, -0.45, 0)),
     ("r_toe", 19, (0, -0.05, 0.12)),
 ]
-_ROLES = ["", "spine", "spine", "neck", "head", "clavicle", "shoulder", "elbow", "wrist", "clavicle", "shoulder",
-          "elbow", "wrist", "hip", "knee", "ankle", "toe", "hip", "knee", "ankle", "toe"]  # fmt: skip
+_ARM, _LEG = ("clavicle", "upper_arm", "forearm", "hand"), ("thigh", "shin", "foot", "toe")
+_ROLES = ["", "spine", "spine", "neck", "head"] + [
+    f"{side}_{part}"
+    for side, parts in (("left", _ARM), ("right", _ARM), ("left", _LEG), ("right", _LEG))
+    for part in parts
+]
 CONVENTIONS = {
     "cmu": ["Hips", "Spine", "Spine1", "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
             "RightShoulder", "RightArm", "RightForeArm", "RightHand", "LeftUpLeg", "LeftLeg", "LeftFoot",
@@ -85,20 +86,23 @@ def rot(axis, degrees):
 @pytest.mark.parametrize("convention", list(CONVENTIONS))
 def test_joints_are_recognised_in_every_naming_convention(convention):
     skel = tpose(CONVENTIONS[convention])
-    roles = humanoid_roles(skel)
-    got = [roles.get(j, ("",))[0] for j in range(skel.num_joints)]
-    assert got == _ROLES
-    sides = [roles[j][1] for j in range(skel.num_joints) if j in roles and _ROLES[j] not in ("spine", "neck", "head")]
-    assert sides == ["L"] * 4 + ["R"] * 4 + ["L"] * 4 + ["R"] * 4
+    roles = label_skeleton(skel).joint_roles()
+    assert [roles.get(j, "") for j in range(skel.num_joints)] == _ROLES
+    assert set(humanoid_preset(skel)) == set(roles)
 
 
 def test_helpers_and_zero_length_joints_stay_free():
-    names = ["Hips", "LHipJoint", "LeftUpLeg", "LeftLeg", "upperarm_twist_01_l", "LeftHand", "LeftHandIndex1"]
-    skel = Skeleton.from_offsets(names, [-1, 0, 1, 2, 0, 0, 5], np.array([[0, 1, 0], [0, 0, 0], [0.1, -0.1, 0],
-                                 [0, -0.4, 0], [0.1, 0.3, 0], [0.5, 0.3, 0], [0.1, 0, 0]], float))  # fmt: skip
-    roles = humanoid_roles(skel)
-    assert {skel.names[j]: r[0] for j, r in roles.items()} == {"LeftUpLeg": "hip", "LeftLeg": "knee",
-                                                               "LeftHand": "wrist"}  # fmt: skip
+    from test_automap import cmu, unreal
+
+    cases = (
+        (cmu(), ("LHipJoint", "RHipJoint", "LeftFingerBase", "LFingers", "LThumb")),
+        (unreal(), ("root", "upperarm_twist_01_l", "calf_twist_01_r", "ik_foot_l", "index_01_l")),
+    )
+    for skel, free in cases:
+        preset = humanoid_preset(skel)
+        limited = {skel.names[j] for j in preset}
+        assert not limited & set(free)
+        assert len(limited) >= 20
 
 
 def test_a_robots_split_hips_get_a_hinge_per_axis():
@@ -173,26 +177,22 @@ def test_a_rest_pose_at_a_limit_is_still_allowed(pose):
 
 
 def test_knees_bend_back_and_elbows_forward():
+    """A human knee or elbow bends one way (160 degrees and more) and barely the other; a little twist and a
+    little off the bend plane are allowed, as real motion capture has them."""
     skel = tpose(CONVENTIONS["cmu"])
     preset = humanoid_preset(skel)
     kinds, params = pack_constraints(skel, preset)
-    for name, towards in (("LeftLeg", -1.0), ("RightLeg", -1.0), ("LeftForeArm", 1.0), ("RightForeArm", 1.0)):
+    for name, bend in (("LeftLeg", (0, 0, -1)), ("RightLeg", (0, 0, -1)), ("LeftForeArm", (0, 0, 1)),
+                       ("RightForeArm", (0, 0, 1))):  # fmt: skip
         j = skel.index(name)
-        hinge = preset[j]
-        assert kinds[j] == KIND_HINGE and hinge.min_deg < 0 < hinge.max_deg >= 145
+        assert isinstance(preset[j], Kusudama)
         rest_dir = [0, -1, 0] if "Leg" in name else [np.sign(skel.rest_translations[j, 0]), 0, 0]
-        bent = quat_rotate(rot(hinge.axis, 90), rest_dir)
-        assert np.isclose(bent[2], towards)  # +Z is forward
-        assert violation_deg(kinds[j], params[j], rot(hinge.axis, 90)) == 0.0
-        assert np.isclose(violation_deg(kinds[j], params[j], rot(hinge.axis, -40)), 30.0)
-
-
-def test_a_bent_rest_pose_shifts_the_hinge_range():
-    skel, _ = target_character()
-    preset = humanoid_preset(skel)
-    calf = preset[skel.index("calf_l")]
-    # the character's knees are bent about 4 degrees at rest, so straight is 4 degrees below rest
-    assert -16 < calf.min_deg < -12 and 144 < calf.max_deg < 148
+        axis = np.cross(rest_dir, bend)
+        assert violation_deg(kinds[j], params[j], rot(axis, 90)) == 0.0
+        assert violation_deg(kinds[j], params[j], rot(axis, 145)) == 0.0
+        assert violation_deg(kinds[j], params[j], quat_multiply(rot(axis, 90), rot(rest_dir, 40))) == 0.0
+        assert violation_deg(kinds[j], params[j], rot(axis, -60)) > 25.0
+        assert violation_deg(kinds[j], params[j], rot(bend, 80)) > 40.0
 
 
 @pytest.fixture(scope="module")
@@ -202,34 +202,38 @@ def cmu_clip():
     return read_bvh(CMU_BVH)
 
 
+def _violations(clip):
+    preset = humanoid_preset(clip.skeleton)
+    kinds, params = pack_constraints(clip.skeleton, preset)
+    return preset, violation_deg(kinds, params, clip.rotations)
+
+
 def test_cmu_motion_capture_stays_inside(cmu_clip):
-    """Jumping and turning (2752 frames at 120 Hz): every ball and cone joint inside at every frame; every
-    hinge's angle about its axis inside its range (a hinge allows no rotation off its axis, which the real
-    elbows and toes have: the solver puts that into the parent's twist)."""
-    skel = cmu_clip.skeleton
-    preset = humanoid_preset(skel)
-    kinds, params = pack_constraints(skel, preset)
-    v = violation_deg(kinds, params, cmu_clip.rotations)
-    frames = joint_frames(skel)
-    for j, c in preset.items():
-        if isinstance(c, Hinge):
-            r = quat_multiply(quat_conjugate(frames[j].rest_rotation), cmu_clip.rotations[:, j])
-            _, twist = swing_twist(r, params[j, HINGE_AXIS : HINGE_AXIS + 3])
-            angle = np.degrees(2 * np.arctan2(twist[:, :3] @ params[j, HINGE_AXIS : HINGE_AXIS + 3], twist[:, 3]))
-            angle = (angle + 180) % 360 - 180
-            assert c.min_deg <= angle.min() and angle.max() <= c.max_deg, skel.names[j]
-        else:
-            assert v[:, j].max() < 1e-9, (skel.names[j], v[:, j].max())
-    knee = skel.index("LeftLeg")
-    assert v[:, knee].max() < 1.0  # CMU's knee is a hinge too, about the axis the preset finds (to a degree)
+    """Jumping and turning (2752 frames at 120 Hz) on its own skeleton: at most 1% of frames outside, by at
+    most 2 degrees (the human range-of-motion norms plus their margin hold what a real actor does)."""
+    preset, v = _violations(cmu_clip)
+    assert len(preset) >= 20
+    assert np.mean(v.max(axis=1) > 0.0) <= 0.01 and v.max() <= 2.0
 
 
 def test_the_sample_walk_stays_inside():
     clip = usd.read_animation(SAMPLE_DATA / "source_walk.usda")
-    preset = humanoid_preset(clip.skeleton)
-    kinds, params = pack_constraints(clip.skeleton, preset)
-    v = violation_deg(kinds, params, clip.rotations)
-    assert np.all(v < 1e-9)
+    _, v = _violations(clip)
+    assert np.mean(v.max(axis=1) > 0.0) <= 0.01 and v.max() <= 2.0
+
+
+def test_a_tighter_limit_would_be_violated(cmu_clip):
+    """The figure above can fail: the elbow's width of the anatomical norm alone (25 degrees, no margin for
+    the forearm's turn) is left by CMU's forearms in many frames."""
+    from retarget.constraints import presets
+
+    saved = dict(presets.ROM["forearm"])
+    presets.ROM["forearm"]["width"] = 25.0
+    try:
+        _, v = _violations(cmu_clip)
+    finally:
+        presets.ROM["forearm"].update(saved)
+    assert np.mean(v.max(axis=1) > 0.0) > 0.05
 
 
 @pytest.mark.parametrize("cones", [_SHOULDER, _HIP], ids=["shoulder", "hip"])

@@ -1,43 +1,41 @@
-"""The humanoid preset: anatomical limits for the joints of any humanoid, recognised by name.
+"""The humanoid preset: anatomical limits for the joints of any humanoid, placed by role.
 
-Names are split into words (``LeftUpLeg`` -> left, up, leg; ``thigh_l`` -> thigh, l; ``mixamorig:LeftArm``,
-``L_Elbow``, ``Hip.L``, ``Bip01 L Thigh``), a side word picks the side, and the remaining words pick the role.
-Words that mean different joints in different conventions are settled by the hierarchy: a ``Shoulder`` whose
-child is an elbow is the upper arm (SMPL), otherwise the clavicle (CMU, Mixamo); a ``Foot`` below an ``Ankle``
-is the toe; a ``Hand`` below a ``Wrist`` is left free. Twist and roll helper bones are left free.
+The roles come from the one labeller, :func:`retarget.humanoid.label_skeleton` (the same one the map uses), so
+a limit sits on the joint the map calls by that role whatever the names; a role the labeller is unsure of gets
+no limit. The ranges are human range-of-motion norms with a margin (:data:`ROM`, with the sources).
 
-Limits are written in the character's body frame at rest: up is +Y, left runs from the right-side joints to
-the left-side ones (level), forward = left x up, and for a limb "out" is its own side. So the preset fits any
-bone-axis convention and any rest pose (T, A, arms down): a hinge's range is the bend from straight, shifted
-by the rest bend; a cone is centred on the rest direction; a ball joint whose rest direction is not well inside
-its cones gets an extra cone round it. The rest pose is always allowed.
+Limits are written in the character's body frame in its reference pose (up, left and forward from the
+labeller), and for a limb "out" is its own side. So the preset fits any bone-axis convention and any rest pose
+(T, A, arms down): a knee or elbow's range is the bend from straight (its parent bone's direction); a cone is
+centred on the rest direction; a ball joint whose rest direction is not well inside its cones gets an extra cone
+round it. The rest pose is always allowed.
 
 ==========  ============  ============================================================================
-role        constraint    limits (degrees)
+role        constraint    limits (degrees, see :data:`ROM`)
 ==========  ============  ============================================================================
-hip         kusudama      a capsule from down (tilted 10 back) 50 to forward (flexed 95) 40: flexion to
-                          135, extension 60, abduction and adduction 50; twist -60..60
-knee        hinge         the shin goes back: bend -10..150, axis normal to the shin and forward
-ankle       cone          55 round the rest direction tilted 10 down; twist -45..45
-toe         hinge         the toes go up: bend -45..70
-clavicle    cone          30 round the rest direction tilted 10 up; twist -30..30
-shoulder    kusudama      a loop of cones: back-down 45, forward-in 60, overhead 35, out 55, back-down:
-                          all but into the chest and far behind; twist -100..100 measured from the arm
+thigh       kusudama      a capsule from down (tilted 10 back) 50 to forward (flexed 95) 40: flexion to
+                          135, extension 60, abduction and adduction 50; twist -70..70
+shin        kusudama      the shin goes back: within 25 of the arc from straight to 160 bent; twist -60..60
+foot        cone          65 round the rest direction tilted 15 down; twist -60..60
+toe         cone          70 round the rest direction; twist -40..40
+clavicle    cone          45 round the rest direction tilted 15 up; twist -50..50
+upper_arm   kusudama      a loop of cones: back-down 45, forward-in 60, overhead 35, out 55, back-down:
+                          all but into the chest and far behind; twist -120..120 measured from the arm
                           hanging relaxed
-elbow       hinge         the forearm goes forward: bend -10..155, axis normal to the arm and forward
-wrist       cone          75 round the rest direction; twist -90..90 (the forearm's turn: the elbow is a hinge)
-spine       cone          40 round the rest direction tilted 10 forward; twist -40..40, each spine joint
-neck        cone          55 round the rest direction tilted 5 forward; twist -70..70, each neck joint
-head        cone          50 round the rest direction; twist -70..70
+forearm     kusudama      the forearm goes forward: within 32 of the arc from straight to 165 bent;
+                          twist -110..110 (pronation and supination)
+hand        cone          90 round the rest direction; twist -110..110
+spine       cone          55 round the rest direction tilted 15 forward; twist -55..55, each spine joint
+neck        cone          65 round the rest direction tilted 5 forward; twist -90..90, each neck joint
+head        cone          65 round the rest direction; twist -90..90
 ==========  ============  ============================================================================
 
-A joint split into single-axis joints (robots: ``left_hip_yaw``, ``left_hip_roll``, ``left_hip_pitch``) gets a
-hinge per axis about the body's up, forward or left axis, with the ranges of ``_AXIS_RANGES``.
+A robot's knees and elbows are hinges (bend -10..150 and -10..155). A joint split into single-axis joints
+(robots: ``left_hip_yaw``, ``left_hip_roll``, ``left_hip_pitch``) gets a hinge per axis
+about the body's up, forward or left axis, with the ranges of ``_AXIS_RANGES``.
 """
 
 from __future__ import annotations
-
-import re
 
 import numpy as np
 
@@ -45,100 +43,8 @@ from retarget.constraints.base import Constraint
 from retarget.constraints.frames import bone_directions
 from retarget.constraints.hinge import Hinge
 from retarget.constraints.kusudama import Cone, Kusudama, pack_swing_twist, swing_nearest
+from retarget.humanoid import Labels, label_skeleton, role_kind, role_side
 from retarget.skeleton import Skeleton
-
-_SIDES = {"left": "L", "l": "L", "lf": "L", "lft": "L", "right": "R", "r": "R", "rt": "R", "rgt": "R"}
-_LIMB_ROLES = {
-    "hip": {"upleg", "upperleg", "thigh", "hip", "femur", "legupper"},
-    "knee": {"leg", "lowerleg", "calf", "shin", "knee", "tibia", "loleg", "crus", "leglower"},
-    "ankle": {"foot", "ankle"},
-    "toe": {"toe", "toebase", "toes", "ball", "football"},
-    "clavicle": {"shoulder", "clavicle", "collar", "collarbone", "clav"},
-    "shoulder": {"arm", "upperarm", "uparm", "humerus", "armupper"},
-    "elbow": {"forearm", "lowerarm", "elbow", "loarm", "armlower"},
-    "wrist": {"hand", "wrist"},
-}
-_CENTRAL_ROLES = {
-    "spine": {
-        "spine",
-        "chest",
-        "upperchest",
-        "lowerback",
-        "torso",
-        "abdomen",
-        "back",
-        "waist",
-        "spinelower",
-        "spineupper",
-        "spinemid",
-    },  # fmt: skip
-    "neck": {"neck", "neckupper", "necklower"},
-    "head": {"head"},
-}
-_AXIS_WORDS = ("yaw", "pitch", "roll")
-_HELPER_WORDS = {"twist", "end", "nub", "tip", "ik", "fk", "pole", "target", "helper", "dummy", "null",
-                 "offset", "ctrl", "control", "jiggle", "bend", "mch", "socket", "site"}  # fmt: skip
-_IGNORED_WORDS = {"bip", "mixamorig", "def", "jnt", "joint", "link", "bn", "bone", "b", "sk", "cc", "base"}
-
-
-def _words(name: str) -> list[str]:
-    name = re.split(r"[:|]", name)[-1]
-    name = re.sub(r"([a-z])([A-Z])", r"\1 \2", name)
-    name = re.sub(r"([A-Z])([A-Z][a-z])", r"\1 \2", name)
-    name = re.sub(r"(\d+)", r" \1 ", name)
-    return [w for w in re.split(r"[^a-zA-Z0-9]+", name.lower()) if w]
-
-
-def _role(words: list[str], axis_words: bool) -> tuple[str | None, str | None, str | None]:
-    """``(role, side, axis)`` a joint's name words suggest; ``axis`` is yaw, pitch or roll for one joint of a
-    joint split into single-axis joints (robots), recognised only when ``axis_words``."""
-    if any(w in _HELPER_WORDS for w in words) or (not axis_words and "roll" in words):
-        return None, None, None
-    side = axis = None
-    rest: list[str] = []
-    for w in words:
-        if w in _SIDES and side is None:
-            side = _SIDES[w]
-        elif w in _AXIS_WORDS and axis_words and axis is None:
-            axis = w
-        elif not w.isdigit() and w not in _IGNORED_WORDS:
-            rest.append(w)
-    compact = "".join(rest)
-    for role, names in (_LIMB_ROLES if side else _CENTRAL_ROLES).items():
-        if compact in names:
-            return role, side, axis
-    return None, None, None
-
-
-def humanoid_roles(skeleton: Skeleton) -> dict[int, tuple[str, str | None, str | None]]:
-    """``{joint: (role, side, axis)}`` for the joints the preset recognises: side ``"L"``, ``"R"`` or ``None``,
-    axis ``"yaw"``, ``"pitch"``, ``"roll"`` for a single-axis joint of a split joint, else ``None``."""
-    words = [_words(n) for n in skeleton.names]
-    axis_words = any("yaw" in w or "pitch" in w for w in words)
-    found = {}
-    for j, w in enumerate(words):
-        role, side, axis = _role(w, axis_words)
-        if role is not None:
-            found[j] = (role, side, axis)
-    parents = skeleton.parents
-    for j, (role, side, axis) in sorted(found.items()):
-        p = int(parents[j])
-        parent = found.get(p, (None, None, None)) if p >= 0 else (None, None, None)
-        if role == "ankle" and parent[0] == "ankle" and "foot" in words[j]:
-            found[j] = ("toe", side, axis)
-        elif role == "wrist" and parent[0] == "wrist" and "hand" in words[j]:
-            del found[j]
-        elif role == "elbow" and parent[0] == "clavicle" and "shoulder" in words[p]:
-            found[p] = ("shoulder", parent[1], parent[2])
-    # a zero-length joint above a limb joint with the same name (CMU's LHipJoint above LeftUpLeg) is left free
-    for j, (role, side, axis) in list(found.items()):
-        if (
-            role in _LIMB_ROLES
-            and axis is None
-            and any(found.get(c, (None,))[0] == role and found[c][1] == side for c in skeleton.children[j])
-        ):
-            del found[j]
-    return found
 
 
 def _unit(v) -> np.ndarray:
@@ -156,23 +62,6 @@ def _tilt(v, towards, degrees: float) -> np.ndarray:
     t = _unit(t)
     a = np.radians(degrees)
     return np.cos(a) * v + np.sin(a) * t
-
-
-def _body_frame(skeleton: Skeleton, roles: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(up, left, forward)`` unit world vectors of the character at rest: +Y, from the right hip and shoulder
-    joints to the left ones (level), and left x up."""
-    pos = skeleton.rest_positions()
-    up = np.array([0.0, 1.0, 0.0])
-    left = np.array([1.0, 0.0, 0.0])
-    # the joints where the limbs start, which sit left and right whatever the rest pose does with the limbs
-    proximal = {j: r for j, r in roles.items() if r[0] in ("hip", "clavicle", "shoulder")} or roles
-    sides = {side: [j for j, r in proximal.items() if r[1] == side] for side in ("L", "R")}
-    if sides["L"] and sides["R"]:
-        d = pos[sides["L"]].mean(axis=0) - pos[sides["R"]].mean(axis=0)
-        d[1] = 0.0
-        if np.linalg.norm(d) > 1e-6:
-            left = _unit(d)
-    return up, left, np.cross(left, up)
 
 
 # Ball joints: cones as (out, up, forward) weights and half-angles in degrees. The shoulder's loop: the arm
@@ -195,10 +84,10 @@ _HIP = (((0.0, -0.985, -0.174), 50.0), ((0.174, 0.086, 0.981), 40.0))
 # neutral bone direction. Positive pitch turns a hanging bone forward, a forward bone up and an upright bone
 # back; positive roll turns a limb outward; positive yaw turns about up (mirrored on the right).
 _AXIS_RANGES = {
-    "hip": ("down", {"pitch": (-40.0, 130.0), "roll": (-35.0, 60.0), "yaw": (-60.0, 60.0)}),
-    "shoulder": ("down", {"pitch": (-70.0, 180.0), "roll": (-40.0, 180.0), "yaw": (-90.0, 90.0)}),
-    "ankle": ("forward", {"pitch": (-55.0, 35.0), "roll": (-35.0, 35.0), "yaw": (-30.0, 30.0)}),
-    "wrist": ("parent", {"pitch": (-80.0, 80.0), "roll": (-45.0, 45.0), "yaw": (-90.0, 90.0)}),
+    "thigh": ("down", {"pitch": (-40.0, 130.0), "roll": (-35.0, 60.0), "yaw": (-60.0, 60.0)}),
+    "upper_arm": ("down", {"pitch": (-70.0, 180.0), "roll": (-40.0, 180.0), "yaw": (-90.0, 90.0)}),
+    "foot": ("forward", {"pitch": (-55.0, 35.0), "roll": (-35.0, 35.0), "yaw": (-30.0, 30.0)}),
+    "hand": ("parent", {"pitch": (-80.0, 80.0), "roll": (-45.0, 45.0), "yaw": (-90.0, 90.0)}),
     "clavicle": ("rest", {"pitch": (-20.0, 20.0), "roll": (-15.0, 40.0), "yaw": (-25.0, 25.0)}),
     "spine": ("up", {"pitch": (-70.0, 35.0), "roll": (-40.0, 40.0), "yaw": (-60.0, 60.0)}),
     "neck": ("up", {"pitch": (-60.0, 60.0), "roll": (-45.0, 45.0), "yaw": (-80.0, 80.0)}),
@@ -281,65 +170,121 @@ def _cone(b, towards, tilt_deg: float, angle: float, twist: tuple[float, float])
     return _with_rest(Kusudama((Cone(tuple(centre), angle),), twist), _unit(b))
 
 
-def _split_joint(role, side, axis, b, parent_dir, frame) -> Hinge:
+def _split_joint(role, side, axis, b, parent_dir, frame) -> Hinge:  # noqa: PLR0913
     """One single-axis joint of a split joint: a hinge about the body axis named by ``axis``."""
     up, left, fwd = frame
-    mirror = -1.0 if side == "R" else 1.0
+    mirror = -1.0 if side == "right" else 1.0
     axes = {"pitch": -left, "roll": fwd * mirror, "yaw": up * mirror}
     neutral_name, ranges = _AXIS_RANGES[role]
     neutral = {"down": -up, "up": up, "forward": fwd, "parent": parent_dir, "rest": b}[neutral_name]
     return _hinge_range(axes[axis], neutral, b, *ranges[axis])
 
 
-def humanoid_preset(skeleton: Skeleton) -> dict[int, Constraint]:
-    """Anatomical limits for the joints of ``skeleton`` recognised by name (see the module's table).
+def _capsule(b, straight, bend_towards, max_bend: float, width: float, twist: tuple[float, float]) -> Kusudama:
+    """A bending joint that also turns a little off its plane and about its bone (a human knee or elbow): the
+    bone's direction within ``width`` degrees of the arc from ``straight`` (the parent bone's direction) to
+    ``max_bend`` degrees towards ``bend_towards``; twist in ``twist``."""
+    straight = _unit(straight)
+    towards = np.asarray(bend_towards, dtype=np.float64)
+    towards = towards - np.dot(towards, straight) * straight
+    if np.linalg.norm(towards) < 1e-6:  # the rest bone is along the bend direction: bend normal to it
+        towards = np.cross(straight, np.cross(bend_towards, [0.3, 0.5, 0.7]))
+    bent = _tilt(straight, towards, max_bend)
+    return _with_rest(Kusudama((Cone(tuple(straight), width), Cone(tuple(bent), width)), twist), _unit(b))
 
-    Returns ``{joint index: constraint}`` for :func:`retarget.constraints.pack_constraints`; joints not
-    recognised stay free. Generous enough that ordinary motion capture (walking, running, jumping, turning)
-    stays inside, and the rest pose is always allowed.
+
+# Ranges from human range-of-motion norms: the American Academy of Orthopaedic Surgeons' averages (Greene and
+# Heckman, "The Clinical Measurement of Joint Motion", AAOS 1994) and the normative values of Soucie et al.,
+# "Range of motion measurements: reference values and a database for comparison studies", Haemophilia 17
+# (2011) 500-507. Motion capture puts more into one joint than anatomy does (a forearm's pronation lands in the
+# elbow or the hand joint of a skeleton without twist bones, the spine's bend in fewer joints), and marker
+# calibration adds some degrees, so each range carries a margin of 15 to 30 degrees. Degrees throughout.
+ROM = {
+    # hip: flexion 120, extension 30, abduction 45, adduction 30, rotation 45 each way (AAOS)
+    "thigh": {"twist": (-70.0, 70.0)},
+    # knee: flexion 135 (AAOS), 140 (Soucie), hyperextension up to 10; tibial rotation about 30 when flexed
+    "shin": {"bend": 160.0, "width": 25.0, "twist": (-60.0, 60.0)},
+    # ankle: dorsiflexion 20, plantarflexion 50, inversion 35, eversion 15
+    "foot": {"cone": 65.0, "tilt": 15.0, "twist": (-60.0, 60.0)},
+    # first metatarsophalangeal joint: extension 70, flexion 45
+    "toe": {"cone": 70.0, "tilt": 0.0, "twist": (-40.0, 40.0)},
+    # sternoclavicular: elevation 45, depression 10, protraction and retraction 15 to 30, axial rotation 30 to 50
+    "clavicle": {"cone": 45.0, "tilt": 15.0, "twist": (-50.0, 50.0)},
+    # shoulder: flexion 180, extension 60, abduction 180, internal rotation 70, external rotation 90
+    "upper_arm": {"twist": (-120.0, 120.0)},
+    # elbow: flexion 150, hyperextension up to 10, carrying angle 10 to 15; forearm pronation 80, supination 80 (the
+    # width also takes the turn of the forearm seen off the bend plane by motion capture: 27 degrees in CMU 01_01)
+    "forearm": {"bend": 165.0, "width": 32.0, "twist": (-110.0, 110.0)},
+    # wrist: flexion 80, extension 70, radial deviation 20, ulnar deviation 30; the forearm's turn as twist
+    "hand": {"cone": 90.0, "tilt": 0.0, "twist": (-110.0, 110.0)},
+    # thoracolumbar spine: flexion 80, extension 25, lateral bending 35, rotation 45 (shared by its joints, but
+    # a skeleton may have a single one)
+    "spine": {"cone": 55.0, "tilt": 15.0, "twist": (-55.0, 55.0)},
+    # cervical spine: flexion 45, extension 45, lateral bending 45, rotation 60 to 80
+    "neck": {"cone": 65.0, "tilt": 5.0, "twist": (-90.0, 90.0)},
+    "head": {"cone": 65.0, "tilt": 0.0, "twist": (-90.0, 90.0)},
+}
+"""Per role kind: a cone's half-angle and its tilt off the rest direction (forward for the trunk, down for the
+foot, up for the clavicle), a bending joint's largest bend and width, and the twist range."""
+
+
+def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[int, Constraint]:
+    """Anatomical limits for the joints of ``skeleton`` by their role (see the module's table and :data:`ROM`).
+
+    Args:
+        skeleton: the skeleton, in the pose the limits are measured from (its reference pose).
+        labels: its :func:`retarget.humanoid.label_skeleton` labels in that pose (default: labelled here).
+
+    Returns:
+        ``{joint index: constraint}`` for :func:`retarget.constraints.pack_constraints`. Joints the labeller
+        is unsure of, the hips and helper bones get none.
     """
-    roles = humanoid_roles(skeleton)
-    frame = _body_frame(skeleton, roles)
-    up, left, fwd = frame
+    labels = label_skeleton(skeleton) if labels is None else labels
+    up, left, fwd = labels.up, labels.left, labels.forward
+    frame = (up, left, fwd)
     dirs = bone_directions(skeleton)
+    robot = bool(labels.split)
     out: dict[int, Constraint] = {}
-    for j, (role, side, axis) in roles.items():
+    for j, role in labels.joint_roles().items():
+        if role in labels.unsure:
+            continue
+        kind, side = role_kind(role), role_side(role)
+        kind = "spine" if kind == "chest" else kind
         b = dirs[j]
         p = int(skeleton.parents[j])
         parent_dir = dirs[p] if p >= 0 else b
-        lateral = left if side == "L" else -left
-        if role == "knee":
-            out[j] = _hinge(b, parent_dir, -fwd, -10.0, 150.0)
-        elif role == "elbow":
-            out[j] = _hinge(b, parent_dir, fwd, -10.0, 155.0)
-        elif role == "toe":
-            out[j] = _hinge(b, parent_dir, up, -45.0, 70.0)
-        elif axis is not None:
-            out[j] = _split_joint(role, side, axis, _chain_direction(skeleton, roles, dirs, j), parent_dir, frame)
-        elif role == "hip":
-            out[j] = _ball(_HIP, lateral, up, fwd, (-60.0, 60.0), b)
-        elif role == "shoulder":
-            out[j] = _ball(_SHOULDER, lateral, up, fwd, (-100.0, 100.0), b, _SHOULDER_TWIST_AXIS)
-        elif role == "ankle":
-            out[j] = _cone(b, -up, 10.0, 55.0, (-45.0, 45.0))
-        elif role == "wrist":
-            out[j] = _cone(b, fwd, 0.0, 75.0, (-90.0, 90.0))
-        elif role == "clavicle":
-            out[j] = _cone(b, up, 10.0, 30.0, (-30.0, 30.0))
-        elif role == "spine":
-            out[j] = _cone(b, fwd, 10.0, 40.0, (-40.0, 40.0))
-        elif role == "neck":
-            out[j] = _cone(b, fwd, 5.0, 55.0, (-70.0, 70.0))
-        elif role == "head":
-            out[j] = _cone(b, fwd, 0.0, 50.0, (-70.0, 70.0))
+        lateral = left if side == "left" else -left
+        limits = ROM[kind]
+        if j in labels.split:
+            axis = labels.split[j][1]
+            out[j] = _split_joint(kind, side, axis, _chain_direction(skeleton, labels, dirs, j), parent_dir, frame)
+        elif kind == "shin":
+            out[j] = _hinge(b, parent_dir, -fwd, -10.0, 150.0) if robot else _capsule(
+                b, parent_dir, -fwd, limits["bend"], limits["width"], limits["twist"])  # fmt: skip
+        elif kind == "forearm":
+            out[j] = _hinge(b, parent_dir, fwd, -10.0, 155.0) if robot else _capsule(
+                b, parent_dir, fwd, limits["bend"], limits["width"], limits["twist"])  # fmt: skip
+        elif kind == "thigh":
+            out[j] = _ball(_HIP, lateral, up, fwd, limits["twist"], b)
+        elif kind == "upper_arm":
+            out[j] = _ball(_SHOULDER, lateral, up, fwd, limits["twist"], b, _SHOULDER_TWIST_AXIS)
+        else:
+            towards = {"foot": -up, "toe": up, "clavicle": up, "hand": fwd}.get(kind, fwd)
+            out[j] = _cone(b, towards, limits["tilt"], limits["cone"], limits["twist"])
     return out
 
 
-def _chain_direction(skeleton: Skeleton, roles: dict, dirs: np.ndarray, j: int) -> np.ndarray:
+def describe_preset(skeleton: Skeleton, preset: dict[int, Constraint], labels: Labels) -> list[tuple[str, str, str]]:
+    """``(joint, role, constraint kind)`` rows for every joint the preset limits, in joint order."""
+    roles = labels.joint_roles()
+    return [(skeleton.names[j], roles.get(j, "?"), type(c).__name__.lower()) for j, c in sorted(preset.items())]
+
+
+def _chain_direction(skeleton: Skeleton, labels: Labels, dirs: np.ndarray, j: int) -> np.ndarray:
     """The bone direction at the end of a split joint: that of its last single-axis joint."""
-    role, side = roles[j][:2]
+    role = labels.split[j][0]
     while True:
-        nxt = [c for c in skeleton.children[j] if roles.get(c, (None, None, None))[:2] == (role, side)]
+        nxt = [c for c in skeleton.children[j] if labels.split.get(c, (None,))[0] == role]
         if not nxt:
             return dirs[j]
         j = nxt[0]
