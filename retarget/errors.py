@@ -33,3 +33,8 @@ class SkeletonError(RetargetError):
 
 class OutputError(RetargetError):
     """An output cannot be written: it would overwrite an input, or its folder is not writable."""
+
+
+class MappingError(RetargetError):
+    """The automatic map is not a whole humanoid map (a required body part has no joint, or a skeleton is not a
+    humanoid), and neither a config nor ``allow_partial`` says to go on."""

@@ -662,7 +662,7 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
             frames = 0 if motion is None else motion.num_frames
             raise ConfigError(None, "reference", f"frame {choice} is not in the motion ({frames} frames)")
         f = int(choice) % motion.num_frames
-        return Reference(reposed(skeleton, motion.translations[f], motion.rotations[f]), "frame", f)
+        return Reference(_rest_facing(skeleton, motion, f, label_skeleton(skeleton)), "frame", f)
     if choice != "auto":
         raise ConfigError(None, "reference", f"must be 'auto', 'rest' or a frame number, got {choice!r}")
     rest = skeleton.rest_positions()
@@ -676,34 +676,57 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
         k = int(np.argmax(scores))
         if scores[k] > 0.0:
             f = int(frames[k])
-            return Reference(reposed(skeleton, motion.translations[f], motion.rotations[f]), "frame", f)
+            return Reference(_rest_facing(skeleton, motion, f, labels), "frame", f)
     return Reference(_upright(skeleton, labels), "built")
 
 
-def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
-    """The rest pose turned about the root so the body's up is +Y and its forward is level."""
+def _turned(skeleton: Skeleton, turn: np.ndarray, pivot: np.ndarray) -> Skeleton:
+    """``skeleton`` with its whole rest pose turned by the world rotation matrix ``turn`` about the world point
+    ``pivot`` (the roots' local transforms change)."""
     from retarget.rotations import matrix_to_quat, quat_multiply
 
+    to_world = skeleton.skeleton_to_world[:3, :3]
+    from_world = np.linalg.inv(to_world)
+    turn_skel = from_world @ turn @ to_world
+    pivot_skel = from_world @ (pivot - skeleton.skeleton_to_world[:3, 3])
+    rot = skeleton.rest_rotations.copy()
+    trans = skeleton.rest_translations.copy()
+    for r in np.flatnonzero(skeleton.parents < 0):
+        rot[r] = quat_multiply(matrix_to_quat(turn_skel), rot[r])
+        trans[r] = pivot_skel + turn_skel @ (trans[r] - pivot_skel)
+    return reposed(skeleton, trans, rot)
+
+
+def _yaw_matrix(source_forward: np.ndarray, target_forward: np.ndarray) -> np.ndarray:
+    """The turn about +Y taking the level part of ``source_forward`` onto that of ``target_forward``."""
+    a = np.arctan2(source_forward[0], source_forward[2]) - np.arctan2(target_forward[0], target_forward[2])
+    c, s = np.cos(-a), np.sin(-a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rest_facing(skeleton: Skeleton, motion, f: int, labels: Labels) -> Skeleton:
+    """Frame ``f`` of ``motion`` as a pose, turned about the vertical through its hips to face where the rest
+    pose's body faces (+Z when the rest's forward is vertical), so the reference keeps the skeleton's own
+    facing, not the actor's at that frame."""
+    pose = reposed(skeleton, motion.translations[f], motion.rotations[f])
+    pos = pose.rest_positions()
+    at = label_skeleton(pose, pos)
+    rest_fwd = labels.forward if abs(labels.forward[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    turn = _yaw_matrix(at.forward, rest_fwd)
+    return _turned(pose, turn, pos[at.roles.get("hips", 0)])
+
+
+def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
+    """The rest pose turned about the hips so the body's up is +Y and its forward is level, on its old floor."""
     up, fwd = labels.up, labels.forward
     left = _unit(np.cross(up, fwd))
     fwd = np.cross(left, up)
     body = np.stack([left, up, fwd], axis=1)  # columns: the body's left, up, forward in the world
-    rot = skeleton.rest_rotations.copy()
-    trans = skeleton.rest_translations.copy()
-    to_world = skeleton.skeleton_to_world[:3, :3]
-    from_world = np.linalg.inv(to_world)
     pos = skeleton.rest_positions()
-    hips = labels.roles.get("hips", 0)
-    for r in np.flatnonzero(skeleton.parents < 0):
-        # the turn in skeleton space, about the hips
-        turn_skel = matrix_to_quat(from_world @ body.T @ to_world)
-        rot[r] = quat_multiply(turn_skel, rot[r])
-        pivot = from_world @ (pos[hips] - skeleton.skeleton_to_world[:3, 3])
-        trans[r] = pivot + from_world @ body.T @ to_world @ (trans[r] - pivot)
-    out = reposed(skeleton, trans, rot)
-    # stand the turned pose on its old floor level
-    new = out.rest_positions()
-    shift = from_world @ np.array([0.0, pos[:, 1].min() - new[:, 1].min(), 0.0])
-    trans = trans.copy()
+    out = _turned(skeleton, body.T, pos[labels.roles.get("hips", 0)])
+    shift = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array(
+        [0.0, pos[:, 1].min() - out.rest_positions()[:, 1].min(), 0.0]
+    )
+    trans = out.rest_translations.copy()
     trans[skeleton.parents < 0] += shift
-    return reposed(skeleton, trans, rot)
+    return reposed(skeleton, trans, out.rest_rotations)

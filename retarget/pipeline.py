@@ -23,7 +23,8 @@ from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
 from retarget.config import Config
 from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_goals, source_contacts
-from retarget.errors import ConfigError, RetargetError
+from retarget.errors import ConfigError, MappingError, RetargetError
+from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.rotations import (
     matrix_to_quat,
     quat_angle_between,
@@ -31,6 +32,8 @@ from retarget.rotations import (
     quat_continuous,
     quat_multiply,
     quat_rotate,
+    quat_to_matrix,
+    swing_twist,
     transform_points,
 )
 from retarget.skeleton import Skeleton
@@ -111,12 +114,22 @@ class Retargeter:
     every clip that shares the source skeleton.
     """
 
-    def __init__(self, source: Skeleton, target: Skeleton, config: Config) -> None:
+    def __init__(
+        self, source: Skeleton, target: Skeleton, config: Config,
+        source_reference: Reference | None = None, target_reference: Reference | None = None,
+    ) -> None:  # fmt: skip
+        """``source_reference``, ``target_reference``: each skeleton's reference pose (default: found from its
+        rest, :func:`retarget.humanoid.reference_pose`); alignment, goals, limits and the solve use them."""
         from retarget.solver import DmikSolver, Effector, SolverSettings
 
         self.config = config.resolve(source, target)
-        self.source = source
-        self.target = target
+        self.source_reference = source_reference or reference_pose(source, None, _rest_choice(config.source))
+        self.target_reference = target_reference or reference_pose(target, None, _rest_choice(config.target))
+        self.source_rest = source
+        self.target_rest = target
+        self.source = source = self.source_reference.skeleton
+        self.target = target = self.target_reference.skeleton
+        self.target_labels = label_skeleton(target)
         effs = self.config.effectors
         if not effs:
             raise ConfigError(self.config.path, "effector", "no effectors: map at least one source joint")
@@ -132,7 +145,7 @@ class Retargeter:
         self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale))
         self.feet = foot_effectors(self)
         """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`)."""
-        kinds, params = joint_constraints(target, self.config)
+        kinds, params = joint_constraints(target, self.config, self.target_labels)
         self.constraint_kinds, self.constraint_params = kinds, params
         s = self.config.solver
         self.settings = SolverSettings(
@@ -196,7 +209,8 @@ class Retargeter:
         s_root = self.source_joints[self.root_effector]
         t_root = self.target_joints[self.root_effector]
         # horizontally the root moves from its rest place; vertically its height above the floor is scaled
-        disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest[s_root, :3, 3]))
+        rest_root = self.source_rest.rest_positions()[s_root]  # the source's own origin, whatever its reference
+        disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
         floor = source_floor(src_pos)
         disp[:, 1] = self.ground_height() + a.scale * (src_pos[:, s_root, 1] - floor) - ref_pos[t_root, 1]
         mode = self.config.retarget.root_motion
@@ -328,8 +342,9 @@ class Retargeter:
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
+        translations, rotations = self._ground_root_motion(translations, rotations)
         rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
-        out = Animation(tgt, translations, rotations, clip.time_codes, clip.time_codes_per_second)
+        out = Animation(self.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
         from retarget.constraints.compiled import violation_deg
         from retarget.report import build_report
 
@@ -339,6 +354,9 @@ class Retargeter:
         report = build_report(self, clip, out, out_world[..., :3, 3], goals, pos_err, rot_err, passes, violation,
                               seconds, solve_seconds)  # fmt: skip
         report["jumps_solved_again"] = resolved
+        report["reference"] = {"source": self.source_reference.describe(), "target": self.target_reference.describe()}
+        moved = violation_deg(self.constraint_kinds, self.constraint_params, goals.initial_rotations)
+        report["limits"] = limits_moved(moved, tgt.names)
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
         world = out_world[:, self.target_joints]
         reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), self.offsets)
@@ -392,6 +410,34 @@ class Retargeter:
         out[:, tgt.parents < 0] += depth[:, None, None] * up_in_skeleton
         return out
 
+    def _ground_root_motion(self, translations: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """When the target's root is a ground bone above the hips (Unreal's ``root``), move it under the hips on
+        the ground with the hips' heading, keeping every other joint where it is: the ground bone carries the
+        horizontal motion and the heading, the hips the height. ``(F, J, 3)``, ``(F, J, 4)`` local."""
+        g, hips = self.target_labels.ground_root, self.target_labels.roles.get("hips")
+        tgt = self.target
+        if g is None or hips is None or int(tgt.parents[hips]) != g:
+            return translations, rotations
+        world = tgt.forward_kinematics(translations, rotations)  # (F, J, 4, 4)
+        ref = tgt.rest_transforms()
+        up = np.array([0.0, 1.0, 0.0])
+        turn = quat_multiply(matrix_to_quat(world[:, hips, :3, :3]), quat_conjugate(matrix_to_quat(ref[hips, :3, :3])))
+        _, yaw = swing_twist(turn, up)
+        new = np.broadcast_to(np.eye(4), world[:, g].shape).copy()
+        new[:, :3, :3] = quat_to_matrix(quat_multiply(yaw, matrix_to_quat(ref[g, :3, :3])))
+        offset = ref[hips, :3, 3] - ref[g, :3, 3]
+        offset[1] = 0.0
+        new[:, :3, 3] = world[:, hips, :3, 3] - quat_rotate(yaw, offset)
+        new[:, 1, 3] = ref[g, 1, 3]
+        trans, rots = translations.copy(), rotations.copy()
+        local = np.linalg.inv(tgt.skeleton_to_world) @ new
+        trans[:, g], rots[:, g] = local[:, :3, 3], matrix_to_quat(local[:, :3, :3])
+        inv = np.linalg.inv(new)
+        for c in tgt.children[g]:
+            child = inv @ world[:, c]
+            trans[:, c], rots[:, c] = child[:, :3, 3], matrix_to_quat(child[:, :3, :3])
+        return trans, rots
+
     def _root_start(self, goals: Goals, rotations: np.ndarray) -> np.ndarray:
         """Root local translation putting the root effector's joint on its first goal."""
         tgt = self.target
@@ -413,8 +459,27 @@ def source_floor(positions: np.ndarray) -> float:
     return float(np.percentile(positions[..., 1].min(axis=1), 2))
 
 
-def joint_constraints(target: Skeleton, config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """The solver's ``(kinds, params)`` for the target: the preset's limits, overridden by ``[constraints.*]``."""
+def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
+    """How much the joint limits change the motion: ``moved`` is ``(F, J)`` degrees by which the pose copied
+    from the source lies outside the limits. Returns the percentage of frames moved, the mean over those frames
+    of the largest move, and the largest move with its joint."""
+    per_frame = moved.max(axis=1) if moved.size else np.zeros(len(moved))
+    hit = per_frame > 1e-3
+    if not np.any(hit):
+        return {"frames_percent": 0.0, "mean_deg": 0.0, "max_deg": 0.0, "max_joint": None}
+    f, j = np.unravel_index(int(np.argmax(moved)), moved.shape)
+    return {"frames_percent": round(100.0 * float(np.mean(hit)), 2), "mean_deg": round(float(per_frame[hit].mean()), 3),
+            "max_deg": round(float(moved[f, j]), 3), "max_joint": names[j]}  # fmt: skip
+
+
+def _rest_choice(side) -> str:
+    """A config side's reference choice usable without motion (a frame needs the clip)."""
+    return side.reference if isinstance(side.reference, str) else "auto"
+
+
+def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np.ndarray, np.ndarray]:
+    """The solver's ``(kinds, params)`` for the target (in its reference pose, with its ``labels``): the
+    preset's limits, overridden by ``[constraints.*]``."""
     from retarget.constraints import Constraint, pack_constraints
     from retarget.constraints.tables import constraint_from_table
 
@@ -422,7 +487,7 @@ def joint_constraints(target: Skeleton, config: Config) -> tuple[np.ndarray, np.
     if config.preset == "humanoid":
         from retarget.constraints.presets import humanoid_preset
 
-        limits.update(humanoid_preset(target))
+        limits.update(humanoid_preset(target, labels))
     for joint, table in config.constraints.items():
         c = (
             table
@@ -442,6 +507,8 @@ def retarget(
     progress: ProgressCallback | None = None,
     source_skeleton: str | None = None,
     target_skeleton: str | None = None,
+    reference_frame: int | None = None,
+    allow_partial: bool = False,
 ) -> Result:
     """Retarget a clip onto a target skeleton.
 
@@ -453,6 +520,10 @@ def retarget(
         progress: called as ``progress(done, total)`` while frames are solved.
         source_skeleton, target_skeleton: Skeleton prim paths, when a file holds several (default: the
             config's ``[source]``/``[target]`` skeleton).
+        reference_frame: the source frame to use as its reference pose (default: the config's
+            ``[source] reference``, else automatic).
+        allow_partial: go on when the automatic map misses a required body part (default: refuse with
+            :class:`retarget.errors.MappingError`).
 
     Returns:
         A :class:`Result` with the target animation, its report and the target's meshes.
@@ -463,12 +534,29 @@ def retarget(
         config = load_config(config)
     clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None))
     tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
+    src_ref, tgt_ref = references(clip, tgt, config, reference_frame)
     if config is None:
-        from retarget.automap import auto_config
+        from retarget.automap import auto_map, default_config
 
-        config = auto_config(clip.skeleton, tgt)
-    result = Retargeter(clip.skeleton, tgt, config).run(clip, frames, progress)
+        labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
+        mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
+        problem = mapping.problem()
+        if problem is not None and (not allow_partial or not mapping.target_humanoid or not mapping.matches):
+            where = target if not mapping.target_humanoid else source
+            hint = "" if not mapping.target_humanoid else "; or pass --allow-partial"
+            raise MappingError(f"{where if isinstance(where, str | Path) else 'input'}: {problem}{hint}")
+        config = default_config(mapping, clip.skeleton, tgt)
+    result = Retargeter(clip.skeleton, tgt, config, src_ref, tgt_ref).run(clip, frames, progress)
     return replace(result, target_meshes=meshes)
+
+
+def references(clip: Animation, target: Skeleton, config: Config | None, frame: int | None = None):
+    """``(source, target)`` :class:`retarget.humanoid.Reference` poses: ``frame`` or the config's
+    ``[source] reference`` for the source (searched in ``clip``), the config's ``[target] reference`` for the
+    target (rest only)."""
+    src_choice = frame if frame is not None else (config.source.reference if config else "auto")
+    tgt_choice = _rest_choice(config.target) if config else "auto"
+    return reference_pose(clip.skeleton, clip, src_choice), reference_pose(target, None, tgt_choice)
 
 
 def retarget_files(
