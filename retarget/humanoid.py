@@ -136,9 +136,15 @@ class NameInfo:
         return any(w in _TWIST_WORDS for w in self.words)
 
     @property
+    def helper(self) -> bool:
+        """A finger, twist or helper joint: not part of the body's structure."""
+        return self.finger or self.twist or any(w in _HELPER_WORDS for w in self.words)
+
+    @property
     def ignored(self) -> bool:
-        """A finger, twist or helper joint, or a segment bone: never given a role."""
-        return self.segment > 0 or self.finger or self.twist or any(w in _HELPER_WORDS for w in self.words)
+        """A helper joint or a segment bone (part of a limb's structure, not a part of its own): never given a
+        role."""
+        return self.segment > 0 or self.helper
 
     @property
     def axis(self) -> str | None:
@@ -275,7 +281,7 @@ class _Labeller:
         self.count = np.ones(n, dtype=np.int64)
         self.end = np.arange(n)
         for j in range(n - 1, -1, -1):
-            kids = [c for c in skeleton.children[j] if not self.info[c].ignored]
+            kids = [c for c in skeleton.children[j] if not self.info[c].helper]
             if kids:
                 c = max(kids, key=lambda k: self.reach[k] + self.length[k])
                 self.reach[j] = self.reach[c] + self.length[c]
@@ -287,7 +293,7 @@ class _Labeller:
         """The longest leaf-to-leaf path through the skeleton's bones, metres (pose-free size)."""
         best = 0.0
         for kids in self.skel.children:
-            arms = sorted((self.reach[c] + self.length[c] for c in kids if not self.info[c].ignored), reverse=True)
+            arms = sorted((self.reach[c] + self.length[c] for c in kids if not self.info[c].helper), reverse=True)
             if len(arms) >= 2:
                 best = max(best, arms[0] + arms[1])
             elif arms:
@@ -317,7 +323,7 @@ class _Labeller:
         more and a fifth of the body or longer, of nearly equal length."""
         out = []
         for b, kids in enumerate(self.skel.children):
-            kids = [c for c in kids if not self.info[c].ignored and self.count[c] >= 3]
+            kids = [c for c in kids if not self.info[c].helper and self.count[c] >= 3]
             for i, x in enumerate(kids):
                 for y in kids[i + 1 :]:
                     lx, ly = self.chain_length(x), self.chain_length(y)
@@ -403,16 +409,19 @@ class _Labeller:
                  and self.is_under(j, trunk_top) and not any(self.is_under(j, c) for c in excluded)]  # fmt: skip
         if named:
             return min(named, key=lambda j: self.skel.depth[j])
-        kids = [c for c in self.skel.children[trunk_top] if not self.info[c].ignored and c not in excluded]
+        kids = [c for c in self.skel.children[trunk_top] if not self.info[c].helper and c not in excluded]
         if chest is None and hips is not None:
             kids = [c for c in kids if not any(self.is_under(x, c) for x in excluded)]
         if not kids:
             return None
         top = int(self.end[max(kids, key=self.chain_length)])
         parent = int(self.skel.parents[top])
-        # a long last bone is the head itself (skull base to crown), not a neck bone ending in the head
+        # a last bone much longer than the one before is the head itself (skull base to crown, Mixamo's
+        # HeadTop_End), not a neck bone ending in the head
         if parent >= 0 and parent not in (hips, chest) and self.length[top] > 0.035 * self.size:
-            return parent
+            before = next((self.length[j] for j in self.skel.chain(parent) if self.length[j] > 1e-6), 0.0)
+            if self.length[top] > 1.3 * before:
+                return parent
         return top
 
     def limb_parts(self, chain: list[int], parts: tuple[str, ...]) -> tuple[dict[str, int], set[str]]:
@@ -577,7 +586,8 @@ class _Labeller:
             return None
         height = float(self.pos[root] @ up) - low
         named = any(w in _GROUND_WORDS for w in self.info[root].words)
-        if height < (0.25 if named else 0.15) * leg:
+        # a named root may sit at the hips in a rest pose that floats (CMU's hips are at the origin)
+        if height < 0.15 * leg or (named and height <= leg + 1e-6):
             return int(root)
         return None
 

@@ -428,7 +428,7 @@ class Retargeter:
         offset = ref[hips, :3, 3] - ref[g, :3, 3]
         offset[1] = 0.0
         new[:, :3, 3] = world[:, hips, :3, 3] - quat_rotate(yaw, offset)
-        new[:, 1, 3] = ref[g, 1, 3]
+        new[:, 1, 3] = self.ground_height()
         trans, rots = translations.copy(), rotations.copy()
         local = np.linalg.inv(tgt.skeleton_to_world) @ new
         trans[:, g], rots[:, g] = local[:, :3, 3], matrix_to_quat(local[:, :3, :3])
