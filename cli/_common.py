@@ -79,11 +79,19 @@ def summary_lines(report: dict) -> list[str]:
         f"({pct['mean']:.2f}% / {pct['max']:.2f}% of the target's {report['target_height_m']:.2f} m height)",
         f"orientation     mean {oe['mean']:.2f} deg, max {oe['max']:.2f} deg",
         f"joint limits    max violation {report['constraint_violation_deg']['max']:.3f} deg",
+        _limits_line(report.get("limits")),
     ] + (
         [f"(first run: the solver was compiled in {report['warm_up_seconds']:.0f} s; numba caches it for next time)"]
         if report.get("warm_up_seconds", 0) > 5
         else []
     )
+
+
+def _limits_line(moved: dict | None) -> str:
+    if not moved or not moved["frames_percent"]:
+        return "                limits moved no frame"
+    return (f"                limits moved {moved['frames_percent']:.1f}% of frames, mean {moved['mean_deg']:.1f} deg, "
+            f"max {moved['max_deg']:.1f} deg at {moved['max_joint']}")  # fmt: skip
 
 
 def write_json_atomic(path: Path, obj) -> None:

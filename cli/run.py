@@ -41,12 +41,20 @@ from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_js
 @click.option("--frames", type=FRAMES, default=None, help="Frames to retarget, as START:STOP (Python slice).")
 @click.option("--source-skeleton", default=None, help="Source Skeleton prim path, when the file has several.")
 @click.option("--target-skeleton", default=None, help="Target Skeleton prim path, when the file has several.")
+@click.option(
+    "--reference-frame",
+    type=int,
+    default=None,
+    help="Source frame to use as its standing reference pose (default: the config's, else automatic).",
+)
+@click.option("--allow-partial", is_flag=True, help="Go on when the automatic map misses an arm, a leg or the head.")
 @click.option("--force", is_flag=True, help="Overwrite OUT (and the --rrd/--report files) if they exist.")
 @click.option("--axes", is_flag=True, help="Show joint axes in the --rrd recording.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
 def command(
-    source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, axes, quiet
-) -> None:
+    source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, reference_frame,
+    allow_partial, force, axes, quiet,
+) -> None:  # fmt: skip
     """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT."""
     from retarget.pipeline import retarget_files
 
@@ -63,7 +71,8 @@ def command(
     progress = None if quiet else progress_printer("retargeting")
     result = retarget_files(
         source, target, out, config=config, frames=frames, progress=progress,
-        source_skeleton=source_skeleton, target_skeleton=target_skeleton,
+        source_skeleton=source_skeleton, target_skeleton=target_skeleton, reference_frame=reference_frame,
+        allow_partial=allow_partial,
     )  # fmt: skip
     if report is not None:
         write_json_atomic(report, result.report)
@@ -72,6 +81,8 @@ def command(
 
         record_result(result, rrd, target_meshes=result.target_meshes, show_axes=axes)
     if not quiet:
+        ref = result.report["reference"]
+        click.echo(f"reference pose: source {ref['source']}, target {ref['target']}")
         for line in summary_lines(result.report):
             click.echo(line)
         click.echo(f"wrote {out}" + "".join(f", {p}" for p in (rrd, report) if p is not None))

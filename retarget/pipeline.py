@@ -209,7 +209,10 @@ class Retargeter:
         s_root = self.source_joints[self.root_effector]
         t_root = self.target_joints[self.root_effector]
         # horizontally the root moves from its rest place; vertically its height above the floor is scaled
-        rest_root = self.source_rest.rest_positions()[s_root]  # the source's own origin, whatever its reference
+        # horizontally from the source's rest place; a rest that does not stand has no place: the world origin
+        rest_root = self.source_rest.rest_positions()[s_root]
+        if self.source_reference.kind != "rest":
+            rest_root = np.array([0.0, rest_root[1], 0.0])
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
         floor = source_floor(src_pos)
         disp[:, 1] = self.ground_height() + a.scale * (src_pos[:, s_root, 1] - floor) - ref_pos[t_root, 1]

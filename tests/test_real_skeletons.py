@@ -1,0 +1,160 @@
+"""Real skeletons from elsewhere: every variant of the real clips maps right (never a limb onto another limb), the
+preset sits on the roles the map found, the reference pose stands, ground root bones stay on the ground, and a map
+that is not whole is refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import variants as V
+from click.testing import CliRunner
+
+from cli.main import cli
+from retarget.automap import auto_map
+from retarget.constraints.presets import humanoid_preset
+from retarget.errors import MappingError
+from retarget.humanoid import label_skeleton, reference_pose, role_side
+from retarget.pipeline import retarget
+from retarget.skeleton import Skeleton
+
+
+@pytest.fixture(scope="module")
+def all_variants() -> list[V.Variant]:
+    out = []
+    for base in V.load_sources(frames=60):
+        out += [base, *V.make_variants(base)]
+    return out
+
+
+def _limb(role: str) -> str:
+    kind = role.split("_", 1)[-1] if role_side(role) else role
+    side = role_side(role)
+    if kind in V.ARM_PARTS:
+        return f"{side} arm"
+    if kind in V.LEG_PARTS:
+        return f"{side} leg"
+    return "trunk"
+
+
+def test_every_variant_is_labelled_right(all_variants):
+    for v in all_variants:
+        ref = reference_pose(v.skeleton, v.animation)
+        labels = label_skeleton(ref.skeleton)
+        names = v.skeleton.names
+        got = {r: names[j] for r, j in labels.roles.items()}
+        for role, joint in v.roles.items():
+            if role in ("chest", "neck"):
+                continue
+            if role == "root":
+                assert labels.ground_root is not None and names[labels.ground_root] == joint, v.name
+                continue
+            assert got.get(role) == joint, (v.name, role, got.get(role), joint)
+        # never a limb onto another limb: every labelled joint is in the limb its role says
+        for role, j in labels.roles.items():
+            assert V.limb_of(v.labels[j]) == _limb(role), (v.name, role, names[j])
+
+
+def test_map_and_preset_agree_on_every_role(all_variants):
+    from test_automap import cmu, mixamo, robot, sideless, unreal
+
+    from retarget.samples import target_character, target_robot
+
+    skeletons = [v.skeleton for v in all_variants[::3]]
+    skeletons += [cmu(), mixamo(), robot(), sideless(90.0), unreal(), target_character()[0], target_robot()]
+    for skel in skeletons:
+        labels = label_skeleton(skel)
+        preset = humanoid_preset(skel, labels)
+        mapped = {skel.index(m.target): m.role for m in auto_map(skel, skel).matches}
+        roles = labels.joint_roles()
+        for j in preset:
+            assert j in roles
+            if j in mapped and role_side(mapped[j]):
+                assert roles[j] == mapped[j], (skel.names[j], roles[j], mapped[j])
+
+
+def test_a_lying_rest_gets_a_standing_reference(all_variants):
+    v = next(x for x in all_variants if x.name == "walk+x_rest")
+    ref = reference_pose(v.skeleton, v.animation)
+    assert ref.kind == "frame"
+    built = reference_pose(v.skeleton)
+    assert built.kind == "built"
+    for pose in (ref.skeleton, built.skeleton):
+        labels = label_skeleton(pose)
+        assert labels.up[1] > 0.9
+        pos = pose.rest_positions()
+        assert pos[labels.roles["left_foot"], 1] < pos[labels.roles["hips"], 1] - 0.3
+    assert reference_pose(v.skeleton, v.animation, "rest").kind == "rest"
+    assert reference_pose(v.skeleton, v.animation, 7).frame == 7
+
+
+def test_a_lying_variant_onto_the_character_moves_like_the_original(all_variants):
+    from retarget.samples import target_character
+
+    character = target_character()[0]
+    base = next(x for x in all_variants if x.name == "walk")
+    lying = next(x for x in all_variants if x.name == "walk+root+x_rest+axes_x+suffix")
+    a = retarget(base.animation, character).animation.world_transforms()[..., :3, 3]
+    b = retarget(lying.animation, character).animation.world_transforms()[..., :3, 3]
+    assert np.linalg.norm(a - b, axis=-1).mean() < 0.02
+
+
+def test_a_ground_root_on_the_target_stays_on_the_ground(all_variants):
+    base = next(x for x in all_variants if x.name == "walk")
+    rooted = next(x for x in all_variants if x.name == "walk+root+ue5")
+    target = rooted.skeleton
+    result = retarget(base.animation, target)
+    world = result.animation.world_transforms()[..., :3, 3]
+    root, hips = target.index(rooted.roles["root"]), target.index(rooted.roles["hips"])
+    assert np.allclose(world[:, root, 1], result.ground, atol=1e-6)
+    assert np.allclose(world[:, root, [0, 2]], world[:, hips, [0, 2]], atol=0.05)
+    assert np.ptp(world[:, root, [0, 2]], axis=0).max() > 0.3  # it carries the walk
+    assert world[:, hips, 1].min() > result.ground + 0.5
+
+
+def _two_bones() -> Skeleton:
+    return Skeleton.from_offsets(["base", "mid", "tip"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]]))
+
+
+def _no_arms(v: V.Variant) -> Skeleton:
+    skel = v.skeleton
+    arm = {j for j, label in enumerate(v.labels) if V.limb_of(label).endswith("arm")}
+    keep = [j for j in range(skel.num_joints) if j not in arm]
+    index = {j: k for k, j in enumerate(keep)}
+    parents = [index[int(skel.parents[j])] if skel.parents[j] >= 0 else -1 for j in keep]
+    return Skeleton.from_offsets([skel.names[j] for j in keep], parents, skel.rest_translations[keep],
+                                 skel.rest_rotations[keep])  # fmt: skip
+
+
+def test_a_map_that_is_not_whole_is_refused(all_variants):
+    base = next(x for x in all_variants if x.name == "walk")
+    with pytest.raises(MappingError, match="not a humanoid"):
+        retarget(base.animation, _two_bones())
+    with pytest.raises(MappingError, match="left arm.*right arm.*allow-partial"):
+        retarget(base.animation, _no_arms(base))
+    result = retarget(base.animation, _no_arms(base), allow_partial=True)
+    assert "left_hand" not in result.effector_names and "left_foot" in result.effector_names
+
+
+def test_cli_map_and_run_say_which_reference_and_limits(tmp_path, all_variants):
+    lying = next(x for x in all_variants if x.name == "walk+x_rest")
+    src = V.write_usd(lying, tmp_path / "lying.usda")
+    runner = CliRunner()
+    res = runner.invoke(cli, ["map", str(src), "sample_data/target_character.usda", "-o", str(tmp_path / "m.toml")])
+    assert res.exit_code == 0, res.output
+    assert "reference pose: source frame" in res.output and "target its rest pose" in res.output
+    assert "calf_l left_shin kusudama" in res.output
+    out = tmp_path / "o.usda"
+    res = runner.invoke(cli, ["run", str(src), "sample_data/target_character.usda", "-o", str(out),
+                              "--reference-frame", "5"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "reference pose: source frame 5 of its motion" in res.output and "limits moved" in res.output
+    flat = V.write_usd(V.Variant("flat", _two_bones_animation(), (("hips", "", 0),) * 3, ("a", "b", "c")),
+                       tmp_path / "flat.usda", rest_only=True)  # fmt: skip
+    res = runner.invoke(cli, ["run", str(src), str(flat), "-o", str(tmp_path / "x.usda")])
+    assert res.exit_code == 1 and "not a humanoid" in res.output and "Traceback" not in res.output
+
+
+def _two_bones_animation():
+    from retarget.animation import Animation
+
+    return Animation.rest(_two_bones(), 2)
