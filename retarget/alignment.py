@@ -88,11 +88,14 @@ def best_heading(source_points: np.ndarray, target_points: np.ndarray, weights: 
     return float(np.arctan2(cross, dot))
 
 
-def _first_mapped_descendants(skeleton: Skeleton, joint: int, mapped: set[int]) -> list[int]:
+def _first_mapped_descendants(skeleton: Skeleton, joint: int, mapped: set[int], positions: np.ndarray) -> list[int]:
+    """The mapped joints nearest below ``joint``; a mapped joint at ``joint``'s own place (a zero-length joint,
+    as CMU's ``Neck`` and ``LeftShoulder`` at ``Spine1``) gives no direction, so the ones below it count
+    instead."""
     out, stack = [], list(skeleton.children[joint])
     while stack:
         c = stack.pop()
-        if c in mapped:
+        if c in mapped and np.linalg.norm(positions[c] - positions[joint]) > 1e-6:
             out.append(c)
         else:
             stack.extend(skeleton.children[c])
@@ -116,6 +119,7 @@ def align_rest(
     pairs: list[tuple[int, int]],
     root_pair: tuple[int, int],
     scale: float | None = None,
+    shapes: tuple[Skeleton, Skeleton] | None = None,
 ) -> Alignment:
     """Heading, reference pose and scale for joint ``pairs`` of ``(target index, source index)``.
 
@@ -125,7 +129,11 @@ def align_rest(
         pairs: mapped joints; a target joint listed twice uses its first source joint.
         root_pair: the ``(target, source)`` pair that carries the root motion (the hips).
         scale: a fixed scale, or ``None`` for the leg-length ratio.
+        shapes: the ``(source, target)`` skeletons to measure the heading and the leg lengths on (their
+            standing rests, when ``source``/``target`` carry a reference pose taken from a motion frame);
+            default ``source`` and ``target``.
     """
+    src_shape, tgt_shape = shapes if shapes is not None else (source, target)
     mapping: dict[int, int] = {}
     for t, s in pairs:
         mapping.setdefault(t, s)
@@ -134,25 +142,35 @@ def align_rest(
     t_root, s_root = root_pair
     tgt_idx = np.array(list(mapping.keys()))
     src_idx = np.array([mapping[t] for t in tgt_idx])
-    angle = best_heading(src_pos[src_idx] - src_pos[s_root], tgt_pos[tgt_idx] - tgt_pos[t_root])
+    sp, tp = src_shape.rest_positions(), tgt_shape.rest_positions()
+    angle = best_heading(sp[src_idx] - sp[s_root], tp[tgt_idx] - tp[t_root])
     heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), angle)
     src_dir_pos = quat_rotate(heading, src_pos)
 
     ref = target.rest_rotations.copy()
     mapped = set(mapping)
     rest_world = target.rest_transforms()
+    src_ref_rot = matrix_to_quat(source.rest_transforms()[:, :3, :3])
+    src_shape_rot = matrix_to_quat(src_shape.rest_transforms()[:, :3, :3])
     floor_band = tgt_pos[:, 1].min() + FOOT_BAND * leg_length(target, t_root)
     for j in sorted(mapped):
-        kids = _first_mapped_descendants(target, j, mapped)
+        kids = _first_mapped_descendants(target, j, mapped, tgt_pos)
         if not kids:
             continue
         world = target.forward_kinematics(target.rest_translations, ref)
         p = target.parents[j]
         parent_rot = matrix_to_quat(world[p, :3, :3]) if p >= 0 else matrix_to_quat(target.skeleton_to_world[:3, :3])
         if tgt_pos[j, 1] < floor_band:
-            # a foot: both rests stand flat on the ground, whatever the bones' geometry, so it keeps its
-            # rest orientation in the world instead of copying the source foot's bone direction
-            ref[j] = quat_multiply(quat_conjugate(parent_rot), matrix_to_quat(rest_world[j, :3, :3]))
+            # a foot: both standing rests stand flat on the ground, whatever the bones' geometry, so it keeps its
+            # rest orientation in the world, turned as the source foot turned from its standing rest to its
+            # reference pose (nothing when the source's reference is its rest), instead of copying the source
+            # foot's bone direction
+            s = mapping[j]
+            dev = quat_multiply(src_ref_rot[s], quat_conjugate(src_shape_rot[s]))
+            dev = quat_multiply(quat_multiply(heading, dev), quat_conjugate(heading))
+            ref[j] = quat_multiply(
+                quat_conjugate(parent_rot), quat_multiply(dev, matrix_to_quat(rest_world[j, :3, :3]))
+            )
             continue
         u = world[kids, :3, 3] - world[j, :3, 3]
         v = src_dir_pos[[mapping[c] for c in kids]] - src_dir_pos[mapping[j]]
@@ -168,8 +186,8 @@ def align_rest(
         new_world = quat_multiply(turn, world_rot)
         ref[j] = quat_multiply(quat_conjugate(parent_rot), new_world)
 
-    src_leg = leg_length(source, s_root)
-    tgt_leg = leg_length(target, t_root)
+    src_leg = leg_length(src_shape, s_root)
+    tgt_leg = leg_length(tgt_shape, t_root)
     if scale is None:
         scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
     return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg)

@@ -114,7 +114,12 @@ def auto_map(source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] |
     neck = _pair_chain(src.neck, tgt.neck, src.fraction, tgt.fraction, "neck", top=None)
     rows = [(role, *pairs[role]) for role in ("hips",) if role in pairs]
     rows += sorted(spine, key=lambda r: tgt.spine.index(r[2])) + sorted(neck, key=lambda r: tgt.neck.index(r[2]))
-    rows += [(role, *pairs[role]) for role in ROLE_ORDER if role in pairs and role != "hips"]
+    for role in ROLE_ORDER:
+        if role in pairs and role != "hips":
+            rows.append((role, *pairs[role]))
+            # segment bones continuing the bone on both sides (Rigify's .001) pair in order
+            segs = zip(src.segments.get(role, ()), tgt.segments.get(role, ()), strict=False)
+            rows += [(f"{role}_{k}", s, t) for k, (s, t) in enumerate(segs, start=2)]
     ordered: list[tuple[str, int, int]] = []
     for role, s, t in rows:
         if not any(s == os or t == ot for _, os, ot in ordered):

@@ -37,8 +37,7 @@ SLIDE_SPEED = 0.05
 
 def foot_effectors(retargeter) -> list[int]:
     """Indices of the effectors whose source joint is part of a foot (lowest band of the leg at rest)."""
-    src = retargeter.source
-    rest = src.rest_positions()
+    rest = retargeter.source_standing.rest_positions()
     floor = rest[:, 1].min()
     leg = retargeter.alignment.source_leg_length
     height = rest[retargeter.source_joints, 1] - floor
@@ -157,7 +156,7 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_f
     out = pos_goal.copy()
     if not feet:
         return out
-    tgt_rest, src_rest = retargeter.target.rest_positions(), retargeter.source.rest_positions()
+    tgt_rest, src_rest = retargeter.target_standing.rest_positions(), retargeter.source_standing.rest_positions()
     tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
     tgt_clear = tgt_rest[tj, 1] - tgt_rest[:, 1].min()
     src_clear = src_rest[sj, 1] - src_rest[:, 1].min()
@@ -183,7 +182,7 @@ def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float
     if not feet:
         return out
     ground = retargeter.ground_height()
-    rest = retargeter.target.rest_positions()
+    rest = retargeter.target_standing.rest_positions()
     baseline = rest[retargeter.target_joints, 1] - rest[:, 1].min()
     blend = max(1, int(round(BLEND_SECONDS * fps)))
     slide = SLIDE_SPEED * retargeter.alignment.target_leg_length / fps

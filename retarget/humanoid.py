@@ -220,6 +220,7 @@ class Labels:
         ground_root: the root joint, when it is a bone on the ground above the hips (Unreal's ``root``).
         up, forward, left: ``(3,)`` unit world vectors of the body in the pose labelled.
         humanoid: whether two legs were found (else the roles hold what names alone could say).
+        segments: limb role -> the segment bones that continue its bone (Rigify's ``upper_arm.L.001``), in order.
     """
 
     roles: dict[str, int]
@@ -233,6 +234,7 @@ class Labels:
     forward: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     left: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     humanoid: bool = True
+    segments: dict[str, tuple[int, ...]] = field(default_factory=dict)
 
     def joint_roles(self) -> dict[int, str]:
         """joint -> role for every labelled joint: limb parts, split joints, spine (``spine``/``chest``), neck
@@ -392,8 +394,20 @@ class _Labeller:
         spine, neck = self.trunk(hips, chest, head)
         neck_base = chest if chest is not None else (spine[-1] if spine else hips)
         fraction = {**self.fractions(hips, spine), **self.fractions(neck_base, [*neck, head] if neck else [])}
+        segments = {}
+        for role, j in roles.items():
+            chain = []
+            while True:
+                nxt = [c for c in self.skel.children[j] if self.info[c].segment > 0]
+                if len(nxt) != 1:
+                    break
+                j = nxt[0]
+                chain.append(j)
+            if chain:
+                segments[role] = tuple(chain)
         return Labels(roles, tuple(spine), tuple(neck), fraction, split, frozenset(r for r in unsure if r in roles),
-                      self.ground_root(hips, up, legs_found), up, forward, left, legs is not None)  # fmt: skip
+                      self.ground_root(hips, up, legs_found), up, forward, left, legs is not None,
+                      segments)  # fmt: skip
 
     def named_hips(self) -> int | None:
         named = [j for j, i in enumerate(self.info) if i.side is None and any(i.says(w) for w in _HIPS_WORDS)]
@@ -612,6 +626,13 @@ class Reference:
     skeleton: Skeleton
     kind: str
     frame: int | None = None
+    shape: Skeleton | None = None
+
+    @property
+    def standing_rest(self) -> Skeleton:
+        """The skeleton's rest pose, turned upright when it does not stand: where its facing and its leg length
+        are measured (a motion frame's stance and facing are the actor's, not the skeleton's)."""
+        return self.shape if self.shape is not None else self.skeleton
 
     def describe(self) -> str:
         return {"rest": "its rest pose", "frame": f"frame {self.frame} of its motion",
@@ -672,7 +693,8 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
             frames = 0 if motion is None else motion.num_frames
             raise ConfigError(None, "reference", f"frame {choice} is not in the motion ({frames} frames)")
         f = int(choice) % motion.num_frames
-        return Reference(_rest_facing(skeleton, motion, f, label_skeleton(skeleton)), "frame", f)
+        labels = label_skeleton(skeleton)
+        return Reference(_rest_facing(skeleton, motion, f, labels), "frame", f, _standing_rest(skeleton, labels))
     if choice != "auto":
         raise ConfigError(None, "reference", f"must be 'auto', 'rest' or a frame number, got {choice!r}")
     rest = skeleton.rest_positions()
@@ -686,7 +708,7 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
         k = int(np.argmax(scores))
         if scores[k] > 0.0:
             f = int(frames[k])
-            return Reference(_rest_facing(skeleton, motion, f, labels), "frame", f)
+            return Reference(_rest_facing(skeleton, motion, f, labels), "frame", f, _upright(skeleton, labels))
     return Reference(_upright(skeleton, labels), "built")
 
 
@@ -724,6 +746,12 @@ def _rest_facing(skeleton: Skeleton, motion, f: int, labels: Labels) -> Skeleton
     rest_fwd = labels.forward if abs(labels.forward[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
     turn = _yaw_matrix(at.forward, rest_fwd)
     return _turned(pose, turn, pos[at.roles.get("hips", 0)])
+
+
+def _standing_rest(skeleton: Skeleton, labels: Labels) -> Skeleton:
+    """The rest pose when it stands, else turned upright."""
+    rest = skeleton.rest_positions()
+    return skeleton if _standing_score(skeleton, rest, labels) > 0.0 else _upright(skeleton, labels)
 
 
 def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:

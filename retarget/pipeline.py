@@ -130,6 +130,9 @@ class Retargeter:
         self.source = source = self.source_reference.skeleton
         self.target = target = self.target_reference.skeleton
         self.target_labels = label_skeleton(target)
+        self.source_standing = self.source_reference.standing_rest
+        self.target_standing = self.target_reference.standing_rest
+        """Each skeleton's rest, turned upright when it does not stand: where feet clearances are measured."""
         effs = self.config.effectors
         if not effs:
             raise ConfigError(self.config.path, "effector", "no effectors: map at least one source joint")
@@ -142,7 +145,9 @@ class Retargeter:
         self.root_effector = root_t
         pairs = list(zip(self.target_joints.tolist(), self.source_joints.tolist(), strict=True))
         scale = self.config.retarget.scale
-        self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale))
+        shapes = self.source_reference.standing_rest, self.target_reference.standing_rest
+        self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale),
+                                    shapes)  # fmt: skip
         self.feet = foot_effectors(self)
         """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`)."""
         kinds, params = joint_constraints(target, self.config, self.target_labels)
@@ -167,6 +172,9 @@ class Retargeter:
         ]
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
         self.twist_joints = find_twist_joints(target, set(self.target_joints.tolist()))
+        self.passive = passive_pairs(source, target, pairs)
+        """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives and that
+        match by name (fingers): they copy the source's turn after the solve."""
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
         warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
@@ -183,10 +191,20 @@ class Retargeter:
         return int(np.argmin(self.target.depth[self.target_joints]))
 
     def ground_height(self) -> float:
-        """The ground's height in the target world: the config's, else the target's lowest joint at rest."""
+        """The ground's height in the target world: the config's; else the target's lowest joint in its
+        reference pose, except for a rest that does not stand (a built reference) or one rooted at the hips (BVH
+        style: the hips at the origin, the feet below it), whose file puts the ground at height 0."""
         if self.config.retarget.ground is not None:
             return float(self.config.retarget.ground)
-        return float(self.target.rest_positions()[:, 1].min())
+        if self.target_reference.kind == "built":  # the rest did not stand: its lowest joint is no floor
+            return 0.0
+        pos = self.target.rest_positions()
+        lowest = float(pos[:, 1].min())
+        hips = self.target_labels.roles.get("hips")
+        leg = self.alignment.target_leg_length if hasattr(self, "alignment") else 0.0
+        if hips is not None and leg > 0 and abs(pos[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg:
+            return 0.0
+        return lowest
 
     # --- goals ---------------------------------------------------------------------------------------------
     def goals(self, clip: Animation) -> Goals:
@@ -224,6 +242,8 @@ class Retargeter:
         elif mode != "scaled":
             raise ConfigError(self.config.path, "retarget.root_motion", f"must be one of {ROOT_MOTIONS}")
         root_goal = ref_pos[t_root] + disp
+        if self.target_reference.kind != "rest":  # a rest that does not stand has no place: the world origin
+            root_goal[:, [0, 2]] -= ref_pos[t_root, [0, 2]]
         init = self._copy_rotations(rot_goal)
         if self.config.retarget.proportions == "chain":
             pos_goal = self._chain_goals(src_pos, root_goal, init)
@@ -345,6 +365,7 @@ class Retargeter:
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
+        rotations = self._copy_passive(clip, rotations)
         translations, rotations = self._ground_root_motion(translations, rotations)
         rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
         out = Animation(self.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
@@ -413,6 +434,30 @@ class Retargeter:
         out[:, tgt.parents < 0] += depth[:, None, None] * up_in_skeleton
         return out
 
+    def _copy_passive(self, clip: Animation, rotations: np.ndarray) -> np.ndarray:
+        """Local rotations ``(F, J, 4)`` with every passive joint (:attr:`passive`) turned from its reference
+        as its source joint turns from the source's (world turns, heading-aligned)."""
+        if not self.passive:
+            return rotations
+        tgt, a = self.target, self.alignment
+        src_world = matrix_to_quat(clip.world_transforms()[..., :3, :3])
+        src_ref = matrix_to_quat(self.source.rest_transforms()[:, :3, :3])
+        ref = matrix_to_quat(tgt.rest_transforms()[:, :3, :3])
+        out = rotations.copy()
+        world = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, rotations)[..., :3, :3])
+        h = np.broadcast_to(a.heading, src_world.shape[:1] + (4,))
+        for t, s in sorted(self.passive):  # parents first
+            p = int(tgt.parents[t])
+            turn = quat_multiply(
+                quat_multiply(h, src_world[:, s]), quat_conjugate(quat_multiply(a.heading, src_ref[s]))
+            )
+            goal = quat_multiply(turn, ref[t])
+            out[:, t] = quat_multiply(quat_conjugate(world[:, p]), goal)
+            world[:, t] = goal
+            for c in sorted(tgt.descendants[t]):  # keep the world rotations below up to date
+                world[:, c] = quat_multiply(world[:, int(tgt.parents[c])], out[:, c])
+        return out
+
     def _ground_root_motion(self, translations: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """When the target's root is a ground bone above the hips (Unreal's ``root``), move it under the hips on
         the ground with the hips' heading, keeping every other joint where it is: the ground bone carries the
@@ -460,6 +505,34 @@ def source_floor(positions: np.ndarray) -> float:
     target's rest pose, so heights above this floor compare with heights above the target's ground.
     """
     return float(np.percentile(positions[..., 1].min(axis=1), 2))
+
+
+def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """``(target, source)`` joints below mapped pairs that nothing maps and with no mapped joint below them,
+    matched child by child by name, else by their names' words and side (:func:`retarget.humanoid.parse_name`):
+    the fingers of two hands named alike."""
+    from retarget.humanoid import parse_name
+
+    mapped_t, mapped_s = {t for t, _ in pairs}, {s for _, s in pairs}
+    out: list[tuple[int, int]] = []
+    stack = list(pairs)
+    while stack:
+        t, s = stack.pop()
+        free_s: dict = {}
+        for c in source.children[s]:
+            if c not in mapped_s:
+                info = parse_name(source.names[c])
+                free_s.setdefault(source.names[c], []).append(c)
+                free_s.setdefault((info.side, info.words), []).append(c)
+        for c in target.children[t]:
+            if c in mapped_t or mapped_t & target.descendants[c]:  # the solver turns joints above effectors
+                continue
+            info = parse_name(target.names[c])
+            hits = free_s.get(target.names[c]) or free_s.get((info.side, info.words), [])
+            if len(hits) == 1 and info.words:
+                out.append((c, hits[0]))
+                stack.append((c, hits[0]))
+    return out
 
 
 def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
