@@ -37,7 +37,7 @@ whole body turned upright about its root (a standing pose built from the skeleto
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
 
 import numpy as np
@@ -168,11 +168,13 @@ def parse_name(name: str, split_axes: bool = False) -> NameInfo:
     """Split a joint name into words and a side, across naming conventions.
 
     ``mixamorig:LeftForeArm`` -> left (fore arm -> forearm); ``upperarm_l`` -> left (upperarm);
-    ``LHipJoint`` -> left (hipjoint); ``Bip01 R Calf`` -> right (calf); ``DEF-thigh.L.001`` -> left (thigh),
-    segment 1. With ``split_axes`` a ``roll`` word names an axis of a split joint, not a roll helper bone.
+    ``LHipJoint`` -> left (hipjoint); ``Bip01 R Calf`` -> right (calf); ``DEF-thigh.L.001`` (or
+    ``DEF_thigh_L_001`` as USD spells it) -> left (thigh), segment 1 (a segment only beside the bone it
+    continues, see :func:`label_skeleton`). With ``split_axes`` a ``roll`` word names an axis of a split joint,
+    not a roll helper bone.
     """
     last = name.rsplit(":", 1)[-1]
-    m = re.search(r"\.(\d{3})$", last)
+    m = re.search(r"[._](\d{3})$", last)
     segment = int(m.group(1)) if m else 0
     base = re.sub(r"^mixamorig\d*_", "", last)
     words: list[str] = []
@@ -276,6 +278,12 @@ class _Labeller:
         raw = [parse_name(n) for n in skeleton.names]
         self.split_axes = any(i.axis in ("yaw", "pitch") for i in raw)
         self.info = [parse_name(n, self.split_axes) for n in skeleton.names]
+        # a numbered name is a segment bone only beside the bone it continues (``thigh.L`` for ``thigh.L.001``)
+        names = set(skeleton.names)
+        self.info = [
+            i if not i.segment or n[:-4] in names else replace(i, segment=0)
+            for n, i in zip(skeleton.names, self.info, strict=True)
+        ]
         self.length = skeleton.bone_lengths
         n = skeleton.num_joints
         # longest path (metres) from each joint down through structural (non-helper) joints, and its end

@@ -158,3 +158,57 @@ def _two_bones_animation():
     from retarget.animation import Animation
 
     return Animation.rest(_two_bones(), 2)
+
+
+def _identity(v: V.Variant, contacts: bool = True) -> tuple[float, float]:
+    """Root-free mean joint position error (mm) and mean bone direction error (deg) of ``v`` onto its own
+    skeleton with the default config (``contacts`` off: the solve alone)."""
+    from dataclasses import replace
+
+    from retarget.automap import auto_map, default_config
+    from retarget.pipeline import references
+
+    clip, skel = v.animation, v.skeleton
+    src_ref, tgt_ref = references(clip, skel, None)
+    config = default_config(auto_map(src_ref.skeleton, tgt_ref.skeleton), skel, skel)
+    if not contacts:
+        config = replace(config, retarget=replace(config.retarget, contacts=False))
+    out = retarget(clip, skel, config).animation
+    a, b = clip.world_transforms()[..., :3, 3], out.world_transforms()[..., :3, 3]
+    h = skel.index(v.roles["hips"])
+    pos = 1000 * np.linalg.norm((a - a[:, h : h + 1]) - (b - b[:, h : h + 1]), axis=-1).mean()
+    kids = [j for j in range(skel.num_joints) if skel.parents[j] >= 0 and skel.bone_lengths[j] > 1e-4]
+    u, w = a[:, kids] - a[:, skel.parents[kids]], b[:, kids] - b[:, skel.parents[kids]]
+    cos = np.sum(u * w, -1) / np.linalg.norm(u, axis=-1) / np.linalg.norm(w, axis=-1)
+    return float(pos), float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
+
+
+@pytest.mark.parametrize("name", ["walk", "cmu", "cmu+opaque", "walk+segments+rigify", "walk+x_rest", "cmu+x_rest"])
+def test_a_clip_onto_its_own_skeleton_reproduces_it(all_variants, name):
+    """Identity: bones within half a degree with the default config (fingers, Rigify segments and a lying rest
+    included); the solve alone within 1 mm. The default config's foot contacts remove the source's own slow
+    foot creep and keep each foot joint above its standing height, which costs 1 to 2.5 mm more."""
+    v = next((x for x in all_variants if x.name == name), None)
+    if v is None:
+        pytest.skip("the CMU clip is not beside the project")
+    pos, bone = _identity(v)
+    assert bone <= 0.5 if "x_rest" not in name else bone <= 1.5
+    assert pos <= 3.5
+    pos, bone = _identity(v, contacts=False)
+    # CMU's unmapped LHipJoint/RHipJoint keep the lying rest's frame: the thigh's root is a little off
+    assert pos <= 1.0 and bone <= (0.5 if name != "cmu+x_rest" else 1.0)
+
+
+def test_variants_written_to_usd_are_labelled_right(tmp_path, all_variants):
+    """USD spells ``DEF-thigh.L.001`` as ``DEF_thigh_L_001``: still a segment bone, not a second thigh."""
+    from retarget.io import load
+
+    for v in all_variants:
+        if "rigify" not in v.name and "opaque" not in v.name:
+            continue
+        clip = load(V.write_usd(v, tmp_path / f"{v.name.replace('+', '_')}.usda")).animation
+        labels = label_skeleton(reference_pose(clip.skeleton, clip).skeleton)
+        got = {r: clip.skeleton.names[j] for r, j in labels.roles.items()}
+        for role, joint in V.usd_roles(v).items():
+            if role not in ("chest", "neck", "root"):
+                assert got.get(role) == joint, (v.name, role)
