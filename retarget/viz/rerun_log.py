@@ -442,18 +442,14 @@ def log_series(
 def lateral_axis(skeleton: Skeleton) -> np.ndarray:
     """``(3,)`` horizontal unit vector toward the skeleton's left in its rest pose (world).
 
-    From the labelled left and right limbs of a humanoid, else from the joints whose names say left or
-    right, else along the widest horizontal spread of the rest joints, else +X.
+    The body frame's left (:func:`retarget.humanoid.label_skeleton`) for a humanoid, else from the joints whose
+    names say left or right, else along the widest horizontal spread of the rest joints, else +X.
     """
     from retarget.humanoid import label_skeleton, parse_name
 
     pos = skeleton.rest_positions()
-    roles = label_skeleton(skeleton).roles
-    across = np.zeros(3)
-    for part in ("thigh", "upper_arm", "shin", "forearm", "foot", "hand"):
-        left, right = roles.get(f"left_{part}"), roles.get(f"right_{part}")
-        if left is not None and right is not None:
-            across += pos[left] - pos[right]
+    labels = label_skeleton(skeleton)
+    across = labels.left.copy() if labels.humanoid else np.zeros(3)
     if np.linalg.norm(across[[0, 2]]) < 1e-6:
         sides = np.array([parse_name(n).side for n in skeleton.names])
         if np.any(sides == "left") and np.any(sides == "right"):
