@@ -54,19 +54,23 @@ class Alignment:
     target_leg_length: float
 
 
-def leg_length(skeleton: Skeleton, root: int) -> float:
+def leg_length(skeleton: Skeleton, root: int, body: tuple[int, ...] | None = None, foot: int | None = None) -> float:
     """Standing height of joint ``root`` (the hips) above the ground, metres: the leg straightened.
 
     Walks the chain from the lowest rest joint up to ``root``: a bone within 45 degrees of vertical (thigh,
     shin, even splayed or in an A-pose) counts with its full length, any other bone (the pelvis' hip offset,
     the foot) with its vertical extent. A rest pose with legs splayed outward, as in CMU's, then gives the
-    same leg length as the straight stance the motion stands in.
+    same leg length as the straight stance the motion stands in. ``body``: the joints that may be lowest
+    (default all; :attr:`retarget.humanoid.Labels.body` leaves out a ground root bone and IK helpers).
+    ``foot``: walk from this joint instead (the ankle: a leg without the foot's own height, the same with or
+    without toe joints).
     """
     pos = skeleton.rest_positions()
-    lowest = int(np.argmin(pos[:, 1]))
+    body = np.arange(skeleton.num_joints) if not body else np.asarray(body)
+    lowest = int(body[np.argmin(pos[body, 1])]) if foot is None else foot
     chain = skeleton.chain(lowest, root)
     if chain[-1] != root:  # the lowest joint is not below the root: fall back on the rest height
-        return float(pos[root, 1] - pos[:, 1].min())
+        return float(pos[root, 1] - pos[body, 1].min())
     bones = pos[chain[:-1]] - pos[chain[1:]]
     length = np.linalg.norm(bones, axis=1)
     drop = np.abs(bones[:, 1])
@@ -120,6 +124,8 @@ def align_rest(
     root_pair: tuple[int, int],
     scale: float | None = None,
     shapes: tuple[Skeleton, Skeleton] | None = None,
+    bodies: tuple[tuple[int, ...], tuple[int, ...]] | None = None,
+    ankles: tuple[int | None, int | None] = (None, None),
 ) -> Alignment:
     """Heading, reference pose and scale for joint ``pairs`` of ``(target index, source index)``.
 
@@ -132,7 +138,10 @@ def align_rest(
         shapes: the ``(source, target)`` skeletons to measure the heading and the leg lengths on (their
             standing rests, when ``source``/``target`` carry a reference pose taken from a motion frame);
             default ``source`` and ``target``.
+        bodies: the ``(source, target)`` joints that may stand lowest (see :func:`leg_length`); default all.
+        ankles: the ``(source, target)`` ankle joints to measure the legs from, when both are known.
     """
+    src_body, tgt_body = bodies if bodies is not None else ((), ())
     src_shape, tgt_shape = shapes if shapes is not None else (source, target)
     mapping: dict[int, int] = {}
     for t, s in pairs:
@@ -152,7 +161,8 @@ def align_rest(
     rest_world = target.rest_transforms()
     src_ref_rot = matrix_to_quat(source.rest_transforms()[:, :3, :3])
     src_shape_rot = matrix_to_quat(src_shape.rest_transforms()[:, :3, :3])
-    floor_band = tgt_pos[:, 1].min() + FOOT_BAND * leg_length(target, t_root)
+    low = tgt_pos[list(tgt_body), 1].min() if tgt_body else tgt_pos[:, 1].min()
+    floor_band = low + FOOT_BAND * leg_length(target, t_root, tgt_body)
     for j in sorted(mapped):
         kids = _first_mapped_descendants(target, j, mapped, tgt_pos)
         if not kids:
@@ -186,8 +196,9 @@ def align_rest(
         new_world = quat_multiply(turn, world_rot)
         ref[j] = quat_multiply(quat_conjugate(parent_rot), new_world)
 
-    src_leg = leg_length(src_shape, s_root)
-    tgt_leg = leg_length(tgt_shape, t_root)
+    s_ankle, t_ankle = ankles if None not in ankles else (None, None)
+    src_leg = leg_length(src_shape, s_root, src_body, s_ankle)
+    tgt_leg = leg_length(tgt_shape, t_root, tgt_body, t_ankle)
     if scale is None:
         scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
     return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg)

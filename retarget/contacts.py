@@ -38,7 +38,7 @@ SLIDE_SPEED = 0.05
 def foot_effectors(retargeter) -> list[int]:
     """Indices of the effectors whose source joint is part of a foot (lowest band of the leg at rest)."""
     rest = retargeter.source_standing.rest_positions()
-    floor = rest[:, 1].min()
+    floor = rest[retargeter.source_body, 1].min()
     leg = retargeter.alignment.source_leg_length
     height = rest[retargeter.source_joints, 1] - floor
     return [k for k, h in enumerate(height) if h < FOOT_BAND * leg]
@@ -158,8 +158,8 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_f
         return out
     tgt_rest, src_rest = retargeter.target_standing.rest_positions(), retargeter.source_standing.rest_positions()
     tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
-    tgt_clear = tgt_rest[tj, 1] - tgt_rest[:, 1].min()
-    src_clear = src_rest[sj, 1] - src_rest[:, 1].min()
+    tgt_clear = tgt_rest[tj, 1] - tgt_rest[retargeter.target_body, 1].min()
+    src_clear = src_rest[sj, 1] - src_rest[retargeter.source_body, 1].min()
     lift = src_pos[:, sj, 1] - source_floor - src_clear
     out[:, feet, 1] = retargeter.ground_height() + tgt_clear + retargeter.alignment.scale * lift
     return out
@@ -183,7 +183,7 @@ def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float
         return out
     ground = retargeter.ground_height()
     rest = retargeter.target_standing.rest_positions()
-    baseline = rest[retargeter.target_joints, 1] - rest[:, 1].min()
+    baseline = rest[retargeter.target_joints, 1] - rest[retargeter.target_body, 1].min()
     blend = max(1, int(round(BLEND_SECONDS * fps)))
     slide = SLIDE_SPEED * retargeter.alignment.target_leg_length / fps
     for k in feet:

@@ -30,8 +30,9 @@ read a skeleton through this module, so they agree on which joint is which.
 A part chosen only on a weak vote is **unsure** (:attr:`Labels.unsure`): the preset gives it no limit.
 
 **Reference pose** (:func:`reference_pose`): the rest pose when it stands (spine within 35 degrees of up, both
-feet below the hips by half a leg), else the most upright frame of the motion, else the rest pose with the
-whole body turned upright about its root (a standing pose built from the skeleton's own structure).
+feet below the hips by half a leg); else the rest pose turned upright about the hips when that stands (a rest
+lying along x, as Maya exports with a rotation baked in have); else the most upright frame of the motion; else
+the rest turned upright anyway (a pose built from the skeleton's own structure).
 """
 
 from __future__ import annotations
@@ -223,6 +224,8 @@ class Labels:
         up, forward, left: ``(3,)`` unit world vectors of the body in the pose labelled.
         humanoid: whether two legs were found (else the roles hold what names alone could say).
         segments: limb role -> the segment bones that continue its bone (Rigify's ``upper_arm.L.001``), in order.
+        body: the joints of the body: all but the ground root and helper bones (IK targets, controls), which
+            may lie on or below the floor; the lowest of these stands on the ground.
     """
 
     roles: dict[str, int]
@@ -237,6 +240,7 @@ class Labels:
     left: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     humanoid: bool = True
     segments: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    body: tuple[int, ...] = ()
 
     def joint_roles(self) -> dict[int, str]:
         """joint -> role for every labelled joint: limb parts, split joints, spine (``spine``/``chest``), neck
@@ -402,6 +406,8 @@ class _Labeller:
         spine, neck = self.trunk(hips, chest, head)
         neck_base = chest if chest is not None else (spine[-1] if spine else hips)
         fraction = {**self.fractions(hips, spine), **self.fractions(neck_base, [*neck, head] if neck else [])}
+        ground = self.ground_root(hips, up, legs_found)
+        body = tuple(j for j in range(self.skel.num_joints) if j != ground and not self.info[j].helper)
         segments = {}
         for role, j in roles.items():
             chain = []
@@ -414,8 +420,7 @@ class _Labeller:
             if chain:
                 segments[role] = tuple(chain)
         return Labels(roles, tuple(spine), tuple(neck), fraction, split, frozenset(r for r in unsure if r in roles),
-                      self.ground_root(hips, up, legs_found), up, forward, left, legs is not None,
-                      segments)  # fmt: skip
+                      ground, up, forward, left, legs is not None, segments, body)  # fmt: skip
 
     def named_hips(self) -> int | None:
         named = [j for j, i in enumerate(self.info) if i.side is None and any(i.says(w) for w in _HIPS_WORDS)]
@@ -644,7 +649,7 @@ class Reference:
 
     def describe(self) -> str:
         return {"rest": "its rest pose", "frame": f"frame {self.frame} of its motion",
-                "built": "a standing pose built from its rest (turned upright)"}[self.kind]  # fmt: skip
+                "built": "its rest turned upright"}[self.kind]  # fmt: skip
 
 
 def stands(skeleton: Skeleton, positions: np.ndarray, labels: Labels | None = None) -> bool:
@@ -709,6 +714,10 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
     labels = label_skeleton(skeleton, rest)
     if not labels.humanoid or _standing_score(skeleton, rest, labels) > 0.0:
         return Reference(skeleton, "rest")
+    upright = _upright(skeleton, labels)
+    if _standing_score(upright, upright.rest_positions(), labels) > 0.0:
+        # a standing rest that lies (a rotation baked into it): the skeleton's own pose, whatever the motion does
+        return Reference(upright, "built")
     if motion is not None and motion.num_frames:
         frames = np.unique(np.linspace(0, motion.num_frames - 1, min(motion.num_frames, 60)).astype(int))
         world = motion.world_transforms()[frames, :, :3, 3]
@@ -762,6 +771,23 @@ def _standing_rest(skeleton: Skeleton, labels: Labels) -> Skeleton:
     return skeleton if _standing_score(skeleton, rest, labels) > 0.0 else _upright(skeleton, labels)
 
 
+def _snapped(turn: np.ndarray, within_deg: float = 25.0) -> np.ndarray:
+    """The rotation of quarter turns about the axes nearest the rotation matrix ``turn``, when within
+    ``within_deg``: a rest lying along an axis was turned by quarter turns (an exporter's axis change), and a
+    body's own lean (CMU's spine leans 3 degrees) must not be turned away. Else ``turn`` itself."""
+    from itertools import permutations, product
+
+    best, best_trace = turn, -np.inf
+    for perm in permutations(range(3)):
+        for signs in product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[range(3), perm] = signs
+            if np.linalg.det(m) > 0 and np.trace(m.T @ turn) > best_trace:
+                best, best_trace = m, np.trace(m.T @ turn)
+    angle = np.degrees(np.arccos(np.clip((best_trace - 1.0) / 2.0, -1.0, 1.0)))
+    return best if angle <= within_deg else turn
+
+
 def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
     """The rest pose turned about the hips so the body's up is +Y and its forward is level, on its old floor."""
     up, fwd = labels.up, labels.forward
@@ -769,7 +795,7 @@ def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
     fwd = np.cross(left, up)
     body = np.stack([left, up, fwd], axis=1)  # columns: the body's left, up, forward in the world
     pos = skeleton.rest_positions()
-    out = _turned(skeleton, body.T, pos[labels.roles.get("hips", 0)])
+    out = _turned(skeleton, _snapped(body.T), pos[labels.roles.get("hips", 0)])
     shift = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array(
         [0.0, pos[:, 1].min() - out.rest_positions()[:, 1].min(), 0.0]
     )

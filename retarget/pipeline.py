@@ -130,6 +130,9 @@ class Retargeter:
         self.source = source = self.source_reference.skeleton
         self.target = target = self.target_reference.skeleton
         self.target_labels = label_skeleton(target)
+        self.source_body = np.array(label_skeleton(source).body or range(source.num_joints))
+        self.target_body = np.array(self.target_labels.body or range(target.num_joints))
+        """The joints that stand on the floor's level when lowest (no ground root bone, no IK helpers)."""
         self.source_standing = self.source_reference.standing_rest
         self.target_standing = self.target_reference.standing_rest
         """Each skeleton's rest, turned upright when it does not stand: where feet clearances are measured."""
@@ -146,8 +149,10 @@ class Retargeter:
         pairs = list(zip(self.target_joints.tolist(), self.source_joints.tolist(), strict=True))
         scale = self.config.retarget.scale
         shapes = self.source_reference.standing_rest, self.target_reference.standing_rest
+        bodies = tuple(self.source_body.tolist()), tuple(self.target_body.tolist())
+        ankles = self._ankles()
         self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale),
-                                    shapes)  # fmt: skip
+                                    shapes, bodies, ankles[0] if ankles else (None, None))  # fmt: skip
         self.feet = foot_effectors(self)
         """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`)."""
         kinds, params = joint_constraints(target, self.config, self.target_labels)
@@ -192,14 +197,12 @@ class Retargeter:
 
     def ground_height(self) -> float:
         """The ground's height in the target world: the config's; else the target's lowest joint in its
-        reference pose, except for a rest that does not stand (a built reference) or one rooted at the hips (BVH
+        reference pose (a ground root bone and IK helpers left out), except for a rest rooted at the hips (BVH
         style: the hips at the origin, the feet below it), whose file puts the ground at height 0."""
         if self.config.retarget.ground is not None:
             return float(self.config.retarget.ground)
-        if self.target_reference.kind == "built":  # the rest did not stand: its lowest joint is no floor
-            return 0.0
         pos = self.target.rest_positions()
-        lowest = float(pos[:, 1].min())
+        lowest = float(pos[self.target_body, 1].min())
         hips = self.target_labels.roles.get("hips")
         leg = self.alignment.target_leg_length if hasattr(self, "alignment") else 0.0
         if hips is not None and leg > 0 and abs(pos[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg:
@@ -226,14 +229,15 @@ class Retargeter:
 
         s_root = self.source_joints[self.root_effector]
         t_root = self.target_joints[self.root_effector]
-        # horizontally the root moves from its rest place; vertically its height above the floor is scaled
-        # horizontally from the source's rest place; a rest that does not stand has no place: the world origin
+        # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
+        # origin); vertically its height above the ankles is scaled, the ankles standing at the target's height
         rest_root = self.source_rest.rest_positions()[s_root]
         if self.source_reference.kind != "rest":
             rest_root = np.array([0.0, rest_root[1], 0.0])
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
-        floor = source_floor(src_pos)
-        disp[:, 1] = self.ground_height() + a.scale * (src_pos[:, s_root, 1] - floor) - ref_pos[t_root, 1]
+        floor = source_floor(src_pos[:, self.source_body])
+        disp[:, 1] = (self.ground_height() + self._ankle_offset() + a.scale * (src_pos[:, s_root, 1] - floor)
+                      - ref_pos[t_root, 1])  # fmt: skip
         mode = self.config.retarget.root_motion
         if mode == "in_place":
             disp[:, [0, 2]] = 0.0
@@ -260,6 +264,31 @@ class Retargeter:
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
             init = self._copy_rotations(rot_goal)
         return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
+
+    def _ankles(self) -> list[tuple[int, int]]:
+        """``(source, target)`` joints of the effectors that map a source ankle (the ``foot`` role) onto the
+        target's ankle."""
+        src = label_skeleton(self.source)
+        out = []
+        for side in ("left", "right"):
+            s, t = src.roles.get(f"{side}_foot"), self.target_labels.roles.get(f"{side}_foot")
+            if s is not None and any(int(a) == s and int(b) == t for a, b in
+                                     zip(self.source_joints, self.target_joints, strict=True)):  # fmt: skip
+                out.append((s, t))
+        return out
+
+    def _ankle_offset(self) -> float:
+        """Metres: the target ankles' standing height above the ground less the source's, scaled, so the root's
+        height is scaled from the ankles (a source without toes stands its ankles, not its toes, on its floor).
+        0 when no ankle maps onto an ankle."""
+        ankles = self._ankles()
+        if not ankles:
+            return 0.0
+        s, t = np.array(ankles).T
+        s_rest, t_rest = self.source_standing.rest_positions(), self.target_standing.rest_positions()
+        s_clear = s_rest[s, 1] - s_rest[self.source_body, 1].min()
+        t_clear = t_rest[t, 1] - t_rest[self.target_body, 1].min()
+        return float(np.mean(t_clear - self.alignment.scale * s_clear))
 
     def skeleton_space(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
         """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in the target's skeleton space, where the

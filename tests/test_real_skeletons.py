@@ -72,13 +72,35 @@ def test_map_and_preset_agree_on_every_role(all_variants):
                 assert roles[j] == mapped[j], (skel.names[j], roles[j], mapped[j])
 
 
-def test_a_lying_rest_gets_a_standing_reference(all_variants):
-    v = next(x for x in all_variants if x.name == "walk+x_rest")
+def _sitting(v: V.Variant) -> V.Variant:
+    """``v`` with a rest sitting on air (thighs flexed 90 degrees): it does not stand, upright or not. Local
+    rotations are absolute, so the motion is unchanged."""
+    from dataclasses import replace
+
+    from retarget.humanoid import reposed
+    from retarget.rotations import quat_from_axis_angle, quat_multiply
+
+    skel = v.skeleton
+    rest = skel.rest_rotations.copy()
+    for name in (v.roles["left_thigh"], v.roles["right_thigh"]):
+        j = skel.index(name)
+        rest[j] = quat_multiply(quat_from_axis_angle(np.array([1.0, 0, 0]), -np.pi / 2), rest[j])
+    sk = reposed(skel, skel.rest_translations, rest)
+    a = v.animation
+    return replace(v, name=v.name + "+sitting", animation=replace(a, skeleton=sk))
+
+
+def test_a_rest_that_does_not_stand_gets_a_standing_reference(all_variants):
+    lying = next(x for x in all_variants if x.name == "walk+x_rest")
+    assert reference_pose(lying.skeleton, lying.animation).kind == "built"  # the lying rest, turned upright
+    sitting = _sitting(next(x for x in all_variants if x.name == "walk"))
+    assert not label_skeleton(sitting.skeleton).up[1] < 0.9  # upright, but the legs are not below the hips
+    v = sitting
     ref = reference_pose(v.skeleton, v.animation)
     assert ref.kind == "frame"
     built = reference_pose(v.skeleton)
     assert built.kind == "built"
-    for pose in (ref.skeleton, built.skeleton):
+    for pose in (ref.skeleton, reference_pose(lying.skeleton).skeleton):
         labels = label_skeleton(pose)
         assert labels.up[1] > 0.9
         pos = pose.rest_positions()
@@ -141,7 +163,7 @@ def test_cli_map_and_run_say_which_reference_and_limits(tmp_path, all_variants):
     runner = CliRunner()
     res = runner.invoke(cli, ["map", str(src), "sample_data/target_character.usda", "-o", str(tmp_path / "m.toml")])
     assert res.exit_code == 0, res.output
-    assert "reference pose: source frame" in res.output and "target its rest pose" in res.output
+    assert "reference pose: source its rest turned upright" in res.output and "target its rest pose" in res.output
     assert "calf_l left_shin kusudama" in res.output
     out = tmp_path / "o.usda"
     res = runner.invoke(cli, ["run", str(src), "sample_data/target_character.usda", "-o", str(out),
