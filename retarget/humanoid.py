@@ -789,16 +789,11 @@ def _snapped(turn: np.ndarray, within_deg: float = 25.0) -> np.ndarray:
 
 
 def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
-    """The rest pose turned about the hips so the body's up is +Y and its forward is level, on its old floor."""
+    """The rest pose turned about its root joint so the body's up is +Y and its forward is level (an exporter
+    that baked a rotation into the rest turned it about the root, which it leaves in place)."""
     up, fwd = labels.up, labels.forward
     left = _unit(np.cross(up, fwd))
     fwd = np.cross(left, up)
     body = np.stack([left, up, fwd], axis=1)  # columns: the body's left, up, forward in the world
-    pos = skeleton.rest_positions()
-    out = _turned(skeleton, _snapped(body.T), pos[labels.roles.get("hips", 0)])
-    shift = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array(
-        [0.0, pos[:, 1].min() - out.rest_positions()[:, 1].min(), 0.0]
-    )
-    trans = out.rest_translations.copy()
-    trans[skeleton.parents < 0] += shift
-    return reposed(skeleton, trans, out.rest_rotations)
+    root = int(np.flatnonzero(skeleton.parents < 0)[0])
+    return _turned(skeleton, _snapped(body.T), skeleton.rest_positions()[root])
