@@ -255,3 +255,22 @@ def test_no_jumps_near_the_ball_joints_limits(cones):
         near = (dist[1:] < 25) & (dist[:-1] < 25)
         step = np.degrees(np.arccos(np.clip(np.sum(ys[1:] * ys[:-1], axis=1), -1, 1)))
         assert np.all(step[near] < 0.4)
+
+
+def test_a_joint_the_labeller_is_unsure_of_gets_no_limit():
+    """Chains with no side in their names and no toes to say which way the body faces: the sides are a guess,
+    so the limbs get no limits (the trunk still does)."""
+    from test_automap import sideless
+
+    skel = sideless(0.0)
+    toes = {skel.index("toeA"), skel.index("toeB")}
+    keep = [j for j in range(skel.num_joints) if j not in toes]
+    index = {j: k for k, j in enumerate(keep)}
+    parents = [index[int(skel.parents[j])] if skel.parents[j] >= 0 else -1 for j in keep]
+    no_toes = Skeleton.from_offsets([skel.names[j] for j in keep], parents, skel.rest_translations[keep])
+    labels = label_skeleton(no_toes)
+    assert {"left_thigh", "right_hand"} <= labels.unsure
+    limited = {no_toes.names[j] for j in humanoid_preset(no_toes)}
+    assert not any(n.startswith(("thigh", "shin", "upperarm", "forearm", "hand", "foot")) for n in limited)
+    assert {"spine", "neck", "head"} <= limited
+    assert {"thighA", "shinA"} <= {skel.names[j] for j in humanoid_preset(skel)}  # with toes: sure

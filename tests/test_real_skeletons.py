@@ -109,15 +109,39 @@ def test_a_rest_that_does_not_stand_gets_a_standing_reference(all_variants):
     assert reference_pose(v.skeleton, v.animation, 7).frame == 7
 
 
-def test_a_lying_variant_onto_the_character_moves_like_the_original(all_variants):
-    from retarget.samples import target_character
+SAME_AS_ORIGINAL = ["x_rest", "opaque", "segments+rigify", "root+ue5", "static_root+suffix", "axes_x", "arms_down",
+                    "z_up_cm", "root+x_rest+axes_x+suffix", "x_rest+root+opaque"]  # fmt: skip
 
-    character = target_character()[0]
+
+@pytest.mark.parametrize("target", ["character", "robot"])
+def test_a_variant_moves_the_targets_as_the_original_does(all_variants, target):
+    """Re-expressed sources (lying rest, other names, ground roots, bone axes, units) give the original's output
+    on the sample targets, to 1 mm (2 mm from an arms-down rest) and half a degree."""
+    from retarget.samples import target_character, target_robot
+
+    skel = target_character()[0] if target == "character" else target_robot()
+    for base in (v for v in all_variants if "+" not in v.name):
+        a = retarget(base.animation, skel).animation.world_transforms()[..., :3, 3]
+        for suffix in SAME_AS_ORIGINAL:
+            v = next(x for x in all_variants if x.name == f"{base.name}+{suffix}")
+            b = retarget(v.animation, skel).animation.world_transforms()[..., :3, 3]
+            # an arms-down rest turns the robot's reference arms down, a little other twist for its hinged arms
+            assert np.linalg.norm(a - b, axis=-1).mean() < (2e-3 if "arms_down" in v.name else 1e-3), v.name
+            kids = np.flatnonzero(skel.parents >= 0)
+            u, w = a[:, kids] - a[:, skel.parents[kids]], b[:, kids] - b[:, skel.parents[kids]]
+            ok = np.linalg.norm(u, axis=-1) > 1e-4
+            cos = np.sum(u * w, -1)[ok] / (np.linalg.norm(u, axis=-1) * np.linalg.norm(w, axis=-1))[ok]
+            assert np.degrees(np.arccos(np.clip(cos, -1, 1))).mean() < 0.5, v.name
+
+
+def test_a_lying_target_receives_the_clip_as_its_original_does(all_variants):
     base = next(x for x in all_variants if x.name == "walk")
     lying = next(x for x in all_variants if x.name == "walk+root+x_rest+axes_x+suffix")
-    a = retarget(base.animation, character).animation.world_transforms()[..., :3, 3]
-    b = retarget(lying.animation, character).animation.world_transforms()[..., :3, 3]
-    assert np.linalg.norm(a - b, axis=-1).mean() < 0.02
+    a = retarget(base.animation, base.skeleton).animation.world_transforms()[..., :3, 3]
+    b = retarget(base.animation, lying.skeleton).animation.world_transforms()[..., :3, 3]
+    cols = [i for i, n in enumerate(lying.origin) if n]
+    orig = [base.skeleton.index(lying.origin[i]) for i in cols]
+    assert np.linalg.norm(a[:, orig] - b[:, cols], axis=-1).mean() < 1e-3
 
 
 def test_a_ground_root_on_the_target_stays_on_the_ground(all_variants):
