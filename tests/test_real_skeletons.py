@@ -59,7 +59,7 @@ def test_map_and_preset_agree_on_every_role(all_variants):
 
     from retarget.samples import target_character, target_robot
 
-    skeletons = [v.skeleton for v in all_variants[::3]]
+    skeletons = [v.skeleton for v in all_variants]
     skeletons += [cmu(), mixamo(), robot(), sideless(90.0), unreal(), target_character()[0], target_robot()]
     for skel in skeletons:
         labels = label_skeleton(skel)
@@ -189,6 +189,13 @@ def test_cli_map_and_run_say_which_reference_and_limits(tmp_path, all_variants):
     assert res.exit_code == 0, res.output
     assert "reference pose: source its rest turned upright" in res.output and "target its rest pose" in res.output
     assert "calf_l left_shin kusudama" in res.output
+    res = runner.invoke(cli, ["map", str(src), "sample_data/target_character.usda", "-o", str(tmp_path / "f.toml"),
+                              "--reference-frame", "3"])  # fmt: skip
+    assert res.exit_code == 0 and "source frame 3 of its motion" in res.output, res.output
+    assert "reference = 3" in (tmp_path / "f.toml").read_text()
+    res = runner.invoke(cli, ["run", str(src), "sample_data/target_character.usda", "-o", str(tmp_path / "c.usda"),
+                              "-c", str(tmp_path / "f.toml")])  # fmt: skip
+    assert res.exit_code == 0 and "source frame 3 of its motion" in res.output, res.output
     out = tmp_path / "o.usda"
     res = runner.invoke(cli, ["run", str(src), "sample_data/target_character.usda", "-o", str(out),
                               "--reference-frame", "5"])  # fmt: skip
