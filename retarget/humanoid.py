@@ -623,7 +623,6 @@ class _Labeller:
 
 STAND_UP_DEGREES = 35.0
 """A pose stands when its spine (hips to chest) is within this of the world's up."""
-REFERENCE_CHOICES = ("auto", "rest")
 
 
 @dataclass(frozen=True, eq=False)
@@ -632,8 +631,10 @@ class Reference:
 
     Attributes:
         skeleton: the skeleton with this pose as its rest (same joints, parents and transform to the world).
-        kind: ``"rest"``, ``"frame"`` or ``"built"``.
+        kind: ``"rest"``, ``"frame"`` (a frame of the motion, turned to face as the rest does) or ``"built"``
+            (the rest turned upright).
         frame: the motion frame used when ``kind == "frame"``.
+        shape: for a frame, the skeleton's rest turned upright (see :attr:`standing_rest`).
     """
 
     skeleton: Skeleton
@@ -650,13 +651,6 @@ class Reference:
     def describe(self) -> str:
         return {"rest": "its rest pose", "frame": f"frame {self.frame} of its motion",
                 "built": "its rest turned upright"}[self.kind]  # fmt: skip
-
-
-def stands(skeleton: Skeleton, positions: np.ndarray, labels: Labels | None = None) -> bool:
-    """Whether a pose (``(J, 3)`` world positions) stands: the spine within :data:`STAND_UP_DEGREES` of +Y and
-    each foot below the hips by half the leg's bone length."""
-    labels = label_skeleton(skeleton, positions) if labels is None else labels
-    return _standing_score(skeleton, positions, labels) > 0.0
 
 
 def _standing_score(skeleton: Skeleton, positions: np.ndarray, labels: Labels) -> float:
