@@ -409,6 +409,9 @@ class Retargeter:
         report["jumps_solved_again"] = resolved
         report["reference"] = {"source": self.source_reference.describe(), "target": self.target_reference.describe()}
         moved = violation_deg(self.constraint_kinds, self.constraint_params, goals.initial_rotations)
+        # a joint split by axis (a robot's hip) gets the whole copied turn on one of its single-axis joints,
+        # which says nothing about what its limits do: left out
+        moved[:, list(self.target_labels.split)] = 0.0
         report["limits"] = limits_moved(moved, tgt.names)
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
         world = out_world[:, self.target_joints]
@@ -566,8 +569,9 @@ def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int
 
 def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
     """How much the joint limits change the motion: ``moved`` is ``(F, J)`` degrees by which the pose copied
-    from the source lies outside the limits. Returns the percentage of frames moved, the mean over those frames
-    of the largest move, and the largest move with its joint."""
+    from the source (each mapped joint turned as its source joint turns) lies outside the limits. Returns the
+    percentage of frames moved, the mean over those frames of the largest move, and the largest move with its
+    joint."""
     per_frame = moved.max(axis=1) if moved.size else np.zeros(len(moved))
     hit = per_frame > 1e-3
     if not np.any(hit):
