@@ -66,3 +66,8 @@ class SolverError(RetargetError, ValueError):
 class OutputError(RetargetError):
     """An output cannot be written: it would overwrite an input or another output, it exists, or its folder is
     missing or not writable."""
+
+
+class MappingError(RetargetError):
+    """The automatic map is not a whole humanoid map (a required body part has no joint, or a skeleton is not a
+    humanoid), and neither a config nor ``allow_partial`` says to go on."""
