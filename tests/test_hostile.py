@@ -119,7 +119,9 @@ def _inspect_and_run(tmp_path: Path, case: str, text: str, suffix: str) -> None:
     runner = CliRunner()
     _check(runner.invoke(cli, ["inspect", str(clip)]), [clip, target], before, tmp_path, clip)
     out, report = tmp_path / "o.usda", tmp_path / "r.json"
-    r = runner.invoke(cli, ["run", str(clip), str(target), "-o", str(out), "--report", str(report), "-q"])
+    # --allow-partial: the tiny clip is not a whole humanoid, and mapping is not what these cases test
+    argv = ["run", str(clip), str(target), "-o", str(out), "--report", str(report), "-q", "--allow-partial"]
+    r = runner.invoke(cli, argv)
     _check(r, [clip, target], before, tmp_path, clip)
     assert out.exists() == (r.exit_code == 0) == report.exists()
     if case == "ok":

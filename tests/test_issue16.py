@@ -52,7 +52,7 @@ def test_5_mixamo_names_keep_their_hierarchy(tmp_path):
     assert (skel.parents < 0).sum() == 1
     assert skel.names[0] == "mixamorig:Hips" and skel.joint_paths[1] == "mixamorig_Hips/mixamorig_Spine"
     assert skel.index("mixamorig:LeftLeg") == 4  # the original names map
-    r = _run("run", bvh, ROBOT, "-o", tmp_path / "o.usda", "-q")
+    r = _run("run", bvh, ROBOT, "-o", tmp_path / "o.usda", "-q", "--allow-partial")  # a 7-joint figure
     assert r.exit_code == 0, r.output
 
 
