@@ -13,7 +13,7 @@ from cli._common import INPUT, is_terminal
 
 @click.command("batch")
 @click.argument("sources", nargs=-1, required=True)
-@click.option("-t", "--target", type=INPUT, required=True, help="Target USD file.")
+@click.option("-t", "--target", type=INPUT, required=True, help="Target USD file, or a robot (MJCF .xml, .urdf).")
 @click.option("-c", "--config", type=INPUT, default=None, help="Config TOML (default: auto-map each source).")
 @click.option(
     "-o",
@@ -39,10 +39,9 @@ from cli._common import INPUT, is_terminal
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["usdc", "usda", "usd"]),
-    default="usdc",
-    show_default=True,
-    help="Output format.",
+    type=click.Choice(["usdc", "usda", "usd", "npz", "csv"]),
+    default=None,
+    help="Output format (default: usdc; npz for a robot target, whose outputs are joint trajectories: npz or csv).",
 )
 @click.option(
     "--scheduler",
@@ -57,7 +56,9 @@ def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt,
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed.
     """
     from retarget.batching import batch
+    from retarget.io.mjcf import is_robot
 
+    fmt = fmt or ("npz" if is_robot(target) else "usdc")
     bar = None
     if not quiet and is_terminal():
         bar = click.progressbar(length=1, label="clips", file=sys.stderr, show_pos=True)

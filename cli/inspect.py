@@ -11,12 +11,16 @@ from cli._common import INPUT, echo_json
 @click.argument("file", type=INPUT)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
 def command(file, as_json: bool) -> None:
-    """Show the skeletons in FILE (USD or BVH): joints and hierarchy, frames, fps, up axis, units, meshes."""
+    """Show the skeletons in FILE (USD or BVH): joints and hierarchy, frames, fps, up axis, units, meshes; for a
+    robot (MJCF .xml, URDF): its bodies, joints, axes and ranges."""
     from retarget.io import describe
 
     info = describe(file)
     if as_json:
         echo_json(info)
+        return
+    if "bodies" in info:
+        _show_robot(info)
         return
 
     def authored(flag: bool) -> str:
@@ -41,3 +45,30 @@ def command(file, as_json: bool) -> None:
         for k, j in enumerate(sk["hierarchy"]):
             depth[k] = 0 if j["parent"] < 0 else depth[j["parent"]] + 1
             click.echo(f"    {k:3d}  {'  ' * depth[k]}{j['name']}")
+
+
+def _show_robot(info: dict) -> None:
+    """The table of a robot model: bodies as a tree, then every joint with its axis and range."""
+    import math
+
+    click.echo(f"{info['file']}  [{info['format']}]  up axis Z, metres, qpos of {info['nq']}")
+    bodies = info["bodies"]
+    click.echo(f"\nbodies ({len(bodies)})")
+    depth: dict[str, int] = {}
+    for b in bodies:
+        depth[b["name"]] = 0 if b["parent"] is None else depth[b["parent"]] + 1
+        click.echo(f"  {'  ' * depth[b['name']]}{b['name']}")
+    click.echo(f"\njoints ({len(info['joints'])})")
+    click.echo(f"  {'qpos':>4}  {'joint':<28} {'kind':<6} {'body':<28} {'axis':<22} range (rad / deg)")
+    for j in info["joints"]:
+        axis = "" if j["kind"] in ("free", "ball") else "[" + ", ".join(f"{v:.3g}" for v in j["axis"]) + "]"
+        rng = j["range_rad"]
+        if j["kind"] == "free":
+            span = "-"
+        elif rng is None:
+            span = "unlimited"
+        else:
+            span = f"{rng[0]:.4g} .. {rng[1]:.4g}  ({math.degrees(rng[0]):.1f} .. {math.degrees(rng[1]):.1f})"
+        click.echo(f"  {j['qpos']:>4}  {j['name']:<28} {j['kind']:<6} {j['body']:<28} {axis:<22} {span}")
+    sk = info["skeleton"]
+    click.echo(f"\nas a target skeleton: {sk['joints']} joints, {sk['height_m']:.3f} m tall")

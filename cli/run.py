@@ -17,7 +17,8 @@ from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_js
     "--out",
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
-    help="Output USD (.usda, .usdc, .usd or .usdz): the target asset with the retargeted animation.",
+    help="Output USD (.usda, .usdc, .usd or .usdz): the target asset with the retargeted animation; for a robot "
+    "target (.xml MJCF, .urdf), its joint trajectory (.npz or .csv, MuJoCo qpos per frame).",
 )
 @click.option(
     "-c",
@@ -47,7 +48,8 @@ from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_js
 def command(
     source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, axes, quiet
 ) -> None:
-    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT."""
+    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD, or a robot: MJCF or URDF) and
+    write OUT."""
     from retarget.pipeline import retarget_files
 
     for path in (out, rrd, report):

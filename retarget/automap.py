@@ -471,6 +471,10 @@ def role_kind(role: str) -> str:
 
 def auto_config(source: Skeleton, target: Skeleton) -> Config:
     """The config ``retarget run`` uses without ``-c``: :func:`default_config` of :func:`auto_map`."""
+    from retarget.robot_map import is_robot_skeleton, robot_config
+
+    if is_robot_skeleton(target):  # a robot's bodies are labelled by retarget.robot_map
+        return robot_config(source, target)
     return default_config(auto_map(source, target), source, target)
 
 

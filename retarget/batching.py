@@ -159,11 +159,18 @@ def retarget_clip(source: str, output: str, target: str, config: str | None) -> 
     started = time.perf_counter()
     try:
         from retarget.io import load
+        from retarget.io.mjcf import is_robot
         from retarget.io.usd import check_output, write_retargeted
         from retarget.pipeline import Retargeter
 
         state = _setup(target, config)
-        check_output(Path(output), (source, target))
+        if is_robot(target):
+            from retarget.io.trajectory import TRAJECTORY_EXTENSIONS
+            from retarget.outputs import check_output_path
+
+            check_output_path(output, (source, target), TRAJECTORY_EXTENSIONS)
+        else:
+            check_output(Path(output), (source, target))
         asset = load(source)
         if asset.animation is None:
             raise InputFileError(source, "has no animation to retarget")
@@ -178,7 +185,12 @@ def retarget_clip(source: str, output: str, target: str, config: str | None) -> 
                 cfg = auto_config(skel, state["target"])
             retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
         result = retargeter.run(asset.animation)
-        write_retargeted(output, target, result.animation, inputs=(source,))
+        if is_robot(target):
+            from retarget.io.trajectory import write_result_trajectory
+
+            write_result_trajectory(output, result, target)
+        else:
+            write_retargeted(output, target, result.animation, inputs=(source,))
         rep = result.report
         return ClipResult(
             source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
@@ -214,7 +226,8 @@ def batch(
         config: a config TOML, or ``None`` to auto-map each source skeleton with the humanoid preset.
         jobs: worker processes (default: the number of cores); 1 runs in this process.
         skip_existing: leave clips whose output exists (resume an interrupted batch).
-        ext: output format, ``.usdc`` (default), ``.usda`` or ``.usd``.
+        ext: output format, ``.usdc`` (default), ``.usda`` or ``.usd``; ``.npz`` or ``.csv`` (joint trajectories)
+            for a robot target (MJCF, URDF).
         progress: called after each clip.
         scheduler: address of a Dask distributed scheduler (``tcp://host:8786``) to run on instead of local
             processes (needs ``pip install retarget[dask]``).

@@ -105,6 +105,19 @@ class RetargetConfig:
 
 
 @dataclass(frozen=True)
+class RobotConfig:
+    """``[robot]``: how a robot target's joint trajectory is limited (ignored for other targets).
+
+    Attributes:
+        velocity_limit: rad/s, the largest speed of every hinge joint, or ``None`` for no limit.
+        joint_velocity_limits: MuJoCo joint name -> rad/s, overriding ``velocity_limit`` for that joint.
+    """
+
+    velocity_limit: float | None = 20.0
+    joint_velocity_limits: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class EffectorConfig:
     """One ``[[effector]]``: a target joint pulled towards where a source joint is, frame by frame.
 
@@ -151,6 +164,7 @@ class Config:
     Attributes:
         source, target: which skeletons to read.
         solver, retarget: settings.
+        robot: joint velocity limits of a robot target.
         effectors: the effectors, in file order; empty when they are to be auto-mapped.
         constraints: target joint -> constraint table (``{"type": "hinge", "axis": [...], ...}``), validated.
         preset: ``"humanoid"`` to fill anatomical limits for joints recognised by name, or ``None``; a table in
@@ -166,6 +180,7 @@ class Config:
     constraints: dict[str, dict[str, Any]] = field(default_factory=dict)
     preset: str | None = None
     path: str = field(default="", compare=False)
+    robot: RobotConfig = field(default_factory=RobotConfig)
 
     @staticmethod
     def default() -> Config:
@@ -246,7 +261,8 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
     retarget = top.table("retarget")
     effectors = top.array_of_tables("effector")
     constraints = top.table("constraints")
-    top.finish(["version", "source", "target", "solver", "retarget", "effector", "constraints"])
+    robot = top.table("robot")
+    top.finish(["version", "source", "target", "solver", "retarget", "effector", "constraints", "robot"])
 
     config = Config(
         source=SourceConfig(source.string("skeleton", None)),
@@ -255,6 +271,7 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
         retarget=_retarget(retarget),
         effectors=tuple(_effector(t) for t in effectors),
         path=path,
+        robot=_robot(robot),
     )
     source.finish(["skeleton"])
     target.finish(["skeleton"])
@@ -293,6 +310,15 @@ def _retarget(t: _Table) -> RetargetConfig:
     )
     t.finish(["scale", "root_motion", "proportions", "contacts", "ground", "smoothing", "root_joint"])
     return out
+
+
+def _robot(t: _Table) -> RobotConfig:
+    d = RobotConfig()
+    limit = t.number("velocity_limit", d.velocity_limit, 0.0, 1e6, "rad/s", low_open=True)
+    joints = t.table("joint_velocity_limits")
+    per_joint = {name: joints.number(name, None, 0.0, 1e6, "rad/s", low_open=True) for name in joints.data}
+    t.finish(["velocity_limit", "joint_velocity_limits"])
+    return RobotConfig(limit, per_joint)
 
 
 def _effector(t: _Table) -> EffectorConfig:
@@ -524,6 +550,10 @@ def dump_config(config: Config, header: str = "") -> str:
                   "orientation_weight": list(ow) if isinstance(ow, tuple) else ow,
                   "depth_falloff": e.depth_falloff, "offset": list(e.offset)}  # fmt: skip
         out += [_line(key, value, notes.get(key, "")) for key, value in values.items()]
+    if config.robot != RobotConfig():
+        out += ["", "[robot]", _line("velocity_limit", config.robot.velocity_limit, "rad/s, every hinge joint")]
+        if config.robot.joint_velocity_limits:
+            out.append(_line("joint_velocity_limits", config.robot.joint_velocity_limits, "rad/s, per joint"))
     out += ["", "[constraints]"]
     out.append(_line("preset", config.preset, f"{_alts(PRESETS)}: anatomical limits for joints recognised by name"))
     for joint, table in config.constraints.items():

@@ -83,6 +83,8 @@ class Result:
         reached_positions: ``(F, E, 3)`` world positions the effector points reached.
         ground: the ground's height in the target world, metres.
         target_meshes: the target file's skinned meshes (empty when given a :class:`Skeleton`).
+        qpos: ``(F, nq)`` a robot target's joint trajectory in MuJoCo's convention
+            (:mod:`retarget.robot_motion`), ``None`` for other targets.
     """
 
     animation: Animation
@@ -98,6 +100,7 @@ class Result:
     ground: float
     effector_names: tuple[str, ...] = field(default=())
     target_meshes: tuple = field(default=())
+    qpos: np.ndarray | None = None
 
 
 ProgressCallback = Callable[[int, int], None]
@@ -153,7 +156,10 @@ class Retargeter:
             for j, e in zip(self.target_joints, effs, strict=True)
         ]
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
-        self.twist_joints = find_twist_joints(target, set(self.target_joints.tolist()))
+        self.robot = getattr(target, "robot", None)
+        """The robot model of a robot target (:class:`retarget.io.mjcf.RobotModel`), else ``None``."""
+        # a robot has no skinning helpers: every body is a link whose hinge the solve and the qpos hold
+        self.twist_joints = [] if self.robot else find_twist_joints(target, set(self.target_joints.tolist()))
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
         warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
@@ -329,6 +335,12 @@ class Retargeter:
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
+        qpos = None
+        if self.robot is not None:
+            from retarget.robot_motion import robot_trajectory
+
+            qpos, translations, rotations = robot_trajectory(tgt, translations, rotations, clip.fps,
+                                                             self.config.robot, self.config.path)  # fmt: skip
         out = Animation(tgt, translations, rotations, clip.time_codes, clip.time_codes_per_second)
         from retarget.constraints.compiled import violation_deg
         from retarget.report import build_report
@@ -340,10 +352,14 @@ class Retargeter:
                               seconds, solve_seconds)  # fmt: skip
         report["jumps_solved_again"] = resolved
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
+        if qpos is not None:
+            from retarget.robot_motion import robot_figures
+
+            report["robot"] = robot_figures(tgt, qpos, clip.fps, self.config.robot)
         world = out_world[:, self.target_joints]
         reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), self.offsets)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,
-                      self.ground_height(), self.effector_names)  # fmt: skip
+                      self.ground_height(), self.effector_names, qpos=qpos)  # fmt: skip
 
     def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
         """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first
@@ -423,6 +439,9 @@ def joint_constraints(target: Skeleton, config: Config) -> tuple[np.ndarray, np.
         from retarget.constraints.presets import humanoid_preset
 
         limits.update(humanoid_preset(target))
+    robot = getattr(target, "robot", None)
+    if robot is not None:  # a robot's own joint ranges (retarget.io.mjcf); [constraints.*] tables still win
+        limits.update(robot.limits)
     for joint, table in config.constraints.items():
         c = (
             table
@@ -475,11 +494,22 @@ def retarget_files(
     source: str | Path, target: str | Path, out: str | Path, config: Config | str | Path | None = None, **kwargs
 ) -> Result:
     """:func:`retarget` a file onto a target file and write ``out``: the target asset (SkelRoot, skeleton,
-    meshes, skin bindings) with the animation bound to its skeleton. ``out`` is checked before any work, is
-    written atomically, and is never one of the inputs."""
-    from retarget.io.usd import check_output, write_retargeted
+    meshes, skin bindings) with the animation bound to its skeleton, or for a robot target (MJCF, URDF) its
+    joint trajectory (``.npz`` or ``.csv``, :mod:`retarget.io.trajectory`). ``out`` is checked before any work,
+    is written atomically, and is never one of the inputs."""
+    from retarget.io.mjcf import is_robot
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
+    if isinstance(target, str | Path) and is_robot(target):
+        from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
+        from retarget.outputs import check_output_path
+
+        check_output_path(out, inputs, TRAJECTORY_EXTENSIONS)
+        result = retarget(source, target, config, **kwargs)
+        write_result_trajectory(out, result, target)
+        return result
+    from retarget.io.usd import check_output, write_retargeted
+
     check_output(Path(out), inputs)
     result = retarget(source, target, config, **kwargs)
     write_retargeted(out, target, result.animation, inputs=inputs)

@@ -49,3 +49,78 @@ def cmu_bvh() -> Path:
     if not CMU_BVH.exists():
         pytest.skip(f"{CMU_BVH} is not beside the project")
     return CMU_BVH
+
+
+G1_XML = ROOT.parent / "shared" / "data" / "robots" / "unitree_g1" / "g1.xml"
+
+TEST_ROBOT_XML = """<mujoco model="testbot">
+  <compiler angle="degree"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1"/>
+    <body name="base" pos="0 0 0.93">
+      <freejoint name="root"/>
+      <geom type="box" size="0.07 0.12 0.06"/>
+      {legs}
+      <body name="waist_a" pos="0 0 0.08">
+        <joint name="w_twist" axis="0 0 1" range="-40 40"/>
+        <geom type="sphere" size="0.05"/>
+        <body name="upper" pos="0 0 0.12">
+          <joint name="w_bend" axis="0 1 0" range="-20 60"/>
+          <joint name="w_lean" axis="1 0 0" range="-25 25" pos="0 0 -0.02"/>
+          <geom type="box" pos="0 0 0.15" size="0.06 0.13 0.15"/>
+          <body name="cam" pos="0.02 0 0.42"><geom type="sphere" size="0.08"/></body>
+          {arms}
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+_LEG = """<body name="{s}_hip_1" pos="0 {y} -0.06">
+        <joint name="{s}_hip_x" axis="1 0 0" range="{rx}"/>
+        <joint name="{s}_hip_y" axis="0 1 0" range="-120 45"/>
+        <joint name="{s}_hip_z" axis="0 0 1" range="-45 45" pos="0 0 -0.01"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.36" size="0.04"/>
+        <body name="{s}_hip_2" pos="0 0 -0.4">
+          <joint name="{s}_j4" axis="0 1 0" range="0 150"/>
+          <geom type="capsule" fromto="0 0 -0.02 0 0 -0.36" size="0.035"/>
+          <body name="{s}_hip_3" pos="0 0 -0.4">
+            <joint name="{s}_j5" axis="0 1 0" range="-45 30"/>
+            <joint name="{s}_j6" axis="1 0 0" range="-20 20"/>
+            <geom name="{s}_sole" type="box" pos="0.04 0 -0.04" size="0.1 0.04 0.02"/>
+          </body>
+        </body>
+      </body>"""
+_ARM = """<body name="{s}_arm_1" pos="0 {y} 0.26">
+            <joint name="{s}_shoulder" type="ball" range="0 120"/>
+            <geom type="capsule" fromto="0 0 0 0 {dy} -0.26" size="0.03"/>
+            <body name="{s}_arm_2" pos="0 {dy} -0.28">
+              <joint name="{s}_j7" axis="0 1 0" range="-10 140" pos="0 0 0.01"/>
+              <geom type="capsule" fromto="0 0 0 0 {dy} -0.24" size="0.025"/>
+              <body name="{s}_arm_3" pos="0 {dy} -0.26"><geom type="sphere" size="0.04"/></body>
+            </body>
+          </body>"""
+
+
+def test_robot_xml() -> str:
+    """MJCF text of a small humanoid robot unlike G1: other names (``base``, ``l_hip_1`` ...), three hinges in
+    one hip body (one of them off the body's origin), two in the ankle and the chest, ball-jointed shoulders,
+    welded hands and head, arms hanging in an A-pose; Z up, facing +X, soles on the floor at z = 0."""
+    legs = "\n      ".join(_LEG.format(s=s, y=y, rx=rx) for s, y, rx in (("l", 0.09, "-30 90"), ("r", -0.09, "-90 30")))
+    arms = "\n          ".join(_ARM.format(s=s, y=y, dy=dy) for s, y, dy in (("l", 0.17, 0.06), ("r", -0.17, -0.06)))
+    return TEST_ROBOT_XML.format(legs=legs, arms=arms)
+
+
+@pytest.fixture
+def test_robot(tmp_path) -> Path:
+    """The robot of :func:`test_robot_xml`, written as an MJCF file."""
+    path = tmp_path / "testbot.xml"
+    path.write_text(test_robot_xml())
+    return path
+
+
+@pytest.fixture
+def g1_xml() -> Path:
+    if not G1_XML.exists():
+        pytest.skip(f"{G1_XML} is not beside the project")
+    return G1_XML

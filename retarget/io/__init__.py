@@ -1,4 +1,7 @@
-"""Readers and writers. Nothing downstream of :func:`load` knows the file format."""
+"""Readers and writers. Nothing downstream of :func:`load` knows the file format.
+
+Robot models (MJCF, URDF: :mod:`retarget.io.mjcf`) load as a target skeleton without animation or meshes.
+"""
 
 from __future__ import annotations
 
@@ -15,9 +18,18 @@ def is_bvh(path: str | os.PathLike) -> bool:
 
 
 def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None):
-    """Read a USD or BVH file into a :class:`retarget.io.usd.SkelAsset` (BVH: no meshes, Y-up metres)."""
+    """Read a USD, BVH or robot file into a :class:`retarget.io.usd.SkelAsset` (BVH: no meshes, Y-up metres;
+    a robot: its :class:`~retarget.io.mjcf.RobotSkeleton`, Z-up metres, no animation)."""
     from retarget.io import usd
+    from retarget.io.mjcf import is_robot
 
+    if is_robot(path):
+        from retarget.io.mjcf import read_robot
+
+        if meters_per_unit is not None:
+            raise InputFileError(path, "--meters-per-unit applies to BVH files; robot models are in metres")
+        robot = read_robot(path)
+        return usd.SkelAsset(str(path), robot, None, (), usd.StageInfo("Z", True, 1.0, True, 0.0, False, 0.0, 0.0))
     if is_bvh(path):
         from retarget.io.bvh import read_bvh
 
@@ -33,7 +45,10 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
 def describe(path: str | os.PathLike) -> dict:
     """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH)."""
     from retarget.io import usd
+    from retarget.io.mjcf import describe_robot, is_robot
 
+    if is_robot(path):
+        return describe_robot(path)
     if is_bvh(path):
         assets, fmt = [load(path)], "bvh"
     else:

@@ -1,0 +1,429 @@
+"""Robots as targets: MJCF and URDF files compiled by MuJoCo, their bodies as the target skeleton.
+
+The only module that imports ``mujoco`` (lazily: without the ``robot`` extra a robot file gets one line saying
+what to install). ``mujoco.MjModel.from_xml_path`` compiles MJCF and URDF alike; this module reads the compiled
+model's body tree, joints and geoms:
+
+* every body of the robot's tree (the world body's child holding the free joint, else its largest subtree) is a
+  skeleton joint named after the body, whose frame is the body's frame in MuJoCo's world (Z up, metres);
+* a body with several rotational joints (``hip_x``, ``hip_y``, ``hip_z`` in one body) gets one skeleton joint per
+  MuJoCo joint, at the joint's anchor, named after the joint, the last one taking the body's name: each carries
+  one hinge limit, so together their limit is the product of the hinges;
+* hinge joints become :class:`~retarget.constraints.Hinge` limits with the model's ranges (unlimited: the whole
+  turn), ball joints a cone with a twist range inside the ball's range, the free joint the free root; bodies
+  without a rotational joint (and slide joints, held at their reference) are locked at rest.
+
+The skeleton's space is MuJoCo's world (Z up), so ``skeleton_to_world`` is the Z-up to Y-up change, as for a Z-up
+USD stage. :class:`RobotModel` keeps the map from skeleton joints back to the model's ``qpos``:
+:meth:`RobotModel.qpos` turns a pose of the skeleton into ``(F, nq)`` qpos in MuJoCo's own convention and
+:meth:`RobotModel.pose` turns qpos back into a pose.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from retarget.constraints.base import Constraint
+from retarget.constraints.frames import JointFrame
+from retarget.constraints.hinge import Hinge, pack_hinge
+from retarget.constraints.layout import KIND_HINGE
+from retarget.errors import InputFileError
+from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
+from retarget.skeleton import Skeleton, up_axis_matrix
+
+ROBOT_EXTENSIONS = (".xml", ".mjcf", ".urdf")
+INSTALL_HINT = "install the robot extra: pip install -e '.[robot]'"
+BALL_CONE_SHARE = 0.9
+"""A ball joint of range ``r`` becomes a swing cone of ``0.9 r`` and the twist that keeps the whole turn within
+``r`` (``cos(r/2) = cos(swing/2) cos(twist/2)``), so its qpos never leaves the model's range."""
+
+FREE, BALL, SLIDE, HINGE = 0, 1, 2, 3
+"""MuJoCo's ``mjtJoint`` codes."""
+_KIND_NAMES = {FREE: "free", BALL: "ball", SLIDE: "slide", HINGE: "hinge"}
+
+
+def is_robot(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a robot model file (by extension)."""
+    return Path(path).suffix.lower() in ROBOT_EXTENSIONS
+
+
+def import_mujoco(path: str | os.PathLike = ""):
+    """The ``mujoco`` module, or an :class:`InputFileError` naming ``path`` and the extra to install."""
+    try:
+        import mujoco
+    except ImportError:
+        raise InputFileError(path, f"a robot model needs MuJoCo; {INSTALL_HINT}") from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class Locked(Constraint):
+    """No rotation away from rest: a body welded to its parent (packed as a hinge of empty range)."""
+
+    def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
+        return KIND_HINGE, pack_hinge(frame.rest_rotation, frame.bone_axis, (1.0, 0.0, 0.0), 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RobotJoint:
+    """One MuJoCo joint and where it lives in the skeleton.
+
+    Attributes:
+        name: the joint's name in the model (``joint{id}`` when unnamed).
+        kind: ``"free"``, ``"ball"``, ``"slide"`` or ``"hinge"``.
+        skeleton_joint: the skeleton joint it turns (``-1`` for a slide joint, which is held).
+        qpos_address: first index of its coordinates in ``qpos``.
+        axis: ``(3,)`` unit axis in the body's frame (hinge, slide).
+        range: ``(lo, hi)`` in radians (hinge), the largest angle (ball, ``(0, r)``), or ``None`` when unlimited.
+        qpos0: ``(n,)`` its reference coordinates (a hinge's ``ref``; the free joint's starting pose).
+        body: the name of the body it belongs to.
+    """
+
+    name: str
+    kind: str
+    skeleton_joint: int
+    qpos_address: int
+    axis: tuple[float, float, float]
+    range: tuple[float, float] | None
+    qpos0: tuple[float, ...]
+    body: str
+
+    @property
+    def width(self) -> int:
+        """How many ``qpos`` entries it has."""
+        return {"free": 7, "ball": 4}.get(self.kind, 1)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """What the library keeps of a compiled model beside its skeleton.
+
+    Attributes:
+        path: the model file.
+        nq: length of the model's ``qpos``.
+        qpos0: ``(nq,)`` the model's reference configuration.
+        joints: every MuJoCo joint, in the model's order (the order of ``qpos``).
+        body_ids: ``(J,)`` the MuJoCo body id each skeleton joint stands for, ``-1`` for the inner joints of a
+            body with several rotational joints.
+        body_offsets: ``(J, 3)`` where the body's origin is in the skeleton joint's frame (minus the joint's
+            anchor), metres; zero for joints at their body's origin.
+        limits: skeleton joint index -> its constraint.
+    """
+
+    path: str
+    nq: int
+    qpos0: np.ndarray
+    joints: tuple[RobotJoint, ...]
+    body_ids: np.ndarray
+    body_offsets: np.ndarray
+    limits: dict[int, Constraint] = field(default_factory=dict)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def qpos_names(self) -> tuple[str, ...]:
+        """A name for every qpos entry: ``root_x .. root_qz`` for the free joint, ``name_qw..`` for a ball."""
+        out: list[str] = []
+        for j in self.joints:
+            if j.kind == "free":
+                out += [f"{j.name}_{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+            elif j.kind == "ball":
+                out += [f"{j.name}_{c}" for c in ("qw", "qx", "qy", "qz")]
+            else:
+                out.append(j.name)
+        return tuple(out)
+
+    def hinge_columns(self) -> tuple[np.ndarray, list[RobotJoint]]:
+        """The qpos columns of the hinge joints and the joints themselves, in model order."""
+        hinges = [j for j in self.joints if j.kind == "hinge"]
+        return np.array([j.qpos_address for j in hinges], dtype=np.int64), hinges
+
+    def qpos(self, skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """``(F, nq)`` MuJoCo qpos from a skeleton pose.
+
+        Args:
+            skeleton: the robot's skeleton (whose rest rotations the angles are measured from).
+            translations: ``(F, J, 3)`` local translations, metres (only the root's is read).
+            rotations: ``(F, J, 4)`` local rotations, xyzw.
+
+        Returns:
+            Root position (metres, MuJoCo's world) and quaternion (w-x-y-z), hinge angles in radians (the hinge's
+            reference plus the turn about its axis from rest, within its range), ball quaternions (w-x-y-z), in
+            the model's joint order. Hinge angles without limits are unwrapped over frames.
+        """
+        rotations = np.asarray(rotations, dtype=np.float64)
+        f = rotations.shape[0]
+        out = np.broadcast_to(self.qpos0, (f, self.nq)).copy()
+        rest = skeleton.rest_rotations
+        for j in self.joints:
+            a, s = j.qpos_address, j.skeleton_joint
+            if j.kind == "free":
+                out[:, a : a + 3] = translations[:, s]
+                out[:, a + 3 : a + 7] = _wxyz(rotations[:, s])
+            elif j.kind == "ball":
+                out[:, a : a + 4] = _wxyz(quat_multiply(quat_conjugate(rest[s]), rotations[:, s]))
+            elif j.kind == "hinge":
+                r = quat_multiply(quat_conjugate(rest[s]), rotations[:, s])
+                angle = 2.0 * np.arctan2(r[:, :3] @ np.asarray(j.axis), r[:, 3])
+                angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
+                q = j.qpos0[0] + angle
+                out[:, a] = np.unwrap(q) if j.range is None else np.clip(q, *j.range)
+        return out
+
+    def pose(self, skeleton: Skeleton, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The skeleton pose ``(translations (F, J, 3), rotations (F, J, 4) xyzw)`` that ``qpos`` ``(F, nq)``
+        gives: the inverse of :meth:`qpos` (exact for a qpos within the ranges)."""
+        qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+        f = qpos.shape[0]
+        trans = np.broadcast_to(skeleton.rest_translations, (f, skeleton.num_joints, 3)).copy()
+        rots = np.broadcast_to(skeleton.rest_rotations, (f, skeleton.num_joints, 4)).copy()
+        rest = skeleton.rest_rotations
+        for j in self.joints:
+            a, s = j.qpos_address, j.skeleton_joint
+            if j.kind == "free":
+                trans[:, s] = qpos[:, a : a + 3]
+                rots[:, s] = _xyzw(qpos[:, a + 3 : a + 7])
+            elif j.kind == "ball":
+                rots[:, s] = quat_multiply(rest[s], _xyzw(qpos[:, a : a + 4]))
+            elif j.kind == "hinge":
+                rots[:, s] = quat_multiply(rest[s], quat_from_axis_angle(np.asarray(j.axis), qpos[:, a] - j.qpos0[0]))
+        rots /= np.linalg.norm(rots, axis=-1, keepdims=True)
+        return trans, rots
+
+    def body_positions(self, skeleton: Skeleton, world: np.ndarray) -> np.ndarray:
+        """``(F, B, 3)`` positions of the bodies (``body_ids >= 0``, in skeleton order) in MuJoCo's world, from
+        skeleton-space joint transforms ``world`` ``(F, J, 4, 4)``."""
+        keep = self.body_ids >= 0
+        m = world[:, keep]
+        return m[..., :3, 3] + np.einsum("fbij,bj->fbi", m[..., :3, :3], self.body_offsets[keep])
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSkeleton(Skeleton):
+    """A :class:`Skeleton` made from a robot model; ``robot`` maps it back to the model's qpos."""
+
+    robot: RobotModel | None = None
+
+
+def _wxyz(q: np.ndarray) -> np.ndarray:
+    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def _xyzw(q: np.ndarray) -> np.ndarray:
+    q = np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def compile_model(path: str | os.PathLike):
+    """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputFileError` with MuJoCo's
+    reason on one line."""
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(p, "no such file")
+    if p.is_dir():
+        raise InputFileError(p, "is a folder, not a robot model")
+    mujoco = import_mujoco(p)
+    try:
+        return mujoco.MjModel.from_xml_path(str(p))
+    except (ValueError, mujoco.FatalError) as exc:
+        reason = " ".join(str(exc).split())
+        raise InputFileError(p, f"MuJoCo cannot compile this model ({reason[:300]})") from None
+
+
+def names(model, kind: str) -> list[str]:
+    """The names of every body, joint or geom (``kind``: ``"body"``, ``"joint"``, ``"geom"``) of ``model``,
+    ``{kind}{id}`` for the unnamed ones, with ``/`` (a path separator here) made ``_``."""
+    import mujoco
+
+    obj = {"body": mujoco.mjtObj.mjOBJ_BODY, "joint": mujoco.mjtObj.mjOBJ_JOINT, "geom": mujoco.mjtObj.mjOBJ_GEOM}
+    count = {"body": model.nbody, "joint": model.njnt, "geom": model.ngeom}[kind]
+    return [(mujoco.mj_id2name(model, obj[kind], i) or f"{kind}{i}").replace("/", "_") for i in range(count)]
+
+
+def robot_root(model) -> int:
+    """The body id of the robot's root: the world's child with a free joint, else the one with most bodies."""
+    kids = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
+    if not kids:
+        raise ValueError("the model has no bodies besides the world")
+    free = [b for b in kids if any(model.jnt_type[model.body_jntadr[b] + k] == FREE
+                                   for k in range(model.body_jntnum[b]))]  # fmt: skip
+    if free:
+        return free[0]
+    size = {b: 0 for b in kids}
+    for b in range(1, model.nbody):
+        top = b
+        while model.body_parentid[top] != 0:
+            top = int(model.body_parentid[top])
+        size[top] += 1
+    return max(kids, key=lambda b: size[b])
+
+
+def read_robot(path: str | os.PathLike) -> RobotSkeleton:
+    """The robot in an MJCF or URDF file as a target skeleton (see the module docstring)."""
+    model = compile_model(path)
+    try:
+        return skeleton_from_model(model, str(path))
+    except ValueError as exc:
+        raise InputFileError(path, str(exc)) from None
+
+
+def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
+    """A :class:`RobotSkeleton` from a compiled ``mujoco.MjModel`` (``path`` is kept for messages)."""
+    body_names, joint_names = names(model, "body"), names(model, "joint")
+    root = robot_root(model)
+    in_tree = np.zeros(model.nbody, dtype=bool)
+    in_tree[root] = True
+    for b in range(root + 1, model.nbody):  # MuJoCo numbers bodies parents first
+        in_tree[b] = in_tree[model.body_parentid[b]]
+    used_names = set(body_names)
+    paths: list[str] = []
+    parents: list[int] = []
+    trans: list[np.ndarray] = []
+    rots: list[np.ndarray] = []
+    body_ids: list[int] = []
+    offsets: list[np.ndarray] = []
+    joints: list[RobotJoint] = []
+    limits: dict[int, Constraint] = {}
+    pending: list[tuple[int, int]] = []  # (skeleton joint, mujoco joint) of hinge and ball joints
+    last_of_body: dict[int, int] = {}
+    anchor_of_body: dict[int, np.ndarray] = {}
+
+    def add(name: str, parent: int, t: np.ndarray, r: np.ndarray, body: int, offset: np.ndarray) -> int:
+        paths.append(name if parent < 0 else f"{paths[parent]}/{name}")
+        parents.append(parent)
+        trans.append(np.asarray(t, dtype=np.float64))
+        rots.append(np.asarray(r, dtype=np.float64))
+        body_ids.append(body)
+        offsets.append(np.asarray(offset, dtype=np.float64))
+        return len(paths) - 1
+
+    for b in np.flatnonzero(in_tree):
+        b = int(b)
+        jids = [int(model.body_jntadr[b]) + k for k in range(int(model.body_jntnum[b]))]
+        kinds = [int(model.jnt_type[j]) for j in jids]
+        if FREE in kinds and b != root:
+            raise ValueError(f"body {body_names[b]!r} has a free joint but is not the robot's root")
+        turning = [j for j, k in zip(jids, kinds, strict=True) if k in (HINGE, BALL)]
+        parent_b = int(model.body_parentid[b])
+        pos = np.array(model.body_pos[b], dtype=np.float64)
+        quat = _xyzw(np.array(model.body_quat[b], dtype=np.float64))
+        if b == root:
+            parent, prev_anchor = -1, np.zeros(3)
+        else:
+            parent, prev_anchor = last_of_body[parent_b], anchor_of_body[parent_b]
+        anchors = [np.array(model.jnt_pos[j], dtype=np.float64) for j in turning] or [np.zeros(3)]
+        # the first skeleton joint of the body sits at its first anchor: T(pos - a_parent) R(quat) T(a_1)
+        t = pos - prev_anchor + quat_rotate(quat, anchors[0])
+        if b == root and FREE in kinds:
+            t, anchors = pos, [np.zeros(3)]
+        r = quat
+        for k in range(max(len(turning), 1)):
+            last = k == max(len(turning), 1) - 1
+            if last:
+                name = body_names[b]
+            else:
+                name = joint_names[turning[k]]
+                name = name if name not in used_names else f"{body_names[b]}.{name}"
+                used_names.add(name)
+            s = add(name, parent, t, r, b if last else -1, -anchors[k] if last else np.zeros(3))
+            if turning:
+                pending.append((s, turning[k]))
+            parent = s
+            if not last:
+                t, r = anchors[k + 1] - anchors[k], np.array([0.0, 0.0, 0.0, 1.0])
+        last_of_body[b] = parent
+        anchor_of_body[b] = anchors[-1]
+        if not turning and FREE not in kinds:
+            limits[parent] = Locked()
+        for j, k in zip(jids, kinds, strict=True):
+            if k == FREE:
+                joints.append(_joint(model, j, joint_names[j], "free", parent, body_names[b]))
+            elif k == SLIDE:
+                joints.append(_joint(model, j, joint_names[j], "slide", -1, body_names[b]))
+    for s, j in pending:
+        kind = "hinge" if int(model.jnt_type[j]) == HINGE else "ball"
+        joints.append(_joint(model, j, joint_names[j], kind, s, body_names[int(model.jnt_bodyid[j])]))
+    joints.sort(key=lambda jt: jt.qpos_address)
+    skeleton = Skeleton(tuple(paths), np.array(parents), np.array(trans), np.array(rots), up_axis_matrix("Z"),
+                        1.0, "Z", "")  # fmt: skip
+    limits.update(_limits(skeleton, joints))
+    robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
+                       np.array(body_ids), np.array(offsets), limits)  # fmt: skip
+    return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
+                         skeleton.skeleton_to_world, 1.0, "Z", "", robot)  # fmt: skip
+
+
+def _joint(model, j: int, name: str, kind: str, skeleton_joint: int, body: str) -> RobotJoint:
+    a = int(model.jnt_qposadr[j])
+    width = {"free": 7, "ball": 4}.get(kind, 1)
+    limited = bool(model.jnt_limited[j]) and kind in ("hinge", "ball", "slide")
+    rng = (float(model.jnt_range[j, 0]), float(model.jnt_range[j, 1])) if limited else None
+    axis = np.array(model.jnt_axis[j], dtype=np.float64)
+    axis = axis / max(np.linalg.norm(axis), 1e-12)
+    return RobotJoint(name, kind, skeleton_joint, a, tuple(float(v) for v in axis), rng,
+                      tuple(float(v) for v in model.qpos0[a : a + width]), body)  # fmt: skip
+
+
+def _limits(skeleton: Skeleton, joints: list[RobotJoint]) -> dict[int, Constraint]:
+    """The constraint of every skeleton joint a hinge or ball joint turns (axes to the world at rest)."""
+    from retarget.constraints.frames import joint_frames
+    from retarget.constraints.kusudama import Cone, Kusudama
+
+    frames = joint_frames(skeleton)
+    out: dict[int, Constraint] = {}
+    for j in joints:
+        s = j.skeleton_joint
+        if j.kind == "hinge":
+            world_axis = quat_rotate(frames[s].world_rotation, np.asarray(j.axis))
+            lo, hi = (-np.pi, np.pi) if j.range is None else (j.range[0] - j.qpos0[0], j.range[1] - j.qpos0[0])
+            lo, hi = np.degrees(max(lo, -np.pi)), np.degrees(min(hi, np.pi))
+            out[s] = Hinge(tuple(world_axis), lo, hi) if hi > lo else Locked()
+        elif j.kind == "ball" and j.range is not None and 0.0 < j.range[1] < np.pi:
+            r = j.range[1]
+            swing = BALL_CONE_SHARE * r
+            twist = 2.0 * np.arccos(min(1.0, np.cos(r / 2) / np.cos(swing / 2)))
+            cone = Cone(tuple(frames[s].bone_direction), float(np.degrees(swing)))
+            out[s] = Kusudama((cone,), (-float(np.degrees(twist)), float(np.degrees(twist))))
+    return out
+
+
+def describe_robot(path: str | os.PathLike) -> dict:
+    """What ``retarget inspect`` shows for a robot: bodies (with parents), joints (kind, axis, range, qpos
+    address) and the skeleton it becomes."""
+    skel = read_robot(path)
+    model = compile_model(path)
+    body_names = names(model, "body")
+    robot = skel.robot
+    return {
+        "file": str(path),
+        "format": "urdf" if Path(path).suffix.lower() == ".urdf" else "mjcf",
+        "up_axis": "Z",
+        "meters_per_unit": 1.0,
+        "nq": robot.nq,
+        "bodies": [
+            {"name": body_names[b], "parent": body_names[int(model.body_parentid[b])] if b else None}
+            for b in range(model.nbody)
+        ],  # fmt: skip
+        "joints": [
+            {
+                "name": j.name,
+                "kind": j.kind,
+                "body": j.body,
+                "qpos": j.qpos_address,
+                "axis": list(j.axis),
+                "range_rad": list(j.range) if j.range is not None else None,
+            }
+            for j in robot.joints
+        ],  # fmt: skip
+        "skeleton": {
+            "joints": skel.num_joints,
+            "height_m": round(skel.height(), 4),
+            "hierarchy": [{"name": n, "parent": int(p)} for n, p in zip(skel.names, skel.parents, strict=True)],
+        },
+    }

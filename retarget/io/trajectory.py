@@ -1,0 +1,70 @@
+"""Writing a robot's joint trajectory: ``.npz`` for programs, ``.csv`` for people and spreadsheets.
+
+Both hold, per frame, the model's own ``qpos`` vector in MuJoCo's convention (root position in metres and root
+quaternion w-x-y-z for a free joint, hinge angles in radians, ball quaternions w-x-y-z, in the model's joint
+order), so that ``data.qpos[:] = qpos[t]`` followed by ``mujoco.mj_kinematics`` plays frame ``t``.
+
+``.npz`` arrays: ``qpos`` ``(F, nq)`` float64, ``time_codes`` ``(F,)`` (the source's), ``fps`` (scalar),
+``joint_names`` ``(joints,)`` (MuJoCo's joint order), ``qpos_names`` ``(nq,)`` (one per qpos column), ``model``
+(the model file it was made for). ``.csv``: a ``time_code`` column then one column per qpos entry, headed by
+``qpos_names``; the fps and the model in a ``#`` comment on the first line.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from retarget.errors import OutputError
+from retarget.outputs import partial_path
+
+TRAJECTORY_EXTENSIONS = (".npz", ".csv")
+
+
+def is_trajectory(path: str | os.PathLike) -> bool:
+    return Path(path).suffix.lower() in TRAJECTORY_EXTENSIONS
+
+
+def write_trajectory(
+    path: str | os.PathLike, qpos: np.ndarray, time_codes: np.ndarray, fps: float, joint_names, qpos_names,
+    model: str = "",
+) -> Path:  # fmt: skip
+    """Write ``qpos`` ``(F, nq)`` with its time codes ``(F,)`` and fps to ``path`` (``.npz`` or ``.csv``),
+    through a temporary sibling renamed over it."""
+    out = Path(path)
+    qpos = np.asarray(qpos, dtype=np.float64)
+    time_codes = np.asarray(time_codes, dtype=np.float64)
+    if qpos.ndim != 2 or qpos.shape[1] != len(qpos_names) or len(time_codes) != len(qpos):
+        raise ValueError(f"qpos {qpos.shape} does not match {len(qpos_names)} names and {len(time_codes)} frames")
+    suffix = out.suffix.lower()
+    if suffix not in TRAJECTORY_EXTENSIONS:
+        raise OutputError(f"{out}: a joint trajectory ends in {' or '.join(TRAJECTORY_EXTENSIONS)}")
+    tmp = partial_path(out)
+    try:
+        if suffix == ".npz":
+            with open(tmp, "wb") as f:
+                np.savez(f, qpos=qpos, time_codes=time_codes, fps=np.float64(fps), joint_names=np.array(joint_names),
+                         qpos_names=np.array(qpos_names), model=np.array(str(model)))  # fmt: skip
+        else:
+            buf = io.StringIO()
+            buf.write(f"# fps={fps:.10g} model={model}\n")
+            buf.write(",".join(["time_code", *qpos_names]) + "\n")
+            np.savetxt(buf, np.column_stack([time_codes, qpos]), delimiter=",", fmt="%.12g")
+            tmp.write_text(buf.getvalue(), encoding="utf-8")
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def write_result_trajectory(path: str | os.PathLike, result, model: str | os.PathLike = "") -> Path:
+    """Write a robot target's :class:`~retarget.pipeline.Result` (its ``qpos``) with the source's time codes."""
+    robot = result.animation.skeleton.robot
+    anim = result.animation
+    return write_trajectory(path, result.qpos, anim.time_codes, anim.fps, robot.joint_names, robot.qpos_names,
+                            str(model or robot.path))  # fmt: skip

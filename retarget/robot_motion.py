@@ -1,0 +1,95 @@
+r"""A solved clip as a robot's joint trajectory: qpos per frame within the joint ranges and velocity limits.
+
+After the solve, every frame's pose is read as the model's ``qpos`` (:meth:`RobotModel.qpos`: each hinge's angle
+about its own axis, clipped to its range, which moves nothing the solver's exact hinge projection left inside).
+Then every hinge whose speed ``|q[t+1] - q[t]| * fps`` exceeds its limit ``v`` is slowed down: a forward pass
+:math:`q^f_t = \mathrm{clip}(q_t, q^f_{t-1} - d, q^f_{t-1} + d)` and a backward pass
+:math:`q^b_t = \mathrm{clip}(q_t, q^b_{t+1} - d, q^b_{t+1} + d)` with :math:`d = v / \mathrm{fps}` each keep every
+step within ``d``, the first lagging after a jump and the second leading before it; their mean keeps every step
+within ``d`` too (the triangle inequality) and stays in the range (both do), and spreads a jump over the frames
+on both sides of it instead of clipping it. The pose is then rebuilt from the limited qpos, so the animation, the
+rerun recording and the written trajectory are the same motion.
+"""
+
+from __future__ import annotations
+
+import difflib
+
+import numpy as np
+
+from retarget.config import RobotConfig
+from retarget.errors import ConfigError
+from retarget.skeleton import Skeleton
+
+
+def velocity_limits(skeleton: Skeleton, config: RobotConfig, path: str = "") -> np.ndarray:
+    """``(H,)`` rad/s limit of each hinge joint (model order; ``inf`` for none) from the ``[robot]`` config.
+
+    Raises:
+        ConfigError: ``joint_velocity_limits`` names a joint the model does not have (with close matches).
+    """
+    _, hinges = skeleton.robot.hinge_columns()
+    names = [j.name for j in hinges]
+    for name in config.joint_velocity_limits:
+        if name not in names:
+            close = difflib.get_close_matches(name, names, n=3)
+            hint = f"; close matches: {', '.join(close)}" if close else f"; hinge joints: {', '.join(names[:8])}..."
+            raise ConfigError(path, f"robot.joint_velocity_limits.{name}", f"no hinge joint {name!r} in the model"
+                              + hint)  # fmt: skip
+    default = np.inf if config.velocity_limit is None else float(config.velocity_limit)
+    return np.array([config.joint_velocity_limits.get(n, default) for n in names], dtype=np.float64)
+
+
+def limit_velocity(q: np.ndarray, max_step: np.ndarray) -> np.ndarray:
+    """``(F, H)`` angles whose every frame-to-frame step is within ``max_step`` ``(H,)`` (radians per frame),
+    a jump spread over the frames before and after it (see the module docstring)."""
+    q = np.asarray(q, dtype=np.float64)
+    if len(q) < 2 or not np.any(np.abs(np.diff(q, axis=0)) > max_step):
+        return q.copy()
+    fwd, bwd = q.copy(), q.copy()
+    for t in range(1, len(q)):
+        fwd[t] = np.clip(q[t], fwd[t - 1] - max_step, fwd[t - 1] + max_step)
+    for t in range(len(q) - 2, -1, -1):
+        bwd[t] = np.clip(q[t], bwd[t + 1] - max_step, bwd[t + 1] + max_step)
+    return 0.5 * (fwd + bwd)
+
+
+def robot_trajectory(
+    skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray, fps: float, config: RobotConfig,
+    path: str = "",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """``(qpos (F, nq), translations (F, J, 3), rotations (F, J, 4))``: the solved pose as qpos within the
+    ranges and velocity limits, and the pose that qpos gives (see the module docstring)."""
+    robot = skeleton.robot
+    qpos = robot.qpos(skeleton, translations, rotations)
+    cols, _ = robot.hinge_columns()
+    if len(cols) and fps > 0:
+        qpos[:, cols] = limit_velocity(qpos[:, cols], velocity_limits(skeleton, config, path) / fps)
+    trans, rots = robot.pose(skeleton, qpos)
+    return qpos, trans, rots
+
+
+def robot_figures(skeleton: Skeleton, qpos: np.ndarray, fps: float, config: RobotConfig) -> dict:
+    """The report's ``robot`` section: joint range and speed figures of a trajectory ``(F, nq)``."""
+    robot = skeleton.robot
+    cols, hinges = robot.hinge_columns()
+    q = qpos[:, cols]
+    lo = np.array([j.range[0] if j.range else -np.inf for j in hinges])
+    hi = np.array([j.range[1] if j.range else np.inf for j in hinges])
+    outside = np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0)
+    speed = np.abs(np.diff(q, axis=0)) * fps if len(q) > 1 else np.zeros((0, len(cols)))
+    limits = velocity_limits(skeleton, config)
+    over = speed > limits * (1 + 1e-9)
+    fastest = int(np.argmax(speed.max(axis=0))) if speed.size else 0
+    return {
+        "nq": robot.nq,
+        "hinge_joints": len(cols),
+        "range_violation_rad": {
+            "max": float(outside.max()) if outside.size else 0.0,
+            "frames": int(np.any(outside > 0, axis=1).sum()),
+        },  # fmt: skip
+        "velocity_limit_rad_s": None if config.velocity_limit is None else float(config.velocity_limit),
+        "max_joint_speed_rad_s": round(float(speed.max()), 4) if speed.size else 0.0,
+        "fastest_joint": hinges[fastest].name if speed.size else None,
+        "velocity_violation_frames": int(np.any(over, axis=1).sum()),
+    }

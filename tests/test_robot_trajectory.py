@@ -1,0 +1,129 @@
+"""Trajectories out: `retarget run SOURCE robot.xml -o motion.npz|.csv` writes MuJoCo qpos that plays the solve."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLE_DATA
+
+from cli.main import cli
+from retarget.io import load
+from retarget.pipeline import retarget_files
+from retarget.robot_motion import limit_velocity
+
+mujoco = pytest.importorskip("mujoco")
+
+SOURCE = SAMPLE_DATA / "source_walk.usda"
+
+
+def play(model_path, qpos):
+    """``(F, nbody, 3)`` body positions mujoco's forward kinematics gives for each qpos row."""
+    model = mujoco.MjModel.from_xml_path(str(model_path))
+    data = mujoco.MjData(model)
+    out = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out.append(data.xpos.copy())
+    return np.array(out)
+
+
+def check_trajectory(result, path, model_path):
+    """The written qpos plays the solved animation: every body where the solver put it, ranges held."""
+    data = np.load(path)
+    skel = result.animation.skeleton
+    robot = skel.robot
+    qpos = data["qpos"]
+    assert qpos.shape == (result.animation.num_frames, robot.nq)
+    assert list(data["joint_names"]) == list(robot.joint_names) and float(data["fps"]) == result.animation.fps
+    np.testing.assert_array_equal(data["time_codes"], result.animation.time_codes)
+    world = skel.forward_kinematics(result.animation.translations, result.animation.rotations, space="skeleton")
+    solved = robot.body_positions(skel, world)
+    played = play(model_path, qpos)[:, robot.body_ids[robot.body_ids >= 0]]
+    assert np.abs(played - solved).max() < 1e-6
+    # and in the library's Y-up world: the animation's joints are the bodies, turned Z-up to Y-up
+    y_up = robot.body_positions(skel, result.animation.world_transforms())
+    np.testing.assert_allclose(y_up[..., 1], played[..., 2], atol=1e-6)
+    np.testing.assert_allclose(y_up[..., 2], -played[..., 1], atol=1e-6)
+    for j in robot.joints:
+        if j.range is not None and j.kind == "hinge":
+            q = qpos[:, j.qpos_address]
+            assert q.min() >= j.range[0] and q.max() <= j.range[1], j.name
+    root = qpos[:, 3:7]
+    np.testing.assert_allclose(np.linalg.norm(root, axis=1), 1.0, atol=1e-9)
+    return qpos
+
+
+def test_run_writes_npz_that_plays_in_mujoco(tmp_path, test_robot):
+    out = tmp_path / "walk.npz"
+    result = retarget_files(SOURCE, test_robot, out)
+    qpos = check_trajectory(result, out, test_robot)
+    rep = result.report["robot"]
+    assert rep["range_violation_rad"]["frames"] == 0 and rep["velocity_violation_frames"] == 0
+    assert rep["max_joint_speed_rad_s"] <= 20.0 + 1e-9
+    hinges, _ = result.animation.skeleton.robot.hinge_columns()
+    speed = np.abs(np.diff(qpos[:, hinges], axis=0)).max() * result.animation.fps
+    assert speed <= 20.0 + 1e-9
+    # the robot walks: its root travels and its knees bend
+    assert np.ptp(qpos[:, 0]) > 0.3 and np.ptp(qpos[:, 10]) > 0.3
+
+
+def test_cli_run_with_velocity_limits_csv(tmp_path, test_robot):
+    cfg = tmp_path / "limits.toml"
+    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(test_robot), "-o", str(cfg)]).exit_code == 0
+    cfg.write_text(cfg.read_text() + "\n[robot]\nvelocity_limit = 4.0\njoint_velocity_limits = { l_j4 = 2.5 }\n")
+    out = tmp_path / "walk.csv"
+    result = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(out), "-c", str(cfg)])
+    assert result.exit_code == 0, result.output
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("# fps=30")
+    header = lines[1].split(",")
+    assert header[:5] == ["time_code", "root_x", "root_y", "root_z", "root_qw"] and "l_j4" in header
+    table = np.loadtxt(out, delimiter=",", comments="#", skiprows=2)
+    assert table.shape == (151, 33)
+    speed = np.abs(np.diff(table[:, 1:], axis=0)) * 30.0
+    knee = header.index("l_j4") - 1
+    assert speed[:, knee].max() <= 2.5 + 1e-6
+    hinges, _ = load(test_robot).skeleton.robot.hinge_columns()
+    assert speed[:, hinges].max() <= 4.0 + 1e-6
+
+
+def test_unknown_joint_in_velocity_limits_is_one_line(tmp_path, test_robot):
+    cfg = tmp_path / "bad.toml"
+    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(test_robot), "-o", str(cfg)]).exit_code == 0
+    cfg.write_text(cfg.read_text() + "\n[robot]\njoint_velocity_limits = { l_j44 = 2.5 }\n")
+    out = tmp_path / "walk.npz"
+    result = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(out), "-c", str(cfg)])
+    assert result.exit_code == 1 and "l_j44" in result.output and "l_j4" in result.output
+    assert not out.exists()
+
+
+def test_robot_target_refuses_a_usd_output(tmp_path, test_robot):
+    result = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(tmp_path / "x.usda")])
+    assert result.exit_code == 1 and ".npz" in result.output
+
+
+def test_velocity_limit_spreads_a_jump_over_both_sides():
+    q = np.zeros((40, 2))
+    q[20:, 0] = 1.0  # a step of 1 rad in one frame
+    q[:, 1] = np.linspace(0, 0.1, 40)  # slow: untouched
+    out = limit_velocity(q, np.array([0.1, 0.1]))
+    assert np.abs(np.diff(out, axis=0)).max() <= 0.1 + 1e-12
+    np.testing.assert_array_equal(out[:, 1], q[:, 1])
+    # not a clip (which would only lag behind): the motion starts before the jump and ends after it
+    assert out[19, 0] > 0.2 and out[20, 0] < 0.8 and out[0, 0] == 0 and out[-1, 0] == 1
+    assert out[:, 0] == pytest.approx(1 - out[::-1, 0])  # centred on the jump
+
+
+def test_batch_onto_a_robot_writes_trajectories(tmp_path, test_robot):
+    result = CliRunner().invoke(cli, ["batch", str(SOURCE), "--target", str(test_robot), "-o", str(tmp_path / "o"),
+                                      "-j", "1", "-q"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    data = np.load(tmp_path / "o" / "source_walk.npz")
+    assert data["qpos"].shape == (151, 32)
+
+
+def test_cmu_onto_g1_plays_in_mujoco(tmp_path, g1_xml, cmu_bvh):
+    out = tmp_path / "cmu.npz"
+    result = retarget_files(cmu_bvh, g1_xml, out, frames=(0, 240))
+    check_trajectory(result, out, g1_xml)
+    assert result.report["robot"]["velocity_violation_frames"] == 0
