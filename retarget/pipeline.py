@@ -120,6 +120,8 @@ class Retargeter:
         self.config = config.resolve(source, target)
         self.source = source
         self.target = target
+        self.robot = getattr(target, "robot", None)
+        """The robot model of a robot target (:class:`retarget.io.mjcf.RobotModel`), else ``None``."""
         effs = self.config.effectors
         if not effs:
             raise ConfigError(self.config.path, "effector", "no effectors: map at least one source joint")
@@ -156,8 +158,6 @@ class Retargeter:
             for j, e in zip(self.target_joints, effs, strict=True)
         ]
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
-        self.robot = getattr(target, "robot", None)
-        """The robot model of a robot target (:class:`retarget.io.mjcf.RobotModel`), else ``None``."""
         # a robot has no skinning helpers: every body is a link whose hinge the solve and the qpos hold
         self.twist_joints = [] if self.robot else find_twist_joints(target, set(self.target_joints.tolist()))
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
@@ -176,10 +176,12 @@ class Retargeter:
         return int(np.argmin(self.target.depth[self.target_joints]))
 
     def ground_height(self) -> float:
-        """The ground's height in the target world: the config's, else the target's lowest joint at rest."""
+        """The ground's height in the target world: the config's, else the target's lowest joint at rest (for a
+        robot, as high above the floor, MuJoCo's z = 0, as it is above the model's soles at rest)."""
         if self.config.retarget.ground is not None:
             return float(self.config.retarget.ground)
-        return float(self.target.rest_positions()[:, 1].min())
+        lowest = float(self.target.rest_positions()[:, 1].min())
+        return lowest - self.robot.sole_height if self.robot is not None else lowest
 
     # --- goals ---------------------------------------------------------------------------------------------
     def goals(self, clip: Animation) -> Goals:

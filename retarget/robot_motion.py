@@ -19,6 +19,7 @@ import numpy as np
 
 from retarget.config import RobotConfig
 from retarget.errors import ConfigError
+from retarget.io.mjcf import compile_model, self_collisions
 from retarget.skeleton import Skeleton
 
 
@@ -92,4 +93,5 @@ def robot_figures(skeleton: Skeleton, qpos: np.ndarray, fps: float, config: Robo
         "max_joint_speed_rad_s": round(float(speed.max()), 4) if speed.size else 0.0,
         "fastest_joint": hinges[fastest].name if speed.size else None,
         "velocity_violation_frames": int(np.any(over, axis=1).sum()),
+        "self_collision_frames": int(self_collisions(compile_model(robot.path), qpos).sum()) if robot.path else None,
     }

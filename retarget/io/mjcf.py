@@ -112,6 +112,8 @@ class RobotModel:
         body_offsets: ``(J, 3)`` where the body's origin is in the skeleton joint's frame (minus the joint's
             anchor), metres; zero for joints at their body's origin.
         limits: skeleton joint index -> its constraint.
+        sole_height: MuJoCo's world z of the robot's lowest collision-geom point at ``qpos0``, metres
+            (:func:`rest_sole_height`): where its soles are when it stands in its reference pose.
     """
 
     path: str
@@ -121,6 +123,7 @@ class RobotModel:
     body_ids: np.ndarray
     body_offsets: np.ndarray
     limits: dict[int, Constraint] = field(default_factory=dict)
+    sole_height: float = 0.0
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -354,7 +357,7 @@ def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
                         1.0, "Z", "")  # fmt: skip
     limits.update(_limits(skeleton, joints))
     robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
-                       np.array(body_ids), np.array(offsets), limits)  # fmt: skip
+                       np.array(body_ids), np.array(offsets), limits, rest_sole_height(model))  # fmt: skip
     return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
                          skeleton.skeleton_to_world, 1.0, "Z", "", robot)  # fmt: skip
 
@@ -427,3 +430,49 @@ def describe_robot(path: str | os.PathLike) -> dict:
             "hierarchy": [{"name": n, "parent": int(p)} for n, p in zip(skel.names, skel.parents, strict=True)],
         },
     }
+
+
+def _collision_geoms(model) -> np.ndarray:
+    """Ids of the geoms that take part in collisions, on the robot's bodies (not the world's floor)."""
+    collide = (np.asarray(model.geom_contype) != 0) | (np.asarray(model.geom_conaffinity) != 0)
+    return np.flatnonzero(collide & (np.asarray(model.geom_bodyid) != 0))
+
+
+def rest_sole_height(model) -> float:
+    """Height (MuJoCo's world z, metres) of the robot's lowest collision-geom point at ``qpos0``: the lowest corner
+    of each geom's bounding box (exact for spheres, boxes and capsules standing upright, a little low for meshes).
+    """
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    geoms = _collision_geoms(model)
+    if not len(geoms):
+        return 0.0
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    aabb = np.asarray(model.geom_aabb)[geoms]  # (G, 6): centre and half sizes in the geom's frame
+    local = aabb[:, None, :3] + corners[None] * aabb[:, None, 3:]
+    mats = np.asarray(data.geom_xmat)[geoms].reshape(-1, 3, 3)
+    world = np.asarray(data.geom_xpos)[geoms, None] + np.einsum("gij,gkj->gki", mats, local)
+    return float(world[..., 2].min())
+
+
+def self_collisions(model, qpos: np.ndarray) -> np.ndarray:
+    """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` where MuJoCo's collision detection finds a contact between
+    collision geoms of two robot bodies that are not parent and child (contacts with the world are left out)."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    parent = np.asarray(model.body_parentid)
+    body = np.asarray(model.geom_bodyid)
+    out = np.zeros(len(qpos), dtype=bool)
+    for t, q in enumerate(np.asarray(qpos, dtype=np.float64)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        for c in range(data.ncon):
+            a, b = body[data.contact.geom1[c]], body[data.contact.geom2[c]]
+            if a != 0 and b != 0 and parent[a] != b and parent[b] != a and a != b:
+                out[t] = True
+                break
+    return out

@@ -1,0 +1,193 @@
+"""The CMU clip onto Unitree G1 twice: with `retarget` (DMIK) and with the QP-IK method robotics tools use (mink).
+
+    NUMBA_NUM_THREADS=1 python benchmarks/bench_robot.py [--frames N] [--iterations 4]
+
+Both solvers get the same goals: the effector goals `retarget` builds (the human's mapped joints scaled onto the
+robot, planted feet held, in MuJoCo's world) for the same bodies with the same weights. The baseline is written
+the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position cost = the effector's position
+weight, orientation cost = its orientation weight), ``ConfigurationLimit`` for the joint ranges, ``solve_ik`` with
+the daqp QP solver a few times per frame (``--iterations``), each frame warm-started from the previous one.
+
+Every figure is computed from the two qpos trajectories with mujoco in the same way:
+
+* frames/s: solved frames per second of solving, one core (`retarget`: the report's, after the warm-up);
+* foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
+* foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
+  penetration: the deepest sole below the floor over the clip, mm;
+* joint-limit violations: frames where a hinge is outside its range (and by how much, rad);
+* velocity violations: frames where a hinge turns faster than the limit (``--velocity-limit``, rad/s);
+* self-collision frames: frames where mujoco finds contact between collision geoms of non-adjacent bodies;
+* first-frame flips: hinges that turn more than 1 rad over the first 5 frames (a solve that starts from a wrong
+  branch and swings over), plus 1 if the pelvis starts upside down;
+* end-effector error: mean distance of the hands and feet from their goals (the scaled human), mm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
+
+
+def mink_baseline(model, retargeter, goals, iterations: int, fps: float):
+    """``(qpos (F, nq), seconds)``: per-frame QP IK with mink on the retargeter's goals (MuJoCo world)."""
+    import mink
+
+    from retarget.rotations import quat_normalize
+
+    skel = retargeter.target
+    pos, rot = retargeter.skeleton_space(goals)  # skeleton space is MuJoCo's world
+    rot = quat_normalize(rot)
+    configuration = mink.Configuration(model)
+    tasks = []
+    for e, j in enumerate(retargeter.target_joints):
+        eff = retargeter.config.effectors[e]
+        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=eff.position_weight,
+                                    orientation_cost=max(eff.orientation_weights), lm_damping=1.0))  # fmt: skip
+    limits = [mink.ConfigurationLimit(model)]
+    q = model.qpos0.copy()
+    root = retargeter.robot.joints[0]
+    q[root.qpos_address : root.qpos_address + 3] = pos[0, retargeter.root_effector]
+    configuration.update(q)
+    out = np.empty((len(pos), model.nq))
+    dt = 1.0 / fps
+    started = time.perf_counter()
+    for f in range(len(pos)):
+        for task, p, r in zip(tasks, pos[f], rot[f], strict=True):
+            wxyz = np.array([r[3], r[0], r[1], r[2]])
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(wxyz), p))
+        for _ in range(iterations):
+            vel = mink.solve_ik(configuration, tasks, dt, solver="daqp", damping=1e-3, limits=limits)
+            configuration.integrate_inplace(vel, dt)
+        out[f] = configuration.q
+    return out, time.perf_counter() - started
+
+
+def figures(model, robot, qpos, goals_world, effector_bodies, end_effectors, feet, contact, fps, velocity_limit):
+    """The quality figures of one qpos trajectory (see the module docstring)."""
+    import mujoco
+
+    from retarget.io.mjcf import self_collisions
+
+    data = mujoco.MjData(model)
+    f = len(qpos)
+    body_pos = np.empty((f, model.nbody, 3))
+    sole = np.empty((f, len(feet)))
+    foot_geoms = [[g for g in range(model.ngeom) if model.geom_bodyid[g] == b and
+                   (model.geom_contype[g] or model.geom_conaffinity[g])] for b in feet]  # fmt: skip
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        body_pos[t] = data.xpos
+        for k, geoms in enumerate(foot_geoms):
+            aabb = model.geom_aabb[geoms]
+            local = aabb[:, None, :3] + corners[None] * aabb[:, None, 3:]
+            mats = data.geom_xmat[geoms].reshape(-1, 3, 3)
+            world = data.geom_xpos[geoms, None] + np.einsum("gij,gkj->gki", mats, local)
+            sole[t, k] = world[..., 2].min()
+    cols, hinges = robot.hinge_columns()
+    lo = np.array([j.range[0] if j.range else -np.inf for j in hinges])
+    hi = np.array([j.range[1] if j.range else np.inf for j in hinges])
+    hq = qpos[:, cols]
+    outside = np.maximum(lo - hq, 0) + np.maximum(hq - hi, 0)
+    speed = np.abs(np.diff(hq, axis=0)) * fps
+    foot_xy = body_pos[:, feet, :2]
+    foot_speed = np.linalg.norm(np.diff(foot_xy, axis=0), axis=-1) * fps  # (F-1, 2)
+    held = contact[1:] & contact[:-1]
+    planted = contact
+    up = np.array([quat_up(q[3:7]) for q in qpos[:1]])
+    flips = int((np.abs(hq[min(5, f - 1)] - hq[0]) > 1.0).sum()) + int(up[0] < 0)
+    ee_err = np.linalg.norm(body_pos[:, effector_bodies[end_effectors]] - goals_world[:, end_effectors], axis=-1)
+    return {
+        "foot slide mm/s": 1000 * float(foot_speed[held].mean()) if held.any() else 0.0,
+        "foot float mm": 1000 * float(np.maximum(sole[planted], 0).mean()) if planted.any() else 0.0,
+        "penetration mm": 1000 * float(max(0.0, -sole.min())),
+        "limit viol frames": int((outside > 1e-9).any(axis=1).sum()),
+        "limit viol rad": float(outside.max()),
+        "vel viol frames": int((speed > velocity_limit * (1 + 1e-9)).any(axis=1).sum()),
+        "max speed rad/s": float(speed.max()),
+        "self-coll frames": int(self_collisions(model, qpos).sum()),
+        "first-frame flips": flips,
+        "end-eff err mm": 1000 * float(ee_err.mean()),
+    }
+
+
+def quat_up(wxyz) -> float:
+    """The z component of the body's up axis for a w-x-y-z quaternion."""
+    w, x, y, z = wxyz
+    return 1.0 - 2.0 * (x * x + y * y)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bvh", type=Path, default=DATA / "cmu_01_01.bvh")
+    parser.add_argument("--robot", type=Path, default=DATA / "robots" / "unitree_g1" / "g1.xml")
+    parser.add_argument("--frames", type=int, default=None, help="Only the first N frames.")
+    parser.add_argument("--iterations", type=int, default=4, help="mink solve_ik calls per frame.")
+    parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
+    args = parser.parse_args()
+
+    import mujoco
+
+    from retarget.automap import auto_config
+    from retarget.config import RobotConfig
+    from retarget.io import load
+    from retarget.pipeline import Retargeter
+
+    clip = load(args.bvh).animation
+    if args.frames:
+        clip = clip.frames(0, args.frames)
+    robot_skel = load(args.robot).skeleton
+    config = auto_config(clip.skeleton, robot_skel)
+    from dataclasses import replace
+
+    config = replace(config, robot=RobotConfig(args.velocity_limit))
+    retargeter = Retargeter(clip.skeleton, robot_skel, config)
+    retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
+    result = retargeter.run(clip)
+    model = mujoco.MjModel.from_xml_path(str(args.robot))
+    robot = robot_skel.robot
+    goals = result.goals
+    goals_world, _ = retargeter.skeleton_space(goals)
+    body_of = robot.body_ids[retargeter.target_joints]
+    roles = retargeter.effector_names
+    end_eff = np.array([k for k, r in enumerate(roles) if r.endswith(("_hand", "_foot"))])
+    feet_e = [k for k, r in enumerate(roles) if r.endswith("_foot")]
+    feet = [int(body_of[k]) for k in feet_e]
+    contact = goals.source_contact[:, feet_e]
+    fps = clip.fps
+
+    rows = {}
+    rows["retarget"] = figures(model, robot, result.qpos, goals_world, body_of, end_eff, feet, contact, fps,
+                               args.velocity_limit)  # fmt: skip
+    rows["retarget"]["frames/s"] = result.report["frames_per_second"]
+    qpos, seconds = mink_baseline(model, retargeter, goals, args.iterations, fps)
+    rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
+                                args.velocity_limit)  # fmt: skip
+    rows["mink+daqp"]["frames/s"] = len(qpos) / seconds
+
+    keys = ["frames/s", *[k for k in rows["retarget"] if k != "frames/s"]]
+    print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
+          f"mink: {args.iterations} solve_ik per frame; velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
+    print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
+    for k in keys:
+        print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
+    ratio = rows["retarget"]["frames/s"] / rows["mink+daqp"]["frames/s"]
+    print(f"retarget solves {ratio:.1f}x as many frames per second")
+
+
+def _fmt(v) -> str:
+    return f"{v:.0f}" if isinstance(v, float) and abs(v) >= 100 else f"{v:.3g}" if isinstance(v, float) else str(v)
+
+
+if __name__ == "__main__":
+    main()
