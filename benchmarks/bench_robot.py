@@ -1,6 +1,6 @@
 """The CMU clip onto Unitree G1 twice: with `retarget` (DMIK) and with the QP-IK method robotics tools use (mink).
 
-    NUMBA_NUM_THREADS=1 python benchmarks/bench_robot.py [--frames N] [--iterations 4]
+    NUMBA_NUM_THREADS=1 python benchmarks/bench_robot.py [--frames N] [--iterations 4] [--repeats 3]
 
 Both solvers get the same goals: the effector goals `retarget` builds (the human's mapped joints scaled onto the
 robot, planted feet held, in MuJoCo's world) for the same bodies with the same weights. The baseline is written
@@ -10,7 +10,8 @@ the daqp QP solver a few times per frame (``--iterations``), each frame warm-sta
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
 
-* frames/s: solved frames per second of solving, one core (`retarget`: the report's, after the warm-up);
+* frames/s: solved frames per second of solving, one core, the median of ``--repeats`` runs (`retarget`: the
+  report's, after the warm-up, self-collision passes included);
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -133,6 +134,7 @@ def main() -> None:
     parser.add_argument("--robot", type=Path, default=DATA / "robots" / "unitree_g1" / "g1.xml")
     parser.add_argument("--frames", type=int, default=None, help="Only the first N frames.")
     parser.add_argument("--iterations", type=int, default=4, help="mink solve_ik calls per frame.")
+    parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
     args = parser.parse_args()
 
@@ -153,7 +155,8 @@ def main() -> None:
     config = replace(config, robot=RobotConfig(args.velocity_limit))
     retargeter = Retargeter(clip.skeleton, robot_skel, config)
     retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
-    result = retargeter.run(clip)
+    runs = [retargeter.run(clip) for _ in range(args.repeats)]
+    result = runs[0]
     model = mujoco.MjModel.from_xml_path(str(args.robot))
     robot = robot_skel.robot
     goals = result.goals
@@ -169,8 +172,9 @@ def main() -> None:
     rows = {}
     rows["retarget"] = figures(model, robot, result.qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                args.velocity_limit)  # fmt: skip
-    rows["retarget"]["frames/s"] = result.report["frames_per_second"]
-    qpos, seconds = mink_baseline(model, retargeter, goals, args.iterations, fps)
+    rows["retarget"]["frames/s"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    timed = [mink_baseline(model, retargeter, goals, args.iterations, fps) for _ in range(args.repeats)]
+    qpos, seconds = timed[0][0], float(np.median([t for _, t in timed]))
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
     rows["mink+daqp"]["frames/s"] = len(qpos) / seconds

@@ -333,6 +333,12 @@ class Retargeter:
             if progress is not None:
                 progress(done, f)
         resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
+        touched = None
+        if self.robot is not None:
+            from retarget.self_collision import avoid_self_collision
+
+            touched = avoid_self_collision(self, pos_skel, rot_skel, rotations, translations,
+                                           (pos_err, rot_err, passes), clip.fps)  # fmt: skip
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
             translations = self._keep_feet_above_ground(rotations, translations)
@@ -358,6 +364,7 @@ class Retargeter:
             from retarget.robot_motion import robot_figures
 
             report["robot"] = robot_figures(tgt, qpos, clip.fps, self.config.robot)
+            report["robot"]["self_collision_frames_before_avoidance"] = touched
         world = out_world[:, self.target_joints]
         reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), self.offsets)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,

@@ -127,3 +127,23 @@ def test_cmu_onto_g1_plays_in_mujoco(tmp_path, g1_xml, cmu_bvh):
     result = retarget_files(cmu_bvh, g1_xml, out, frames=(0, 240))
     check_trajectory(result, out, g1_xml)
     assert result.report["robot"]["velocity_violation_frames"] == 0
+
+
+def test_self_collision_is_counted_and_avoided(tmp_path):
+    from conftest import test_robot_xml
+
+    from retarget.io.mjcf import compile_model, self_collisions
+
+    # boxes hung from the pelvis where the hands swing: a naive solve puts the hands inside them
+    holsters = '<geom type="box" pos="0 0.26 -0.07" size="0.08 0.03 0.08"/>'
+    holsters += holsters.replace("0.26", "-0.26")
+    base = '<geom type="box" size="0.07 0.12 0.06"/>'
+    path = tmp_path / "holsters.xml"
+    path.write_text(test_robot_xml().replace(base, base + holsters))
+    out = tmp_path / "walk.npz"
+    result = retarget_files(SOURCE, path, out)
+    rep = result.report["robot"]
+    counted = int(self_collisions(compile_model(path), np.load(out)["qpos"]).sum())
+    assert rep["self_collision_frames"] == counted
+    assert rep["self_collision_frames_before_avoidance"] > 60
+    assert counted < 0.3 * rep["self_collision_frames_before_avoidance"]

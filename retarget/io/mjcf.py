@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -225,18 +226,27 @@ def _xyzw(q: np.ndarray) -> np.ndarray:
 
 def compile_model(path: str | os.PathLike):
     """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputFileError` with MuJoCo's
-    reason on one line."""
+    reason on one line. The last few models are kept (compiling G1 takes a fifth of a second); the file's
+    modification time is part of the key, so an edited model is compiled again."""
     p = Path(path)
     if not p.exists():
         raise InputFileError(p, "no such file")
     if p.is_dir():
         raise InputFileError(p, "is a folder, not a robot model")
-    mujoco = import_mujoco(p)
     try:
-        return mujoco.MjModel.from_xml_path(str(p))
+        return _compiled(str(p.resolve()), p.stat().st_mtime_ns)
+    except InputFileError as exc:  # named as the user gave it
+        raise InputFileError(p, exc.reason) from None
+
+
+@lru_cache(maxsize=4)
+def _compiled(path: str, mtime_ns: int):
+    mujoco = import_mujoco(path)
+    try:
+        return mujoco.MjModel.from_xml_path(path)
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
-        raise InputFileError(p, f"MuJoCo cannot compile this model ({reason[:300]})") from None
+        raise InputFileError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
 
 
 def names(model, kind: str) -> list[str]:
@@ -457,22 +467,31 @@ def rest_sole_height(model) -> float:
     return float(world[..., 2].min())
 
 
-def self_collisions(model, qpos: np.ndarray) -> np.ndarray:
-    """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` where MuJoCo's collision detection finds a contact between
-    collision geoms of two robot bodies that are not parent and child (contacts with the world are left out)."""
+def self_contacts(model, qpos: np.ndarray):
+    """For each frame of ``qpos`` ``(F, nq)``, the contacts MuJoCo's collision detection finds between collision
+    geoms of two robot bodies that are not parent and child (contacts with the world are left out): a list per
+    frame of ``(body1, body2, normal, distance)``, the normal ``(3,)`` pointing from body1 to body2 in MuJoCo's
+    world and the distance in metres (negative: penetration)."""
     import mujoco
 
     data = mujoco.MjData(model)
     parent = np.asarray(model.body_parentid)
     body = np.asarray(model.geom_bodyid)
-    out = np.zeros(len(qpos), dtype=bool)
-    for t, q in enumerate(np.asarray(qpos, dtype=np.float64)):
+    out = []
+    for q in np.asarray(qpos, dtype=np.float64):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
+        found = []
         for c in range(data.ncon):
-            a, b = body[data.contact.geom1[c]], body[data.contact.geom2[c]]
-            if a != 0 and b != 0 and parent[a] != b and parent[b] != a and a != b:
-                out[t] = True
-                break
+            con = data.contact[c]
+            a, b = int(body[con.geom1]), int(body[con.geom2])
+            if a != 0 and b != 0 and a != b and parent[a] != b and parent[b] != a:
+                found.append((a, b, np.array(con.frame[:3]), float(con.dist)))
+        out.append(found)
     return out
+
+
+def self_collisions(model, qpos: np.ndarray) -> np.ndarray:
+    """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` with a contact of :func:`self_contacts`."""
+    return np.array([bool(c) for c in self_contacts(model, qpos)], dtype=bool)

@@ -1,0 +1,130 @@
+"""Keeping a robot out of itself: goals pushed out of self-contacts, and the touched frames solved again.
+
+A human's hands hang by the thighs; a robot's hips are wider and its links thicker, so the same pose puts a
+wrist into a hip link. After the solve, MuJoCo's collision detection (:func:`retarget.io.mjcf.self_contacts`)
+finds, per frame, contacts between non-adjacent bodies. For each contact between bodies ``a`` and ``b``, every
+effector at or below ``a`` (its chain from the root passes through ``a``) but not below ``b`` is pushed along the
+contact normal away from ``b`` by the penetration depth plus :data:`CLEARANCE`, and likewise for ``b``; when
+one body is an ancestor of the other (a hand against the pelvis), the effectors below the deeper one move. Feet,
+the root effector and the legs' effectors are never pushed (the feet are planted, the root carries the motion),
+nor is an effector without a position goal.
+
+The pushes ``(F, E, 3)`` are spread in time (a Gaussian of :data:`SPREAD_SECONDS`, never below the push of a
+touching frame), so the arm moves out smoothly before the contact and back after it; the frames with a push are
+solved again, each run of them warm-started from the frame before it, and the check repeats on those frames up
+to :data:`ROUNDS` times with the pushes added up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from retarget.contacts import gaussian_filter
+
+CLEARANCE = 0.01
+"""Metres of gap aimed for beyond the contact."""
+SPREAD_SECONDS = 0.08
+"""Standard deviation of the Gaussian that spreads a push over the neighbouring frames."""
+ROUNDS = 3
+MIN_PUSH = 1e-3
+"""Metres: frames whose spread push grows by less than this in a round are not solved again."""
+MAX_PUSH = 0.15
+"""Metres: the largest push of one effector goal (added up over the rounds)."""
+
+
+def pushable_effectors(retargeter) -> np.ndarray:
+    """``(E,)`` bool: the effectors a self-contact may push (see the module docstring)."""
+    rt = retargeter
+    legs = rt._leg_effectors() | set(rt.feet)
+    weights = np.array([e.position_weight for e in rt.config.effectors])
+    out = weights > 0
+    out[list(legs)] = False
+    out[rt.root_effector] = False
+    return out
+
+
+def contact_pushes(retargeter, contacts, pushable: np.ndarray) -> np.ndarray:
+    """``(F, E, 3)`` goal displacements (skeleton space, metres) that move the touching limbs apart."""
+    rt = retargeter
+    tgt, robot = rt.target, rt.robot
+    body_joint = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
+    chains = [set(tgt.chain(int(j))) for j in rt.target_joints]
+    pushes = np.zeros((len(contacts), len(rt.target_joints), 3))
+    for t, found in enumerate(contacts):
+        for a, b, normal, dist in found:
+            ja, jb = body_joint.get(a), body_joint.get(b)
+            if ja is None or jb is None:
+                continue
+            depth = CLEARANCE - dist
+            for e, chain in enumerate(chains):
+                if not pushable[e]:
+                    continue
+                if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
+                    step = -normal * depth  # body1 moves against the normal, away from body2
+                elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
+                    step = normal * depth
+                else:
+                    continue
+                # the deepest contact sets the push along its normal
+                along = float(pushes[t, e] @ step) / max(float(step @ step), 1e-12)
+                if along < 1.0:
+                    pushes[t, e] += (1.0 - max(along, 0.0)) * step
+    return pushes
+
+
+def spread(pushes: np.ndarray, fps: float) -> np.ndarray:
+    """Pushes spread over neighbouring frames, never smaller than a frame's own push."""
+    smooth = gaussian_filter(pushes, SPREAD_SECONDS * fps)
+    own = np.linalg.norm(pushes, axis=-1, keepdims=True)
+    return np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), pushes, smooth)
+
+
+def avoid_self_collision(retargeter, pos_skel, rot_skel, rotations, translations, errors, fps: float) -> int:
+    """Push goals out of self-contacts and solve the touched frames again (see the module docstring).
+
+    ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)`` and ``errors`` (position error, orientation error,
+    passes, each ``(F, ...)``) are updated in place; ``pos_skel``, ``rot_skel`` are the goals in skeleton space.
+    Returns how many frames touched before."""
+    from retarget.io.mjcf import compile_model, self_contacts
+
+    rt = retargeter
+    model = compile_model(rt.robot.path)
+    pushable = pushable_effectors(rt)
+    if not pushable.any():
+        return 0
+    total = np.zeros_like(pos_skel)
+    check = np.arange(len(pos_skel))  # frames whose pose may touch: all at first, then the ones solved again
+    touched_before = 0
+    for _ in range(ROUNDS):
+        qpos = rt.robot.qpos(rt.target, translations[check], rotations[check])
+        contacts = [[] for _ in range(len(pos_skel))]
+        for t, found in zip(check, self_contacts(model, qpos), strict=True):
+            contacts[t] = found
+        touched = sum(bool(c) for c in contacts)
+        touched_before = touched_before or touched
+        if not touched:
+            break
+        step = spread(contact_pushes(rt, contacts, pushable), fps)
+        total += step
+        norm = np.linalg.norm(total, axis=-1, keepdims=True)
+        total *= np.minimum(1.0, MAX_PUSH / np.maximum(norm, 1e-12))
+        check = np.flatnonzero(np.linalg.norm(step, axis=-1).max(axis=1) > MIN_PUSH)
+        for start, stop in _runs(check):
+            solver = rt.solver if start == 0 else rt._warm_solver
+            r0 = rotations[start - 1] if start else rotations[0]
+            t0 = translations[start - 1] if start else translations[0]
+            res = solver.solve_sequence(pos_skel[start:stop] + total[start:stop], rot_skel[start:stop], r0, t0)
+            rotations[start:stop], translations[start:stop] = res.rotations, res.translations
+            for dst, src in zip(errors, (res.position_error, res.orientation_error, res.passes), strict=True):
+                dst[start:stop] = src
+    return touched_before
+
+
+def _runs(frames: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` of each run of consecutive frame indices."""
+    if not len(frames):
+        return []
+    breaks = np.flatnonzero(np.diff(frames) > 1)
+    starts = np.concatenate([[frames[0]], frames[breaks + 1]])
+    stops = np.concatenate([frames[breaks] + 1, [frames[-1] + 1]])
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
