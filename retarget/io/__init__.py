@@ -24,12 +24,14 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
     from retarget.io.mjcf import is_robot
 
     if is_robot(path):
-        from retarget.io.mjcf import read_robot
+        from retarget.io.mjcf import compile_model, read_robot, robot_meshes
 
         if meters_per_unit is not None:
             raise InputFileError(path, "--meters-per-unit applies to BVH files; robot models are in metres")
         robot = read_robot(path)
-        return usd.SkelAsset(str(path), robot, None, (), usd.StageInfo("Z", True, 1.0, True, 0.0, False, 0.0, 0.0))
+        meshes = robot_meshes(compile_model(path), robot)
+        info = usd.StageInfo("Z", True, 1.0, True, 0.0, False, 0.0, 0.0)
+        return usd.SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
     if is_bvh(path):
         from retarget.io.bvh import read_bvh
 

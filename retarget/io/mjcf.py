@@ -495,3 +495,71 @@ def self_contacts(model, qpos: np.ndarray):
 def self_collisions(model, qpos: np.ndarray) -> np.ndarray:
     """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` with a contact of :func:`self_contacts`."""
     return np.array([bool(c) for c in self_contacts(model, qpos)], dtype=bool)
+
+
+def _primitive(kind: int, size: np.ndarray):
+    """``(vertices, faces)`` of a MuJoCo primitive geom in its own frame, or ``None`` (planes, height fields)."""
+    import logging
+
+    import trimesh
+
+    logging.getLogger("trimesh").setLevel(logging.ERROR)
+    if kind == 2:  # sphere
+        m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+    elif kind == 4:  # ellipsoid
+        m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        m.apply_scale(size[:3])
+    elif kind == 3:  # capsule: radius, half-length along z
+        m = trimesh.creation.capsule(height=2 * size[1], radius=size[0], count=[8, 12])
+    elif kind == 5:  # cylinder
+        m = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=16)
+    elif kind == 6:  # box: half extents
+        m = trimesh.creation.box(extents=2 * size[:3])
+    else:
+        return None
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+
+
+def robot_meshes(model, skeleton: Skeleton) -> tuple:
+    """The robot's visual geoms as one rigid :class:`~retarget.mesh.SkinnedMesh` bound to the skeleton: every
+    vertex follows its body's skeleton joint with weight 1, at its place with the robot in ``qpos0`` (skeleton
+    space, metres). Visual geoms are those that never collide (``contype = conaffinity = 0``), or every geom
+    when there are none; meshes come from the compiled model, primitives are made with trimesh."""
+    import mujoco
+
+    from retarget.mesh import SkinnedMesh
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    robot = skeleton.robot
+    joint_of_body = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
+    visual = (np.asarray(model.geom_contype) == 0) & (np.asarray(model.geom_conaffinity) == 0)
+    geoms = np.flatnonzero(visual) if visual.any() else np.arange(model.ngeom)
+    points, faces, joints = [], [], []
+    count = 0
+    for g in geoms:
+        body = int(model.geom_bodyid[g])
+        if body not in joint_of_body:
+            continue
+        kind = int(model.geom_type[g])
+        if kind == 7:  # mesh
+            mesh = int(model.geom_dataid[g])
+            v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+            f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+            verts = np.asarray(model.mesh_vert[v0 : v0 + nv], dtype=np.float64)
+            tris = np.asarray(model.mesh_face[f0 : f0 + nf], dtype=np.int64)
+        else:
+            made = _primitive(kind, np.asarray(model.geom_size[g], dtype=np.float64))
+            if made is None:
+                continue
+            verts, tris = made
+        world = data.geom_xpos[g] + verts @ np.asarray(data.geom_xmat[g]).reshape(3, 3).T
+        points.append(world)
+        faces.append(tris + count)
+        joints.append(np.full(len(verts), joint_of_body[body]))
+        count += len(verts)
+    if not points:
+        return ()
+    tri = np.concatenate(faces)
+    return (SkinnedMesh("robot", np.concatenate(points), np.full(len(tri), 3), tri.reshape(-1),
+                        np.concatenate(joints), np.ones(count)),)  # fmt: skip

@@ -23,6 +23,9 @@ are the animation's own world positions. A recording made by :func:`record_resul
     plots/orientation_error_deg    Scalars, one series per effector
     plots/passes                   Scalars, solver passes per frame
     plots/violation_deg            Scalars, the largest joint-limit violation and the worst joints
+    plots/joint_angles_rad         (robot targets) Scalars, every hinge's angle, one series per joint
+    plots/joint_range_fraction     (robot targets) Scalars, every hinge's angle within its range: 0 at its
+                                   lower limit, 1 at its upper one, with the two limits as lines
 
 rerun is imported inside the functions that use it, so importing this module is cheap.
 """
@@ -713,15 +716,37 @@ def record_result(
             seconds=seconds,
             colors=np.vstack([[[240, 240, 240]], palette(len(worst))]),
         )
+        if getattr(result, "qpos", None) is not None:
+            log_joint_angles(rec, "plots", skel.robot, result.qpos, seconds)
 
     lo, hi = _scene_bounds(figures)
     spatial = _spatial_view(lo, hi, left, _ground_height(figures), "Source (blue) → target (orange)")
-    blueprint = _result_blueprint(spatial, target.fps, len(names), np.asarray(result.passes))
+    robot = getattr(result, "qpos", None) is not None
+    blueprint = _result_blueprint(spatial, target.fps, len(names), np.asarray(result.passes), robot)
     _record(path, False, blueprint, f"retarget {skel.prim_path or 'target'}", log)
     return path
 
 
-def _result_blueprint(spatial, fps: float, effectors: int, passes: np.ndarray):
+def log_joint_angles(rec, entity: str, robot, qpos: np.ndarray, seconds: np.ndarray) -> None:
+    """A robot's hinge angles ``qpos`` ``(F, nq)`` at ``entity/joint_angles_rad``, and each within its range at
+    ``entity/joint_range_fraction`` (0 = lower limit, 1 = upper limit, unlimited joints left out), with the
+    limits drawn as two constant series."""
+    cols, hinges = robot.hinge_columns()
+    names = [j.name for j in hinges]
+    angles = qpos[:, cols]
+    colors = palette(len(names))
+    log_series(rec, f"{entity}/joint_angles_rad", angles, names, seconds=seconds, colors=colors)
+    limited = [k for k, j in enumerate(hinges) if j.range is not None and j.range[1] > j.range[0]]
+    lo = np.array([hinges[k].range[0] for k in limited])
+    hi = np.array([hinges[k].range[1] for k in limited])
+    fraction = (angles[:, limited] - lo) / (hi - lo)
+    bounds = np.broadcast_to([0.0, 1.0], (len(seconds), 2))
+    log_series(rec, f"{entity}/joint_range_fraction", np.column_stack([fraction, bounds]),
+               [*(names[k] for k in limited), "lower limit", "upper limit"], seconds=seconds,
+               colors=np.vstack([colors[limited], [[255, 60, 60], [255, 60, 60]]]))  # fmt: skip
+
+
+def _result_blueprint(spatial, fps: float, effectors: int, passes: np.ndarray, robot: bool = False):
     import rerun.blueprint as rrb
 
     # with many effectors a legend would hide the lines; hovering a line names it
@@ -744,6 +769,15 @@ def _result_blueprint(spatial, fps: float, effectors: int, passes: np.ndarray):
         rrb.TimeSeriesView(origin="/plots/violation_deg", name="Joint-limit violation (°)"),
         row_shares=[2, 1, 1],
     )
+    if robot:  # the joint angles against their limits beside the solver's figures
+        joints = rrb.Vertical(
+            rrb.TimeSeriesView(origin="/plots/joint_range_fraction", plot_legend=rrb.PlotLegend(visible=False),
+                               name="Joint angles in their ranges (0 = min, 1 = max)"),
+            rrb.TimeSeriesView(origin="/plots/joint_angles_rad", name="Joint angles (rad)",
+                               plot_legend=rrb.PlotLegend(visible=False)),
+            name="Joints",
+        )  # fmt: skip
+        plots = rrb.Tabs(plots, joints, active_tab=0)
     return rrb.Blueprint(
         rrb.Horizontal(spatial, plots, column_shares=[3, 2]),
         rrb.BlueprintPanel(state="collapsed"),
