@@ -183,6 +183,12 @@ class Retargeter:
         lowest = float(self.target.rest_positions()[:, 1].min())
         return lowest - self.robot.sole_height if self.robot is not None else lowest
 
+    def robot_floor(self) -> float:
+        """A robot target's floor in the target world: :meth:`ground_height` less the height of its lowest
+        joint above its soles at rest (MuJoCo's z = 0 by default), metres."""
+        lowest = float(self.target.rest_positions()[:, 1].min())
+        return self.ground_height() - (lowest - self.robot.sole_height)
+
     # --- goals ---------------------------------------------------------------------------------------------
     def goals(self, clip: Animation) -> Goals:
         """Effector goals for every frame of ``clip`` (target world)."""
@@ -340,15 +346,16 @@ class Retargeter:
             touched = avoid_self_collision(self, pos_skel, rot_skel, rotations, translations,
                                            (pos_err, rot_err, passes), clip.fps)  # fmt: skip
         solve_seconds = time.perf_counter() - solve_started
-        if self.config.retarget.contacts:
+        if self.config.retarget.contacts and self.robot is None:
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
         qpos = None
-        if self.robot is not None:
+        if self.robot is not None:  # a robot keeps all of its collision geoms above the floor instead
             from retarget.robot_motion import robot_trajectory
 
+            floor = self.robot_floor() if self.config.retarget.contacts else None
             qpos, translations, rotations = robot_trajectory(tgt, translations, rotations, clip.fps,
-                                                             self.config.robot, self.config.path)  # fmt: skip
+                                                             self.config.robot, self.config.path, floor)  # fmt: skip
         out = Animation(tgt, translations, rotations, clip.time_codes, clip.time_codes_per_second)
         from retarget.constraints.compiled import violation_deg
         from retarget.report import build_report

@@ -30,7 +30,7 @@ import re
 import numpy as np
 
 from retarget.automap import DEFAULT_WEIGHTS, JointMatch, Mapping, label_skeleton, role_kind
-from retarget.config import Config, EffectorConfig, RetargetConfig
+from retarget.config import Config, EffectorConfig, RetargetConfig, SolverConfig
 from retarget.skeleton import Skeleton
 
 ROBOT_PARTS = {
@@ -180,17 +180,23 @@ def robot_part(role: str) -> str:
     return f"{side} {part}".strip()
 
 
+ROBOT_TOLERANCE = 1e-4
+"""Metres: a robot's frame stops once a pass improves no effector by a tenth of a millimetre (half the passes
+of the default 1e-5 on CMU onto G1, the same effector errors)."""
+
+
 def mapping_config(mapping: Mapping, robot: Skeleton) -> Config:
     """A starting config for a robot: one effector per matched role (weights of
-    :data:`retarget.automap.DEFAULT_WEIGHTS`), the pelvis carrying root motion, and no preset: the robot's own
-    joint ranges are its limits."""
+    :data:`retarget.automap.DEFAULT_WEIGHTS`), the pelvis carrying root motion, the solver's tolerance at
+    :data:`ROBOT_TOLERANCE`, and no preset: the robot's own joint ranges are its limits."""
     effectors = []
     for m in mapping.matches:
         position, orientation = DEFAULT_WEIGHTS[role_kind(m.role)]
         effectors.append(EffectorConfig(m.target, m.source, position, orientation, name=m.role))
     hips = mapping.get("hips")
     root = hips.target if hips is not None and robot.has_joint(hips.target) else None
-    return Config(effectors=tuple(effectors), retarget=RetargetConfig(root_joint=root), preset=None)
+    return Config(effectors=tuple(effectors), solver=SolverConfig(tolerance=ROBOT_TOLERANCE),
+                  retarget=RetargetConfig(root_joint=root), preset=None)  # fmt: skip
 
 
 def robot_config(source: Skeleton, robot: Skeleton) -> Config:

@@ -57,15 +57,24 @@ def limit_velocity(q: np.ndarray, max_step: np.ndarray) -> np.ndarray:
 
 def robot_trajectory(
     skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray, fps: float, config: RobotConfig,
-    path: str = "",
+    path: str = "", floor: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """``(qpos (F, nq), translations (F, J, 3), rotations (F, J, 4))``: the solved pose as qpos within the
-    ranges and velocity limits, and the pose that qpos gives (see the module docstring)."""
+    ranges and velocity limits, and the pose that qpos gives (see the module docstring). With a ``floor``
+    (height in the library's Y-up world, metres), a frame whose lowest collision point (a sole corner, a knee)
+    is below it has its free root lifted by the difference."""
     robot = skeleton.robot
     qpos = robot.qpos(skeleton, translations, rotations)
     cols, _ = robot.hinge_columns()
     if len(cols) and fps > 0:
         qpos[:, cols] = limit_velocity(qpos[:, cols], velocity_limits(skeleton, config, path) / fps)
+    free = [j for j in robot.joints if j.kind == "free"]
+    if floor is not None and free:
+        trans, rots = robot.pose(skeleton, qpos)
+        depth = np.maximum(floor - robot.lowest_points(skeleton.forward_kinematics(trans, rots)), 0.0)
+        up = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
+        a = free[0].qpos_address
+        qpos[:, a : a + 3] += depth[:, None] * up
     trans, rots = robot.pose(skeleton, qpos)
     return qpos, trans, rots
 

@@ -115,6 +115,8 @@ class RobotModel:
         limits: skeleton joint index -> its constraint.
         sole_height: MuJoCo's world z of the robot's lowest collision-geom point at ``qpos0``, metres
             (:func:`rest_sole_height`): where its soles are when it stands in its reference pose.
+        collision_points: ``(P, 3)`` the corners of every collision geom's bounding box, each in the frame of
+            ``collision_joints`` ``(P,)``, its body's skeleton joint, metres: what must stay above the floor.
     """
 
     path: str
@@ -125,6 +127,17 @@ class RobotModel:
     body_offsets: np.ndarray
     limits: dict[int, Constraint] = field(default_factory=dict)
     sole_height: float = 0.0
+    collision_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    collision_joints: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def lowest_points(self, world: np.ndarray) -> np.ndarray:
+        """``(F,)`` the height of the lowest collision point per frame, from joint transforms ``world``
+        ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
+        if not len(self.collision_points):
+            return np.full(len(world), np.inf)
+        m = world[:, self.collision_joints]
+        y = m[..., 1, 3] + np.einsum("fpj,pj->fp", m[..., 1, :3], self.collision_points)
+        return y.min(axis=1)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -366,8 +379,10 @@ def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
     skeleton = Skeleton(tuple(paths), np.array(parents), np.array(trans), np.array(rots), up_axis_matrix("Z"),
                         1.0, "Z", "")  # fmt: skip
     limits.update(_limits(skeleton, joints))
+    points, point_joints = _collision_points(model, np.array(body_ids), np.array(offsets))
     robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
-                       np.array(body_ids), np.array(offsets), limits, rest_sole_height(model))  # fmt: skip
+                       np.array(body_ids), np.array(offsets), limits, rest_sole_height(model), points,
+                       point_joints)  # fmt: skip
     return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
                          skeleton.skeleton_to_world, 1.0, "Z", "", robot)  # fmt: skip
 
@@ -448,6 +463,27 @@ def _collision_geoms(model) -> np.ndarray:
     return np.flatnonzero(collide & (np.asarray(model.geom_bodyid) != 0))
 
 
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+
+
+def _collision_points(model, body_ids: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding-box corners of every collision geom in its body's skeleton joint frame, and that joint."""
+    joint_of_body = {int(b): j for j, b in enumerate(body_ids) if b >= 0}
+    points, joints = [], []
+    for g in _collision_geoms(model):
+        j = joint_of_body.get(int(model.geom_bodyid[g]))
+        if j is None:
+            continue
+        aabb = np.asarray(model.geom_aabb[g], dtype=np.float64)
+        local = aabb[:3] + _CORNERS * aabb[3:]
+        in_body = np.asarray(model.geom_pos[g]) + quat_rotate(_xyzw(np.asarray(model.geom_quat[g])), local)
+        points.append(in_body + offsets[j])
+        joints.append(np.full(8, j))
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return np.concatenate(points), np.concatenate(joints)
+
+
 def rest_sole_height(model) -> float:
     """Height (MuJoCo's world z, metres) of the robot's lowest collision-geom point at ``qpos0``: the lowest corner
     of each geom's bounding box (exact for spheres, boxes and capsules standing upright, a little low for meshes).
@@ -459,9 +495,8 @@ def rest_sole_height(model) -> float:
     geoms = _collision_geoms(model)
     if not len(geoms):
         return 0.0
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
     aabb = np.asarray(model.geom_aabb)[geoms]  # (G, 6): centre and half sizes in the geom's frame
-    local = aabb[:, None, :3] + corners[None] * aabb[:, None, 3:]
+    local = aabb[:, None, :3] + _CORNERS[None] * aabb[:, None, 3:]
     mats = np.asarray(data.geom_xmat)[geoms].reshape(-1, 3, 3)
     world = np.asarray(data.geom_xpos)[geoms, None] + np.einsum("gij,gkj->gki", mats, local)
     return float(world[..., 2].min())
