@@ -194,7 +194,9 @@ def main() -> None:
 
 
 def _fmt(v) -> str:
-    return f"{v:.0f}" if isinstance(v, float) and abs(v) >= 100 else f"{v:.3g}" if isinstance(v, float) else str(v)
+    if not isinstance(v, float):
+        return str(v)
+    return "0" if abs(v) < 1e-9 else f"{v:.0f}" if abs(v) >= 100 else f"{v:.3g}"
 
 
 if __name__ == "__main__":
