@@ -67,12 +67,18 @@ def test_run_writes_npz_that_plays_in_mujoco(tmp_path, test_robot):
     assert np.ptp(qpos[:, 0]) > 0.3 and np.ptp(qpos[:, 10]) > 0.3
 
 
+def run_with_robot_table(tmp_path, robot, table: str, out):
+    """`retarget run` with the config `retarget map` writes plus a ``[robot]`` table."""
+    cfg = tmp_path / "robot.toml"
+    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(robot), "-o", str(cfg)]).exit_code == 0
+    cfg.write_text(cfg.read_text() + "\n[robot]\n" + table)
+    return CliRunner().invoke(cli, ["run", str(SOURCE), str(robot), "-o", str(out), "-c", str(cfg)])
+
+
 def test_cli_run_with_velocity_limits_csv(tmp_path, test_robot):
-    cfg = tmp_path / "limits.toml"
-    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(test_robot), "-o", str(cfg)]).exit_code == 0
-    cfg.write_text(cfg.read_text() + "\n[robot]\nvelocity_limit = 4.0\njoint_velocity_limits = { l_j4 = 2.5 }\n")
     out = tmp_path / "walk.csv"
-    result = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(out), "-c", str(cfg)])
+    limits = "velocity_limit = 4.0\njoint_velocity_limits = { l_j4 = 2.5 }"
+    result = run_with_robot_table(tmp_path, test_robot, limits, out)
     assert result.exit_code == 0, result.output
     lines = out.read_text().splitlines()
     assert lines[0].startswith("# fps=30")
@@ -88,11 +94,8 @@ def test_cli_run_with_velocity_limits_csv(tmp_path, test_robot):
 
 
 def test_unknown_joint_in_velocity_limits_is_one_line(tmp_path, test_robot):
-    cfg = tmp_path / "bad.toml"
-    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(test_robot), "-o", str(cfg)]).exit_code == 0
-    cfg.write_text(cfg.read_text() + "\n[robot]\njoint_velocity_limits = { l_j44 = 2.5 }\n")
     out = tmp_path / "walk.npz"
-    result = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(out), "-c", str(cfg)])
+    result = run_with_robot_table(tmp_path, test_robot, "joint_velocity_limits = { l_j44 = 2.5 }", out)
     assert result.exit_code == 1 and "l_j44" in result.output and "l_j4" in result.output
     assert not out.exists()
 
@@ -125,8 +128,18 @@ def test_batch_onto_a_robot_writes_trajectories(tmp_path, test_robot):
 def test_cmu_onto_g1_plays_in_mujoco(tmp_path, g1_xml, cmu_bvh):
     out = tmp_path / "cmu.npz"
     result = retarget_files(cmu_bvh, g1_xml, out, frames=(0, 240))
-    check_trajectory(result, out, g1_xml)
-    assert result.report["robot"]["velocity_violation_frames"] == 0
+    qpos = check_trajectory(result, out, g1_xml)
+    rep = result.report["robot"]
+    assert rep["velocity_violation_frames"] == 0 and rep["self_collision_frames"] == 0
+    # no first-frame flip: upright from the first frame, and no joint swings over in the first frames
+    w, x, y, z = qpos[0, 3:7]
+    assert 1 - 2 * (x * x + y * y) > 0.9
+    hinges, _ = result.animation.skeleton.robot.hinge_columns()
+    assert np.abs(qpos[5, hinges] - qpos[0, hinges]).max() < 1.0  # bench_robot.py counts this as a flip
+    # on the floor: the soles' lowest point never below MuJoCo's z = 0, and standing on it at the start
+    skel = result.animation.skeleton
+    lowest = skel.robot.lowest_points(result.animation.world_transforms())
+    assert lowest.min() > -1e-9 and lowest[0] < 0.02
 
 
 def test_self_collision_is_counted_and_avoided(tmp_path):

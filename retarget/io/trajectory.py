@@ -19,13 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from retarget.errors import OutputError
-from retarget.outputs import partial_path
+from retarget.outputs import write_bytes_atomic, write_text_atomic
 
 TRAJECTORY_EXTENSIONS = (".npz", ".csv")
-
-
-def is_trajectory(path: str | os.PathLike) -> bool:
-    return Path(path).suffix.lower() in TRAJECTORY_EXTENSIONS
 
 
 def write_trajectory(
@@ -33,7 +29,7 @@ def write_trajectory(
     model: str = "",
 ) -> Path:  # fmt: skip
     """Write ``qpos`` ``(F, nq)`` with its time codes ``(F,)`` and fps to ``path`` (``.npz`` or ``.csv``),
-    through a temporary sibling renamed over it."""
+    through a temporary sibling renamed over it (:mod:`retarget.outputs`)."""
     out = Path(path)
     qpos = np.asarray(qpos, dtype=np.float64)
     time_codes = np.asarray(time_codes, dtype=np.float64)
@@ -42,24 +38,16 @@ def write_trajectory(
     suffix = out.suffix.lower()
     if suffix not in TRAJECTORY_EXTENSIONS:
         raise OutputError(f"{out}: a joint trajectory ends in {' or '.join(TRAJECTORY_EXTENSIONS)}")
-    tmp = partial_path(out)
-    try:
-        if suffix == ".npz":
-            with open(tmp, "wb") as f:
-                np.savez(f, qpos=qpos, time_codes=time_codes, fps=np.float64(fps), joint_names=np.array(joint_names),
-                         qpos_names=np.array(qpos_names), model=np.array(str(model)))  # fmt: skip
-        else:
-            buf = io.StringIO()
-            buf.write(f"# fps={fps:.10g} model={model}\n")
-            buf.write(",".join(["time_code", *qpos_names]) + "\n")
-            np.savetxt(buf, np.column_stack([time_codes, qpos]), delimiter=",", fmt="%.12g")
-            tmp.write_text(buf.getvalue(), encoding="utf-8")
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return out
+    if suffix == ".npz":
+        buf = io.BytesIO()
+        np.savez(buf, qpos=qpos, time_codes=time_codes, fps=np.float64(fps), joint_names=np.array(joint_names),
+                 qpos_names=np.array(qpos_names), model=np.array(str(model)))  # fmt: skip
+        return write_bytes_atomic(out, buf.getvalue())
+    text = io.StringIO()
+    text.write(f"# fps={fps:.10g} model={model}\n")
+    text.write(",".join(["time_code", *qpos_names]) + "\n")
+    np.savetxt(text, np.column_stack([time_codes, qpos]), delimiter=",", fmt="%.12g")
+    return write_text_atomic(out, text.getvalue())
 
 
 def write_result_trajectory(path: str | os.PathLike, result, model: str | os.PathLike = "") -> Path:
