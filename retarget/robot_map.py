@@ -185,13 +185,19 @@ ROBOT_TOLERANCE = 1e-4
 of the default 1e-5 on CMU onto G1, the same effector errors)."""
 
 
+ROBOT_WEIGHTS = {**DEFAULT_WEIGHTS, "shin": (0.0, 0.5)}
+"""Role kind -> (position_weight, orientation_weight) on a robot: those of :data:`retarget.automap.DEFAULT_WEIGHTS`,
+but the knee without a position goal (its place follows from the thigh's turn and the ankle's goal; on CMU onto
+G1, pulling it too left the soles 10.7 mm above the floor while planted instead of 7.4 mm)."""
+
+
 def mapping_config(mapping: Mapping, robot: Skeleton) -> Config:
-    """A starting config for a robot: one effector per matched role (weights of
-    :data:`retarget.automap.DEFAULT_WEIGHTS`), the pelvis carrying root motion, the solver's tolerance at
-    :data:`ROBOT_TOLERANCE`, and no preset: the robot's own joint ranges are its limits."""
+    """A starting config for a robot: one effector per matched role (weights of :data:`ROBOT_WEIGHTS`), the
+    pelvis carrying root motion, the solver's tolerance at :data:`ROBOT_TOLERANCE`, and no preset: the robot's
+    own joint ranges are its limits."""
     effectors = []
     for m in mapping.matches:
-        position, orientation = DEFAULT_WEIGHTS[role_kind(m.role)]
+        position, orientation = ROBOT_WEIGHTS[role_kind(m.role)]
         effectors.append(EffectorConfig(m.target, m.source, position, orientation, name=m.role))
     hips = mapping.get("hips")
     root = hips.target if hips is not None and robot.has_joint(hips.target) else None

@@ -135,9 +135,8 @@ class RobotModel:
         ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
         if not len(self.collision_points):
             return np.full(len(world), np.inf)
-        m = world[:, self.collision_joints]
-        y = m[..., 1, 3] + np.einsum("fpj,pj->fp", m[..., 1, :3], self.collision_points)
-        return y.min(axis=1)
+        rows = world[:, :, 1, :][:, self.collision_joints]  # (F, P, 4): the height row of each point's joint
+        return (rows[..., 3] + np.einsum("fpj,pj->fp", rows[..., :3], self.collision_points)).min(axis=1)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
