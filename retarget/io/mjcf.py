@@ -516,13 +516,14 @@ def self_contacts(model, qpos: np.ndarray):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
-        found = []
-        for c in range(data.ncon):
-            con = data.contact[c]
-            a, b = int(body[con.geom1]), int(body[con.geom2])
-            if a != 0 and b != 0 and a != b and parent[a] != b and parent[b] != a:
-                found.append((a, b, np.array(con.frame[:3]), float(con.dist)))
-        out.append(found)
+        if not data.ncon:
+            out.append([])
+            continue
+        con = data.contact
+        a, b = body[con.geom1], body[con.geom2]
+        keep = np.flatnonzero((a != 0) & (b != 0) & (a != b) & (parent[a] != b) & (parent[b] != a))
+        normals, dists = con.frame[keep, :3], con.dist[keep]
+        out.append([(int(a[k]), int(b[k]), normals[i].copy(), float(dists[i])) for i, k in enumerate(keep)])
     return out
 
 
