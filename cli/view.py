@@ -15,8 +15,9 @@ from cli._common import INPUT
               help="Write the recording to this .rrd file instead of opening the viewer.")  # fmt: skip
 @click.option("--axes", is_flag=True, help="Draw every joint's local x, y, z axes.")
 def command(files: tuple[Path, ...], rrd: Path | None, axes: bool) -> None:
-    """Show the skeletal animations in FILES (USD or BVH) side by side in rerun, with their own skinned meshes
-    or a capsule preview; without --rrd, the rerun viewer opens (analytics off, bound to 127.0.0.1)."""
+    """Show the skeletal animations in FILES (USD or BVH; a robot model, MJCF or URDF, in its reference pose)
+    side by side in rerun, with their own skinned meshes or a capsule preview; without --rrd, the rerun viewer
+    opens (analytics off, bound to 127.0.0.1)."""
     from retarget.viz.rerun_log import record_files
 
     out = record_files(files, rrd_path=rrd, spawn=rrd is None, show_axes=axes)

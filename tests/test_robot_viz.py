@@ -50,3 +50,15 @@ def test_g1_meshes_come_from_its_stl_files(g1_xml):
     # every visual geom of G1 is a mesh: 35 of them, all vertices bound to a body with weight 1
     assert len(mesh.points) > 100_000 and np.all(mesh.joint_weights == 1.0)
     assert set(np.unique(mesh.joint_indices)) <= set(range(asset.skeleton.num_joints))
+
+
+def test_view_shows_a_robot_model_with_its_meshes(tmp_path, test_robot):
+    from click.testing import CliRunner
+
+    from cli.main import cli
+
+    out = tmp_path / "robot.rrd"
+    result = CliRunner().invoke(cli, ["view", str(test_robot), "--rrd", str(out)])
+    assert result.exit_code == 0, result.output
+    rrd = Rrd(out)
+    assert "world/testbot/mesh/robot/l_arm_3" in rrd.entities and "world/testbot/skeleton" in rrd.entities

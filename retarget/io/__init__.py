@@ -30,7 +30,7 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
             raise InputFileError(path, "--meters-per-unit applies to BVH files; robot models are in metres")
         robot = read_robot(path)
         meshes = robot_meshes(compile_model(path), robot)
-        info = usd.StageInfo("Z", True, 1.0, True, 0.0, False, 0.0, 0.0)
+        info = usd.StageInfo("Z", True, 1.0, True, 1.0, False, 0.0, 0.0)  # no clock: a pose, not a clip
         return usd.SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
     if is_bvh(path):
         from retarget.io.bvh import read_bvh
