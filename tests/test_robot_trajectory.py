@@ -48,6 +48,9 @@ def check_trajectory(result, path, model_path):
         if j.range is not None and j.kind == "hinge":
             q = qpos[:, j.qpos_address]
             assert q.min() >= j.range[0] and q.max() <= j.range[1], j.name
+        elif j.range is not None and j.kind == "ball":  # MuJoCo limits the ball's whole turn
+            w = np.abs(qpos[:, j.qpos_address])
+            assert 2 * np.arccos(np.minimum(w, 1.0)).max() <= j.range[1] + 1e-9, j.name
     root = qpos[:, 3:7]
     np.testing.assert_allclose(np.linalg.norm(root, axis=1), 1.0, atol=1e-9)
     return qpos
