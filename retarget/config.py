@@ -109,7 +109,7 @@ class RobotConfig:
     """``[robot]``: how a robot target's joint trajectory is limited (ignored for other targets).
 
     Attributes:
-        velocity_limit: rad/s, the largest speed of every hinge joint, or ``None`` for no limit.
+        velocity_limit: rad/s, the largest speed of every hinge joint, or ``None`` for no limit (``0`` in a file).
         joint_velocity_limits: MuJoCo joint name -> rad/s, overriding ``velocity_limit`` for that joint.
     """
 
@@ -314,11 +314,11 @@ def _retarget(t: _Table) -> RetargetConfig:
 
 def _robot(t: _Table) -> RobotConfig:
     d = RobotConfig()
-    limit = t.number("velocity_limit", d.velocity_limit, 0.0, 1e6, "rad/s", low_open=True)
+    limit = t.number("velocity_limit", d.velocity_limit, 0.0, 1e6, "rad/s; 0: no limit")
     joints = t.table("joint_velocity_limits")
     per_joint = {name: joints.number(name, None, 0.0, 1e6, "rad/s", low_open=True) for name in joints.data}
     t.finish(["velocity_limit", "joint_velocity_limits"])
-    return RobotConfig(limit, per_joint)
+    return RobotConfig(limit or None, per_joint)
 
 
 def _effector(t: _Table) -> EffectorConfig:
@@ -550,10 +550,12 @@ def dump_config(config: Config, header: str = "") -> str:
                   "orientation_weight": list(ow) if isinstance(ow, tuple) else ow,
                   "depth_falloff": e.depth_falloff, "offset": list(e.offset)}  # fmt: skip
         out += [_line(key, value, notes.get(key, "")) for key, value in values.items()]
-    if config.robot != RobotConfig():
-        out += ["", "[robot]", _line("velocity_limit", config.robot.velocity_limit, "rad/s, every hinge joint")]
-        if config.robot.joint_velocity_limits:
-            out.append(_line("joint_velocity_limits", config.robot.joint_velocity_limits, "rad/s, per joint"))
+    limit = config.robot.velocity_limit
+    limit = 0.0 if limit is None else limit
+    out += ["", "[robot]  # robot targets (MJCF, URDF) only",
+            _line("velocity_limit", limit, "rad/s, every hinge joint; 0: no limit")]  # fmt: skip
+    if config.robot.joint_velocity_limits:
+        out.append(_line("joint_velocity_limits", config.robot.joint_velocity_limits, "rad/s, per MuJoCo joint"))
     out += ["", "[constraints]"]
     out.append(_line("preset", config.preset, f"{_alts(PRESETS)}: anatomical limits for joints recognised by name"))
     for joint, table in config.constraints.items():

@@ -71,10 +71,13 @@ def test_run_writes_npz_that_plays_in_mujoco(tmp_path, test_robot):
 
 
 def run_with_robot_table(tmp_path, robot, table: str, out):
-    """`retarget run` with the config `retarget map` writes plus a ``[robot]`` table."""
+    """`retarget run` with the config `retarget map` writes, its ``[robot]`` table replaced by ``table``."""
     cfg = tmp_path / "robot.toml"
     assert CliRunner().invoke(cli, ["map", str(SOURCE), str(robot), "-o", str(cfg)]).exit_code == 0
-    cfg.write_text(cfg.read_text() + "\n[robot]\n" + table)
+    text = cfg.read_text()
+    start = text.index("\n[robot]")
+    end = text.index("\n[", start + 1)
+    cfg.write_text(text[:start] + text[end:] + "\n[robot]\n" + table)
     return CliRunner().invoke(cli, ["run", str(SOURCE), str(robot), "-o", str(out), "-c", str(cfg)])
 
 
@@ -163,3 +166,14 @@ def test_self_collision_is_counted_and_avoided(tmp_path):
     assert rep["self_collision_frames"] == counted
     assert rep["self_collision_frames_before_avoidance"] > 60
     assert counted < 0.3 * rep["self_collision_frames_before_avoidance"]
+
+
+def test_robot_table_round_trips_and_zero_means_no_limit(tmp_path):
+    from retarget.config import RobotConfig, dump_config, load_config, parse_config
+
+    config = parse_config({"version": 1, "robot": {"velocity_limit": 0, "joint_velocity_limits": {"knee": 3.0}}})
+    assert config.robot == RobotConfig(None, {"knee": 3.0})
+    path = tmp_path / "c.toml"
+    path.write_text(dump_config(config))
+    assert load_config(path).robot == config.robot
+    assert "[robot]" in dump_config(parse_config({"version": 1}))
