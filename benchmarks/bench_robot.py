@@ -4,8 +4,9 @@
 
 Both solvers get the same goals: the effector goals `retarget` builds (the human's mapped joints scaled onto the
 robot, planted feet held, in MuJoCo's world) for the same bodies with the same weights. The baseline is written
-the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position cost = the effector's position
-weight, orientation cost = its orientation weight), ``ConfigurationLimit`` for the joint ranges, ``solve_ik`` with
+the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position cost = ``--position-scale`` (10)
+times the effector's position weight, since a metre of error weighs against a radian, as in GMR's tables;
+orientation cost = its orientation weight), ``ConfigurationLimit`` for the joint ranges, ``solve_ik`` with
 the daqp QP solver a few times per frame (``--iterations``), each frame warm-started from the previous one.
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
@@ -42,7 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 
 
-def mink_baseline(model, retargeter, goals, iterations: int, fps: float):
+def mink_baseline(model, retargeter, goals, iterations: int, fps: float, position_scale: float):
     """``(qpos (F, nq), seconds)``: per-frame QP IK with mink on the retargeter's goals (MuJoCo world)."""
     import mink
 
@@ -55,8 +56,8 @@ def mink_baseline(model, retargeter, goals, iterations: int, fps: float):
     tasks = []
     for e, j in enumerate(retargeter.target_joints):
         eff = retargeter.config.effectors[e]
-        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=eff.position_weight,
-                                    orientation_cost=max(eff.orientation_weights), lm_damping=1.0))  # fmt: skip
+        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=position_scale * eff.position_weight,
+                                    orientation_cost=max(eff.orientation_weights), lm_damping=0.0))  # fmt: skip
     limits = [mink.ConfigurationLimit(model)]
     q = model.qpos0.copy()
     root = retargeter.robot.joints[0]
@@ -138,6 +139,12 @@ def main() -> None:
     parser.add_argument("--robot", type=Path, default=DATA / "robots" / "unitree_g1" / "g1.xml")
     parser.add_argument("--frames", type=int, default=None, help="Only the first N frames.")
     parser.add_argument("--iterations", type=int, default=4, help="mink solve_ik calls per frame.")
+    parser.add_argument(
+        "--position-scale",
+        type=float,
+        default=10.0,
+        help="mink position costs = this times the effector's position weight (metres vs radians).",
+    )
     parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
     args = parser.parse_args()
@@ -177,7 +184,8 @@ def main() -> None:
     rows["retarget"] = figures(model, robot, result.qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                args.velocity_limit)  # fmt: skip
     rows["retarget"]["frames/s"] = float(np.median([r.report["frames_per_second"] for r in runs]))
-    timed = [mink_baseline(model, retargeter, goals, args.iterations, fps) for _ in range(args.repeats)]
+    scale = args.position_scale
+    timed = [mink_baseline(model, retargeter, goals, args.iterations, fps, scale) for _ in range(args.repeats)]
     qpos, seconds = timed[0][0], float(np.median([t for _, t in timed]))
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
@@ -185,7 +193,8 @@ def main() -> None:
 
     keys = ["frames/s", *[k for k in rows["retarget"] if k != "frames/s"]]
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
-          f"mink: {args.iterations} solve_ik per frame; velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
+          f"mink: {args.iterations} solve_ik per frame, position costs x{args.position_scale:g}; "
+          f"velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
