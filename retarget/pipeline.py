@@ -146,6 +146,8 @@ class Retargeter:
             tolerance=s.tolerance,
             dampening=s.dampening,
             stabilize=s.stabilize,
+            # a fixed-base robot (no free joint) cannot move its root
+            translate_root=self.robot is None or self.robot.free_root is not None,
         )
         effectors = [
             Effector(
@@ -319,7 +321,8 @@ class Retargeter:
 
         start_rot = goals.initial_rotations[0]
         start_trans = tgt.rest_translations.copy()
-        start_trans[root] = self._root_start(goals, start_rot)
+        if self.settings.translate_root:
+            start_trans[root] = self._root_start(goals, start_rot)
         if progress is not None:
             progress(0, f)
         warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)

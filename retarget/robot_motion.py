@@ -68,12 +68,11 @@ def robot_trajectory(
     cols, _ = robot.hinge_columns()
     if len(cols) and fps > 0:
         qpos[:, cols] = limit_velocity(qpos[:, cols], velocity_limits(skeleton, config, path) / fps)
-    free = [j for j in robot.joints if j.kind == "free"]
-    if floor is not None and free:
+    if floor is not None and robot.free_root is not None:
         trans, rots = robot.pose(skeleton, qpos)
         depth = np.maximum(floor - robot.lowest_points(skeleton.forward_kinematics(trans, rots)), 0.0)
         up = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
-        a = free[0].qpos_address
+        a = robot.free_root.qpos_address
         qpos[:, a : a + 3] += depth[:, None] * up
     trans, rots = robot.pose(skeleton, qpos)
     return qpos, trans, rots

@@ -51,8 +51,9 @@ def check_trajectory(result, path, model_path):
         elif j.range is not None and j.kind == "ball":  # MuJoCo limits the ball's whole turn
             w = np.abs(qpos[:, j.qpos_address])
             assert 2 * np.arccos(np.minimum(w, 1.0)).max() <= j.range[1] + 1e-9, j.name
-    root = qpos[:, 3:7]
-    np.testing.assert_allclose(np.linalg.norm(root, axis=1), 1.0, atol=1e-9)
+    for j in robot.joints:
+        if j.kind == "free":
+            np.testing.assert_allclose(np.linalg.norm(qpos[:, j.qpos_address + 3 : j.qpos_address + 7], axis=1), 1.0)
     return qpos
 
 
@@ -177,3 +178,33 @@ def test_robot_table_round_trips_and_zero_means_no_limit(tmp_path):
     path.write_text(dump_config(config))
     assert load_config(path).robot == config.robot
     assert "[robot]" in dump_config(parse_config({"version": 1}))
+
+
+def test_a_free_prop_beside_the_robot_stays_put(tmp_path):
+    from conftest import test_robot_xml
+
+    crate = '<body name="crate" pos="2 0 0.2"><freejoint name="crate_free"/><geom type="box" size="0.2 0.2 0.2"/>'
+    crate += "</body>"
+    text = test_robot_xml().replace('<body name="base"', crate + '\n    <body name="base"', 1)
+    path = tmp_path / "with_crate.xml"
+    path.write_text(text)
+    out = tmp_path / "walk.npz"
+    result = retarget_files(SOURCE, path, out)
+    assert result.animation.skeleton.names[0] == "base"
+    qpos = check_trajectory(result, out, path)
+    model = mujoco.MjModel.from_xml_path(str(path))
+    a = model.jnt_qposadr[model.joint("crate_free").id]
+    np.testing.assert_array_equal(qpos[:, a : a + 7], np.broadcast_to(model.qpos0[a : a + 7], (len(qpos), 7)))
+
+
+def test_a_fixed_base_robot_keeps_its_base(tmp_path):
+    from conftest import test_robot_xml
+
+    path = tmp_path / "bolted.xml"
+    path.write_text(test_robot_xml().replace('<freejoint name="root"/>', ""))
+    out = tmp_path / "walk.npz"
+    result = retarget_files(SOURCE, path, out)
+    check_trajectory(result, out, path)
+    base = result.animation.world_transforms()[:, 0]
+    np.testing.assert_allclose(base, np.broadcast_to(base[0], base.shape), atol=1e-9)
+    assert np.ptp(np.load(out)["qpos"][:, 3]) > 0.1  # the legs still move (l_j4, the left knee)

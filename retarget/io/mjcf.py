@@ -76,7 +76,8 @@ class RobotJoint:
     Attributes:
         name: the joint's name in the model (``joint{id}`` when unnamed).
         kind: ``"free"``, ``"ball"``, ``"slide"`` or ``"hinge"``.
-        skeleton_joint: the skeleton joint it turns (``-1`` for a slide joint, which is held).
+        skeleton_joint: the skeleton joint it turns (``-1`` for a slide joint or a joint outside the robot's
+            tree, a free prop, which are held at their reference).
         qpos_address: first index of its coordinates in ``qpos``.
         axis: ``(3,)`` unit axis in the body's frame (hinge, slide).
         range: ``(lo, hi)`` in radians (hinge), the largest angle (ball, ``(0, r)``), or ``None`` when unlimited.
@@ -155,9 +156,14 @@ class RobotModel:
                 out.append(j.name)
         return tuple(out)
 
+    @property
+    def free_root(self) -> RobotJoint | None:
+        """The free joint of the robot's root, or ``None`` for a robot bolted to the world."""
+        return next((j for j in self.joints if j.kind == "free" and j.skeleton_joint >= 0), None)
+
     def hinge_columns(self) -> tuple[np.ndarray, list[RobotJoint]]:
         """The qpos columns of the hinge joints and the joints themselves, in model order."""
-        hinges = [j for j in self.joints if j.kind == "hinge"]
+        hinges = [j for j in self.joints if j.kind == "hinge" and j.skeleton_joint >= 0]
         return np.array([j.qpos_address for j in hinges], dtype=np.int64), hinges
 
     def qpos(self, skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray) -> np.ndarray:
@@ -179,6 +185,8 @@ class RobotModel:
         rest = skeleton.rest_rotations
         for j in self.joints:
             a, s = j.qpos_address, j.skeleton_joint
+            if s < 0:
+                continue
             if j.kind == "free":
                 out[:, a : a + 3] = translations[:, s]
                 out[:, a + 3 : a + 7] = _wxyz(rotations[:, s])
@@ -202,6 +210,8 @@ class RobotModel:
         rest = skeleton.rest_rotations
         for j in self.joints:
             a, s = j.qpos_address, j.skeleton_joint
+            if s < 0:
+                continue
             if j.kind == "free":
                 trans[:, s] = qpos[:, a : a + 3]
                 rots[:, s] = _xyzw(qpos[:, a + 3 : a + 7])
@@ -272,21 +282,20 @@ def names(model, kind: str) -> list[str]:
 
 
 def robot_root(model) -> int:
-    """The body id of the robot's root: the world's child with a free joint, else the one with most bodies."""
+    """The body id of the robot's root: of the world's children with a free joint (else of all of them), the one
+    with the most bodies below it (a robot beside free props, or bolted to the world)."""
     kids = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
     if not kids:
         raise ValueError("the model has no bodies besides the world")
     free = [b for b in kids if any(model.jnt_type[model.body_jntadr[b] + k] == FREE
                                    for k in range(model.body_jntnum[b]))]  # fmt: skip
-    if free:
-        return free[0]
     size = {b: 0 for b in kids}
     for b in range(1, model.nbody):
         top = b
         while model.body_parentid[top] != 0:
             top = int(model.body_parentid[top])
         size[top] += 1
-    return max(kids, key=lambda b: size[b])
+    return max(free or kids, key=lambda b: size[b])
 
 
 def read_robot(path: str | os.PathLike) -> RobotSkeleton:
@@ -372,8 +381,12 @@ def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
             elif k == SLIDE:
                 joints.append(_joint(model, j, joint_names[j], "slide", -1, body_names[b]))
     for s, j in pending:
-        kind = "hinge" if int(model.jnt_type[j]) == HINGE else "ball"
+        kind = _KIND_NAMES[int(model.jnt_type[j])]
         joints.append(_joint(model, j, joint_names[j], kind, s, body_names[int(model.jnt_bodyid[j])]))
+    for j in range(model.njnt):  # joints of bodies outside the robot's tree: held at their reference
+        body = int(model.jnt_bodyid[j])
+        if not in_tree[body]:
+            joints.append(_joint(model, j, joint_names[j], _KIND_NAMES[int(model.jnt_type[j])], -1, body_names[body]))
     joints.sort(key=lambda jt: jt.qpos_address)
     skeleton = Skeleton(tuple(paths), np.array(parents), np.array(trans), np.array(rots), up_axis_matrix("Z"),
                         1.0, "Z", "")  # fmt: skip
