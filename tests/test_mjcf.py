@@ -29,7 +29,7 @@ def random_qpos(model, robot, seed=0):
             q[a + 3 : a + 7] = rng.normal(size=4)
             q[a + 3 : a + 7] /= np.linalg.norm(q[a + 3 : a + 7])
         elif j.kind == "hinge":
-            q[a] = rng.uniform(*j.range)
+            q[a] = rng.uniform(*(j.range or (-3.0, 3.0)))
         elif j.kind == "ball":
             v = rng.normal(size=4) * [3, 0.3, 0.3, 0.3]
             q[a : a + 4] = np.sign(v[0]) * v / np.linalg.norm(v)
@@ -79,6 +79,20 @@ def test_several_hinges_in_one_body_ball_joints_and_welded_bodies(test_robot):
     assert isinstance(robot.limits[skel.index("cam")], Locked)
     assert robot.joint_names[0] == "root" and robot.qpos_names[:4] == ("root_x", "root_y", "root_z", "root_qw")
     assert [j.qpos_address for j in robot.joints] == sorted(j.qpos_address for j in robot.joints)
+
+
+def test_hinge_reference_angles_and_unlimited_hinges(tmp_path, test_robot):
+    # a knee whose zero is not the model's pose (ref), an elbow without limits
+    text = test_robot.read_text().replace(
+        'name="l_j4" axis="0 1 0" range="0 150"', 'name="l_j4" axis="0 1 0" range="0 150" ref="20"'
+    )
+    text = text.replace('name="l_j7" axis="0 1 0" range="-10 140"', 'name="l_j7" axis="0 1 0" limited="false"')
+    path = tmp_path / "ref.xml"
+    path.write_text(text)
+    skel = assert_bodies_match(path)
+    knee = next(j for j in skel.robot.joints if j.name == "l_j4")
+    assert knee.qpos0 == pytest.approx((np.radians(20),)) and knee.range == pytest.approx((0, np.radians(150)))
+    assert next(j for j in skel.robot.joints if j.name == "l_j7").range is None
 
 
 def test_urdf_compiles_to_a_robot(tmp_path):
