@@ -21,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from retarget.constraints._scalar import arc, arc_scaled, qconj, qmul, qnormalize, quat, vec
 from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.layout import (
@@ -33,6 +32,7 @@ from retarget.constraints.layout import (
     TWIST_MIN,
     TWIST_ON,
 )
+from retarget.quat_kernels import arc, arc_scaled, qconj, qmul, quat, qunit, vec
 from retarget.rotations import quat_between
 
 _SLACK = 1e-12
@@ -68,14 +68,14 @@ def limit_half_angle(p, w, row, at):
     return False, s_hi, c_hi
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def twist_frame(row, d):
     """The rotation-from-rest without twist that points the bone along ``d``: the arc from ``b`` to ``k``,
     then from ``k`` to ``d``."""
     return qmul(arc(vec(row, TWIST_AXIS), d), quat(row, TWIST_ARC))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def twist_of(row, r, d):
     """The twist in radians, in ``(-pi, pi]``, of rotation-from-rest ``r`` whose bone points along ``d``."""
     b = vec(row, 4)
@@ -99,7 +99,7 @@ def twist_clamp(row, r, d):
     inside, s, c = limit_half_angle(tw[0] * b[0] + tw[1] * b[1] + tw[2] * b[2], tw[3], row, TWIST_HALVES)
     if inside:
         return r, False
-    return qmul(qnormalize(ref), (b[0] * s, b[1] * s, b[2] * s, c)), True
+    return qmul(qunit(ref), (b[0] * s, b[1] * s, b[2] * s, c)), True
 
 
 def write_halves(row: np.ndarray, at: int, lo_rad: float, hi_rad: float) -> None:

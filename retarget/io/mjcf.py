@@ -32,7 +32,7 @@ from retarget.constraints.base import Constraint
 from retarget.constraints.frames import JointFrame
 from retarget.constraints.hinge import Hinge, pack_hinge
 from retarget.constraints.layout import KIND_HINGE
-from retarget.errors import InputFileError
+from retarget.errors import InputError
 from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -53,11 +53,11 @@ def is_robot(path: str | os.PathLike) -> bool:
 
 
 def import_mujoco(path: str | os.PathLike = ""):
-    """The ``mujoco`` module, or an :class:`InputFileError` naming ``path`` and the extra to install."""
+    """The ``mujoco`` module, or an :class:`InputError` naming ``path`` and the extra to install."""
     try:
         import mujoco
     except ImportError:
-        raise InputFileError(path, f"a robot model needs MuJoCo; {INSTALL_HINT}") from None
+        raise InputError(path, f"a robot model needs MuJoCo; {INSTALL_HINT}") from None
     return mujoco
 
 
@@ -247,18 +247,18 @@ def _xyzw(q: np.ndarray) -> np.ndarray:
 
 
 def compile_model(path: str | os.PathLike):
-    """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputFileError` with MuJoCo's
+    """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputError` with MuJoCo's
     reason on one line. The last few models are kept (compiling G1 takes a fifth of a second); the file's
     modification time is part of the key, so an edited model is compiled again."""
     p = Path(path)
     if not p.exists():
-        raise InputFileError(p, "no such file")
+        raise InputError(p, "no such file")
     if p.is_dir():
-        raise InputFileError(p, "is a folder, not a robot model")
+        raise InputError(p, "is a folder, not a robot model")
     try:
         return _compiled(str(p.resolve()), p.stat().st_mtime_ns)
-    except InputFileError as exc:  # named as the user gave it
-        raise InputFileError(p, exc.reason) from None
+    except InputError as exc:  # named as the user gave it
+        raise InputError(p, exc.reason) from None
 
 
 @lru_cache(maxsize=4)
@@ -268,7 +268,7 @@ def _compiled(path: str, mtime_ns: int):
         return mujoco.MjModel.from_xml_path(path)
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
-        raise InputFileError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
+        raise InputError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
 
 
 def names(model, kind: str) -> list[str]:
@@ -304,7 +304,7 @@ def read_robot(path: str | os.PathLike) -> RobotSkeleton:
     try:
         return skeleton_from_model(model, str(path))
     except ValueError as exc:
-        raise InputFileError(path, str(exc)) from None
+        raise InputError(path, str(exc)) from None
 
 
 def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
@@ -389,14 +389,14 @@ def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
             joints.append(_joint(model, j, joint_names[j], _KIND_NAMES[int(model.jnt_type[j])], -1, body_names[body]))
     joints.sort(key=lambda jt: jt.qpos_address)
     skeleton = Skeleton(tuple(paths), np.array(parents), np.array(trans), np.array(rots), up_axis_matrix("Z"),
-                        1.0, "Z", "")  # fmt: skip
+                        meters_per_unit=1.0, up_axis="Z")  # fmt: skip
     limits.update(_limits(skeleton, joints))
     points, point_joints = _collision_points(model, np.array(body_ids), np.array(offsets))
     robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
                        np.array(body_ids), np.array(offsets), limits, rest_sole_height(model), points,
                        point_joints)  # fmt: skip
     return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
-                         skeleton.skeleton_to_world, 1.0, "Z", "", robot)  # fmt: skip
+                         skeleton.skeleton_to_world, meters_per_unit=1.0, up_axis="Z", robot=robot)  # fmt: skip
 
 
 def _joint(model, j: int, name: str, kind: str, skeleton_joint: int, body: str) -> RobotJoint:

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from retarget.animation import Animation
-from retarget.errors import InputFileError, OutputError, RetargetError
+from retarget.errors import InputError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import check_output_path, partial_path
+from retarget.outputs import check_output_path, final_name, partial_path, staging
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -61,34 +61,66 @@ def _pxr():
     return Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 
+MAX_METRES = 1e6
+"""Largest distance (metres) a rest pose, an animation or a transform above a skeleton may hold."""
+MAX_TIME_CODES_PER_SECOND = 1e6
+
+
+def quiet_usd(fn):
+    """Run ``fn`` with USD's own diagnostics (the ``Warning: in SdfPath at line ...`` lines USD prints on
+    stderr) trapped and dropped: what matters reaches the user as this module's one-line errors. With
+    ``RETARGET_DEBUG=1`` they are printed as usual."""
+    import functools
+
+    @functools.wraps(fn)
+    def quiet(*args, **kwargs):
+        if os.environ.get("RETARGET_DEBUG", "").strip() not in ("", "0"):
+            return fn(*args, **kwargs)
+        _, _, Tf, *_ = _pxr()
+        with Tf.DiagnosticTrap() as trap:
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                trap.ClearWarnings()
+                trap.ClearStatuses()
+
+    return quiet
+
+
+@quiet_usd
 def open_stage(path: str | os.PathLike):
-    """Open a USD stage, turning every failure into an :class:`InputFileError` naming the file."""
+    """Open a USD stage, turning every failure into an :class:`InputError` naming the file."""
     _, _, Tf, Usd, *_ = _pxr()
+    from retarget.io.bvh import check_input_file
+
     p = Path(path)
-    if not p.exists():
-        raise InputFileError(p, "no such file")
-    if p.is_dir():
-        raise InputFileError(p, "is a folder, not a USD file")
+    check_input_file(p, "USD")
     if p.suffix.lower() not in USD_EXTENSIONS:
-        raise InputFileError(p, f"not a USD file (expected one of {', '.join(USD_EXTENSIONS)})")
-    if not os.access(p, os.R_OK):
-        raise InputFileError(p, "permission denied")
+        raise InputError(p, f"not a USD file (expected one of {', '.join(USD_EXTENSIONS)})")
     try:
         stage = Usd.Stage.Open(str(p), Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
-        raise InputFileError(p, f"not a readable USD file ({_tf_reason(exc)})") from None
+        raise InputError(p, f"not a readable USD file ({_tf_reason(exc)})") from None
     if stage is None:
-        raise InputFileError(p, "not a readable USD file")
+        raise InputError(p, "not a readable USD file")
     return stage
 
 
 def _tf_reason(exc: Exception) -> str:
-    """The quoted message of the first error in a Tf.ErrorException, without USD's source locations."""
+    """The message of the most telling error in a Tf.ErrorException, without USD's source locations: the
+    parser's (``file:line:column: invalid value for field ...``) when there is one, else the first."""
     import re
 
-    quoted = re.findall(r": '(.*?)'\s*$", str(exc), flags=re.M)
-    reason = quoted[0] if quoted else str(exc).strip().splitlines()[-1]
-    return re.sub(r"\s+", " ", reason)[:200]
+    messages = []
+    for part in re.split(r"\n\s*Error in ", str(exc)):
+        m = re.search(r" : '(.*)'\s*$", part, flags=re.S)
+        if m:
+            messages.append(" ".join(m.group(1).split()))
+    if not messages:
+        return " ".join(str(exc).split())[:200]
+    located = [m for m in messages if re.search(r":\d+:\d+: ", m)]
+    reason = (located or messages)[0]
+    return re.sub(r"^.*?:(\d+):(\d+): ", r"line \1, column \2: ", reason)[:200]
 
 
 def stage_info(stage) -> StageInfo:
@@ -115,17 +147,17 @@ def find_skeletons(stage) -> list[str]:
 def _choose_skeleton(stage, path: Path, skeleton: str | None) -> str:
     found = find_skeletons(stage)
     if not found:
-        raise InputFileError(path, "no UsdSkel Skeleton prim in this file")
+        raise InputError(path, "no UsdSkel Skeleton prim in this file")
     if skeleton is None:
         if len(found) > 1:
-            raise InputFileError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
+            raise InputError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
         return found[0]
     if skeleton in found:
         return skeleton
     ends = [f for f in found if f.endswith("/" + skeleton.strip("/"))]
     if len(ends) == 1:
         return ends[0]
-    raise InputFileError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
+    raise InputError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
 
 
 def _matrices(vt_array) -> np.ndarray:
@@ -158,12 +190,14 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
     skel = UsdSkel.Skeleton(skel_prim)
     joints = skel.GetJointsAttr().Get()
     if not joints:
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has no joints")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} has no joints")
     joints = [str(j) for j in joints]
+    where = f"skeleton {skel_prim.GetPath()}"
+    _check_joint_paths(path, where, joints)
     topo = UsdSkel.Topology([*joints])
     ok, why = topo.Validate()
     if not ok:
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has a broken joint hierarchy: {why}")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} has a broken joint hierarchy: {why}")
     parents = np.array(topo.GetParentIndices(), dtype=np.int64)
     n = len(joints)
     rest = skel.GetRestTransformsAttr().Get()
@@ -172,22 +206,33 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
         local = _matrices(rest)
     elif bind is not None and len(bind) == n:
         world = _matrices(bind)
+        if not np.all(np.isfinite(world)):
+            raise InputError(path, f"{where} bindTransforms hold NaN or infinite values")
         local = world.copy()
         has_parent = parents >= 0
+        dets = np.linalg.det(world[:, :3, :3])
+        if np.any(np.abs(dets) < 1e-12):
+            raise InputError(path, f"{where} bindTransforms of joint {joints[int(np.argmin(np.abs(dets)))]} "
+                                   f"is singular (scaled to nothing)")  # fmt: skip
         local[has_parent] = np.linalg.inv(world[parents[has_parent]]) @ world[has_parent]
     else:
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} has neither restTransforms nor "
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} has neither restTransforms nor "
                                    f"bindTransforms for its {n} joints")  # fmt: skip
     if not np.all(np.isfinite(local)):
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} rest pose holds NaN or infinite values")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} rest pose holds NaN or infinite values")
     order = _topological_order(parents)
     if not np.array_equal(order, np.arange(n)):
-        raise InputFileError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
+        raise InputError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
     mpu = info.meters_per_unit
     local = _metric(local, mpu)
+    if np.any(np.abs(local[:, :3, 3]) > MAX_METRES):
+        raise InputError(path, f"{where} rest pose places a joint more than {MAX_METRES:g} m away")
     xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
     to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], mpu)
+    _check_placement(path, where, to_world)
+    names = skel.GetJointNamesAttr().Get()
     return Skeleton(
+        joint_names=tuple(str(x) for x in names) if names is not None and len(names) == n else None,
         joint_paths=tuple(joints),
         parents=parents,
         rest_translations=local[:, :3, 3],
@@ -197,6 +242,45 @@ def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -
         up_axis=info.up_axis,
         prim_path=str(skel_prim.GetPath()),
     )
+
+
+def _check_joint_paths(path: Path, where: str, joints: list[str]) -> None:
+    """Every joint a valid, relative USD path (``Hips/Spine``: no spaces, ``:`` or empty parts), none twice."""
+    _, Sdf, *_ = _pxr()
+    for j in joints:
+        if not j or j.startswith("/") or not Sdf.Path.IsValidPathString(j) or not Sdf.Path(j).IsPrimPath():
+            raise InputError(path, f"{where} has a joint {j!r} that is not a valid USD joint path "
+                                   f"(letters, digits and _ separated by /)")  # fmt: skip
+    if len(set(joints)) != len(joints):
+        twice = next(j for j in joints if joints.count(j) > 1)
+        raise InputError(path, f"{where} lists joint {twice!r} twice")
+
+
+def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
+    """The transform above a skeleton (prim transforms, units, up axis) must be finite, not degenerate, not a
+    mirror (which would swap left and right), and keep it within :data:`MAX_METRES`."""
+    if not np.all(np.isfinite(to_world)):
+        raise InputError(path, f"the transforms above {where} hold NaN or infinite values")
+    if np.any(np.abs(to_world) > MAX_METRES):
+        raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
+    det = float(np.linalg.det(to_world[:3, :3]))
+    if abs(det) < 1e-12:
+        raise InputError(path, f"the transforms above {where} scale it to nothing (determinant {det:g})")
+    if det < 0:
+        raise InputError(path, f"the transforms above {where} mirror it (a negative scale); mirrored "
+                               f"skeletons are not supported: apply the mirror to the joints instead")  # fmt: skip
+    if np.any(np.abs(to_world[:3, 3]) > MAX_METRES) or abs(det) > MAX_METRES**3:
+        raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
+
+
+def _check_stage(path: Path, info: StageInfo) -> None:
+    """Stage metadata in range: metersPerUnit positive and finite, timeCodesPerSecond positive and sane."""
+    mpu, tcps = info.meters_per_unit, info.time_codes_per_second
+    if not (np.isfinite(mpu) and 1e-9 <= mpu <= MAX_METRES):
+        raise InputError(path, f"metersPerUnit must be a positive number from 1e-09 to {MAX_METRES:g}, got {mpu:g}")
+    if not (np.isfinite(tcps) and 0 < tcps <= MAX_TIME_CODES_PER_SECOND):
+        raise InputError(path, f"timeCodesPerSecond must be positive and at most {MAX_TIME_CODES_PER_SECOND:g}, "
+                               f"got {tcps:g}")  # fmt: skip
 
 
 def _topological_order(parents: np.ndarray) -> np.ndarray:
@@ -214,10 +298,13 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
     if not anim_joints:
         return None, ""
     anim_joints = [str(j) for j in anim_joints]
+    if len(set(anim_joints)) != len(anim_joints):
+        twice = next(j for j in anim_joints if anim_joints.count(j) > 1)
+        raise InputError(path, f"animation {anim_prim.GetPath()} lists joint {twice!r} twice")
     index = {p: i for i, p in enumerate(skeleton.joint_paths)}
     unknown = [j for j in anim_joints if j not in index]
     if unknown:
-        raise InputFileError(path, f"animation {anim_prim.GetPath()} names joints not in the skeleton: "
+        raise InputError(path, f"animation {anim_prim.GetPath()} names joints not in the skeleton: "
                                    f"{', '.join(unknown[:5])}")  # fmt: skip
     cols = np.array([index[j] for j in anim_joints], dtype=np.int64)
     attrs = {
@@ -247,7 +334,7 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
                 continue
             arr = np.array(value, dtype=np.float64)
             if len(arr) != len(cols):
-                raise InputFileError(path, f"animation {anim_prim.GetPath()} has {len(arr)} values for "
+                raise InputError(path, f"animation {anim_prim.GetPath()} has {len(arr)} values for "
                                            f"{len(cols)} joints at time {t:g}")  # fmt: skip
             if key == "t":
                 trans[k, cols] = arr * mpu
@@ -258,12 +345,16 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
     for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
         if not np.all(np.isfinite(arr)):
             frame = int(np.flatnonzero(~np.isfinite(arr).all(axis=(1, 2)))[0])
-            raise InputFileError(path, f"animation {anim_prim.GetPath()} {name} hold NaN or infinite "
+            raise InputError(path, f"animation {anim_prim.GetPath()} {name} hold NaN or infinite "
                                        f"values (time {time_codes[frame]:g})")  # fmt: skip
+    if np.any(np.abs(trans) > MAX_METRES):
+        raise InputError(path, f"animation {anim_prim.GetPath()} moves a joint more than {MAX_METRES:g} m")
+    if np.any(np.abs(scales) > MAX_METRES) or np.any(np.abs(rots) > 1e150):
+        raise InputError(path, f"animation {anim_prim.GetPath()} holds scales or rotations out of range")
     norms = np.linalg.norm(rots, axis=-1)
     if np.any(norms < 1e-6):
         fk, jk = np.argwhere(norms < 1e-6)[0]
-        raise InputFileError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
+        raise InputError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
     has_scale = not np.allclose(scales, 1.0)
     return (
@@ -317,6 +408,7 @@ def _read_meshes(stage, skel_prim, skeleton: Skeleton) -> tuple[list[SkinnedMesh
     return meshes, paths
 
 
+@quiet_usd
 def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_units: bool = True) -> SkelAsset:
     """Read one skeleton, its bound animation (if any) and the meshes skinned to it.
 
@@ -328,17 +420,18 @@ def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_uni
     p = Path(path)
     stage = open_stage(p)
     info = stage_info(stage)
+    _check_stage(p, info)
     if warn_units:
         _warn_unauthored(p, info)
     skel_path = _choose_skeleton(stage, p, skeleton)
     prim = stage.GetPrimAtPath(skel_path)
     try:
         skel = _read_skeleton(stage, prim, p, info, info.start_time_code)
+        anim, anim_path = _read_animation(stage, prim, skel, p, info)
+    except InputError as exc:
+        raise exc.in_file(p) from None
     except RetargetError as exc:
-        if isinstance(exc, InputFileError):
-            raise
-        raise InputFileError(p, str(exc)) from None
-    anim, anim_path = _read_animation(stage, prim, skel, p, info)
+        raise InputError(p, str(exc)) from None
     meshes, mesh_paths = _read_meshes(stage, prim, skel)
     return SkelAsset(str(p), skel, anim, tuple(meshes), info, tuple(mesh_paths), anim_path)
 
@@ -352,7 +445,7 @@ def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Anim
     """The animation bound to a skeleton of a UsdSkel file; an error when it has none."""
     asset = read_asset(path, skeleton)
     if asset.animation is None:
-        raise InputFileError(path, f"skeleton {asset.skeleton.prim_path} has no bound SkelAnimation")
+        raise InputError(path, f"skeleton {asset.skeleton.prim_path} has no bound SkelAnimation")
     return asset.animation
 
 
@@ -364,33 +457,75 @@ def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
     check_output_path(out, inputs, USD_EXTENSIONS)
 
 
-def _atomic_export(layer_or_stage_export, out: Path) -> None:
-    """Export to a temporary sibling with the same extension, then rename over ``out``."""
+def _atomic_export(layer_or_stage_export, out: Path, dependencies_root: Path | None = None) -> None:
+    """Export through :func:`retarget.outputs.staging` (a temporary sibling renamed over ``out``). A ``.usdz``
+    is exported as ``.usdc`` first and packaged (see :func:`_package_usdz`)."""
     _, _, Tf, _, _, _, _ = _pxr()
     suffix = out.suffix.lower()
-    tmp = partial_path(out, ".usdc" if suffix == ".usdz" else None)
-    try:
+    out, final = Path(out), final_name(out)
+    with staging(out) as tmp:
+        layer_path = partial_path(tmp, ".usdc") if suffix == ".usdz" else tmp
         try:
-            ok = layer_or_stage_export(str(tmp))
-        except Tf.ErrorException as exc:
-            raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
-        if not ok or not tmp.exists():
-            raise OutputError(f"{out}: could not write (disk full or not writable?)")
-        if suffix == ".usdz":
-            from pxr import UsdUtils
+            try:
+                ok = layer_or_stage_export(str(layer_path))
+            except Tf.ErrorException as exc:
+                raise OutputError(f"{final}: could not write ({_tf_reason(exc)})") from None
+            if not ok or not layer_path.exists():
+                raise OutputError(f"{final}: could not write (disk full or not writable?)")
+            if suffix == ".usdz":
+                _package_usdz(layer_path, tmp, final, dependencies_root)
+        except OSError as exc:
+            raise OutputError(f"{final}: could not write ({exc.strerror or exc})") from None
+        finally:
+            if layer_path != tmp:
+                layer_path.unlink(missing_ok=True)
 
-            pkg = tmp.with_suffix(".usdz")
-            if not UsdUtils.CreateNewUsdzPackage(str(tmp), str(pkg)):
-                raise OutputError(f"{out}: could not write the usdz package")
-            tmp.unlink()
-            tmp = pkg
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
-    finally:
-        for leftover in (tmp, tmp.with_suffix(".usdz")):
-            if leftover.exists() and leftover != out:
-                leftover.unlink()
+
+class PackagingWarning(UserWarning):
+    """An asset the output names is not packaged into a ``.usdz`` (it is outside the target's folder)."""
+
+
+def _package_usdz(layer_path: Path, pkg: Path, out: Path, root: Path | None) -> None:
+    """Package the exported layer ``layer_path`` as the ``.usdz`` ``pkg`` (named ``out`` for messages).
+
+    Only the target asset's own dependencies are copied into the package: regular files inside the target's
+    folder ``root`` (or its subfolders), whose asset paths are rewritten to their place in the package. Any
+    other asset path (an absolute path elsewhere, ``../``, a symlink leading out, a URL) is left as it is, as
+    a reference, and named in a :class:`PackagingWarning`; it is never read or copied.
+    """
+    _, Sdf, _, _, _, _, _ = _pxr()
+    from pxr import UsdUtils
+
+    layer = Sdf.Layer.FindOrOpen(str(layer_path))
+    base = Path(os.path.realpath(root)) if root is not None else None
+    packed: dict[str, Path] = {}
+    refused: list[str] = []
+
+    def place(asset: str) -> str:
+        if not asset:
+            return asset
+        real = Path(os.path.realpath(asset)) if os.path.isabs(asset) else None
+        inside = base is not None and real is not None and real.is_relative_to(base) and real.is_file()
+        if not inside:
+            refused.append(asset)
+            return asset
+        rel = real.relative_to(base).as_posix()
+        packed[rel] = real
+        return rel
+
+    UsdUtils.ModifyAssetPaths(layer, place)
+    if not layer.Save():
+        raise OutputError(f"{out}: could not write the usdz package")
+    writer = Sdf.ZipFileWriter.CreateNew(str(pkg))
+    writer.AddFile(str(layer_path), f"{out.stem}.usdc")
+    for rel, real in sorted(packed.items()):
+        writer.AddFile(str(real), rel)
+    if not writer.Save() or not pkg.is_file():
+        raise OutputError(f"{out}: could not write the usdz package")
+    if refused:
+        shown = ", ".join(sorted(set(refused))[:5])
+        warnings.warn(f"{out}: {len(set(refused))} asset path(s) outside the target's folder left as references, "
+                      f"not packaged: {shown}", PackagingWarning, stacklevel=4)  # fmt: skip
 
 
 def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | None) -> None:
@@ -413,6 +548,10 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     rots = animation.rotations.astype(np.float32)
     scales = np.ones_like(animation.translations) if animation.scales is None else animation.scales
     scales = scales.astype(np.float16)
+    for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
+        if not np.all(np.isfinite(arr)):
+            raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
+                              f"floats); nothing written")  # fmt: skip
     with Sdf.ChangeBlock():
         for k, t in enumerate(animation.time_codes):
             tc = float(t)
@@ -422,10 +561,19 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     return anim
 
 
+def _named(out: Path, fn, *args):
+    """``fn(*args)``, its :class:`OutputError` prefixed with the output's name."""
+    try:
+        return fn(*args)
+    except OutputError as exc:
+        raise OutputError(f"{final_name(out)}: {exc}") from None
+
+
 def _skeleton_space_rest(skeleton: Skeleton) -> np.ndarray:
     return skeleton.rest_transforms(space="skeleton")
 
 
+@quiet_usd
 def write_asset(
     out: str | os.PathLike,
     skeleton: Skeleton,
@@ -459,7 +607,7 @@ def write_asset(
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.swapaxes(rest_world, -1, -2).copy()))
     binding = UsdSkel.BindingAPI.Apply(skel.GetPrim())
     if animation is not None:
-        anim = _author_animation(stage, f"{skel_path}/Animation", animation, mpu)
+        anim = _named(out, _author_animation, stage, f"{skel_path}/Animation", animation, mpu)
         binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     for mesh in meshes:
         _author_mesh(stage, f"/{root_name}/{mesh.name}", mesh, skel.GetPath(), mpu)
@@ -491,6 +639,7 @@ def _author_mesh(stage, path: str, mesh: SkinnedMesh, skel_path, mpu: float) -> 
     b.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
 
+@quiet_usd
 def write_retargeted(
     out: str | os.PathLike,
     target_path: str | os.PathLike,
@@ -521,12 +670,13 @@ def write_retargeted(
     anim_path = parent.AppendChild(anim_name)
     if stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
-    anim = _author_animation(stage, str(anim_path), animation, info.meters_per_unit)
+    anim = _named(out, _author_animation, stage, str(anim_path), animation, info.meters_per_unit)
     UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
-    _atomic_export(stage.GetRootLayer().Export, out)
+    _atomic_export(stage.GetRootLayer().Export, out, Path(target_path).parent)
     return out
 
 
+@quiet_usd
 def validate(path: str | os.PathLike) -> list[str]:
     """Errors reported by every registered ``UsdValidation`` validator (empty when the file is clean)."""
     from pxr import UsdValidation
