@@ -161,6 +161,10 @@ class RobotModel:
         """The free joint of the robot's root, or ``None`` for a robot bolted to the world."""
         return next((j for j in self.joints if j.kind == "free" and j.skeleton_joint >= 0), None)
 
+    def _driven(self) -> list[tuple[RobotJoint, int, int]]:
+        """``(joint, qpos address, skeleton joint)`` of every joint that turns a skeleton joint."""
+        return [(j, j.qpos_address, j.skeleton_joint) for j in self.joints if j.skeleton_joint >= 0]
+
     def hinge_columns(self) -> tuple[np.ndarray, list[RobotJoint]]:
         """The qpos columns of the hinge joints and the joints themselves, in model order."""
         hinges = [j for j in self.joints if j.kind == "hinge" and j.skeleton_joint >= 0]
@@ -183,10 +187,7 @@ class RobotModel:
         f = rotations.shape[0]
         out = np.broadcast_to(self.qpos0, (f, self.nq)).copy()
         rest = skeleton.rest_rotations
-        for j in self.joints:
-            a, s = j.qpos_address, j.skeleton_joint
-            if s < 0:
-                continue
+        for j, a, s in self._driven():
             if j.kind == "free":
                 out[:, a : a + 3] = translations[:, s]
                 out[:, a + 3 : a + 7] = _wxyz(rotations[:, s])
@@ -208,10 +209,7 @@ class RobotModel:
         trans = np.broadcast_to(skeleton.rest_translations, (f, skeleton.num_joints, 3)).copy()
         rots = np.broadcast_to(skeleton.rest_rotations, (f, skeleton.num_joints, 4)).copy()
         rest = skeleton.rest_rotations
-        for j in self.joints:
-            a, s = j.qpos_address, j.skeleton_joint
-            if s < 0:
-                continue
+        for j, a, s in self._driven():
             if j.kind == "free":
                 trans[:, s] = qpos[:, a : a + 3]
                 rots[:, s] = _xyzw(qpos[:, a + 3 : a + 7])
