@@ -13,7 +13,7 @@ from cli._common import INPUT, announce_compile, is_terminal
 
 @click.command("batch")
 @click.argument("sources", nargs=-1, required=True)
-@click.option("-t", "--target", type=INPUT, required=True, help="Target USD file.")
+@click.option("-t", "--target", type=INPUT, required=True, help="Target USD file, or a robot (MJCF .xml, .urdf).")
 @click.option("-c", "--config", type=INPUT, default=None, help="Config TOML (default: auto-map each source).")
 @click.option(
     "-o",
@@ -40,10 +40,9 @@ from cli._common import INPUT, announce_compile, is_terminal
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["usdc", "usda", "usd"]),
-    default="usdc",
-    show_default=True,
-    help="Output format.",
+    type=click.Choice(["usdc", "usda", "usd", "npz", "csv"]),
+    default=None,
+    help="Output format (default: usdc; npz for a robot target, whose outputs are joint trajectories: npz or csv).",
 )
 @click.option(
     "--scheduler",
@@ -59,7 +58,9 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
     exists is refused before any work unless --skip-existing (keep it) or --force (replace it).
     """
     from retarget.batching import batch
+    from retarget.io.mjcf import is_robot
 
+    fmt = fmt or ("npz" if is_robot(target) else "usdc")
     if not quiet:
         announce_compile()
     bar = None

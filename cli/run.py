@@ -17,7 +17,8 @@ from cli._common import FRAMES, INPUT, announce_compile, progress_printer, summa
     "--out",
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
-    help="Output USD (.usda, .usdc, .usd or .usdz): the target asset with the retargeted animation.",
+    help="Output USD (.usda, .usdc, .usd or .usdz): the target asset with the retargeted animation; for a robot "
+    "target (.xml MJCF, .urdf), its joint trajectory (.npz or .csv, MuJoCo qpos per frame).",
 )
 @click.option(
     "-c",
@@ -55,7 +56,8 @@ def command(
     source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, reference_frame,
     allow_partial, force, axes, quiet,
 ) -> None:  # fmt: skip
-    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT.
+    """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD, or a robot: MJCF or URDF) and
+    write OUT.
 
     OUT, --rrd and --report are written together or not at all; an existing one is refused unless --force."""
     from retarget.pipeline import retarget_files
@@ -72,4 +74,9 @@ def command(
         click.echo(f"reference pose: source {ref['source']}, target {ref['target']}")
         for line in summary_lines(result.report):
             click.echo(line)
+        robot = result.report.get("robot")
+        if robot is not None:
+            click.echo(f"robot           qpos of {robot['nq']}, fastest joint {robot['fastest_joint']} at "
+                       f"{robot['max_joint_speed_rad_s']:.1f} rad/s, {robot['self_collision_frames']} "
+                       f"self-collision frames")  # fmt: skip
         click.echo(f"wrote {out}" + "".join(f", {p}" for p in (rrd, report) if p is not None))

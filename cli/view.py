@@ -16,8 +16,9 @@ from cli._common import INPUT
 @click.option("--axes", is_flag=True, help="Draw every joint's local x, y, z axes.")
 @click.option("--force", is_flag=True, help="Overwrite the --rrd file if it exists.")
 def command(files: tuple[Path, ...], rrd: Path | None, axes: bool, force: bool) -> None:
-    """Show the skeletal animations in FILES (USD or BVH) side by side in rerun, with their own skinned meshes
-    or a capsule preview; without --rrd, the rerun viewer opens (analytics off, bound to 127.0.0.1)."""
+    """Show the skeletal animations in FILES (USD or BVH; a robot model, MJCF or URDF, in its reference pose)
+    side by side in rerun, with their own skinned meshes or a capsule preview; without --rrd, the rerun viewer
+    opens (analytics off, bound to 127.0.0.1)."""
     from retarget.outputs import OutputSet
     from retarget.viz.rerun_log import record_files
 

@@ -187,13 +187,16 @@ def retarget_clip(source: str, output: str, target: str, config: str | None, for
     started = time.perf_counter()
     try:
         from retarget.io import load
+        from retarget.io.mjcf import is_robot
+        from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
         from retarget.io.usd import USD_EXTENSIONS, write_retargeted
         from retarget.outputs import OutputSet
         from retarget.pipeline import Retargeter
 
         inputs = (source, target) + ((config,) if config else ())
         with OutputSet(inputs, force=force) as outputs:
-            outputs.add(output, USD_EXTENSIONS)
+            robot = is_robot(target)
+            outputs.add(output, TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS)
             state = _setup(target, config)
             asset = load(source)
             if asset.animation is None:
@@ -209,7 +212,10 @@ def retarget_clip(source: str, output: str, target: str, config: str | None, for
                     cfg = auto_config(skel, state["target"])
                 retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
             result = retargeter.run(asset.animation)
-            write_retargeted(outputs.staged(output), target, result.animation, inputs=inputs)
+            if robot:
+                write_result_trajectory(outputs.staged(output), result, target)
+            else:
+                write_retargeted(outputs.staged(output), target, result.animation, inputs=inputs)
         rep = result.report
         return ClipResult(
             source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
@@ -264,7 +270,8 @@ def batch(
         skip_existing: leave clips whose output exists (resume an interrupted batch).
         force: overwrite outputs that exist. With neither ``skip_existing`` nor ``force``, an existing output
             is refused before any work.
-        ext: output format, ``.usdc`` (default), ``.usda`` or ``.usd``.
+        ext: output format, ``.usdc`` (default), ``.usda`` or ``.usd``; ``.npz`` or ``.csv`` (joint trajectories)
+            for a robot target (MJCF, URDF).
         progress: called after each clip.
         scheduler: address of a Dask distributed scheduler (``tcp://host:8786``) to run on instead of local
             processes (needs ``pip install retarget[dask]``).

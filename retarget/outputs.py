@@ -170,10 +170,15 @@ def staging(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary sibling; on failure nothing is left behind."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary sibling; on failure nothing is left behind."""
     out = Path(path)
     try:
         with staging(out) as tmp:
-            tmp.write_text(text, encoding="utf-8")
+            tmp.write_bytes(data)
     except OSError as exc:
         raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
     return out

@@ -86,6 +86,8 @@ class Result:
         reached_positions: ``(F, E, 3)`` world positions the effector points reached.
         ground: the ground's height in the target world, metres.
         target_meshes: the target file's skinned meshes (empty when given a :class:`Skeleton`).
+        qpos: ``(F, nq)`` a robot target's joint trajectory in MuJoCo's convention
+            (:mod:`retarget.robot_motion`), ``None`` for other targets.
     """
 
     animation: Animation
@@ -101,6 +103,7 @@ class Result:
     ground: float
     effector_names: tuple[str, ...] = field(default=())
     target_meshes: tuple = field(default=())
+    qpos: np.ndarray | None = None
 
 
 ProgressCallback = Callable[[int, int], None]
@@ -136,6 +139,8 @@ class Retargeter:
         self.source_standing = self.source_reference.standing_rest
         self.target_standing = self.target_reference.standing_rest
         """Each skeleton's rest, turned upright when it does not stand: where feet clearances are measured."""
+        self.robot = getattr(self.target_rest, "robot", None)
+        """The robot model of a robot target (:class:`retarget.io.mjcf.RobotModel`), else ``None``."""
         effs = self.config.effectors
         if not effs:
             raise ConfigError(self.config.path, "effector", "no effectors: map at least one source joint")
@@ -164,6 +169,8 @@ class Retargeter:
             tolerance=s.tolerance,
             dampening=s.dampening,
             stabilize=s.stabilize,
+            # a fixed-base robot (no free joint) cannot move its root
+            translate_root=self.robot is None or self.robot.free_root is not None,
         )
         effectors = [
             Effector(
@@ -176,7 +183,8 @@ class Retargeter:
             for j, e in zip(self.target_joints, effs, strict=True)
         ]
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
-        self.twist_joints = find_twist_joints(target, set(self.target_joints.tolist()))
+        # a robot has no skinning helpers: every body is a link whose hinge the solve and the qpos hold
+        self.twist_joints = [] if self.robot else find_twist_joints(target, set(self.target_joints.tolist()))
         self.passive = passive_pairs(source, target, pairs)
         """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives and that
         match by name (fingers): they copy the source's turn after the solve."""
@@ -196,11 +204,14 @@ class Retargeter:
         return int(np.argmin(self.target.depth[self.target_joints]))
 
     def ground_height(self) -> float:
-        """The ground's height in the target world: the config's; else the target's lowest joint in its
+        """The ground's height in the target world: the config's; for a robot, as high above the floor (MuJoCo's
+        z = 0) as its lowest joint is above the model's soles at rest; else the target's lowest joint in its
         reference pose (a ground root bone and IK helpers left out), except for a rest rooted at the hips (BVH
         style: the hips at the origin, the feet below it), whose file puts the ground at height 0."""
         if self.config.retarget.ground is not None:
             return float(self.config.retarget.ground)
+        if self.robot is not None:
+            return float(self.target_rest.rest_positions()[:, 1].min()) - self.robot.sole_height
         pos = self.target.rest_positions()
         lowest = float(pos[self.target_body, 1].min())
         hips = self.target_labels.roles.get("hips")
@@ -208,6 +219,12 @@ class Retargeter:
         if hips is not None and leg > 0 and abs(pos[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg:
             return 0.0
         return lowest
+
+    def robot_floor(self) -> float:
+        """A robot target's floor in the target world: :meth:`ground_height` less the height of its lowest
+        joint above its soles at rest (MuJoCo's z = 0 by default), metres."""
+        lowest = float(self.target_rest.rest_positions()[:, 1].min())
+        return self.ground_height() - (lowest - self.robot.sole_height)
 
     # --- goals ---------------------------------------------------------------------------------------------
     def goals(self, clip: Animation) -> Goals:
@@ -371,7 +388,8 @@ class Retargeter:
 
         start_rot = goals.initial_rotations[0]
         start_trans = tgt.rest_translations.copy()
-        start_trans[root] = self._root_start(goals, start_rot)
+        if self.settings.translate_root:
+            start_trans[root] = self._root_start(goals, start_rot)
         if progress is not None:
             progress(0, f)
         warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
@@ -391,12 +409,25 @@ class Retargeter:
             if progress is not None:
                 progress(done, f)
         resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
+        touched = None
+        if self.robot is not None:
+            from retarget.self_collision import avoid_self_collision
+
+            touched = avoid_self_collision(self, pos_skel, rot_skel, rotations, translations,
+                                           (pos_err, rot_err, passes), clip.fps)  # fmt: skip
         solve_seconds = time.perf_counter() - solve_started
-        if self.config.retarget.contacts:
+        if self.config.retarget.contacts and self.robot is None:
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = self._copy_passive(clip, rotations)
         translations, rotations = self._ground_root_motion(translations, rotations)
         rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
+        qpos = None
+        if self.robot is not None:  # a robot keeps all of its collision geoms above the floor instead
+            from retarget.robot_motion import robot_trajectory
+
+            floor = self.robot_floor() if self.config.retarget.contacts else None
+            qpos, translations, rotations = robot_trajectory(self.target_rest, translations, rotations, clip.fps,
+                                                             self.config.robot, self.config.path, floor)  # fmt: skip
         out = Animation(self.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
         from retarget.constraints.compiled import violation_deg
         from retarget.report import build_report
@@ -414,10 +445,15 @@ class Retargeter:
         moved[:, list(self.target_labels.split)] = 0.0
         report["limits"] = limits_moved(moved, tgt.names)
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
+        if qpos is not None:
+            from retarget.robot_motion import robot_figures
+
+            report["robot"] = robot_figures(tgt, qpos, clip.fps, self.config.robot)
+            report["robot"]["self_collision_frames_before_avoidance"] = touched
         world = out_world[:, self.target_joints]
         reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), self.offsets)
         return Result(out, report, goals, clip, self.alignment, pos_err, rot_err, passes, violation, reached,
-                      self.ground_height(), self.effector_names)  # fmt: skip
+                      self.ground_height(), self.effector_names, qpos=qpos)  # fmt: skip
 
     def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
         """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first
@@ -597,6 +633,9 @@ def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np
         from retarget.constraints.presets import humanoid_preset
 
         limits.update(humanoid_preset(target, labels))
+    robot = getattr(target, "robot", None)
+    if robot is not None:  # a robot's own joint ranges (retarget.io.mjcf); [constraints.*] tables still win
+        limits.update(robot.limits)
     for joint, table in config.constraints.items():
         c = (
             table
@@ -644,6 +683,10 @@ def retarget(
     clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None))
     tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
     src_ref, tgt_ref = references(clip, tgt, config, reference_frame)
+    from retarget.robot_map import is_robot_skeleton, robot_config
+
+    if config is None and is_robot_skeleton(tgt):  # a robot's bodies are labelled by retarget.robot_map
+        config = robot_config(src_ref.skeleton, tgt)
     if config is None:
         from retarget.automap import auto_map, default_config
 
@@ -682,13 +725,16 @@ def retarget_files(
     **kwargs,
 ) -> Result:
     """:func:`retarget` a file onto a target file and write ``out``: the target asset (SkelRoot, skeleton,
-    meshes, skin bindings) with the animation bound to its skeleton; and, when given, a rerun recording
+    meshes, skin bindings) with the animation bound to its skeleton, or for a robot target (MJCF, URDF) its
+    joint trajectory (``.npz`` or ``.csv``, :mod:`retarget.io.trajectory`); and, when given, a rerun recording
     ``rrd`` and the JSON ``report``.
 
     The outputs are one :class:`retarget.outputs.OutputSet` (``outputs``, to share one with other work; by
     default a new one): all are checked before any work (an existing one is refused unless ``force``), and
     they appear together or not at all; no output is ever an input.
     """
+    from retarget.io.mjcf import is_robot
+    from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
     from retarget.io.usd import USD_EXTENSIONS, write_retargeted
     from retarget.outputs import OutputSet, write_json_atomic
 
@@ -696,12 +742,17 @@ def retarget_files(
     own = outputs is None
     outs = OutputSet(inputs, force=force) if own else outputs
     outs.inputs = tuple(dict.fromkeys((*outs.inputs, *map(Path, inputs))))
+    robot = isinstance(target, str | Path) and is_robot(target)
     try:
-        for path, extensions in ((out, USD_EXTENSIONS), (rrd, (".rrd",)), (report, ())):
+        kinds = TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS
+        for path, extensions in ((out, kinds), (rrd, (".rrd",)), (report, ())):
             if own or path is None or Path(path) not in outs.paths:  # a shared set may hold them already
                 outs.add(path, extensions)
         result = retarget(source, target, config, **kwargs)
-        write_retargeted(outs.staged(out), target, result.animation, inputs=inputs)
+        if robot:
+            write_result_trajectory(outs.staged(out), result, target)
+        else:
+            write_retargeted(outs.staged(out), target, result.animation, inputs=inputs)
         if report is not None:
             write_json_atomic(outs.staged(report), result.report)
         if rrd is not None:

@@ -1,0 +1,611 @@
+"""Robots as targets: MJCF and URDF files compiled by MuJoCo, their bodies as the target skeleton.
+
+The only module that imports ``mujoco`` (lazily: without the ``robot`` extra a robot file gets one line saying
+what to install). ``mujoco.MjModel.from_xml_path`` compiles MJCF and URDF alike; this module reads the compiled
+model's body tree, joints and geoms:
+
+* every body of the robot's tree (the world body's child holding the free joint, else its largest subtree) is a
+  skeleton joint named after the body, whose frame is the body's frame in MuJoCo's world (Z up, metres);
+* a body with several rotational joints (``hip_x``, ``hip_y``, ``hip_z`` in one body) gets one skeleton joint per
+  MuJoCo joint, at the joint's anchor, named after the joint, the last one taking the body's name: each carries
+  one hinge limit, so together their limit is the product of the hinges;
+* hinge joints become :class:`~retarget.constraints.Hinge` limits with the model's ranges (unlimited: the whole
+  turn), ball joints a cone with a twist range inside the ball's range, the free joint the free root; bodies
+  without a rotational joint (and slide joints, held at their reference) are locked at rest.
+
+The skeleton's space is MuJoCo's world (Z up), so ``skeleton_to_world`` is the Z-up to Y-up change, as for a Z-up
+USD stage. :class:`RobotModel` keeps the map from skeleton joints back to the model's ``qpos``:
+:meth:`RobotModel.qpos` turns a pose of the skeleton into ``(F, nq)`` qpos in MuJoCo's own convention and
+:meth:`RobotModel.pose` turns qpos back into a pose.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from retarget.constraints.base import Constraint
+from retarget.constraints.frames import JointFrame
+from retarget.constraints.hinge import Hinge, pack_hinge
+from retarget.constraints.layout import KIND_HINGE
+from retarget.errors import InputError
+from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
+from retarget.skeleton import Skeleton, up_axis_matrix
+
+ROBOT_EXTENSIONS = (".xml", ".mjcf", ".urdf")
+INSTALL_HINT = "install the robot extra: pip install -e '.[robot]'"
+BALL_CONE_SHARE = 0.9
+"""A ball joint of range ``r`` becomes a swing cone of ``0.9 r`` and the twist that keeps the whole turn within
+``r`` (``cos(r/2) = cos(swing/2) cos(twist/2)``), so its qpos never leaves the model's range."""
+
+FREE, BALL, SLIDE, HINGE = 0, 1, 2, 3
+"""MuJoCo's ``mjtJoint`` codes."""
+_KIND_NAMES = {FREE: "free", BALL: "ball", SLIDE: "slide", HINGE: "hinge"}
+
+
+def is_robot(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a robot model file (by extension)."""
+    return Path(path).suffix.lower() in ROBOT_EXTENSIONS
+
+
+def import_mujoco(path: str | os.PathLike = ""):
+    """The ``mujoco`` module, or an :class:`InputError` naming ``path`` and the extra to install."""
+    try:
+        import mujoco
+    except ImportError:
+        raise InputError(path, f"a robot model needs MuJoCo; {INSTALL_HINT}") from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class Locked(Constraint):
+    """No rotation away from rest: a body welded to its parent (packed as a hinge of empty range)."""
+
+    def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
+        return KIND_HINGE, pack_hinge(frame.rest_rotation, frame.bone_axis, (1.0, 0.0, 0.0), 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RobotJoint:
+    """One MuJoCo joint and where it lives in the skeleton.
+
+    Attributes:
+        name: the joint's name in the model (``joint{id}`` when unnamed).
+        kind: ``"free"``, ``"ball"``, ``"slide"`` or ``"hinge"``.
+        skeleton_joint: the skeleton joint it turns (``-1`` for a slide joint or a joint outside the robot's
+            tree, a free prop, which are held at their reference).
+        qpos_address: first index of its coordinates in ``qpos``.
+        axis: ``(3,)`` unit axis in the body's frame (hinge, slide).
+        range: ``(lo, hi)`` in radians (hinge), the largest angle (ball, ``(0, r)``), or ``None`` when unlimited.
+        qpos0: ``(n,)`` its reference coordinates (a hinge's ``ref``; the free joint's starting pose).
+        body: the name of the body it belongs to.
+    """
+
+    name: str
+    kind: str
+    skeleton_joint: int
+    qpos_address: int
+    axis: tuple[float, float, float]
+    range: tuple[float, float] | None
+    qpos0: tuple[float, ...]
+    body: str
+
+    @property
+    def width(self) -> int:
+        """How many ``qpos`` entries it has."""
+        return {"free": 7, "ball": 4}.get(self.kind, 1)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """What the library keeps of a compiled model beside its skeleton.
+
+    Attributes:
+        path: the model file.
+        nq: length of the model's ``qpos``.
+        qpos0: ``(nq,)`` the model's reference configuration.
+        joints: every MuJoCo joint, in the model's order (the order of ``qpos``).
+        body_ids: ``(J,)`` the MuJoCo body id each skeleton joint stands for, ``-1`` for the inner joints of a
+            body with several rotational joints.
+        body_offsets: ``(J, 3)`` where the body's origin is in the skeleton joint's frame (minus the joint's
+            anchor), metres; zero for joints at their body's origin.
+        limits: skeleton joint index -> its constraint.
+        sole_height: MuJoCo's world z of the robot's lowest collision-geom point at ``qpos0``, metres
+            (:func:`rest_sole_height`): where its soles are when it stands in its reference pose.
+        collision_points: ``(P, 3)`` the corners of every collision geom's bounding box, each in the frame of
+            ``collision_joints`` ``(P,)``, its body's skeleton joint, metres: what must stay above the floor.
+    """
+
+    path: str
+    nq: int
+    qpos0: np.ndarray
+    joints: tuple[RobotJoint, ...]
+    body_ids: np.ndarray
+    body_offsets: np.ndarray
+    limits: dict[int, Constraint] = field(default_factory=dict)
+    sole_height: float = 0.0
+    collision_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    collision_joints: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def lowest_points(self, world: np.ndarray) -> np.ndarray:
+        """``(F,)`` the height of the lowest collision point per frame, from joint transforms ``world``
+        ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
+        if not len(self.collision_points):
+            return np.full(len(world), np.inf)
+        rows = world[:, :, 1, :][:, self.collision_joints]  # (F, P, 4): the height row of each point's joint
+        return (rows[..., 3] + np.einsum("fpj,pj->fp", rows[..., :3], self.collision_points)).min(axis=1)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def qpos_names(self) -> tuple[str, ...]:
+        """A name for every qpos entry: ``root_x .. root_qz`` for the free joint, ``name_qw..`` for a ball."""
+        out: list[str] = []
+        for j in self.joints:
+            if j.kind == "free":
+                out += [f"{j.name}_{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+            elif j.kind == "ball":
+                out += [f"{j.name}_{c}" for c in ("qw", "qx", "qy", "qz")]
+            else:
+                out.append(j.name)
+        return tuple(out)
+
+    @property
+    def free_root(self) -> RobotJoint | None:
+        """The free joint of the robot's root, or ``None`` for a robot bolted to the world."""
+        return next((j for j in self.joints if j.kind == "free" and j.skeleton_joint >= 0), None)
+
+    def _driven(self) -> list[tuple[RobotJoint, int, int]]:
+        """``(joint, qpos address, skeleton joint)`` of every joint that turns a skeleton joint."""
+        return [(j, j.qpos_address, j.skeleton_joint) for j in self.joints if j.skeleton_joint >= 0]
+
+    def hinge_columns(self) -> tuple[np.ndarray, list[RobotJoint]]:
+        """The qpos columns of the hinge joints and the joints themselves, in model order."""
+        hinges = [j for j in self.joints if j.kind == "hinge" and j.skeleton_joint >= 0]
+        return np.array([j.qpos_address for j in hinges], dtype=np.int64), hinges
+
+    def qpos(self, skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """``(F, nq)`` MuJoCo qpos from a skeleton pose.
+
+        Args:
+            skeleton: the robot's skeleton (whose rest rotations the angles are measured from).
+            translations: ``(F, J, 3)`` local translations, metres (only the root's is read).
+            rotations: ``(F, J, 4)`` local rotations, xyzw.
+
+        Returns:
+            Root position (metres, MuJoCo's world) and quaternion (w-x-y-z), hinge angles in radians (the hinge's
+            reference plus the turn about its axis from rest, within its range), ball quaternions (w-x-y-z), in
+            the model's joint order. Hinge angles without limits are unwrapped over frames.
+        """
+        rotations = np.asarray(rotations, dtype=np.float64)
+        f = rotations.shape[0]
+        out = np.broadcast_to(self.qpos0, (f, self.nq)).copy()
+        rest = skeleton.rest_rotations
+        for j, a, s in self._driven():
+            if j.kind == "free":
+                out[:, a : a + 3] = translations[:, s]
+                out[:, a + 3 : a + 7] = _wxyz(rotations[:, s])
+            elif j.kind == "ball":
+                out[:, a : a + 4] = _wxyz(quat_multiply(quat_conjugate(rest[s]), rotations[:, s]))
+            elif j.kind == "hinge":
+                r = quat_multiply(quat_conjugate(rest[s]), rotations[:, s])
+                angle = 2.0 * np.arctan2(r[:, :3] @ np.asarray(j.axis), r[:, 3])
+                angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
+                q = j.qpos0[0] + angle
+                out[:, a] = np.unwrap(q) if j.range is None else np.clip(q, *j.range)
+        return out
+
+    def pose(self, skeleton: Skeleton, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The skeleton pose ``(translations (F, J, 3), rotations (F, J, 4) xyzw)`` that ``qpos`` ``(F, nq)``
+        gives: the inverse of :meth:`qpos` (exact for a qpos within the ranges)."""
+        qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+        f = qpos.shape[0]
+        trans = np.broadcast_to(skeleton.rest_translations, (f, skeleton.num_joints, 3)).copy()
+        rots = np.broadcast_to(skeleton.rest_rotations, (f, skeleton.num_joints, 4)).copy()
+        rest = skeleton.rest_rotations
+        for j, a, s in self._driven():
+            if j.kind == "free":
+                trans[:, s] = qpos[:, a : a + 3]
+                rots[:, s] = _xyzw(qpos[:, a + 3 : a + 7])
+            elif j.kind == "ball":
+                rots[:, s] = quat_multiply(rest[s], _xyzw(qpos[:, a : a + 4]))
+            elif j.kind == "hinge":
+                rots[:, s] = quat_multiply(rest[s], quat_from_axis_angle(np.asarray(j.axis), qpos[:, a] - j.qpos0[0]))
+        rots /= np.linalg.norm(rots, axis=-1, keepdims=True)
+        return trans, rots
+
+    def body_positions(self, skeleton: Skeleton, world: np.ndarray) -> np.ndarray:
+        """``(F, B, 3)`` positions of the bodies (``body_ids >= 0``, in skeleton order) in MuJoCo's world, from
+        skeleton-space joint transforms ``world`` ``(F, J, 4, 4)``."""
+        keep = self.body_ids >= 0
+        m = world[:, keep]
+        return m[..., :3, 3] + np.einsum("fbij,bj->fbi", m[..., :3, :3], self.body_offsets[keep])
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSkeleton(Skeleton):
+    """A :class:`Skeleton` made from a robot model; ``robot`` maps it back to the model's qpos."""
+
+    robot: RobotModel | None = None
+
+
+def _wxyz(q: np.ndarray) -> np.ndarray:
+    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def _xyzw(q: np.ndarray) -> np.ndarray:
+    q = np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def compile_model(path: str | os.PathLike):
+    """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputError` with MuJoCo's
+    reason on one line. The last few models are kept (compiling G1 takes a fifth of a second); the file's
+    modification time is part of the key, so an edited model is compiled again."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, "no such file")
+    if p.is_dir():
+        raise InputError(p, "is a folder, not a robot model")
+    try:
+        return _compiled(str(p.resolve()), p.stat().st_mtime_ns)
+    except InputError as exc:  # named as the user gave it
+        raise InputError(p, exc.reason) from None
+
+
+@lru_cache(maxsize=4)
+def _compiled(path: str, mtime_ns: int):
+    mujoco = import_mujoco(path)
+    try:
+        return mujoco.MjModel.from_xml_path(path)
+    except (ValueError, mujoco.FatalError) as exc:
+        reason = " ".join(str(exc).split())
+        raise InputError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
+
+
+def names(model, kind: str) -> list[str]:
+    """The names of every body, joint or geom (``kind``: ``"body"``, ``"joint"``, ``"geom"``) of ``model``,
+    ``{kind}{id}`` for the unnamed ones, with ``/`` (a path separator here) made ``_``."""
+    import mujoco
+
+    obj = {"body": mujoco.mjtObj.mjOBJ_BODY, "joint": mujoco.mjtObj.mjOBJ_JOINT, "geom": mujoco.mjtObj.mjOBJ_GEOM}
+    count = {"body": model.nbody, "joint": model.njnt, "geom": model.ngeom}[kind]
+    return [(mujoco.mj_id2name(model, obj[kind], i) or f"{kind}{i}").replace("/", "_") for i in range(count)]
+
+
+def robot_root(model) -> int:
+    """The body id of the robot's root: of the world's children with a free joint (else of all of them), the one
+    with the most bodies below it (a robot beside free props, or bolted to the world)."""
+    kids = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
+    if not kids:
+        raise ValueError("the model has no bodies besides the world")
+    free = [b for b in kids if any(model.jnt_type[model.body_jntadr[b] + k] == FREE
+                                   for k in range(model.body_jntnum[b]))]  # fmt: skip
+    size = {b: 0 for b in kids}
+    for b in range(1, model.nbody):
+        top = b
+        while model.body_parentid[top] != 0:
+            top = int(model.body_parentid[top])
+        size[top] += 1
+    return max(free or kids, key=lambda b: size[b])
+
+
+def read_robot(path: str | os.PathLike) -> RobotSkeleton:
+    """The robot in an MJCF or URDF file as a target skeleton (see the module docstring)."""
+    model = compile_model(path)
+    try:
+        return skeleton_from_model(model, str(path))
+    except ValueError as exc:
+        raise InputError(path, str(exc)) from None
+
+
+def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
+    """A :class:`RobotSkeleton` from a compiled ``mujoco.MjModel`` (``path`` is kept for messages)."""
+    body_names, joint_names = names(model, "body"), names(model, "joint")
+    root = robot_root(model)
+    in_tree = np.zeros(model.nbody, dtype=bool)
+    in_tree[root] = True
+    for b in range(root + 1, model.nbody):  # MuJoCo numbers bodies parents first
+        in_tree[b] = in_tree[model.body_parentid[b]]
+    used_names = set(body_names)
+    paths: list[str] = []
+    parents: list[int] = []
+    trans: list[np.ndarray] = []
+    rots: list[np.ndarray] = []
+    body_ids: list[int] = []
+    offsets: list[np.ndarray] = []
+    joints: list[RobotJoint] = []
+    limits: dict[int, Constraint] = {}
+    pending: list[tuple[int, int]] = []  # (skeleton joint, mujoco joint) of hinge and ball joints
+    last_of_body: dict[int, int] = {}
+    anchor_of_body: dict[int, np.ndarray] = {}
+
+    def add(name: str, parent: int, t: np.ndarray, r: np.ndarray, body: int, offset: np.ndarray) -> int:
+        paths.append(name if parent < 0 else f"{paths[parent]}/{name}")
+        parents.append(parent)
+        trans.append(np.asarray(t, dtype=np.float64))
+        rots.append(np.asarray(r, dtype=np.float64))
+        body_ids.append(body)
+        offsets.append(np.asarray(offset, dtype=np.float64))
+        return len(paths) - 1
+
+    for b in np.flatnonzero(in_tree):
+        b = int(b)
+        jids = [int(model.body_jntadr[b]) + k for k in range(int(model.body_jntnum[b]))]
+        kinds = [int(model.jnt_type[j]) for j in jids]
+        if FREE in kinds and b != root:
+            raise ValueError(f"body {body_names[b]!r} has a free joint but is not the robot's root")
+        turning = [j for j, k in zip(jids, kinds, strict=True) if k in (HINGE, BALL)]
+        parent_b = int(model.body_parentid[b])
+        pos = np.array(model.body_pos[b], dtype=np.float64)
+        quat = _xyzw(np.array(model.body_quat[b], dtype=np.float64))
+        if b == root:
+            parent, prev_anchor = -1, np.zeros(3)
+        else:
+            parent, prev_anchor = last_of_body[parent_b], anchor_of_body[parent_b]
+        anchors = [np.array(model.jnt_pos[j], dtype=np.float64) for j in turning] or [np.zeros(3)]
+        # the first skeleton joint of the body sits at its first anchor: T(pos - a_parent) R(quat) T(a_1)
+        t = pos - prev_anchor + quat_rotate(quat, anchors[0])
+        if b == root and FREE in kinds:
+            t, anchors = pos, [np.zeros(3)]
+        r = quat
+        for k in range(max(len(turning), 1)):
+            last = k == max(len(turning), 1) - 1
+            if last:
+                name = body_names[b]
+            else:
+                name = joint_names[turning[k]]
+                name = name if name not in used_names else f"{body_names[b]}.{name}"
+                used_names.add(name)
+            s = add(name, parent, t, r, b if last else -1, -anchors[k] if last else np.zeros(3))
+            if turning:
+                pending.append((s, turning[k]))
+            parent = s
+            if not last:
+                t, r = anchors[k + 1] - anchors[k], np.array([0.0, 0.0, 0.0, 1.0])
+        last_of_body[b] = parent
+        anchor_of_body[b] = anchors[-1]
+        if not turning and FREE not in kinds:
+            limits[parent] = Locked()
+        for j, k in zip(jids, kinds, strict=True):
+            if k == FREE:
+                joints.append(_joint(model, j, joint_names[j], "free", parent, body_names[b]))
+            elif k == SLIDE:
+                joints.append(_joint(model, j, joint_names[j], "slide", -1, body_names[b]))
+    for s, j in pending:
+        kind = _KIND_NAMES[int(model.jnt_type[j])]
+        joints.append(_joint(model, j, joint_names[j], kind, s, body_names[int(model.jnt_bodyid[j])]))
+    for j in range(model.njnt):  # joints of bodies outside the robot's tree: held at their reference
+        body = int(model.jnt_bodyid[j])
+        if not in_tree[body]:
+            joints.append(_joint(model, j, joint_names[j], _KIND_NAMES[int(model.jnt_type[j])], -1, body_names[body]))
+    joints.sort(key=lambda jt: jt.qpos_address)
+    skeleton = Skeleton(tuple(paths), np.array(parents), np.array(trans), np.array(rots), up_axis_matrix("Z"),
+                        meters_per_unit=1.0, up_axis="Z")  # fmt: skip
+    limits.update(_limits(skeleton, joints))
+    points, point_joints = _collision_points(model, np.array(body_ids), np.array(offsets))
+    robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
+                       np.array(body_ids), np.array(offsets), limits, rest_sole_height(model), points,
+                       point_joints)  # fmt: skip
+    return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
+                         skeleton.skeleton_to_world, meters_per_unit=1.0, up_axis="Z", robot=robot)  # fmt: skip
+
+
+def _joint(model, j: int, name: str, kind: str, skeleton_joint: int, body: str) -> RobotJoint:
+    a = int(model.jnt_qposadr[j])
+    width = {"free": 7, "ball": 4}.get(kind, 1)
+    limited = bool(model.jnt_limited[j]) and kind in ("hinge", "ball", "slide")
+    rng = (float(model.jnt_range[j, 0]), float(model.jnt_range[j, 1])) if limited else None
+    axis = np.array(model.jnt_axis[j], dtype=np.float64)
+    axis = axis / max(np.linalg.norm(axis), 1e-12)
+    return RobotJoint(name, kind, skeleton_joint, a, tuple(float(v) for v in axis), rng,
+                      tuple(float(v) for v in model.qpos0[a : a + width]), body)  # fmt: skip
+
+
+def _limits(skeleton: Skeleton, joints: list[RobotJoint]) -> dict[int, Constraint]:
+    """The constraint of every skeleton joint a hinge or ball joint turns (axes to the world at rest)."""
+    from retarget.constraints.frames import joint_frames
+    from retarget.constraints.kusudama import Cone, Kusudama
+
+    frames = joint_frames(skeleton)
+    out: dict[int, Constraint] = {}
+    for j in joints:
+        s = j.skeleton_joint
+        if j.kind == "hinge":
+            world_axis = quat_rotate(frames[s].world_rotation, np.asarray(j.axis))
+            lo, hi = (-np.pi, np.pi) if j.range is None else (j.range[0] - j.qpos0[0], j.range[1] - j.qpos0[0])
+            lo, hi = np.degrees(max(lo, -np.pi)), np.degrees(min(hi, np.pi))
+            out[s] = Hinge(tuple(world_axis), lo, hi) if hi > lo else Locked()
+        elif j.kind == "ball" and j.range is not None and 0.0 < j.range[1] < np.pi:
+            r = j.range[1]
+            swing = BALL_CONE_SHARE * r
+            twist = 2.0 * np.arccos(min(1.0, np.cos(r / 2) / np.cos(swing / 2)))
+            cone = Cone(tuple(frames[s].bone_direction), float(np.degrees(swing)))
+            out[s] = Kusudama((cone,), (-float(np.degrees(twist)), float(np.degrees(twist))))
+    return out
+
+
+def describe_robot(path: str | os.PathLike) -> dict:
+    """What ``retarget inspect`` shows for a robot: bodies (with parents), joints (kind, axis, range, qpos
+    address) and the skeleton it becomes."""
+    skel = read_robot(path)
+    model = compile_model(path)
+    body_names = names(model, "body")
+    robot = skel.robot
+    return {
+        "file": str(path),
+        "format": "urdf" if Path(path).suffix.lower() == ".urdf" else "mjcf",
+        "up_axis": "Z",
+        "meters_per_unit": 1.0,
+        "nq": robot.nq,
+        "bodies": [
+            {"name": body_names[b], "parent": body_names[int(model.body_parentid[b])] if b else None}
+            for b in range(model.nbody)
+        ],  # fmt: skip
+        "joints": [
+            {
+                "name": j.name,
+                "kind": j.kind,
+                "body": j.body,
+                "qpos": j.qpos_address,
+                "axis": list(j.axis),
+                "range_rad": list(j.range) if j.range is not None else None,
+            }
+            for j in robot.joints
+        ],  # fmt: skip
+        "skeleton": {
+            "joints": skel.num_joints,
+            "height_m": round(skel.height(), 4),
+            "hierarchy": [{"name": n, "parent": int(p)} for n, p in zip(skel.names, skel.parents, strict=True)],
+        },
+    }
+
+
+def _collision_geoms(model) -> np.ndarray:
+    """Ids of the geoms that take part in collisions, on the robot's bodies (not the world's floor)."""
+    collide = (np.asarray(model.geom_contype) != 0) | (np.asarray(model.geom_conaffinity) != 0)
+    return np.flatnonzero(collide & (np.asarray(model.geom_bodyid) != 0))
+
+
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+
+
+def _collision_points(model, body_ids: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding-box corners of every collision geom in its body's skeleton joint frame, and that joint."""
+    joint_of_body = {int(b): j for j, b in enumerate(body_ids) if b >= 0}
+    points, joints = [], []
+    for g in _collision_geoms(model):
+        j = joint_of_body.get(int(model.geom_bodyid[g]))
+        if j is None:
+            continue
+        aabb = np.asarray(model.geom_aabb[g], dtype=np.float64)
+        local = aabb[:3] + _CORNERS * aabb[3:]
+        in_body = np.asarray(model.geom_pos[g]) + quat_rotate(_xyzw(np.asarray(model.geom_quat[g])), local)
+        points.append(in_body + offsets[j])
+        joints.append(np.full(8, j))
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return np.concatenate(points), np.concatenate(joints)
+
+
+def rest_sole_height(model) -> float:
+    """Height (MuJoCo's world z, metres) of the robot's lowest collision-geom point at ``qpos0``: the lowest corner
+    of each geom's bounding box (exact for spheres, boxes and capsules standing upright, a little low for meshes).
+    """
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    geoms = _collision_geoms(model)
+    if not len(geoms):
+        return 0.0
+    aabb = np.asarray(model.geom_aabb)[geoms]  # (G, 6): centre and half sizes in the geom's frame
+    local = aabb[:, None, :3] + _CORNERS[None] * aabb[:, None, 3:]
+    mats = np.asarray(data.geom_xmat)[geoms].reshape(-1, 3, 3)
+    world = np.asarray(data.geom_xpos)[geoms, None] + np.einsum("gij,gkj->gki", mats, local)
+    return float(world[..., 2].min())
+
+
+def self_contacts(model, qpos: np.ndarray):
+    """For each frame of ``qpos`` ``(F, nq)``, the contacts MuJoCo's collision detection finds between collision
+    geoms of two robot bodies that are not parent and child (contacts with the world are left out): a list per
+    frame of ``(body1, body2, normal, distance)``, the normal ``(3,)`` pointing from body1 to body2 in MuJoCo's
+    world and the distance in metres (negative: penetration)."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    parent = np.asarray(model.body_parentid)
+    body = np.asarray(model.geom_bodyid)
+    out = []
+    for q in np.asarray(qpos, dtype=np.float64):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        if not data.ncon:
+            out.append([])
+            continue
+        con = data.contact
+        a, b = body[con.geom1], body[con.geom2]
+        keep = np.flatnonzero((a != 0) & (b != 0) & (a != b) & (parent[a] != b) & (parent[b] != a))
+        normals, dists = con.frame[keep, :3], con.dist[keep]
+        out.append([(int(a[k]), int(b[k]), normals[i].copy(), float(dists[i])) for i, k in enumerate(keep)])
+    return out
+
+
+def self_collisions(model, qpos: np.ndarray) -> np.ndarray:
+    """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` with a contact of :func:`self_contacts`."""
+    return np.array([bool(c) for c in self_contacts(model, qpos)], dtype=bool)
+
+
+def _primitive(kind: int, size: np.ndarray):
+    """``(vertices, faces)`` of a MuJoCo primitive geom in its own frame, or ``None`` (planes, height fields)."""
+    import logging
+
+    import trimesh
+
+    logging.getLogger("trimesh").setLevel(logging.ERROR)
+    if kind == 2:  # sphere
+        m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+    elif kind == 4:  # ellipsoid
+        m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        m.apply_scale(size[:3])
+    elif kind == 3:  # capsule: radius, half-length along z
+        m = trimesh.creation.capsule(height=2 * size[1], radius=size[0], count=[8, 12])
+    elif kind == 5:  # cylinder
+        m = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=16)
+    elif kind == 6:  # box: half extents
+        m = trimesh.creation.box(extents=2 * size[:3])
+    else:
+        return None
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+
+
+def robot_meshes(model, skeleton: Skeleton) -> tuple:
+    """The robot's visual geoms as one rigid :class:`~retarget.mesh.SkinnedMesh` bound to the skeleton: every
+    vertex follows its body's skeleton joint with weight 1, at its place with the robot in ``qpos0`` (skeleton
+    space, metres). Visual geoms are those that never collide (``contype = conaffinity = 0``), or every geom
+    when there are none; meshes come from the compiled model, primitives are made with trimesh."""
+    import mujoco
+
+    from retarget.mesh import SkinnedMesh
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    robot = skeleton.robot
+    joint_of_body = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
+    visual = (np.asarray(model.geom_contype) == 0) & (np.asarray(model.geom_conaffinity) == 0)
+    geoms = np.flatnonzero(visual) if visual.any() else np.arange(model.ngeom)
+    points, faces, joints = [], [], []
+    count = 0
+    for g in geoms:
+        body = int(model.geom_bodyid[g])
+        if body not in joint_of_body:
+            continue
+        kind = int(model.geom_type[g])
+        if kind == 7:  # mesh
+            mesh = int(model.geom_dataid[g])
+            v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+            f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+            verts = np.asarray(model.mesh_vert[v0 : v0 + nv], dtype=np.float64)
+            tris = np.asarray(model.mesh_face[f0 : f0 + nf], dtype=np.int64)
+        else:
+            made = _primitive(kind, np.asarray(model.geom_size[g], dtype=np.float64))
+            if made is None:
+                continue
+            verts, tris = made
+        world = data.geom_xpos[g] + verts @ np.asarray(data.geom_xmat[g]).reshape(3, 3).T
+        points.append(world)
+        faces.append(tris + count)
+        joints.append(np.full(len(verts), joint_of_body[body]))
+        count += len(verts)
+    if not points:
+        return ()
+    tri = np.concatenate(faces)
+    return (SkinnedMesh("robot", np.concatenate(points), np.full(len(tri), 3), tri.reshape(-1),
+                        np.concatenate(joints), np.ones(count)),)  # fmt: skip
