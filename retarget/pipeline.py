@@ -458,12 +458,14 @@ class Retargeter:
     def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
         """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first
         time, a cache load after) is not counted as solving time. Returns the seconds it took."""
-        started = time.perf_counter()
-        self.solver.solve_sequence(goal_positions[None], goal_rotations[None], rotations, translations)
-        self.solver.solve(rotations, translations, goal_positions, goal_rotations, iterations=1)
         from retarget.constraints.compiled import violation_deg
+        from retarget.solver.precompile import shared_first_compile
 
-        violation_deg(self.constraint_kinds, self.constraint_params, rotations[None])
+        started = time.perf_counter()
+        with shared_first_compile(self.solver):  # a first compile on two cores
+            self.solver.solve_sequence(goal_positions[None], goal_rotations[None], rotations, translations)
+            self.solver.solve(rotations, translations, goal_positions, goal_rotations, iterations=1)
+            violation_deg(self.constraint_kinds, self.constraint_params, rotations[None])
         return time.perf_counter() - started
 
     def resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
@@ -708,6 +710,9 @@ def references(clip: Animation, target: Skeleton, config: Config | None, frame: 
     target (rest only)."""
     src_choice = frame if frame is not None else (config.source.reference if config else "auto")
     tgt_choice = _rest_choice(config.target) if config else "auto"
+    if getattr(target, "robot", None) is not None:
+        # a robot's pose is its joint vector: the model's rest (qpos 0) is the pose its trajectory is relative to
+        tgt_choice = "rest"
     return reference_pose(clip.skeleton, clip, src_choice), reference_pose(target, None, tgt_choice)
 
 

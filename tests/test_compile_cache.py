@@ -43,3 +43,37 @@ def test_a_warm_process_has_nothing_to_say(tmp_path):
         assert result.exit_code == 0, result.output
     assert solver_is_cached() is True and compile_notice() is None
     assert "compiling" not in result.output
+
+
+def _processes_with_cache(cache_dir) -> list[int]:
+    """PIDs of live processes whose environment names ``cache_dir`` as their numba cache."""
+    found, key = [], f"NUMBA_CACHE_DIR={cache_dir}".encode()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/environ", "rb") as f:
+                    if key in f.read().split(b"\0"):
+                        found.append(int(entry))
+            except OSError:
+                pass
+    return found
+
+
+def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_path):
+    """The helper compiles the solve's leaves into the cache for the argument types the solve uses (so the solve
+    loads them instead of compiling them again), and no process is left when the run ends."""
+    cache = tmp_path / "numba-cache"
+    script = (
+        "import sys\n"
+        "from retarget.pipeline import retarget\n"
+        "from retarget.solver import kernels, qcp\n"
+        f"retarget({str(SOURCE)!r}, {str(ROBOT)!r}, frames=(0, 3))\n"
+        "for f in (kernels._final_errors, kernels._unchart, qcp.rotation_from_entries):\n"
+        "    print(f.__name__, sum(f.stats.cache_hits.values()))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], env=_env(cache), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert _processes_with_cache(cache) == []
+    hits = dict(line.split() for line in out.stdout.splitlines())
+    # each is loaded from the helper's compile, unless the helper had not written it yet (then the run compiled it)
+    assert sum(int(v) for v in hits.values()) >= 1, out.stdout

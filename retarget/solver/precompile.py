@@ -1,0 +1,110 @@
+"""The solver's first compile shared between two processes, so that two cores do it in about half the time.
+
+numba compiles one function at a time in a process, and when a kernel calls another it first looks in its
+on-disk cache. :func:`shared_first_compile` therefore starts a second Python process (``python -m
+retarget.solver.precompile``) that compiles one half of the kernels into the cache (:data:`HELPER_SHARE`) while
+this process compiles the other half (:data:`MAIN_SHARE`); then the solve compiles what calls them and finds the
+helper's half in the cache. Each kernel is compiled for the exact argument types the solve passes it (built
+from a real :class:`~retarget.solver.dmik.DmikSolver`'s model), and nothing is run. Nothing depends on the
+helper: if it is slow, fails or is missing, this process compiles what it lacks itself. The helper is ended
+when the context exits, whatever happens, so no process is left running.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+
+import numpy as np
+
+HELPER_SHARE = ("rotation_from_entries", "anderson_mix", "_prepare_goals", "_forward", "_place_effectors",
+                "_effector_errors", "_chart", "_unchart", "_final_errors")  # fmt: skip
+"""Kernels the helper process compiles: leaves of the solve that do not reach the constraint kernels (which this
+process compiles anyway), in the order the solve needs them."""
+MAIN_SHARE = ("_rectify_pose", "_pass")
+"""Kernels this process compiles before the solve (the constraint dispatch under them is the largest part)."""
+
+
+def _signatures(solver) -> dict[str, tuple]:
+    """Each kernel's argument types, as :func:`retarget.solver.kernels.solve_frame` passes them for ``solver``."""
+    from numba import typeof
+
+    f64_1, f64_2 = typeof(np.empty(1)), typeof(np.empty((1, 1)))
+    ok = typeof(np.empty((1, 2), dtype=np.bool_))
+    names = ("parents", "order", "start", "list_eff", "list_factor", "eff_joint", "eff_offset", "eff_wpos", "eff_wori",
+             "kinds", "params")  # fmt: skip
+    t = {name: typeof(value) for name, value in zip(names, solver._model(), strict=True)}
+    cfg_t = typeof(solver._config())
+    return {
+        "rotation_from_entries": (typeof((0.0,) * 9), typeof(0.0)),
+        "anderson_mix": (f64_1, f64_1, f64_1, f64_1, f64_2, f64_2, typeof(np.int64(-1)), f64_2, f64_1, f64_1),
+        "_prepare_goals": (t["eff_wpos"], t["eff_wori"], f64_2, f64_2, ok, f64_2),
+        "_forward": (t["parents"], f64_2, f64_2, f64_2),
+        "_place_effectors": (t["eff_joint"], t["eff_offset"], f64_2, f64_2, f64_2),
+        "_effector_errors": (f64_2, f64_2, typeof(0.0), f64_1),
+        "_chart": (t["order"], t["parents"], f64_2, f64_2, f64_2, f64_1),
+        "_unchart": (t["order"], t["parents"], f64_2, f64_1, f64_2, f64_2),
+        "_final_errors": (t["eff_joint"], t["eff_wori"], f64_2, ok, f64_2, f64_2, f64_2, f64_1, f64_1),
+        "_rectify_pose": (t["kinds"], t["params"], f64_2),
+        "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["kinds"], t["params"],
+                  cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2),
+    }  # fmt: skip
+
+
+def _kernel(name: str):
+    from retarget.constraints import compiled
+    from retarget.solver import anderson, kernels, qcp
+
+    for module in (kernels, anderson, qcp, compiled):
+        if hasattr(module, name):
+            return getattr(module, name)
+    raise KeyError(name)
+
+
+def compile_share(solver, names: tuple[str, ...]) -> None:
+    """Compile the named kernels for ``solver``'s argument types (into numba's cache), without running them."""
+    signatures = _signatures(solver)
+    for name in names:
+        _kernel(name).compile(signatures[name])
+
+
+@contextlib.contextmanager
+def shared_first_compile(solver) -> Iterator[None]:
+    """Within the context, a first compile is shared with a helper process (nothing happens when the solver is
+    already in numba's cache, or when only one core is free)."""
+    from retarget.solver.compile_cache import solver_is_cached
+
+    if solver_is_cached() is not False or (os.cpu_count() or 1) < 2:
+        yield
+        return
+    helper = None
+    try:
+        with contextlib.suppress(OSError):
+            helper = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile"], stdin=subprocess.DEVNULL,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        compile_share(solver, MAIN_SHARE)
+        yield
+    finally:
+        if helper is not None:
+            helper.kill()
+            helper.wait()
+
+
+def _helper_solver():
+    """A small humanoid-free solver with every argument type of a real one (constraints, effectors)."""
+    from retarget.skeleton import Skeleton
+    from retarget.solver.dmik import DmikSolver, Effector
+
+    skeleton = Skeleton.from_offsets(["a", "b", "c"], [-1, 0, 1], np.array([[0, 1.0, 0], [0, 0.5, 0], [0, 0.5, 0]]))
+    return DmikSolver(skeleton, [Effector("c"), Effector("b", 0.5, 0.0)])
+
+
+def main() -> None:
+    compile_share(_helper_solver(), HELPER_SHARE)
+
+
+if __name__ == "__main__":
+    main()
