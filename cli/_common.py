@@ -52,6 +52,22 @@ class FrameRange(click.ParamType):
 FRAMES = FrameRange()
 
 
+def meters_per_unit_option(fn):
+    """``--meters-per-unit``: the unit of a BVH input (default: guessed from the skeleton's height)."""
+    return click.option("--meters-per-unit", type=click.FloatRange(min=0, min_open=True), default=None,
+                        help="Metres per unit of a BVH source (default: guessed from the skeleton's height, "
+                             "shown as guessed by `inspect`). USD files carry their own.")(fn)  # fmt: skip
+
+
+def layer_option(fn):
+    """``--layer [sublayer|reference]``: write only the animation as a layer over the target."""
+    return click.option("--layer", type=click.Choice(["sublayer", "reference"]), is_flag=False,
+                        flag_value="sublayer", default=None,
+                        help="Write only the animation, as a layer over TARGET (a `sublayer`, the default, "
+                             "or a `reference` to its root prim) named by its path relative to the output, "
+                             "instead of a flattened copy of the target.")(fn)  # fmt: skip
+
+
 def progress_printer(label: str):
     """A ``progress(done, total)`` callback: a bar on a terminal, nothing in a pipe."""
     if not is_terminal():

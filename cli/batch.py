@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import INPUT, is_terminal
+from cli._common import INPUT, is_terminal, layer_option, meters_per_unit_option
 
 
 @click.command("batch")
@@ -51,7 +51,10 @@ from cli._common import INPUT, is_terminal
     help="Run on a Dask distributed cluster (tcp://host:8786) instead of local processes.",
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no table.")
-def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt, scheduler, quiet) -> None:
+@layer_option
+@meters_per_unit_option
+def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt, scheduler, quiet, layer,
+            meters_per_unit) -> None:  # fmt: skip
     """Retarget every clip in SOURCES (files, folders, globs of USD and BVH) onto TARGET.
 
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed.
@@ -70,7 +73,8 @@ def command(sources, target, config, out_dir, jobs, skip_existing, summary, fmt,
 
     try:
         result = batch(sources, target, out_dir, config, jobs=jobs, skip_existing=skip_existing, ext=f".{fmt}",
-                       progress=progress, scheduler=scheduler)  # fmt: skip
+                       progress=progress, scheduler=scheduler, layer=layer,
+                       meters_per_unit=meters_per_unit)  # fmt: skip
     finally:
         if bar is not None:
             bar.render_finish()

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import click
 
-from cli._common import INPUT, echo_json
+from cli._common import INPUT, echo_json, meters_per_unit_option
 
 
 @click.command("inspect")
 @click.argument("file", type=INPUT)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
-def command(file, as_json: bool) -> None:
+@meters_per_unit_option
+def command(file, as_json: bool, meters_per_unit: float | None) -> None:
     """Show the skeletons in FILE (USD or BVH): joints and hierarchy, frames, fps, up axis, units, meshes."""
     from retarget.io import describe
 
-    info = describe(file)
+    info = describe(file, meters_per_unit)
     if as_json:
         echo_json(info)
         return
@@ -24,7 +25,9 @@ def command(file, as_json: bool) -> None:
 
     click.echo(f"{info['file']}  [{info['format']}]")
     click.echo(f"  up axis          {info['up_axis']}{authored(info['up_axis_authored'])}")
-    click.echo(f"  metres per unit  {info['meters_per_unit']:g}{authored(info['meters_per_unit_authored'])}")
+    units = {"authored": "", "fallback": " (not authored: USD fallback)", "given": " (given)",
+             "guessed": " (guessed from the skeleton's height; set it with --meters-per-unit)"}  # fmt: skip
+    click.echo(f"  metres per unit  {info['meters_per_unit']:g}{units[info['meters_per_unit_source']]}")
     click.echo(f"  time codes/s     {info['time_codes_per_second']:g}"
                f"{authored(info['time_codes_per_second_authored'])}")  # fmt: skip
     for sk in info["skeletons"]:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import INPUT
+from cli._common import INPUT, meters_per_unit_option
 
 
 @click.command("map")
@@ -21,8 +21,9 @@ from cli._common import INPUT
 @click.option("--target-skeleton", metavar="PRIM", default=None,
               help="Skeleton prim in TARGET, when the file holds several.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
+@meters_per_unit_option
 def command(source: Path, target: Path, out: Path, source_skeleton: str | None, target_skeleton: str | None,
-            force: bool) -> None:  # fmt: skip
+            force: bool, meters_per_unit: float | None) -> None:  # fmt: skip
     """Match the joints of SOURCE (USD or BVH) to those of TARGET by name and topology, and write a starting
     config with one weighted effector per matched joint and the humanoid constraint preset. Prints what matched
     and what did not; edit the file and pass it to `retarget run -c`."""
@@ -35,7 +36,7 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
             raise click.ClickException(f"{out}: refusing to overwrite an input file")
     if out.exists() and not force:
         raise click.ClickException(f"{out}: exists (use --force to overwrite)")
-    src = load(source, source_skeleton).skeleton
+    src = load(source, source_skeleton, meters_per_unit=meters_per_unit).skeleton
     tgt = load(target, target_skeleton).skeleton
     mapping = auto_map(src, tgt)
     if not mapping.matches:

@@ -6,7 +6,15 @@ from pathlib import Path
 
 import click
 
-from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_json_atomic
+from cli._common import (
+    FRAMES,
+    INPUT,
+    layer_option,
+    meters_per_unit_option,
+    progress_printer,
+    summary_lines,
+    write_json_atomic,
+)
 
 
 @click.command("run")
@@ -39,14 +47,20 @@ from cli._common import FRAMES, INPUT, progress_printer, summary_lines, write_js
     help="Also write the quality and speed figures as JSON.",
 )
 @click.option("--frames", type=FRAMES, default=None, help="Frames to retarget, as START:STOP (Python slice).")
+@click.option("--start-at-zero", is_flag=True, help="Move the output's time codes so that its first frame is 0.")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Resample the output to this many frames per second (default: the source's).")  # fmt: skip
+@layer_option
+@meters_per_unit_option
 @click.option("--source-skeleton", default=None, help="Source Skeleton prim path, when the file has several.")
 @click.option("--target-skeleton", default=None, help="Target Skeleton prim path, when the file has several.")
 @click.option("--force", is_flag=True, help="Overwrite OUT (and the --rrd/--report files) if they exist.")
 @click.option("--axes", is_flag=True, help="Show joint axes in the --rrd recording.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
 def command(
-    source, target, out, config, rrd, report, frames, source_skeleton, target_skeleton, force, axes, quiet
-) -> None:
+    source, target, out, config, rrd, report, frames, start_at_zero, fps, layer, meters_per_unit, source_skeleton,
+    target_skeleton, force, axes, quiet,
+) -> None:  # fmt: skip
     """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD) and write OUT."""
     from retarget.pipeline import retarget_files
 
@@ -64,6 +78,7 @@ def command(
     result = retarget_files(
         source, target, out, config=config, frames=frames, progress=progress,
         source_skeleton=source_skeleton, target_skeleton=target_skeleton,
+        layer=layer, fps=fps, start_at_zero=start_at_zero, meters_per_unit=meters_per_unit,
     )  # fmt: skip
     if report is not None:
         write_json_atomic(report, result.report)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from retarget.errors import RetargetError
+from retarget.rotations import matrix_to_quat, quat_slerp, quat_to_matrix
 from retarget.skeleton import Skeleton
 
 
@@ -21,6 +22,10 @@ class Animation:
         time_codes: ``(F,)`` USD time codes of the frames.
         time_codes_per_second: how many time codes make a second.
         scales: ``(F, J, 3)`` local scales, or ``None`` for unit scale.
+        skeleton_to_world: ``(F, 4, 4)`` column-vector transform from skeleton space (metres) to the Y-up world
+            at each frame, when the prims above the skeleton (or the skeleton prim itself) are animated; ``None``
+            when it is the skeleton's fixed :attr:`Skeleton.skeleton_to_world`. :meth:`world_transforms` applies
+            it; the skeleton's rest pose stays in its fixed placement.
     """
 
     skeleton: Skeleton
@@ -29,6 +34,7 @@ class Animation:
     time_codes: np.ndarray
     time_codes_per_second: float = 24.0
     scales: np.ndarray | None = None
+    skeleton_to_world: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         j = self.skeleton.num_joints
@@ -59,6 +65,13 @@ class Animation:
         object.__setattr__(self, "time_codes_per_second", float(self.time_codes_per_second))
         if self.scales is not None:
             object.__setattr__(self, "scales", np.asarray(self.scales, dtype=np.float64).reshape(t.shape))
+        if self.skeleton_to_world is not None:
+            m = np.asarray(self.skeleton_to_world, dtype=np.float64)
+            if m.shape != (len(t), 4, 4):
+                raise RetargetError(f"skeleton_to_world must be ({len(t)}, 4, 4), got {m.shape}")
+            if not np.all(np.isfinite(m)):
+                raise RetargetError("the transforms above the skeleton hold NaN or infinite values")
+            object.__setattr__(self, "skeleton_to_world", m)
 
     @property
     def num_frames(self) -> int:
@@ -78,8 +91,12 @@ class Animation:
         return (self.time_codes - self.time_codes[0]) / self.time_codes_per_second
 
     def world_transforms(self, space: str = "world") -> np.ndarray:
-        """``(F, J, 4, 4)`` joint transforms (see :meth:`Skeleton.forward_kinematics`)."""
-        return self.skeleton.forward_kinematics(self.translations, self.rotations, space)
+        """``(F, J, 4, 4)`` joint transforms (see :meth:`Skeleton.forward_kinematics`); in ``"world"`` space
+        through the per-frame :attr:`skeleton_to_world` when there is one."""
+        if space != "world" or self.skeleton_to_world is None:
+            return self.skeleton.forward_kinematics(self.translations, self.rotations, space)
+        local = self.skeleton.forward_kinematics(self.translations, self.rotations, "skeleton")
+        return self.skeleton_to_world[:, None] @ local
 
     def world_positions(self, space: str = "world") -> np.ndarray:
         """``(F, J, 3)`` joint positions, metres."""
@@ -90,8 +107,51 @@ class Animation:
         s = slice(start, stop)
         if len(range(*s.indices(self.num_frames))) == 0:
             raise RetargetError(f"frame range {start}:{stop} is empty for a {self.num_frames}-frame clip")
-        return Animation(self.skeleton, self.translations[s], self.rotations[s], self.time_codes[s],
-                         self.time_codes_per_second, None if self.scales is None else self.scales[s])  # fmt: skip
+        return self._with(
+            self.time_codes[s],
+            self.translations[s],
+            self.rotations[s],
+            *(None if a is None else a[s] for a in (self.scales, self.skeleton_to_world)),
+        )
+
+    def _with(self, time_codes, translations, rotations, scales, to_world, time_codes_per_second=None) -> Animation:
+        return Animation(self.skeleton, translations, rotations, time_codes,
+                         time_codes_per_second or self.time_codes_per_second, scales, to_world)  # fmt: skip
+
+    def resample(self, fps: float) -> Animation:
+        """The clip at ``fps`` frames per second over the same span of seconds, as UsdSkel interpolates
+        between samples: translations and scales linearly, rotations by slerp (the shorter arc), held past the
+        ends. The result has ``time_codes_per_second = fps`` and one time code per frame, starting at the
+        first frame's time in seconds times ``fps``. A per-frame :attr:`skeleton_to_world` is interpolated as
+        a translation (linearly), a rotation (slerp) and a uniform scale (linearly); a shear or non-uniform
+        scale above the skeleton is not kept between samples."""
+        if not fps > 0:
+            raise RetargetError(f"the frame rate must be positive, got {fps}")
+        start = self.time_codes[0] / self.time_codes_per_second
+        span = (self.time_codes[-1] - self.time_codes[0]) / self.time_codes_per_second
+        new_codes = start * fps + np.arange(int(np.floor(span * fps + 1e-6)) + 1)
+        where = new_codes / fps * self.time_codes_per_second
+        k = np.clip(np.searchsorted(self.time_codes, where, side="right") - 1, 0, self.num_frames - 1)
+        k1 = np.minimum(k + 1, self.num_frames - 1)
+        gap = self.time_codes[k1] - self.time_codes[k]
+        w = np.clip(np.where(gap > 0, (where - self.time_codes[k]) / np.where(gap > 0, gap, 1.0), 0.0), 0.0, 1.0)
+
+        def lerp(a):
+            return None if a is None else a[k] + w.reshape(-1, *([1] * (a.ndim - 1))) * (a[k1] - a[k])
+
+        rots = quat_slerp(self.rotations[k], self.rotations[k1], w[:, None])
+        to_world = lerp(self.skeleton_to_world)
+        if to_world is not None:
+            m = self.skeleton_to_world[:, :3, :3]
+            size = np.cbrt(np.linalg.det(m))
+            turn = quat_slerp(*(matrix_to_quat(m[i] / size[i, None, None]) for i in (k, k1)), w)
+            to_world[:, :3, :3] = quat_to_matrix(turn) * lerp(size)[:, None, None]
+        return self._with(new_codes, lerp(self.translations), rots, lerp(self.scales), to_world, fps)
+
+    def starting_at(self, time_code: float = 0.0) -> Animation:
+        """The same frames with every time code moved so that the first is ``time_code``."""
+        return self._with(self.time_codes - self.time_codes[0] + time_code, self.translations, self.rotations,
+                          self.scales, self.skeleton_to_world)  # fmt: skip
 
     @staticmethod
     def rest(skeleton: Skeleton, num_frames: int = 1, time_codes_per_second: float = 24.0) -> Animation:

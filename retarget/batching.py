@@ -154,17 +154,21 @@ def _setup(target: str, config: str | None) -> dict:
     return _CACHE
 
 
-def retarget_clip(source: str, output: str, target: str, config: str | None) -> ClipResult:
-    """Retarget one clip file and write its output (runs in a worker). Never raises for bad input."""
+def retarget_clip(
+    source: str, output: str, target: str, config: str | None, layer: str | None = None,
+    meters_per_unit: float | None = None,
+) -> ClipResult:  # fmt: skip
+    """Retarget one clip file and write its output (runs in a worker). Never raises for bad input.
+    ``layer`` and ``meters_per_unit`` are those of :func:`batch`."""
     started = time.perf_counter()
     try:
-        from retarget.io import load
+        from retarget.io import is_bvh, load
         from retarget.io.usd import check_output, write_retargeted
         from retarget.pipeline import Retargeter
 
         state = _setup(target, config)
         check_output(Path(output), (source, target))
-        asset = load(source)
+        asset = load(source, meters_per_unit=meters_per_unit if is_bvh(source) else None)
         if asset.animation is None:
             raise InputFileError(source, "has no animation to retarget")
         skel = asset.skeleton
@@ -178,7 +182,7 @@ def retarget_clip(source: str, output: str, target: str, config: str | None) -> 
                 cfg = auto_config(skel, state["target"])
             retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
         result = retargeter.run(asset.animation)
-        write_retargeted(output, target, result.animation, inputs=(source,))
+        write_retargeted(output, target, result.animation, inputs=(source,), layer=layer)
         rep = result.report
         return ClipResult(
             source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
@@ -204,6 +208,8 @@ def batch(
     ext: str = ".usdc",
     progress: Progress | None = None,
     scheduler: str | None = None,
+    layer: str | None = None,
+    meters_per_unit: float | None = None,
 ) -> BatchResult:
     """Retarget many clips onto one target.
 
@@ -218,6 +224,9 @@ def batch(
         progress: called after each clip.
         scheduler: address of a Dask distributed scheduler (``tcp://host:8786``) to run on instead of local
             processes (needs ``pip install retarget[dask]``).
+        layer: ``"sublayer"`` or ``"reference"`` to write each output as a layer of the animation over the
+            target (see :func:`retarget.io.usd.write_retargeted`) instead of a flattened copy.
+        meters_per_unit: metres per unit of the BVH clips (default: guessed for each from its height).
     """
     started = time.perf_counter()
     clips = find_clips(sources)
@@ -253,7 +262,7 @@ def batch(
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
-    args = {k: (str(clips[k]), str(outputs[k]), target, config) for k in todo}
+    args = {k: (str(clips[k]), str(outputs[k]), target, config, layer, meters_per_unit) for k in todo}
     if scheduler is not None:
         _run_dask(scheduler, args, finish)
     elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:

@@ -46,10 +46,15 @@ def partial_path(path: str | os.PathLike, suffix: str | None = None) -> Path:
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary sibling; on failure nothing is left behind."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary sibling; on failure nothing is left behind."""
     out = Path(path)
     tmp = partial_path(out)
     try:
-        tmp.write_text(text, encoding="utf-8")
+        tmp.write_bytes(data)
         os.replace(tmp, out)
     except OSError as exc:
         raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None

@@ -442,6 +442,9 @@ def retarget(
     progress: ProgressCallback | None = None,
     source_skeleton: str | None = None,
     target_skeleton: str | None = None,
+    fps: float | None = None,
+    start_at_zero: bool = False,
+    meters_per_unit: float | None = None,
 ) -> Result:
     """Retarget a clip onto a target skeleton.
 
@@ -453,6 +456,10 @@ def retarget(
         progress: called as ``progress(done, total)`` while frames are solved.
         source_skeleton, target_skeleton: Skeleton prim paths, when a file holds several (default: the
             config's ``[source]``/``[target]`` skeleton).
+        fps: resample the clip (after ``frames``) to this many frames per second, as UsdSkel interpolates
+            (:meth:`Animation.resample`); the output then has ``timeCodesPerSecond = fps``.
+        start_at_zero: move the time codes so that the first retargeted frame is at time code 0.
+        meters_per_unit: metres per unit of a BVH source (default: guessed from its height).
 
     Returns:
         A :class:`Result` with the target animation, its report and the target's meshes.
@@ -461,38 +468,46 @@ def retarget(
 
     if isinstance(config, str | Path):
         config = load_config(config)
-    clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None))
+    clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None), meters_per_unit)
     tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
     if config is None:
         from retarget.automap import auto_config
 
         config = auto_config(clip.skeleton, tgt)
+    if frames is not None:
+        clip, frames = clip.frames(*frames), None
+    if fps is not None:
+        clip = clip.resample(fps)
+    if start_at_zero:
+        clip = clip.starting_at(0.0)
     result = Retargeter(clip.skeleton, tgt, config).run(clip, frames, progress)
     return replace(result, target_meshes=meshes)
 
 
 def retarget_files(
-    source: str | Path, target: str | Path, out: str | Path, config: Config | str | Path | None = None, **kwargs
-) -> Result:
+    source: str | Path, target: str | Path, out: str | Path, config: Config | str | Path | None = None,
+    layer: str | None = None, **kwargs,
+) -> Result:  # fmt: skip
     """:func:`retarget` a file onto a target file and write ``out``: the target asset (SkelRoot, skeleton,
-    meshes, skin bindings) with the animation bound to its skeleton. ``out`` is checked before any work, is
-    written atomically, and is never one of the inputs."""
+    meshes, skin bindings) with the animation bound to its skeleton, or with ``layer`` (``"sublayer"`` or
+    ``"reference"``) a layer of the animation over the target (see :func:`retarget.io.usd.write_retargeted`).
+    ``out`` is checked before any work, is written atomically, and is never one of the inputs."""
     from retarget.io.usd import check_output, write_retargeted
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
     check_output(Path(out), inputs)
     result = retarget(source, target, config, **kwargs)
-    write_retargeted(out, target, result.animation, inputs=inputs)
+    write_retargeted(out, target, result.animation, inputs=inputs, layer=layer)
     return result
 
 
-def _load_source(source, skeleton: str | None) -> Animation:
+def _load_source(source, skeleton: str | None, meters_per_unit: float | None = None) -> Animation:
     if isinstance(source, Animation):
         return source
     from retarget.errors import InputFileError
     from retarget.io import load
 
-    asset = load(source, skeleton)
+    asset = load(source, skeleton, meters_per_unit=meters_per_unit)
     if asset.animation is None:
         raise InputFileError(source, f"skeleton {asset.skeleton.prim_path} has no animation to retarget")
     return asset.animation

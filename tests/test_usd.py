@@ -190,7 +190,8 @@ def test_failed_write_leaves_nothing(tmp_path, monkeypatch):
             f.write("#usda 1.0\n(partial")
         return False
 
-    monkeypatch.setattr(usd, "_atomic_export", lambda export, out, _real=usd._atomic_export: _real(failing_export, out))
+    real = usd._atomic_export
+    monkeypatch.setattr(usd, "_atomic_export", lambda export, out, **kw: real(failing_export, out, **kw))
     with pytest.raises(OutputError, match="could not write"):
         usd.write_retargeted(tmp_path / "out.usda", src, anim)
     assert sorted(os.listdir(tmp_path)) == ["src.usda"]

@@ -15,14 +15,16 @@ def is_bvh(path: str | os.PathLike) -> bool:
 
 
 def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None):
-    """Read a USD or BVH file into a :class:`retarget.io.usd.SkelAsset` (BVH: no meshes, Y-up metres)."""
+    """Read a USD or BVH file into a :class:`retarget.io.usd.SkelAsset` (BVH: no meshes, Y-up metres).
+
+    For a BVH, ``meters_per_unit`` gives its unit (default: guessed from the skeleton's height, see
+    :func:`retarget.io.bvh.guess_meters_per_unit`); the asset's ``info.meters_per_unit`` is the unit the file
+    was read in, with ``meters_per_unit_authored`` true only when it was given (false: guessed)."""
     from retarget.io import usd
 
     if is_bvh(path):
-        from retarget.io.bvh import read_bvh
-
-        anim = read_bvh(path, meters_per_unit)
-        info = usd.StageInfo("Y", False, 1.0, meters_per_unit is not None, anim.time_codes_per_second, True,
+        anim, mpu = read_bvh_in_units(path, meters_per_unit)
+        info = usd.StageInfo("Y", False, mpu, meters_per_unit is not None, anim.time_codes_per_second, True,
                              float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
         return usd.SkelAsset(str(path), anim.skeleton, anim, (), info)
     if meters_per_unit is not None:
@@ -30,18 +32,40 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
     return usd.read_asset(path, skeleton)
 
 
-def describe(path: str | os.PathLike) -> dict:
-    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH)."""
+def read_bvh_in_units(path: str | os.PathLike, meters_per_unit: float | None = None):
+    """A BVH clip in metres and the metres per unit it was read with (``meters_per_unit``, or the guess)."""
+    from retarget.animation import Animation
+    from retarget.io.bvh import _height, guess_meters_per_unit, read_bvh
+    from retarget.skeleton import Skeleton
+
+    if meters_per_unit is not None:
+        return read_bvh(path, meters_per_unit), float(meters_per_unit)
+    raw = read_bvh(path, 1.0)  # the file's own numbers
+    mpu = guess_meters_per_unit(_height(raw.skeleton))
+    s = raw.skeleton
+    skel = Skeleton(s.joint_paths, s.parents, s.rest_translations * mpu, s.rest_rotations, s.skeleton_to_world,
+                    s.meters_per_unit, s.up_axis, s.prim_path)  # fmt: skip
+    return Animation(skel, raw.translations * mpu, raw.rotations, raw.time_codes, raw.time_codes_per_second), mpu
+
+
+def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> dict:
+    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH).
+    ``meters_per_unit`` is the unit of a BVH (default: guessed); ``meters_per_unit_source`` says where the
+    value shown comes from: ``authored`` or ``fallback`` (USD), ``given`` or ``guessed`` (BVH)."""
     from retarget.io import usd
 
     if is_bvh(path):
-        assets, fmt = [load(path)], "bvh"
+        assets, fmt = [load(path, meters_per_unit=meters_per_unit)], "bvh"
     else:
         found = usd.find_skeletons(usd.open_stage(path))
         if not found:
             raise InputFileError(path, "no UsdSkel Skeleton prim in this file")
         assets, fmt = [usd.read_asset(path, s, warn_units=False) for s in found], "usd"
+        if meters_per_unit is not None:
+            raise InputFileError(path, "--meters-per-unit applies to BVH files; USD files carry their own units")
     info = assets[0].info
+    units = ("given" if fmt == "bvh" else "authored") if info.meters_per_unit_authored else (
+        "guessed" if fmt == "bvh" else "fallback")  # fmt: skip
     return {
         "file": str(path),
         "format": fmt,
@@ -49,6 +73,7 @@ def describe(path: str | os.PathLike) -> dict:
         "up_axis_authored": info.up_axis_authored,
         "meters_per_unit": info.meters_per_unit,
         "meters_per_unit_authored": info.meters_per_unit_authored,
+        "meters_per_unit_source": units,
         "time_codes_per_second": info.time_codes_per_second,
         "time_codes_per_second_authored": info.time_codes_per_second_authored,
         "skeletons": [_skeleton_summary(a, "(bvh)" if fmt == "bvh" else a.skeleton.prim_path) for a in assets],

@@ -25,7 +25,8 @@ USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 
 
 class UnitsWarning(UserWarning):
-    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used."""
+    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used
+    (also: a SkelAnimation lacks one of its three attributes, so UsdSkel would not apply it)."""
 
 
 @dataclass(frozen=True)
@@ -204,6 +205,9 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
 
 
 def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: StageInfo):
+    """The SkelAnimation bound to ``skel_prim``, sampled at :func:`sample_times` with USD's own interpolation
+    (``attr.Get(time)``: what ``UsdSkel.AnimQuery`` returns), and the per-frame transform above the skeleton
+    when prims above it (or the skeleton prim itself) are animated."""
     _, _, _, _, _, UsdSkel, _ = _pxr()
     binding = UsdSkel.BindingAPI(skel_prim)
     anim_prim = binding.GetInheritedAnimationSource()
@@ -225,14 +229,18 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
         "r": anim.GetRotationsAttr(),
         "s": anim.GetScalesAttr(),
     }
-    times: set[float] = set()
+    keys: set[float] = set()
     for a in attrs.values():
         if a and a.HasAuthoredValue():
-            times.update(a.GetTimeSamples())
-    time_codes = np.array(sorted(times), dtype=np.float64)
-    default_only = len(time_codes) == 0
-    if default_only:
-        time_codes = np.array([info.start_time_code])
+            keys.update(a.GetTimeSamples())
+    missing = [name for name, a in zip(("translations", "rotations", "scales"), attrs.values(), strict=True)
+               if not (a and a.HasAuthoredValue())]  # fmt: skip
+    if missing and len(missing) < 3:
+        warnings.warn(f"{path}: animation {anim_prim.GetPath()} authors no {' or '.join(missing)}, so UsdSkel "
+                      f"(and viewers) show the skeleton at rest; read here with the rest {' and '.join(missing)}",
+                      UnitsWarning, stacklevel=4)  # fmt: skip
+    xform_keys = _xform_time_samples(skel_prim)
+    time_codes = sample_times(stage, keys | xform_keys)
     f, j = len(time_codes), skeleton.num_joints
     trans = np.broadcast_to(skeleton.rest_translations, (f, j, 3)).copy()
     rots = np.broadcast_to(skeleton.rest_rotations, (f, j, 4)).copy()
@@ -242,7 +250,7 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
         if not (attr and attr.HasAuthoredValue()):
             continue
         for k, t in enumerate(time_codes):
-            value = attr.Get() if default_only else attr.Get(float(t))
+            value = attr.Get(float(t))
             if value is None:
                 continue
             arr = np.array(value, dtype=np.float64)
@@ -266,12 +274,51 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
         raise InputFileError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
     has_scale = not np.allclose(scales, 1.0)
-    return (
-        Animation(
-            skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second, scales if has_scale else None
-        ),  # fmt: skip
-        str(anim_prim.GetPath()),
-    )
+    to_world = _skeleton_to_world(skel_prim, info, time_codes) if xform_keys else None
+    anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second,
+                     scales if has_scale else None, to_world)  # fmt: skip
+    return anim, str(anim_prim.GetPath())
+
+
+def sample_times(stage, keys: set[float] | list[float]) -> np.ndarray:
+    """The time codes at which UsdSkel (and a viewer playing the stage) evaluates an animation keyed at
+    ``keys``: every time code of the stage's authored ``startTimeCode..endTimeCode`` (of the keys' span when
+    the stage authors no range), or the keys within that span when they are denser than one per time code.
+    ``[startTimeCode]`` when there are no keys (a pose authored as defaults)."""
+    keys = np.array(sorted(keys), dtype=np.float64)
+    if stage.HasAuthoredTimeCodeRange() and stage.GetEndTimeCode() > stage.GetStartTimeCode():
+        lo, hi = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
+    elif len(keys):
+        lo, hi = float(keys[0]), float(keys[-1])
+    else:
+        return np.array([float(stage.GetStartTimeCode())])
+    grid = lo + np.arange(int(np.floor(hi - lo + 1e-9)) + 1)
+    inside = keys[(keys >= lo) & (keys <= hi)]
+    if len(inside) > len(grid):
+        return np.union1d(inside, [lo, hi])
+    return grid
+
+
+def _xform_time_samples(prim) -> set[float]:
+    """Time samples of the transform ops of ``prim`` and every prim above it whose transform varies in time
+    (empty when nothing above the skeleton is animated)."""
+    _, _, _, _, UsdGeom, _, _ = _pxr()
+    out: set[float] = set()
+    while prim and not prim.IsPseudoRoot():
+        if prim.IsA(UsdGeom.Xformable) and UsdGeom.Xformable(prim).TransformMightBeTimeVarying():
+            out.update(UsdGeom.Xformable(prim).GetTimeSamples())
+        prim = prim.GetParent()
+    return out
+
+
+def _skeleton_to_world(skel_prim, info: StageInfo, time_codes: np.ndarray) -> np.ndarray:
+    """``(F, 4, 4)`` transform from the skeleton's space (metres) to the library's Y-up world at each time:
+    the skeleton prim's local-to-world transform (what ``UsdSkel.SkeletonQuery.ComputeJointWorldTransforms``
+    composes with an ``XformCache``), then the up-axis change."""
+    _, _, _, Usd, UsdGeom, _, _ = _pxr()
+    xf = UsdGeom.Xformable(skel_prim)
+    m = _matrices([xf.ComputeLocalToWorldTransform(Usd.TimeCode(float(t))) for t in time_codes])
+    return up_axis_matrix(info.up_axis) @ _metric(m, info.meters_per_unit)
 
 
 def _read_meshes(stage, skel_prim, skeleton: Skeleton) -> tuple[list[SkinnedMesh], list[str]]:
@@ -364,33 +411,150 @@ def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
     check_output_path(out, inputs, USD_EXTENSIONS)
 
 
-def _atomic_export(layer_or_stage_export, out: Path) -> None:
-    """Export to a temporary sibling with the same extension, then rename over ``out``."""
-    _, _, Tf, _, _, _, _ = _pxr()
-    suffix = out.suffix.lower()
-    tmp = partial_path(out, ".usdc" if suffix == ".usdz" else None)
-    try:
-        try:
-            ok = layer_or_stage_export(str(tmp))
-        except Tf.ErrorException as exc:
-            raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
-        if not ok or not tmp.exists():
-            raise OutputError(f"{out}: could not write (disk full or not writable?)")
-        if suffix == ".usdz":
-            from pxr import UsdUtils
+class PackagingWarning(UserWarning):
+    """An asset path the output names is left as a reference, not copied: it is not one of the target's own
+    files (inside the target's folder or its own ``.usdz``)."""
 
-            pkg = tmp.with_suffix(".usdz")
-            if not UsdUtils.CreateNewUsdzPackage(str(tmp), str(pkg)):
-                raise OutputError(f"{out}: could not write the usdz package")
-            tmp.unlink()
-            tmp = pkg
+
+def localize_assets(layer, target: Path, out: Path) -> dict[str, tuple[Path, str | None]]:
+    """Rewrite the asset paths of ``layer`` (the flattened output) so that the output still resolves when its
+    folder is moved, and return the files to put beside it: ``{path relative to the output's folder (or the
+    package root, for a .usdz output): (file, member of that .usdz or None)}``.
+
+    Only the target asset's own dependencies are taken: files inside the target's folder (or its subfolders),
+    and members of the target itself when it is a ``.usdz``. For a ``.usda``/``.usdc``/``.usd`` output they go
+    into ``TARGETNAME_assets/`` beside it (a file already inside the output's folder is referred to where it
+    is); for a ``.usdz`` output into the package. Any other path (``/etc/passwd``, ``../secret.txt``, a URL,
+    a member of another package) is left as it is, never read or copied, and named in a
+    :class:`PackagingWarning`.
+    """
+    _, _, _, _, _, _, _ = _pxr()
+    from pxr import Ar, UsdUtils
+
+    base = Path(os.path.realpath(target.parent))
+    package = Path(os.path.realpath(target)) if target.suffix.lower() == ".usdz" else None
+    out_dir = Path(os.path.realpath(out.parent))
+    usdz = out.suffix.lower() == ".usdz"
+    prefix = "" if usdz else f"{target.stem}_assets/"
+    files: dict[str, tuple[Path, str | None]] = {}
+    refused: list[str] = []
+
+    def place(asset: str) -> str:
+        if not asset:
+            return asset
+        member = None
+        where = asset
+        if Ar.IsPackageRelativePath(asset):
+            where, member = Ar.SplitPackageRelativePathOuter(asset)
+            if Ar.IsPackageRelativePath(member) or package is None:
+                refused.append(asset)
+                return asset
+        path = Path(where) if os.path.isabs(where) else base / where
+        real = Path(os.path.realpath(path))
+        if member is not None:
+            own = real == package and ".." not in Path(member).parts and not os.path.isabs(member)
+            rel = Path(member).as_posix() if own else None
+        else:
+            own = real.is_relative_to(base) and real.is_file() and real != package
+            if own and not usdz and real.is_relative_to(out_dir):
+                return "./" + real.relative_to(out_dir).as_posix()
+            rel = real.relative_to(base).as_posix() if own else None
+        if rel is None:
+            refused.append(asset)
+            return asset
+        key = prefix + rel
+        files[key] = (real, member)
+        return f"./{key}"
+
+    UsdUtils.ModifyAssetPaths(layer, place)
+    if refused:
+        shown = ", ".join(sorted(set(refused))[:5])
+        warnings.warn(f"{out}: {len(set(refused))} asset path(s) that are not the target's own files left as "
+                      f"references, not copied: {shown}", PackagingWarning, stacklevel=3)  # fmt: skip
+    return files
+
+
+def _copy_asset(source: tuple[Path, str | None], dest: Path) -> None:
+    """Write a localized asset (a file, or a member of a .usdz) to ``dest`` through a temporary sibling."""
+    import shutil
+    import zipfile
+
+    from retarget.outputs import write_bytes_atomic
+
+    path, member = source
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    if member is None:
+        tmp = partial_path(dest)
+        try:
+            shutil.copyfile(path, tmp)
+            os.replace(tmp, dest)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return
+    with zipfile.ZipFile(path) as z:
+        write_bytes_atomic(dest, z.read(member))
+
+
+def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) -> None:
+    """Export to a temporary sibling with the same extension, then rename over ``out``; ``files`` (from
+    :func:`localize_assets`) are written beside it, or into the package for a ``.usdz`` (see
+    :func:`_package_usdz`)."""
+    import tempfile
+
+    _, _, Tf, _, _, _, _ = _pxr()
+    files = files or {}
+    suffix = out.suffix.lower()
+    tmp = partial_path(out)
+    try:
+        with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.stem}.partial-") as work:
+            layer_path = Path(work) / f"{out.stem}.usdc" if suffix == ".usdz" else tmp
+            try:
+                ok = layer_or_stage_export(str(layer_path))
+            except Tf.ErrorException as exc:
+                raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
+            if not ok or not layer_path.exists():
+                raise OutputError(f"{out}: could not write (disk full or not writable?)")
+            if suffix == ".usdz":
+                for rel, source in files.items():
+                    _copy_asset(source, Path(work) / rel)
+                _package_usdz(layer_path, tmp, out)
+            else:
+                for rel, source in files.items():
+                    _copy_asset(source, out.parent / rel)
         os.replace(tmp, out)
     except OSError as exc:
         raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
     finally:
-        for leftover in (tmp, tmp.with_suffix(".usdz")):
-            if leftover.exists() and leftover != out:
-                leftover.unlink()
+        tmp.unlink(missing_ok=True)
+
+
+def _package_usdz(root_layer: Path, pkg: Path, out: Path) -> None:
+    """Package ``root_layer`` (named after ``out``) and the files beside it as the ``.usdz`` ``pkg``.
+
+    ``UsdUtils.ComputeAllDependencies`` lists what the layer needs; when all of it lies in the layer's own
+    folder (the usual case: :func:`localize_assets` put the target's files there) the package is made by
+    ``UsdUtils.CreateNewUsdzPackage``. When the layer also names paths left as references (not the target's
+    own files), only the files of the layer's folder are zipped (``Sdf.ZipFileWriter``, root layer first):
+    those paths are never read, resolved or copied.
+    """
+    _, Sdf, _, _, _, _, _ = _pxr()
+    from pxr import UsdUtils
+
+    work = Path(os.path.realpath(root_layer.parent))
+    layers, assets, unresolved = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(root_layer)))
+    names = [x.realPath or x.identifier for x in layers] + [str(x) for x in assets]
+    needed = [Path(os.path.realpath(n)) for n in names]
+    inside = [p for p in needed if p.is_relative_to(work)]
+    if not unresolved and len(inside) == len(needed):
+        if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(root_layer)), str(pkg), root_layer.name):
+            raise OutputError(f"{out}: could not write the usdz package")
+        return
+    writer = Sdf.ZipFileWriter.CreateNew(str(pkg))
+    writer.AddFile(str(root_layer), root_layer.name)
+    for path in sorted(p for p in inside if p != Path(os.path.realpath(root_layer))):
+        writer.AddFile(str(path), path.relative_to(work).as_posix())
+    if not writer.Save():
+        raise OutputError(f"{out}: could not write the usdz package")
 
 
 def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | None) -> None:
@@ -491,6 +655,11 @@ def _author_mesh(stage, path: str, mesh: SkinnedMesh, skel_path, mpu: float) -> 
     b.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
 
+LAYER_MODES = ("sublayer", "reference")
+"""How a ``--layer`` output brings in the target: as a sublayer (every prim of the target, paths unchanged) or
+as a reference to the target's root prim holding the skeleton (that prim only, under the same name)."""
+
+
 def write_retargeted(
     out: str | os.PathLike,
     target_path: str | os.PathLike,
@@ -498,33 +667,85 @@ def write_retargeted(
     *,
     inputs: tuple[str | os.PathLike, ...] = (),
     anim_name: str = "RetargetedAnimation",
+    layer: str | None = None,
 ) -> Path:
-    """Write the target asset (flattened: its SkelRoot, skeleton, meshes and skin bindings) with
-    ``animation`` authored as a new SkelAnimation bound through ``skel:animationSource``.
+    """Write ``animation`` (metres, on the target's own skeleton) bound to the target asset's skeleton.
 
-    The animation is in metres on the target's own skeleton; it is written in the target's units, and the
-    stage takes the animation's time codes and timeCodesPerSecond. Written atomically; an input is never
-    overwritten.
+    Without ``layer``: the target flattened (its SkelRoot, skeleton, meshes, materials and skin bindings)
+    with the animation added as a new SkelAnimation bound through ``skel:animationSource``; the target's
+    files it names (textures, also those inside a ``.usdz`` target) are copied beside the output (see
+    :func:`localize_assets`) or, for a ``.usdz`` output, into the package.
+
+    With ``layer`` (one of :data:`LAYER_MODES`): a small layer holding only the SkelAnimation, an ``over`` on
+    the target's skeleton setting ``skel:animationSource``, and the stage metadata, bringing in the target by
+    its path relative to the output's folder; opened, it shows the target animated exactly as the flattened
+    output does. Keep the two files' relative places when moving them.
+
+    Either way the animation is written in the target's units and up axis, and the stage takes the
+    animation's time codes and timeCodesPerSecond. Written atomically; an input is never overwritten.
     """
     _, Sdf, _, Usd, _, UsdSkel, _ = _pxr()
     out = Path(out)
     check_output(out, (target_path, *inputs))
+    if layer is not None and layer not in LAYER_MODES:
+        raise OutputError(f"{out}: layer mode must be one of {', '.join(LAYER_MODES)}, got {layer!r}")
+    if layer is not None and out.suffix.lower() == ".usdz":
+        raise OutputError(f"{out}: a layer over the target refers to it outside the file; write .usda, .usdc or "
+                          f".usd (or leave out --layer for a self-contained .usdz)")  # fmt: skip
     target = open_stage(target_path)
     skel_path = animation.skeleton.prim_path
     if not skel_path or not target.GetPrimAtPath(skel_path).IsA(UsdSkel.Skeleton):
         raise OutputError(f"{out}: the animation's skeleton {skel_path!r} is not in {target_path}")
-    flat = target.Flatten()
-    stage = Usd.Stage.Open(flat)
     info = stage_info(target)
+    stage = Usd.Stage.CreateInMemory() if layer else Usd.Stage.Open(target.Flatten())
     _set_stage_metadata(stage, info.up_axis, info.meters_per_unit, animation)
     parent = Sdf.Path(skel_path)
     anim_path = parent.AppendChild(anim_name)
-    if stage.GetPrimAtPath(anim_path):
+    if layer is None and stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
+    skel_prim = stage.GetPrimAtPath(skel_path) if layer is None else stage.OverridePrim(skel_path)
     anim = _author_animation(stage, str(anim_path), animation, info.meters_per_unit)
-    UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
-    _atomic_export(stage.GetRootLayer().Export, out)
+    UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    if layer is None:
+        written, files = stage.GetRootLayer(), localize_assets(stage.GetRootLayer(), Path(target_path), out)
+    else:
+        written, files = _layer_over(stage.GetRootLayer(), out, Path(target_path), parent.GetPrefixes()[0], layer), {}
+    _atomic_export(written.Export, out, files=files)
     return out
+
+
+def _prim_specs(layer) -> list:
+    """Every prim spec of an Sdf layer, parents first."""
+    out, todo = [], list(layer.rootPrims)
+    while todo:
+        spec = todo.pop(0)
+        out.append(spec)
+        todo.extend(spec.nameChildren)
+    return out
+
+
+def _layer_over(authored, out: Path, target: Path, root: object, mode: str):
+    """An anonymous copy of ``authored`` (the animation and the ``over``) that brings in ``target`` by its
+    path relative to ``out``'s folder: as a sublayer, or as a reference on the root prim ``root`` (the prim
+    that holds the skeleton, under the same name so that every path stays as in the target). Built with Sdf
+    alone, so that the target is never composed (and never resolved) from the wrong folder while writing."""
+    _, Sdf, *_ = _pxr()
+    rel = os.path.relpath(os.path.abspath(target), os.path.abspath(out.parent or Path("."))).replace(os.sep, "/")
+    rel = rel if rel.startswith("../") else f"./{rel}"
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    layer.TransferContent(authored)
+    animations = {p.path for p in _prim_specs(layer) if p.typeName == "SkelAnimation"}
+    for spec in _prim_specs(layer):  # the target's prims are only overridden, never redefined
+        if spec.path not in animations:
+            spec.specifier = Sdf.SpecifierOver
+    if mode == "sublayer":
+        layer.subLayerPaths.append(rel)
+    else:
+        spec = layer.GetPrimAtPath(root)
+        spec.specifier = Sdf.SpecifierDef
+        spec.referenceList.Prepend(Sdf.Reference(rel, root))
+    layer.defaultPrim = root.name
+    return layer
 
 
 def validate(path: str | os.PathLike) -> list[str]:
