@@ -80,6 +80,10 @@ def command(
         source_skeleton=source_skeleton, target_skeleton=target_skeleton,
         layer=layer, fps=fps, start_at_zero=start_at_zero, meters_per_unit=meters_per_unit,
     )  # fmt: skip
+    from retarget.io.usd import validation_lines
+
+    for line in validation_lines(out, target):
+        click.echo(f"warning: {line}", err=True)
     if report is not None:
         write_json_atomic(report, result.report)
     if rrd is not None:

@@ -748,6 +748,27 @@ def _layer_over(authored, out: Path, target: Path, root: object, mode: str):
     return layer
 
 
+def validate_output(out: str | os.PathLike, target: str | os.PathLike) -> tuple[list[str], list[str]]:
+    """The :func:`validate` errors of an output split into those retargeting caused and those the target
+    asset already has (the same validator, message and prim in both)."""
+    inherited = set(validate(target))
+    found = validate(out)
+    return [e for e in found if e not in inherited], [e for e in found if e in inherited]
+
+
+def validation_lines(out: str | os.PathLike, target: str | os.PathLike) -> list[str]:
+    """What a command says about validating its output: nothing when it is clean, else one line for the
+    issues retargeting caused and one for those that come from the target."""
+    caused, inherited = validate_output(out, target)
+    lines = []
+    if caused:
+        lines.append(f"{len(caused)} validation issue(s) in {out}: {caused[0]}")
+    if inherited:
+        lines.append(f"{len(inherited)} validation issue(s) from the target {target} (not from retargeting): "
+                     f"{inherited[0]}")  # fmt: skip
+    return lines
+
+
 def validate(path: str | os.PathLike) -> list[str]:
     """Errors reported by every registered ``UsdValidation`` validator (empty when the file is clean)."""
     from pxr import UsdValidation
