@@ -118,3 +118,18 @@ def test_skinned_points_follow_the_animation(figure):
     rest = usd_skinned_points(figure, 0.0, "/World/Mover/Figure/Body")
     later = usd_skinned_points(figure, 30.0, "/World/Mover/Figure/Body")
     assert np.abs(later - rest).max() > 10.0  # centimetres: the helper really skins
+
+
+def test_an_animation_usdskel_would_not_apply_is_read_with_a_warning(tmp_path):
+    from pxr import Usd
+    from usd_figure import ANIMATION
+
+    path = write_figure(tmp_path, usdz=False)
+    stage = Usd.Stage.Open(str(path))
+    stage.GetPrimAtPath(ANIMATION).RemoveProperty("scales")
+    stage.GetRootLayer().Save()
+    # UsdSkel itself shows the rest pose at every time when one of the three attributes is missing
+    np.testing.assert_allclose(_usd_local(path, [30.0]), _usd_local(path, [0.0]))
+    with pytest.warns(usd.UnitsWarning, match="authors no scales, so UsdSkel"):
+        anim = usd.read_asset(path).animation
+    assert not np.allclose(anim.rotations[30], anim.rotations[0], atol=1e-3)
