@@ -138,13 +138,13 @@ def test_a_layer_cannot_be_a_usdz(scene):
 def test_only_the_targets_own_files_are_copied(tmp_path, suffix):
     """A hostile target names files outside its folder: they stay references (with a warning), never copied."""
     (tmp_path / "secret.txt").write_text("top secret")
-    target = write_figure(
-        tmp_path / "assets", usdz=False, extra_assets=("/etc/passwd", "../secret.txt", "./textures/skin.png")
-    )
+    foreign = ("/etc/passwd", "../secret.txt", "./textures/skin.png", "./textures/link.png")
+    target = write_figure(tmp_path / "assets", usdz=False, extra_assets=foreign)
+    (tmp_path / "assets" / "textures" / "link.png").symlink_to(tmp_path / "secret.txt")  # a way out of the folder
     anim = _new_motion(usd.read_asset(target).animation)
     (tmp_path / "out").mkdir()
     out = tmp_path / "out" / f"walk{suffix}"
-    with pytest.warns(usd.PackagingWarning, match="2 asset path"):
+    with pytest.warns(usd.PackagingWarning, match="3 asset path"):
         usd.write_retargeted(out, target, anim)
     if suffix == ".usdz":
         with zipfile.ZipFile(out) as z:
@@ -192,3 +192,18 @@ def test_writing_prints_no_usd_warnings(scene, capfd):
             usd.write_retargeted(root / "shots" / name, target, anim, layer=mode)
     err = capfd.readouterr().err
     assert err == "", err
+
+
+def test_a_layer_and_the_flattened_output_agree_when_the_rates_differ(scene):
+    """Output at 60 time codes per second over a 24-per-second target with its own animated Xform: USD retimes
+    the target under the layer; the flattened output is retimed the same way."""
+    root, target, anim = scene
+    fast = anim.resample(60.0)
+    flat = usd.write_retargeted(root / "shots" / "flat.usda", target, fast)
+    lay = usd.write_retargeted(root / "shots" / "anim.usda", target, fast, layer="sublayer")
+    for t in (0.0, 25.0, 71.0, 120.0):
+        np.testing.assert_allclose(usd_joint_world(lay, t), usd_joint_world(flat, t), rtol=0, atol=1e-6)
+    # the target's Mover ends where it ends in the target: at 2 s, time code 48 there and 120 here
+    np.testing.assert_allclose(usd_joint_world(flat, 120.0)[0, :3, 3] - usd_joint_world(flat, 0.0)[0, :3, 3],
+                               usd_joint_world(target, 48.0)[0, :3, 3] - usd_joint_world(target, 0.0)[0, :3, 3],
+                               atol=2.0)  # fmt: skip

@@ -697,7 +697,7 @@ def write_retargeted(
     if not skel_path or not target.GetPrimAtPath(skel_path).IsA(UsdSkel.Skeleton):
         raise OutputError(f"{out}: the animation's skeleton {skel_path!r} is not in {target_path}")
     info = stage_info(target)
-    stage = Usd.Stage.CreateInMemory() if layer else Usd.Stage.Open(target.Flatten())
+    stage = Usd.Stage.CreateInMemory() if layer else Usd.Stage.Open(_flattened(target, animation))
     _set_stage_metadata(stage, info.up_axis, info.meters_per_unit, animation)
     parent = Sdf.Path(skel_path)
     anim_path = parent.AppendChild(anim_name)
@@ -712,6 +712,22 @@ def write_retargeted(
         written, files = _layer_over(stage.GetRootLayer(), out, Path(target_path), parent.GetPrefixes()[0], layer), {}
     _atomic_export(written.Export, out, files=files)
     return out
+
+
+def _flattened(target, animation: Animation):
+    """The target stage flattened, its own time samples (an animated transform, say) retimed as USD retimes a
+    sublayer whose timeCodesPerSecond differs from the stage's, when the animation's rate is not the target's
+    (so that the flattened output and a layer over the target show the same thing)."""
+    _, Sdf, _, Usd, _, _, _ = _pxr()
+    tcps = animation.time_codes_per_second
+    if abs(target.GetTimeCodesPerSecond() - tcps) < 1e-9:
+        return target.Flatten()
+    root = Sdf.Layer.CreateAnonymous(".usda")
+    root.timeCodesPerSecond = root.framesPerSecond = tcps
+    root.subLayerPaths.append(target.GetRootLayer().identifier)
+    flat = Usd.Stage.Open(root, Usd.Stage.LoadAll).Flatten()
+    flat.defaultPrim = target.GetRootLayer().defaultPrim
+    return flat
 
 
 def _prim_specs(layer) -> list:
