@@ -107,11 +107,15 @@ class Animation:
         s = slice(start, stop)
         if len(range(*s.indices(self.num_frames))) == 0:
             raise RetargetError(f"frame range {start}:{stop} is empty for a {self.num_frames}-frame clip")
+        return self.at(s)
+
+    def at(self, frames: slice | np.ndarray) -> Animation:
+        """The frames picked by a slice or an index array (every per-frame array, time codes included)."""
         return self._with(
-            self.time_codes[s],
-            self.translations[s],
-            self.rotations[s],
-            *(None if a is None else a[s] for a in (self.scales, self.skeleton_to_world)),
+            self.time_codes[frames],
+            self.translations[frames],
+            self.rotations[frames],
+            *(None if a is None else a[frames] for a in (self.scales, self.skeleton_to_world)),
         )
 
     def _with(self, time_codes, translations, rotations, scales, to_world, time_codes_per_second=None) -> Animation:

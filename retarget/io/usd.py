@@ -709,7 +709,10 @@ def write_retargeted(
     if layer is None:
         written, files = stage.GetRootLayer(), localize_assets(stage.GetRootLayer(), Path(target_path), out)
     else:
-        written, files = _layer_over(stage.GetRootLayer(), out, Path(target_path), parent.GetPrefixes()[0], layer), {}
+        root = parent.GetPrefixes()[0]
+        written, files = _layer_over(stage.GetRootLayer(), out, Path(target_path), root, layer), {}
+        if layer == "sublayer" and target.GetRootLayer().defaultPrim:
+            written.defaultPrim = target.GetRootLayer().defaultPrim  # the target's own, as sublayering keeps it
     _atomic_export(written.Export, out, files=files)
     return out
 

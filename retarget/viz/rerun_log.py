@@ -280,8 +280,7 @@ def log_mesh(
         )
         # every vertex every frame is the bulk of a recording: above MESH_FPS, skin every k-th frame only
         keep = np.arange(0, f, max(1, int(round(animation.fps / MESH_FPS))))
-        some = Animation(skeleton, animation.translations[keep], animation.rotations[keep],
-                         animation.time_codes[keep], animation.time_codes_per_second)  # fmt: skip
+        some = animation.at(keep)  # with its per-frame placement, if any
         columns = rr.Mesh3D.columns(
             vertex_positions=skinned_vertices(skeleton, some, mesh).reshape(-1, 3),
             vertex_normals=skinned_normals(skeleton, some, mesh).reshape(-1, 3),
