@@ -38,7 +38,8 @@ class Skeleton:
         parents: ``(J,)`` int, the parent index of each joint, ``-1`` for roots; ``parents[j] < j``.
         rest_translations: ``(J, 3)`` rest local translations, metres.
         rest_rotations: ``(J, 4)`` rest local rotations, xyzw.
-        skeleton_to_world: ``(4, 4)`` transform from skeleton space (metres) to the Y-up world.
+        skeleton_to_world: ``(4, 4)`` transform from skeleton space (metres) to the Y-up world (at the first time
+            code; when the prims above are animated, :attr:`Animation.skeleton_to_world` holds it per frame).
         meters_per_unit: the source file's units, for writing back.
         up_axis: the source file's up axis, ``"Y"`` or ``"Z"``.
         prim_path: the Skeleton prim's path in its file, if it came from one.

@@ -2,7 +2,9 @@
 
 USD stores row-vector matrices (``p' = p M``) in the file's own units and up axis. Everything that leaves this
 module is column-vector, in metres, with ``Skeleton.skeleton_to_world`` carrying the prim transforms and the
-up-axis change into the library's Y-up world; everything written goes back to the target file's units.
+up-axis change into the library's Y-up world (``Animation.skeleton_to_world``, per frame, when those prims are
+animated); everything written goes back to the target file's units. Animations are read where and as UsdSkel
+evaluates them (see :func:`sample_times`).
 """
 
 from __future__ import annotations
@@ -428,7 +430,6 @@ def localize_assets(layer, target: Path, out: Path) -> dict[str, tuple[Path, str
     a member of another package) is left as it is, never read or copied, and named in a
     :class:`PackagingWarning`.
     """
-    _, _, _, _, _, _, _ = _pxr()
     from pxr import Ar, UsdUtils
 
     base = Path(os.path.realpath(target.parent))
