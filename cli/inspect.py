@@ -24,7 +24,8 @@ def command(file, as_json: bool, meters_per_unit: float | None) -> None:
         return "" if flag else " (not authored: USD fallback)"
 
     click.echo(f"{info['file']}  [{info['format']}]")
-    click.echo(f"  up axis          {info['up_axis']}{authored(info['up_axis_authored'])}")
+    bvh_axis = " (BVH has none: taken as Y-up)" if info["format"] == "bvh" else None
+    click.echo(f"  up axis          {info['up_axis']}{bvh_axis or authored(info['up_axis_authored'])}")
     units = {"authored": "", "fallback": " (not authored: USD fallback)", "given": " (given)",
              "guessed": " (guessed from the skeleton's height; set it with --meters-per-unit)"}  # fmt: skip
     click.echo(f"  metres per unit  {info['meters_per_unit']:g}{units[info['meters_per_unit_source']]}")

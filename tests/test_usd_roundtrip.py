@@ -154,6 +154,7 @@ def test_bvh_units_on_every_command(tmp_path):
     guessed = CliRunner().invoke(cli, ["inspect", str(bvh)])
     assert guessed.exit_code == 0, guessed.output
     assert "metres per unit  0.01 (guessed from the skeleton's height" in guessed.output
+    assert "up axis          Y (BVH has none: taken as Y-up)" in guessed.output
     given = CliRunner().invoke(cli, ["inspect", str(bvh), "--meters-per-unit", "0.02"])
     assert "metres per unit  0.02 (given)" in given.output
     info = json.loads(CliRunner().invoke(cli, ["inspect", "--json", str(bvh), "--meters-per-unit", "0.02"]).output)
