@@ -500,28 +500,27 @@ def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) 
     """Export to a temporary sibling with the same extension, then rename over ``out``; ``files`` (from
     :func:`localize_assets`) are written beside it, or into the package for a ``.usdz`` (see
     :func:`_package_usdz`)."""
+    import contextlib
     import tempfile
 
     _, _, Tf, _, _, _, _ = _pxr()
-    files = files or {}
-    suffix = out.suffix.lower()
+    usdz = out.suffix.lower() == ".usdz"
     tmp = partial_path(out)
     try:
-        with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.stem}.partial-") as work:
-            layer_path = Path(work) / f"{out.stem}.usdc" if suffix == ".usdz" else tmp
+        packing = tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.stem}.partial-") if usdz else None
+        with packing or contextlib.nullcontext(str(out.parent)) as work:
+            folder = Path(work)
+            layer_path = folder / f"{out.stem}.usdc" if usdz else tmp
             try:
                 ok = layer_or_stage_export(str(layer_path))
             except Tf.ErrorException as exc:
                 raise OutputError(f"{out}: could not write ({_tf_reason(exc)})") from None
             if not ok or not layer_path.exists():
                 raise OutputError(f"{out}: could not write (disk full or not writable?)")
-            if suffix == ".usdz":
-                for rel, source in files.items():
-                    _copy_asset(source, Path(work) / rel)
+            for rel, source in (files or {}).items():
+                _copy_asset(source, folder / rel)
+            if usdz:
                 _package_usdz(layer_path, tmp, out)
-            else:
-                for rel, source in files.items():
-                    _copy_asset(source, out.parent / rel)
         os.replace(tmp, out)
     except OSError as exc:
         raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
