@@ -207,3 +207,11 @@ def test_a_layer_and_the_flattened_output_agree_when_the_rates_differ(scene):
     np.testing.assert_allclose(usd_joint_world(flat, 120.0)[0, :3, 3] - usd_joint_world(flat, 0.0)[0, :3, 3],
                                usd_joint_world(target, 48.0)[0, :3, 3] - usd_joint_world(target, 0.0)[0, :3, 3],
                                atol=2.0)  # fmt: skip
+
+
+def test_an_output_beside_a_loose_target_names_its_files_in_place(tmp_path):
+    target = write_figure(tmp_path, usdz=False)
+    anim = _new_motion(usd.read_asset(target).animation)
+    out = usd.write_retargeted(tmp_path / "walk.usda", target, anim)
+    assert "@./textures/skin.png@" in out.read_text() and not (tmp_path / "figure_assets").exists()
+    assert _unresolved(out) == []
