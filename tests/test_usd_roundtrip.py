@@ -38,7 +38,7 @@ def _unresolved(path) -> list[str]:
 def test_public_style_figure_round_trips(tmp_path, tmp_path_factory):
     work = tmp_path / "job"
     clip = write_figure(work / "clips", name="clip")  # the source: 2 keys over 0..48, under a moving Xform
-    target = write_figure(work / "assets", keys=(0.0,))  # the target: the same figure, still
+    target = write_figure(work / "assets", keys=(0.0,), mover_keys=(0.0,))  # the target: the same figure, still
     shots = work / "shots"
     shots.mkdir()
     outs = {"flat": shots / "flat.usda", "layer": shots / "anim.usda", "ref": shots / "ref.usda",
@@ -80,6 +80,13 @@ def test_public_style_figure_round_trips(tmp_path, tmp_path_factory):
     for name in ("flat.usda", "pkg.usdz"):
         assert _unresolved(alone / name) == [], name
         np.testing.assert_allclose(usd_joint_world(alone / name, 20.0), expected[20.0], atol=1e-4)
+
+
+def test_a_target_under_an_animated_xform_is_named_in_a_warning(tmp_path):
+    target = write_figure(tmp_path / "assets")
+    done = _retarget("run", str(SOURCE), str(target), "-o", str(tmp_path / "walk.usda"), "-q", "--frames", "0:10")
+    assert done.returncode == 0, done.stderr
+    assert "the transforms above skeleton /World/Mover/Figure/Skeleton are animated" in done.stderr
 
 
 def test_fps_and_start_at_zero(tmp_path):

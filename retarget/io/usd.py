@@ -697,6 +697,10 @@ def write_retargeted(
     if not skel_path or not target.GetPrimAtPath(skel_path).IsA(UsdSkel.Skeleton):
         raise OutputError(f"{out}: the animation's skeleton {skel_path!r} is not in {target_path}")
     info = stage_info(target)
+    if _xform_time_samples(target.GetPrimAtPath(skel_path)):
+        warnings.warn(f"{target_path}: the transforms above skeleton {skel_path} are animated; the motion was "
+                      f"solved against their placement at the first time code and they keep animating in {out}",
+                      UserWarning, stacklevel=2)  # fmt: skip
     stage = Usd.Stage.CreateInMemory() if layer else Usd.Stage.Open(_flattened(target, animation))
     _set_stage_metadata(stage, info.up_axis, info.meters_per_unit, animation)
     parent = Sdf.Path(skel_path)
