@@ -181,21 +181,26 @@ def _setup(target: str, config: str | None) -> dict:
     return _CACHE
 
 
-def retarget_clip(source: str, output: str, target: str, config: str | None, force: bool = True) -> ClipResult:
+def retarget_clip(
+    source: str, output: str, target: str, config: str | None, force: bool = True, layer: str | None = None,
+    meters_per_unit: float | None = None,
+) -> ClipResult:  # fmt: skip
     """Retarget one clip file and write its output (runs in a worker). Never raises: a failure of any kind is
-    the clip's ``error`` (a bug shows as ``internal error: TYPE: message``), and nothing is left written."""
+    the clip's ``error`` (a bug shows as ``internal error: TYPE: message``), and nothing is left written.
+    ``layer`` and ``meters_per_unit`` are those of :func:`batch`."""
     started = time.perf_counter()
     try:
-        from retarget.io import load
-        from retarget.io.usd import USD_EXTENSIONS, write_retargeted
+        from retarget.io import is_bvh, load
+        from retarget.io.usd import USD_EXTENSIONS, check_layer, write_retargeted
         from retarget.outputs import OutputSet
         from retarget.pipeline import Retargeter
 
         inputs = (source, target) + ((config,) if config else ())
         with OutputSet(inputs, force=force) as outputs:
             outputs.add(output, USD_EXTENSIONS)
+            check_layer(Path(output), layer)
             state = _setup(target, config)
-            asset = load(source)
+            asset = load(source, meters_per_unit=meters_per_unit if is_bvh(source) else None)
             if asset.animation is None:
                 raise InputError(source, "has no animation to retarget")
             skel = asset.skeleton
@@ -209,7 +214,7 @@ def retarget_clip(source: str, output: str, target: str, config: str | None, for
                     cfg = auto_config(skel, state["target"])
                 retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
             result = retargeter.run(asset.animation)
-            write_retargeted(outputs.staged(output), target, result.animation, inputs=inputs)
+            write_retargeted(outputs.staged(output), target, result.animation, inputs=inputs, layer=layer)
         rep = result.report
         return ClipResult(
             source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
@@ -252,6 +257,8 @@ def batch(
     progress: Progress | None = None,
     scheduler: str | None = None,
     summary: str | os.PathLike | None = None,
+    layer: str | None = None,
+    meters_per_unit: float | None = None,
 ) -> BatchResult:
     """Retarget many clips onto one target.
 
@@ -270,6 +277,9 @@ def batch(
             processes (needs ``pip install retarget[dask]``).
         summary: also write the per-clip figures to this JSON file and the same name with ``.csv`` (checked
             before any work like every output; replaced when ``skip_existing`` or ``force``).
+        layer: ``"sublayer"`` or ``"reference"`` to write each output as a layer of the animation over the
+            target (see :func:`retarget.io.usd.write_retargeted`) instead of a flattened copy.
+        meters_per_unit: metres per unit of the BVH clips (default: guessed for each from its height).
     """
     from retarget.errors import OutputError
     from retarget.outputs import check_output_path, same_file
@@ -303,7 +313,10 @@ def batch(
             check_output_path(path, inputs, force=force or skip_existing)  # (in a new out-dir: after mkdir)
     if summary is not None and Path(summary).suffix.lower() == ".csv":
         raise OutputError(f"{summary}: the summary is JSON (a .csv of the same name is written beside it)")
+    from retarget.io.usd import check_layer
+
     for dst in outputs:
+        check_layer(dst, layer)
         if not (skip_existing or force) and os.path.lexists(dst):
             raise OutputError(f"{dst}: exists (use --skip-existing to keep it or --force to overwrite)")
         for src in inputs:
@@ -331,7 +344,7 @@ def batch(
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
-    args = {k: (str(clips[k]), str(outputs[k]), target, config, force) for k in todo}
+    args = {k: (str(clips[k]), str(outputs[k]), target, config, force, layer, meters_per_unit) for k in todo}
     if client is not None:
         _run_dask(client, args, finish)
     elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:

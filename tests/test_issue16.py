@@ -135,7 +135,7 @@ def test_10_a_clip_that_raises_anything_is_isolated(tmp_path, monkeypatch):
     def stop(*a, **k):
         raise StopIteration
 
-    monkeypatch.setattr(bvh_module, "read_bvh", stop)
+    monkeypatch.setattr(bvh_module, "read_bvh_units", stop)  # what the loader calls
     r = _run("batch", lib, "--target", ROBOT, "--out-dir", tmp_path / "out", "--jobs", "1")
     assert r.exit_code == 1 and "Traceback" not in r.output
     assert "1 retargeted, 0 skipped, 1 failed" in r.stdout
