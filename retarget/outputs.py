@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -148,11 +149,31 @@ def remove_leftovers(path: str | os.PathLike) -> list[Path]:
         if not m or m.group(1) != stem or m.group(2) == str(os.getpid()) or _alive(int(m.group(2))):
             continue
         try:
-            (folder / name).unlink()
+            if (folder / name).is_dir() and not (folder / name).is_symlink():
+                shutil.rmtree(folder / name)  # a writer's working folder (see partial_folder)
+            else:
+                (folder / name).unlink()
             removed.append(folder / name)
         except OSError:
             pass
     return removed
+
+
+@contextmanager
+def partial_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """A hidden working folder beside ``path`` (``.STEM.partial-PID.work``) for a writer that assembles a file
+    from several (a ``.usdz`` package); removed when the block ends, and, left by a killed process, with the
+    partial files of ``path`` (see :func:`remove_leftovers`)."""
+    folder = partial_path(final_name(path), ".work")
+    shutil.rmtree(folder, ignore_errors=True)
+    try:
+        folder.mkdir()
+    except OSError as exc:
+        raise OutputError(f"{final_name(path)}: could not write ({exc.strerror or exc})") from None
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _alive(pid: int) -> bool:

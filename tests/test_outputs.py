@@ -311,3 +311,17 @@ def test_layer_options_are_checked_before_any_work(tmp_path, monkeypatch):
     with pytest.raises(OutputError, match="self-contained"):
         batch([SOURCE], target, shots / "out", ext=".usdz", layer="sublayer")
     assert list(shots.iterdir()) == []
+
+
+def test_a_killed_runs_packing_folder_is_removed(tmp_path):
+    """A .usdz is assembled in a hidden working folder; one left by a killed run goes with its partial files."""
+    target, shots = _figure(tmp_path)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = shots / f".o.partial-{dead.pid}.work"
+    (stale / "textures").mkdir(parents=True)
+    (stale / "o.usdc").write_text("half")
+    r = _run("run", SOURCE, target, "-o", shots / "o.usdz", "--frames", "0:2", "-q")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in shots.iterdir()) == ["o.usdz"]
+    assert zipfile.ZipFile(shots / "o.usdz").namelist() == ["o.usdc", "textures/skin.png"]

@@ -20,7 +20,15 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import OutputSet, check_output_path, final_name, owner, partial_path, staging, write_bytes_atomic
+from retarget.outputs import (
+    OutputSet,
+    check_output_path,
+    final_name,
+    owner,
+    partial_folder,
+    staging,
+    write_bytes_atomic,
+)
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -616,15 +624,12 @@ def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) 
 
 
 def _export_staged(layer_or_stage_export, out: Path, files: dict, outputs: OutputSet | None) -> None:
-    import tempfile
-
     _, _, Tf, _, _, _, _ = _pxr()
     usdz = out.suffix.lower() == ".usdz"
     final = final_name(out)
     with staging(out) as tmp:
         try:
-            with tempfile.TemporaryDirectory(dir=tmp.parent, prefix=f"{partial_path(final, '').name}-") if usdz else (
-                    contextlib.nullcontext()) as work:  # fmt: skip
+            with partial_folder(out) if usdz else contextlib.nullcontext() as work:
                 layer_path = Path(work) / f"{final.stem}.usdc" if usdz else tmp
                 try:
                     ok = layer_or_stage_export(str(layer_path))
