@@ -358,8 +358,8 @@ class OutputSet:
             for out, tmp in self._staged.items():
                 if out in self._attached and _same_bytes(tmp, out):
                     continue  # the same file is there already: kept
-                self._rename(tmp, out, shared=out in self._attached)
-                done.append(out)
+                if self._rename(tmp, out, shared=out in self._attached):
+                    done.append(out)
         except BaseException:
             for out in done:
                 if not self.force:
@@ -369,24 +369,26 @@ class OutputSet:
         self._release()
         return list(self.paths)
 
-    def _rename(self, tmp: Path, out: Path, shared: bool = False) -> None:
-        """``shared``: an attached file, which another run may have just written with the same bytes."""
+    def _rename(self, tmp: Path, out: Path, shared: bool = False) -> bool:
+        """Rename ``tmp`` to ``out``; false when ``out`` is ``shared`` (an attached file) and another run has
+        just written it with the same bytes (then it is theirs: kept, and not removed if this set fails)."""
         try:
             if self.force:
                 os.replace(tmp, out)
-                return
+                return True
             try:
                 os.link(tmp, out)  # fails if out exists: no run replaces another's output unasked
             except FileExistsError:
                 if shared and _same_bytes(tmp, out):
                     tmp.unlink()
-                    return
+                    return False
                 raise OutputError(f"{out}: exists (written meanwhile by another process? use --force)") from None
             except OSError:  # a file system without hard links
                 if os.path.lexists(out):
                     raise OutputError(f"{out}: exists (use --force to overwrite)") from None
                 os.replace(tmp, out)
-                return
+                return True
             tmp.unlink()
+            return True
         except OSError as exc:
             raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None

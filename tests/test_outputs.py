@@ -325,3 +325,20 @@ def test_a_killed_runs_packing_folder_is_removed(tmp_path):
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in shots.iterdir()) == ["o.usdz"]
     assert zipfile.ZipFile(shots / "o.usdz").namelist() == ["o.usdc", "textures/skin.png"]
+
+
+def test_batch_clips_share_the_copied_assets(tmp_path):
+    """Clips retargeted at once onto a .usdz target each copy its texture beside their output: one copy, kept."""
+    target, shots = _figure(tmp_path)
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for name in ("a", "b", "c"):
+        shutil.copy(SOURCE, clips / f"{name}.usda")
+    r = _run("batch", clips, "--target", target, "--out-dir", shots, "--jobs", "2", "--format", "usda", "-q")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.relative_to(shots).as_posix() for p in shots.rglob("*")) == [
+        "a.usda", "b.usda", "c.usda", "figure_assets", "figure_assets/textures", "figure_assets/textures/skin.png",
+        "summary.csv", "summary.json"]  # fmt: skip
+    r = _run("batch", clips, "--target", target, "--out-dir", shots, "--jobs", "2", "--format", "usda", "-q",
+             "--force")  # fmt: skip
+    assert r.exit_code == 0, r.output
