@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import INPUT
+from cli._common import INPUT, meters_per_unit_option
 
 
 @click.command("map")
@@ -27,8 +27,9 @@ from cli._common import INPUT
     help="Source frame to use as its standing reference pose (default: automatic).",
 )
 @click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
+@meters_per_unit_option
 def command(source: Path, target: Path, out: Path, source_skeleton: str | None, target_skeleton: str | None,
-            reference_frame: int | None, force: bool) -> None:  # fmt: skip
+            reference_frame: int | None, force: bool, meters_per_unit: float | None) -> None:  # fmt: skip
     """Match the joints of SOURCE (USD or BVH) to those of TARGET by name and topology, and write a starting
     config with one weighted effector per matched joint and the humanoid constraint preset. Prints what matched
     and what did not; edit the file and pass it to `retarget run -c`."""
@@ -43,7 +44,7 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
     from retarget.robot_map import is_robot_skeleton, mapping_config, robot_map, robot_part
 
     check_output_path(out, (source, target), force=force)
-    src_asset = load(source, source_skeleton)
+    src_asset = load(source, source_skeleton, meters_per_unit=meters_per_unit)
     src = src_asset.skeleton
     tgt = load(target, target_skeleton).skeleton
     robot = is_robot_skeleton(tgt)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,11 +30,28 @@ WRITER_HEADROOM = 48
 _STAGED: dict[Path, Path] = {}
 """Partial names an :class:`OutputSet` of this process has handed out (writers write them in place), and the
 outputs they become."""
+_OWNERS: dict[Path, OutputSet] = {}
+"""The :class:`OutputSet` that handed out each partial name of :data:`_STAGED`."""
 
 
 def final_name(path: str | os.PathLike) -> Path:
     """The output a partial name of an :class:`OutputSet` becomes (for messages); other paths as they are."""
     return _STAGED.get(Path(path), Path(path))
+
+
+def owner(path: str | os.PathLike) -> OutputSet | None:
+    """The :class:`OutputSet` a partial name belongs to (a writer adds the files an output needs beside it
+    there, see :meth:`OutputSet.attach`); ``None`` for any other path."""
+    return _OWNERS.get(Path(path))
+
+
+def _same_bytes(a: Path, b: Path) -> bool:
+    try:
+        if a.stat().st_size != b.stat().st_size:
+            return False
+        return a.read_bytes() == b.read_bytes()
+    except OSError:
+        return False
 
 
 def _name_max(folder: Path) -> int:
@@ -131,11 +149,31 @@ def remove_leftovers(path: str | os.PathLike) -> list[Path]:
         if not m or m.group(1) != stem or m.group(2) == str(os.getpid()) or _alive(int(m.group(2))):
             continue
         try:
-            (folder / name).unlink()
+            if (folder / name).is_dir() and not (folder / name).is_symlink():
+                shutil.rmtree(folder / name)  # a writer's working folder (see partial_folder)
+            else:
+                (folder / name).unlink()
             removed.append(folder / name)
         except OSError:
             pass
     return removed
+
+
+@contextmanager
+def partial_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """A hidden working folder beside ``path`` (``.STEM.partial-PID.work``) for a writer that assembles a file
+    from several (a ``.usdz`` package); removed when the block ends, and, left by a killed process, with the
+    partial files of ``path`` (see :func:`remove_leftovers`)."""
+    folder = partial_path(final_name(path), ".work")
+    shutil.rmtree(folder, ignore_errors=True)
+    try:
+        folder.mkdir()
+    except OSError as exc:
+        raise OutputError(f"{final_name(path)}: could not write ({exc.strerror or exc})") from None
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _alive(pid: int) -> bool:
@@ -217,6 +255,10 @@ class OutputSet:
     Overwrite rule: an output that exists is refused unless ``force``; without ``force`` the final rename
     refuses too when another process created the file meanwhile (two runs to one output: one wins, the other
     fails and leaves the winner's file).
+
+    Files an output needs beside it, known only while writing (the target's textures copied next to a USD
+    output), join the set through :meth:`attach`: written to partial names, renamed with the others, removed
+    with them on failure.
     """
 
     def __init__(self, inputs: Sequence[str | os.PathLike] = (), *, force: bool = False) -> None:
@@ -224,6 +266,8 @@ class OutputSet:
         self.force = force
         self.paths: list[Path] = []
         self._staged: dict[Path, Path] = {}
+        self._attached: set[Path] = set()
+        self._made_dirs: list[Path] = []
 
     def add(self, path: str | os.PathLike | None, extensions: Sequence[str] = ()) -> Path | None:
         """Check ``path`` now and add it to the set (``None`` is ignored and returned)."""
@@ -233,12 +277,44 @@ class OutputSet:
         for other in self.paths:
             if same_file(other, out):
                 raise OutputError(f"{out}: given twice as an output (also as {other})")
+        self._stage(out)
+        return out
+
+    def _stage(self, out: Path) -> Path:
         remove_leftovers(out)
         tmp = partial_path(out)
         self.paths.append(out)
         self._staged[out] = tmp
         _STAGED[tmp] = out
-        return out
+        _OWNERS[tmp] = self
+        return tmp
+
+    def attach(self, path: str | os.PathLike) -> Path:
+        """Add ``path``, a file one of the outputs needs beside it (an asset copied next to a USD output), while
+        writing, and return the partial name to write it to. Its folders are made (and removed again on
+        failure). It is checked like an output but for the overwrite rule, applied when the set is renamed: an
+        existing file with the same bytes is kept as it is (runs that copy the same texture share it); one
+        with other bytes is replaced only with ``force``, else the whole set fails."""
+        out = Path(path)
+        if out in self._staged:
+            return self._staged[out]
+        missing = []
+        folder = out.parent
+        while not folder.exists():
+            missing.append(folder)
+            folder = folder.parent
+        for made in reversed(missing):
+            try:
+                made.mkdir()
+            except OSError as exc:
+                raise OutputError(f"{out}: could not make folder {made} ({exc.strerror or exc})") from None
+            self._made_dirs.append(made)
+        out = check_output_path(out, self.inputs, force=True)
+        for other in self.paths:
+            if same_file(other, out):
+                raise OutputError(f"{out}: given twice as an output (also as {other})")
+        self._attached.add(out)
+        return self._stage(out)
 
     def staged(self, path: str | os.PathLike) -> Path:
         """The partial name to write ``path`` (an added output) to."""
@@ -254,10 +330,20 @@ class OutputSet:
             self.abort()
 
     def abort(self) -> None:
-        """Remove every partial file."""
+        """Remove every partial file (and the folders :meth:`attach` made)."""
+        self._release()
+        for folder in reversed(self._made_dirs):
+            try:
+                folder.rmdir()
+            except OSError:
+                pass  # not empty: another run's files are in it
+        self._made_dirs.clear()
+
+    def _release(self) -> None:
         for tmp in self._staged.values():
             tmp.unlink(missing_ok=True)
             _STAGED.pop(tmp, None)
+            _OWNERS.pop(tmp, None)
 
     def commit(self) -> list[Path]:
         """Rename every partial file to its output; if one is missing or cannot be renamed, remove the outputs
@@ -267,32 +353,42 @@ class OutputSet:
             for out, tmp in self._staged.items():
                 if not tmp.is_file():
                     raise OutputError(f"{out}: was not written")
+                if out in self._attached and not self.force and os.path.lexists(out) and not _same_bytes(tmp, out):
+                    raise OutputError(f"{out}: exists with other contents (use --force to overwrite)")
             for out, tmp in self._staged.items():
-                self._rename(tmp, out)
-                done.append(out)
+                if out in self._attached and _same_bytes(tmp, out):
+                    continue  # the same file is there already: kept
+                if self._rename(tmp, out, shared=out in self._attached):
+                    done.append(out)
         except BaseException:
             for out in done:
                 if not self.force:
                     out.unlink(missing_ok=True)
             self.abort()
             raise
-        self.abort()
+        self._release()
         return list(self.paths)
 
-    def _rename(self, tmp: Path, out: Path) -> None:
+    def _rename(self, tmp: Path, out: Path, shared: bool = False) -> bool:
+        """Rename ``tmp`` to ``out``; false when ``out`` is ``shared`` (an attached file) and another run has
+        just written it with the same bytes (then it is theirs: kept, and not removed if this set fails)."""
         try:
             if self.force:
                 os.replace(tmp, out)
-                return
+                return True
             try:
                 os.link(tmp, out)  # fails if out exists: no run replaces another's output unasked
             except FileExistsError:
+                if shared and _same_bytes(tmp, out):
+                    tmp.unlink()
+                    return False
                 raise OutputError(f"{out}: exists (written meanwhile by another process? use --force)") from None
             except OSError:  # a file system without hard links
                 if os.path.lexists(out):
                     raise OutputError(f"{out}: exists (use --force to overwrite)") from None
                 os.replace(tmp, out)
-                return
+                return True
             tmp.unlink()
+            return True
         except OSError as exc:
             raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None

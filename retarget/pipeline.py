@@ -659,6 +659,9 @@ def retarget(
     target_skeleton: str | None = None,
     reference_frame: int | None = None,
     allow_partial: bool = False,
+    fps: float | None = None,
+    start_at_zero: bool = False,
+    meters_per_unit: float | None = None,
 ) -> Result:
     """Retarget a clip onto a target skeleton.
 
@@ -674,6 +677,10 @@ def retarget(
             ``[source] reference``, else automatic).
         allow_partial: go on when the automatic map misses a required body part (default: refuse with
             :class:`retarget.errors.MappingError`).
+        fps: resample the clip (after ``frames``) to this many frames per second, as UsdSkel interpolates
+            (:meth:`Animation.resample`); the output then has ``timeCodesPerSecond = fps``.
+        start_at_zero: move the time codes so that the first retargeted frame is at time code 0.
+        meters_per_unit: metres per unit of a BVH source (default: guessed from its height).
 
     Returns:
         A :class:`Result` with the target animation, its report and the target's meshes.
@@ -682,7 +689,7 @@ def retarget(
 
     if isinstance(config, str | Path):
         config = load_config(config)
-    clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None))
+    clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None), meters_per_unit)
     tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
     src_ref, tgt_ref = references(clip, tgt, config, reference_frame)
     from retarget.robot_map import is_robot_skeleton, robot_config
@@ -700,6 +707,13 @@ def retarget(
             hint = "" if not mapping.target_humanoid else "; or pass --allow-partial"
             raise MappingError(f"{where if isinstance(where, str | Path) else 'input'}: {problem}{hint}")
         config = default_config(mapping, clip.skeleton, tgt)
+    # the reference frame counts in the whole clip; then the frames asked for, resampled and retimed
+    if frames is not None:
+        clip, frames = clip.frames(*frames), None
+    if fps is not None:
+        clip = clip.resample(fps)
+    if start_at_zero:
+        clip = clip.starting_at(0.0)
     result = Retargeter(clip.skeleton, tgt, config, src_ref, tgt_ref).run(clip, frames, progress)
     return replace(result, target_meshes=meshes)
 
@@ -727,12 +741,14 @@ def retarget_files(
     force: bool = True,
     outputs=None,
     show_axes: bool = False,
+    layer: str | None = None,
     **kwargs,
 ) -> Result:
     """:func:`retarget` a file onto a target file and write ``out``: the target asset (SkelRoot, skeleton,
-    meshes, skin bindings) with the animation bound to its skeleton, or for a robot target (MJCF, URDF) its
-    joint trajectory (``.npz`` or ``.csv``, :mod:`retarget.io.trajectory`); and, when given, a rerun recording
-    ``rrd`` and the JSON ``report``.
+    meshes, skin bindings) with the animation bound to its skeleton, or with ``layer`` (``"sublayer"`` or
+    ``"reference"``) a layer of the animation over the target (see :func:`retarget.io.usd.write_retargeted`), or
+    for a robot target (MJCF, URDF) its joint trajectory (``.npz`` or ``.csv``, :mod:`retarget.io.trajectory`);
+    and, when given, a rerun recording ``rrd`` and the JSON ``report``.
 
     The outputs are one :class:`retarget.outputs.OutputSet` (``outputs``, to share one with other work; by
     default a new one): all are checked before any work (an existing one is refused unless ``force``), and
@@ -740,7 +756,7 @@ def retarget_files(
     """
     from retarget.io.mjcf import is_robot
     from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-    from retarget.io.usd import USD_EXTENSIONS, write_retargeted
+    from retarget.io.usd import USD_EXTENSIONS, check_layer, write_retargeted
     from retarget.outputs import OutputSet, write_json_atomic
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
@@ -753,11 +769,12 @@ def retarget_files(
         for path, extensions in ((out, kinds), (rrd, (".rrd",)), (report, ())):
             if own or path is None or Path(path) not in outs.paths:  # a shared set may hold them already
                 outs.add(path, extensions)
+        check_layer(Path(out), layer)
         result = retarget(source, target, config, **kwargs)
         if robot:
             write_result_trajectory(outs.staged(out), result, target)
         else:
-            write_retargeted(outs.staged(out), target, result.animation, inputs=inputs)
+            write_retargeted(outs.staged(out), target, result.animation, inputs=inputs, layer=layer)
         if report is not None:
             write_json_atomic(outs.staged(report), result.report)
         if rrd is not None:
@@ -773,13 +790,13 @@ def retarget_files(
     return result
 
 
-def _load_source(source, skeleton: str | None) -> Animation:
+def _load_source(source, skeleton: str | None, meters_per_unit: float | None = None) -> Animation:
     if isinstance(source, Animation):
         return source
     from retarget.errors import InputError
     from retarget.io import load
 
-    asset = load(source, skeleton)
+    asset = load(source, skeleton, meters_per_unit=meters_per_unit)
     if asset.animation is None:
         raise InputError(source, f"skeleton {asset.skeleton.prim_path} has no animation to retarget")
     return asset.animation

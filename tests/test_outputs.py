@@ -242,3 +242,103 @@ def test_usdz_packages_only_the_targets_own_files(tmp_path):
     assert "tex.png" in names
     assert not any("private" in n or "hostname" in n for n in names), names
     assert b"do not ship" not in out.read_bytes()
+
+
+def _figure(tmp_path):
+    from usd_figure import write_figure
+
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    return write_figure(tmp_path / "assets", keys=(0.0,), mover_keys=(0.0,)), shots  # a .usdz with a texture
+
+
+def test_assets_copied_beside_an_output_are_in_its_transaction(tmp_path, monkeypatch):
+    """The target's texture copied beside a .usda output appears with the outputs or not at all."""
+    import retarget.viz.rerun_log as rerun_log
+
+    target, shots = _figure(tmp_path)
+    real = rerun_log.record_result
+
+    def full_disk(result, path, **kw):
+        raise OutputError(f"{path}: could not write (No space left on device)")
+
+    monkeypatch.setattr(rerun_log, "record_result", full_disk)
+    r = _run("run", SOURCE, target, "-o", shots / "a.usda", "--rrd", shots / "a.rrd", "--frames", "0:2", "-q")
+    assert r.exit_code == 1 and "No space left" in r.stderr
+    assert list(shots.iterdir()) == []  # no texture, no assets folder, no partial file
+    monkeypatch.setattr(rerun_log, "record_result", real)
+    r = _run("run", SOURCE, target, "-o", shots / "a.usda", "--rrd", shots / "a.rrd", "--frames", "0:2", "-q")
+    assert r.exit_code == 0, r.output
+    skin = shots / "figure_assets" / "textures" / "skin.png"
+    assert sorted(p.name for p in shots.iterdir()) == ["a.rrd", "a.usda", "figure_assets"] and skin.is_file()
+    assert "@./figure_assets/textures/skin.png@" in (shots / "a.usda").read_text()
+
+
+def test_outputs_sharing_copied_assets_follow_the_overwrite_rule(tmp_path):
+    target, shots = _figure(tmp_path)
+    skin = shots / "figure_assets" / "textures" / "skin.png"
+    assert _run("run", SOURCE, target, "-o", shots / "a.usda", "--frames", "0:2", "-q").exit_code == 0
+    original = skin.read_bytes()
+    r = _run("run", SOURCE, target, "-o", shots / "b.usda", "--frames", "0:2", "-q")  # the same texture: shared
+    assert r.exit_code == 0, r.output
+    skin.write_bytes(b"edited by hand")
+    r = _run("run", SOURCE, target, "-o", shots / "c.usda", "--frames", "0:2", "-q")
+    assert r.exit_code == 1 and "skin.png: exists with other contents (use --force" in r.stderr
+    assert not (shots / "c.usda").exists() and skin.read_bytes() == b"edited by hand"
+    assert not [p for p in shots.rglob(".*")]
+    r = _run("run", SOURCE, target, "-o", shots / "c.usda", "--frames", "0:2", "-q", "--force")
+    assert r.exit_code == 0, r.output
+    assert skin.read_bytes() == original
+
+
+def test_layer_options_are_checked_before_any_work(tmp_path, monkeypatch):
+    import retarget.pipeline as pipeline
+    from retarget.batching import batch
+
+    target, shots = _figure(tmp_path)
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("retargeted before the outputs were checked")
+
+    monkeypatch.setattr(pipeline, "retarget", no_work)
+    r = _run("run", SOURCE, target, "-o", shots / "a.usdz", "--layer")
+    assert r.exit_code == 1 and "self-contained" in r.stderr and "Traceback" not in r.output
+    r = _run("run", SOURCE, target, "-o", shots / "a.usda", "--rrd", shots / "a.usdz", "--layer", "reference")
+    assert r.exit_code == 1 and "a.usdz: output must end in .rrd" in r.stderr
+    assert list(shots.iterdir()) == []
+    with pytest.raises(OutputError, match="layer mode must be one of"):
+        batch([SOURCE], target, shots / "out", layer="over")
+    with pytest.raises(OutputError, match="self-contained"):
+        batch([SOURCE], target, shots / "out", ext=".usdz", layer="sublayer")
+    assert list(shots.iterdir()) == []
+
+
+def test_a_killed_runs_packing_folder_is_removed(tmp_path):
+    """A .usdz is assembled in a hidden working folder; one left by a killed run goes with its partial files."""
+    target, shots = _figure(tmp_path)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = shots / f".o.partial-{dead.pid}.work"
+    (stale / "textures").mkdir(parents=True)
+    (stale / "o.usdc").write_text("half")
+    r = _run("run", SOURCE, target, "-o", shots / "o.usdz", "--frames", "0:2", "-q")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in shots.iterdir()) == ["o.usdz"]
+    assert zipfile.ZipFile(shots / "o.usdz").namelist() == ["o.usdc", "textures/skin.png"]
+
+
+def test_batch_clips_share_the_copied_assets(tmp_path):
+    """Clips retargeted at once onto a .usdz target each copy its texture beside their output: one copy, kept."""
+    target, shots = _figure(tmp_path)
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for name in ("a", "b", "c"):
+        shutil.copy(SOURCE, clips / f"{name}.usda")
+    r = _run("batch", clips, "--target", target, "--out-dir", shots, "--jobs", "2", "--format", "usda", "-q")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.relative_to(shots).as_posix() for p in shots.rglob("*")) == [
+        "a.usda", "b.usda", "c.usda", "figure_assets", "figure_assets/textures", "figure_assets/textures/skin.png",
+        "summary.csv", "summary.json"]  # fmt: skip
+    r = _run("batch", clips, "--target", target, "--out-dir", shots, "--jobs", "2", "--format", "usda", "-q",
+             "--force")  # fmt: skip
+    assert r.exit_code == 0, r.output

@@ -19,7 +19,11 @@ def is_bvh(path: str | os.PathLike) -> bool:
 
 def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None):
     """Read a USD, BVH or robot file into a :class:`retarget.io.usd.SkelAsset` (BVH: no meshes, Y-up metres;
-    a robot: its :class:`~retarget.io.mjcf.RobotSkeleton`, Z-up metres, no animation)."""
+    a robot: its :class:`~retarget.io.mjcf.RobotSkeleton`, Z-up metres, no animation).
+
+    For a BVH, ``meters_per_unit`` gives its unit (default: guessed from the skeleton's height, see
+    :func:`retarget.io.bvh.guess_meters_per_unit`); the asset's ``info.meters_per_unit`` is the unit the file
+    was read in, with ``meters_per_unit_authored`` true only when it was given (false: guessed)."""
     from retarget.io import usd
     from retarget.io.mjcf import is_robot
 
@@ -33,10 +37,10 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
         info = usd.StageInfo("Z", True, 1.0, True, 1.0, False, 0.0, 0.0)  # no clock: a pose, not a clip
         return usd.SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
     if is_bvh(path):
-        from retarget.io.bvh import read_bvh
+        from retarget.io.bvh import read_bvh_units
 
-        anim = read_bvh(path, meters_per_unit)
-        info = usd.StageInfo("Y", False, 1.0, meters_per_unit is not None, anim.time_codes_per_second, True,
+        anim, mpu = read_bvh_units(path, meters_per_unit)
+        info = usd.StageInfo("Y", False, mpu, meters_per_unit is not None, anim.time_codes_per_second, True,
                              float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
         return usd.SkelAsset(str(path), anim.skeleton, anim, (), info)
     if meters_per_unit is not None:
@@ -44,21 +48,27 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
     return usd.read_asset(path, skeleton)
 
 
-def describe(path: str | os.PathLike) -> dict:
-    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH)."""
+def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> dict:
+    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH).
+    ``meters_per_unit`` is the unit of a BVH (default: guessed); ``meters_per_unit_source`` says where the
+    value shown comes from: ``authored`` or ``fallback`` (USD), ``given`` or ``guessed`` (BVH)."""
     from retarget.io import usd
     from retarget.io.mjcf import describe_robot, is_robot
 
     if is_robot(path):
         return describe_robot(path)
     if is_bvh(path):
-        assets, fmt = [load(path)], "bvh"
+        assets, fmt = [load(path, meters_per_unit=meters_per_unit)], "bvh"
     else:
         found = usd.find_skeletons(usd.open_stage(path))
         if not found:
             raise InputError(path, "no UsdSkel Skeleton prim in this file")
         assets, fmt = [usd.read_asset(path, s, warn_units=False) for s in found], "usd"
+        if meters_per_unit is not None:
+            raise InputError(path, "--meters-per-unit applies to BVH files; USD files carry their own units")
     info = assets[0].info
+    units = ("given" if fmt == "bvh" else "authored") if info.meters_per_unit_authored else (
+        "guessed" if fmt == "bvh" else "fallback")  # fmt: skip
     return {
         "file": str(path),
         "format": fmt,
@@ -66,6 +76,7 @@ def describe(path: str | os.PathLike) -> dict:
         "up_axis_authored": info.up_axis_authored,
         "meters_per_unit": info.meters_per_unit,
         "meters_per_unit_authored": info.meters_per_unit_authored,
+        "meters_per_unit_source": units,
         "time_codes_per_second": info.time_codes_per_second,
         "time_codes_per_second_authored": info.time_codes_per_second_authored,
         "skeletons": [_skeleton_summary(a, "(bvh)" if fmt == "bvh" else a.skeleton.prim_path) for a in assets],

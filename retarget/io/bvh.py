@@ -152,7 +152,14 @@ class _Parser:
 def read_bvh(
     path: str | os.PathLike, meters_per_unit: float | None = None, *, max_frames: int | None = None
 ) -> Animation:
-    """Read a BVH file.
+    """Read a BVH file: the animation of :func:`read_bvh_units`."""
+    return read_bvh_units(path, meters_per_unit, max_frames=max_frames)[0]
+
+
+def read_bvh_units(
+    path: str | os.PathLike, meters_per_unit: float | None = None, *, max_frames: int | None = None
+) -> tuple[Animation, float]:
+    """Read a BVH file, and say in which unit it was read.
 
     Args:
         path: the ``.bvh`` file (a regular file; UTF-8, a byte-order mark allowed).
@@ -160,10 +167,11 @@ def read_bvh(
         max_frames: read at most this many frames.
 
     Returns:
-        An :class:`Animation` in metres, Y-up, time codes ``0..F-1`` at ``round(1 / Frame Time)`` per second
-        (the exact rate when it is not close to a whole number). End Sites are not joints. Joint names that are
-        not valid USD path elements (``mixamorig:Hips``) get valid paths (``mixamorig_Hips``); the skeleton's
-        ``names`` keep the originals.
+        ``(animation, meters_per_unit)``: an :class:`Animation` in metres, Y-up, time codes ``0..F-1`` at
+        ``round(1 / Frame Time)`` per second (the exact rate when it is not close to a whole number), and the
+        metres per unit it was read with (``meters_per_unit``, or the guess). End Sites are not joints. Joint
+        names that are not valid USD path elements (``mixamorig:Hips``) get valid paths (``mixamorig_Hips``); the
+        skeleton's ``names`` keep the originals.
 
     The file is read line by line and the motion turned into the animation a chunk of frames at a time: memory
     holds the animation (``(F, J, 7)`` float64) and :data:`MOTION_CHUNK` rows, never the text or its tokens.
@@ -309,7 +317,7 @@ class _Clip:
                     angles = np.concatenate([angles, np.zeros((f, 3 - len(rot)))], axis=1)
                 rots[:, k] = euler_to_quat(angles, order)
 
-    def finish(self, path: Path, frame_time: float, mpu: float | None) -> Animation:
+    def finish(self, path: Path, frame_time: float, mpu: float | None) -> tuple[Animation, float]:
         joints = self.joints
         n, f = len(joints), len(self.trans)
         parents = [j.parent for j in joints]
@@ -327,7 +335,7 @@ class _Clip:
         rate = 1.0 / frame_time
         tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
         self.trans *= mpu
-        return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps)
+        return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps), float(mpu)
 
 
 def _unique_siblings(names: list[str], parents: list[int]) -> list[str]:

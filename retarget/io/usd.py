@@ -2,11 +2,14 @@
 
 USD stores row-vector matrices (``p' = p M``) in the file's own units and up axis. Everything that leaves this
 module is column-vector, in metres, with ``Skeleton.skeleton_to_world`` carrying the prim transforms and the
-up-axis change into the library's Y-up world; everything written goes back to the target file's units.
+up-axis change into the library's Y-up world (``Animation.skeleton_to_world``, per frame, when those prims are
+animated); everything written goes back to the target file's units. Animations are read where and as UsdSkel
+evaluates them (see :func:`sample_times`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
 from dataclasses import dataclass, field
@@ -17,7 +20,15 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.mesh import SkinnedMesh
-from retarget.outputs import check_output_path, final_name, partial_path, staging
+from retarget.outputs import (
+    OutputSet,
+    check_output_path,
+    final_name,
+    owner,
+    partial_folder,
+    staging,
+    write_bytes_atomic,
+)
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
@@ -25,7 +36,8 @@ USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 
 
 class UnitsWarning(UserWarning):
-    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used."""
+    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used
+    (also: a SkelAnimation lacks one of its three attributes, so UsdSkel would not apply it)."""
 
 
 @dataclass(frozen=True)
@@ -257,19 +269,22 @@ def _check_joint_paths(path: Path, where: str, joints: list[str]) -> None:
 
 
 def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
-    """The transform above a skeleton (prim transforms, units, up axis) must be finite, not degenerate, not a
-    mirror (which would swap left and right), and keep it within :data:`MAX_METRES`."""
-    if not np.all(np.isfinite(to_world)):
+    """The transform above a skeleton (prim transforms, units, up axis; ``(4, 4)``, or ``(F, 4, 4)`` when they
+    are animated) must be finite, not degenerate, not a mirror (which would swap left and right), and keep it
+    within :data:`MAX_METRES` at every frame."""
+    m = np.reshape(to_world, (-1, 4, 4))
+    if not np.all(np.isfinite(m)):
         raise InputError(path, f"the transforms above {where} hold NaN or infinite values")
-    if np.any(np.abs(to_world) > MAX_METRES):
+    if np.any(np.abs(m) > MAX_METRES):
         raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
-    det = float(np.linalg.det(to_world[:3, :3]))
+    dets = np.linalg.det(m[:, :3, :3])
+    det = float(dets[np.argmin(np.abs(dets))])
     if abs(det) < 1e-12:
         raise InputError(path, f"the transforms above {where} scale it to nothing (determinant {det:g})")
-    if det < 0:
+    if np.any(dets < 0):
         raise InputError(path, f"the transforms above {where} mirror it (a negative scale); mirrored "
                                f"skeletons are not supported: apply the mirror to the joints instead")  # fmt: skip
-    if np.any(np.abs(to_world[:3, 3]) > MAX_METRES) or abs(det) > MAX_METRES**3:
+    if np.any(np.abs(m[:, :3, 3]) > MAX_METRES) or np.abs(dets).max() > MAX_METRES**3:
         raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
 
 
@@ -288,6 +303,9 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
 
 
 def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: StageInfo):
+    """The SkelAnimation bound to ``skel_prim``, sampled at :func:`sample_times` with USD's own interpolation
+    (``attr.Get(time)``: what ``UsdSkel.AnimQuery`` returns), and the per-frame transform above the skeleton
+    when prims above it (or the skeleton prim itself) are animated."""
     _, _, _, _, _, UsdSkel, _ = _pxr()
     binding = UsdSkel.BindingAPI(skel_prim)
     anim_prim = binding.GetInheritedAnimationSource()
@@ -312,14 +330,18 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
         "r": anim.GetRotationsAttr(),
         "s": anim.GetScalesAttr(),
     }
-    times: set[float] = set()
+    keys: set[float] = set()
     for a in attrs.values():
         if a and a.HasAuthoredValue():
-            times.update(a.GetTimeSamples())
-    time_codes = np.array(sorted(times), dtype=np.float64)
-    default_only = len(time_codes) == 0
-    if default_only:
-        time_codes = np.array([info.start_time_code])
+            keys.update(a.GetTimeSamples())
+    missing = [name for name, a in zip(("translations", "rotations", "scales"), attrs.values(), strict=True)
+               if not (a and a.HasAuthoredValue())]  # fmt: skip
+    if missing and len(missing) < 3:
+        warnings.warn(f"{path}: animation {anim_prim.GetPath()} authors no {' or '.join(missing)}, so UsdSkel "
+                      f"(and viewers) show the skeleton at rest; read here with the rest {' and '.join(missing)}",
+                      UnitsWarning, stacklevel=4)  # fmt: skip
+    xform_keys = _xform_time_samples(skel_prim)
+    time_codes = sample_times(stage, keys | xform_keys)
     f, j = len(time_codes), skeleton.num_joints
     trans = np.broadcast_to(skeleton.rest_translations, (f, j, 3)).copy()
     rots = np.broadcast_to(skeleton.rest_rotations, (f, j, 4)).copy()
@@ -329,7 +351,7 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
         if not (attr and attr.HasAuthoredValue()):
             continue
         for k, t in enumerate(time_codes):
-            value = attr.Get() if default_only else attr.Get(float(t))
+            value = attr.Get(float(t))
             if value is None:
                 continue
             arr = np.array(value, dtype=np.float64)
@@ -357,12 +379,61 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Stag
         raise InputError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
     has_scale = not np.allclose(scales, 1.0)
-    return (
-        Animation(
-            skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second, scales if has_scale else None
-        ),  # fmt: skip
-        str(anim_prim.GetPath()),
-    )
+    to_world = _skeleton_to_world(skel_prim, info, time_codes) if xform_keys else None
+    if to_world is not None:
+        _check_placement(path, f"skeleton {skel_prim.GetPath()}", to_world)
+    anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second,
+                     scales if has_scale else None, to_world)  # fmt: skip
+    return anim, str(anim_prim.GetPath())
+
+
+MAX_SAMPLED_TIME_CODES = 1_000_000
+"""Most time codes an animation is sampled at (about 11.5 hours at 24 per second)."""
+
+
+def sample_times(stage, keys: set[float] | list[float]) -> np.ndarray:
+    """The time codes at which UsdSkel (and a viewer playing the stage) evaluates an animation keyed at
+    ``keys``: every time code of the stage's authored ``startTimeCode..endTimeCode`` (of the keys' span when
+    the stage authors no range), or the keys within that span when they are denser than one per time code.
+    ``[startTimeCode]`` when there are no keys (a pose authored as defaults). An :class:`InputError` when that
+    would be more than :data:`MAX_SAMPLED_TIME_CODES` time codes (and more than the keys)."""
+    keys = np.array(sorted(keys), dtype=np.float64)
+    if stage.HasAuthoredTimeCodeRange() and stage.GetEndTimeCode() > stage.GetStartTimeCode():
+        lo, hi = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
+    elif len(keys):
+        lo, hi = float(keys[0]), float(keys[-1])
+    else:
+        return np.array([float(stage.GetStartTimeCode())])
+    if not (np.isfinite(hi - lo) and hi - lo < max(MAX_SAMPLED_TIME_CODES, len(keys))):
+        raise InputError(f"the animation would be sampled at every time code from {lo:g} to {hi:g} (the stage's "
+                         f"startTimeCode..endTimeCode); at most {MAX_SAMPLED_TIME_CODES} are read")  # fmt: skip
+    grid = lo + np.arange(int(np.floor(hi - lo + 1e-9)) + 1)
+    inside = keys[(keys >= lo) & (keys <= hi)]
+    if len(inside) > len(grid):
+        return np.union1d(inside, [lo, hi])
+    return grid
+
+
+def _xform_time_samples(prim) -> set[float]:
+    """Time samples of the transform ops of ``prim`` and every prim above it whose transform varies in time
+    (empty when nothing above the skeleton is animated)."""
+    _, _, _, _, UsdGeom, _, _ = _pxr()
+    out: set[float] = set()
+    while prim and not prim.IsPseudoRoot():
+        if prim.IsA(UsdGeom.Xformable) and UsdGeom.Xformable(prim).TransformMightBeTimeVarying():
+            out.update(UsdGeom.Xformable(prim).GetTimeSamples())
+        prim = prim.GetParent()
+    return out
+
+
+def _skeleton_to_world(skel_prim, info: StageInfo, time_codes: np.ndarray) -> np.ndarray:
+    """``(F, 4, 4)`` transform from the skeleton's space (metres) to the library's Y-up world at each time:
+    the skeleton prim's local-to-world transform (what ``UsdSkel.SkeletonQuery.ComputeJointWorldTransforms``
+    composes with an ``XformCache``), then the up-axis change."""
+    _, _, _, Usd, UsdGeom, _, _ = _pxr()
+    xf = UsdGeom.Xformable(skel_prim)
+    m = _matrices([xf.ComputeLocalToWorldTransform(Usd.TimeCode(float(t))) for t in time_codes])
+    return up_axis_matrix(info.up_axis) @ _metric(m, info.meters_per_unit)
 
 
 def _read_meshes(stage, skel_prim, skeleton: Skeleton) -> tuple[list[SkinnedMesh], list[str]]:
@@ -457,75 +528,150 @@ def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
     check_output_path(out, inputs, USD_EXTENSIONS)
 
 
-def _atomic_export(layer_or_stage_export, out: Path, dependencies_root: Path | None = None) -> None:
-    """Export through :func:`retarget.outputs.staging` (a temporary sibling renamed over ``out``). A ``.usdz``
-    is exported as ``.usdc`` first and packaged (see :func:`_package_usdz`)."""
-    _, _, Tf, _, _, _, _ = _pxr()
-    suffix = out.suffix.lower()
-    out, final = Path(out), final_name(out)
-    with staging(out) as tmp:
-        layer_path = partial_path(tmp, ".usdc") if suffix == ".usdz" else tmp
-        try:
-            try:
-                ok = layer_or_stage_export(str(layer_path))
-            except Tf.ErrorException as exc:
-                raise OutputError(f"{final}: could not write ({_tf_reason(exc)})") from None
-            if not ok or not layer_path.exists():
-                raise OutputError(f"{final}: could not write (disk full or not writable?)")
-            if suffix == ".usdz":
-                _package_usdz(layer_path, tmp, final, dependencies_root)
-        except OSError as exc:
-            raise OutputError(f"{final}: could not write ({exc.strerror or exc})") from None
-        finally:
-            if layer_path != tmp:
-                layer_path.unlink(missing_ok=True)
-
-
 class PackagingWarning(UserWarning):
-    """An asset the output names is not packaged into a ``.usdz`` (it is outside the target's folder)."""
+    """An asset path the output names is left as a reference, neither copied beside the output nor packaged
+    into a ``.usdz``: it is not one of the target's own files (inside the target's folder or its own ``.usdz``)."""
 
 
-def _package_usdz(layer_path: Path, pkg: Path, out: Path, root: Path | None) -> None:
-    """Package the exported layer ``layer_path`` as the ``.usdz`` ``pkg`` (named ``out`` for messages).
+def localize_assets(layer, target: Path, out: Path) -> dict[str, tuple[Path, str | None]]:
+    """Rewrite the asset paths of ``layer`` (the flattened output) so that the output still resolves when its
+    folder is moved, and return the files to put beside it: ``{path relative to the output's folder (or the
+    package root, for a .usdz output): (file, member of that .usdz or None)}``. ``out`` is the output's final
+    name (for its folder, its kind and messages).
 
-    Only the target asset's own dependencies are copied into the package: regular files inside the target's
-    folder ``root`` (or its subfolders), whose asset paths are rewritten to their place in the package. Any
-    other asset path (an absolute path elsewhere, ``../``, a symlink leading out, a URL) is left as it is, as
-    a reference, and named in a :class:`PackagingWarning`; it is never read or copied.
+    Packaging rule: only the target asset's own dependencies are taken: regular files inside the target's
+    folder (or its subfolders), and members of the target itself when it is a ``.usdz``. For a
+    ``.usda``/``.usdc``/``.usd`` output they go into ``TARGETNAME_assets/`` beside it (a file already inside the
+    output's folder is referred to where it is); for a ``.usdz`` output into the package. Any other path
+    (``/etc/passwd``, ``../secret.txt``, a symlink leading out, a URL, a member of another package) is left as
+    it is, as a reference, never read or copied, and named in a :class:`PackagingWarning`.
     """
-    _, Sdf, _, _, _, _, _ = _pxr()
-    from pxr import UsdUtils
+    from pxr import Ar, UsdUtils
 
-    layer = Sdf.Layer.FindOrOpen(str(layer_path))
-    base = Path(os.path.realpath(root)) if root is not None else None
-    packed: dict[str, Path] = {}
+    base = Path(os.path.realpath(target.parent))
+    package = Path(os.path.realpath(target)) if target.suffix.lower() == ".usdz" else None
+    out_dir = Path(os.path.realpath(out.parent))
+    usdz = out.suffix.lower() == ".usdz"
+    prefix = "" if usdz else f"{target.stem}_assets/"
+    files: dict[str, tuple[Path, str | None]] = {}
     refused: list[str] = []
 
     def place(asset: str) -> str:
         if not asset:
             return asset
-        real = Path(os.path.realpath(asset)) if os.path.isabs(asset) else None
-        inside = base is not None and real is not None and real.is_relative_to(base) and real.is_file()
-        if not inside:
+        member = None
+        where = asset
+        if Ar.IsPackageRelativePath(asset):
+            where, member = Ar.SplitPackageRelativePathOuter(asset)
+            if Ar.IsPackageRelativePath(member) or package is None:
+                refused.append(asset)
+                return asset
+        path = Path(where) if os.path.isabs(where) else base / where
+        real = Path(os.path.realpath(path))
+        if member is not None:
+            own = real == package and ".." not in Path(member).parts and not os.path.isabs(member)
+            rel = Path(member).as_posix() if own else None
+        else:
+            own = real.is_relative_to(base) and real.is_file() and real != package
+            if own and not usdz and real.is_relative_to(out_dir):
+                return "./" + real.relative_to(out_dir).as_posix()
+            rel = real.relative_to(base).as_posix() if own else None
+        if rel is None:
             refused.append(asset)
             return asset
-        rel = real.relative_to(base).as_posix()
-        packed[rel] = real
-        return rel
+        key = prefix + rel
+        files[key] = (real, member)
+        return f"./{key}"
 
     UsdUtils.ModifyAssetPaths(layer, place)
-    if not layer.Save():
-        raise OutputError(f"{out}: could not write the usdz package")
-    writer = Sdf.ZipFileWriter.CreateNew(str(pkg))
-    writer.AddFile(str(layer_path), f"{out.stem}.usdc")
-    for rel, real in sorted(packed.items()):
-        writer.AddFile(str(real), rel)
-    if not writer.Save() or not pkg.is_file():
-        raise OutputError(f"{out}: could not write the usdz package")
     if refused:
         shown = ", ".join(sorted(set(refused))[:5])
-        warnings.warn(f"{out}: {len(set(refused))} asset path(s) outside the target's folder left as references, "
-                      f"not packaged: {shown}", PackagingWarning, stacklevel=4)  # fmt: skip
+        warnings.warn(f"{out}: {len(set(refused))} asset path(s) that are not the target's own files left as "
+                      f"references, not {'packaged' if usdz else 'copied'}: {shown}", PackagingWarning,
+                      stacklevel=4)  # fmt: skip
+    return files
+
+
+def _copy_asset(source: tuple[Path, str | None], dest: Path) -> None:
+    """Write a localized asset (a file, or a member of a .usdz) to ``dest`` through
+    :func:`retarget.outputs.staging` (in place when ``dest`` is a staged name of an :class:`OutputSet`)."""
+    import shutil
+    import zipfile
+
+    path, member = source
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    if member is None:
+        with staging(dest) as tmp:
+            shutil.copyfile(path, tmp)
+        return
+    with zipfile.ZipFile(path) as z:
+        write_bytes_atomic(dest, z.read(member))
+
+
+def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) -> None:
+    """Export through :func:`retarget.outputs.staging` (a temporary sibling renamed over ``out``). ``files``
+    (from :func:`localize_assets`) go into the package for a ``.usdz`` (see :func:`_package_usdz`), else beside
+    ``out``, in the same :class:`OutputSet` as ``out`` (renamed with it, removed with it on failure; a set of
+    its own when ``out`` is not in one)."""
+    out = Path(out)
+    outputs = owner(out)
+    if outputs is None and files and out.suffix.lower() != ".usdz":
+        with OutputSet(force=True) as own:
+            own.add(out, USD_EXTENSIONS)
+            _export_staged(layer_or_stage_export, own.staged(out), files, own)
+        return
+    _export_staged(layer_or_stage_export, out, files or {}, outputs)
+
+
+def _export_staged(layer_or_stage_export, out: Path, files: dict, outputs: OutputSet | None) -> None:
+    _, _, Tf, _, _, _, _ = _pxr()
+    usdz = out.suffix.lower() == ".usdz"
+    final = final_name(out)
+    with staging(out) as tmp:
+        try:
+            with partial_folder(out) if usdz else contextlib.nullcontext() as work:
+                layer_path = Path(work) / f"{final.stem}.usdc" if usdz else tmp
+                try:
+                    ok = layer_or_stage_export(str(layer_path))
+                except Tf.ErrorException as exc:
+                    raise OutputError(f"{final}: could not write ({_tf_reason(exc)})") from None
+                if not ok or not layer_path.exists():
+                    raise OutputError(f"{final}: could not write (disk full or not writable?)")
+                for rel, source in files.items():
+                    _copy_asset(source, Path(work) / rel if usdz else outputs.attach(final.parent / rel))
+                if usdz:
+                    _package_usdz(layer_path, tmp, final)
+        except OSError as exc:
+            raise OutputError(f"{final}: could not write ({exc.strerror or exc})") from None
+
+
+def _package_usdz(root_layer: Path, pkg: Path, out: Path) -> None:
+    """Package ``root_layer`` (named after the output ``out``) and the files beside it as the ``.usdz`` ``pkg``.
+
+    ``UsdUtils.ComputeAllDependencies`` lists what the layer needs; when all of it lies in the layer's own
+    folder (the usual case: :func:`localize_assets` put the target's files there) the package is made by
+    ``UsdUtils.CreateNewUsdzPackage``. When the layer also names paths left as references (not the target's
+    own files), only the files of the layer's folder are zipped (``Sdf.ZipFileWriter``, root layer first):
+    those paths are never read, resolved or copied.
+    """
+    _, Sdf, _, _, _, _, _ = _pxr()
+    from pxr import UsdUtils
+
+    work = Path(os.path.realpath(root_layer.parent))
+    layers, assets, unresolved = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(root_layer)))
+    names = [x.realPath or x.identifier for x in layers] + [str(x) for x in assets]
+    needed = [Path(os.path.realpath(n)) for n in names]
+    inside = [p for p in needed if p.is_relative_to(work)]
+    if not unresolved and len(inside) == len(needed):
+        if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(root_layer)), str(pkg), root_layer.name):
+            raise OutputError(f"{out}: could not write the usdz package")
+        return
+    writer = Sdf.ZipFileWriter.CreateNew(str(pkg))
+    writer.AddFile(str(root_layer), root_layer.name)
+    for path in sorted(p for p in inside if p != Path(os.path.realpath(root_layer))):
+        writer.AddFile(str(path), path.relative_to(work).as_posix())
+    if not writer.Save() or not pkg.is_file():
+        raise OutputError(f"{out}: could not write the usdz package")
 
 
 def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | None) -> None:
@@ -639,6 +785,22 @@ def _author_mesh(stage, path: str, mesh: SkinnedMesh, skel_path, mpu: float) -> 
     b.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
 
+LAYER_MODES = ("sublayer", "reference")
+"""How a ``--layer`` output brings in the target: as a sublayer (every prim of the target, paths unchanged) or
+as a reference to the target's root prim holding the skeleton (that prim only, under the same name)."""
+
+
+def check_layer(out: str | os.PathLike, layer: str | None) -> None:
+    """Refuse, before any work, a ``layer`` mode that is not one of :data:`LAYER_MODES` (``None``: a flattened
+    output), or a layer written as ``.usdz`` (a layer refers to the target outside the file)."""
+    final = final_name(out)
+    if layer is not None and layer not in LAYER_MODES:
+        raise OutputError(f"{final}: layer mode must be one of {', '.join(LAYER_MODES)}, got {layer!r}")
+    if layer is not None and final.suffix.lower() == ".usdz":
+        raise OutputError(f"{final}: a layer over the target refers to it outside the file; write .usda, .usdc or "
+                          f".usd (or leave out --layer for a self-contained .usdz)")  # fmt: skip
+
+
 @quiet_usd
 def write_retargeted(
     out: str | os.PathLike,
@@ -647,33 +809,126 @@ def write_retargeted(
     *,
     inputs: tuple[str | os.PathLike, ...] = (),
     anim_name: str = "RetargetedAnimation",
+    layer: str | None = None,
 ) -> Path:
-    """Write the target asset (flattened: its SkelRoot, skeleton, meshes and skin bindings) with
-    ``animation`` authored as a new SkelAnimation bound through ``skel:animationSource``.
+    """Write ``animation`` (metres, on the target's own skeleton) bound to the target asset's skeleton.
 
-    The animation is in metres on the target's own skeleton; it is written in the target's units, and the
-    stage takes the animation's time codes and timeCodesPerSecond. Written atomically; an input is never
-    overwritten.
+    Without ``layer``: the target flattened (its SkelRoot, skeleton, meshes, materials and skin bindings)
+    with the animation added as a new SkelAnimation bound through ``skel:animationSource``; the target's
+    files it names (textures, also those inside a ``.usdz`` target) are copied beside the output (see
+    :func:`localize_assets`) or, for a ``.usdz`` output, into the package.
+
+    With ``layer`` (one of :data:`LAYER_MODES`): a small layer holding only the SkelAnimation, an ``over`` on
+    the target's skeleton setting ``skel:animationSource``, and the stage metadata, bringing in the target by
+    its path relative to the output's folder; opened, it shows the target animated exactly as the flattened
+    output does. Keep the two files' relative places when moving them.
+
+    Either way the animation is written in the target's units and up axis, and the stage takes the
+    animation's time codes and timeCodesPerSecond. Written atomically; an input is never overwritten.
     """
     _, Sdf, _, Usd, _, UsdSkel, _ = _pxr()
     out = Path(out)
     check_output(out, (target_path, *inputs))
+    check_layer(out, layer)
+    final = final_name(out)
     target = open_stage(target_path)
     skel_path = animation.skeleton.prim_path
     if not skel_path or not target.GetPrimAtPath(skel_path).IsA(UsdSkel.Skeleton):
-        raise OutputError(f"{out}: the animation's skeleton {skel_path!r} is not in {target_path}")
-    flat = target.Flatten()
-    stage = Usd.Stage.Open(flat)
+        raise OutputError(f"{final}: the animation's skeleton {skel_path!r} is not in {target_path}")
     info = stage_info(target)
+    if _xform_time_samples(target.GetPrimAtPath(skel_path)):
+        warnings.warn(f"{target_path}: the transforms above skeleton {skel_path} are animated; the motion was "
+                      f"solved against their placement at the first time code and they keep animating in {final}",
+                      UserWarning, stacklevel=2)  # fmt: skip
+    stage = Usd.Stage.CreateInMemory() if layer else Usd.Stage.Open(_flattened(target, animation))
     _set_stage_metadata(stage, info.up_axis, info.meters_per_unit, animation)
     parent = Sdf.Path(skel_path)
     anim_path = parent.AppendChild(anim_name)
-    if stage.GetPrimAtPath(anim_path):
+    if layer is None and stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
+    skel_prim = stage.GetPrimAtPath(skel_path) if layer is None else stage.OverridePrim(skel_path)
     anim = _named(out, _author_animation, stage, str(anim_path), animation, info.meters_per_unit)
-    UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
-    _atomic_export(stage.GetRootLayer().Export, out, Path(target_path).parent)
+    UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    if layer is None:
+        written, files = stage.GetRootLayer(), localize_assets(stage.GetRootLayer(), Path(target_path), final)
+    else:
+        root = parent.GetPrefixes()[0]
+        written, files = _layer_over(stage.GetRootLayer(), out, Path(target_path), root, layer), {}
+        if layer == "sublayer" and target.GetRootLayer().defaultPrim:
+            written.defaultPrim = target.GetRootLayer().defaultPrim  # the target's own, as sublayering keeps it
+    _atomic_export(written.Export, out, files=files)
     return out
+
+
+def _flattened(target, animation: Animation):
+    """The target stage flattened, its own time samples (an animated transform, say) retimed as USD retimes a
+    sublayer whose timeCodesPerSecond differs from the stage's, when the animation's rate is not the target's
+    (so that the flattened output and a layer over the target show the same thing)."""
+    _, Sdf, _, Usd, _, _, _ = _pxr()
+    tcps = animation.time_codes_per_second
+    if abs(target.GetTimeCodesPerSecond() - tcps) < 1e-9:
+        return target.Flatten()
+    root = Sdf.Layer.CreateAnonymous(".usda")
+    root.timeCodesPerSecond = root.framesPerSecond = tcps
+    root.subLayerPaths.append(target.GetRootLayer().identifier)
+    flat = Usd.Stage.Open(root, Usd.Stage.LoadAll).Flatten()
+    flat.defaultPrim = target.GetRootLayer().defaultPrim
+    return flat
+
+
+def _prim_specs(layer) -> list:
+    """Every prim spec of an Sdf layer, parents first."""
+    out, todo = [], list(layer.rootPrims)
+    while todo:
+        spec = todo.pop(0)
+        out.append(spec)
+        todo.extend(spec.nameChildren)
+    return out
+
+
+def _layer_over(authored, out: Path, target: Path, root: object, mode: str):
+    """An anonymous copy of ``authored`` (the animation and the ``over``) that brings in ``target`` by its
+    path relative to ``out``'s folder: as a sublayer, or as a reference on the root prim ``root`` (the prim
+    that holds the skeleton, under the same name so that every path stays as in the target). Built with Sdf
+    alone, so that the target is never composed (and never resolved) from the wrong folder while writing."""
+    _, Sdf, *_ = _pxr()
+    rel = os.path.relpath(os.path.abspath(target), os.path.abspath(out.parent or Path("."))).replace(os.sep, "/")
+    rel = rel if rel.startswith("../") else f"./{rel}"
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    layer.TransferContent(authored)
+    animations = {p.path for p in _prim_specs(layer) if p.typeName == "SkelAnimation"}
+    for spec in _prim_specs(layer):  # the target's prims are only overridden, never redefined
+        if spec.path not in animations:
+            spec.specifier = Sdf.SpecifierOver
+    if mode == "sublayer":
+        layer.subLayerPaths.append(rel)
+    else:
+        spec = layer.GetPrimAtPath(root)
+        spec.specifier = Sdf.SpecifierDef
+        spec.referenceList.Prepend(Sdf.Reference(rel, root))
+    layer.defaultPrim = root.name
+    return layer
+
+
+def validate_output(out: str | os.PathLike, target: str | os.PathLike) -> tuple[list[str], list[str]]:
+    """The :func:`validate` errors of an output split into those retargeting caused and those the target
+    asset already has (the same validator, message and prim in both)."""
+    inherited = set(validate(target))
+    found = validate(out)
+    return [e for e in found if e not in inherited], [e for e in found if e in inherited]
+
+
+def validation_lines(out: str | os.PathLike, target: str | os.PathLike) -> list[str]:
+    """What a command says about validating its output: nothing when it is clean, else one line for the
+    issues retargeting caused and one for those that come from the target."""
+    caused, inherited = validate_output(out, target)
+    lines = []
+    if caused:
+        lines.append(f"{len(caused)} validation issue(s) in {out}: {caused[0]}")
+    if inherited:
+        lines.append(f"{len(inherited)} validation issue(s) from the target {target} (not from retargeting): "
+                     f"{inherited[0]}")  # fmt: skip
+    return lines
 
 
 @quiet_usd
