@@ -205,6 +205,15 @@ class Config:
                     source=_joint(self.path, f"effector[{k}].source", e.source, source, "source"))
             for k, e in enumerate(self.effectors, start=1)
         )  # fmt: skip
+        seen: dict[tuple, int] = {}
+        for k, e in enumerate(effectors, start=1):
+            # two effectors may share a target joint at different points (heel and toe), not at the same point
+            key = (e.target, tuple(float(v) for v in e.offset))
+            if key in seen:
+                raise ConfigError(self.path, f"effector[{k}].target",
+                                  f"{e.target!r} at offset {list(key[1])} is already the target of "
+                                  f"effector[{seen[key]}]; merge the two, or give one another offset")  # fmt: skip
+            seen[key] = k
         constraints = {}
         for joint, table in self.constraints.items():
             constraints[_joint(self.path, f"constraints.{_key(joint)}", joint, target, "target")] = table
