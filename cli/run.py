@@ -83,10 +83,11 @@ def command(
         reference_frame=reference_frame, allow_partial=allow_partial,
         layer=layer, fps=fps, start_at_zero=start_at_zero, meters_per_unit=meters_per_unit,
     )  # fmt: skip
-    from retarget.io.usd import validation_lines
+    from retarget.io.usd import USD_EXTENSIONS, validation_lines
 
-    for line in validation_lines(out, target):
-        click.echo(f"warning: {line}", err=True)
+    if out.suffix.lower() in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv) is not USD
+        for line in validation_lines(out, target):
+            click.echo(f"warning: {line}", err=True)
     if not quiet:
         ref = result.report["reference"]
         click.echo(f"reference pose: source {ref['source']}, target {ref['target']}")
