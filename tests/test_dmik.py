@@ -466,3 +466,59 @@ def test_bad_input_is_refused_with_the_expected_shape():
         DmikSolver(sk, [Effector("j2")], (np.zeros(2, dtype=np.int64), np.zeros((2, PARAM_WIDTH))))
     no_turn = (np.array([2]), np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)))
     assert _traversal(sk.parents, *no_turn, True)[0].tolist() == [1, 0]
+
+
+# --- the aggregated pass ------------------------------------------------------------------------------------
+
+
+def random_tree(rng: np.random.Generator, n: int) -> Skeleton:
+    """``n`` joints, each hanging from a random earlier one, bones of about 0.2 m, the root off the origin."""
+    parents = [-1] + [int(rng.integers(0, j)) for j in range(1, n)]
+    offsets = rng.normal(size=(n, 3)) * 0.2
+    offsets[0] = rng.normal(size=3) * 2.0
+    return Skeleton.from_offsets([f"j{i}" for i in range(n)], parents, offsets)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_aggregated_pass_takes_the_per_effector_steps(seed):
+    # the subtree moments give each bone the same QCP sums as looping over its effectors: the same pose after
+    # one pass and after several, with and without a free root, limits and the stabilize test
+    rng = np.random.default_rng(seed)
+    sk = random_tree(rng, int(rng.integers(4, 30)))
+    n = sk.num_joints
+    joints = rng.choice(n, size=min(n, int(rng.integers(1, 7))), replace=False)
+    effectors = [
+        Effector(
+            int(j),
+            float(rng.uniform(0.2, 1.0)),
+            tuple(rng.uniform(0.0, 1.0, 3) * (rng.random() < 0.7)),
+            offset=tuple(rng.normal(size=3) * 0.05 * (rng.random() < 0.5)),
+        )
+        for j in joints
+    ]
+    start = random_pose(sk, rng, 0.5)
+    pos, rot = rng.normal(size=(len(effectors), 3)) * 0.5, quat_from_rotvec(rng.normal(size=(len(effectors), 3)))
+    pos[rng.random(len(effectors)) < 0.15] = np.nan  # a missing goal rests
+    constraints = cones(sk, float(rng.uniform(5.0, 90.0))) if seed % 2 else None
+    for translate in (False, True):
+        poses = []
+        for aggregate in (False, True):
+            settings = SolverSettings(translate_root=translate, acceleration=0, tolerance=0.0, aggregate=aggregate)
+            solver = DmikSolver(sk, effectors, constraints, settings)
+            poses.append([solver.solve(start, None, pos, rot, iterations=it) for it in (1, 6)])
+        for per_effector, aggregated in zip(*poses, strict=True):
+            assert angle(per_effector.rotations, aggregated.rotations).max() < 1e-9
+            assert np.abs(per_effector.translations - aggregated.translations).max() < 1e-9
+            assert np.allclose(per_effector.position_error, aggregated.position_error, atol=1e-9, equal_nan=True)
+
+
+def test_aggregated_pass_is_only_for_the_single_objective():
+    # a shielding falloff gives each bone its own weights: the moments cannot be shared, the per-effector pass runs
+    sk = chain(4)
+    effectors = [Effector("j4"), Effector("j2", 0.5, 0.0, depth_falloff=0.3)]
+    solver = DmikSolver(sk, effectors, settings=SolverSettings(aggregate=True))
+    assert not solver.global_objective and solver._config()[-1] == 0.0
+    plain = DmikSolver(sk, effectors, settings=SolverSettings(aggregate=False))
+    pos = np.array([[0.3, 0.7, 0.2], [0.1, 0.4, 0.1]])
+    a, b = solver.solve(None, None, pos), plain.solve(None, None, pos)
+    assert np.array_equal(a.rotations, b.rotations)

@@ -130,6 +130,9 @@ class SolverSettings:
         basis_length: metres, the length ``s`` of the basis vectors of orientation goals, the same for every
             bone; ``None``: the skeleton's mean bone length.
         acceleration: history depth of the Anderson acceleration of passes (0 turns it off); see the module.
+        aggregate: build each bone's step from per-subtree moments of the effectors, a pass in O(joints +
+            effectors) rather than O(effectors x depth); the same steps up to rounding. Only with the single
+            objective (every ``depth_falloff`` 1); ignored otherwise.
     """
 
     iterations: int = 20
@@ -140,6 +143,7 @@ class SolverSettings:
     translate_root: bool = True
     basis_length: float | None = None
     acceleration: int = 3
+    aggregate: bool = False
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
@@ -249,7 +253,7 @@ class DmikSolver:
         return len(self.effectors)
 
     def _config(self, tolerance: float | None = None) -> np.ndarray:
-        """The kernels' ``cfg`` array, in the order of :mod:`retarget.solver.kernels`' ``_BASIS .. _GLOBAL``."""
+        """The kernels' ``cfg`` array, in the order of :mod:`retarget.solver.kernels`' ``_BASIS .. _AGGREGATE``."""
         st = self.settings
         cfg = np.array(
             [
@@ -260,6 +264,7 @@ class DmikSolver:
                 float(st.stabilize),
                 float(st.acceleration if self.global_objective else 0),
                 float(self.global_objective),
+                float(st.aggregate and self.global_objective),
             ]
         )
         assert len(cfg) == CFG_WIDTH

@@ -8,7 +8,7 @@ from the one before) and :func:`evaluate` (the objective of a pose). The model i
   ``list_factor (L,)`` the effectors each visited bone sees (CSR) with their falloff factors;
 * ``eff_joint (E,)``, ``eff_offset (E, 3)`` metres in the joint frame, ``eff_wpos (E,)``, ``eff_wori (E, 3)``;
 * ``kinds (J,)``, ``params (J, PARAM_WIDTH)`` the packed joint constraints (:mod:`retarget.constraints.compiled`);
-* ``cfg (CFG_WIDTH,)`` the settings, indexed by the ``_BASIS ... _GLOBAL`` constants below.
+* ``cfg (CFG_WIDTH,)`` the settings, indexed by the ``_BASIS ... _AGGREGATE`` constants below.
 
 Per-frame state is packed into rows whose offsets are the named constants below (``GOAL_WIDTH``,
 ``EFF_WIDTH``, ``GLOB_WIDTH``).
@@ -29,9 +29,9 @@ from retarget.solver.qcp import rotation_from_entries
 # one call per pass (``_pass``), not one per bone; below a pass only scalar and tuple helpers are called.
 
 # cfg (CFG_WIDTH,): basis length s (metres), dampening (radians), tolerance (metres), translate the root (0/1),
-# stabilize (0/1), Anderson history depth, one global objective (0/1)
-_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL = range(7)
-CFG_WIDTH = 7
+# stabilize (0/1), Anderson history depth, one global objective (0/1), aggregated pass (0/1)
+_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE = range(8)
+CFG_WIDTH = 8
 # glob (J, GLOB_WIDTH): a joint's skeleton-space rotation (xyzw, at 0) and position (at _GPOS)
 _GPOS = 4
 GLOB_WIDTH = 7
@@ -43,6 +43,12 @@ GOAL_WIDTH = 14
 # at _N)
 _P, _N = 0, 3
 EFF_WIDTH = 12
+# mom (J, MOM_WIDTH): the moments of the effectors of a joint's subtree about the joint's origin, u = p - o the
+# effector point, v = t - o its goal: S_w = sum w (_MW), S_u = sum w u (3, _MU), S_v = sum w v (3, _MV),
+# S_uv = sum w u v^T (row-major 3x3, _MUV), sum w |u|^2 (_MUU), sum w |v|^2 (_MVV), N = sum R diag(w) G^T
+# (row-major 3x3, _MN) and the summed orientation weights (_MO); w the position weights
+_MW, _MU, _MV, _MUV, _MUU, _MVV, _MN, _MO = 0, 1, 4, 7, 16, 17, 18, 27
+MOM_WIDTH = 28
 
 
 @njit(cache=True, error_model="numpy")
@@ -134,117 +140,220 @@ def _effector_errors(goal, eff, s2, err):
 
 
 @njit(cache=True, error_model="numpy")
-def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff):
+def _pass(order, start, parents, list_eff, list_factor, eff_joint, kinds, params, cfg, goal, rot, trans, glob, eff,
+          mom):  # fmt: skip
     """One pass: each visited bone, children first, takes its step (best rotation and, for a free root,
-    translation; clamp; rectify; keep unless it makes the bone's deviation worse); effectors follow each step."""
+    translation; clamp; rectify; keep unless it makes the bone's deviation worse).
+
+    Two ways to get a bone's QCP sums, the same steps up to rounding. Per effector (``cfg[_AGGREGATE] == 0``,
+    needed with a shielding falloff): the bone loops over the effectors of its subtree, which follow each step,
+    O(effectors x depth). Aggregated (every falloff factor 1): ``mom`` (J, MOM_WIDTH) holds each joint's subtree
+    moments about its origin, built from its own effectors plus its children's after their steps and turned with
+    the joint's own step, O(joints + effectors); ``eff`` is then left stale (the caller places the effectors).
+    """
     s2 = cfg[_BASIS] * cfg[_BASIS]
     half_damp_cos = np.cos(0.5 * cfg[_DAMP])
-    for bi in range(order.shape[0]):
-        b = order[bi]
-        lo, hi = start[bi], start[bi + 1]
-        ox, oy, oz = glob[b, _GPOS], glob[b, _GPOS + 1], glob[b, _GPOS + 2]
-        # covariance M = sum w u v^T of the bone-centred pairs, E0, and the position pairs' centroid sums
-        m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
-        e0 = wtot = 0.0
-        cux = cuy = cuz = cvx = cvy = cvz = 0.0
-        for li in range(lo, hi):
-            f = list_factor[li]
-            if f <= 0.0:
-                continue
-            e = list_eff[li]
-            w = f * goal[e, _WP]
+    aggregate = cfg[_AGGREGATE] > 0.0
+    n = parents.shape[0]
+    if aggregate:
+        for j in range(n):
+            for k in range(MOM_WIDTH):
+                mom[j, k] = 0.0
+        for e in range(eff_joint.shape[0]):
+            j = eff_joint[e]
+            w = goal[e, _WP]
             if w > 0.0:
-                ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
-                bx, by, bz = goal[e, _T] - ox, goal[e, _T + 1] - oy, goal[e, _T + 2] - oz
-                wax, way, waz = w * ax, w * ay, w * az
-                m00 += wax * bx
-                m01 += wax * by
-                m02 += wax * bz
-                m10 += way * bx
-                m11 += way * by
-                m12 += way * bz
-                m20 += waz * bx
-                m21 += waz * by
-                m22 += waz * bz
-                e0 += 0.5 * w * (ax * ax + ay * ay + az * az + bx * bx + by * by + bz * bz)
-                wtot += w
-                cux += wax
-                cuy += way
-                cuz += waz
-                cvx += w * bx
-                cvy += w * by
-                cvz += w * bz
+                a = (
+                    eff[e, _P] - glob[j, _GPOS],
+                    eff[e, _P + 1] - glob[j, _GPOS + 1],
+                    eff[e, _P + 2] - glob[j, _GPOS + 2],
+                )
+                v = (goal[e, _T] - glob[j, _GPOS], goal[e, _T + 1] - glob[j, _GPOS + 1],
+                     goal[e, _T + 2] - glob[j, _GPOS + 2])  # fmt: skip
+                mom[j, _MW] += w
+                for i in range(3):
+                    mom[j, _MU + i] += w * a[i]
+                    mom[j, _MV + i] += w * v[i]
+                    for k in range(3):
+                        mom[j, _MUV + 3 * i + k] += w * a[i] * v[k]
+                mom[j, _MUU] += w * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+                mom[j, _MVV] += w * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
             if goal[e, _WSUM] > 0.0:
-                fs = f * s2
-                m00 += fs * eff[e, _N]
-                m01 += fs * eff[e, _N + 1]
-                m02 += fs * eff[e, _N + 2]
-                m10 += fs * eff[e, _N + 3]
-                m11 += fs * eff[e, _N + 4]
-                m12 += fs * eff[e, _N + 5]
-                m20 += fs * eff[e, _N + 6]
-                m21 += fs * eff[e, _N + 7]
-                m22 += fs * eff[e, _N + 8]
-                e0 += fs * goal[e, _WSUM]
-        is_root = parents[b] < 0
-        free_root = is_root and cfg[_TRANSLATE] > 0.0
-        translate = free_root and wtot > 0.0
-        gap = 0.0
-        if translate:
-            # centre both point sets on their weighted centroids: the rotation is then about the centroid
-            cux, cuy, cuz = cux / wtot, cuy / wtot, cuz / wtot
-            cvx, cvy, cvz = cvx / wtot, cvy / wtot, cvz / wtot
-            m00 -= wtot * cux * cvx
-            m01 -= wtot * cux * cvy
-            m02 -= wtot * cux * cvz
-            m10 -= wtot * cuy * cvx
-            m11 -= wtot * cuy * cvy
-            m12 -= wtot * cuy * cvz
-            m20 -= wtot * cuz * cvx
-            m21 -= wtot * cuz * cvy
-            m22 -= wtot * cuz * cvz
-            e0 -= 0.5 * wtot * (cux * cux + cuy * cuy + cuz * cuz + cvx * cvx + cvy * cvy + cvz * cvz)
-            gap = wtot * ((cux - cvx) ** 2 + (cuy - cvy) ** 2 + (cuz - cvz) ** 2)
-        q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
-        if not free_root and q[3] < half_damp_cos:
-            q = qclamp_angle(q, cfg[_DAMP])
-        qb = get4(glob, b)
-        qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(glob, parents[b])
-        local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
-        if kinds[b] != KIND_NONE:
-            local = _rectified(kinds[b], params[b], local)
-        new = qmul(qp, local)
-        d0, d1, d2, d3, d4, d5, d6, d7, d8 = qmatrix(qmul(new, qconj(qb)))
-        # tr(D M) - tr(M): half the decrease of the bone's weighted deviation (plus the centroid term for a root)
-        gain = d0 * m00 + d1 * m10 + d2 * m20 + d3 * m01 + d4 * m11 + d5 * m21 + d6 * m02 + d7 * m12 + d8 * m22
-        gain -= m00 + m11 + m22
-        if cfg[_STABILIZE] > 0.0 and 2.0 * gain + gap < -1e-12 * (e0 + gap):
+                for k in range(9):
+                    mom[j, _MN + k] += eff[e, _N + k]
+                mom[j, _MO] += goal[e, _WSUM]
+    bi = 0
+    for b in range(n - 1, -1, -1):
+        visited = bi < order.shape[0] and order[bi] == b
+        if not visited and not aggregate:
             continue
-        tx = ty = tz = 0.0
-        if translate:
-            tx = cvx - (d0 * cux + d1 * cuy + d2 * cuz)
-            ty = cvy - (d3 * cux + d4 * cuy + d5 * cuz)
-            tz = cvz - (d6 * cux + d7 * cuy + d8 * cuz)
-            trans[b, 0] += tx
-            trans[b, 1] += ty
-            trans[b, 2] += tz
-            glob[b, _GPOS] += tx
-            glob[b, _GPOS + 1] += ty
-            glob[b, _GPOS + 2] += tz
-        put4(rot, b, local)
-        put4(glob, b, new)
-        for li in range(lo, hi):
-            e = list_eff[li]
-            ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
-            eff[e, _P] = ox + tx + d0 * ax + d1 * ay + d2 * az
-            eff[e, _P + 1] = oy + ty + d3 * ax + d4 * ay + d5 * az
-            eff[e, _P + 2] = oz + tz + d6 * ax + d7 * ay + d8 * az
-            if goal[e, _WSUM] > 0.0:
+        lo = hi = 0
+        if visited:
+            lo, hi = start[bi], start[bi + 1]
+            bi += 1
+        p = parents[b]
+        ox, oy, oz = glob[b, _GPOS], glob[b, _GPOS + 1], glob[b, _GPOS + 2]
+        if visited:
+            if aggregate:
+                # covariance M = sum w u v^T of the bone-centred pairs, E0, and the position pairs' centroid sums
+                m00, m01, m02 = (
+                    mom[b, _MUV] + s2 * mom[b, _MN],
+                    mom[b, _MUV + 1] + s2 * mom[b, _MN + 1],
+                    mom[b, _MUV + 2] + s2 * mom[b, _MN + 2],
+                )
+                m10, m11, m12 = (
+                    mom[b, _MUV + 3] + s2 * mom[b, _MN + 3],
+                    mom[b, _MUV + 4] + s2 * mom[b, _MN + 4],
+                    mom[b, _MUV + 5] + s2 * mom[b, _MN + 5],
+                )
+                m20, m21, m22 = (
+                    mom[b, _MUV + 6] + s2 * mom[b, _MN + 6],
+                    mom[b, _MUV + 7] + s2 * mom[b, _MN + 7],
+                    mom[b, _MUV + 8] + s2 * mom[b, _MN + 8],
+                )
+                e0 = 0.5 * (mom[b, _MUU] + mom[b, _MVV]) + s2 * mom[b, _MO]
+                wtot = mom[b, _MW]
+                cux, cuy, cuz = mom[b, _MU], mom[b, _MU + 1], mom[b, _MU + 2]
+                cvx, cvy, cvz = mom[b, _MV], mom[b, _MV + 1], mom[b, _MV + 2]
+            else:
+                m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+                e0 = wtot = 0.0
+                cux = cuy = cuz = cvx = cvy = cvz = 0.0
+                for li in range(lo, hi):
+                    f = list_factor[li]
+                    if f <= 0.0:
+                        continue
+                    e = list_eff[li]
+                    w = f * goal[e, _WP]
+                    if w > 0.0:
+                        ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
+                        bx, by, bz = goal[e, _T] - ox, goal[e, _T + 1] - oy, goal[e, _T + 2] - oz
+                        wax, way, waz = w * ax, w * ay, w * az
+                        m00 += wax * bx
+                        m01 += wax * by
+                        m02 += wax * bz
+                        m10 += way * bx
+                        m11 += way * by
+                        m12 += way * bz
+                        m20 += waz * bx
+                        m21 += waz * by
+                        m22 += waz * bz
+                        e0 += 0.5 * w * (ax * ax + ay * ay + az * az + bx * bx + by * by + bz * bz)
+                        wtot += w
+                        cux += wax
+                        cuy += way
+                        cuz += waz
+                        cvx += w * bx
+                        cvy += w * by
+                        cvz += w * bz
+                    if goal[e, _WSUM] > 0.0:
+                        fs = f * s2
+                        m00 += fs * eff[e, _N]
+                        m01 += fs * eff[e, _N + 1]
+                        m02 += fs * eff[e, _N + 2]
+                        m10 += fs * eff[e, _N + 3]
+                        m11 += fs * eff[e, _N + 4]
+                        m12 += fs * eff[e, _N + 5]
+                        m20 += fs * eff[e, _N + 6]
+                        m21 += fs * eff[e, _N + 7]
+                        m22 += fs * eff[e, _N + 8]
+                        e0 += fs * goal[e, _WSUM]
+            is_root = p < 0
+            free_root = is_root and cfg[_TRANSLATE] > 0.0
+            translate = free_root and wtot > 0.0
+            gap = 0.0
+            if translate:
+                # centre both point sets on their weighted centroids: the rotation is then about the centroid
+                noise = 1e-12 * e0  # below this the centred covariance is rounding (one point turns about itself)
+                cux, cuy, cuz = cux / wtot, cuy / wtot, cuz / wtot
+                cvx, cvy, cvz = cvx / wtot, cvy / wtot, cvz / wtot
+                m00 -= wtot * cux * cvx
+                m01 -= wtot * cux * cvy
+                m02 -= wtot * cux * cvz
+                m10 -= wtot * cuy * cvx
+                m11 -= wtot * cuy * cvy
+                m12 -= wtot * cuy * cvz
+                m20 -= wtot * cuz * cvx
+                m21 -= wtot * cuz * cvy
+                m22 -= wtot * cuz * cvz
+                e0 -= 0.5 * wtot * (cux * cux + cuy * cuy + cuz * cuz + cvx * cvx + cvy * cvy + cvz * cvz)
+                gap = wtot * ((cux - cvx) ** 2 + (cuy - cvy) ** 2 + (cuz - cvz) ** 2)
+                size = m00 * m00 + m01 * m01 + m02 * m02 + m10 * m10 + m11 * m11 + m12 * m12
+                if size + m20 * m20 + m21 * m21 + m22 * m22 <= noise * noise:
+                    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+            q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
+            if not free_root and q[3] < half_damp_cos:
+                q = qclamp_angle(q, cfg[_DAMP])
+            qb = get4(glob, b)
+            qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(glob, p)
+            local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
+            if kinds[b] != KIND_NONE:
+                local = _rectified(kinds[b], params[b], local)
+            new = qmul(qp, local)
+            d0, d1, d2, d3, d4, d5, d6, d7, d8 = qmatrix(qmul(new, qconj(qb)))
+            # tr(D M) - tr(M): half the decrease of the bone's weighted deviation (plus the centroid term for a root)
+            gain = d0 * m00 + d1 * m10 + d2 * m20 + d3 * m01 + d4 * m11 + d5 * m21 + d6 * m02 + d7 * m12 + d8 * m22
+            gain -= m00 + m11 + m22
+            if not (cfg[_STABILIZE] > 0.0 and 2.0 * gain + gap < -1e-12 * (e0 + gap)):
+                tx = ty = tz = 0.0
+                if translate:
+                    tx = cvx - (d0 * cux + d1 * cuy + d2 * cuz)
+                    ty = cvy - (d3 * cux + d4 * cuy + d5 * cuz)
+                    tz = cvz - (d6 * cux + d7 * cuy + d8 * cuz)
+                    trans[b, 0] += tx
+                    trans[b, 1] += ty
+                    trans[b, 2] += tz
+                    glob[b, _GPOS] += tx
+                    glob[b, _GPOS + 1] += ty
+                    glob[b, _GPOS + 2] += tz
+                put4(rot, b, local)
+                put4(glob, b, new)
+                if aggregate:
+                    if not is_root:  # a root's moments are not used after its step
+                        # turn the moments that carry a moved vector: S_u, the columns of S_uv and of N
+                        for c in range(7):
+                            r = _MU if c == 0 else (_MUV + c - 1 if c < 4 else _MN + c - 4)
+                            st = 1 if c == 0 else 3
+                            n0, n1, n2 = mom[b, r], mom[b, r + st], mom[b, r + 2 * st]
+                            mom[b, r] = d0 * n0 + d1 * n1 + d2 * n2
+                            mom[b, r + st] = d3 * n0 + d4 * n1 + d5 * n2
+                            mom[b, r + 2 * st] = d6 * n0 + d7 * n1 + d8 * n2
+                else:
+                    for li in range(lo, hi):
+                        e = list_eff[li]
+                        ax, ay, az = eff[e, _P] - ox, eff[e, _P + 1] - oy, eff[e, _P + 2] - oz
+                        eff[e, _P] = ox + tx + d0 * ax + d1 * ay + d2 * az
+                        eff[e, _P + 1] = oy + ty + d3 * ax + d4 * ay + d5 * az
+                        eff[e, _P + 2] = oz + tz + d6 * ax + d7 * ay + d8 * az
+                        if goal[e, _WSUM] > 0.0:
+                            for k in range(3):
+                                n0, n1, n2 = eff[e, _N + k], eff[e, _N + 3 + k], eff[e, _N + 6 + k]
+                                eff[e, _N + k] = d0 * n0 + d1 * n1 + d2 * n2
+                                eff[e, _N + 3 + k] = d3 * n0 + d4 * n1 + d5 * n2
+                                eff[e, _N + 6 + k] = d6 * n0 + d7 * n1 + d8 * n2
+        if aggregate and p >= 0 and (mom[b, _MW] > 0.0 or mom[b, _MO] > 0.0):
+            # add the subtree's moments to the parent's, moved from this origin to the parent's (by dl)
+            dl = (ox - glob[p, _GPOS], oy - glob[p, _GPOS + 1], oz - glob[p, _GPOS + 2])
+            sw = mom[b, _MW]
+            mom[p, _MW] += sw
+            for i in range(3):
                 for k in range(3):
-                    n0, n1, n2 = eff[e, _N + k], eff[e, _N + 3 + k], eff[e, _N + 6 + k]
-                    eff[e, _N + k] = d0 * n0 + d1 * n1 + d2 * n2
-                    eff[e, _N + 3 + k] = d3 * n0 + d4 * n1 + d5 * n2
-                    eff[e, _N + 6 + k] = d6 * n0 + d7 * n1 + d8 * n2
+                    mom[p, _MUV + 3 * i + k] += (
+                        mom[b, _MUV + 3 * i + k]
+                        + mom[b, _MU + i] * dl[k]
+                        + dl[i] * mom[b, _MV + k]
+                        + sw * dl[i] * dl[k]
+                    )
+            for i in range(3):
+                mom[p, _MUU] += dl[i] * (2.0 * mom[b, _MU + i] + sw * dl[i])
+                mom[p, _MVV] += dl[i] * (2.0 * mom[b, _MV + i] + sw * dl[i])
+                mom[p, _MU + i] += mom[b, _MU + i] + sw * dl[i]
+                mom[p, _MV + i] += mom[b, _MV + i] + sw * dl[i]
+            mom[p, _MUU] += mom[b, _MUU]
+            mom[p, _MVV] += mom[b, _MVV]
+            for k in range(9):
+                mom[p, _MN + k] += mom[b, _MN + k]
+            mom[p, _MO] += mom[b, _MO]
 
 
 @njit(cache=True, error_model="numpy")
@@ -376,11 +485,18 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
     count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
     passes = 0
     current = True  # whether glob holds the frames of rot/trans (a pass leaves its descendants' frames stale)
+    aggregate = cfg[_AGGREGATE] > 0.0
+    mom = np.empty((n if aggregate else 0, MOM_WIDTH))
     for _ in range(iterations):
         if not current:
             _forward(parents, rot, trans, glob)
-        _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal, rot, trans, glob, eff)
+        _pass(order, start, parents, list_eff, list_factor, eff_joint, kinds, params, cfg, goal, rot, trans, glob,
+              eff, mom)  # fmt: skip
         current = False
+        if aggregate:  # the aggregated pass moved no effector: place them
+            _forward(parents, rot, trans, glob)
+            _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+            current = True
         passes += 1
         total = _effector_errors(goal, eff, s2, err)  # the effectors followed every step
         if depth > 0:
@@ -409,6 +525,7 @@ def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_off
                     _copy2(plain_trans, trans)
                     _copy2(plain_eff, eff)
                     _copy2(rot, base)
+                    current = False  # glob holds the candidate's frames
                     count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
                 _chart(order, parents, base, rot, trans, x)
         if total < best or cfg[_GLOBAL] == 0.0:
