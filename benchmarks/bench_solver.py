@@ -16,7 +16,8 @@ Two scenes:
 
 Run (from the project root)::
 
-    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_solver.py [--frames N] [--repeats R]
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_solver.py [--frames N] [--repeats R] [--rows REGEX]
+        [--pass default|per-effector|aggregated|both]
 
 Frames per second are CPU time of this process (one thread), the median of ``--repeats`` runs.
 """
@@ -27,6 +28,7 @@ import argparse
 import os
 import re
 import time
+from dataclasses import replace
 from pathlib import Path
 
 for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -88,14 +90,26 @@ def goals(animation, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     return x[..., :3, 3].copy(), matrix_to_quat(x[..., :3, :3])
 
 
-def timed(solver: DmikSolver, pos: np.ndarray, rot: np.ndarray, repeats: int):
-    solver.solve_sequence(pos[:2], rot[:2])  # compile / load the cache
-    times = []
+def timed(solvers: list[DmikSolver], pos: np.ndarray, rot: np.ndarray, repeats: int):
+    """Each solver's result and frames/s (median of ``repeats``), the solvers' runs interleaved."""
+    for solver in solvers:
+        solver.solve_sequence(pos[:2], rot[:2])  # compile / load the cache
+    times: list[list[float]] = [[] for _ in solvers]
+    results = [None] * len(solvers)
     for _ in range(repeats):
-        start = time.process_time()
-        result = solver.solve_sequence(pos, rot)
-        times.append(time.process_time() - start)
-    return result, len(pos) / float(np.median(times))
+        for i, solver in enumerate(solvers):
+            start = time.process_time()
+            results[i] = solver.solve_sequence(pos, rot)
+            times[i].append(time.process_time() - start)
+    return [(result, len(pos) / float(np.median(t))) for result, t in zip(results, times, strict=True)]
+
+
+def variants(settings: SolverSettings, which: str) -> list[tuple[str, SolverSettings]]:
+    """The row's settings with the pass ``--pass`` asks for: as they are, or per-effector and aggregated."""
+    if which == "default":
+        return [("", settings)]
+    kinds = {"per-effector": [False], "aggregated": [True], "both": [False, True]}[which]
+    return [(" [agg]" if a else " [eff]", replace(settings, aggregate=a)) for a in kinds]
 
 
 def effector_points(solver: DmikSolver, result) -> np.ndarray:
@@ -110,6 +124,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per row; the median is shown")
     parser.add_argument("--reference", type=int, default=400, help="passes per frame of the converged solve")
     parser.add_argument("--rows", default=None, help="only the variants whose label matches this regex")
+    parser.add_argument("--pass", dest="which", default="default", choices=["default", "per-effector", "aggregated",
+                        "both"], help="which pass to run (both: each row twice, interleaved)")  # fmt: skip
     args = parser.parse_args()
 
     clip = read_bvh(args.clip, meters_per_unit=CMU_METERS_PER_UNIT, max_frames=args.frames)
@@ -147,12 +163,13 @@ def main() -> None:
     print(f"{'variant':30s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'ends deg':>9s} "
           f"{'passes':>7s}")  # fmt: skip
     for label, settings, kw in rows:
-        solver = make(skeleton, settings, **kw)
-        result, fps = timed(solver, pos, rot, args.repeats)
-        err = result.position_error[1:] * 1e3
-        ends_deg = result.orientation_error[1:, :n_ends].mean()
-        print(f"{label:30s} {fps:9.0f} {err.mean():8.3f} {err.max():8.2f} {err[:, :n_ends].mean():8.3f} "
-              f"{ends_deg:9.4f} {result.passes[1:].mean():7.1f}", flush=True)  # fmt: skip
+        pairs = variants(settings, args.which)
+        timings = timed([make(skeleton, st, **kw) for _, st in pairs], pos, rot, args.repeats)
+        for (suffix, _), (result, fps) in zip(pairs, timings, strict=True):
+            err = result.position_error[1:] * 1e3
+            ends_deg = result.orientation_error[1:, :n_ends].mean()
+            print(f"{label + suffix:30s} {fps:9.0f} {err.mean():8.3f} {err.max():8.2f} {err[:, :n_ends].mean():8.3f} "
+                  f"{ends_deg:9.4f} {result.passes[1:].mean():7.1f}", flush=True)  # fmt: skip
 
     target = other_proportions(skeleton)
     tpos = pos * (leg_length(target) / leg_length(skeleton))
@@ -170,12 +187,15 @@ def main() -> None:
             gerr = ref.position_error[1:] * 1e3
             print(f"{'  converged ' + str(dict(kw) or ''):30s} {'':9s} {'':8s} {'':8s} {'':8s} {gerr.mean():8.2f} "
                   f"{gerr[:, :n_ends].mean():9.2f} {args.reference:7d}")  # fmt: skip
-        solver = make(target, settings, **kw)
-        result, fps = timed(solver, tpos, rot, args.repeats)
-        d = np.linalg.norm(effector_points(solver, result) - references[key][0], axis=-1)[1:] * 1e3
-        gerr = result.position_error[1:] * 1e3
-        print(f"{label:30s} {fps:9.0f} {d.mean():8.3f} {d.max():8.2f} {d[:, :n_ends].mean():8.3f} {gerr.mean():8.2f} "
-              f"{gerr[:, :n_ends].mean():9.2f} {result.passes[1:].mean():7.1f}", flush=True)  # fmt: skip
+        pairs = variants(settings, args.which)
+        solvers = [make(target, st, **kw) for _, st in pairs]
+        timings = timed(solvers, tpos, rot, args.repeats)
+        for (suffix, _), solver, (result, fps) in zip(pairs, solvers, timings, strict=True):
+            d = np.linalg.norm(effector_points(solver, result) - references[key][0], axis=-1)[1:] * 1e3
+            gerr = result.position_error[1:] * 1e3
+            print(f"{label + suffix:30s} {fps:9.0f} {d.mean():8.3f} {d.max():8.2f} {d[:, :n_ends].mean():8.3f} "
+                  f"{gerr.mean():8.2f} {gerr[:, :n_ends].mean():9.2f} {result.passes[1:].mean():7.1f}",
+                  flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
