@@ -7,11 +7,12 @@ of ``2k`` ending in three fingers of ``k``, two legs of ``2k`` ending in two toe
 slowly moving random pose of the same skeleton (reachable), so every frame is a warm-started tracking solve.
 
 Each size is solved with the per-effector pass (``aggregate=False``, every bone loops over the effectors of its
-subtree: O(effectors x depth)) and with the aggregated pass (``aggregate=True``, per-subtree moments:
-O(joints + effectors)), interleaved in one run. Time is CPU time of this process (one thread) for ``--frames``
-frames of ``--passes`` passes each (tolerance 0, so every frame takes them all), the median of ``--repeats``;
-the time per pass is that over frames x passes. The fitted exponent is the slope of log(time per pass) against
-log(joints) by least squares over all sizes.
+subtree: O(effectors x depth)), with the aggregated pass (``aggregate=True``, per-subtree moments:
+O(joints + effectors)) and with the default (``aggregate=None``: the aggregated pass above
+``AGGREGATE_ABOVE`` effector entries per joint), interleaved in one run. Time is CPU time of this process
+(one thread) for ``--frames`` frames of ``--passes`` passes each (tolerance 0, so every frame takes them
+all), the median of ``--repeats``; the time per pass is that over frames x passes. The fitted exponent is the
+slope of log(time per pass) against log(joints) by least squares over all sizes.
 
 Run (from the project root)::
 
@@ -114,7 +115,7 @@ def main() -> None:
 def measure(family: str, skeletons: list[Skeleton], args) -> None:
     """Print the time per pass of both passes for each skeleton, and the fitted exponents."""
     rng = np.random.default_rng(0)
-    variants = {"per-effector": False, "aggregated": True}
+    variants = {"per-effector": False, "aggregated": True, "default": None}
     print(f"\n{family} trees")
     print(f"{'joints':>7s} {'effectors':>9s} {'sum depth':>9s} " + " ".join(f"{v + ' us':>16s}" for v in variants)
           + f" {'ratio':>6s}")  # fmt: skip

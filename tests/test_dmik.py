@@ -517,8 +517,21 @@ def test_aggregated_pass_is_only_for_the_single_objective():
     sk = chain(4)
     effectors = [Effector("j4"), Effector("j2", 0.5, 0.0, depth_falloff=0.3)]
     solver = DmikSolver(sk, effectors, settings=SolverSettings(aggregate=True))
-    assert not solver.global_objective and solver._config()[-1] == 0.0
+    assert not solver.global_objective and not solver.aggregate
     plain = DmikSolver(sk, effectors, settings=SolverSettings(aggregate=False))
     pos = np.array([[0.3, 0.7, 0.2], [0.1, 0.4, 0.1]])
     a, b = solver.solve(None, None, pos), plain.solve(None, None, pos)
     assert np.array_equal(a.rotations, b.rotations)
+
+
+def test_the_faster_pass_is_picked_by_the_effectors_per_joint():
+    # a short chain sees few effector entries per joint (the per-effector pass is as fast); a long chain with a
+    # leaf on every joint sees many (the aggregated pass is faster), unless the setting says otherwise
+    assert not DmikSolver(chain(4), [Effector("j4")]).aggregate
+    n = 40
+    parents = [-1, *range(n - 1)] + list(range(n))
+    offsets = np.tile([0.0, 0.1, 0.0], (2 * n, 1))
+    sk = Skeleton.from_offsets([f"j{i}" for i in range(2 * n)], parents, offsets)
+    leaves = [Effector(j) for j in range(n, 2 * n)]
+    assert DmikSolver(sk, leaves).aggregate
+    assert not DmikSolver(sk, leaves, settings=SolverSettings(aggregate=False)).aggregate

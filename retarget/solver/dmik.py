@@ -41,7 +41,17 @@ by the joint's constraint (:mod:`retarget.constraints.compiled`). Effector frame
 turns, so no bone ever sees stale ones. With ``stabilize`` a step that raises the bone's weighted deviation
 (only a constraint can make it do so) is undone, which keeps the descent monotone. A free root
 (``translate_root``) is solved last, undamped, as the rigid motion :math:`t = c_{target} - R c_{moved}` of
-the position pairs' weighted centroids.
+the position pairs' weighted centroids (when the centred covariance is down to rounding, e.g. one point, the
+root only moves: the turn about a single point is undefined).
+
+The cost of a pass. Looping over every effector of each bone's subtree costs O(effectors x depth). With the
+single objective the sums a bone needs (the QCP covariance :math:`M = \sum w u v^\top`, :math:`E_0` and the
+centroid sums, :math:`u = p - o`, :math:`v = t - o` about the bone's origin :math:`o`) are moments of its
+subtree's effectors, and moments compose: a bone's are its own effectors' plus its children's after their steps,
+moved to its origin (:math:`u \to u + \delta` expands each moment in lower ones), and its own step turns them
+(:math:`S_u \to D S_u`, :math:`S_{uv} \to D S_{uv}`, :math:`N \to D N`; the norms do not change). One sweep
+over the joints, children first, thus takes the same steps in O(joints + effectors)
+(``SolverSettings.aggregate``); the effectors are placed once after the pass.
 
 Acceleration. Block-coordinate descent converges linearly, slowly along the coupled torso and spine modes
 (``dmik-notes.md`` section 11). A pass is a fixed-point map of the pose, so passes are accelerated by
@@ -72,6 +82,11 @@ from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH
 from retarget.errors import SolverError
 from retarget.skeleton import Skeleton
 from retarget.solver.kernels import CFG_WIDTH, evaluate, solve_frame, solve_frames
+
+AGGREGATE_ABOVE = 3.0
+"""Effector entries per joint (the sum over the visited bones of the effectors they see, over the joints) above
+which the aggregated pass is the faster (it costs about as much as the per-effector pass at 2.5 to 3 per joint:
+``benchmarks/bench_scaling.py``; the CMU humanoid of ``bench_solver.py`` has 2.6)."""
 
 # --- the Python API --------------------------------------------------------------------------------------
 
@@ -131,8 +146,10 @@ class SolverSettings:
             bone; ``None``: the skeleton's mean bone length.
         acceleration: history depth of the Anderson acceleration of passes (0 turns it off); see the module.
         aggregate: build each bone's step from per-subtree moments of the effectors, a pass in O(joints +
-            effectors) rather than O(effectors x depth); the same steps up to rounding. Only with the single
-            objective (every ``depth_falloff`` 1); ignored otherwise.
+            effectors), rather than from each effector of the bone's subtree, O(effectors x depth); the same
+            steps up to rounding. Only with the single objective (every ``depth_falloff`` 1); ignored otherwise.
+            ``None``: whichever is faster, the aggregated pass when the bones see more than
+            :data:`AGGREGATE_ABOVE` effectors per joint (``benchmarks/bench_scaling.py``).
     """
 
     iterations: int = 20
@@ -143,7 +160,7 @@ class SolverSettings:
     translate_root: bool = True
     basis_length: float | None = None
     acceleration: int = 3
-    aggregate: bool = False
+    aggregate: bool | None = None
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
@@ -244,6 +261,10 @@ class DmikSolver:
         # with every falloff factor 1 all bones descend on the one objective F; a shielding falloff gives each
         # bone its own, and then F is no merit function for the acceleration or for picking the best pass
         self.global_objective = bool(np.all(self._list_factor == 1.0))
+        aggregate = self.settings.aggregate
+        if aggregate is None:
+            aggregate = len(self._list_eff) > AGGREGATE_ABOVE * n
+        self.aggregate = bool(aggregate and self.global_objective)
         lengths = skeleton.bone_lengths[skeleton.bone_lengths > 1e-9]
         s = self.settings.basis_length
         self.basis_length = float(s if s is not None else (lengths.mean() if len(lengths) else 1.0))
@@ -264,7 +285,7 @@ class DmikSolver:
                 float(st.stabilize),
                 float(st.acceleration if self.global_objective else 0),
                 float(self.global_objective),
-                float(st.aggregate and self.global_objective),
+                float(self.aggregate),
             ]
         )
         assert len(cfg) == CFG_WIDTH
