@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
+import pytest
 from click.testing import CliRunner
-from conftest import small_skeleton, wavy_animation
+from conftest import SAMPLE_DATA, small_skeleton, wavy_animation
 from test_viz import Rrd
 
 from cli.main import cli
@@ -69,3 +74,39 @@ def test_view_bvh(cmu_bvh, tmp_path):
     assert len(frames) == 2752 and joints[0].size == 31 * 3
     seconds, _ = rrd.temporal("world/cmu_01_01/skeleton/joints", "Points3D:positions", "time")
     np.testing.assert_allclose(seconds[-1], 2751 / 120, atol=1e-6)  # 120 fps
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_viewer_that_cannot_start_is_one_line_and_leaves_nothing(monkeypatch):
+    """Without a display the rerun viewer exits at once: say so in one error, quickly, instead of waiting for it
+    (or failing later in rerun's connection code)."""
+    import time
+
+    from retarget.errors import RetargetError
+    from retarget.viz.rerun_log import start_viewer
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("CI", "1")
+    started = time.monotonic()
+    with pytest.raises(RetargetError, match="rerun viewer"):
+        start_viewer(_free_port(), timeout=30.0)
+    assert time.monotonic() - started < 25.0
+
+
+def test_view_without_a_display_exits_1_with_one_line(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "cli", "view", str(SAMPLE_DATA / "source_walk.usda")],
+                          env={**env, "CI": "1"}, capture_output=True, text=True, timeout=120)  # fmt: skip
+    if proc.returncode == 0:
+        return  # a viewer was already listening on the port: nothing to refuse
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "rerun viewer" in proc.stderr

@@ -894,7 +894,7 @@ def start_viewer(port: int = VIEWER_PORT, timeout: float = 20.0) -> None:
     127.0.0.1, analytics off) detached from this process, and wait until it accepts connections."""
     if _listening(port):
         return
-    subprocess.Popen(
+    viewer = subprocess.Popen(
         [rerun_executable(), "--bind", "127.0.0.1", "--port", str(port), "--expect-data-soon"],
         env=viewer_env(),
         stdin=subprocess.DEVNULL,
@@ -904,6 +904,11 @@ def start_viewer(port: int = VIEWER_PORT, timeout: float = 20.0) -> None:
     )
     deadline = time.monotonic() + timeout
     while not _listening(port):
+        if viewer.poll() is not None:  # it ended without listening: no display, most often
+            hint = "" if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") else " (no display: use --rrd)"
+            raise RetargetError(f"the rerun viewer exited with code {viewer.returncode} before listening{hint}")
         if time.monotonic() > deadline:
+            viewer.kill()
+            viewer.wait()
             raise RetargetError(f"the rerun viewer did not start listening on port {port} within {timeout:g} s")
         time.sleep(0.1)
