@@ -60,20 +60,20 @@ def _processes_with_cache(cache_dir) -> list[int]:
 
 
 def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_path):
-    """The helper compiles the solve's leaves into the cache for the argument types the solve uses (so the solve
-    loads them instead of compiling them again), and no process is left when the run ends."""
+    """Both shares are compiled for exactly the argument types the solve then uses (one signature each, so the
+    solve loads them rather than compiling its own), and no process is left when the run ends."""
     cache = tmp_path / "numba-cache"
     script = (
-        "import sys\n"
         "from retarget.pipeline import retarget\n"
-        "from retarget.solver import kernels, qcp\n"
+        "from retarget.solver.precompile import HELPER_SHARE, MAIN_SHARE, _helper_solver, _kernel, compile_share\n"
+        "compile_share(_helper_solver(), HELPER_SHARE)  # what the helper process compiles, here\n"
         f"retarget({str(SOURCE)!r}, {str(ROBOT)!r}, frames=(0, 3))\n"
-        "for f in (kernels._final_errors, kernels._unchart, qcp.rotation_from_entries):\n"
-        "    print(f.__name__, sum(f.stats.cache_hits.values()))\n"
+        "for name in HELPER_SHARE + MAIN_SHARE:\n"
+        "    print(name, len(_kernel(name).signatures))\n"
     )
-    out = subprocess.run([sys.executable, "-c", script], env=_env(cache), capture_output=True, text=True)
+    env = {**_env(cache), "RETARGET_STRICT_PRECOMPILE": "1"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert _processes_with_cache(cache) == []
-    hits = dict(line.split() for line in out.stdout.splitlines())
-    # each is loaded from the helper's compile, unless the helper had not written it yet (then the run compiled it)
-    assert sum(int(v) for v in hits.values()) >= 1, out.stdout
+    counts = dict(line.split() for line in out.stdout.splitlines())
+    assert counts and all(n == "1" for n in counts.values()), counts

@@ -16,6 +16,7 @@ import contextlib
 import os
 import subprocess
 import sys
+import warnings
 from collections.abc import Iterator
 
 import numpy as np
@@ -49,8 +50,8 @@ def _signatures(solver) -> dict[str, tuple]:
         "_unchart": (t["order"], t["parents"], f64_2, f64_1, f64_2, f64_2),
         "_final_errors": (t["eff_joint"], t["eff_wori"], f64_2, ok, f64_2, f64_2, f64_2, f64_1, f64_1),
         "_rectify_pose": (t["kinds"], t["params"], f64_2),
-        "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["kinds"], t["params"],
-                  cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2),
+        "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["eff_joint"], t["kinds"],
+                  t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2, f64_2),
     }  # fmt: skip
 
 
@@ -68,7 +69,12 @@ def compile_share(solver, names: tuple[str, ...]) -> None:
     """Compile the named kernels for ``solver``'s argument types (into numba's cache), without running them."""
     signatures = _signatures(solver)
     for name in names:
-        _kernel(name).compile(signatures[name])
+        try:
+            _kernel(name).compile(signatures[name])
+        except TypeError as exc:  # the kernel's arguments changed and _signatures lags: a bug, loudly in tests
+            if os.environ.get("RETARGET_STRICT_PRECOMPILE"):
+                raise
+            warnings.warn(f"precompile skipped {name}: {exc}", RuntimeWarning, stacklevel=2)
 
 
 @contextlib.contextmanager
