@@ -26,6 +26,7 @@ import math
 import os
 import re
 import tomllib
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -207,13 +208,20 @@ class Config:
         )  # fmt: skip
         seen: dict[tuple, int] = {}
         for k, e in enumerate(effectors, start=1):
-            # two effectors may share a target joint at different points (heel and toe), not at the same point
-            key = (e.target, tuple(float(v) for v in e.offset))
-            if key in seen:
-                raise ConfigError(self.path, f"effector[{k}].target",
-                                  f"{e.target!r} at offset {list(key[1])} is already the target of "
-                                  f"effector[{seen[key]}]; merge the two, or give one another offset")  # fmt: skip
-            seen[key] = k
+            # two effectors may share a target joint at different points (heel and toe); at the same point from
+            # the same source joint one only doubles the other, and from two source joints they pull one point
+            # two ways (a goal halfway between)
+            point = (e.target, tuple(float(v) for v in e.offset))
+            other = seen.get(point)
+            if other is not None and effectors[other - 1].source == e.source:
+                raise ConfigError(self.path, f"effector[{k}]",
+                                  f"repeats effector[{other}] ({e.source!r} -> {e.target!r} at offset "
+                                  f"{list(point[1])}); remove one")  # fmt: skip
+            if other is not None:
+                warnings.warn(f"{self.path or 'config'}: effector[{k}] and effector[{other}] pull the same point of "
+                              f"{e.target!r} toward two source joints ({effectors[other - 1].source!r}, "
+                              f"{e.source!r}): it settles between them", UserWarning, stacklevel=2)  # fmt: skip
+            seen.setdefault(point, k)
         constraints = {}
         for joint, table in self.constraints.items():
             constraints[_joint(self.path, f"constraints.{_key(joint)}", joint, target, "target")] = table

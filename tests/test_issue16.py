@@ -272,8 +272,8 @@ def test_15_19_meters_per_unit_and_toml(tmp_path):
 
 
 def test_19_two_effectors_on_one_point_of_a_joint_are_refused(tmp_path):
-    """Two effectors may share a target joint at different offsets (heel and toe); at the same point one of them
-    would silently fight or double the other."""
+    """Two effectors may share a target joint at different offsets (heel and toe); the same effector twice would
+    silently double its weight."""
     cfg = tmp_path / "walk.toml"
     assert _run("map", SOURCE, ROBOT, "-o", cfg).exit_code == 0
     text = cfg.read_text()
@@ -281,7 +281,7 @@ def test_19_two_effectors_on_one_point_of_a_joint_are_refused(tmp_path):
     first = text[start : text.index("\n[[effector]]", start + 1)]
     dup = tmp_path / "dup.toml"
     dup.write_text(text.replace(first, first + first, 1))
-    _refused(_run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", dup), dup, "already the target of")
+    _refused(_run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", dup), dup, "repeats effector")
     moved = tmp_path / "moved.toml"
     moved.write_text(
         text.replace(first, first + first.replace("offset = [0.0, 0.0, 0.0]", "offset = [0.0, 0.05, 0.0]"), 1)
