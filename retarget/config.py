@@ -94,7 +94,9 @@ class RetargetConfig:
             ``"chain"`` builds each goal from its parent effector's goal along the source's direction at the
             target's own segment length (reachable by construction; a long-armed target keeps its reach);
             ``"uniform"`` scales every goal's offset from the root by ``scale`` (the source's shape, scaled).
-        contacts: hold a target foot still while the source foot is planted, and keep feet above the ground.
+        contacts: hold a target foot still while the source foot is planted, and keep feet above the ground
+            (``True``); ``"speed"``: the same, with contacts found from the feet's speed alone (noisy heights);
+            ``False``: no hold.
         ground: ground height in the target's world (metres, up axis), or ``None`` for the target's rest feet.
         smoothing: seconds; the standard deviation of a zero-phase Gaussian filter applied to every goal
             trajectory before solving. ``0`` (the default) leaves goals as they are.
@@ -105,7 +107,7 @@ class RetargetConfig:
     scale: str | float = "auto"
     root_motion: str = "scaled"
     proportions: str = "chain"
-    contacts: bool = True
+    contacts: bool | str = True
     ground: float | None = None
     smoothing: float = 0.0
     root_joint: str | None = None
@@ -283,6 +285,14 @@ def _solver(t: _Table) -> SolverConfig:
     return out
 
 
+def _contacts(t: _Table, default: bool | str) -> bool | str:
+    """``contacts``: true, false or "speed"."""
+    value = t.data.get("contacts", default)
+    if value != "speed" and not isinstance(value, bool):
+        raise ConfigError(t.path, t.key("contacts"), f'expected true, false or "speed", got {_show(value)}')
+    return value
+
+
 def _retarget(t: _Table) -> RetargetConfig:
     d = RetargetConfig()
     scale = t.get("scale", d.scale)
@@ -295,7 +305,7 @@ def _retarget(t: _Table) -> RetargetConfig:
         scale=scale,
         root_motion=t.choice("root_motion", d.root_motion, ROOT_MOTIONS),
         proportions=t.choice("proportions", d.proportions, PROPORTIONS),
-        contacts=t.boolean("contacts", d.contacts),
+        contacts=_contacts(t, d.contacts),
         ground=t.number("ground", None, -1e4, 1e4, "metres"),
         smoothing=t.number("smoothing", d.smoothing, 0.0, 60.0, "seconds"),
         root_joint=t.string("root_joint", None),
@@ -528,7 +538,7 @@ def dump_config(config: Config, header: str = "") -> str:
         _line("scale", r.scale, '"auto" (target leg length / source leg length) or a factor'),
         _line("root_motion", r.root_motion, " | ".join(ROOT_MOTIONS)),
         _line("proportions", r.proportions, "chain: target segment lengths | uniform: the source's shape scaled"),
-        _line("contacts", r.contacts, "hold planted feet still, keep feet above the ground"),
+        _line("contacts", r.contacts, 'hold planted feet still, on the ground; "speed": found from speed alone'),
         _line("ground", r.ground, "metres, target up axis; unset: the target's rest feet"),
         _line("smoothing", r.smoothing, "seconds: Gaussian filter width on the goals; 0 = off"),
         _line("root_joint", r.root_joint, "target joint carrying root motion; unset: the effector nearest the root"),

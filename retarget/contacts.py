@@ -4,16 +4,25 @@
 length (ankles, heels, toes): no names needed.
 
 **Contact on the source.** Per foot joint and frame, from its height above its own floor level (the joint's low
-percentile height over the clip, so an ankle and a toe each have their own) and its horizontal speed, both
-relative to the leg length, with hysteresis: contact starts below the ``enter`` thresholds and lasts until a
-value passes the looser ``exit`` ones; contacts and gaps shorter than ``MIN_FRAMES`` are dropped.
+percentile height over the clip, so an ankle and a toe each have their own contacts: a heel lift ends the ankle's
+while the toe's goes on) and its horizontal speed, both relative to the leg length, with hysteresis: contact
+starts below the ``enter`` thresholds and lasts until a value passes the looser ``exit`` ones; contacts and gaps
+shorter than ``MIN_FRAMES`` are dropped. ``[retarget] contacts = "speed"`` uses the speeds alone (sources whose
+heights are noisy).
 
-**On the target.** A foot goal's height is measured from the ground (:func:`foot_heights`). While in contact,
-the goal's horizontal motion loses ``SLIDE_SPEED``: a planted foot that creeps stays where it planted, while a
-foot that rolls over its heel or toe still follows the source (:func:`held_track`); its height always follows
-the source. The hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor slides.
-Whatever the contact state, a foot goal never goes below its rest height above the ground, and the pipeline
-lifts the root on a frame where the solved foot still ends below it.
+**The source's ground** is found from its contacts: each foot joint's median height while in contact
+(:func:`contact_levels`) less its standing clearance, averaged (:func:`source_ground`), so a rest that does not
+stand on the ground, a clip whose floor is not at zero, or legs that end at the ankle all give the right foot
+heights.
+
+**On the target.** A foot goal's height is the target joint's standing height above the ground plus the source
+joint's height above its own standing height on the source's ground, scaled (:func:`foot_heights`). While in
+contact the goal stands still horizontally (where the source's foot is, in the median, over the contact) and at
+the standing height, heights within ``FLAT_BAND`` of it flattening smoothly onto it (:func:`held_track`). The
+hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor slides. Whatever the contact
+state, a foot goal never goes below its standing height above the ground, and the pipeline lifts the root on a
+frame where the solved foot still ends below it; it lowers the hips where the legs could not reach the feet
+(:meth:`retarget.pipeline.Retargeter._hips_give_way`).
 """
 
 from __future__ import annotations
@@ -31,8 +40,11 @@ MIN_FRAMES = 3
 SPEED_SMOOTHING = 0.02
 """Seconds: standard deviation of the Gaussian applied to foot tracks before measuring their speed."""
 BLEND_SECONDS = 0.12
-SLIDE_SPEED = 0.05
-"""Leg lengths per second: horizontal foot motion during a contact slower than this is removed as sliding."""
+"""Seconds over which a foot goal blends into and out of a hold."""
+FLAT_BAND = 0.03
+"""Leg lengths: during a contact, a foot goal this close to its standing height is brought down onto it."""
+CONTACT_MODES = (True, False, "speed")
+"""``[retarget] contacts``: detect by height and speed and hold, do not hold, or detect by speed alone and hold."""
 
 
 def foot_effectors(retargeter) -> list[int]:
@@ -74,13 +86,14 @@ def _drop_short(state: np.ndarray, min_frames: int) -> np.ndarray:
     return out
 
 
-def detect_contacts(positions: np.ndarray, fps: float, leg_length: float) -> np.ndarray:
+def detect_contacts(positions: np.ndarray, fps: float, leg_length: float, speed_only: bool = False) -> np.ndarray:
     """Contact state of foot joints.
 
     Args:
         positions: ``(F, K, 3)`` world positions (Y up) of foot joints.
         fps: frames per second.
         leg_length: metres.
+        speed_only: ignore heights (a joint is planted when it moves slowly enough).
 
     Returns:
         ``(F, K)`` bool.
@@ -94,6 +107,8 @@ def detect_contacts(positions: np.ndarray, fps: float, leg_length: float) -> np.
     height = (smooth[..., 1] - floor) / leg_length
     step = np.linalg.norm(np.diff(smooth[..., [0, 2]], axis=0), axis=-1) * fps / leg_length
     speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]], axis=0)
+    if speed_only:
+        height = np.zeros_like(height)
     low = (height < ENTER_HEIGHT) & (speed < ENTER_SPEED)
     high = (height < EXIT_HEIGHT) & (speed < EXIT_SPEED)
     return _drop_short(_hysteresis(low, high), MIN_FRAMES)
@@ -110,47 +125,68 @@ def source_contacts(retargeter, positions: np.ndarray, fps: float) -> np.ndarray
     out = np.zeros((len(positions), len(retargeter.source_joints)), dtype=bool)
     if feet:
         pos = positions[:, retargeter.source_joints[feet]]
-        out[:, feet] = detect_contacts(pos, fps, retargeter.alignment.source_leg_length)
+        speed_only = retargeter.config.retarget.contacts == "speed"
+        out[:, feet] = detect_contacts(pos, fps, retargeter.alignment.source_leg_length, speed_only)
     return out
 
 
-def held_track(free: np.ndarray, contact: np.ndarray, blend: int, slide: float) -> np.ndarray:
-    """A foot goal track ``(F, 3)`` with its horizontal slide removed during contacts.
+def contact_levels(heights: np.ndarray, contact: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Each foot joint's ground level on the source: its median height while in contact, metres ``(K,)``.
 
-    Inside a contact the goal moves by the free goal's horizontal step shrunk by ``slide`` (metres per frame):
-    creep and capture noise slower than that are removed, a real roll of the foot is still followed. Around
-    each contact the result blends into and out of the free track over ``blend`` frames (smoothstep). The
-    height is always the free goal's.
+    Args:
+        heights: ``(F, K)`` heights of the foot joints (Y up).
+        contact: ``(F, K)`` their contact state.
+        fallback: ``(K,)`` the level of a joint that is never in contact.
+    """
+    out = np.asarray(fallback, dtype=np.float64).copy()
+    for k in range(heights.shape[1]):
+        if contact[:, k].any():
+            out[k] = float(np.median(heights[contact[:, k], k]))
+    return out
+
+
+def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, band: float) -> np.ndarray:
+    """A foot goal track ``(F, 3)`` held still during contacts.
+
+    Inside a contact the goal stands where the free goal is in the median over the contact, horizontally, and
+    its height comes onto ``stand`` (metres): a height ``stand + l`` becomes ``stand + l^2 / (l + band)`` (one
+    below ``stand`` becomes ``stand``), so heights within ``band`` of standing flatten onto it while a real lift
+    (a heel rising) is still followed, smoothly. Around each contact the result blends into and out of the free
+    track over ``blend`` frames (smoothstep), so neither the foot's position nor its speed jumps.
     """
     f = len(free)
-    out = free.copy()
     weight = np.zeros(f)
     held = free.copy()
+    lift = np.maximum(free[:, 1] - stand, 0.0)
+    flat = stand + lift * lift / (lift + max(band, 1e-12))
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 0 -> 1
     for s, e in _runs(contact):
-        step = np.diff(free[s:e, [0, 2]], axis=0)
-        size = np.linalg.norm(step, axis=-1, keepdims=True)
-        shrunk = step * np.maximum(size - slide, 0.0) / np.maximum(size, 1e-12)
-        held[s:e, [0, 2]] = free[s, [0, 2]] + np.concatenate([np.zeros((1, 2)), np.cumsum(shrunk, axis=0)])
+        spot = np.median(free[s:e, [0, 2]], axis=0)
+        held[s:e, 0], held[s:e, 2] = spot[0], spot[1]
         weight[s:e] = 1.0
         before = np.arange(max(0, s - blend), s)
         after = np.arange(e, min(f, e + blend))
-        for frames, w, edge in ((before, ramp[len(ramp) - len(before) :], s), (after, ramp[::-1][: len(after)], e - 1)):
+        for frames, w in ((before, ramp[len(ramp) - len(before) :]), (after, ramp[::-1][: len(after)])):
             take = w > weight[frames]
             weight[frames[take]] = w[take]
-            held[frames[take], 0] = held[edge, 0]
-            held[frames[take], 2] = held[edge, 2]
+            held[frames[take], 0], held[frames[take], 2] = spot[0], spot[1]
+    held[:, 1] = flat
     w = weight[:, None]
-    out[:, [0, 2]] = (1.0 - w) * free[:, [0, 2]] + w * held[:, [0, 2]]
-    return out
+    return (1.0 - w) * free + w * held
 
 
-def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_floor: float) -> np.ndarray:
+def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """Foot goals whose height is measured from the ground, not from the hips.
 
-    A foot joint's goal height is the target joint's rest clearance above its ground plus the source joint's
-    height above its own rest clearance (scaled): when the source foot stands on its floor, the target foot stands
-    on the target's ground, whatever the two skeletons' ankle heights and foot lengths.
+    A foot joint's goal height is the target joint's standing height above its ground plus the source joint's
+    height above its own standing height over the source's ground (found from its contacts,
+    :func:`source_ground`), scaled: when the source foot stands on its ground, the target foot stands on the
+    target's, whatever the two skeletons' ankle heights, foot lengths and floors.
+
+    Args:
+        src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world.
+        pos_goal: ``(F, E, 3)`` effector goals in the target world.
+        contact: ``(F, E)`` source contact state (:func:`source_contacts`).
     """
     feet = retargeter.feet
     out = pos_goal.copy()
@@ -160,9 +196,38 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, source_f
     tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
     tgt_clear = tgt_rest[tj, 1] - tgt_rest[retargeter.target_body, 1].min()
     src_clear = src_rest[sj, 1] - src_rest[retargeter.source_body, 1].min()
-    lift = src_pos[:, sj, 1] - source_floor - src_clear
+    lift = src_pos[:, sj, 1] - source_ground(retargeter, src_pos, contact) - src_clear
     out[:, feet, 1] = retargeter.ground_height() + tgt_clear + retargeter.alignment.scale * lift
     return out
+
+
+def source_ground(retargeter, src_pos: np.ndarray, contact: np.ndarray) -> float:
+    """The source's ground height, metres: each foot joint's contact level (:func:`contact_levels`) less its
+    standing clearance in the source's standing rest, averaged; the clip's floor (:func:`source_floor`) when no
+    foot is ever in contact.
+
+    Args:
+        src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world.
+        contact: ``(F, E)`` source contact state (:func:`source_contacts`).
+    """
+    floor = source_floor(src_pos[:, retargeter.source_body])
+    feet = [k for k in retargeter.feet if contact[:, k].any()]
+    if not feet:
+        return floor
+    rest = retargeter.source_standing.rest_positions()
+    sj = retargeter.source_joints[feet]
+    clear = rest[sj, 1] - rest[retargeter.source_body, 1].min()
+    level = contact_levels(src_pos[:, sj, 1], contact[:, feet], floor + clear)
+    return float(np.mean(level - clear))
+
+
+def source_floor(positions: np.ndarray) -> float:
+    """Floor height of a clip: a low percentile of the per-frame lowest joint (``(F, J, 3)``, Y up), metres.
+
+    The lowest joint of a standing frame (a toe, a heel) is the same kind of joint that is lowest in a
+    target's rest pose, so heights above this floor compare with heights above the target's ground.
+    """
+    return float(np.percentile(positions[..., 1].min(axis=1), 2))
 
 
 def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float) -> np.ndarray:
@@ -185,9 +250,9 @@ def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float
     rest = retargeter.target_standing.rest_positions()
     baseline = rest[retargeter.target_joints, 1] - rest[retargeter.target_body, 1].min()
     blend = max(1, int(round(BLEND_SECONDS * fps)))
-    slide = SLIDE_SPEED * retargeter.alignment.target_leg_length / fps
+    band = FLAT_BAND * retargeter.alignment.target_leg_length
     for k in feet:
-        out[:, k] = held_track(out[:, k], contact[:, k], blend, slide)
+        out[:, k] = held_track(out[:, k], contact[:, k], blend, ground + baseline[k], band)
         out[:, k, 1] = np.maximum(out[:, k, 1], ground + baseline[k])
     return out
 

@@ -22,7 +22,15 @@ import numpy as np
 from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
 from retarget.config import Config
-from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_goals, source_contacts
+from retarget.contacts import (
+    foot_effectors,
+    foot_heights,
+    gaussian_filter,
+    plant_feet,
+    smooth_goals,
+    source_contacts,
+    source_ground,
+)
 from retarget.errors import ConfigError, MappingError, RetargetError
 from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.rotations import (
@@ -43,6 +51,11 @@ ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
 again (see :meth:`Retargeter.resolve_jumps`)."""
+SOFT_REACH = 0.94
+"""Fraction of a leg's length beyond which an ankle goal's distance from the hip is eased onto the leg's length
+(see :meth:`Retargeter._hips_give_way`)."""
+REACH_SMOOTHING = 0.05
+"""Seconds: how far a hips drop is spread in time."""
 CHUNK_FRAMES = 256
 """Frames solved per compiled call; between calls the progress callback runs."""
 
@@ -229,15 +242,14 @@ class Retargeter:
 
         s_root = self.source_joints[self.root_effector]
         t_root = self.target_joints[self.root_effector]
+        source_contact = source_contacts(self, src_pos, clip.fps)
         # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
-        # origin); vertically its height above the ankles is scaled, the ankles standing at the target's height
+        # origin), by the leg ratio; vertically see _hips_height
         rest_root = self.source_rest.rest_positions()[s_root]
         if self.source_reference.kind != "rest":
             rest_root = np.array([0.0, rest_root[1], 0.0])
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
-        floor = source_floor(src_pos[:, self.source_body])
-        disp[:, 1] = (self.ground_height() + self._ankle_offset() + a.scale * (src_pos[:, s_root, 1] - floor)
-                      - ref_pos[t_root, 1])  # fmt: skip
+        disp[:, 1] = self._hips_height(src_pos, source_contact) - ref_pos[t_root, 1]
         mode = self.config.retarget.root_motion
         if mode == "in_place":
             disp[:, [0, 2]] = 0.0
@@ -255,11 +267,16 @@ class Retargeter:
             pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
         pos_goal = pos_goal + quat_rotate(rot_goal, self.offsets)
 
-        pos_goal = foot_heights(self, src_pos, pos_goal, floor)
-        source_contact = source_contacts(self, src_pos, clip.fps)
+        pos_goal = foot_heights(self, src_pos, pos_goal, source_contact)
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, source_contact, pos_goal, clip.fps), source_contact
+        drop = self._hips_give_way(root_goal, rot_goal, pos_goal, src_pos, clip.fps)
+        if mode != "fixed":
+            root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
+            rest = np.ones(len(self.target_joints), dtype=bool)
+            rest[self.feet] = False
+            pos_goal[:, rest, 1] -= drop[:, None]
         if self.config.retarget.smoothing > 0:
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
             init = self._copy_rotations(rot_goal)
@@ -277,18 +294,86 @@ class Retargeter:
                 out.append((s, t))
         return out
 
-    def _ankle_offset(self) -> float:
-        """Metres: the target ankles' standing height above the ground less the source's, scaled, so the root's
-        height is scaled from the ankles (a source without toes stands its ankles, not its toes, on its floor).
-        0 when no ankle maps onto an ankle."""
-        ankles = self._ankles()
-        if not ankles:
-            return 0.0
-        s, t = np.array(ankles).T
+    def _hips_height(self, src_pos: np.ndarray, contact: np.ndarray) -> np.ndarray:
+        """The root effector joint's (the hips') goal height ``(F,)``, metres, from source positions ``src_pos``
+        ``(F, J_source, 3)`` and contacts ``contact`` ``(F, E)``.
+
+        The source hips' height above its ankles' standing height on its ground (found from its contacts,
+        :func:`retarget.contacts.source_ground`, whatever its rest and whether or not it has toes) scaled by the
+        legs' ratio (each leg the standing hips above the ankles, :attr:`Alignment.source_leg_length`), above the
+        target ankles' standing height: the ratio of the two standing hip heights measured from the ankles, the
+        same ground as the foot goals' (:func:`retarget.contacts.foot_heights`), so a straight source leg gives a
+        straight target leg. With no ankle mapped onto an ankle: the hips' height above the source's ground scaled
+        by the ratio of the two standing rests' hip heights.
+        """
+        a, ankles = self.alignment, self._ankles()
+        y = src_pos[:, self.source_joints[self.root_effector], 1]
+        ground = source_ground(self, src_pos, contact)
         s_rest, t_rest = self.source_standing.rest_positions(), self.target_standing.rest_positions()
-        s_clear = s_rest[s, 1] - s_rest[self.source_body, 1].min()
-        t_clear = t_rest[t, 1] - t_rest[self.target_body, 1].min()
-        return float(np.mean(t_clear - self.alignment.scale * s_clear))
+        s_low, t_low = s_rest[self.source_body, 1].min(), t_rest[self.target_body, 1].min()
+        if ankles:
+            s, t = np.array(ankles).T
+            s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
+            return self.ground_height() + t_clear + a.scale * (y - ground - s_clear)
+        s_h = s_rest[self.source_joints[self.root_effector], 1] - s_low
+        t_h = t_rest[self.target_joints[self.root_effector], 1] - t_low
+        ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
+        return self.ground_height() + ratio * (y - ground)
+
+    def _legs(self) -> list[tuple[int, int, float, int, float]]:
+        """``(hip joint, ankle effector, reach, source hip joint, source reach)`` of each target leg whose ankle
+        has an effector: the thigh role's joint, the effector on the foot role's joint, the chain's length from
+        hip to ankle (metres), and the same two for the source."""
+        roles, src_roles, out = self.target_labels.roles, label_skeleton(self.source).roles, []
+        for side in ("left", "right"):
+            hip, ankle, s_hip = roles.get(f"{side}_thigh"), roles.get(f"{side}_foot"), src_roles.get(f"{side}_thigh")
+            hits = [k for k in self.feet if int(self.target_joints[k]) == ankle]
+            if hip is None or ankle is None or s_hip is None or not hits:
+                continue
+            reach = _chain_length(self.target, ankle, hip)
+            s_reach = _chain_length(self.source, int(self.source_joints[hits[0]]), s_hip)
+            if reach > 0 and s_reach > 0:
+                out.append((int(hip), hits[0], reach, int(s_hip), s_reach))
+        return out
+
+    def _hips_give_way(self, root_goal, rot_goal, pos_goal, src_pos, fps: float) -> np.ndarray:
+        """Metres ``(F,)`` to lower the hips goal by so that both ankle goals are reachable, softly.
+
+        A leg's hip joint is where the root effector's goal (position ``root_goal`` ``(F, 3)``, rotation from
+        ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
+        and ``R`` the leg's length. Above ``SOFT_REACH * R`` the distance the leg is asked to span is eased onto
+        ``R`` (``R - (R - s) exp(-(D - s) / (R - s))``, ``s = SOFT_REACH * R``: continuous in value and slope,
+        never fully straight), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
+        times ``R``: a leg no straighter than the source's is left alone. The hips come down by what that takes,
+        vertically, so the feet keep their goals (the hips give way before the feet). The larger of
+        the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee straightens
+        smoothly and never snaps."""
+        legs = self._legs()
+        f = len(root_goal)
+        if not legs:
+            return np.zeros(f)
+        ref = self.target.forward_kinematics(self.target.rest_translations, self.alignment.reference_rotations)
+        t_root = self.target_joints[self.root_effector]
+        turn = quat_multiply(rot_goal[:, self.root_effector], quat_conjugate(matrix_to_quat(ref[t_root, :3, :3])))
+        drops = []
+        for hip, k, reach, s_hip, s_reach in legs:
+            h = root_goal + quat_rotate(turn, ref[hip, :3, 3] - ref[t_root, :3, 3])
+            d = pos_goal[:, k] - h
+            flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
+            dist = np.linalg.norm(d, axis=-1)
+            s = SOFT_REACH * reach
+            own = np.linalg.norm(src_pos[:, self.source_joints[k]] - src_pos[:, s_hip], axis=-1) / s_reach
+            soft = np.where(dist > s, reach - (reach - s) * np.exp(-(dist - s) / (reach - s)), dist)
+            want = np.maximum(soft, np.minimum(dist, own * reach))
+            want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
+            drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
+        drop = np.max(drops, axis=0)
+        width = max(1, int(round(REACH_SMOOTHING * fps)))
+        if f > 1:  # spread each drop to its neighbours before smoothing, so the smoothed drop is no smaller
+            padded = np.concatenate([np.repeat(drop[:1], width, 0), drop, np.repeat(drop[-1:], width, 0)])
+            drop = np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).max(axis=1)
+            drop = gaussian_filter(drop, width / 2)
+        return drop
 
     def skeleton_space(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
         """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in the target's skeleton space, where the
@@ -530,13 +615,12 @@ class Retargeter:
         return trans + inv_rot @ shift
 
 
-def source_floor(positions: np.ndarray) -> float:
-    """Floor height of a clip: a low percentile of the per-frame lowest joint (``(F, J, 3)``, Y up), metres.
-
-    The lowest joint of a standing frame (a toe, a heel) is the same kind of joint that is lowest in a
-    target's rest pose, so heights above this floor compare with heights above the target's ground.
-    """
-    return float(np.percentile(positions[..., 1].min(axis=1), 2))
+def _chain_length(skeleton: Skeleton, joint: int, ancestor: int) -> float:
+    """Metres: the bone lengths from ``joint`` up to ``ancestor`` (0 when ``ancestor`` is not above it)."""
+    chain = skeleton.chain(int(joint), int(ancestor))
+    if chain[-1] != ancestor:
+        return 0.0
+    return float(sum(skeleton.bone_lengths[j] for j in chain[:-1]))
 
 
 def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:

@@ -66,7 +66,7 @@ def test_unknown_keys(tmp_path, text, key, says):
         ("version = 1\n[solver]\niterations = 2.5\n", "solver.iterations", "got a number 2.5"),
         ("version = 1\n[solver]\nstabilize = 1\n", "solver.stabilize", "expected true or false, got an integer 1"),
         ("version = 1\n[solver]\ntolerance = true\n", "solver.tolerance", "expected a number (metres)"),
-        ("version = 1\n[retarget]\ncontacts = 'yes'\n", "retarget.contacts", "expected true or false"),
+        ("version = 1\n[retarget]\ncontacts = 'yes'\n", "retarget.contacts", 'expected true, false or "speed"'),
         ("version = 1\n[retarget]\nscale = 'big'\n", "retarget.scale", 'expected "auto" or a positive number'),
         ("version = 1\n[retarget]\nground = nan\n", "retarget.ground", "expected a number (metres)"),
         ("version = 1\nsolver = 3\n", "solver", "expected a table [solver], got an integer 3"),

@@ -39,22 +39,28 @@ def test_hysteresis_keeps_noisy_contacts_whole():
     assert contact[truth].mean() > 0.9
 
 
-def test_held_track_removes_creep_follows_rolls_and_blends():
+def test_held_track_holds_still_flattens_and_blends_without_a_pop():
     f = 60
     free = np.zeros((f, 3))
     free[:, 0] = 0.001 * np.arange(f)  # creeping 1 mm per frame
-    free[40:50, 0] += 0.02 * np.arange(10)  # then a real 2 cm/frame move inside the contact
-    free[50:, 0] += 0.2
-    free[:, 1] = np.linspace(0, 0.1, f)
+    free[50:, 0] += 0.2 + 0.02 * np.arange(10)  # then swinging away at 2 cm per frame
+    free[:, 1] = 0.08 + 0.003 * np.sin(np.arange(f))  # capture noise around a standing height of 0.08
+    free[50:, 1] += 0.01 * np.arange(10)  # lifting off
     contact = np.zeros(f, bool)
     contact[10:50] = True
-    out = held_track(free, contact, blend=4, slide=0.002)
-    np.testing.assert_array_equal(out[:, 1], free[:, 1])  # heights untouched
-    np.testing.assert_allclose(out[10:40, 0], free[10, 0])  # creep removed: still
-    np.testing.assert_allclose(np.diff(out[40:50, 0]), 0.019, atol=1e-12)  # the roll followed, less the slide
-    np.testing.assert_array_equal(out[:6, 0], free[:6, 0])  # free before the blend-in
-    np.testing.assert_array_equal(out[54:, 0], free[54:, 0])  # and after the blend-out
-    assert np.all(np.abs(np.diff(out[:, 0], n=2)) < 0.03)  # no pops
+    out = held_track(free, contact, blend=4, stand=0.08, band=0.03)
+    np.testing.assert_allclose(out[10:50, [0, 2]], np.median(free[10:50, [0, 2]], axis=0)[None].repeat(40, 0))
+    assert np.abs(out[10:50, 1] - 0.08).max() < 0.0004  # the noise flattened onto the standing height
+    np.testing.assert_array_equal(out[:6], free[:6])  # free before the blend-in
+    np.testing.assert_array_equal(out[54:], free[54:])  # and after the blend-out
+    step = np.linalg.norm(np.diff(out, axis=0), axis=-1)
+    free_step = np.linalg.norm(np.diff(free, axis=0), axis=-1)
+    assert step.max() <= free_step.max() + 0.01  # no pop beyond the free track's own speed
+    # a real lift inside a contact (a heel rising 5 cm) is still followed, smoothly
+    lifted = free.copy()
+    lifted[20:40, 1] += 0.05 * np.sin(np.linspace(0, np.pi, 20))
+    out = held_track(lifted, contact, blend=4, stand=0.08, band=0.03)
+    assert out[30, 1] - 0.08 > 0.02 and np.abs(np.diff(out[:, 1], n=2)).max() < 0.01
 
 
 def test_smoothing_filters_noise_but_not_held_goals():

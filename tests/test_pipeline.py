@@ -15,8 +15,9 @@ import retarget
 from retarget.alignment import leg_length
 from retarget.automap import auto_map
 from retarget.constraints.compiled import violation_deg
+from retarget.contacts import source_floor
 from retarget.io import load
-from retarget.pipeline import joint_constraints, source_floor
+from retarget.pipeline import joint_constraints
 from retarget.rotations import quat_rotate
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
