@@ -149,28 +149,30 @@ def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, 
     """A foot goal track ``(F, 3)`` held still during contacts.
 
     Inside a contact the goal stands where the free goal is in the median over the contact, horizontally, and
-    its height comes onto ``stand`` (metres): a height ``stand + l`` becomes ``stand + l^2 / (l + band)`` (one
-    below ``stand`` becomes ``stand``), so heights within ``band`` of standing flatten onto it while a real lift
-    (a heel rising) is still followed, smoothly. Around each contact the result blends into and out of the free
-    track over ``blend`` frames (smoothstep), so neither the foot's position nor its speed jumps.
+    its height comes onto ``stand`` (metres): a free height ``level + l``, ``level`` the free goal's median
+    height over the contact, becomes ``stand + l^2 / (l + band)`` (one below ``level`` becomes ``stand``), so
+    heights within ``band`` of the contact's own level flatten onto the standing height while a real lift (a heel
+    rising) is still followed, smoothly. Around each contact the result blends into and out of the free track
+    over ``blend`` frames (smoothstep), so neither the foot's position nor its speed jumps.
     """
     f = len(free)
     weight = np.zeros(f)
     held = free.copy()
-    lift = np.maximum(free[:, 1] - stand, 0.0)
-    flat = stand + lift * lift / (lift + max(band, 1e-12))
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 0 -> 1
+    band = max(band, 1e-12)
     for s, e in _runs(contact):
         spot = np.median(free[s:e, [0, 2]], axis=0)
-        held[s:e, 0], held[s:e, 2] = spot[0], spot[1]
-        weight[s:e] = 1.0
+        level = min(float(np.median(free[s:e, 1])), stand + band)  # a contact high above standing is no contact
         before = np.arange(max(0, s - blend), s)
         after = np.arange(e, min(f, e + blend))
-        for frames, w in ((before, ramp[len(ramp) - len(before) :]), (after, ramp[::-1][: len(after)])):
-            take = w > weight[frames]
-            weight[frames[take]] = w[take]
-            held[frames[take], 0], held[frames[take], 2] = spot[0], spot[1]
-    held[:, 1] = flat
+        frames = np.concatenate([before, np.arange(s, e), after])
+        w = np.concatenate([ramp[len(ramp) - len(before) :], np.ones(e - s), ramp[::-1][: len(after)]])
+        take = w > weight[frames]
+        frames, w = frames[take], w[take]
+        weight[frames] = w
+        lift = np.maximum(free[frames, 1] - level, 0.0)
+        held[frames, 0], held[frames, 2] = spot[0], spot[1]
+        held[frames, 1] = stand + lift * lift / (lift + band)
     w = weight[:, None]
     return (1.0 - w) * free + w * held
 

@@ -23,6 +23,7 @@ from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
 from retarget.config import Config
 from retarget.contacts import (
+    BLEND_SECONDS,
     foot_effectors,
     foot_heights,
     gaussian_filter,
@@ -36,11 +37,14 @@ from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.rotations import (
     matrix_to_quat,
     quat_angle_between,
+    quat_between,
     quat_conjugate,
     quat_continuous,
+    quat_from_rotvec,
     quat_multiply,
     quat_rotate,
     quat_to_matrix,
+    quat_to_rotvec,
     swing_twist,
     transform_points,
 )
@@ -341,9 +345,8 @@ class Retargeter:
 
         A leg's hip joint is where the root effector's goal (position ``root_goal`` ``(F, 3)``, rotation from
         ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
-        and ``R`` the leg's length. Above ``SOFT_REACH * R`` the distance the leg is asked to span is eased onto
-        ``R`` (``R - (R - s) exp(-(D - s) / (R - s))``, ``s = SOFT_REACH * R``: continuous in value and slope,
-        never fully straight), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
+        and ``R`` the leg's length. The distance the leg is asked to span is eased onto ``R``
+        (:func:`soft_reach`), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
         times ``R``: a leg no straighter than the source's is left alone. The hips come down by what that takes,
         vertically, so the feet keep their goals (the hips give way before the feet). The larger of
         the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee straightens
@@ -361,19 +364,11 @@ class Retargeter:
             d = pos_goal[:, k] - h
             flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
             dist = np.linalg.norm(d, axis=-1)
-            s = SOFT_REACH * reach
             own = np.linalg.norm(src_pos[:, self.source_joints[k]] - src_pos[:, s_hip], axis=-1) / s_reach
-            soft = np.where(dist > s, reach - (reach - s) * np.exp(-(dist - s) / (reach - s)), dist)
-            want = np.maximum(soft, np.minimum(dist, own * reach))
+            want = np.maximum(soft_reach(dist, reach), np.minimum(dist, own * reach))
             want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
             drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
-        drop = np.max(drops, axis=0)
-        width = max(1, int(round(REACH_SMOOTHING * fps)))
-        if f > 1:  # spread each drop to its neighbours before smoothing, so the smoothed drop is no smaller
-            padded = np.concatenate([np.repeat(drop[:1], width, 0), drop, np.repeat(drop[-1:], width, 0)])
-            drop = np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).max(axis=1)
-            drop = gaussian_filter(drop, width / 2)
-        return drop
+        return spread_drop(np.max(drops, axis=0), fps)
 
     def skeleton_space(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
         """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in the target's skeleton space, where the
@@ -478,6 +473,7 @@ class Retargeter:
         resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
         solve_seconds = time.perf_counter() - solve_started
         if self.config.retarget.contacts:
+            rotations, translations = self._reach_feet(goals, rotations, translations, clip.fps)
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = self._copy_passive(clip, rotations)
         translations, rotations = self._ground_root_motion(translations, rotations)
@@ -535,6 +531,99 @@ class Retargeter:
                 pos_err[f], rot_err[f], passes[f] = res.position_error, res.orientation_error, res.passes
                 replaced += 1
         return replaced
+
+    def _reach_feet(self, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float):
+        """Local ``(rotations, translations)`` (``(F, J, 4)``, ``(F, J, 3)``) with each leg bent, after the solve,
+        so its ankle lands exactly on its goal (an analytic two-bone IK: the knee stays in the plane it bends
+        in, the foot keeps its solved world orientation). Where a held ankle's goal is still beyond its leg's
+        reach from where the solve left the hips, the root first comes down by what it takes (spread in time,
+        :func:`spread_drop`): the hips give way before the feet. The solver's residual on a planted foot
+        (millimetres that change from frame to frame) would otherwise read as sliding and floating.
+
+        Left alone: legs whose hip, knee and ankle are not parent and child in turn, and legs of joints split by
+        axis (a robot's single-axis hips, whose limits a free turn would break)."""
+        legs = self._leg_chains()
+        if not legs:
+            return rotations, translations
+        tgt = self.target
+        world = tgt.forward_kinematics(translations, rotations)
+        drops = []
+        for hip, knee, ankle, k, _ in legs:
+            pos = world[..., :3, 3]
+            goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), self.offsets[k])
+            reach = (1 - 1e-3) * (np.linalg.norm(pos[:, knee] - pos[:, hip], axis=-1)
+                                  + np.linalg.norm(pos[:, ankle] - pos[:, knee], axis=-1))  # fmt: skip
+            d = goal - pos[:, hip]
+            flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
+            need = -d[:, 1] - np.sqrt(np.maximum(reach**2 - flat**2, 0.0))
+            drops.append(np.where(goals.contact[:, k], np.maximum(need, 0.0), 0.0))
+        drop = spread_drop(np.max(drops, axis=0), fps)
+        if np.any(drop > 0):
+            up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
+            translations = translations.copy()
+            translations[:, tgt.parents < 0] -= drop[:, None, None] * up_in_skeleton
+            world = tgt.forward_kinematics(translations, rotations)
+        w_rot = matrix_to_quat(world[..., :3, :3])
+        pos = world[..., :3, 3]
+        out = rotations.copy()
+        blend = max(1.0, BLEND_SECONDS * fps)
+        for hip, knee, ankle, k, toe in legs:
+            h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
+            goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], self.offsets[k])
+            l1 = np.linalg.norm(kn - h, axis=-1)
+            l2 = np.linalg.norm(a - kn, axis=-1)
+            to_goal = goal - h
+            dist = np.linalg.norm(to_goal, axis=-1)
+            u = to_goal / np.maximum(dist, 1e-12)[:, None]
+            d = np.clip(dist, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
+            bend = (kn - h) - np.sum((kn - h) * u, axis=-1, keepdims=True) * u
+            size = np.linalg.norm(bend, axis=-1, keepdims=True)
+            ok = size[:, 0] > 1e-6 * np.median(l1 + l2)  # a straight leg has no bend plane: leave that frame
+            bend = bend / np.maximum(size, 1e-12)
+            cos = np.clip((l1**2 + d**2 - l2**2) / np.maximum(2 * l1 * d, 1e-12), -1.0, 1.0)
+            new_knee = h + l1[:, None] * (cos[:, None] * u + np.sqrt(1 - cos**2)[:, None] * bend)
+            new_ankle = h + d[:, None] * u
+            r1 = quat_between(kn - h, new_knee - h)
+            r2 = quat_between(quat_rotate(r1, a - kn), new_ankle - new_knee)
+            w_hip = quat_multiply(r1, w_rot[:, hip])
+            w_knee = quat_multiply(r2, quat_multiply(r1, w_rot[:, knee]))
+            w_ankle = w_rot[:, ankle]
+            if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
+                t_joint = int(self.target_joints[toe])
+                v = pos[:, t_joint] - a
+                rise = (goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], self.offsets[toe]) - new_ankle)[:, 1]
+                length = np.linalg.norm(v, axis=-1)
+                rise = np.clip(rise, -length, length)
+                ahead = v * [1.0, 0.0, 1.0]
+                ahead = ahead / np.maximum(np.linalg.norm(ahead, axis=-1, keepdims=True), 1e-12)
+                v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
+                weight = gaussian_filter(goals.contact[:, toe].astype(np.float64), blend / 2)
+                turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * weight[:, None])
+                w_ankle = quat_multiply(turn, w_ankle)
+            parent = w_rot[:, int(tgt.parents[hip])]
+            local = (quat_multiply(quat_conjugate(parent), w_hip), quat_multiply(quat_conjugate(w_hip), w_knee),
+                     quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
+            for j, q in zip((hip, knee, ankle), local, strict=True):
+                out[ok, j] = q[ok]
+        return out, translations
+
+    def _leg_chains(self) -> list[tuple[int, int, int, int, int]]:
+        """``(thigh joint, knee, ankle, ankle effector, toe effector)`` of the legs :meth:`_reach_feet` bends: the
+        joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its effector
+        and the effector of a joint below the ankle (-1 if none)."""
+        roles, out = self.target_labels.roles, []
+        split = set(self.target_labels.split)
+        parents = self.target.parents
+        for side in ("left", "right"):
+            knee, ankle = roles.get(f"{side}_shin"), roles.get(f"{side}_foot")
+            if knee is None or ankle is None or int(parents[ankle]) != knee or int(parents[knee]) < 0:
+                continue
+            hip = int(parents[knee])
+            hits = [k for k in self.feet if int(self.target_joints[k]) == ankle]
+            toes = [k for k in self.feet if int(self.target_joints[k]) in self.target.descendants[ankle]]
+            if hits and parents[hip] >= 0 and not split & {hip, knee, ankle}:
+                out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1))
+        return out
 
     def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""
@@ -613,6 +702,24 @@ class Retargeter:
         trans = tgt.rest_translations[root].copy()
         inv_rot = np.linalg.inv(tgt.skeleton_to_world[:3, :3])
         return trans + inv_rot @ shift
+
+
+def spread_drop(drop: np.ndarray, fps: float) -> np.ndarray:
+    """A per-frame drop ``(F,)`` spread over ``REACH_SMOOTHING`` seconds: each frame's drop reaches its neighbours
+    (a running maximum) before a Gaussian smooths it, so the result is smooth and nowhere much smaller."""
+    width = max(1, int(round(REACH_SMOOTHING * fps)))
+    if len(drop) < 2 or not np.any(drop > 0):
+        return drop
+    padded = np.concatenate([np.repeat(drop[:1], width, 0), drop, np.repeat(drop[-1:], width, 0)])
+    return gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).max(axis=1), width / 2)
+
+
+def soft_reach(dist: np.ndarray, reach: float) -> np.ndarray:
+    """The distance a leg of length ``reach`` is asked to span for a goal ``dist`` away (metres, any shape):
+    ``dist`` up to ``SOFT_REACH * reach``, then eased onto ``reach`` (``R - (R - s) exp(-(D - s) / (R - s))``,
+    ``s = SOFT_REACH * R``), continuous in value and slope: the knee straightens smoothly, never fully."""
+    s = SOFT_REACH * reach
+    return np.where(dist > s, reach - (reach - s) * np.exp(-(dist - s) / max(reach - s, 1e-12)), dist)
 
 
 def _chain_length(skeleton: Skeleton, joint: int, ancestor: int) -> float:

@@ -89,9 +89,9 @@ def reach(result, end, base):
 @pytest.mark.parametrize("name", list(TARGETS))
 def test_feet_hands_head_follow_the_source(runs, name):
     """Feet relative to the hips (heights: above the ground) within 2% of the leg length where the source leg is
-    not at full stretch; hands
-    relative to the shoulder within 5% of the arm's length, the head relative to the chest within 5% of the neck's
-    (mean; the 95th percentile within twice that)."""
+    not at full stretch (the 95th percentile within three times that); hands relative to the shoulder within 5% of
+    the arm's length, the head relative to the chest within 5% of the neck's (mean; the 95th percentile within
+    twice that)."""
     result = runs[name]
     pairs = [("left_foot", "hips"), ("right_foot", "hips"), ("left_hand", "left_upper_arm"),
              ("right_hand", "right_upper_arm"), ("head", "chest")]  # fmt: skip
@@ -105,7 +105,10 @@ def test_feet_hands_head_follow_the_source(runs, name):
             # the upper body follows the target's own proportions: reachable on every frame
             limit, ok = 0.05, np.ones(result.animation.num_frames, bool)
         assert errors[end][ok].mean() < limit, (name, end, errors[end][ok].mean())
-        assert np.percentile(errors[end][ok], 95) < 2 * limit, (name, end)
+        # a planted foot stands still where the source's own foot creeps and wobbles (issue 15): its 95th
+        # percentile, on the frames around a contact, is allowed three times the mean's limit
+        spread = 3 if end.endswith("foot") else 2
+        assert np.percentile(errors[end][ok], 95) < spread * limit, (name, end)
 
 
 @pytest.mark.parametrize("name", list(TARGETS))
