@@ -70,11 +70,30 @@ def summary_lines(report: dict) -> list[str]:
         f"orientation     mean {oe['mean']:.2f} deg, max {oe['max']:.2f} deg",
         f"joint limits    max violation {report['constraint_violation_deg']['max']:.3f} deg",
         _limits_line(report.get("limits")),
+        *_feet_lines(report.get("feet") or []),
     ] + (
         [f"(first run: the solver was compiled in {report['warm_up_seconds']:.0f} s; numba caches it for next time)"]
         if report.get("warm_up_seconds", 0) > 5
         else []
     )
+
+
+def _feet_lines(feet: list[dict]) -> list[str]:
+    """One line per foot effector: contact frames, slide, float, penetration and hips-relative error, each
+    beside the source's own figure (in parentheses)."""
+    out = []
+    for i, f in enumerate(feet):
+        head = "feet" if i == 0 else ""
+        out.append(
+            f"{head:<16s}{f['name']}: {f['contact_frames']} contact frames, slide {f['slide_leg_per_s']:.3f} leg/s "
+            f"({f['source_slide_leg_per_s']:.3f}), float {f['float_mm']:.1f} mm = {100 * f['float_leg']:.2f}% leg "
+            f"({f['source_float_mm']:.1f} mm), sink {f['penetration_mm']:.1f} mm = {100 * f['penetration_leg']:.2f}% "
+            f"({f['source_penetration_mm']:.1f} mm), from hips {f['hips_relative_error_mm']:.0f} mm = "
+            f"{100 * f['hips_relative_error_leg']:.1f}% leg"
+        )
+    if feet:
+        out.append("                (in parentheses: the source's own figures over the same contact frames)")
+    return out
 
 
 def _limits_line(moved: dict | None) -> str:

@@ -156,8 +156,8 @@ def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, 
     over ``blend`` frames (smoothstep), so neither the foot's position nor its speed jumps.
     """
     f = len(free)
-    weight = np.zeros(f)
-    held = free.copy()
+    total = np.zeros(f)  # the sum of every contact's weight on each frame
+    held = np.zeros((f, 3))  # the weighted sum of their held positions
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 0 -> 1
     band = max(band, 1e-12)
     for s, e in _runs(contact):
@@ -167,14 +167,19 @@ def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, 
         after = np.arange(e, min(f, e + blend))
         frames = np.concatenate([before, np.arange(s, e), after])
         w = np.concatenate([ramp[len(ramp) - len(before) :], np.ones(e - s), ramp[::-1][: len(after)]])
-        take = w > weight[frames]
-        frames, w = frames[take], w[take]
-        weight[frames] = w
+        keep = (frames >= s) & (frames < e) | ~contact[frames]  # another contact's frames are its own alone
+        frames, w = frames[keep], w[keep]
         lift = np.maximum(free[frames, 1] - level, 0.0)
-        held[frames, 0], held[frames, 2] = spot[0], spot[1]
-        held[frames, 1] = stand + lift * lift / (lift + band)
-    w = weight[:, None]
-    return (1.0 - w) * free + w * held
+        total[frames] += w
+        held[frames, 0] += w * spot[0]
+        held[frames, 2] += w * spot[1]
+        held[frames, 1] += w * (stand + lift * lift / (lift + band))
+    # where two holds' blends overlap (a short gap between contacts) the foot moves from one spot to the next
+    # over both blends, not in the frames between them
+    inside = total > 0
+    held[inside] /= total[inside, None]
+    w = np.minimum(total, 1.0)[:, None]
+    return np.where(inside[:, None], (1.0 - w) * free + w * held, free)
 
 
 def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact: np.ndarray) -> np.ndarray:

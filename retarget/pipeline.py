@@ -567,6 +567,10 @@ class Retargeter:
         pos = world[..., :3, 3]
         out = rotations.copy()
         blend = max(1.0, BLEND_SECONDS * fps)
+
+        def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
+            return gaussian_filter(goals.contact[:, e].astype(np.float64), blend / 2)
+
         for hip, knee, ankle, k, toe in legs:
             h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
             goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], self.offsets[k])
@@ -578,8 +582,15 @@ class Retargeter:
             d = np.clip(dist, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
             bend = (kn - h) - np.sum((kn - h) * u, axis=-1, keepdims=True) * u
             size = np.linalg.norm(bend, axis=-1, keepdims=True)
-            ok = size[:, 0] > 1e-6 * np.median(l1 + l2)  # a straight leg has no bend plane: leave that frame
-            bend = bend / np.maximum(size, 1e-12)
+            ok = size[:, 0] > 1e-4 * np.median(l1 + l2)
+            if not ok.any():
+                continue
+            # a straight leg has no bend plane of its own: it keeps the last one it had (the first, at the start)
+            last = np.maximum.accumulate(np.where(ok, np.arange(len(ok)), -1))
+            last = np.where(last < 0, int(np.argmax(ok)), last)
+            bend = (bend / np.maximum(size, 1e-12))[last]
+            bend = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
+            bend = bend / np.maximum(np.linalg.norm(bend, axis=-1, keepdims=True), 1e-12)
             cos = np.clip((l1**2 + d**2 - l2**2) / np.maximum(2 * l1 * d, 1e-12), -1.0, 1.0)
             new_knee = h + l1[:, None] * (cos[:, None] * u + np.sqrt(1 - cos**2)[:, None] * bend)
             new_ankle = h + d[:, None] * u
@@ -591,20 +602,19 @@ class Retargeter:
             if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
                 t_joint = int(self.target_joints[toe])
                 v = pos[:, t_joint] - a
-                rise = (goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], self.offsets[toe]) - new_ankle)[:, 1]
+                toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], self.offsets[toe])
                 length = np.linalg.norm(v, axis=-1)
-                rise = np.clip(rise, -length, length)
+                rise = np.clip((toe_goal - new_ankle)[:, 1], -length, length)
                 ahead = v * [1.0, 0.0, 1.0]
                 ahead = ahead / np.maximum(np.linalg.norm(ahead, axis=-1, keepdims=True), 1e-12)
                 v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
-                weight = gaussian_filter(goals.contact[:, toe].astype(np.float64), blend / 2)
-                turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * weight[:, None])
+                turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
                 w_ankle = quat_multiply(turn, w_ankle)
             parent = w_rot[:, int(tgt.parents[hip])]
             local = (quat_multiply(quat_conjugate(parent), w_hip), quat_multiply(quat_conjugate(w_hip), w_knee),
                      quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
             for j, q in zip((hip, knee, ankle), local, strict=True):
-                out[ok, j] = q[ok]
+                out[:, j] = q
         return out, translations
 
     def _leg_chains(self) -> list[tuple[int, int, int, int, int]]:

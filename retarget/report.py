@@ -58,6 +58,66 @@ def lowest_height(positions: np.ndarray, ground: float = 0.0) -> float:
     return float(positions[..., 1].min() - ground)
 
 
+def foot_figures(retargeter, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> list[dict]:
+    """Per foot effector (issue 15): its source contact frames and, over those frames, the target's slide, float,
+    penetration and hips-relative error beside the source's own figures.
+
+    * ``slide``: mean horizontal speed of the joint on the source's contact frames, leg lengths per second;
+    * ``float``: mean height above the joint's standing height (its height in the standing rest above the
+      ground; the source's ground is found from its contacts) on those frames, leg lengths and mm;
+    * ``penetration``: how far the joint goes below its standing height on any frame, leg lengths and mm;
+    * ``hips_relative``: mean distance between ``(p - p_hips) / leg`` of target and source (heading-aligned), leg
+      lengths and mm (times the target's leg).
+
+    Args:
+        tgt_pos: ``(F, J_target, 3)`` output joint positions, world.
+        source_contact: ``(F, E)`` the source's contact state per effector.
+    """
+    from retarget.contacts import source_ground
+    from retarget.rotations import quat_rotate
+
+    r, a = retargeter, retargeter.alignment
+    feet = r.feet
+    if not feet:
+        return []
+    src_pos = quat_rotate(a.heading, clip.world_positions())
+    s_rest, t_rest = r.source_standing.rest_positions(), r.target_standing.rest_positions()
+    s_stand = source_ground(r, src_pos, source_contact) - s_rest[r.source_body, 1].min()
+    t_stand = r.ground_height() - t_rest[r.target_body, 1].min()
+    s_hips, t_hips = r.source_joints[r.root_effector], r.target_joints[r.root_effector]
+    out = []
+    for k in feet:
+        sj, tj, c = int(r.source_joints[k]), int(r.target_joints[k]), source_contact[:, k]
+        side = {}
+        for who, pos, j, stand, leg in (
+            ("target", tgt_pos, tj, t_stand + t_rest[tj, 1], a.target_leg_length),
+            ("source", src_pos, sj, s_stand + s_rest[sj, 1], a.source_leg_length),
+        ):
+            height = pos[:, j, 1] - stand
+            side[who] = {
+                "slide": contact_speed(pos[:, j : j + 1], c[:, None], clip.fps, leg),
+                "float": float(height[c].mean() / leg) if c.any() else 0.0,
+                "penetration": float(max(0.0, -height.min()) / leg) if len(height) else 0.0,
+            }
+        rel_t = (tgt_pos[:, tj] - tgt_pos[:, t_hips]) / a.target_leg_length
+        rel_s = (src_pos[:, sj] - src_pos[:, s_hips]) / a.source_leg_length
+        hips = float(np.linalg.norm(rel_t - rel_s, axis=-1).mean()) if len(rel_t) else 0.0
+        t_leg, s_leg = a.target_leg_length, a.source_leg_length
+        t, s = side["target"], side["source"]
+        out.append({
+            "name": r.effector_names[k],
+            "contact_frames": int(c.sum()),
+            "slide_leg_per_s": round(t["slide"], 4), "source_slide_leg_per_s": round(s["slide"], 4),
+            "float_leg": round(t["float"], 4), "float_mm": round(1000 * t["float"] * t_leg, 1),
+            "source_float_leg": round(s["float"], 4), "source_float_mm": round(1000 * s["float"] * s_leg, 1),
+            "penetration_leg": round(t["penetration"], 4), "penetration_mm": round(1000 * t["penetration"] * t_leg, 1),
+            "source_penetration_leg": round(s["penetration"], 4),
+            "source_penetration_mm": round(1000 * s["penetration"] * s_leg, 1),
+            "hips_relative_error_leg": round(hips, 4), "hips_relative_error_mm": round(1000 * hips * t_leg, 1),
+        })  # fmt: skip
+    return out
+
+
 def build_report(
     retargeter, clip, out, tgt_pos, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds
 ) -> dict:
@@ -127,5 +187,6 @@ def build_report(
         "passes": {"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
         "constraint_violation_deg": stats(violation, 1.0, 4),
         "quality": quality,
+        "feet": foot_figures(retargeter, clip, tgt_pos, goals.source_contact),
         "effectors": effectors,
     }
