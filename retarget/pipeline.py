@@ -43,6 +43,7 @@ from retarget.rotations import (
     quat_from_rotvec,
     quat_multiply,
     quat_rotate,
+    quat_slerp,
     quat_to_matrix,
     quat_to_rotvec,
     swing_twist,
@@ -535,20 +536,22 @@ class Retargeter:
     def _reach_feet(self, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float):
         """Local ``(rotations, translations)`` (``(F, J, 4)``, ``(F, J, 3)``) with each leg bent, after the solve,
         so its ankle lands exactly on its goal (an analytic two-bone IK: the knee stays in the plane it bends
-        in, the foot keeps its solved world orientation). Where a held ankle's goal is still beyond its leg's
-        reach from where the solve left the hips, the root first comes down by what it takes (spread in time,
-        :func:`spread_drop`): the hips give way before the feet. The solver's residual on a planted foot
-        (millimetres that change from frame to frame) would otherwise read as sliding and floating.
+        in, the foot keeps its solved world orientation; a free ankle's goal through :func:`soft_reach`). Where a
+        held ankle's goal is still beyond its leg's reach from where the solve left the hips, the root first comes
+        down by what it takes (spread in time, :func:`spread_drop`): the hips give way before the feet. The
+        solver's residual on a planted foot (millimetres that change from frame to frame) would otherwise read as
+        sliding and floating.
 
-        Left alone: legs whose hip, knee and ankle are not parent and child in turn, and legs of joints split by
-        axis (a robot's single-axis hips, whose limits a free turn would break)."""
+        Left alone: legs whose hip, knee and ankle are not parent and child in turn. A bend that would leave the
+        joint limits is taken only as far as it stays inside them. A robot's hip split into single-axis joints
+        bends only at its pitch joint and the knee, in the leg's plane (:meth:`_leg_chains`)."""
         legs = self._leg_chains()
         if not legs:
             return rotations, translations
         tgt = self.target
         world = tgt.forward_kinematics(translations, rotations)
         drops = []
-        for hip, knee, ankle, k, _ in legs:
+        for hip, knee, ankle, k, _, _ in legs:
             pos = world[..., :3, 3]
             goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), self.offsets[k])
             reach = (1 - 1e-3) * (np.linalg.norm(pos[:, knee] - pos[:, hip], axis=-1)
@@ -571,15 +574,28 @@ class Retargeter:
         def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
             return gaussian_filter(goals.contact[:, e].astype(np.float64), blend / 2)
 
-        for hip, knee, ankle, k, toe in legs:
+        for hip, knee, ankle, k, toe, planar in legs:
             h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
             goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], self.offsets[k])
+            if planar:  # hip pitch and knee turn about one axis: the goal is met in the leg's plane
+                normal = np.cross(kn - h, a - kn)
+                size = np.linalg.norm(normal, axis=-1)
+                good = size > 1e-8
+                if not good.any():
+                    continue
+                last = np.maximum.accumulate(np.where(good, np.arange(len(good)), -1))
+                normal = (normal / np.maximum(size, 1e-12)[:, None])[np.where(last < 0, int(np.argmax(good)), last)]
+                goal = goal - np.sum((goal - h) * normal, axis=-1, keepdims=True) * normal
             l1 = np.linalg.norm(kn - h, axis=-1)
             l2 = np.linalg.norm(a - kn, axis=-1)
             to_goal = goal - h
             dist = np.linalg.norm(to_goal, axis=-1)
             u = to_goal / np.maximum(dist, 1e-12)[:, None]
-            d = np.clip(dist, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
+            # a held ankle is met exactly (the hips came down for it); a free one through the soft reach limit,
+            # so a goal running out of reach straightens the knee smoothly
+            w = held(k)
+            d = w * dist + (1.0 - w) * soft_reach(dist, float(np.median(l1 + l2)))
+            d = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
             bend = (kn - h) - np.sum((kn - h) * u, axis=-1, keepdims=True) * u
             size = np.linalg.norm(bend, axis=-1, keepdims=True)
             ok = size[:, 0] > 1e-4 * np.median(l1 + l2)
@@ -615,14 +631,41 @@ class Retargeter:
                      quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
             for j, q in zip((hip, knee, ankle), local, strict=True):
                 out[:, j] = q
+        # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
+        # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
+        # never pops
+        from retarget.constraints.compiled import violation_deg
+
+        kinds, params = self.constraint_kinds, self.constraint_params
+        before = violation_deg(kinds, params, rotations)
+        share = np.zeros((len(out), len(legs)))
+        for t in (0.25, 0.5, 0.75, 1.0):
+            trial = quat_slerp(rotations, out, t)
+            after = violation_deg(kinds, params, trial)
+            for i, (hip, knee, ankle, *_) in enumerate(legs):
+                joints = [hip, knee, ankle]
+                fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
+                share[fits & (share[:, i] == t - 0.25), i] = t
+        width = max(1, int(round(REACH_SMOOTHING * fps)))
+        final = rotations.copy()
+        for i, (hip, knee, ankle, *_) in enumerate(legs):
+            t = share[:, i]
+            if len(t) > 1 and np.any(t < 1):
+                padded = np.concatenate([np.repeat(t[:1], width), t, np.repeat(t[-1:], width)])
+                t = gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).min(axis=1),
+                                    width / 2)  # fmt: skip
+            joints = [hip, knee, ankle]
+            final[:, joints] = quat_slerp(rotations[:, joints], out[:, joints], t[:, None])
+        out = final
         return out, translations
 
-    def _leg_chains(self) -> list[tuple[int, int, int, int, int]]:
-        """``(thigh joint, knee, ankle, ankle effector, toe effector)`` of the legs :meth:`_reach_feet` bends: the
-        joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its effector
-        and the effector of a joint below the ankle (-1 if none)."""
+    def _leg_chains(self) -> list[tuple[int, int, int, int, int, bool]]:
+        """``(thigh joint, knee, ankle, ankle effector, toe effector, planar)`` of the legs :meth:`_reach_feet`
+        bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its
+        effector, the effector of a joint below the ankle (-1 if none), and whether the thigh joint is the pitch
+        axis of a hip split by axis (a robot's), whose leg only bends in its own plane."""
         roles, out = self.target_labels.roles, []
-        split = set(self.target_labels.split)
+        split = self.target_labels.split
         parents = self.target.parents
         for side in ("left", "right"):
             knee, ankle = roles.get(f"{side}_shin"), roles.get(f"{side}_foot")
@@ -631,8 +674,9 @@ class Retargeter:
             hip = int(parents[knee])
             hits = [k for k in self.feet if int(self.target_joints[k]) == ankle]
             toes = [k for k in self.feet if int(self.target_joints[k]) in self.target.descendants[ankle]]
-            if hits and parents[hip] >= 0 and not split & {hip, knee, ankle}:
-                out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1))
+            planar = split.get(hip, ("", ""))[1] == "pitch"
+            if hits and parents[hip] >= 0 and not set(split) & {knee, ankle} and (planar or hip not in split):
+                out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1, planar))
         return out
 
     def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:

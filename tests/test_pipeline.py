@@ -88,8 +88,9 @@ def reach(result, end, base):
 
 @pytest.mark.parametrize("name", list(TARGETS))
 def test_feet_hands_head_follow_the_source(runs, name):
-    """Feet relative to the hips (heights: above the ground) within 2% of the leg length where the source leg is
-    not at full stretch (the 95th percentile within three times that); hands relative to the shoulder within 5% of
+    """Feet relative to the hips (heights: above the ground) within 2.5% of the leg length where the source leg
+    is not at full stretch (the 95th percentile within three times that: planted feet stand still and the hips
+    come down where the legs cannot reach, issue 15); hands relative to the shoulder within 5% of
     the arm's length, the head relative to the chest within 5% of the neck's (mean; the 95th percentile within
     twice that)."""
     result = runs[name]
@@ -99,7 +100,7 @@ def test_feet_hands_head_follow_the_source(runs, name):
     for end, _ in pairs:
         if end.endswith("foot"):
             # the legs follow the source's shape scaled by the leg ratio: judged where the leg is not straight
-            limit, ok = 0.02, reach(result, end, end.replace("foot", "thigh"))
+            limit, ok = 0.025, reach(result, end, end.replace("foot", "thigh"))
             assert ok.mean() > 0.3, (name, end)
         else:
             # the upper body follows the target's own proportions: reachable on every frame
