@@ -10,8 +10,8 @@ starts below the ``enter`` thresholds and lasts until a value passes the looser 
 shorter than ``MIN_FRAMES`` are dropped. ``[retarget] contacts = "speed"`` uses the speeds alone (sources whose
 heights are noisy).
 
-**The source's ground** is found from its contacts: each foot joint's median height while in contact
-(:func:`contact_levels`) less its standing clearance, averaged (:func:`source_ground`), so a rest that does not
+**The source's ground** is found from its contacts: each foot joint's height while in contact (a low percentile,
+:func:`contact_levels`) less its standing clearance, averaged (:func:`source_ground`), so a rest that does not
 stand on the ground, a clip whose floor is not at zero, or legs that end at the ankle all give the right foot
 heights.
 
@@ -43,8 +43,9 @@ BLEND_SECONDS = 0.12
 """Seconds over which a foot goal blends into and out of a hold."""
 FLAT_BAND = 0.03
 """Leg lengths: during a contact, a foot goal this close to its standing height is brought down onto it."""
-CONTACT_MODES = (True, False, "speed")
-"""``[retarget] contacts``: detect by height and speed and hold, do not hold, or detect by speed alone and hold."""
+LEVEL_PERCENTILE = 10
+"""A foot joint's contact level is this percentile of its heights while in contact: where it stands, not where
+a heel starting to lift takes it before the contact ends."""
 
 
 def foot_effectors(retargeter) -> list[int]:
@@ -131,7 +132,8 @@ def source_contacts(retargeter, positions: np.ndarray, fps: float) -> np.ndarray
 
 
 def contact_levels(heights: np.ndarray, contact: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Each foot joint's ground level on the source: its median height while in contact, metres ``(K,)``.
+    """Each foot joint's ground level on the source: a low percentile (``LEVEL_PERCENTILE``) of its heights while
+    in contact, metres ``(K,)``.
 
     Args:
         heights: ``(F, K)`` heights of the foot joints (Y up).
@@ -141,7 +143,7 @@ def contact_levels(heights: np.ndarray, contact: np.ndarray, fallback: np.ndarra
     out = np.asarray(fallback, dtype=np.float64).copy()
     for k in range(heights.shape[1]):
         if contact[:, k].any():
-            out[k] = float(np.median(heights[contact[:, k], k]))
+            out[k] = float(np.percentile(heights[contact[:, k], k], LEVEL_PERCENTILE))
     return out
 
 

@@ -59,6 +59,9 @@ again (see :meth:`Retargeter.resolve_jumps`)."""
 SOFT_REACH = 0.94
 """Fraction of a leg's length beyond which an ankle goal's distance from the hip is eased onto the leg's length
 (see :meth:`Retargeter._hips_give_way`)."""
+OWN_MARGIN = 0.02
+"""Fraction of a leg: a target leg up to this much straighter than the source's own (a planted foot held where
+the source's creeps) is left to reach without lowering the hips."""
 REACH_SMOOTHING = 0.05
 """Seconds: how far a hips drop is spread in time."""
 CHUNK_FRAMES = 256
@@ -348,10 +351,10 @@ class Retargeter:
         ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
         and ``R`` the leg's length. The distance the leg is asked to span is eased onto ``R``
         (:func:`soft_reach`), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
-        times ``R``: a leg no straighter than the source's is left alone. The hips come down by what that takes,
-        vertically, so the feet keep their goals (the hips give way before the feet). The larger of
-        the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee straightens
-        smoothly and never snaps."""
+        plus ``OWN_MARGIN``, times ``R``: a leg no straighter than the source's is left alone. The hips come down
+        by what that takes, vertically, so the feet keep their goals (the hips give way before the feet). The
+        larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
+        straightens smoothly and never snaps."""
         legs = self._legs()
         f = len(root_goal)
         if not legs:
@@ -366,7 +369,7 @@ class Retargeter:
             flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
             dist = np.linalg.norm(d, axis=-1)
             own = np.linalg.norm(src_pos[:, self.source_joints[k]] - src_pos[:, s_hip], axis=-1) / s_reach
-            want = np.maximum(soft_reach(dist, reach), np.minimum(dist, own * reach))
+            want = np.maximum(soft_reach(dist, reach), np.minimum(dist, (own + OWN_MARGIN) * reach))
             want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
             drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
         return spread_drop(np.max(drops, axis=0), fps)
