@@ -22,17 +22,30 @@ import numpy as np
 from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
 from retarget.config import Config
-from retarget.contacts import foot_effectors, foot_heights, plant_feet, smooth_goals, source_contacts
+from retarget.contacts import (
+    BLEND_SECONDS,
+    foot_effectors,
+    foot_heights,
+    gaussian_filter,
+    plant_feet,
+    smooth_goals,
+    source_contacts,
+    source_ground,
+)
 from retarget.errors import ConfigError, MappingError, RetargetError
 from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.rotations import (
     matrix_to_quat,
     quat_angle_between,
+    quat_between,
     quat_conjugate,
     quat_continuous,
+    quat_from_rotvec,
     quat_multiply,
     quat_rotate,
+    quat_slerp,
     quat_to_matrix,
+    quat_to_rotvec,
     swing_twist,
     transform_points,
 )
@@ -43,6 +56,14 @@ ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
 again (see :meth:`Retargeter.resolve_jumps`)."""
+SOFT_REACH = 0.94
+"""Fraction of a leg's length beyond which an ankle goal's distance from the hip is eased onto the leg's length
+(see :meth:`Retargeter._hips_give_way`)."""
+OWN_MARGIN = 0.02
+"""Fraction of a leg: a target leg up to this much straighter than the source's own (a planted foot held where
+the source's creeps) is left to reach without lowering the hips."""
+REACH_SMOOTHING = 0.05
+"""Seconds: how far a hips drop is spread in time."""
 CHUNK_FRAMES = 256
 """Frames solved per compiled call; between calls the progress callback runs."""
 
@@ -246,15 +267,14 @@ class Retargeter:
 
         s_root = self.source_joints[self.root_effector]
         t_root = self.target_joints[self.root_effector]
+        source_contact = source_contacts(self, src_pos, clip.fps)
         # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
-        # origin); vertically its height above the ankles is scaled, the ankles standing at the target's height
+        # origin), by the leg ratio; vertically see _hips_height
         rest_root = self.source_rest.rest_positions()[s_root]
         if self.source_reference.kind != "rest":
             rest_root = np.array([0.0, rest_root[1], 0.0])
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
-        floor = source_floor(src_pos[:, self.source_body])
-        disp[:, 1] = (self.ground_height() + self._ankle_offset() + a.scale * (src_pos[:, s_root, 1] - floor)
-                      - ref_pos[t_root, 1])  # fmt: skip
+        disp[:, 1] = self._hips_height(src_pos, source_contact) - ref_pos[t_root, 1]
         mode = self.config.retarget.root_motion
         if mode == "in_place":
             disp[:, [0, 2]] = 0.0
@@ -272,11 +292,16 @@ class Retargeter:
             pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
         pos_goal = pos_goal + quat_rotate(rot_goal, self.offsets)
 
-        pos_goal = foot_heights(self, src_pos, pos_goal, floor)
-        source_contact = source_contacts(self, src_pos, clip.fps)
+        pos_goal = foot_heights(self, src_pos, pos_goal, source_contact)
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, source_contact, pos_goal, clip.fps), source_contact
+        drop = self._hips_give_way(root_goal, rot_goal, pos_goal, src_pos, clip.fps)
+        if mode != "fixed":
+            root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
+            rest = np.ones(len(self.target_joints), dtype=bool)
+            rest[self.feet] = False
+            pos_goal[:, rest, 1] -= drop[:, None]
         if self.config.retarget.smoothing > 0:
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
             init = self._copy_rotations(rot_goal)
@@ -294,18 +319,77 @@ class Retargeter:
                 out.append((s, t))
         return out
 
-    def _ankle_offset(self) -> float:
-        """Metres: the target ankles' standing height above the ground less the source's, scaled, so the root's
-        height is scaled from the ankles (a source without toes stands its ankles, not its toes, on its floor).
-        0 when no ankle maps onto an ankle."""
-        ankles = self._ankles()
-        if not ankles:
-            return 0.0
-        s, t = np.array(ankles).T
+    def _hips_height(self, src_pos: np.ndarray, contact: np.ndarray) -> np.ndarray:
+        """The root effector joint's (the hips') goal height ``(F,)``, metres, from source positions ``src_pos``
+        ``(F, J_source, 3)`` and contacts ``contact`` ``(F, E)``.
+
+        The source hips' height above its ankles' standing height on its ground (found from its contacts,
+        :func:`retarget.contacts.source_ground`, whatever its rest and whether or not it has toes) scaled by the
+        legs' ratio (each leg the standing hips above the ankles, :attr:`Alignment.source_leg_length`), above the
+        target ankles' standing height: the ratio of the two standing hip heights measured from the ankles, the
+        same ground as the foot goals' (:func:`retarget.contacts.foot_heights`), so a straight source leg gives a
+        straight target leg. With no ankle mapped onto an ankle: the hips' height above the source's ground scaled
+        by the ratio of the two standing rests' hip heights.
+        """
+        a, ankles = self.alignment, self._ankles()
+        y = src_pos[:, self.source_joints[self.root_effector], 1]
+        ground = source_ground(self, src_pos, contact)
         s_rest, t_rest = self.source_standing.rest_positions(), self.target_standing.rest_positions()
-        s_clear = s_rest[s, 1] - s_rest[self.source_body, 1].min()
-        t_clear = t_rest[t, 1] - t_rest[self.target_body, 1].min()
-        return float(np.mean(t_clear - self.alignment.scale * s_clear))
+        s_low, t_low = s_rest[self.source_body, 1].min(), t_rest[self.target_body, 1].min()
+        if ankles:
+            s, t = np.array(ankles).T
+            s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
+            return self.ground_height() + t_clear + a.scale * (y - ground - s_clear)
+        s_h = s_rest[self.source_joints[self.root_effector], 1] - s_low
+        t_h = t_rest[self.target_joints[self.root_effector], 1] - t_low
+        ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
+        return self.ground_height() + ratio * (y - ground)
+
+    def _legs(self) -> list[tuple[int, int, float, int, float]]:
+        """``(hip joint, ankle effector, reach, source hip joint, source reach)`` of each target leg whose ankle
+        has an effector: the thigh role's joint, the effector on the foot role's joint, the chain's length from
+        hip to ankle (metres), and the same two for the source."""
+        roles, src_roles, out = self.target_labels.roles, label_skeleton(self.source).roles, []
+        for side in ("left", "right"):
+            hip, ankle, s_hip = roles.get(f"{side}_thigh"), roles.get(f"{side}_foot"), src_roles.get(f"{side}_thigh")
+            hits = [k for k in self.feet if int(self.target_joints[k]) == ankle]
+            if hip is None or ankle is None or s_hip is None or not hits:
+                continue
+            reach = _chain_length(self.target, ankle, hip)
+            s_reach = _chain_length(self.source, int(self.source_joints[hits[0]]), s_hip)
+            if reach > 0 and s_reach > 0:
+                out.append((int(hip), hits[0], reach, int(s_hip), s_reach))
+        return out
+
+    def _hips_give_way(self, root_goal, rot_goal, pos_goal, src_pos, fps: float) -> np.ndarray:
+        """Metres ``(F,)`` to lower the hips goal by so that both ankle goals are reachable, softly.
+
+        A leg's hip joint is where the root effector's goal (position ``root_goal`` ``(F, 3)``, rotation from
+        ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
+        and ``R`` the leg's length. The distance the leg is asked to span is eased onto ``R``
+        (:func:`soft_reach`), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
+        plus ``OWN_MARGIN``, times ``R``: a leg no straighter than the source's is left alone. The hips come down
+        by what that takes, vertically, so the feet keep their goals (the hips give way before the feet). The
+        larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
+        straightens smoothly and never snaps."""
+        legs = self._legs()
+        f = len(root_goal)
+        if not legs:
+            return np.zeros(f)
+        ref = self.target.forward_kinematics(self.target.rest_translations, self.alignment.reference_rotations)
+        t_root = self.target_joints[self.root_effector]
+        turn = quat_multiply(rot_goal[:, self.root_effector], quat_conjugate(matrix_to_quat(ref[t_root, :3, :3])))
+        drops = []
+        for hip, k, reach, s_hip, s_reach in legs:
+            h = root_goal + quat_rotate(turn, ref[hip, :3, 3] - ref[t_root, :3, 3])
+            d = pos_goal[:, k] - h
+            flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
+            dist = np.linalg.norm(d, axis=-1)
+            own = np.linalg.norm(src_pos[:, self.source_joints[k]] - src_pos[:, s_hip], axis=-1) / s_reach
+            want = np.maximum(soft_reach(dist, reach), np.minimum(dist, (own + OWN_MARGIN) * reach))
+            want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
+            drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
+        return spread_drop(np.max(drops, axis=0), fps)
 
     def skeleton_space(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
         """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in the target's skeleton space, where the
@@ -416,7 +500,8 @@ class Retargeter:
             touched = avoid_self_collision(self, pos_skel, rot_skel, rotations, translations,
                                            (pos_err, rot_err, passes), clip.fps)  # fmt: skip
         solve_seconds = time.perf_counter() - solve_started
-        if self.config.retarget.contacts and self.robot is None:
+        if self.config.retarget.contacts and self.robot is None:  # a robot model's floor: retarget.robot_motion
+            rotations, translations = self._reach_feet(goals, rotations, translations, clip.fps)
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = self._copy_passive(clip, rotations)
         translations, rotations = self._ground_root_motion(translations, rotations)
@@ -488,6 +573,152 @@ class Retargeter:
                 pos_err[f], rot_err[f], passes[f] = res.position_error, res.orientation_error, res.passes
                 replaced += 1
         return replaced
+
+    def _reach_feet(self, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float):
+        """Local ``(rotations, translations)`` (``(F, J, 4)``, ``(F, J, 3)``) with each leg bent, after the solve,
+        so its ankle lands exactly on its goal (an analytic two-bone IK: the knee stays in the plane it bends
+        in, the foot keeps its solved world orientation; a free ankle's goal through :func:`soft_reach`). Where a
+        held ankle's goal is still beyond its leg's reach from where the solve left the hips, the root first comes
+        down by what it takes (spread in time, :func:`spread_drop`): the hips give way before the feet. The
+        solver's residual on a planted foot (millimetres that change from frame to frame) would otherwise read as
+        sliding and floating.
+
+        Left alone: legs whose hip, knee and ankle are not parent and child in turn. A bend that would leave the
+        joint limits is taken only as far as it stays inside them. A robot's hip split into single-axis joints
+        bends only at its pitch joint and the knee, in the leg's plane (:meth:`_leg_chains`)."""
+        legs = self._leg_chains()
+        if not legs:
+            return rotations, translations
+        tgt = self.target
+        world = tgt.forward_kinematics(translations, rotations)
+        drops = []
+        for hip, knee, ankle, k, _, _ in legs:
+            pos = world[..., :3, 3]
+            goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), self.offsets[k])
+            reach = (1 - 1e-3) * (np.linalg.norm(pos[:, knee] - pos[:, hip], axis=-1)
+                                  + np.linalg.norm(pos[:, ankle] - pos[:, knee], axis=-1))  # fmt: skip
+            d = goal - pos[:, hip]
+            flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
+            need = -d[:, 1] - np.sqrt(np.maximum(reach**2 - flat**2, 0.0))
+            drops.append(np.where(goals.contact[:, k], np.maximum(need, 0.0), 0.0))
+        drop = spread_drop(np.max(drops, axis=0), fps)
+        if np.any(drop > 0):
+            up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
+            translations = translations.copy()
+            translations[:, tgt.parents < 0] -= drop[:, None, None] * up_in_skeleton
+            world = tgt.forward_kinematics(translations, rotations)
+        w_rot = matrix_to_quat(world[..., :3, :3])
+        pos = world[..., :3, 3]
+        out = rotations.copy()
+        blend = max(1.0, BLEND_SECONDS * fps)
+
+        def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
+            return gaussian_filter(goals.contact[:, e].astype(np.float64), blend / 2)
+
+        for hip, knee, ankle, k, toe, planar in legs:
+            h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
+            goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], self.offsets[k])
+            if planar:  # hip pitch and knee turn about one axis: the goal is met in the leg's plane
+                normal = np.cross(kn - h, a - kn)
+                size = np.linalg.norm(normal, axis=-1)
+                good = size > 1e-8
+                if not good.any():
+                    continue
+                last = np.maximum.accumulate(np.where(good, np.arange(len(good)), -1))
+                normal = (normal / np.maximum(size, 1e-12)[:, None])[np.where(last < 0, int(np.argmax(good)), last)]
+                goal = goal - np.sum((goal - h) * normal, axis=-1, keepdims=True) * normal
+            l1 = np.linalg.norm(kn - h, axis=-1)
+            l2 = np.linalg.norm(a - kn, axis=-1)
+            to_goal = goal - h
+            dist = np.linalg.norm(to_goal, axis=-1)
+            u = to_goal / np.maximum(dist, 1e-12)[:, None]
+            # a held ankle is met exactly (the hips came down for it); a free one through the soft reach limit,
+            # so a goal running out of reach straightens the knee smoothly
+            w = held(k)
+            d = w * dist + (1.0 - w) * soft_reach(dist, float(np.median(l1 + l2)))
+            d = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
+            bend = (kn - h) - np.sum((kn - h) * u, axis=-1, keepdims=True) * u
+            size = np.linalg.norm(bend, axis=-1, keepdims=True)
+            ok = size[:, 0] > 1e-4 * np.median(l1 + l2)
+            if not ok.any():
+                continue
+            # a straight leg has no bend plane of its own: it keeps the last one it had (the first, at the start)
+            last = np.maximum.accumulate(np.where(ok, np.arange(len(ok)), -1))
+            last = np.where(last < 0, int(np.argmax(ok)), last)
+            bend = (bend / np.maximum(size, 1e-12))[last]
+            bend = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
+            bend = bend / np.maximum(np.linalg.norm(bend, axis=-1, keepdims=True), 1e-12)
+            cos = np.clip((l1**2 + d**2 - l2**2) / np.maximum(2 * l1 * d, 1e-12), -1.0, 1.0)
+            new_knee = h + l1[:, None] * (cos[:, None] * u + np.sqrt(1 - cos**2)[:, None] * bend)
+            new_ankle = h + d[:, None] * u
+            r1 = quat_between(kn - h, new_knee - h)
+            r2 = quat_between(quat_rotate(r1, a - kn), new_ankle - new_knee)
+            w_hip = quat_multiply(r1, w_rot[:, hip])
+            w_knee = quat_multiply(r2, quat_multiply(r1, w_rot[:, knee]))
+            w_ankle = w_rot[:, ankle]
+            if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
+                t_joint = int(self.target_joints[toe])
+                v = pos[:, t_joint] - a
+                toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], self.offsets[toe])
+                length = np.linalg.norm(v, axis=-1)
+                rise = np.clip((toe_goal - new_ankle)[:, 1], -length, length)
+                ahead = v * [1.0, 0.0, 1.0]
+                ahead = ahead / np.maximum(np.linalg.norm(ahead, axis=-1, keepdims=True), 1e-12)
+                v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
+                turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
+                w_ankle = quat_multiply(turn, w_ankle)
+            parent = w_rot[:, int(tgt.parents[hip])]
+            local = (quat_multiply(quat_conjugate(parent), w_hip), quat_multiply(quat_conjugate(w_hip), w_knee),
+                     quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
+            for j, q in zip((hip, knee, ankle), local, strict=True):
+                out[:, j] = q
+        # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
+        # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
+        # never pops
+        from retarget.constraints.compiled import violation_deg
+
+        kinds, params = self.constraint_kinds, self.constraint_params
+        before = violation_deg(kinds, params, rotations)
+        share = np.zeros((len(out), len(legs)))
+        for t in (0.25, 0.5, 0.75, 1.0):
+            trial = quat_slerp(rotations, out, t)
+            after = violation_deg(kinds, params, trial)
+            for i, (hip, knee, ankle, *_) in enumerate(legs):
+                joints = [hip, knee, ankle]
+                fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
+                share[fits & (share[:, i] == t - 0.25), i] = t
+        width = max(1, int(round(REACH_SMOOTHING * fps)))
+        final = rotations.copy()
+        for i, (hip, knee, ankle, *_) in enumerate(legs):
+            t = share[:, i]
+            if len(t) > 1 and np.any(t < 1):
+                padded = np.concatenate([np.repeat(t[:1], width), t, np.repeat(t[-1:], width)])
+                t = gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).min(axis=1),
+                                    width / 2)  # fmt: skip
+            joints = [hip, knee, ankle]
+            final[:, joints] = quat_slerp(rotations[:, joints], out[:, joints], t[:, None])
+        out = final
+        return out, translations
+
+    def _leg_chains(self) -> list[tuple[int, int, int, int, int, bool]]:
+        """``(thigh joint, knee, ankle, ankle effector, toe effector, planar)`` of the legs :meth:`_reach_feet`
+        bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its
+        effector, the effector of a joint below the ankle (-1 if none), and whether the thigh joint is the pitch
+        axis of a hip split by axis (a robot's), whose leg only bends in its own plane."""
+        roles, out = self.target_labels.roles, []
+        split = self.target_labels.split
+        parents = self.target.parents
+        for side in ("left", "right"):
+            knee, ankle = roles.get(f"{side}_shin"), roles.get(f"{side}_foot")
+            if knee is None or ankle is None or int(parents[ankle]) != knee or int(parents[knee]) < 0:
+                continue
+            hip = int(parents[knee])
+            hits = [k for k in self.feet if int(self.target_joints[k]) == ankle]
+            toes = [k for k in self.feet if int(self.target_joints[k]) in self.target.descendants[ankle]]
+            planar = split.get(hip, ("", ""))[1] == "pitch"
+            if hits and parents[hip] >= 0 and not set(split) & {knee, ankle} and (planar or hip not in split):
+                out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1, planar))
+        return out
 
     def _keep_feet_above_ground(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""
@@ -568,13 +799,30 @@ class Retargeter:
         return trans + inv_rot @ shift
 
 
-def source_floor(positions: np.ndarray) -> float:
-    """Floor height of a clip: a low percentile of the per-frame lowest joint (``(F, J, 3)``, Y up), metres.
+def spread_drop(drop: np.ndarray, fps: float) -> np.ndarray:
+    """A per-frame drop ``(F,)`` spread over ``REACH_SMOOTHING`` seconds: each frame's drop reaches its neighbours
+    (a running maximum) before a Gaussian smooths it, so the result is smooth and nowhere much smaller."""
+    width = max(1, int(round(REACH_SMOOTHING * fps)))
+    if len(drop) < 2 or not np.any(drop > 0):
+        return drop
+    padded = np.concatenate([np.repeat(drop[:1], width, 0), drop, np.repeat(drop[-1:], width, 0)])
+    return gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).max(axis=1), width / 2)
 
-    The lowest joint of a standing frame (a toe, a heel) is the same kind of joint that is lowest in a
-    target's rest pose, so heights above this floor compare with heights above the target's ground.
-    """
-    return float(np.percentile(positions[..., 1].min(axis=1), 2))
+
+def soft_reach(dist: np.ndarray, reach: float) -> np.ndarray:
+    """The distance a leg of length ``reach`` is asked to span for a goal ``dist`` away (metres, any shape):
+    ``dist`` up to ``SOFT_REACH * reach``, then eased onto ``reach`` (``R - (R - s) exp(-(D - s) / (R - s))``,
+    ``s = SOFT_REACH * R``), continuous in value and slope: the knee straightens smoothly, never fully."""
+    s = SOFT_REACH * reach
+    return np.where(dist > s, reach - (reach - s) * np.exp(-(dist - s) / max(reach - s, 1e-12)), dist)
+
+
+def _chain_length(skeleton: Skeleton, joint: int, ancestor: int) -> float:
+    """Metres: the bone lengths from ``joint`` up to ``ancestor`` (0 when ``ancestor`` is not above it)."""
+    chain = skeleton.chain(int(joint), int(ancestor))
+    if chain[-1] != ancestor:
+        return 0.0
+    return float(sum(skeleton.bone_lengths[j] for j in chain[:-1]))
 
 
 def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
