@@ -195,7 +195,7 @@ def retarget_clip(
         from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
         from retarget.io.usd import USD_EXTENSIONS, check_layer, write_retargeted
         from retarget.outputs import OutputSet
-        from retarget.pipeline import Retargeter
+        from retarget.pipeline import make_retargeter
 
         inputs = (source, target) + ((config,) if config else ())
         with OutputSet(inputs, force=force) as outputs:
@@ -209,13 +209,10 @@ def retarget_clip(
             skel = asset.skeleton
             sig = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes())
             retargeter = state["retargeters"].get(sig)
-            if retargeter is None:
-                cfg = state["config"]
-                if cfg is None:
-                    from retarget.automap import auto_config
-
-                    cfg = auto_config(skel, state["target"])
-                retargeter = state["retargeters"][sig] = Retargeter(skel, state["target"], cfg)
+            if retargeter is None:  # one per source skeleton, made as `retarget run` makes it
+                retargeter = make_retargeter(asset.animation, state["target"], state["config"], None, False, source,
+                                             target)  # fmt: skip
+                state["retargeters"][sig] = retargeter
             result = retargeter.run(asset.animation)
             if robot:
                 write_result_trajectory(outputs.staged(output), result, target)

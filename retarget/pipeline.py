@@ -939,22 +939,7 @@ def retarget(
         config = load_config(config)
     clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None), meters_per_unit)
     tgt, meshes = _load_target(target, target_skeleton or (config.target.skeleton if config else None))
-    src_ref, tgt_ref = references(clip, tgt, config, reference_frame)
-    from retarget.robot_map import is_robot_skeleton, robot_config
-
-    if config is None and is_robot_skeleton(tgt):  # a robot's bodies are labelled by retarget.robot_map
-        config = robot_config(src_ref.skeleton, tgt)
-    if config is None:
-        from retarget.automap import auto_map, default_config
-
-        labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
-        mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
-        problem = mapping.problem()
-        if problem is not None and (not allow_partial or not mapping.target_humanoid or not mapping.matches):
-            where = target if not mapping.target_humanoid else source
-            hint = "" if not mapping.target_humanoid else "; or pass --allow-partial"
-            raise MappingError(f"{where if isinstance(where, str | Path) else 'input'}: {problem}{hint}")
-        config = default_config(mapping, clip.skeleton, tgt)
+    retargeter = make_retargeter(clip, tgt, config, reference_frame, allow_partial, source, target)
     # the reference frame counts in the whole clip; then the frames asked for, resampled and retimed
     if frames is not None:
         clip, frames = clip.frames(*frames), None
@@ -962,8 +947,35 @@ def retarget(
         clip = clip.resample(fps)
     if start_at_zero:
         clip = clip.starting_at(0.0)
-    result = Retargeter(clip.skeleton, tgt, config, src_ref, tgt_ref).run(clip, frames, progress)
+    result = retargeter.run(clip, frames, progress)
     return replace(result, target_meshes=meshes)
+
+
+def make_retargeter(
+    clip: Animation, target: Skeleton, config: Config | None, reference_frame: int | None = None,
+    allow_partial: bool = False, source_name: object = None, target_name: object = None,
+) -> Retargeter:  # fmt: skip
+    """The :class:`Retargeter` of ``clip``'s skeleton onto ``target``, as :func:`retarget` makes it: the reference
+    poses (:func:`references`), and without ``config`` the automatic map (a robot's by :mod:`retarget.robot_map`),
+    refused with :class:`~retarget.errors.MappingError` when it misses a required body part unless
+    ``allow_partial``. ``source_name``, ``target_name``: the files, for the messages."""
+    src_ref, tgt_ref = references(clip, target, config, reference_frame)
+    from retarget.robot_map import is_robot_skeleton, robot_config
+
+    if config is None and is_robot_skeleton(target):  # a robot's bodies are labelled by retarget.robot_map
+        config = robot_config(src_ref.skeleton, target)
+    if config is None:
+        from retarget.automap import auto_map, default_config
+
+        labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
+        mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
+        problem = mapping.problem()
+        if problem is not None and (not allow_partial or not mapping.target_humanoid or not mapping.matches):
+            where = target_name if not mapping.target_humanoid else source_name
+            hint = "" if not mapping.target_humanoid else "; or pass --allow-partial"
+            raise MappingError(f"{where if isinstance(where, str | Path) else 'input'}: {problem}{hint}")
+        config = default_config(mapping, clip.skeleton, target)
+    return Retargeter(clip.skeleton, target, config, src_ref, tgt_ref)
 
 
 def references(clip: Animation, target: Skeleton, config: Config | None, frame: int | None = None):

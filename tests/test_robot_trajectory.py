@@ -132,6 +132,17 @@ def test_batch_onto_a_robot_writes_trajectories(tmp_path, test_robot):
     assert data["qpos"].shape == (151, 32)
 
 
+def test_batch_onto_g1_writes_what_run_writes(tmp_path, g1_xml):
+    """A batch clip is made as `run` makes it (G1's reference pose is its rest, so the trajectory is its qpos)."""
+    result = CliRunner().invoke(cli, ["batch", str(SOURCE), "--target", str(g1_xml), "-o", str(tmp_path / "o"),
+                                      "-j", "1", "-q"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    single = CliRunner().invoke(cli, ["run", str(SOURCE), str(g1_xml), "-o", str(tmp_path / "run.npz"), "-q"])
+    assert single.exit_code == 0, single.output
+    batch_q, run_q = np.load(tmp_path / "o" / "source_walk.npz")["qpos"], np.load(tmp_path / "run.npz")["qpos"]
+    np.testing.assert_allclose(batch_q, run_q, atol=1e-9)
+
+
 def test_cmu_onto_g1_plays_in_mujoco(tmp_path, g1_xml, cmu_bvh):
     out = tmp_path / "cmu.npz"
     result = retarget_files(cmu_bvh, g1_xml, out, frames=(0, 240))
