@@ -242,6 +242,8 @@ def test_15_19_usd_refusals_are_one_line(tmp_path, case, words):
         ("\ufeff" + bvh_text(), 0, []),
         (bvh_text(names=["Hips", "Spi/ne", *NAMES[2:]]), 0, []),
     ],
+    # short ids: pytest puts the id in PYTEST_CURRENT_TEST, and a 1,500-deep BVH there is too big an environment
+    ids=["1500 deep", "frame time 1e-300", "frame time 1e300", "byte-order mark", "slash in a name"],
 )
 def test_15_19_bvh_headers(tmp_path, text, code, words):
     bvh = tmp_path / "clip.bvh"
