@@ -678,9 +678,9 @@ def _standing_score(skeleton: Skeleton, positions: np.ndarray, labels: Labels) -
 
 
 def reposed(skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray) -> Skeleton:
-    """``skeleton`` with the pose ``translations`` ``(J, 3)``, ``rotations`` ``(J, 4)`` as its rest."""
-    return Skeleton(skeleton.joint_paths, skeleton.parents, translations, rotations, skeleton.skeleton_to_world,
-                    skeleton.meters_per_unit, skeleton.up_axis, skeleton.prim_path)  # fmt: skip
+    """``skeleton`` with the pose ``translations`` ``(J, 3)``, ``rotations`` ``(J, 4)`` as its rest (its names,
+    placement and, for a robot, its model kept: everything but the rest)."""
+    return replace(skeleton, rest_translations=translations, rest_rotations=rotations)
 
 
 def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") -> Reference:

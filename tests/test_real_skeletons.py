@@ -266,3 +266,26 @@ def test_variants_written_to_usd_are_labelled_right(tmp_path, all_variants):
         for role, joint in V.usd_roles(v).items():
             if role not in ("chest", "neck", "root"):
                 assert got.get(role) == joint, (v.name, role)
+
+
+def test_mixamo_names_from_a_bvh_map_and_run(tmp_path):
+    """``mixamorig:`` names (not valid USD path elements) keep their own names through the reference pose, so the
+    automatic map names joints that the run then finds (the map once wrote ``mixamorig_Spine``)."""
+    from click.testing import CliRunner
+    from conftest import SAMPLE_DATA
+    from variants import load_sources, rename, write_bvh
+
+    from cli.main import cli
+
+    walk = next(v for v in load_sources(60) if v.name == "walk")
+    bvh = write_bvh(rename(walk, "mixamo"), tmp_path / "mixamo.bvh")
+    target = SAMPLE_DATA / "target_character.usda"
+    result = CliRunner().invoke(cli, ["run", str(bvh), str(target), "-o", str(tmp_path / "o.usda"), "-q"])
+    assert result.exit_code == 0, result.output
+    cfg = tmp_path / "m.toml"
+    assert CliRunner().invoke(cli, ["map", str(bvh), str(target), "-o", str(cfg)]).exit_code == 0
+    assert 'source = "mixamorig:Spine' in cfg.read_text()
+    result = CliRunner().invoke(
+        cli, ["run", str(bvh), str(target), "-o", str(tmp_path / "c.usda"), "-c", str(cfg), "-q"]
+    )
+    assert result.exit_code == 0, result.output
