@@ -273,12 +273,12 @@ def test_mixamo_names_from_a_bvh_map_and_run(tmp_path):
     automatic map names joints that the run then finds (the map once wrote ``mixamorig_Spine``)."""
     from click.testing import CliRunner
     from conftest import SAMPLE_DATA
-    from variants import load_sources, rename, write_bvh
+    from variants import load_sources, rename, write_bvh, x_rest
 
     from cli.main import cli
 
     walk = next(v for v in load_sources(60) if v.name == "walk")
-    bvh = write_bvh(rename(walk, "mixamo"), tmp_path / "mixamo.bvh")
+    bvh = write_bvh(rename(x_rest(walk), "mixamo"), tmp_path / "mixamo.bvh")  # a rest that does not stand
     target = SAMPLE_DATA / "target_character.usda"
     result = CliRunner().invoke(cli, ["run", str(bvh), str(target), "-o", str(tmp_path / "o.usda"), "-q"])
     assert result.exit_code == 0, result.output
