@@ -10,6 +10,11 @@ from retarget.errors import InputError
 from retarget.rotations import matrix_to_quat, quat_slerp, quat_to_matrix
 from retarget.skeleton import Skeleton
 
+MAX_FPS = 10_000.0
+"""The highest frame rate :meth:`Animation.resample` makes (mocap runs at 30 to 1,000 frames per second)."""
+MAX_FRAMES = 10_000_000
+"""The most frames :meth:`Animation.resample` makes (a day at 120 frames per second)."""
+
 
 @dataclass(frozen=True, eq=False)
 class Animation:
@@ -133,10 +138,12 @@ class Animation:
         first frame's time in seconds times ``fps``. A per-frame :attr:`skeleton_to_world` is interpolated as
         a translation (linearly), a rotation (slerp) and a uniform scale (linearly); a shear or non-uniform
         scale above the skeleton is not kept between samples."""
-        if not fps > 0:
-            raise InputError(f"the frame rate must be positive, got {fps}")
+        if not 0 < fps <= MAX_FPS:
+            raise InputError(f"the frame rate must be above 0 and at most {MAX_FPS:g} frames per second, got {fps}")
         start = self.time_codes[0] / self.time_codes_per_second
         span = (self.time_codes[-1] - self.time_codes[0]) / self.time_codes_per_second
+        if span * fps > MAX_FRAMES:
+            raise InputError(f"{fps:g} frames per second over the clip's {span:g} s is over {MAX_FRAMES:,} frames")
         new_codes = start * fps + np.arange(int(np.floor(span * fps + 1e-6)) + 1)
         where = new_codes / fps * self.time_codes_per_second
         k = np.clip(np.searchsorted(self.time_codes, where, side="right") - 1, 0, self.num_frames - 1)

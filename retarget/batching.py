@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from retarget.errors import InputError, RetargetError
+from retarget.errors import InputError, OutputError, RetargetError
 
 CLIP_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz", ".bvh")
 WORKER_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
@@ -200,6 +200,9 @@ def retarget_clip(
         inputs = (source, target) + ((config,) if config else ())
         with OutputSet(inputs, force=force) as outputs:
             robot = is_robot(target)
+            if robot and layer is not None:
+                raise OutputError(f"{output}: --layer writes a USD layer over a USD target; a robot's output is its "
+                                  f"trajectory")  # fmt: skip
             outputs.add(output, TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS)
             check_layer(Path(output), layer)
             state = _setup(target, config)

@@ -52,7 +52,7 @@ class ConfigError(RetargetError):
     """A config file names an unknown key or joint, or holds a value of the wrong type or range."""
 
     def __init__(self, path: object, key: str, reason: str) -> None:
-        self.path = str(path)
+        self.path = "" if path is None else str(path)
         self.key = key
         self.reason = reason
         where = f"{self.path}: " if self.path else ""

@@ -32,7 +32,7 @@ from retarget.contacts import (
     source_contacts,
     source_ground,
 )
-from retarget.errors import ConfigError, MappingError, RetargetError
+from retarget.errors import ConfigError, InputError, MappingError, OutputError, RetargetError
 from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.rotations import (
     matrix_to_quat,
@@ -944,7 +944,10 @@ def retarget(
     if frames is not None:
         clip, frames = clip.frames(*frames), None
     if fps is not None:
-        clip = clip.resample(fps)
+        try:
+            clip = clip.resample(fps)
+        except InputError as exc:
+            raise exc.in_file(source) if isinstance(source, str | Path) else exc from None
     if start_at_zero:
         clip = clip.starting_at(0.0)
     result = retargeter.run(clip, frames, progress)
@@ -1024,6 +1027,8 @@ def retarget_files(
     outs = OutputSet(inputs, force=force) if own else outputs
     outs.inputs = tuple(dict.fromkeys((*outs.inputs, *map(Path, inputs))))
     robot = isinstance(target, str | Path) and is_robot(target)
+    if robot and layer is not None:
+        raise OutputError(f"{out}: --layer writes a USD layer over a USD target; a robot's output is its trajectory")
     try:
         kinds = TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS
         for path, extensions in ((out, kinds), (rrd, (".rrd",)), (report, ())):

@@ -48,6 +48,16 @@ def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_uni
     return usd.read_asset(path, skeleton)
 
 
+def check_extension(path: str | os.PathLike) -> None:
+    """Refuse a file whose extension no reader takes, naming every one that is read."""
+    from retarget.io.mjcf import ROBOT_EXTENSIONS
+    from retarget.io.usd import USD_EXTENSIONS
+
+    known = (*USD_EXTENSIONS, *BVH_EXTENSIONS, *ROBOT_EXTENSIONS)
+    if Path(path).suffix.lower() not in known:
+        raise InputError(path, f"not a file retarget reads (expected one of {', '.join(known)})")
+
+
 def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> dict:
     """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH).
     ``meters_per_unit`` is the unit of a BVH (default: guessed); ``meters_per_unit_source`` says where the
@@ -57,6 +67,7 @@ def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> d
 
     if is_robot(path):
         return describe_robot(path)
+    check_extension(path)
     if is_bvh(path):
         assets, fmt = [load(path, meters_per_unit=meters_per_unit)], "bvh"
     else:

@@ -89,7 +89,8 @@ def shared_first_compile(solver) -> Iterator[None]:
     helper = None
     try:
         with contextlib.suppress(OSError):
-            helper = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile"], stdin=subprocess.DEVNULL,
+            helper = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile", str(os.getpid())],
+                                      stdin=subprocess.DEVNULL,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
         compile_share(solver, MAIN_SHARE)
         yield
@@ -108,9 +109,18 @@ def _helper_solver():
     return DmikSolver(skeleton, [Effector("c"), Effector("b", 0.5, 0.0)])
 
 
-def main() -> None:
+def main(parent: int | None = None) -> None:
+    """The helper process: compile :data:`HELPER_SHARE`, and end with the process that started it (Linux:
+    ``PR_SET_PDEATHSIG``), so a killed run leaves nothing behind."""
+    import ctypes
+    import signal
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    if parent is not None and os.getppid() != parent:  # it was gone before the signal was asked for
+        return
     compile_share(_helper_solver(), HELPER_SHARE)
 
 
 if __name__ == "__main__":
-    main()
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else None)
