@@ -193,11 +193,12 @@ def retarget_clip(
         from retarget.io import is_bvh, load
         from retarget.io.mjcf import is_robot
         from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-        from retarget.io.usd import USD_EXTENSIONS, check_layer, write_retargeted
+        from retarget.io.usd import USD_EXTENSIONS, check_layer, layer_files, write_retargeted
         from retarget.outputs import OutputSet
         from retarget.pipeline import make_retargeter
 
         inputs = (source, target) + ((config,) if config else ())
+        inputs += tuple(f for p in (source, target) if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
         with OutputSet(inputs, force=force) as outputs:
             robot = is_robot(target)
             if robot and layer is not None:

@@ -1019,10 +1019,11 @@ def retarget_files(
     """
     from retarget.io.mjcf import is_robot
     from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-    from retarget.io.usd import USD_EXTENSIONS, check_layer, write_retargeted
+    from retarget.io.usd import USD_EXTENSIONS, check_layer, layer_files, write_retargeted
     from retarget.outputs import OutputSet, write_json_atomic
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
+    inputs += tuple(f for p in (source, target) if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
     own = outputs is None
     outs = OutputSet(inputs, force=force) if own else outputs
     outs.inputs = tuple(dict.fromkeys((*outs.inputs, *map(Path, inputs))))

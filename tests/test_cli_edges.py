@@ -46,3 +46,19 @@ def test_inspect_of_an_unknown_kind_lists_what_is_read(tmp_path):
     line = _one_line_refusal(CliRunner().invoke(cli, ["inspect", str(npz)]), str(npz))
     for ext in (".usda", ".bvh", ".xml", ".urdf"):
         assert ext in line
+
+
+def test_force_never_replaces_a_layer_the_target_is_made_of(tmp_path):
+    """``--force`` replaces an earlier output, never a file the target composes (a sublayer), which would destroy
+    the asset."""
+    import shutil
+
+    base = tmp_path / "base.usda"
+    shutil.copy(CHARACTER, base)
+    lay = tmp_path / "lay.usda"
+    lay.write_text("#usda 1.0\n(\n    subLayers = [@./base.usda@]\n)\n")
+    before = base.read_bytes()
+    for extra in ([], ["--layer"]):
+        r = CliRunner().invoke(cli, ["run", str(SOURCE), str(lay), "-o", str(base), "--force", *extra])
+        _one_line_refusal(r, "base.usda")
+        assert base.read_bytes() == before

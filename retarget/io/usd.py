@@ -533,6 +533,26 @@ class PackagingWarning(UserWarning):
     into a ``.usdz``: it is not one of the target's own files (inside the target's folder or its own ``.usdz``)."""
 
 
+@quiet_usd
+def layer_files(path: str | os.PathLike) -> tuple[Path, ...]:
+    """The files a USD file is made of: its own, and every layer it sublayers or references (transitively), as
+    real paths; for a command's outputs, which must never replace any of them. Empty for a file usd-core cannot
+    open (its own reader then says why)."""
+    _, Sdf, *_ = _pxr()
+    from pxr import UsdUtils
+
+    try:
+        layers, _, _ = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(path)))
+    except Exception:  # noqa: BLE001 - an unreadable file is refused by the reader, with its reason
+        return ()
+    found = []
+    for layer in layers:
+        real = getattr(layer, "realPath", "") or ""
+        if real and "[" not in real:  # a layer inside a package (x.usdz[y.usdc]) is the package itself
+            found.append(Path(real))
+    return tuple(found)
+
+
 def localize_assets(layer, target: Path, out: Path) -> dict[str, tuple[Path, str | None]]:
     """Rewrite the asset paths of ``layer`` (the flattened output) so that the output still resolves when its
     folder is moved, and return the files to put beside it: ``{path relative to the output's folder (or the
