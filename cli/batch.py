@@ -53,8 +53,10 @@ from cli._common import INPUT, announce_compile, is_terminal, layer_option, mete
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no table.")
 @layer_option
 @meters_per_unit_option
+@click.option("--allow-partial", is_flag=True,
+              help="Retarget clips whose automatic map misses an arm, a leg or the head.")  # fmt: skip
 def command(sources, target, config, out_dir, jobs, skip_existing, force, summary, fmt, scheduler, quiet, layer,
-            meters_per_unit) -> None:  # fmt: skip
+            meters_per_unit, allow_partial) -> None:  # fmt: skip
     """Retarget every clip in SOURCES (files, folders, globs of USD and BVH) onto TARGET.
 
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed. An output that
@@ -80,7 +82,7 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
     try:
         result = batch(sources, target, out_dir, config, jobs=jobs, skip_existing=skip_existing, force=force,
                        ext=f".{fmt}", progress=progress, scheduler=scheduler, summary=summary, layer=layer,
-                       meters_per_unit=meters_per_unit)  # fmt: skip
+                       meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
     finally:
         if bar is not None:
             bar.render_finish()

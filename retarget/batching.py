@@ -183,11 +183,11 @@ def _setup(target: str, config: str | None) -> dict:
 
 def retarget_clip(
     source: str, output: str, target: str, config: str | None, force: bool = True, layer: str | None = None,
-    meters_per_unit: float | None = None,
+    meters_per_unit: float | None = None, allow_partial: bool = False,
 ) -> ClipResult:  # fmt: skip
     """Retarget one clip file and write its output (runs in a worker). Never raises: a failure of any kind is
     the clip's ``error`` (a bug shows as ``internal error: TYPE: message``), and nothing is left written.
-    ``layer`` and ``meters_per_unit`` are those of :func:`batch`."""
+    ``layer``, ``meters_per_unit`` and ``allow_partial`` are those of :func:`batch`."""
     started = time.perf_counter()
     try:
         from retarget.io import is_bvh, load
@@ -214,8 +214,8 @@ def retarget_clip(
             sig = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes())
             retargeter = state["retargeters"].get(sig)
             if retargeter is None:  # one per source skeleton, made as `retarget run` makes it
-                retargeter = make_retargeter(asset.animation, state["target"], state["config"], None, False, source,
-                                             target)  # fmt: skip
+                retargeter = make_retargeter(asset.animation, state["target"], state["config"], None, allow_partial,
+                                             source, target)  # fmt: skip
                 state["retargeters"][sig] = retargeter
             result = retargeter.run(asset.animation)
             if robot:
@@ -266,6 +266,7 @@ def batch(
     summary: str | os.PathLike | None = None,
     layer: str | None = None,
     meters_per_unit: float | None = None,
+    allow_partial: bool = False,
 ) -> BatchResult:
     """Retarget many clips onto one target.
 
@@ -288,6 +289,8 @@ def batch(
         layer: ``"sublayer"`` or ``"reference"`` to write each output as a layer of the animation over the
             target (see :func:`retarget.io.usd.write_retargeted`) instead of a flattened copy.
         meters_per_unit: metres per unit of the BVH clips (default: guessed for each from its height).
+        allow_partial: retarget clips whose automatic map misses an arm, a leg or the head (default: such a clip
+            fails with the missing part named, as ``retarget run`` refuses it).
     """
     from retarget.errors import OutputError
     from retarget.outputs import check_output_path, same_file
@@ -352,7 +355,8 @@ def batch(
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
-    args = {k: (str(clips[k]), str(outputs[k]), target, config, force, layer, meters_per_unit) for k in todo}
+    args = {k: (str(clips[k]), str(outputs[k]), target, config, force, layer, meters_per_unit, allow_partial)
+            for k in todo}  # fmt: skip
     if client is not None:
         _run_dask(client, args, finish)
     elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:

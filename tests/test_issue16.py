@@ -308,10 +308,10 @@ def test_16_batch_names_stay_inside_the_out_dir_and_resume(tmp_path):
 
     Sdf.Layer.FindOrOpen(str(lib / "walk.usda")).Export(str(lib / "walk.usdc"))
     out = lib / "out"  # inside the source folder
-    r = _run("batch", lib, "--target", ROBOT, "--out-dir", out, "--jobs", "1", "-q")
+    r = _run("batch", lib, "--target", ROBOT, "--out-dir", out, "--jobs", "1", "-q", "--allow-partial")
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in out.iterdir()) == ["summary.csv", "summary.json", "walk_usda.usdc", "walk_usdc.usdc"]
-    r = _run("batch", lib, "--target", ROBOT, "--out-dir", out, "--jobs", "1", "--skip-existing", "-q")
+    r = _run("batch", lib, "--target", ROBOT, "--out-dir", out, "-j", "1", "--skip-existing", "-q", "--allow-partial")
     assert r.exit_code == 0 and "0 retargeted, 2 skipped, 0 failed" in r.stdout, r.output
     assert not list(Path("/").glob("__*walk*"))
 
