@@ -127,7 +127,7 @@ class Retargeter:
 
         self.config = config.resolve(source, target)
         self.source_reference = source_reference or reference_pose(source, None, _rest_choice(config.source))
-        self.target_reference = target_reference or reference_pose(target, None, _rest_choice(config.target))
+        self.target_reference = target_reference or reference_pose(target, None, _target_choice(target, config))
         self.source_rest = source
         self.target_rest = target
         self.source = source = self.source_reference.skeleton
@@ -622,6 +622,13 @@ def _rest_choice(side) -> str:
     return side.reference if isinstance(side.reference, str) else "auto"
 
 
+def _target_choice(target: Skeleton, config: Config | None) -> str:
+    """The target's reference choice: the config's (rest only); a robot's is its model's own pose (``qpos0``),
+    which its joint ranges, its qpos and its sole height are measured from."""
+    choice = _rest_choice(config.target) if config else "auto"
+    return "rest" if choice == "auto" and getattr(target, "robot", None) is not None else choice
+
+
 def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np.ndarray, np.ndarray]:
     """The solver's ``(kinds, params)`` for the target (in its reference pose, with its ``labels``): the
     preset's limits, overridden by ``[constraints.*]``."""
@@ -707,7 +714,7 @@ def references(clip: Animation, target: Skeleton, config: Config | None, frame: 
     ``[source] reference`` for the source (searched in ``clip``), the config's ``[target] reference`` for the
     target (rest only)."""
     src_choice = frame if frame is not None else (config.source.reference if config else "auto")
-    tgt_choice = _rest_choice(config.target) if config else "auto"
+    tgt_choice = _target_choice(target, config)
     return reference_pose(clip.skeleton, clip, src_choice), reference_pose(target, None, tgt_choice)
 
 
