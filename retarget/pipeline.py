@@ -277,6 +277,10 @@ class Retargeter:
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, source_contact, pos_goal, clip.fps), source_contact
+            if self.robot is not None:  # a robot's soles, from its collision geoms, on its floor
+                from retarget.robot_feet import ground_soles
+
+                pos_goal = ground_soles(self, pos_goal, rot_goal, contact, clip.fps)
         if self.config.retarget.smoothing > 0:
             pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, self.config.retarget.smoothing, contact)
             init = self._copy_rotations(rot_goal)

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from retarget.constraints.compiled import KIND_NONE, rectify_quat
+from retarget.constraints.layout import HINGE_AXIS, KIND_HINGE
 from retarget.quat_kernels import get4, put4, qclamp_angle, qconj, qmatrix, qmul, qnormalize, qrot
 from retarget.solver.anderson import anderson_mix
 from retarget.solver.qcp import rotation_from_entries
@@ -205,10 +206,15 @@ def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal
             m22 -= wtot * cuz * cvz
             e0 -= 0.5 * wtot * (cux * cux + cuy * cuy + cuz * cuz + cvx * cvx + cvy * cvy + cvz * cvz)
             gap = wtot * ((cux - cvx) ** 2 + (cuy - cvy) ** 2 + (cuz - cvz) ** 2)
-        q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
-        if not free_root and q[3] < half_damp_cos:
-            q = qclamp_angle(q, cfg[_DAMP])
         qb = get4(glob, b)
+        if kinds[b] == KIND_HINGE and not is_root:
+            # one axis: the exact best turn about it, not the best free turn with its swing dropped
+            a = qrot(qb, (params[b, HINGE_AXIS], params[b, HINGE_AXIS + 1], params[b, HINGE_AXIS + 2]))
+            q = _hinge_turn(a, (m00, m01, m02, m10, m11, m12, m20, m21, m22), cfg[_DAMP])
+        else:
+            q = rotation_from_entries((m00, m01, m02, m10, m11, m12, m20, m21, m22), e0)
+            if not free_root and q[3] < half_damp_cos:
+                q = qclamp_angle(q, cfg[_DAMP])
         qp = (0.0, 0.0, 0.0, 1.0) if is_root else get4(glob, parents[b])
         local = qnormalize(qmul(qconj(qp), qmul(q, qb)))
         if kinds[b] != KIND_NONE:
@@ -245,6 +251,27 @@ def _pass(order, start, parents, list_eff, list_factor, kinds, params, cfg, goal
                     eff[e, _N + k] = d0 * n0 + d1 * n1 + d2 * n2
                     eff[e, _N + 3 + k] = d3 * n0 + d4 * n1 + d5 * n2
                     eff[e, _N + 6 + k] = d6 * n0 + d7 * n1 + d8 * n2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _hinge_turn(a, m, max_angle):
+    r"""The turn about the unit axis ``a`` (3-tuple) by at most ``max_angle`` radians that maximises
+    :math:`\mathrm{tr}(D M)` for the covariance ``m`` (row-major 9-tuple): with
+    :math:`D = \cos\delta\, I + \sin\delta\, [a]_\times + (1 - \cos\delta)\, a a^T`,
+    :math:`\mathrm{tr}(D M) = \cos\delta\,(\mathrm{tr} M - a^T M a) + \sin\delta\, S + a^T M a` with
+    :math:`S = a \cdot (M_{12} - M_{21}, M_{20} - M_{02}, M_{01} - M_{10})`, largest at
+    :math:`\delta = \mathrm{atan2}(S, \mathrm{tr} M - a^T M a)`, and unimodal round the circle, so the clamp
+    keeps the best turn within the dampening."""
+    ax, ay, az = a
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    ama = (ax * (m00 * ax + m01 * ay + m02 * az) + ay * (m10 * ax + m11 * ay + m12 * az)
+           + az * (m20 * ax + m21 * ay + m22 * az))  # fmt: skip
+    c = m00 + m11 + m22 - ama
+    s = ax * (m12 - m21) + ay * (m20 - m02) + az * (m01 - m10)
+    delta = np.arctan2(s, c)
+    delta = min(max(delta, -max_angle), max_angle)
+    h = np.sin(0.5 * delta)
+    return ax * h, ay * h, az * h, np.cos(0.5 * delta)
 
 
 @njit(cache=True, error_model="numpy")
