@@ -4,10 +4,11 @@
 
 Both solvers get the same goals: the effector goals `retarget` builds (the human's mapped joints scaled onto the
 robot, planted feet held, in MuJoCo's world) for the same bodies with the same weights. The baseline is written
-the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position cost = ``--position-scale`` (10)
-times the effector's position weight, since a metre of error weighs against a radian, as in GMR's tables;
-orientation cost = its orientation weight), ``ConfigurationLimit`` for the joint ranges, ``solve_ik`` with
-the daqp QP solver a few times per frame (``--iterations``), each frame warm-started from the previous one.
+the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position costs in proportion to the effectors'
+position weights, the heaviest ``--position-scale`` (100), since a metre of error weighs against a radian, as in
+GMR's tables; orientation cost = the effector's orientation weight), ``ConfigurationLimit`` for the joint ranges,
+``solve_ik`` with the daqp QP solver a few times per frame (``--iterations``), each frame warm-started from the
+previous one.
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
 
@@ -54,9 +55,11 @@ def mink_baseline(model, retargeter, goals, iterations: int, fps: float, positio
     rot = quat_normalize(rot)
     configuration = mink.Configuration(model)
     tasks = []
+    heaviest = max(e.position_weight for e in retargeter.config.effectors)
     for e, j in enumerate(retargeter.target_joints):
         eff = retargeter.config.effectors[e]
-        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=position_scale * eff.position_weight,
+        cost = position_scale * eff.position_weight / heaviest
+        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=cost,
                                     orientation_cost=max(eff.orientation_weights), lm_damping=0.0))  # fmt: skip
     limits = [mink.ConfigurationLimit(model)]
     q = model.qpos0.copy()
@@ -142,8 +145,8 @@ def main() -> None:
     parser.add_argument(
         "--position-scale",
         type=float,
-        default=10.0,
-        help="mink position costs = this times the effector's position weight (metres vs radians).",
+        default=100.0,
+        help="mink position cost of the heaviest effector (metres vs radians); the others' in proportion.",
     )
     parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
@@ -193,7 +196,7 @@ def main() -> None:
 
     keys = ["frames/s", *[k for k in rows["retarget"] if k != "frames/s"]]
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
-          f"mink: {args.iterations} solve_ik per frame, position costs x{args.position_scale:g}; "
+          f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
           f"velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:

@@ -21,8 +21,9 @@ import numpy as np
 
 from retarget.contacts import gaussian_filter
 
-CLEARANCE = 0.01
-"""Metres of gap aimed for beyond the contact."""
+CLEARANCE = 0.005
+"""Metres of gap aimed for beyond the contact (on CMU onto G1, 10 mm moved the hands 0.4 mm further from their
+goals on average for the same count of touching frames, 0)."""
 SPREAD_SECONDS = 0.08
 """Standard deviation of the Gaussian that spreads a push over the neighbouring frames."""
 ROUNDS = 3
