@@ -12,8 +12,10 @@ previous one.
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
 
-* frames/s: solved frames per second of solving, one core, the median of ``--repeats`` runs (`retarget`: the
-  report's, after the warm-up, self-collision passes included);
+* frames/s: solved frames per second of solving on one core, the median of ``--repeats`` runs, the two solvers'
+  runs taken in turn so that a change in the machine's load falls on both: ``cpu`` from this process's CPU time
+  (steady on a shared machine), ``wall`` from the clock (`retarget`: the report's solve, after the warm-up,
+  jump and self-collision passes included);
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -45,7 +47,8 @@ DATA = ROOT.parent / "shared" / "data"
 
 
 def mink_baseline(model, retargeter, goals, iterations: int, fps: float, position_scale: float):
-    """``(qpos (F, nq), seconds)``: per-frame QP IK with mink on the retargeter's goals (MuJoCo world)."""
+    """``(qpos (F, nq), wall seconds, CPU seconds)``: per-frame QP IK with mink on the retargeter's goals (MuJoCo
+    world)."""
     import mink
 
     from retarget.rotations import quat_normalize
@@ -68,7 +71,7 @@ def mink_baseline(model, retargeter, goals, iterations: int, fps: float, positio
     configuration.update(q)
     out = np.empty((len(pos), model.nq))
     dt = 1.0 / fps
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     for f in range(len(pos)):
         for task, p, r in zip(tasks, pos[f], rot[f], strict=True):
             wxyz = np.array([r[3], r[0], r[1], r[2]])
@@ -77,7 +80,7 @@ def mink_baseline(model, retargeter, goals, iterations: int, fps: float, positio
             vel = mink.solve_ik(configuration, tasks, dt, solver="daqp", damping=1e-3, limits=limits)
             configuration.integrate_inplace(vel, dt)
         out[f] = configuration.q
-    return out, time.perf_counter() - started
+    return out, time.perf_counter() - started, time.process_time() - cpu_started
 
 
 def figures(model, robot, qpos, goals_world, effector_bodies, end_effectors, feet, contact, fps, velocity_limit):
@@ -169,9 +172,12 @@ def main() -> None:
     config = replace(config, robot=RobotConfig(args.velocity_limit))
     retargeter = Retargeter(clip.skeleton, robot_skel, config)
     retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
-    runs = [retargeter.run(clip) for _ in range(args.repeats)]
-    result = runs[0]
     model = mujoco.MjModel.from_xml_path(str(args.robot))
+    runs, timed = [], []
+    for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
+        runs.append(retargeter.run(clip))
+        timed.append(mink_baseline(model, retargeter, runs[0].goals, args.iterations, clip.fps, args.position_scale))
+    result = runs[0]
     robot = robot_skel.robot
     goals = result.goals
     goals_world, _ = retargeter.skeleton_space(goals)
@@ -186,23 +192,25 @@ def main() -> None:
     rows = {}
     rows["retarget"] = figures(model, robot, result.qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                args.velocity_limit)  # fmt: skip
-    rows["retarget"]["frames/s"] = float(np.median([r.report["frames_per_second"] for r in runs]))
-    scale = args.position_scale
-    timed = [mink_baseline(model, retargeter, goals, args.iterations, fps, scale) for _ in range(args.repeats)]
-    qpos, seconds = timed[0][0], float(np.median([t for _, t in timed]))
+    f = clip.num_frames
+    rows["retarget"]["frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
+    rows["retarget"]["frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    qpos = timed[0][0]
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
-    rows["mink+daqp"]["frames/s"] = len(qpos) / seconds
+    rows["mink+daqp"]["frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
+    rows["mink+daqp"]["frames/s wall"] = f / float(np.median([t[1] for t in timed]))
 
-    keys = ["frames/s", *[k for k in rows["retarget"] if k != "frames/s"]]
+    speeds = ["frames/s cpu", "frames/s wall"]
+    keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
           f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
           f"velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
-    ratio = rows["retarget"]["frames/s"] / rows["mink+daqp"]["frames/s"]
-    print(f"retarget solves {ratio:.1f}x as many frames per second")
+    ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
+    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock)")
 
 
 def _fmt(v) -> str:

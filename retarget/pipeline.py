@@ -397,7 +397,7 @@ class Retargeter:
         if progress is not None:
             progress(0, f)
         warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
-        solve_started = time.perf_counter()
+        solve_started, solve_cpu_started = time.perf_counter(), time.process_time()
         done = 0
         while done < f:
             stop = min(f, done + CHUNK_FRAMES)
@@ -420,6 +420,7 @@ class Retargeter:
             touched = avoid_self_collision(self, pos_skel, rot_skel, rotations, translations,
                                            (pos_err, rot_err, passes), clip.fps)  # fmt: skip
         solve_seconds = time.perf_counter() - solve_started
+        solve_cpu_seconds = time.process_time() - solve_cpu_started
         if self.config.retarget.contacts and self.robot is None:
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = self._copy_passive(clip, rotations)
@@ -449,6 +450,7 @@ class Retargeter:
         moved[:, list(self.target_labels.split)] = 0.0
         report["limits"] = limits_moved(moved, tgt.names)
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
+        report["solve_cpu_seconds"] = round(solve_cpu_seconds, 4)  # this process's CPU time: steadier when shared
         if qpos is not None:
             from retarget.robot_motion import robot_figures
 

@@ -24,8 +24,10 @@ from retarget.contacts import gaussian_filter
 CLEARANCE = 0.005
 """Metres of gap aimed for beyond the contact (on CMU onto G1, 10 mm moved the hands 0.4 mm further from their
 goals on average for the same count of touching frames, 0)."""
-SPREAD_SECONDS = 0.08
-"""Standard deviation of the Gaussian that spreads a push over the neighbouring frames."""
+SPREAD_SECONDS = 0.04
+"""Standard deviation of the Gaussian that spreads a push over the neighbouring frames (on CMU onto G1, 0.08
+solved 1174 frames again instead of 892 and left the hands 0.1 mm further from their goals, with the same
+velocity limits held and no touching frame either way)."""
 ROUNDS = 3
 MIN_PUSH = 1e-3
 """Metres: frames whose spread push grows by less than this in a round are not solved again."""
