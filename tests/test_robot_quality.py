@@ -93,6 +93,7 @@ def test_g1_soles_grounded_and_goals_tracked(g1_xml, cmu_bvh):
     assert soles.min() > -1e-6
     assert np.maximum(soles[contact], 0).mean() < 1.5e-3  # 2.4 mm before the soles were grounded
     assert result.report["robot"]["self_collision_frames"] == 0
+    assert result.report["solve_cpu_seconds"] > 0  # bench_robot.py's frames/s cpu
 
 
 def test_a_robot_reference_is_its_model_pose(g1_xml):
