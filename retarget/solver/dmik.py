@@ -37,7 +37,10 @@ A pass. Bones that have effectors at or below them are visited children first (r
 each exactly once, and each sees every effector of its subtree exactly once; bones with no effector below
 are left alone. A bone's step is the weighted QCP rotation about its origin (:mod:`retarget.solver.qcp`),
 built from the effectors' current and goal frames, clamped to the dampening angle, applied, and rectified
-by the joint's constraint (:mod:`retarget.constraints.compiled`). Effector frames are updated as each bone
+by the joint's constraint (:mod:`retarget.constraints.compiled`). A hinge joint's step is instead the exact best
+turn about its axis (a closed form from the same covariance), then held to its range: the free turn with its
+swing dropped is not the best turn about the axis, and on chains of single-axis hinges (a robot's hip, three
+hinges in a row) it stalls far from goals the chain can reach. Effector frames are updated as each bone
 turns, so no bone ever sees stale ones. With ``stabilize`` a step that raises the bone's weighted deviation
 (only a constraint can make it do so) is undone, which keeps the descent monotone. A free root
 (``translate_root``) is solved last, undamped, as the rigid motion :math:`t = c_{target} - R c_{moved}` of
