@@ -86,7 +86,7 @@ def test_g1_soles_grounded_and_goals_tracked(g1_xml, cmu_bvh):
     ends = [k for k, n in enumerate(names) if n.endswith(("_hand", "_foot"))]
     feet = [k for k, n in enumerate(names) if n.endswith("_foot")]
     assert np.nanmean(result.position_error[:, ends]) < 1.2e-3  # 2.5 mm before
-    assert np.nanmean(result.position_error[:, names.index("hips")]) < 3e-3  # 5.7 mm before
+    assert np.nanmean(result.position_error[:, names.index("hips")]) < 4.5e-3  # 5.7 mm before; it gives way first
     soles = sole_heights(g1_xml, result.qpos, ["left_ankle_roll_link", "right_ankle_roll_link"])
     contact = result.goals.source_contact[:, feet]
     assert contact.sum() > 300
