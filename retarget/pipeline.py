@@ -148,7 +148,7 @@ class Retargeter:
 
         self.config = config.resolve(source, target)
         self.source_reference = source_reference or reference_pose(source, None, _rest_choice(config.source))
-        self.target_reference = target_reference or reference_pose(target, None, _rest_choice(config.target))
+        self.target_reference = target_reference or reference_pose(target, None, _target_choice(target, config))
         self.source_rest = source
         self.target_rest = target
         self.source = source = self.source_reference.skeleton
@@ -296,6 +296,10 @@ class Retargeter:
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, source_contact, pos_goal, clip.fps), source_contact
+            if self.robot is not None:  # a robot's soles, from its collision geoms, on its floor
+                from retarget.robot_feet import ground_soles
+
+                pos_goal = ground_soles(self, pos_goal, rot_goal, contact, clip.fps)
         drop = self._hips_give_way(root_goal, rot_goal, pos_goal, src_pos, clip.fps)
         if mode != "fixed":
             root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
@@ -477,7 +481,7 @@ class Retargeter:
         if progress is not None:
             progress(0, f)
         warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
-        solve_started = time.perf_counter()
+        solve_started, solve_cpu_started = time.perf_counter(), time.process_time()
         done = 0
         while done < f:
             stop = min(f, done + CHUNK_FRAMES)
@@ -500,6 +504,7 @@ class Retargeter:
             touched = avoid_self_collision(self, pos_skel, rot_skel, rotations, translations,
                                            (pos_err, rot_err, passes), clip.fps)  # fmt: skip
         solve_seconds = time.perf_counter() - solve_started
+        solve_cpu_seconds = time.process_time() - solve_cpu_started
         if self.config.retarget.contacts and self.robot is None:  # a robot model's floor: retarget.robot_motion
             rotations, translations = self._reach_feet(goals, rotations, translations, clip.fps)
             translations = self._keep_feet_above_ground(rotations, translations)
@@ -530,6 +535,7 @@ class Retargeter:
         moved[:, list(self.target_labels.split)] = 0.0
         report["limits"] = limits_moved(moved, tgt.names)
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
+        report["solve_cpu_seconds"] = round(solve_cpu_seconds, 4)  # this process's CPU time: steadier when shared
         if qpos is not None:
             from retarget.robot_motion import robot_figures
 
@@ -872,6 +878,13 @@ def _rest_choice(side) -> str:
     return side.reference if isinstance(side.reference, str) else "auto"
 
 
+def _target_choice(target: Skeleton, config: Config | None) -> str:
+    """The target's reference choice: the config's (rest only); a robot's is its model's own pose (``qpos0``),
+    which its joint ranges, its qpos and its sole height are measured from."""
+    choice = _rest_choice(config.target) if config else "auto"
+    return "rest" if choice == "auto" and getattr(target, "robot", None) is not None else choice
+
+
 def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np.ndarray, np.ndarray]:
     """The solver's ``(kinds, params)`` for the target (in its reference pose, with its ``labels``): the
     preset's limits, overridden by ``[constraints.*]``."""
@@ -986,10 +999,7 @@ def references(clip: Animation, target: Skeleton, config: Config | None, frame: 
     ``[source] reference`` for the source (searched in ``clip``), the config's ``[target] reference`` for the
     target (rest only)."""
     src_choice = frame if frame is not None else (config.source.reference if config else "auto")
-    tgt_choice = _rest_choice(config.target) if config else "auto"
-    if getattr(target, "robot", None) is not None:
-        # a robot's pose is its joint vector: the model's rest (qpos 0) is the pose its trajectory is relative to
-        tgt_choice = "rest"
+    tgt_choice = _target_choice(target, config)
     return reference_pose(clip.skeleton, clip, src_choice), reference_pose(target, None, tgt_choice)
 
 
