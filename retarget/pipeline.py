@@ -300,8 +300,9 @@ class Retargeter:
                 from retarget.robot_feet import ground_soles
 
                 pos_goal = ground_soles(self, pos_goal, rot_goal, contact, clip.fps)
-        drop = self._hips_give_way(root_goal, rot_goal, pos_goal, src_pos, clip.fps)
-        if mode != "fixed":
+        # a robot model's hips are placed by its own weights (retarget.robot_map) and soles (retarget.robot_feet)
+        drop = self._hips_give_way(root_goal, rot_goal, pos_goal, src_pos, clip.fps) if self.robot is None else None
+        if mode != "fixed" and drop is not None:
             root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
             rest = np.ones(len(self.target_joints), dtype=bool)
             rest[self.feet] = False

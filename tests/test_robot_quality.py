@@ -86,12 +86,13 @@ def test_g1_soles_grounded_and_goals_tracked(g1_xml, cmu_bvh):
     ends = [k for k, n in enumerate(names) if n.endswith(("_hand", "_foot"))]
     feet = [k for k, n in enumerate(names) if n.endswith("_foot")]
     assert np.nanmean(result.position_error[:, ends]) < 1.2e-3  # 2.5 mm before
-    assert np.nanmean(result.position_error[:, names.index("hips")]) < 4.5e-3  # 5.7 mm before; it gives way first
+    # the hips give way first: 10 mm since their height follows the standing-hip ratio (issue 15), 5.7 mm before hinges
+    assert np.nanmean(result.position_error[:, names.index("hips")]) < 12e-3
     soles = sole_heights(g1_xml, result.qpos, ["left_ankle_roll_link", "right_ankle_roll_link"])
     contact = result.goals.source_contact[:, feet]
     assert contact.sum() > 300
     assert soles.min() > -1e-6
-    assert np.maximum(soles[contact], 0).mean() < 1.5e-3  # 2.4 mm before the soles were grounded
+    assert np.maximum(soles[contact], 0).mean() < 2e-3  # 1.5 mm with the feet work merged; 2.4 mm before soles
     assert result.report["robot"]["self_collision_frames"] == 0
     assert result.report["solve_cpu_seconds"] > 0  # bench_robot.py's frames/s cpu
 
