@@ -223,8 +223,12 @@ def map_problems(effectors: list[dict], s_labels: dict, t_labels: dict, s_roles:
     """What is wrong with the product's map: effectors joining different limbs or parts, required roles undriven."""
     bad = []
     pairs = [(e["source"].rsplit("/", 1)[-1], e["target"].rsplit("/", 1)[-1]) for e in effectors]  # paths or names
+    # effectors name joints by path, and a path holds each name as USD writes it (``mixamorig:Hips`` ->
+    # ``mixamorig_Hips``): look the labels up under both
+    s_any = {**{V.usd_name(k): v for k, v in s_labels.items()}, **s_labels}
+    t_any = {**{V.usd_name(k): v for k, v in t_labels.items()}, **t_labels}
     for s, t in pairs:
-        ls, lt = s_labels.get(s), t_labels.get(t)
+        ls, lt = s_any.get(s), t_any.get(t)
         if ls is None or lt is None:
             bad.append(f"{s}->{t} unknown joint")
         elif V.limb_of(ls) != V.limb_of(lt):
