@@ -301,7 +301,9 @@ def batch(
         _dask()  # refuse at once without Dask
     if os.path.lexists(out) and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
-    clips = find_clips(sources, exclude=out)
+    clips = [c for c in find_clips(sources, exclude=out) if not same_file(c, target)]  # the target is no clip
+    if not clips:
+        raise InputError(f"no clips to retarget in {', '.join(map(str, sources))} besides the target")
     if scheduler is None and (jobs or os.cpu_count() or 1) > 1 and len(clips) > 1:
         _worker_context()
     target = str(Path(target))

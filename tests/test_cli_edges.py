@@ -62,3 +62,16 @@ def test_force_never_replaces_a_layer_the_target_is_made_of(tmp_path):
         r = CliRunner().invoke(cli, ["run", str(SOURCE), str(lay), "-o", str(base), "--force", *extra])
         _one_line_refusal(r, "base.usda")
         assert base.read_bytes() == before
+
+
+def test_a_target_among_the_clips_is_not_a_clip(tmp_path):
+    import shutil
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    shutil.copy(SOURCE, lib / "walk.usda")
+    shutil.copy(SAMPLE_DATA / "target_robot.usda", lib / "robot.usda")
+    r = CliRunner().invoke(cli, ["batch", str(lib), "--target", str(lib / "robot.usda"), "--out-dir",
+                                 str(tmp_path / "out"), "-j", "1", "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["summary.csv", "summary.json", "walk.usdc"]
