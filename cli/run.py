@@ -95,7 +95,8 @@ def command(
             click.echo(line)
         robot = result.report.get("robot")
         if robot is not None:
-            click.echo(f"robot           qpos of {robot['nq']}, fastest joint {robot['fastest_joint']} at "
-                       f"{robot['max_joint_speed_rad_s']:.1f} rad/s, {robot['self_collision_frames']} "
+            fastest = (f"fastest joint {robot['fastest_joint']} at {robot['max_joint_speed_rad_s']:.1f} rad/s"
+                       if robot["fastest_joint"] is not None else "one frame: no joint speeds")  # fmt: skip
+            click.echo(f"robot           qpos of {robot['nq']}, {fastest}, {robot['self_collision_frames']} "
                        f"self-collision frames")  # fmt: skip
         click.echo(f"wrote {out}" + "".join(f", {p}" for p in (rrd, report) if p is not None))

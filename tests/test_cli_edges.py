@@ -75,3 +75,9 @@ def test_a_target_among_the_clips_is_not_a_clip(tmp_path):
                                  str(tmp_path / "out"), "-j", "1", "-q"])  # fmt: skip
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["summary.csv", "summary.json", "walk.usdc"]
+
+
+def test_a_one_frame_robot_run_prints_no_none(tmp_path, test_robot):
+    r = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(tmp_path / "m.npz"), "--frames", "0:1"])
+    assert r.exit_code == 0, r.output
+    assert "None" not in r.output and "one frame: no joint speeds" in r.output
