@@ -126,3 +126,6 @@ def announce_compile() -> None:
     notice = compile_notice()
     if notice:
         click.echo(notice, err=True)
+        from retarget.solver.precompile import start_helper
+
+        start_helper()  # it compiles while the command reads its inputs

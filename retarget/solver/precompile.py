@@ -12,6 +12,7 @@ when the context exits, whatever happens, so no process is left running.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import subprocess
@@ -77,27 +78,49 @@ def compile_share(solver, names: tuple[str, ...]) -> None:
             warnings.warn(f"precompile skipped {name}: {exc}", RuntimeWarning, stacklevel=2)
 
 
-@contextlib.contextmanager
-def shared_first_compile(solver) -> Iterator[None]:
-    """Within the context, a first compile is shared with a helper process (nothing happens when the solver is
-    already in numba's cache, or when only one core is free)."""
+_helper: subprocess.Popen | None = None
+"""The helper process of this process, once started (by :func:`start_helper` or :func:`shared_first_compile`)."""
+
+
+def start_helper() -> bool:
+    """Start the helper process now, when the solver is not in numba's cache and two cores are there: a command
+    calls this first, so the helper compiles while the command reads its files. ``True`` when one runs."""
+    global _helper
     from retarget.solver.compile_cache import solver_is_cached
 
+    if _helper is not None:
+        return _helper.poll() is None
     if solver_is_cached() is not False or (os.cpu_count() or 1) < 2:
+        return False
+    with contextlib.suppress(OSError):
+        _helper = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile", str(os.getpid())],
+                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)  # fmt: skip
+        atexit.register(stop_helper)
+    return _helper is not None
+
+
+def stop_helper() -> None:
+    """End the helper process, if one runs (its compiled kernels are already in the cache)."""
+    global _helper
+    if _helper is not None:
+        _helper.kill()
+        _helper.wait()
+        _helper = None
+
+
+@contextlib.contextmanager
+def shared_first_compile(solver) -> Iterator[None]:
+    """Within the context, a first compile is shared with the helper process (started here unless a command
+    started it already); nothing happens when the solver is already in numba's cache or one core is free."""
+    if _helper is None and not start_helper():
         yield
         return
-    helper = None
     try:
-        with contextlib.suppress(OSError):
-            helper = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile", str(os.getpid())],
-                                      stdin=subprocess.DEVNULL,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
         compile_share(solver, MAIN_SHARE)
         yield
     finally:
-        if helper is not None:
-            helper.kill()
-            helper.wait()
+        stop_helper()
 
 
 def _helper_solver():
