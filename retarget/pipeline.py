@@ -508,10 +508,8 @@ class Retargeter:
         solve_cpu_seconds = time.process_time() - solve_cpu_started
         if self.config.retarget.contacts and self.robot is None:  # a robot model's floor: retarget.robot_motion
             rotations, translations = self._reach_feet(goals, rotations, translations, clip.fps)
-            from retarget.constraints.compiled import rectify_all
-
             # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
-            rotations = rectify_all(self.constraint_kinds, self.constraint_params, rotations)
+            rotations = self.solver.rectify(rotations)
             translations = self._keep_feet_above_ground(rotations, translations)
         rotations = self._copy_passive(clip, rotations)
         translations, rotations = self._ground_root_motion(translations, rotations)

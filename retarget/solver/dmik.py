@@ -396,6 +396,16 @@ class DmikSolver:
                      rot, trans, pos_err, ori_err, passes)  # fmt: skip
         return SolveResult(rot, trans, pos_err, ori_err, passes)
 
+    def rectify(self, rotations: np.ndarray) -> np.ndarray:
+        """``(F, J, 4)`` local rotations, each frame normalised (``w >= 0``) and brought inside the joint limits
+        by the solve's own compiled kernel (no other kernel to compile on a first run)."""
+        from retarget.solver.kernels import _rectify_pose
+
+        out = np.array(rotations, dtype=np.float64, order="C", copy=True)
+        for frame in out:
+            _rectify_pose(self._kinds, self._params, frame)
+        return out
+
     def objective(
         self,
         rotations: np.ndarray,

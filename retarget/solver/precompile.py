@@ -23,9 +23,9 @@ from collections.abc import Iterator
 import numpy as np
 
 HELPER_SHARE = ("rotation_from_entries", "anderson_mix", "_prepare_goals", "_forward", "_place_effectors",
-                "_effector_errors", "_chart", "_unchart", "_final_errors", "rectify_pose")  # fmt: skip
-"""Kernels the helper process compiles, in the order the run needs them: the solve's leaves that do not reach the
-constraint kernels (which this process compiles first), then the rectification after the solve."""
+                "_effector_errors", "_chart", "_unchart", "_final_errors")  # fmt: skip
+"""Kernels the helper process compiles: leaves of the solve that do not reach the constraint kernels (which this
+process compiles anyway), in the order the solve needs them."""
 MAIN_SHARE = ("_rectify_pose", "_pass")
 """Kernels this process compiles before the solve (the constraint dispatch under them is the largest part)."""
 
@@ -51,7 +51,6 @@ def _signatures(solver) -> dict[str, tuple]:
         "_unchart": (t["order"], t["parents"], f64_2, f64_1, f64_2, f64_2),
         "_final_errors": (t["eff_joint"], t["eff_wori"], f64_2, ok, f64_2, f64_2, f64_2, f64_1, f64_1),
         "_rectify_pose": (t["kinds"], t["params"], f64_2),
-        "rectify_pose": (t["kinds"], t["params"], typeof(np.empty((1, 1, 4)))),
         "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["eff_joint"], t["kinds"],
                   t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2, f64_2),
     }  # fmt: skip
