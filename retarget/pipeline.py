@@ -522,17 +522,16 @@ class Retargeter:
             qpos, translations, rotations = robot_trajectory(self.target_rest, translations, rotations, clip.fps,
                                                              self.config.robot, self.config.path, floor)  # fmt: skip
         out = Animation(self.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
-        from retarget.constraints.compiled import violation_deg
         from retarget.report import build_report
 
-        violation = violation_deg(self.constraint_kinds, self.constraint_params, rotations)
+        violation = self.solver.violation_deg(rotations)
         seconds = time.perf_counter() - started
         out_world = out.world_transforms()
         report = build_report(self, clip, out, out_world[..., :3, 3], goals, pos_err, rot_err, passes, violation,
                               seconds, solve_seconds)  # fmt: skip
         report["jumps_solved_again"] = resolved
         report["reference"] = {"source": self.source_reference.describe(), "target": self.target_reference.describe()}
-        moved = violation_deg(self.constraint_kinds, self.constraint_params, goals.initial_rotations)
+        moved = self.solver.violation_deg(goals.initial_rotations)
         # a joint split by axis (a robot's hip) gets the whole copied turn on one of its single-axis joints,
         # which says nothing about what its limits do: left out
         moved[:, list(self.target_labels.split)] = 0.0
@@ -552,14 +551,12 @@ class Retargeter:
     def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
         """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first
         time, a cache load after) is not counted as solving time. Returns the seconds it took."""
-        from retarget.constraints.compiled import violation_deg
         from retarget.solver.precompile import shared_first_compile
 
         started = time.perf_counter()
         with shared_first_compile(self.solver):  # a first compile on two cores
             self.solver.solve_sequence(goal_positions[None], goal_rotations[None], rotations, translations)
             self.solver.solve(rotations, translations, goal_positions, goal_rotations, iterations=1)
-            violation_deg(self.constraint_kinds, self.constraint_params, rotations[None])
         return time.perf_counter() - started
 
     def resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
@@ -684,14 +681,11 @@ class Retargeter:
         # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
         # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
         # never pops
-        from retarget.constraints.compiled import violation_deg
-
-        kinds, params = self.constraint_kinds, self.constraint_params
-        before = violation_deg(kinds, params, rotations)
+        before = self.solver.violation_deg(rotations)
         share = np.zeros((len(out), len(legs)))
         for t in (0.25, 0.5, 0.75, 1.0):
             trial = quat_slerp(rotations, out, t)
-            after = violation_deg(kinds, params, trial)
+            after = self.solver.violation_deg(trial)
             for i, (hip, knee, ankle, *_) in enumerate(legs):
                 joints = [hip, knee, ankle]
                 fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3

@@ -47,3 +47,18 @@ def test_every_joint_stays_within_its_limits(amplitude):
     free = solver.DmikSolver(skel, effectors, settings=settings).solve_sequence(goal_pos, goal_rot)
     assert np.max(violation_deg(kinds, params, free.rotations)) > 5.0
     assert np.all(np.isfinite(result.position_error))
+
+
+def test_the_solvers_violation_is_the_constraint_kernels():
+    """The reports measure violations with the solve's own rectification (no extra kernel to compile): the same
+    angles as the constraint module's own measure, 0 inside."""
+    from retarget.solver import DmikSolver, Effector
+
+    skel = target_robot()
+    kinds, params = pack_constraints(skel, humanoid_preset(skel))
+    solver = DmikSolver(skel, [Effector(skel.names[-1])], (kinds, params))
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(40, skel.num_joints, 4))
+    q[:5] = skel.rest_rotations  # inside everywhere
+    np.testing.assert_allclose(solver.violation_deg(q), violation_deg(kinds, params, q), atol=1e-6)
+    assert np.all(solver.violation_deg(q[:5]) == 0.0) and solver.violation_deg(q).max() > 10.0

@@ -406,6 +406,17 @@ class DmikSolver:
             _rectify_pose(self._kinds, self._params, frame)
         return out
 
+    def violation_deg(self, rotations: np.ndarray) -> np.ndarray:
+        """``(..., J)`` degrees by which local rotations ``(..., J, 4)`` lie outside the joint limits (0 inside):
+        the angle to the nearest allowed rotation, found by the solve's own kernel (:meth:`rectify`)."""
+        q = np.asarray(rotations, dtype=np.float64)
+        unit = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        flat = unit.reshape(-1, *q.shape[-2:])
+        d = np.abs(np.sum(flat * self.rectify(flat), axis=-1))
+        # a rotation left as it was comes back equal to rounding (|dot| within 1e-15 of 1): exactly 0
+        angle = np.where(d >= 1.0 - 1e-15, 0.0, np.degrees(2.0 * np.arccos(np.clip(d, 0.0, 1.0))))
+        return angle.reshape(q.shape[:-1])
+
     def objective(
         self,
         rotations: np.ndarray,
