@@ -235,9 +235,9 @@ def map_problems(effectors: list[dict], s_labels: dict, t_labels: dict, s_roles:
             bad.append(f"{s}({V.limb_of(ls)})->{t}({V.limb_of(lt)})")
         elif (ls[0] in V.LIMB_PARTS + ("hips", "head") or lt[0] in V.LIMB_PARTS + ("hips", "head")) and ls[0] != lt[0]:
             bad.append(f"{s}({ls[0]})->{t}({lt[0]})")
-    driven = set(pairs)
+    driven = {(V.usd_name(s), V.usd_name(t)) for s, t in pairs}
     for role in REQUIRED:
-        if role in s_roles and role in t_roles and (s_roles[role], t_roles[role]) not in driven:
+        if role in s_roles and role in t_roles and (V.usd_name(s_roles[role]), V.usd_name(t_roles[role])) not in driven:
             bad.append(f"{role} unmapped")
     return bad
 
