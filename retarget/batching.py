@@ -193,17 +193,14 @@ def retarget_clip(
         from retarget.io import is_bvh, load
         from retarget.io.mjcf import is_robot
         from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-        from retarget.io.usd import USD_EXTENSIONS, check_layer, layer_files, write_retargeted
+        from retarget.io.usd import USD_EXTENSIONS, check_layer, composed_files, write_retargeted
         from retarget.outputs import OutputSet
         from retarget.pipeline import make_retargeter
 
         inputs = (source, target) + ((config,) if config else ())
-        inputs += tuple(f for p in (source, target) if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
+        inputs += composed_files(source, target)
         with OutputSet(inputs, force=force) as outputs:
             robot = is_robot(target)
-            if robot and layer is not None:
-                raise OutputError(f"{output}: --layer writes a USD layer over a USD target; a robot's output is its "
-                                  f"trajectory")  # fmt: skip
             outputs.add(output, TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS)
             check_layer(Path(output), layer)
             state = _setup(target, config)
@@ -292,7 +289,6 @@ def batch(
         allow_partial: retarget clips whose automatic map misses an arm, a leg or the head (default: such a clip
             fails with the missing part named, as ``retarget run`` refuses it).
     """
-    from retarget.errors import OutputError
     from retarget.outputs import check_output_path, same_file
 
     started = time.perf_counter()

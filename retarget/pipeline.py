@@ -32,7 +32,7 @@ from retarget.contacts import (
     source_contacts,
     source_ground,
 )
-from retarget.errors import ConfigError, InputError, MappingError, OutputError, RetargetError
+from retarget.errors import ConfigError, InputError, MappingError, RetargetError
 from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.rotations import (
     matrix_to_quat,
@@ -1026,17 +1026,15 @@ def retarget_files(
     """
     from retarget.io.mjcf import is_robot
     from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-    from retarget.io.usd import USD_EXTENSIONS, check_layer, layer_files, write_retargeted
+    from retarget.io.usd import USD_EXTENSIONS, check_layer, composed_files, write_retargeted
     from retarget.outputs import OutputSet, write_json_atomic
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
-    inputs += tuple(f for p in (source, target) if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
+    inputs += composed_files(source, target)
     own = outputs is None
     outs = OutputSet(inputs, force=force) if own else outputs
     outs.inputs = tuple(dict.fromkeys((*outs.inputs, *map(Path, inputs))))
     robot = isinstance(target, str | Path) and is_robot(target)
-    if robot and layer is not None:
-        raise OutputError(f"{out}: --layer writes a USD layer over a USD target; a robot's output is its trajectory")
     try:
         kinds = TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS
         for path, extensions in ((out, kinds), (rrd, (".rrd",)), (report, ())):

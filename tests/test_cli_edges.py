@@ -81,3 +81,10 @@ def test_a_one_frame_robot_run_prints_no_none(tmp_path, test_robot):
     r = CliRunner().invoke(cli, ["run", str(SOURCE), str(test_robot), "-o", str(tmp_path / "m.npz"), "--frames", "0:1"])
     assert r.exit_code == 0, r.output
     assert "None" not in r.output and "one frame: no joint speeds" in r.output
+
+
+def test_a_batch_onto_a_robot_with_a_layer_is_refused_before_any_clip(tmp_path, test_robot):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["batch", str(SOURCE), "--target", str(test_robot), "--out-dir", str(out), "--layer"])
+    _one_line_refusal(r, "--layer")
+    assert not out.exists()

@@ -533,6 +533,11 @@ class PackagingWarning(UserWarning):
     into a ``.usdz``: it is not one of the target's own files (inside the target's folder or its own ``.usdz``)."""
 
 
+def composed_files(*paths: str | os.PathLike) -> tuple[Path, ...]:
+    """:func:`layer_files` of each of ``paths`` that is a USD file (the others, BVH or robot models, are one file)."""
+    return tuple(f for p in paths if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
+
+
 @quiet_usd
 def layer_files(path: str | os.PathLike) -> tuple[Path, ...]:
     """The files a USD file is made of: its own, and every layer it sublayers or references (transitively), as
@@ -812,8 +817,11 @@ as a reference to the target's root prim holding the skeleton (that prim only, u
 
 def check_layer(out: str | os.PathLike, layer: str | None) -> None:
     """Refuse, before any work, a ``layer`` mode that is not one of :data:`LAYER_MODES` (``None``: a flattened
-    output), or a layer written as ``.usdz`` (a layer refers to the target outside the file)."""
+    output), a layer written as anything but USD, or as ``.usdz`` (a layer refers to the target outside the
+    file)."""
     final = final_name(out)
+    if layer is not None and final.suffix.lower() not in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv)
+        raise OutputError(f"{final}: --layer writes a USD layer over a USD target; this output is not USD")
     if layer is not None and layer not in LAYER_MODES:
         raise OutputError(f"{final}: layer mode must be one of {', '.join(LAYER_MODES)}, got {layer!r}")
     if layer is not None and final.suffix.lower() == ".usdz":
