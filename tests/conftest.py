@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from retarget.animation import Animation
 from retarget.rotations import quat_from_axis_angle, quat_normalize
 from retarget.skeleton import Z_UP_TO_Y_UP, Skeleton
+
+# CI replays the same examples every run (a landing never hangs on a lucky draw); developers' runs draw new ones,
+# which is where new faults are found: ``RETARGET_FUZZ_EXAMPLES=20000 pytest tests/test_fuzz.py`` for a long hunt.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parents[1]
 CMU_BVH = ROOT.parent / "shared" / "data" / "cmu_01_01.bvh"

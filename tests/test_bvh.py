@@ -114,6 +114,8 @@ Frame Time: 0.01
         (lambda t: t.replace("Frames: 2", "Frames: 5"), "truncated motion: 5 frames"),
         (lambda t: t.replace("1 90 3 10", "1 90 3 oops 10"), "values more than"),
         (lambda t: t.replace("1 90 3 10", "1 90 x 10"), "not a number"),
+        (lambda t: t.replace("1 90 3 10", "1 90 E 10"), "not a number: 'E'"),  # looks numeric, is not
+        (lambda t: t.replace("1 90 3 10", "1 90 1e 10"), "not a number: '1e'"),
         (lambda t: t.replace("HIERARCHY", "HELLO"), "not a BVH file"),
         (lambda t: t.split("MOTION")[0], "expected 'MOTION'"),
         (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 0"), "Frame Time must be positive"),

@@ -233,6 +233,15 @@ MOTION_CHUNK = 1024
 """Frames of motion rows held at once while reading."""
 
 
+def _is_number(text: str) -> bool:
+    """Whether numpy reads ``text`` as a float (the same test as the motion's ``np.array(..., float64)``)."""
+    try:
+        np.float64(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int, fill) -> None:
     """Read the motion and pass it on as ``fill(rows, first_frame)``, ``rows`` ``(m, columns)`` for at most
     :data:`MOTION_CHUNK` frames at a time, for the first ``keep`` frames. A frame may wrap over several lines,
@@ -264,7 +273,7 @@ def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, kee
             try:
                 row = np.array(values, dtype=np.float64)
             except ValueError:
-                bad = next(v for v in values if not re.fullmatch(r"[-+0-9.eE]+|nan|inf", v, re.I))
+                bad = next(v for v in values if not _is_number(v))
                 raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
             if not np.all(np.isfinite(row)):
                 raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
