@@ -25,8 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_batch(lib: Path, target: Path, out: Path, jobs: int) -> float:
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "cli", "batch", str(lib), "--target", str(target), "--out-dir", str(out),
-                    "--jobs", str(jobs), "--quiet"], check=True, cwd=ROOT, capture_output=True,
+    subprocess.run([sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(target),
+                    "--out-dir", str(out), "--jobs", str(jobs), "--quiet"], check=True, cwd=ROOT, capture_output=True,
                    env={**os.environ, "NUMBA_NUM_THREADS": "1", "CI": "1"})  # fmt: skip
     return time.perf_counter() - started
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import announce_compile, progress_printer, summary_lines
+from ._common import announce_compile, progress_printer, summary_lines
 
 
 @click.command("demo")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cli._common import INPUT, echo_json, meters_per_unit_option
+from ._common import INPUT, echo_json, meters_per_unit_option
 
 
 @click.command("inspect")

@@ -15,13 +15,13 @@ import warnings
 import click
 
 COMMANDS = {
-    "demo": ("cli.demo", "Run the bundled sample end to end: USD, rerun recording, report."),
-    "inspect": ("cli.inspect", "Show the skeletons, joints, frames, units and meshes of a USD or BVH file."),
-    "convert": ("cli.convert", "Convert a BVH clip to UsdSkel."),
-    "map": ("cli.map", "Auto-map source joints onto a target and write a starting config."),
-    "run": ("cli.run", "Retarget one clip onto a target skeleton."),
-    "batch": ("cli.batch", "Retarget many clips onto one target, in parallel."),
-    "view": ("cli.view", "Show USD skeletal animations in rerun."),
+    "demo": ("retarget_cli.demo", "Run the bundled sample end to end: USD, rerun recording, report."),
+    "inspect": ("retarget_cli.inspect", "Show the skeletons, joints, frames, units and meshes of a USD or BVH file."),
+    "convert": ("retarget_cli.convert", "Convert a BVH clip to UsdSkel."),
+    "map": ("retarget_cli.map", "Auto-map source joints onto a target and write a starting config."),
+    "run": ("retarget_cli.run", "Retarget one clip onto a target skeleton."),
+    "batch": ("retarget_cli.batch", "Retarget many clips onto one target, in parallel."),
+    "view": ("retarget_cli.view", "Show USD skeletal animations in rerun."),
 }
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import INPUT, meters_per_unit_option
+from ._common import INPUT, meters_per_unit_option
 
 
 @click.command("map")

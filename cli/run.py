@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import (
+from ._common import (
     FRAMES,
     INPUT,
     announce_compile,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli._common import INPUT
+from ._common import INPUT
 
 
 @click.command("view")

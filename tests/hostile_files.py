@@ -83,5 +83,16 @@ def start_batch(tmp_path: Path, source: Path, target: Path, clips: int, *args: s
         shutil.copy(source, lib / f"clip_{k}{source.suffix}")
     out = tmp_path / "out"
     root = Path(__file__).resolve().parents[1]
-    cmd = [sys.executable, "-m", "cli", "batch", str(lib), "--target", str(target), "--out-dir", str(out), *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "retarget_cli",
+        "batch",
+        str(lib),
+        "--target",
+        str(target),
+        "--out-dir",
+        str(out),
+        *args,
+    ]
     return out, subprocess.Popen(cmd, env={**os.environ, "CI": "1"}, cwd=root, **popen)

@@ -7,10 +7,10 @@ import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
-from cli.main import cli
 from retarget.batching import batch, find_clips, output_names
 from retarget.errors import InputFileError
 from retarget.io import usd
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 ROBOT = SAMPLE_DATA / "target_robot.usda"

@@ -3,7 +3,7 @@
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
-from cli.main import cli
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 CHARACTER = SAMPLE_DATA / "target_character.usda"

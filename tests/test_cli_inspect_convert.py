@@ -8,8 +8,8 @@ import sys
 from click.testing import CliRunner
 from conftest import small_skeleton, wavy_animation
 
-from cli.main import cli
 from retarget.io import usd
+from retarget_cli.main import cli
 
 
 def test_inspect_table_and_json(tmp_path):
@@ -45,7 +45,7 @@ def test_inspect_bvh(cmu_bvh):
 
 
 def _run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "cli", *args], capture_output=True, text=True, cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "retarget_cli", *args], capture_output=True, text=True, cwd=cwd,
                           env={**os.environ, "CI": "1"})  # fmt: skip
 
 
@@ -76,7 +76,8 @@ def test_help_is_fast_and_lists_commands():
     proc = _run("--help")
     assert proc.returncode == 0 and "inspect" in proc.stdout and "convert" in proc.stdout
     # heavy modules are not imported just to show help
-    code = "import sys; from cli.main import cli; import click.testing as t; t.CliRunner().invoke(cli, ['--help']);"
+    code = "import sys; from retarget_cli.main import cli; import click.testing as t; "
+    code += "t.CliRunner().invoke(cli, ['--help']);"
     code += "print(sorted(m for m in ('pxr', 'numba', 'rerun', 'trimesh') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.strip()
     assert out == "[]"

@@ -9,10 +9,10 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 from test_automap import cmu, robot, unreal
 
-from cli.main import cli
 from retarget.config import load_config
 from retarget.io import load
 from retarget.io.usd import write_asset
+from retarget_cli.main import cli
 
 
 @pytest.fixture

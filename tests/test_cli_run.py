@@ -9,8 +9,8 @@ import numpy as np
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
-from cli.main import cli
 from retarget.io import usd
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 CHARACTER = SAMPLE_DATA / "target_character.usda"
@@ -59,8 +59,8 @@ def test_python_api_matches_cli(tmp_path):
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "cli", *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          env={**os.environ, "CI": "1"})  # fmt: skip
+    return subprocess.run([sys.executable, "-m", "retarget_cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, env={**os.environ, "CI": "1"})  # fmt: skip
 
 
 def test_run_bad_input_one_line_nothing_written(tmp_path):

@@ -12,8 +12,8 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA, small_skeleton, wavy_animation
 from test_viz import Rrd
 
-from cli.main import cli
 from retarget.io import usd
+from retarget_cli.main import cli
 
 
 def _clip(tmp_path, name="clip.usda", up_axis="Y", mpu=1.0):
@@ -103,7 +103,7 @@ def test_a_viewer_that_cannot_start_is_one_line_and_leaves_nothing(monkeypatch):
 
 def test_view_without_a_display_exits_1_with_one_line(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    proc = subprocess.run([sys.executable, "-m", "cli", "view", str(SAMPLE_DATA / "source_walk.usda")],
+    proc = subprocess.run([sys.executable, "-m", "retarget_cli", "view", str(SAMPLE_DATA / "source_walk.usda")],
                           env={**env, "CI": "1"}, capture_output=True, text=True, timeout=120)  # fmt: skip
     if proc.returncode == 0:
         return  # a viewer was already listening on the port: nothing to refuse

@@ -7,8 +7,8 @@ import sys
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
-from cli.main import cli
 from retarget.solver.compile_cache import compile_notice, solver_is_cached
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 ROBOT = SAMPLE_DATA / "target_robot.usda"
@@ -26,7 +26,7 @@ def test_an_empty_cache_is_seen_as_such(tmp_path):
 
 
 def test_the_first_run_says_it_compiles_and_the_second_does_not(tmp_path):
-    argv = [sys.executable, "-m", "cli", "run", str(SOURCE), str(ROBOT), "--frames", "0:3", "-q"]
+    argv = [sys.executable, "-m", "retarget_cli", "run", str(SOURCE), str(ROBOT), "--frames", "0:3", "-q"]
     cache = tmp_path / "numba-cache"
     first = subprocess.run([*argv, "-o", str(tmp_path / "a.usda")], env=_env(cache), capture_output=True, text=True)
     assert first.returncode == 0, first.stderr

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "retarget_cli", *map(str, args)], capture_output=True, text=True,
                           env={**os.environ, "CI": "1"}, cwd=ROOT, **kw)  # fmt: skip
 
 
@@ -54,9 +54,15 @@ def test_folder_that_refuses_writes(tmp_path):
         locked.chmod(0o700)
 
 
+def _default_sigint() -> None:
+    """Ctrl+C as a terminal delivers it: a test run started in the background by a shell inherits SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_after(args, seconds: float):
-    proc = subprocess.Popen([sys.executable, "-m", "cli", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "CI": "1"}, cwd=ROOT)  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-m", "retarget_cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "CI": "1"}, cwd=ROOT,
+                            preexec_fn=_default_sigint)  # fmt: skip
     time.sleep(seconds)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)

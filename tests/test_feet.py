@@ -20,8 +20,8 @@ from click.testing import CliRunner
 sys.path.insert(0, str(V.ROOT / "benchmarks"))
 import bench_quality as B  # noqa: E402
 
-from cli.main import cli  # noqa: E402
 from retarget.pipeline import retarget_files  # noqa: E402
+from retarget_cli.main import cli  # noqa: E402
 
 FRAMES = 300
 CHARACTER = V.SAMPLE_DATA / "target_character.usda"

@@ -16,7 +16,7 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 from hostile_files import NAMES, bvh_text, usd_clip
 
-from cli.main import cli
+from retarget_cli.main import cli
 
 ROBOT = SAMPLE_DATA / "target_robot.usda"
 HOSTILE = {"zero": "0", "negative": "-3", "huge": "1e300", "nan": "nan", "word": '"abc"'}

@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 from hostile_files import bvh_text
 
-from cli.main import cli
 from retarget import errors
 from retarget.io import bvh
+from retarget_cli.main import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 # an internal failure, planted in our own reader from a subprocess that then runs the real entry point
@@ -22,7 +22,7 @@ BROKEN = (
     "    raise RuntimeError('planted failure')\n"
     "b._read_motion = broken\n"
     "import sys\n"
-    "from cli.main import main\n"
+    "from retarget_cli.main import main\n"
     "sys.argv = ['retarget', *sys.argv[1:]]\n"
     "main()\n"
 )

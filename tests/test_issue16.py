@@ -14,8 +14,8 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 from hostile_files import NAMES, bvh_text, chain_bvh, edited, start_batch, usd_clip
 
-from cli.main import cli
 from retarget.io import usd
+from retarget_cli.main import cli
 
 ROBOT = SAMPLE_DATA / "target_robot.usda"
 SOURCE = SAMPLE_DATA / "source_walk.usda"
@@ -27,7 +27,7 @@ def _run(*args):
 
 
 def _cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "retarget_cli", *map(str, args)], capture_output=True, text=True,
                           env={**os.environ, "CI": "1"}, cwd=ROOT, **kw)  # fmt: skip
 
 

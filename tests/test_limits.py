@@ -7,12 +7,12 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
 import retarget
-from cli.main import cli
 from retarget.animation import Animation
 from retarget.config import Config, EffectorConfig, SolverConfig
 from retarget.io import load, usd
 from retarget.rotations import quat_from_axis_angle
 from retarget.skeleton import Skeleton
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 ROBOT = SAMPLE_DATA / "target_robot.usda"

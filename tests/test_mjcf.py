@@ -9,11 +9,11 @@ import pytest
 from click.testing import CliRunner
 from conftest import ROOT
 
-from cli.main import cli
 from retarget.constraints import Hinge
 from retarget.constraints.kusudama import Kusudama
 from retarget.io import load
 from retarget.io.mjcf import Locked, read_robot
+from retarget_cli.main import cli
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -146,7 +146,7 @@ def test_bad_robot_file_is_one_line(tmp_path, text, reason):
 
 
 def test_without_mujoco_a_robot_file_says_what_to_install(test_robot):
-    blocked = "import sys; sys.modules['mujoco'] = None; from cli.main import cli; cli()"
+    blocked = "import sys; sys.modules['mujoco'] = None; from retarget_cli.main import cli; cli()"
     proc = subprocess.run([sys.executable, "-c", blocked, "inspect", str(test_robot)], cwd=ROOT,
                           capture_output=True, text=True)  # fmt: skip
     assert proc.returncode == 1

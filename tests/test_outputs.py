@@ -15,11 +15,11 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 from hostile_files import bvh_text, start_batch
 
-from cli.main import cli
 from retarget.errors import OutputError
 from retarget.io import usd
 from retarget.io.usd import PackagingWarning
 from retarget.outputs import OutputSet, partial_path, write_text_atomic
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 ROBOT = SAMPLE_DATA / "target_robot.usda"
@@ -136,7 +136,7 @@ def test_overwrite_rule_every_command(work):
 def test_two_runs_to_one_output_one_wins(work):
     folder, src, tgt, before = work
     out = folder / "o.usda"
-    args = [sys.executable, "-m", "cli", "run", str(src), str(tgt), "-o", str(out), "--frames", "0:40", "-q"]
+    args = [sys.executable, "-m", "retarget_cli", "run", str(src), str(tgt), "-o", str(out), "--frames", "0:40", "-q"]
     procs = [subprocess.Popen(args, stderr=subprocess.PIPE, text=True, cwd=ROOT, env={**os.environ, "CI": "1"})
              for _ in range(2)]  # fmt: skip
     codes = sorted(p.wait(timeout=300) for p in procs)

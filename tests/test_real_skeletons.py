@@ -9,13 +9,13 @@ import pytest
 import variants as V
 from click.testing import CliRunner
 
-from cli.main import cli
 from retarget.automap import auto_map
 from retarget.constraints.presets import humanoid_preset
 from retarget.errors import MappingError
 from retarget.humanoid import label_skeleton, reference_pose, role_side
 from retarget.pipeline import retarget
 from retarget.skeleton import Skeleton
+from retarget_cli.main import cli
 
 
 @pytest.fixture(scope="module")
@@ -275,7 +275,7 @@ def test_mixamo_names_from_a_bvh_map_and_run(tmp_path):
     from conftest import SAMPLE_DATA
     from variants import load_sources, rename, write_bvh, x_rest
 
-    from cli.main import cli
+    from retarget_cli.main import cli
 
     walk = next(v for v in load_sources(60) if v.name == "walk")
     bvh = write_bvh(rename(x_rest(walk), "mixamo"), tmp_path / "mixamo.bvh")  # a rest that does not stand

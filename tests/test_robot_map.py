@@ -4,10 +4,10 @@ import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
-from cli.main import cli
 from retarget.config import load_config
 from retarget.io import load
 from retarget.robot_map import name_side, robot_config, robot_map
+from retarget_cli.main import cli
 
 mujoco = pytest.importorskip("mujoco")
 

@@ -5,10 +5,10 @@ import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
-from cli.main import cli
 from retarget.io import load
 from retarget.pipeline import retarget_files
 from retarget.robot_motion import limit_velocity
+from retarget_cli.main import cli
 
 mujoco = pytest.importorskip("mujoco")
 

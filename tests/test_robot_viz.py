@@ -55,7 +55,7 @@ def test_g1_meshes_come_from_its_stl_files(g1_xml):
 def test_view_shows_a_robot_model_with_its_meshes(tmp_path, test_robot):
     from click.testing import CliRunner
 
-    from cli.main import cli
+    from retarget_cli.main import cli
 
     out = tmp_path / "robot.rrd"
     result = CliRunner().invoke(cli, ["view", str(test_robot), "--rrd", str(out)])

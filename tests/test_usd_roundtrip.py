@@ -17,8 +17,8 @@ from click.testing import CliRunner
 from conftest import ROOT, SAMPLE_DATA
 from usd_figure import SKELETON, usd_joint_world, usd_skinned_points, write_figure
 
-from cli.main import cli
 from retarget.io import usd
+from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 BODY = "/World/Mover/Figure/Body"
@@ -26,7 +26,9 @@ BODY = "/World/Mover/Figure/Body"
 
 def _retarget(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "CI": "1", "NUMBA_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "cli", *args], capture_output=True, text=True, cwd=ROOT, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "retarget_cli", *args], capture_output=True, text=True, cwd=ROOT, env=env
+    )
 
 
 def _unresolved(path) -> list[str]:

@@ -9,10 +9,10 @@ import pytest
 from click.testing import CliRunner
 from usd_figure import SKELETON, skel_query, usd_joint_world, usd_skinned_points, write_figure
 
-from cli.main import cli
 from retarget.io import usd
 from retarget.rotations import quat_slerp, transform_from_parts
 from retarget.skeleton import up_axis_matrix
+from retarget_cli.main import cli
 
 
 def _usd_local(path, times):

@@ -889,6 +889,10 @@ def _listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+VIEWER_SETTLE_SECONDS = 1.5
+"""How long a newly started viewer must stay up after it listens before it is used (seconds)."""
+
+
 def start_viewer(port: int = VIEWER_PORT, timeout: float = 20.0) -> None:
     """Make sure a rerun viewer listens on 127.0.0.1:``port``: reuse a running one, else start one (bound to
     127.0.0.1, analytics off) detached from this process, and wait until it accepts connections."""
@@ -902,13 +906,18 @@ def start_viewer(port: int = VIEWER_PORT, timeout: float = 20.0) -> None:
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
+    # rerun opens its port before its window: a viewer that cannot open one (no display) listens for a moment
+    # and then exits, so it is trusted only once it has stayed up VIEWER_SETTLE_SECONDS after listening
     deadline = time.monotonic() + timeout
-    while not _listening(port):
-        if viewer.poll() is not None:  # it ended without listening: no display, most often
+    listening_since = None
+    while listening_since is None or time.monotonic() - listening_since < VIEWER_SETTLE_SECONDS:
+        if viewer.poll() is not None:  # it ended: no display, most often
             hint = "" if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") else " (no display: use --rrd)"
-            raise RetargetError(f"the rerun viewer exited with code {viewer.returncode} before listening{hint}")
-        if time.monotonic() > deadline:
+            raise RetargetError(f"the rerun viewer exited with code {viewer.returncode} on starting{hint}")
+        if listening_since is None and _listening(port):
+            listening_since = time.monotonic()
+        elif listening_since is None and time.monotonic() > deadline:
             viewer.kill()
             viewer.wait()
             raise RetargetError(f"the rerun viewer did not start listening on port {port} within {timeout:g} s")
-        time.sleep(0.1)
+        time.sleep(0.05)
