@@ -21,28 +21,32 @@ A file without ``[[effector]]`` tables holds settings only; its effectors come f
 from __future__ import annotations
 
 import difflib
-import json
-import math
 import os
-import re
-import tomllib
 import warnings
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from retarget.errors import ConfigError
 from retarget.skeleton import Skeleton
+from retarget.solver.dmik import Effector, SolverSettings
+from retarget.toml_table import Table, Vec3, alternatives, loads_toml, show, toml_key, toml_value
+
+if TYPE_CHECKING:
+    from retarget.constraints import Constraint
+
+__all__ = ["Config", "EffectorConfig", "RetargetConfig", "RobotConfig", "SolverConfig", "SourceConfig",
+           "TargetConfig", "dump_config", "load_config", "loads_toml", "parse_config", "save_config",
+           "solver_effectors", "solver_settings"]  # fmt: skip
 
 VERSION = 1
 ROOT_MOTIONS = ("scaled", "in_place", "fixed")
-PROPORTIONS = ("chain", "uniform")
 """``scaled``: the root follows the source's path times the scale; ``in_place``: the horizontal path is removed
 (height and turns kept); ``fixed``: the root stays at its first-frame position and heading."""
+PROPORTIONS = ("chain", "uniform")
 PRESETS = ("humanoid",)
 REFERENCES = ("auto", "rest")
-
-Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -65,23 +69,10 @@ class TargetConfig:
     reference: str | int = "auto"
 
 
-@dataclass(frozen=True)
-class SolverConfig:
-    """``[solver]``: the DMIK budget and step limits.
-
-    Attributes:
-        iterations: passes over the skeleton per frame (every frame after the first, warm-started).
-        first_frame_iterations: passes for the first frame, which starts from the rest-aligned pose.
-        tolerance: metres; a frame stops early once a pass changes no effector's error by more than this.
-        dampening: degrees; the largest rotation one bone may take in one pass.
-        stabilize: after each bone step, undo it when it made that bone's effectors worse (one stabilising pass).
-    """
-
-    iterations: int = 20
-    first_frame_iterations: int = 200
-    tolerance: float = 1e-5
-    dampening: float = 5.0
-    stabilize: bool = True
+SolverConfig = SolverSettings
+"""``[solver]``: the solver's own settings, :class:`retarget.solver.dmik.SolverSettings` (the DMIK budget, step
+limits and options); each of its fields is a key of the table, read and written from the field's metadata, so a
+new solver setting needs no edit here. :func:`solver_settings` gives the settings a run uses."""
 
 
 @dataclass(frozen=True)
@@ -176,7 +167,9 @@ class Config:
         solver, retarget: settings.
         robot: joint velocity limits of a robot target.
         effectors: the effectors, in file order; empty when they are to be auto-mapped.
-        constraints: target joint -> constraint table (``{"type": "hinge", "axis": [...], ...}``), validated.
+        constraints: target joint -> :class:`~retarget.constraints.Constraint`, parsed once from its
+            ``[constraints.JOINT]`` table (a table given in code, ``{"type": "hinge", "axis": [...], ...}``, is
+            parsed when the config is made) and written back by its ``to_table()``.
         preset: ``"humanoid"`` to fill anatomical limits for joints recognised by name, or ``None``; a table in
             ``constraints`` takes precedence over the preset for its joint.
         path: the file it was read from (for messages), ``""`` when made in code.
@@ -184,13 +177,21 @@ class Config:
 
     source: SourceConfig = field(default_factory=SourceConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
-    solver: SolverConfig = field(default_factory=SolverConfig)
+    solver: SolverSettings = field(default_factory=SolverSettings)
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
     effectors: tuple[EffectorConfig, ...] = ()
-    constraints: dict[str, dict[str, Any]] = field(default_factory=dict)
+    constraints: dict[str, Constraint] = field(default_factory=dict)
     preset: str | None = None
     path: str = field(default="", compare=False)
     robot: RobotConfig = field(default_factory=RobotConfig)
+
+    def __post_init__(self) -> None:
+        if any(isinstance(c, Mapping) for c in self.constraints.values()):
+            from retarget.constraints.tables import constraint_from_table
+
+            parsed = {joint: constraint_from_table(c, f"constraints.{toml_key(joint)}", self.path)
+                      if isinstance(c, Mapping) else c for joint, c in self.constraints.items()}  # fmt: skip
+            object.__setattr__(self, "constraints", parsed)
 
     @staticmethod
     def default() -> Config:
@@ -226,7 +227,7 @@ class Config:
             seen.setdefault(point, k)
         constraints = {}
         for joint, table in self.constraints.items():
-            constraints[_joint(self.path, f"constraints.{_key(joint)}", joint, target, "target")] = table
+            constraints[_joint(self.path, f"constraints.{toml_key(joint)}", joint, target, "target")] = table
         root = self.retarget.root_joint
         if root is not None:
             root = _joint(self.path, "retarget.root_joint", root, target, "target")
@@ -259,24 +260,10 @@ def load_config(path: str | os.PathLike) -> Config:
     return parse_config(loads_toml(text, p), p)
 
 
-def loads_toml(text: str, path: str | os.PathLike = "") -> dict:
-    """Parse TOML text, turning a syntax error into a :class:`ConfigError` that names the line."""
-    try:
-        return tomllib.loads(text)
-    except RecursionError:
-        raise ConfigError(path, "(file)", "invalid TOML: nested too deeply") from None
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        m = re.search(r"\s*\(at (?:line (\d+), column (\d+)|end of document)\)$", msg)
-        where = f"line {m.group(1)}, column {m.group(2)}" if m and m.group(1) else "end of file"
-        reason = msg[: m.start()] if m else msg
-        raise ConfigError(path, where, f"invalid TOML: {reason[:1].lower()}{reason[1:]}") from None
-
-
 def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
     """Validate a parsed TOML document (a ``dict``) into a :class:`Config`; ``path`` is named in messages."""
     path = str(path)
-    top = _Table(data, "", path)
+    top = Table(data, "", path)
     version = top.get("version", None)
     if version is None:
         raise ConfigError(path, "version", f"missing; the first line of a config is `version = {VERSION}`")
@@ -306,33 +293,51 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
     return replace(config, constraints=tables, preset=preset)
 
 
-def _solver(t: _Table) -> SolverConfig:
-    d = SolverConfig()
-    out = SolverConfig(
-        iterations=t.integer("iterations", d.iterations, 1, 100_000),
-        first_frame_iterations=t.integer("first_frame_iterations", d.first_frame_iterations, 1, 1_000_000),
-        tolerance=t.number("tolerance", d.tolerance, 0.0, 1.0, "metres"),
-        dampening=t.number("dampening", d.dampening, 0.0, 180.0, "degrees", low_open=True),
-        stabilize=t.boolean("stabilize", d.stabilize),
-    )
-    t.finish(["iterations", "first_frame_iterations", "tolerance", "dampening", "stabilize"])
-    return out
+def _solver(t: Table) -> SolverSettings:
+    """``[solver]``: every field of :class:`SolverSettings`, checked as its metadata says."""
+    values = {}
+    for f in fields(SolverSettings):
+        m = f.metadata
+        if m["kind"] == "integer":
+            values[f.name] = t.integer(f.name, f.default, m["low"], m["high"])
+        elif m["kind"] == "number":
+            values[f.name] = t.number(f.name, f.default, m["low"], m["high"], m["unit"], m["low_open"])
+        else:
+            values[f.name] = t.boolean(f.name, f.default)
+    t.finish([f.name for f in fields(SolverSettings)])
+    return SolverSettings(**values)
 
 
-def _contacts(t: _Table, default: bool | str) -> bool | str:
+def solver_settings(config: Config, fixed_root: bool = False) -> SolverSettings:
+    """The solver's settings for a run of ``config``: its ``[solver]`` table, with ``translate_root`` off when
+    the target cannot move its root (``fixed_root``: a robot without a free joint)."""
+    return replace(config.solver, translate_root=False) if fixed_root else config.solver
+
+
+def solver_effectors(config: Config, target: Skeleton) -> list[Effector]:
+    """The solver's effectors of a resolved ``config`` (:meth:`Config.resolve`), in file order: each
+    ``[[effector]]`` on its target joint's index in ``target``, with its weights, falloff and offset."""
+    return [
+        Effector(joint=target.index(e.target), position_weight=e.position_weight,
+                 orientation_weight=e.orientation_weights, depth_falloff=e.depth_falloff, offset=e.offset)
+        for e in config.effectors
+    ]  # fmt: skip
+
+
+def _contacts(t: Table, default: bool | str) -> bool | str:
     """``contacts``: true, false or "speed"."""
     value = t.data.get("contacts", default)
     if value != "speed" and not isinstance(value, bool):
-        raise ConfigError(t.path, t.key("contacts"), f'expected true, false or "speed", got {_show(value)}')
+        raise ConfigError(t.path, t.key("contacts"), f'expected true, false or "speed", got {show(value)}')
     return value
 
 
-def _retarget(t: _Table) -> RetargetConfig:
+def _retarget(t: Table) -> RetargetConfig:
     d = RetargetConfig()
     scale = t.get("scale", d.scale)
     if scale != "auto":
         if isinstance(scale, bool) or not isinstance(scale, int | float) or not (1e-4 <= scale <= 1e4):
-            raise ConfigError(t.path, t.key("scale"), f'expected "auto" or a positive number, got {_show(scale)} '
+            raise ConfigError(t.path, t.key("scale"), f'expected "auto" or a positive number, got {show(scale)} '
                                                       f"(from 0.0001 to 10000)")  # fmt: skip
         scale = float(scale)
     out = RetargetConfig(
@@ -348,7 +353,7 @@ def _retarget(t: _Table) -> RetargetConfig:
     return out
 
 
-def _robot(t: _Table) -> RobotConfig:
+def _robot(t: Table) -> RobotConfig:
     d = RobotConfig()
     limit = t.number("velocity_limit", d.velocity_limit, 0.0, 1e6, "rad/s; 0: no limit")
     joints = t.table("joint_velocity_limits")
@@ -357,7 +362,7 @@ def _robot(t: _Table) -> RobotConfig:
     return RobotConfig(limit or None, per_joint)
 
 
-def _effector(t: _Table) -> EffectorConfig:
+def _effector(t: Table) -> EffectorConfig:
     d = EffectorConfig("", "")
     target = t.string("target", None)
     source = t.string("source", None)
@@ -386,130 +391,30 @@ def _effector(t: _Table) -> EffectorConfig:
     return out
 
 
-def _constraints(t: _Table) -> tuple[str | None, dict[str, dict[str, Any]]]:
+def _constraints(t: Table) -> tuple[str | None, dict[str, Constraint]]:
+    from retarget.constraints.tables import constraint_from_table
+
     preset = t.choice("preset", None, PRESETS)
-    tables: dict[str, dict[str, Any]] = {}
+    tables: dict[str, Constraint] = {}
     for joint, value in t.data.items():
         if joint == "preset":
             continue
         key = t.key(joint)
         if not isinstance(value, dict):
-            raise ConfigError(t.path, key, f"expected a table [constraints.{_key(joint)}] for a target joint, "
-                              f"or the key `preset` (one of {_alts(PRESETS)}); got {_show(value)}")  # fmt: skip
-        tables[joint] = _constraint_table(value, key, t.path)
+            raise ConfigError(t.path, key, f"expected a table [constraints.{toml_key(joint)}] for a target joint, "
+                              f"or the key `preset` (one of {alternatives(PRESETS)}); got {show(value)}")  # fmt: skip
+        tables[joint] = constraint_from_table(value, key, t.path)
     return preset, tables
 
 
-def _constraint_table(table: dict, where: str, path: str) -> dict[str, Any]:
-    """Validate one ``[constraints.JOINT]`` table; the table itself is kept, so the config dumps back as written."""
-    from retarget.constraints.tables import constraint_from_table
-
-    constraint_from_table(table, where, path)
-    return table
-
-
-def _reference(t: _Table) -> str | int:
+def _reference(t: Table) -> str | int:
     """``reference``: ``"auto"``, ``"rest"`` or a frame number (0 or more)."""
     value = t.get("reference", "auto")
     if value in REFERENCES or (type(value) is int and value >= 0):
         return value
-    raise ConfigError(t.path, t.key("reference"), f"expected {_alts(REFERENCES)} or a frame number, got {_show(value)}")
-
-
-class _Table:
-    """One TOML table being validated: typed getters that name the key, and a check for unknown keys."""
-
-    def __init__(self, data: Any, where: str, path: str) -> None:
-        if not isinstance(data, dict):
-            raise ConfigError(path, where, f"expected a table [{where}], got {_show(data)}")
-        self.data, self.where, self.path = data, where, path
-
-    def key(self, name: str) -> str:
-        return f"{self.where}.{_key(name)}" if self.where else _key(name)
-
-    def get(self, name: str, default: Any) -> Any:
-        return self.data.get(name, default)
-
-    def table(self, name: str) -> _Table:
-        value = self.data.get(name, {})
-        if isinstance(value, list):
-            raise ConfigError(self.path, self.key(name), f"expected one table [{self.key(name)}], "
-                              f"not an array of tables [[{self.key(name)}]]")  # fmt: skip
-        return _Table(value, self.key(name), self.path)
-
-    def array_of_tables(self, name: str) -> list[_Table]:
-        value = self.data.get(name, [])
-        if isinstance(value, dict):
-            raise ConfigError(self.path, self.key(name), f"expected an array of tables [[{name}]], "
-                              f"one per effector, not a single table [{name}]")  # fmt: skip
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise ConfigError(self.path, self.key(name), f"expected [[{name}]] tables, got {_show(value)}")
-        return [_Table(v, f"{self.key(name)}[{k}]", self.path) for k, v in enumerate(value, start=1)]
-
-    def string(self, name: str, default: str | None, allow_empty: bool = False) -> str | None:
-        if name not in self.data:
-            return default
-        value = self.data[name]
-        if not isinstance(value, str) or not (value or allow_empty):
-            raise ConfigError(self.path, self.key(name), f"expected a non-empty string, got {_show(value)}")
-        return value
-
-    def boolean(self, name: str, default: bool) -> bool:
-        value = self.data.get(name, default)
-        if not isinstance(value, bool):
-            raise ConfigError(self.path, self.key(name), f"expected true or false, got {_show(value)}")
-        return value
-
-    def choice(self, name: str, default: str | None, allowed: tuple[str, ...]) -> str | None:
-        value = self.data.get(name, default)
-        if name in self.data and value not in allowed:
-            raise ConfigError(self.path, self.key(name), f"expected one of {_alts(allowed)}, got {_show(value)}")
-        return value
-
-    def integer(self, name: str, default: int, low: int, high: int) -> int:
-        value = self.data.get(name, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(self.path, self.key(name), f"expected an integer {low} to {high}, got {_show(value)}")
-        if not low <= value <= high:
-            raise ConfigError(self.path, self.key(name), f"{value} is out of range; allowed: {low} to {high}")
-        return value
-
-    def number(self, name: str, default: float | None, low: float, high: float, what: str,
-               low_open: bool = False) -> float | None:  # fmt: skip
-        if name not in self.data:
-            return default
-        value = self.data[name]
-        if high >= 1e6:
-            span = f"{'more than' if low_open else 'at least'} {low:g}"
-        else:
-            span = f"{'more than ' if low_open else ''}{low:g} to {high:g}"
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise ConfigError(self.path, self.key(name), f"expected a number ({what}) {span}, got {_show(value)}")
-        if not (low < value if low_open else low <= value) or value > high:
-            raise ConfigError(self.path, self.key(name), f"{value:g} is out of range; allowed: {span} ({what})")
-        return float(value)
-
-    def vector(self, name: str, default: Vec3 | None, low: float = -1e6, high: float = 1e6) -> Vec3:
-        if name not in self.data:
-            return default
-        value = self.data[name]
-        ok = isinstance(value, list) and len(value) == 3
-        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
-        if not ok:
-            raise ConfigError(self.path, self.key(name), f"expected three numbers [x, y, z], got {_show(value)}")
-        if any(v < low or v > high for v in value):
-            raise ConfigError(self.path, self.key(name), f"{_show(value)} is out of range; each number >= {low:g} "
-                                                          f"and <= {high:g}")  # fmt: skip
-        return tuple(float(v) for v in value)
-
-    def finish(self, allowed: list[str]) -> None:
-        """Refuse any key not in ``allowed``, suggesting the closest allowed key."""
-        for name in self.data:
-            if name not in allowed:
-                hint = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
-                where = f"in [{self.where}]" if self.where else "at the top level"
-                raise ConfigError(self.path, self.key(name), f"unknown key {where}; allowed: {', '.join(allowed)}"
-                                  + (f"; did you mean {hint[0]}?" if hint else ""))  # fmt: skip
+    raise ConfigError(
+        t.path, t.key("reference"), f"expected {alternatives(REFERENCES)} or a frame number, got {show(value)}"
+    )
 
 
 def _joint(path: str, key: str, joint: str, skeleton: Skeleton, which: str) -> str:
@@ -537,17 +442,6 @@ def _first(names: tuple[str, ...], n: int = 8) -> str:
     return ", ".join(names[:n]) + (f", ... ({len(names)} in all)" if len(names) > n else "")
 
 
-def _alts(allowed: tuple[str, ...]) -> str:
-    return " | ".join(allowed)
-
-
-def _show(value: Any) -> str:
-    kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-            dict: "a table"}.get(type(value), type(value).__name__)  # fmt: skip
-    text = _toml(value) if isinstance(value, bool | int | float | str | list | dict) else repr(value)
-    return f"{kind} {text if len(text) <= 40 else text[:37] + '...'}"
-
-
 # --- writing -------------------------------------------------------------------------------------------------
 
 
@@ -571,11 +465,7 @@ def dump_config(config: Config, header: str = "") -> str:
         _line("reference", config.target.reference, '"auto" | "rest" | a frame: the standing pose to map onto'),
         "",
         "[solver]",
-        _line("iterations", s.iterations, "DMIK passes per frame, each frame warm-started from the previous"),
-        _line("first_frame_iterations", s.first_frame_iterations, "passes for the first frame (from the rest pose)"),
-        _line("tolerance", s.tolerance, "metres: stop a frame once a pass changes no effector error by more"),
-        _line("dampening", s.dampening, "degrees: largest rotation of one bone in one pass"),
-        _line("stabilize", s.stabilize, "undo a bone step that makes its effectors worse"),
+        *(_line(f.name, getattr(s, f.name), _unit(f.metadata["unit"]) + f.metadata["note"]) for f in fields(s)),
         "",
         "[retarget]",
         _line("scale", r.scale, '"auto" (target leg length / source leg length) or a factor'),
@@ -604,10 +494,12 @@ def dump_config(config: Config, header: str = "") -> str:
     if config.robot.joint_velocity_limits:
         out.append(_line("joint_velocity_limits", config.robot.joint_velocity_limits, "rad/s, per MuJoCo joint"))
     out += ["", "[constraints]"]
-    out.append(_line("preset", config.preset, f"{_alts(PRESETS)}: anatomical limits for joints recognised by name"))
-    for joint, table in config.constraints.items():
-        out += ["", f"[constraints.{_key(joint)}]"]
-        out += [f"{_key(k)} = {_toml(v)}" for k, v in table.items()]
+    out.append(
+        _line("preset", config.preset, f"{alternatives(PRESETS)}: anatomical limits for joints recognised by name")
+    )
+    for joint, constraint in config.constraints.items():
+        out += ["", f"[constraints.{toml_key(joint)}]"]
+        out += [f"{toml_key(k)} = {toml_value(v)}" for k, v in constraint.to_table().items()]
     return "\n".join(out) + "\n"
 
 
@@ -629,24 +521,10 @@ _EFFECTOR_NOTES = {
 }
 
 
+def _unit(unit: str) -> str:
+    return f"{unit}: " if unit else ""
+
+
 def _line(key: str, value: Any, comment: str) -> str:
-    text = f"# {key} = (unset)" if value is None else f"{key} = {_toml(value)}"
+    text = f"# {key} = (unset)" if value is None else f"{key} = {toml_value(value)}"
     return f"{text:<40}# {comment}" if comment else text
-
-
-def _key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
-
-
-def _toml(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(value)
-    if isinstance(value, str):  # TOML forbids DEL (U+007F) raw in a string, unlike JSON
-        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{_key(k)} = {_toml(v)}" for k, v in value.items()) + " }"
-    raise TypeError(f"cannot write {type(value).__name__} to TOML")

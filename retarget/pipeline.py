@@ -21,7 +21,7 @@ import numpy as np
 
 from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
-from retarget.config import Config
+from retarget.config import ROOT_MOTIONS, Config, solver_effectors, solver_settings
 from retarget.contacts import (
     BLEND_SECONDS,
     foot_effectors,
@@ -52,7 +52,6 @@ from retarget.rotations import (
 from retarget.skeleton import Skeleton
 from retarget.twist_joints import find_twist_joints, spread_twist
 
-ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
 again (see :meth:`Retargeter.resolve_jumps`)."""
@@ -144,7 +143,7 @@ class Retargeter:
     ) -> None:  # fmt: skip
         """``source_reference``, ``target_reference``: each skeleton's reference pose (default: found from its
         rest, :func:`retarget.humanoid.reference_pose`); alignment, goals, limits and the solve use them."""
-        from retarget.solver import DmikSolver, Effector, SolverSettings
+        from retarget.solver import DmikSolver
 
         self.config = config.resolve(source, target)
         self.source_reference = source_reference or reference_pose(source, None, _rest_choice(config.source))
@@ -183,26 +182,9 @@ class Retargeter:
         """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`)."""
         kinds, params = joint_constraints(target, self.config, self.target_labels)
         self.constraint_kinds, self.constraint_params = kinds, params
-        s = self.config.solver
-        self.settings = SolverSettings(
-            iterations=s.iterations,
-            first_frame_iterations=s.first_frame_iterations,
-            tolerance=s.tolerance,
-            dampening=s.dampening,
-            stabilize=s.stabilize,
-            # a fixed-base robot (no free joint) cannot move its root
-            translate_root=self.robot is None or self.robot.free_root is not None,
-        )
-        effectors = [
-            Effector(
-                joint=int(j),
-                position_weight=e.position_weight,
-                orientation_weight=e.orientation_weights,
-                depth_falloff=e.depth_falloff,
-                offset=e.offset,
-            )
-            for j, e in zip(self.target_joints, effs, strict=True)
-        ]
+        # a fixed-base robot (no free joint) cannot move its root
+        self.settings = solver_settings(self.config, fixed_root=self.robot is not None and self.robot.free_root is None)
+        effectors = solver_effectors(self.config, target)
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
         # a robot has no skinning helpers: every body is a link whose hinge the solve and the qpos hold
         self.twist_joints = [] if self.robot else find_twist_joints(target, set(self.target_joints.tolist()))
@@ -884,9 +866,8 @@ def _target_choice(target: Skeleton, config: Config | None) -> str:
 
 def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np.ndarray, np.ndarray]:
     """The solver's ``(kinds, params)`` for the target (in its reference pose, with its ``labels``): the
-    preset's limits, overridden by ``[constraints.*]``."""
+    preset's limits, overridden by ``[constraints.*]`` (constraints of the resolved config, keyed by joint path)."""
     from retarget.constraints import Constraint, pack_constraints
-    from retarget.constraints.tables import constraint_from_table
 
     limits: dict[int, Constraint] = {}
     if config.preset == "humanoid":
@@ -896,13 +877,7 @@ def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np
     robot = getattr(target, "robot", None)
     if robot is not None:  # a robot's own joint ranges (retarget.io.mjcf); [constraints.*] tables still win
         limits.update(robot.limits)
-    for joint, table in config.constraints.items():
-        c = (
-            table
-            if isinstance(table, Constraint)
-            else constraint_from_table(table, f"constraints.{joint}", config.path)
-        )
-        limits[target.index(joint)] = c
+    limits.update({target.index(joint): c for joint, c in config.constraints.items()})
     return pack_constraints(target, limits)
 
 

@@ -16,6 +16,7 @@ from retarget.config import (
     load_config,
     save_config,
 )
+from retarget.constraints import Hinge
 from retarget.errors import ConfigError, InputFileError
 from retarget.skeleton import Skeleton
 
@@ -150,7 +151,7 @@ def test_constraints_preset_and_tables(tmp_path):
             "twist = [-60, 60]\n")  # fmt: skip
     config = load_config(write(tmp_path, text))
     assert config.preset == "humanoid"
-    assert config.constraints["arm_l"] == {"type": "hinge", "axis": [1, 0, 0], "min": 0, "max": 150}
+    assert config.constraints["arm_l"] == Hinge((1.0, 0.0, 0.0), 0.0, 150.0)  # parsed once, into the constraint
     assert set(config.constraints) == {"arm_l", "pelvis/arm_r"}
     for bad, key, says in [
         ("[constraints]\npreset = 'robot'\n", "constraints.preset", "expected one of humanoid"),

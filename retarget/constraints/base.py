@@ -24,6 +24,11 @@ class Constraint(ABC):
     def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
         """``(kind, row)`` for a joint with the given rest frame."""
 
+    def to_table(self) -> dict:
+        """The ``[constraints.JOINT]`` config table of this constraint, which
+        :func:`retarget.constraints.tables.constraint_from_table` reads back to an equal constraint."""
+        raise NotImplementedError(f"a {type(self).__name__} constraint has no config table")
+
     def pack(self, skeleton: Skeleton, joint: int) -> tuple[int, np.ndarray]:
         """``(kind, row)``: the kind code and the ``(PARAM_WIDTH,)`` packed row for ``joint`` of ``skeleton``."""
         return self.pack_frame(joint_frames(skeleton)[joint])

@@ -79,6 +79,9 @@ class Hinge(Constraint):
         object.__setattr__(self, "min_deg", lo)
         object.__setattr__(self, "max_deg", hi)
 
+    def to_table(self) -> dict:
+        return {"type": "hinge", "axis": list(self.axis), "min": self.min_deg, "max": self.max_deg}
+
     def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
         lo, hi = np.radians([self.min_deg, self.max_deg])
         return KIND_HINGE, pack_hinge(frame.rest_rotation, frame.bone_axis, frame.to_rest(self.axis), lo, hi)

@@ -296,6 +296,16 @@ class Kusudama(Constraint):
             object.__setattr__(self, "twist_axis", check_axis(self.twist_axis, "twist axis"))
         check_cones([c.direction for c in cones], np.radians([c.angle_deg for c in cones]))
 
+    def to_table(self) -> dict:
+        """A lone cone as ``type = "cone"``, several as ``type = "kusudama"`` with its ``cones``."""
+        cones = [{"direction": list(c.direction), "angle": c.angle_deg} for c in self.cones]
+        table = {"type": "cone", **cones[0]} if len(cones) == 1 else {"type": "kusudama", "cones": cones}
+        if self.twist is not None:
+            table["twist"] = list(self.twist)
+        if self.twist_axis is not None:
+            table["twist_axis"] = list(self.twist_axis)
+        return table
+
     def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
         dirs = [frame.to_rest(c.direction) for c in self.cones]
         angles = np.radians([c.angle_deg for c in self.cones])

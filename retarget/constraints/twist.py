@@ -147,6 +147,9 @@ class Twist(Constraint):
         object.__setattr__(self, "min_deg", lo)
         object.__setattr__(self, "max_deg", hi)
 
+    def to_table(self) -> dict:
+        return {"type": "twist-only", "min": self.min_deg, "max": self.max_deg}
+
     def pack_frame(self, frame: JointFrame) -> tuple[int, np.ndarray]:
         from retarget.constraints.kusudama import pack_swing_twist
 

@@ -133,9 +133,19 @@ class Effector:
         object.__setattr__(self, "offset", off)
 
 
+def _setting(default, kind: str, note: str, low: float | None = None, high: float | None = None, unit: str = "",
+             low_open: bool = False):  # fmt: skip
+    """A :class:`SolverSettings` field and its key in the config's ``[solver]`` table, which
+    :mod:`retarget.config` reads and writes from this alone: ``kind`` (``"integer"``, ``"number"`` or
+    ``"boolean"``), the allowed range ``low``..``high`` (``low`` excluded with ``low_open``) in ``unit``, and
+    ``note``, the comment written beside the key. A ``None`` default is written as an unset key."""
+    meta = {"kind": kind, "note": note, "low": low, "high": high, "unit": unit, "low_open": low_open}
+    return field(default=default, metadata=meta)
+
+
 @dataclass(frozen=True)
 class SolverSettings:
-    """How hard and how carefully to solve.
+    """How hard and how carefully to solve; the config's ``[solver]`` table holds one (every field is a key there).
 
     Attributes:
         iterations: pass budget per frame (and of :meth:`DmikSolver.solve`).
@@ -155,15 +165,31 @@ class SolverSettings:
             :data:`AGGREGATE_ABOVE` effectors per joint (``benchmarks/bench_scaling.py``).
     """
 
-    iterations: int = 20
-    first_frame_iterations: int = 200
-    tolerance: float = 1e-5
-    dampening: float = 5.0
-    stabilize: bool = True
-    translate_root: bool = True
-    basis_length: float | None = None
-    acceleration: int = 3
-    aggregate: bool | None = None
+    iterations: int = _setting(
+        20, "integer", "DMIK passes per frame, each frame warm-started from the previous", 1, 100_000
+    )
+    first_frame_iterations: int = _setting(
+        200, "integer", "passes for the first frame (from the rest pose)", 1, 1_000_000
+    )
+    tolerance: float = _setting(
+        1e-5, "number", "stop a frame once a pass changes no effector error by more", 0.0, 1.0, "metres"
+    )
+    dampening: float = _setting(
+        5.0, "number", "largest rotation of one bone in one pass", 0.0, 180.0, "degrees", low_open=True
+    )
+    stabilize: bool = _setting(True, "boolean", "undo a bone step that makes its effectors worse")
+    translate_root: bool = _setting(True, "boolean", "move the root as well as turn it (never a fixed-base robot)")
+    basis_length: float | None = _setting(
+        None,
+        "number",
+        "length of orientation goals' basis vectors; unset: the mean bone length",
+        0.0,
+        1e6,
+        "metres",
+        low_open=True,
+    )
+    acceleration: int = _setting(3, "integer", "Anderson history depth of the passes; 0: off", 0, 8)
+    aggregate: bool | None = _setting(None, "boolean", "per-subtree moments for a pass; unset: whichever is faster")
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
