@@ -16,6 +16,11 @@ Example::
         print(eff.label, eff.source, "->", eff.target)
 
 A file without ``[[effector]]`` tables holds settings only; its effectors come from auto-mapping.
+
+One model: ``[solver]`` is the solver's own :class:`~retarget.solver.dmik.SolverSettings`, ``[constraints.JOINT]``
+tables become :class:`~retarget.constraints.Constraint` objects as the file is read (written back by their
+``to_table()``), and every table is read with :class:`retarget.toml_table.Table`. :func:`solver_settings` and
+:func:`solver_effectors` are the one way from a config to the solver's inputs.
 """
 
 from __future__ import annotations
@@ -226,8 +231,8 @@ class Config:
                               f"{e.source!r}): it settles between them", UserWarning, stacklevel=2)  # fmt: skip
             seen.setdefault(point, k)
         constraints = {}
-        for joint, table in self.constraints.items():
-            constraints[_joint(self.path, f"constraints.{toml_key(joint)}", joint, target, "target")] = table
+        for joint, constraint in self.constraints.items():
+            constraints[_joint(self.path, f"constraints.{toml_key(joint)}", joint, target, "target")] = constraint
         root = self.retarget.root_joint
         if root is not None:
             root = _joint(self.path, "retarget.root_joint", root, target, "target")
