@@ -31,19 +31,13 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from retarget.constraints import Constraint, constraint_from_table
 from retarget.errors import ConfigError
 from retarget.skeleton import Skeleton
 from retarget.solver.dmik import Effector, SolverSettings
 from retarget.toml_table import Table, Vec3, alternatives, loads_toml, show, toml_key, toml_value
-
-if TYPE_CHECKING:
-    from retarget.constraints import Constraint
-
-__all__ = ["Config", "EffectorConfig", "RetargetConfig", "RobotConfig", "SolverConfig", "SourceConfig",
-           "TargetConfig", "dump_config", "load_config", "loads_toml", "parse_config", "save_config",
-           "solver_effectors", "solver_settings"]  # fmt: skip
 
 VERSION = 1
 ROOT_MOTIONS = ("scaled", "in_place", "fixed")
@@ -192,8 +186,6 @@ class Config:
 
     def __post_init__(self) -> None:
         if any(isinstance(c, Mapping) for c in self.constraints.values()):
-            from retarget.constraints.tables import constraint_from_table
-
             parsed = {joint: constraint_from_table(c, f"constraints.{toml_key(joint)}", self.path)
                       if isinstance(c, Mapping) else c for joint, c in self.constraints.items()}  # fmt: skip
             object.__setattr__(self, "constraints", parsed)
@@ -397,8 +389,6 @@ def _effector(t: Table) -> EffectorConfig:
 
 
 def _constraints(t: Table) -> tuple[str | None, dict[str, Constraint]]:
-    from retarget.constraints.tables import constraint_from_table
-
     preset = t.choice("preset", None, PRESETS)
     tables: dict[str, Constraint] = {}
     for joint, value in t.data.items():
