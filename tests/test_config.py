@@ -79,6 +79,12 @@ def test_unknown_keys(tmp_path, text, key, says):
         (f"version = 1\n{EFFECTOR}orientation_weight = 'high'\n", "effector[1].orientation_weight", "three, one"),
         ("version = 1\n[[effector]]\ntarget = 'hand'\n", "effector[1].source", "missing"),
         ("version = 1\n[source]\nskeleton = ''\n", "source.skeleton", "expected a non-empty string"),
+        # the solver's own settings, every one a [solver] key (tests/test_config_model.py)
+        ("version = 1\n[solver]\nacceleration = 1.5\n", "solver.acceleration", "expected an integer 0 to 8"),
+        ("version = 1\n[solver]\nbasis_length = 'long'\n", "solver.basis_length", "expected a number (metres)"),
+        ("version = 1\n[solver]\naggregate = 'auto'\n", "solver.aggregate", "expected true or false"),
+        ("version = 1\n[solver]\ntranslate_root = 1\n", "solver.translate_root", "expected true or false, got an"),
+        ("version = 1\n[solver]\nstabilise = true\n", "solver.stabilise", "did you mean stabilize?"),
     ],
 )
 def test_wrong_types(tmp_path, text, key, says):
@@ -100,6 +106,8 @@ def test_wrong_types(tmp_path, text, key, says):
         (f"version = 1\n{EFFECTOR}depth_falloff = 1.5\n", "effector[1].depth_falloff", "allowed: 0 to 1"),
         (f"version = 1\n{EFFECTOR}orientation_weight = [1, -1, 0]\n", "effector[1].orientation_weight", ">= 0"),
         (f"version = 1\n{EFFECTOR}position_weight = 0\norientation_weight = 0\n", "effector[1]", "both 0"),
+        ("version = 1\n[solver]\nacceleration = 9\n", "solver.acceleration", "9 is out of range; allowed: 0 to 8"),
+        ("version = 1\n[solver]\nbasis_length = 0\n", "solver.basis_length", "allowed: more than 0 (metres)"),
     ],
 )
 def test_out_of_range(tmp_path, text, key, says):

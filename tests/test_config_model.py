@@ -61,24 +61,6 @@ def test_every_solver_setting_round_trips(tmp_path):
     assert parse(dump_config(Config())).solver == SolverSettings()
 
 
-@pytest.mark.parametrize(
-    ("text", "key", "says"),
-    [
-        ("acceleration = 9", "solver.acceleration", "9 is out of range; allowed: 0 to 8"),
-        ("acceleration = 1.5", "solver.acceleration", "expected an integer 0 to 8"),
-        ("basis_length = 0", "solver.basis_length", "allowed: more than 0 (metres)"),
-        ("basis_length = 'long'", "solver.basis_length", "expected a number (metres)"),
-        ("aggregate = 'auto'", "solver.aggregate", "expected true or false"),
-        ("translate_root = 1", "solver.translate_root", "expected true or false, got an integer 1"),
-        ("stabilise = true", "solver.stabilise", "did you mean stabilize?"),
-    ],
-)
-def test_new_solver_keys_name_the_key(text, key, says):
-    with pytest.raises(ConfigError) as err:
-        parse(f"version = 1\n[solver]\n{text}\n")
-    assert str(err.value).startswith(f"cfg.toml: {key}: ") and says in str(err.value), str(err.value)
-
-
 CONSTRAINTS = {
     "knee": Hinge((1.0, 0.0, 0.0), 0.0, 150.0),
     "tilted hinge": Hinge((0.3, -0.1, 0.9), -12.5, 97.25),
