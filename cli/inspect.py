@@ -12,11 +12,12 @@ from ._common import INPUT, echo_json, meters_per_unit_option
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
 @meters_per_unit_option
 def command(file, as_json: bool, meters_per_unit: float | None) -> None:
-    """Show the skeletons in FILE (USD or BVH): joints and hierarchy, frames, fps, up axis, units, meshes; for a
-    robot (MJCF .xml, URDF): its bodies, joints, axes and ranges."""
-    from retarget.io import describe
+    """Show the skeletons in FILE (USD, BVH or any file retarget reads): joints and hierarchy, frames, fps, up
+    axis, units, meshes; for a robot (MJCF .xml, URDF): its bodies, joints, axes and ranges."""
+    from retarget.io import describe, formats
 
     info = describe(file, meters_per_unit)
+    fmt = formats.reader(file)
     if as_json:
         echo_json(info)
         return
@@ -25,12 +26,12 @@ def command(file, as_json: bool, meters_per_unit: float | None) -> None:
         return
 
     def authored(flag: bool) -> str:
-        return "" if flag else " (not authored: USD fallback)"
+        return "" if flag else f" (not authored: {fmt.label} fallback)"
 
     click.echo(f"{info['file']}  [{info['format']}]")
-    bvh_axis = " (BVH has none: taken as Y-up)" if info["format"] == "bvh" else None
-    click.echo(f"  up axis          {info['up_axis']}{bvh_axis or authored(info['up_axis_authored'])}")
-    units = {"authored": "", "fallback": " (not authored: USD fallback)", "given": " (given)",
+    no_axis = f" ({fmt.label} has none: taken as Y-up)" if fmt.units else None  # a format without units (BVH)
+    click.echo(f"  up axis          {info['up_axis']}{no_axis or authored(info['up_axis_authored'])}")
+    units = {"authored": "", "fallback": f" (not authored: {fmt.label} fallback)", "given": " (given)",
              "guessed": " (guessed from the skeleton's height; set it with --meters-per-unit)"}  # fmt: skip
     click.echo(f"  metres per unit  {info['meters_per_unit']:g}{units[info['meters_per_unit_source']]}")
     click.echo(f"  time codes/s     {info['time_codes_per_second']:g}"

@@ -30,9 +30,9 @@ from ._common import INPUT, meters_per_unit_option
 @meters_per_unit_option
 def command(source: Path, target: Path, out: Path, source_skeleton: str | None, target_skeleton: str | None,
             reference_frame: int | None, force: bool, meters_per_unit: float | None) -> None:  # fmt: skip
-    """Match the joints of SOURCE (USD or BVH) to those of TARGET by name and topology, and write a starting
-    config with one weighted effector per matched joint and the humanoid constraint preset. Prints what matched
-    and what did not; edit the file and pass it to `retarget run -c`."""
+    """Match the joints of SOURCE (USD, BVH or any file retarget reads) to those of TARGET by name and topology,
+    and write a starting config with one weighted effector per matched joint and the humanoid constraint preset.
+    Prints what matched and what did not; edit the file and pass it to `retarget run -c`."""
     from retarget.animation import Animation
     from retarget.automap import auto_map, default_config
     from retarget.config import SourceConfig, TargetConfig, save_config
@@ -98,7 +98,8 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
 
 
 def _describe(path: Path, skeleton) -> str:
-    from retarget.io import is_bvh
+    from retarget.io import formats
 
-    where = "BVH" if is_bvh(path) else skeleton.prim_path or "robot model"
+    fmt = formats.reader(path)
+    where = (skeleton.prim_path if fmt.named else "") or fmt.label
     return f"{where}, {skeleton.num_joints} joints, {skeleton.height():.2f} m tall"

@@ -1,7 +1,16 @@
 """retarget: move skeletal animation from one skeleton to another without a DCC.
 
-Read UsdSkel (or BVH through :mod:`retarget.io.bvh`), map source joints to weighted effectors on a target
-skeleton with joint constraints, solve every frame with DMIK, and write USD plus a rerun recording.
+Read UsdSkel, BVH or a robot model (MJCF, URDF), map source joints to weighted effectors on a target skeleton
+with joint constraints, solve every frame with DMIK, and write USD (or a robot's joint trajectory) plus a rerun
+recording::
+
+    import retarget
+
+    clip = retarget.load("walk.bvh").animation      # any file retarget reads: a SkelAsset
+    result = retarget.retarget(clip, "character.usda")
+    retarget.save(result, "walk_on_character.usdc", target="character.usda")
+
+:func:`load` and :func:`save` choose the format by the file's extension (:mod:`retarget.io.formats`).
 """
 
 from retarget.animation import Animation
@@ -14,6 +23,7 @@ from retarget.errors import (
     SkeletonError,
     SolverError,
 )
+from retarget.io import SkelAsset, load, save
 from retarget.skeleton import Skeleton
 
 __version__ = "0.1.0"
@@ -43,10 +53,15 @@ __all__ = [
     "InputFileError",
     "OutputError",
     "RetargetError",
+    "Result",
+    "Retargeter",
+    "SkelAsset",
     "Skeleton",
     "SkeletonError",
     "SolverError",
     "batch",
+    "load",
     "retarget",
+    "save",
     "__version__",
 ]

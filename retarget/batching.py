@@ -20,8 +20,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from retarget.errors import InputError, OutputError, RetargetError
+from retarget.io import formats
 
-CLIP_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz", ".bvh")
 WORKER_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -97,14 +97,15 @@ class BatchResult:
 
 
 def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike | None = None) -> list[Path]:
-    """Expand files, folders (recursively) and glob patterns into clip files (USD and BVH), deduplicated.
+    """Expand files, folders (recursively) and glob patterns into clip files (the formats that may hold a clip
+    in :mod:`retarget.io.formats`: USD and BVH), deduplicated.
 
     Folders and patterns skip hidden files (partial files of interrupted writes among them) and everything
     inside ``exclude`` (a batch's own output folder, so a second run never retargets its own outputs)."""
     skip = None if exclude is None else os.path.realpath(exclude)
 
     def wanted(q: Path) -> bool:
-        if q.suffix.lower() not in CLIP_EXTENSIONS or q.name.startswith(".") or not q.is_file():
+        if not formats.is_a(q, reads=True, clips=True) or q.name.startswith(".") or not q.is_file():
             return False
         return skip is None or not Path(os.path.realpath(q)).is_relative_to(skip)
 
@@ -121,7 +122,7 @@ def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike 
                 raise InputError(p, "no such file or folder")
             hits = [p]
         if not hits:
-            raise InputError(s, "matches no .usd/.usda/.usdc/.usdz/.bvh files")
+            raise InputError(s, f"matches no {'/'.join(formats.extensions(reads=True, clips=True))} files")
         out.extend(hits)
     seen, unique = set(), []
     for p in out:
@@ -190,21 +191,20 @@ def retarget_clip(
     ``layer``, ``meters_per_unit`` and ``allow_partial`` are those of :func:`batch`."""
     started = time.perf_counter()
     try:
-        from retarget.io import is_bvh, load
-        from retarget.io.mjcf import is_robot
-        from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-        from retarget.io.usd import USD_EXTENSIONS, check_layer, composed_files, write_retargeted
+        from retarget.io import load
+        from retarget.io.trajectory import write_result_trajectory
+        from retarget.io.usd import check_layer, composed_files, write_retargeted
         from retarget.outputs import OutputSet
         from retarget.pipeline import make_retargeter
 
         inputs = (source, target) + ((config,) if config else ())
         inputs += composed_files(source, target)
         with OutputSet(inputs, force=force) as outputs:
-            robot = is_robot(target)
-            outputs.add(output, TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS)
+            robot = formats.is_a(target, robot=True)
+            outputs.add(output, formats.extensions(writes=True, robot=robot))
             check_layer(Path(output), layer)
             state = _setup(target, config)
-            asset = load(source, meters_per_unit=meters_per_unit if is_bvh(source) else None)
+            asset = load(source, meters_per_unit=meters_per_unit if formats.is_a(source, units=True) else None)
             if asset.animation is None:
                 raise InputError(source, "has no animation to retarget")
             skel = asset.skeleton

@@ -1077,9 +1077,9 @@ def _load_target(target, skeleton: str | None) -> tuple[Skeleton, tuple]:
     if isinstance(target, Skeleton):
         return target, ()
     from retarget.errors import InputError
-    from retarget.io import is_bvh, load
+    from retarget.io import formats, load
 
-    if is_bvh(target):
+    if formats.is_a(target, reads=True, target=False):
         raise InputError(target, "a target must be a USD file (convert it first with `retarget convert`)")
     asset = load(target, skeleton)
     return asset.skeleton, asset.meshes

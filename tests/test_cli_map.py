@@ -83,7 +83,7 @@ def test_map_bad_input_is_one_line(files, tmp_path):
     out = tmp_path / "out.toml"
     for args, says in [
         ((tmp_path / "missing.usda", target, "-o", out), "missing.usda: no such file"),
-        ((source, tmp_path / "notes.txt", "-o", out), "not a USD file"),
+        ((source, tmp_path / "notes.txt", "-o", out), "notes.txt: not a file retarget reads"),
         ((source, target, "-o", out, "--target-skeleton", "/Nope"), "/Nope"),
         ((source, target, "-o", source, "--force"), "refusing to overwrite an input file"),
     ]:

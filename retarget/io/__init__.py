@@ -1,6 +1,9 @@
-"""Readers and writers. Nothing downstream of :func:`load` knows the file format.
+"""Reading and writing files, whatever their format. Nothing downstream of :func:`load` knows the file format.
 
-Robot models (MJCF, URDF: :mod:`retarget.io.mjcf`) load as a target skeleton without animation or meshes.
+:func:`load` reads any input into a :class:`~retarget.io.asset.SkelAsset`; :func:`save` writes a result to any
+output. Both choose the format module by the file's extension in :mod:`retarget.io.formats`, the one table of
+formats (USD: :mod:`retarget.io.usd`, BVH: :mod:`retarget.io.bvh`, robot models, MJCF and URDF:
+:mod:`retarget.io.mjcf`, a robot's joint trajectory: :mod:`retarget.io.trajectory`).
 """
 
 from __future__ import annotations
@@ -9,106 +12,143 @@ import os
 from pathlib import Path
 
 from retarget.errors import InputError
+from retarget.io import formats
+from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning
 
-BVH_EXTENSIONS = (".bvh",)
-
-
-def is_bvh(path: str | os.PathLike) -> bool:
-    return Path(path).suffix.lower() in BVH_EXTENSIONS
-
-
-def load(path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None):
-    """Read a USD, BVH or robot file into a :class:`retarget.io.usd.SkelAsset` (BVH: no meshes, Y-up metres;
-    a robot: its :class:`~retarget.io.mjcf.RobotSkeleton`, Z-up metres, no animation).
-
-    For a BVH, ``meters_per_unit`` gives its unit (default: guessed from the skeleton's height, see
-    :func:`retarget.io.bvh.guess_meters_per_unit`); the asset's ``info.meters_per_unit`` is the unit the file
-    was read in, with ``meters_per_unit_authored`` true only when it was given (false: guessed)."""
-    from retarget.io import usd
-    from retarget.io.mjcf import is_robot
-
-    if is_robot(path):
-        from retarget.io.mjcf import compile_model, read_robot, robot_meshes
-
-        if meters_per_unit is not None:
-            raise InputError(path, "--meters-per-unit applies to BVH files; robot models are in metres")
-        robot = read_robot(path)
-        meshes = robot_meshes(compile_model(path), robot)
-        info = usd.StageInfo("Z", True, 1.0, True, 1.0, False, 0.0, 0.0)  # no clock: a pose, not a clip
-        return usd.SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
-    if is_bvh(path):
-        from retarget.io.bvh import read_bvh_units
-
-        anim, mpu = read_bvh_units(path, meters_per_unit)
-        info = usd.StageInfo("Y", False, mpu, meters_per_unit is not None, anim.time_codes_per_second, True,
-                             float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
-        return usd.SkelAsset(str(path), anim.skeleton, anim, (), info)
-    if meters_per_unit is not None:
-        raise InputError(path, "--meters-per-unit applies to BVH files; USD files carry their own units")
-    return usd.read_asset(path, skeleton)
+__all__ = [
+    "AssetInfo",
+    "SkelAsset",
+    "UnitsWarning",
+    "composed_files",
+    "describe",
+    "formats",
+    "is_bvh",
+    "load",
+    "load_all",
+    "save",
+]
 
 
-def check_extension(path: str | os.PathLike) -> None:
-    """Refuse a file whose extension no reader takes, naming every one that is read."""
-    from retarget.io.mjcf import ROBOT_EXTENSIONS
-    from retarget.io.usd import USD_EXTENSIONS
+def load(
+    path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None,
+    warn_units: bool = True,
+) -> SkelAsset:  # fmt: skip
+    """Read one skeleton of any file retarget reads (see :mod:`retarget.io.formats`) as a :class:`SkelAsset`:
+    ``asset.animation`` is the clip to retarget (``None`` for a file that holds only a skeleton, a target),
+    ``asset.skeleton`` the rest pose, ``asset.meshes`` the meshes skinned to it, ``asset.info`` the file's up
+    axis, unit and clock. Everything is in the library's world: Y-up through ``skeleton_to_world``, metres.
 
-    known = (*USD_EXTENSIONS, *BVH_EXTENSIONS, *ROBOT_EXTENSIONS)
-    if Path(path).suffix.lower() not in known:
-        raise InputError(path, f"not a file retarget reads (expected one of {', '.join(known)})")
+    Args:
+        path: the file; its extension chooses the reader.
+        skeleton: which skeleton, in a file that holds several (a USD prim path, or a unique trailing part).
+        meters_per_unit: the unit of a file that has none (BVH; default: guessed from the skeleton's height,
+            see :func:`retarget.io.bvh.guess_meters_per_unit`); refused for a format that carries its own.
+        warn_units: warn (:class:`UnitsWarning`) when the file does not author its up axis or unit.
+
+    Unknown extensions, missing or unreadable files and bad contents raise :class:`~retarget.errors.InputError`
+    naming the file.
+    """
+    fmt = _reader(path, meters_per_unit)
+    return fmt.load().read(path, skeleton, meters_per_unit=meters_per_unit, warn_units=warn_units)
+
+
+def load_all(
+    path: str | os.PathLike, *, meters_per_unit: float | None = None, warn_units: bool = True
+) -> list[SkelAsset]:
+    """Every skeleton of ``path``, one :class:`SkelAsset` each, in the file's order (arguments as
+    :func:`load`); an :class:`~retarget.errors.InputError` when it holds none."""
+    module = _reader(path, meters_per_unit).load()
+    read_all = getattr(module, "read_all", None)
+    if read_all is not None:
+        return read_all(path, meters_per_unit=meters_per_unit, warn_units=warn_units)
+    return [module.read(path, None, meters_per_unit=meters_per_unit, warn_units=warn_units)]
+
+
+def _reader(path: str | os.PathLike, meters_per_unit: float | None) -> formats.Format:
+    """The format reading ``path``, having refused ``meters_per_unit`` for a format with its own units."""
+    fmt = formats.reader(path)
+    if meters_per_unit is not None and not fmt.units:
+        unitless = sorted({f.label for f in formats.FORMATS if f.units})
+        raise InputError(path, f"--meters-per-unit applies to {' and '.join(unitless)} files; "
+                               f"{fmt.label} files carry their own units")  # fmt: skip
+    return fmt
 
 
 def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> dict:
-    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (USD or BVH).
-    ``meters_per_unit`` is the unit of a BVH (default: guessed); ``meters_per_unit_source`` says where the
-    value shown comes from: ``authored`` or ``fallback`` (USD), ``given`` or ``guessed`` (BVH)."""
-    from retarget.io import usd
-    from retarget.io.mjcf import describe_robot, is_robot
+    """What ``retarget inspect`` shows: file metadata and, per skeleton, joints, frames, meshes (the format's
+    own ``describe`` when it has one, a robot's bodies and joints, say, else
+    :func:`retarget.io.asset.describe_assets`). ``meters_per_unit`` is the unit of a BVH (default: guessed);
+    ``meters_per_unit_source`` says where the value shown comes from: ``authored`` or ``fallback`` (USD),
+    ``given`` or ``guessed`` (BVH)."""
+    from retarget.io.asset import describe_assets
 
-    if is_robot(path):
-        return describe_robot(path)
-    check_extension(path)
-    if is_bvh(path):
-        assets, fmt = [load(path, meters_per_unit=meters_per_unit)], "bvh"
-    else:
-        found = usd.find_skeletons(usd.open_stage(path))
-        if not found:
-            raise InputError(path, "no UsdSkel Skeleton prim in this file")
-        assets, fmt = [usd.read_asset(path, s, warn_units=False) for s in found], "usd"
-        if meters_per_unit is not None:
-            raise InputError(path, "--meters-per-unit applies to BVH files; USD files carry their own units")
-    info = assets[0].info
-    units = ("given" if fmt == "bvh" else "authored") if info.meters_per_unit_authored else (
-        "guessed" if fmt == "bvh" else "fallback")  # fmt: skip
-    return {
-        "file": str(path),
-        "format": fmt,
-        "up_axis": info.up_axis,
-        "up_axis_authored": info.up_axis_authored,
-        "meters_per_unit": info.meters_per_unit,
-        "meters_per_unit_authored": info.meters_per_unit_authored,
-        "meters_per_unit_source": units,
-        "time_codes_per_second": info.time_codes_per_second,
-        "time_codes_per_second_authored": info.time_codes_per_second_authored,
-        "skeletons": [_skeleton_summary(a, "(bvh)" if fmt == "bvh" else a.skeleton.prim_path) for a in assets],
-    }
+    fmt = formats.reader(path)
+    own = getattr(fmt.load(), "describe", None)
+    if own is not None:
+        return own(path, meters_per_unit)
+    return describe_assets(path, fmt, load_all(path, meters_per_unit=meters_per_unit, warn_units=False))
 
 
-def _skeleton_summary(asset, label: str) -> dict:
-    skel, anim = asset.skeleton, asset.animation
-    entry = {
-        "path": label,
-        "joints": skel.num_joints,
-        "hierarchy": [
-            {"name": n, "path": jp, "parent": int(pi)}
-            for n, jp, pi in zip(skel.names, skel.joint_paths, skel.parents, strict=True)
-        ],  # fmt: skip
-        "animated": anim is not None,
-        "animation": asset.animation_path or None,
-        "meshes": list(asset.mesh_paths),
-        "height_m": round(skel.height(), 4),
-    }
-    if anim is not None:
-        entry.update(frames=anim.num_frames, first_time_code=float(anim.time_codes[0]),
-                     last_time_code=float(anim.time_codes[-1]), fps=round(anim.fps, 4))  # fmt: skip
-    return entry
+def is_bvh(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a file without units of its own (a BVH), by :mod:`retarget.io.formats`."""
+    return formats.is_a(path, reads=True, units=True)
+
+
+def save(
+    result, path: str | os.PathLike, *, target: str | os.PathLike | None = None, layer: str | None = None,
+    force: bool = True, inputs: tuple[str | os.PathLike, ...] = (), outputs=None,
+) -> Path:  # fmt: skip
+    """Write ``result`` (a :class:`~retarget.pipeline.Result`, or an :class:`~retarget.animation.Animation`) to
+    ``path``, in the format its extension names (see :mod:`retarget.io.formats`): a robot target's result as its
+    joint trajectory (``.npz``, ``.csv``), any other as USD.
+
+    Args:
+        result: what :func:`retarget.retarget` returned (or an animation to write as a new asset).
+        path: the output; written atomically (a hidden partial file renamed over it).
+        target: the target file the result was solved for: a USD output is then the target asset with the
+            animation bound to its skeleton (meshes, materials and all); without it, a new asset of the
+            result's skeleton and target meshes. A trajectory records it as its model.
+        layer: ``"sublayer"`` or ``"reference"``: write only the animation as a USD layer over ``target``.
+        force: replace an existing ``path`` (default), else refuse it.
+        inputs: files the output must never overwrite (``target`` and the files it is composed of are added).
+        outputs: a :class:`retarget.outputs.OutputSet` to write within (``path`` is added to it unless it holds
+            it already; the file appears when the set commits); by default one of its own.
+
+    Returns the path written. An output whose extension does not fit the result, that is an input, or that
+    cannot be written raises :class:`~retarget.errors.OutputError` naming it; nothing is left behind.
+    """
+    from retarget.outputs import OutputSet, check_output_path
+
+    robot = getattr(result, "qpos", None) is not None
+    protected = tuple(inputs)
+    if target is not None:
+        protected += (target, *composed_files(target))
+    kinds = formats.extensions(writes=True, robot=robot)
+    if outputs is not None:
+        if Path(path) not in outputs.paths:
+            outputs.add(path, kinds)
+        else:
+            check_output_path(path, (), kinds)  # added by the caller: its kind must still fit the result
+        _write(result, path, outputs, target, layer, protected)
+        return Path(path)
+    with OutputSet(protected, force=force) as own:
+        own.add(path, kinds)
+        _write(result, path, own, target, layer, protected)
+    return Path(path)
+
+
+def _write(result, path, outputs, target, layer, inputs) -> None:
+    module = formats.format_of(path).load()
+    module.write(result, outputs.staged(path), target=target, layer=layer, inputs=inputs)
+
+
+def composed_files(*paths: str | os.PathLike) -> tuple[Path, ...]:
+    """The files each of ``paths`` is composed of, by its format module's optional ``layer_files`` (USD: its
+    own and every layer it sublayers or references; other formats are one file and add none): what an output
+    must never replace."""
+    found: list[Path] = []
+    for p in paths:
+        fmt = formats.format_of(p)
+        layer_files = None if fmt is None else getattr(fmt.load(), "layer_files", None)
+        found.extend(() if layer_files is None else layer_files(p))
+    return tuple(found)

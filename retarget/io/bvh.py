@@ -17,6 +17,7 @@ import numpy as np
 
 from retarget.animation import Animation
 from retarget.errors import InputError
+from retarget.io.asset import AssetInfo, SkelAsset, check_input_file
 from retarget.rotations import euler_to_quat, quat_identity
 from retarget.skeleton import Skeleton
 
@@ -149,6 +150,21 @@ class _Parser:
         return columns + count
 
 
+def read(
+    path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None,
+    warn_units: bool = True,
+) -> SkelAsset:  # fmt: skip
+    """The format table's reader (:mod:`retarget.io.formats`): the clip of :func:`read_bvh_units` as a
+    :class:`SkelAsset` (no meshes; Y-up, the unit ``meters_per_unit`` or guessed). A BVH holds one skeleton, so
+    ``skeleton`` is not used; ``info.meters_per_unit`` is the unit the file was read in, with
+    ``meters_per_unit_authored`` true only when it was given (false: guessed). ``warn_units`` is not used
+    (:mod:`retarget.io.bvh` says BVH has no unit)."""
+    anim, mpu = read_bvh_units(path, meters_per_unit)
+    info = AssetInfo("Y", False, mpu, meters_per_unit is not None, anim.time_codes_per_second, True,
+                     float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
+    return SkelAsset(str(path), anim.skeleton, anim, (), info)
+
+
 def read_bvh(
     path: str | os.PathLike, meters_per_unit: float | None = None, *, max_frames: int | None = None
 ) -> Animation:
@@ -209,24 +225,6 @@ def read_bvh_units(
     except OSError as exc:
         raise InputError(p, exc.strerror or str(exc)) from None
     return clip.finish(p, frame_time, meters_per_unit)
-
-
-def check_input_file(p: Path, kind: str) -> None:
-    """Refuse what is not a readable regular file (a folder, a FIFO, a device such as /dev/zero)."""
-    import stat
-
-    try:
-        st = os.stat(p)
-    except FileNotFoundError:
-        raise InputError(p, "no such file") from None
-    except OSError as exc:
-        raise InputError(p, exc.strerror or str(exc)) from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(p, f"is a folder, not a {kind} file")
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(p, f"is not a regular file (a pipe or a device?), not a {kind} file")
-    if not os.access(p, os.R_OK):
-        raise InputError(p, "permission denied")
 
 
 MOTION_CHUNK = 1024

@@ -33,10 +33,12 @@ from retarget.constraints.frames import JointFrame
 from retarget.constraints.hinge import Hinge, pack_hinge
 from retarget.constraints.layout import KIND_HINGE
 from retarget.errors import InputError
+from retarget.io.asset import AssetInfo, SkelAsset
+from retarget.io.formats import extensions, format_of, is_a
 from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
 from retarget.skeleton import Skeleton, up_axis_matrix
 
-ROBOT_EXTENSIONS = (".xml", ".mjcf", ".urdf")
+ROBOT_EXTENSIONS = extensions(reads=True, robot=True)
 INSTALL_HINT = "install the robot extra: pip install -e '.[robot]'"
 BALL_CONE_SHARE = 0.9
 """A ball joint of range ``r`` becomes a swing cone of ``0.9 r`` and the twist that keeps the whole turn within
@@ -48,8 +50,8 @@ _KIND_NAMES = {FREE: "free", BALL: "ball", SLIDE: "slide", HINGE: "hinge"}
 
 
 def is_robot(path: str | os.PathLike) -> bool:
-    """Whether ``path`` names a robot model file (by extension)."""
-    return Path(path).suffix.lower() in ROBOT_EXTENSIONS
+    """Whether ``path`` names a robot model file (by its format, :mod:`retarget.io.formats`)."""
+    return is_a(path, reads=True, robot=True)
 
 
 def import_mujoco(path: str | os.PathLike = ""):
@@ -305,6 +307,19 @@ def read_robot(path: str | os.PathLike) -> RobotSkeleton:
         raise InputError(path, str(exc)) from None
 
 
+def read(
+    path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None,
+    warn_units: bool = True,
+) -> SkelAsset:  # fmt: skip
+    """The format table's reader (:mod:`retarget.io.formats`): the robot as a :class:`SkelAsset` of its
+    :class:`RobotSkeleton` and visual geoms (:func:`robot_meshes`), Z-up metres, without animation or clock.
+    A model holds one robot and is in metres: ``skeleton`` and ``meters_per_unit`` are not used."""
+    robot = read_robot(path)
+    meshes = robot_meshes(compile_model(path), robot)
+    info = AssetInfo("Z", True, 1.0, True, 1.0, False, 0.0, 0.0)  # no clock: a pose, not a clip
+    return SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
+
+
 def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
     """A :class:`RobotSkeleton` from a compiled ``mujoco.MjModel`` (``path`` is kept for messages)."""
     body_names, joint_names = names(model, "body"), names(model, "joint")
@@ -440,7 +455,7 @@ def describe_robot(path: str | os.PathLike) -> dict:
     robot = skel.robot
     return {
         "file": str(path),
-        "format": "urdf" if Path(path).suffix.lower() == ".urdf" else "mjcf",
+        "format": format_of(path).name,
         "up_axis": "Z",
         "meters_per_unit": 1.0,
         "nq": robot.nq,
@@ -465,6 +480,11 @@ def describe_robot(path: str | os.PathLike) -> dict:
             "hierarchy": [{"name": n, "parent": int(p)} for n, p in zip(skel.names, skel.parents, strict=True)],
         },
     }
+
+
+def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> dict:
+    """The format table's ``describe``: :func:`describe_robot` (``meters_per_unit`` does not apply)."""
+    return describe_robot(path)
 
 
 def _collision_geoms(model) -> np.ndarray:

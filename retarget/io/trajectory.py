@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from retarget.errors import OutputError
-from retarget.outputs import write_bytes_atomic, write_text_atomic
+from retarget.io.formats import extensions, format_of
+from retarget.outputs import final_name, write_bytes_atomic, write_text_atomic
 
-TRAJECTORY_EXTENSIONS = (".npz", ".csv")
+TRAJECTORY_EXTENSIONS = extensions(robot=True, writes=True)
 
 
 def write_trajectory(
@@ -35,10 +36,9 @@ def write_trajectory(
     time_codes = np.asarray(time_codes, dtype=np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != len(qpos_names) or len(time_codes) != len(qpos):
         raise ValueError(f"qpos {qpos.shape} does not match {len(qpos_names)} names and {len(time_codes)} frames")
-    suffix = out.suffix.lower()
-    if suffix not in TRAJECTORY_EXTENSIONS:
+    if out.suffix.lower() not in TRAJECTORY_EXTENSIONS:
         raise OutputError(f"{out}: a joint trajectory ends in {' or '.join(TRAJECTORY_EXTENSIONS)}")
-    if suffix == ".npz":
+    if format_of(out).name == "npz":
         buf = io.BytesIO()
         np.savez(buf, qpos=qpos, time_codes=time_codes, fps=np.float64(fps), joint_names=np.array(joint_names),
                  qpos_names=np.array(qpos_names), model=np.array(str(model)))  # fmt: skip
@@ -56,3 +56,17 @@ def write_result_trajectory(path: str | os.PathLike, result, model: str | os.Pat
     anim = result.animation
     return write_trajectory(path, result.qpos, anim.time_codes, anim.fps, robot.joint_names, robot.qpos_names,
                             str(model or robot.path))  # fmt: skip
+
+
+def write(
+    data, path: str | os.PathLike, *, target: str | os.PathLike | None = None, layer: str | None = None,
+    inputs: tuple[str | os.PathLike, ...] = (),
+) -> Path:  # fmt: skip
+    """The format table's writer (:mod:`retarget.io.formats`): a robot target's result ``data`` as its joint
+    trajectory (:func:`write_result_trajectory`; ``target``, the model file, is recorded in it, default the
+    robot's own path). Anything else, or a ``layer``, is refused naming the file."""
+    if getattr(data, "qpos", None) is None:
+        raise OutputError(f"{final_name(path)}: a joint trajectory is written for a robot target's result")
+    if layer is not None:
+        raise OutputError(f"{final_name(path)}: --layer writes a USD layer over a USD target; this output is not USD")
+    return write_result_trajectory(path, data, target or "")

@@ -12,13 +12,15 @@ from __future__ import annotations
 import contextlib
 import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
+from retarget.io import composed_files as composed_files  # the format-neutral one, for this module's users
+from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, check_input_file
+from retarget.io.formats import extensions
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import (
     OutputSet,
@@ -32,39 +34,7 @@ from retarget.outputs import (
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
-USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
-
-
-class UnitsWarning(UserWarning):
-    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used
-    (also: a SkelAnimation lacks one of its three attributes, so UsdSkel would not apply it)."""
-
-
-@dataclass(frozen=True)
-class StageInfo:
-    """Stage-level metadata, with whether each value was authored or is USD's fallback."""
-
-    up_axis: str
-    up_axis_authored: bool
-    meters_per_unit: float
-    meters_per_unit_authored: bool
-    time_codes_per_second: float
-    time_codes_per_second_authored: bool
-    start_time_code: float
-    end_time_code: float
-
-
-@dataclass(frozen=True, eq=False)
-class SkelAsset:
-    """One skeleton read from a file: the skeleton, its animation if bound, and the meshes skinned to it."""
-
-    path: str
-    skeleton: Skeleton
-    animation: Animation | None
-    meshes: tuple[SkinnedMesh, ...]
-    info: StageInfo
-    mesh_paths: tuple[str, ...] = field(default=())
-    animation_path: str = ""
+USD_EXTENSIONS = extensions(name="usd")
 
 
 def _pxr():
@@ -103,8 +73,6 @@ def quiet_usd(fn):
 def open_stage(path: str | os.PathLike):
     """Open a USD stage, turning every failure into an :class:`InputError` naming the file."""
     _, _, Tf, Usd, *_ = _pxr()
-    from retarget.io.bvh import check_input_file
-
     p = Path(path)
     check_input_file(p, "USD")
     if p.suffix.lower() not in USD_EXTENSIONS:
@@ -135,9 +103,9 @@ def _tf_reason(exc: Exception) -> str:
     return re.sub(r"^.*?:(\d+):(\d+): ", r"line \1, column \2: ", reason)[:200]
 
 
-def stage_info(stage) -> StageInfo:
+def stage_info(stage) -> AssetInfo:
     _, _, _, _, UsdGeom, _, _ = _pxr()
-    return StageInfo(
+    return AssetInfo(
         up_axis=str(UsdGeom.GetStageUpAxis(stage)),
         up_axis_authored=stage.HasAuthoredMetadata("upAxis"),
         meters_per_unit=float(UsdGeom.GetStageMetersPerUnit(stage)),
@@ -184,7 +152,7 @@ def _metric(m: np.ndarray, mpu: float) -> np.ndarray:
     return out
 
 
-def _warn_unauthored(path: Path, info: StageInfo) -> None:
+def _warn_unauthored(path: Path, info: AssetInfo) -> None:
     missing = [
         f"{name} (using {value})"
         for name, value, ok in (
@@ -197,7 +165,7 @@ def _warn_unauthored(path: Path, info: StageInfo) -> None:
         warnings.warn(f"{path}: no authored {', '.join(missing)}", UnitsWarning, stacklevel=3)
 
 
-def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -> Skeleton:
+def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -> Skeleton:
     _, _, _, Usd, UsdGeom, UsdSkel, _ = _pxr()
     skel = UsdSkel.Skeleton(skel_prim)
     joints = skel.GetJointsAttr().Get()
@@ -288,7 +256,7 @@ def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
         raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
 
 
-def _check_stage(path: Path, info: StageInfo) -> None:
+def _check_stage(path: Path, info: AssetInfo) -> None:
     """Stage metadata in range: metersPerUnit positive and finite, timeCodesPerSecond positive and sane."""
     mpu, tcps = info.meters_per_unit, info.time_codes_per_second
     if not (np.isfinite(mpu) and 1e-9 <= mpu <= MAX_METRES):
@@ -302,7 +270,7 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
     return np.argsort(np.where(parents < np.arange(len(parents)), 0, 1), kind="stable")
 
 
-def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: StageInfo):
+def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: AssetInfo):
     """The SkelAnimation bound to ``skel_prim``, sampled at :func:`sample_times` with USD's own interpolation
     (``attr.Get(time)``: what ``UsdSkel.AnimQuery`` returns), and the per-frame transform above the skeleton
     when prims above it (or the skeleton prim itself) are animated."""
@@ -426,7 +394,7 @@ def _xform_time_samples(prim) -> set[float]:
     return out
 
 
-def _skeleton_to_world(skel_prim, info: StageInfo, time_codes: np.ndarray) -> np.ndarray:
+def _skeleton_to_world(skel_prim, info: AssetInfo, time_codes: np.ndarray) -> np.ndarray:
     """``(F, 4, 4)`` transform from the skeleton's space (metres) to the library's Y-up world at each time:
     the skeleton prim's local-to-world transform (what ``UsdSkel.SkeletonQuery.ComputeJointWorldTransforms``
     composes with an ``XformCache``), then the up-axis change."""
@@ -520,6 +488,23 @@ def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Anim
     return asset.animation
 
 
+def read(
+    path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None,
+    warn_units: bool = True,
+) -> SkelAsset:  # fmt: skip
+    """The format table's reader (:mod:`retarget.io.formats`): :func:`read_asset` (a USD file carries its own
+    units: ``meters_per_unit`` is not used)."""
+    return read_asset(path, skeleton, warn_units=warn_units)
+
+
+def read_all(path: str | os.PathLike, *, meters_per_unit: float | None = None, warn_units: bool = True):
+    """Every skeleton of a USD file, as one :class:`SkelAsset` each, in stage order; an error when it has none."""
+    found = find_skeletons(open_stage(path))
+    if not found:
+        raise InputError(path, "no UsdSkel Skeleton prim in this file")
+    return [read_asset(path, s, warn_units=warn_units) for s in found]
+
+
 # --- writing -------------------------------------------------------------------------------------------------
 
 
@@ -531,11 +516,6 @@ def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
 class PackagingWarning(UserWarning):
     """An asset path the output names is left as a reference, neither copied beside the output nor packaged
     into a ``.usdz``: it is not one of the target's own files (inside the target's folder or its own ``.usdz``)."""
-
-
-def composed_files(*paths: str | os.PathLike) -> tuple[Path, ...]:
-    """:func:`layer_files` of each of ``paths`` that is a USD file (the others, BVH or robot models, are one file)."""
-    return tuple(f for p in paths if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
 
 
 @quiet_usd
@@ -886,6 +866,23 @@ def write_retargeted(
             written.defaultPrim = target.GetRootLayer().defaultPrim  # the target's own, as sublayering keeps it
     _atomic_export(written.Export, out, files=files)
     return out
+
+
+def write(
+    data, path: str | os.PathLike, *, target: str | os.PathLike | None = None, layer: str | None = None,
+    inputs: tuple[str | os.PathLike, ...] = (),
+) -> Path:  # fmt: skip
+    """The format table's writer (:mod:`retarget.io.formats`): ``data`` (a :class:`~retarget.pipeline.Result`
+    or an :class:`Animation`) to the USD file ``path``. With the USD ``target`` it came from, the target asset
+    with the animation (:func:`write_retargeted`, or with ``layer`` a layer over it); without, a new asset of
+    the animation's skeleton and the result's target meshes (:func:`write_asset`)."""
+    animation = data if isinstance(data, Animation) else data.animation
+    if target is None and layer is not None:
+        raise OutputError(f"{final_name(path)}: a layer is written over the target file; none was given")
+    if target is None:
+        meshes = () if isinstance(data, Animation) else data.target_meshes
+        return write_asset(path, animation.skeleton, animation, meshes, inputs=inputs)
+    return write_retargeted(path, target, animation, inputs=inputs, layer=layer)
 
 
 def _flattened(target, animation: Animation):

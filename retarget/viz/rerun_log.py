@@ -782,18 +782,14 @@ def _result_blueprint(spatial, fps: float, effectors: int, passes: np.ndarray, r
 
 def _load_figures(paths: Sequence[str | os.PathLike]) -> list[_Figure]:
     """Every skeleton of every file, with its meshes or a capsule preview; rest pose when not animated."""
-    from retarget.io import is_bvh, load
-    from retarget.io.mjcf import is_robot
-    from retarget.io.usd import find_skeletons, open_stage
+    from retarget.io import load_all
 
     figures: list[_Figure] = []
     for path in paths:
-        one = is_bvh(path) or is_robot(path)  # a BVH clip or a robot model holds one skeleton
-        skels = ([] if one else find_skeletons(open_stage(path))) or [None]
-        for skel_path in skels:
-            asset = load(path, skel_path if len(skels) > 1 else None)
+        assets = load_all(path)
+        for asset in assets:
             name = _entity_name(Path(path).stem)
-            if len(skels) > 1:
+            if len(assets) > 1:
                 name += "/" + _entity_name(asset.skeleton.prim_path.rsplit("/", 1)[-1])
             taken = {fig.name for fig in figures}
             unique, n = name, 2
