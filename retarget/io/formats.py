@@ -51,6 +51,8 @@ class Format:
         units: its files carry no unit, so ``meters_per_unit`` (``--meters-per-unit``) applies to them.
         named: a file may hold several skeletons, named by their paths in it (USD prims); otherwise it holds
             one, and messages call it by the format's label.
+        package: one file holding its layers and the files they name (USDZ); a format may have a row for its
+            plain files and one for its packages, under one ``name``.
     """
 
     name: str
@@ -64,6 +66,7 @@ class Format:
     robot: bool = False
     units: bool = False
     named: bool = False
+    package: bool = False
 
     def load(self) -> ModuleType:
         """The format's module (imported on first use)."""
@@ -71,15 +74,17 @@ class Format:
 
 
 FORMATS: list[Format] = [
-    Format("usd", "USD", (".usd", ".usda", ".usdc", ".usdz"), "retarget.io.usd", reads=True, writes=True,
-           clips=True, target=True, named=True),
+    Format("usd", "USD", (".usd", ".usda", ".usdc"), "retarget.io.usd", reads=True, writes=True, clips=True,
+           target=True, named=True),
+    Format("usd", "USD", (".usdz",), "retarget.io.usd", reads=True, writes=True, clips=True, target=True,
+           named=True, package=True),
     Format("bvh", "BVH", (".bvh",), "retarget.io.bvh", reads=True, clips=True, units=True),
     Format("mjcf", "robot model", (".xml", ".mjcf"), "retarget.io.mjcf", reads=True, target=True, robot=True),
     Format("urdf", "robot model", (".urdf",), "retarget.io.mjcf", reads=True, target=True, robot=True),
     Format("npz", "joint trajectory", (".npz",), "retarget.io.trajectory", writes=True, robot=True),
     Format("csv", "joint trajectory", (".csv",), "retarget.io.trajectory", writes=True, robot=True),
 ]  # fmt: skip
-"""Every format retarget knows, in the order messages list them. One extension belongs to one format."""
+"""Every format retarget knows, in the order messages list them. One extension belongs to one row."""
 
 
 def format_of(path: str | os.PathLike) -> Format | None:

@@ -20,7 +20,7 @@ from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.io import composed_files as composed_files  # the format-neutral one, for this module's users
 from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, check_input_file
-from retarget.io.formats import extensions
+from retarget.io.formats import extensions, is_a
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import (
     OutputSet,
@@ -35,6 +35,11 @@ from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_pa
 from retarget.skeleton import Skeleton, up_axis_matrix
 
 USD_EXTENSIONS = extensions(name="usd")
+
+
+def is_package(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a USD package (a ``.usdz``, by :mod:`retarget.io.formats`)."""
+    return is_a(path, name="usd", package=True)
 
 
 def _pxr():
@@ -554,9 +559,9 @@ def localize_assets(layer, target: Path, out: Path) -> dict[str, tuple[Path, str
     from pxr import Ar, UsdUtils
 
     base = Path(os.path.realpath(target.parent))
-    package = Path(os.path.realpath(target)) if target.suffix.lower() == ".usdz" else None
+    package = Path(os.path.realpath(target)) if is_package(target) else None
     out_dir = Path(os.path.realpath(out.parent))
-    usdz = out.suffix.lower() == ".usdz"
+    usdz = is_package(out)
     prefix = "" if usdz else f"{target.stem}_assets/"
     files: dict[str, tuple[Path, str | None]] = {}
     refused: list[str] = []
@@ -620,7 +625,7 @@ def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) 
     its own when ``out`` is not in one)."""
     out = Path(out)
     outputs = owner(out)
-    if outputs is None and files and out.suffix.lower() != ".usdz":
+    if outputs is None and files and not is_package(out):
         with OutputSet(force=True) as own:
             own.add(out, USD_EXTENSIONS)
             _export_staged(layer_or_stage_export, own.staged(out), files, own)
@@ -630,7 +635,7 @@ def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) 
 
 def _export_staged(layer_or_stage_export, out: Path, files: dict, outputs: OutputSet | None) -> None:
     _, _, Tf, _, _, _, _ = _pxr()
-    usdz = out.suffix.lower() == ".usdz"
+    usdz = is_package(out)
     final = final_name(out)
     with staging(out) as tmp:
         try:
@@ -800,11 +805,11 @@ def check_layer(out: str | os.PathLike, layer: str | None) -> None:
     output), a layer written as anything but USD, or as ``.usdz`` (a layer refers to the target outside the
     file)."""
     final = final_name(out)
-    if layer is not None and final.suffix.lower() not in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv)
+    if layer is not None and not is_a(final, name="usd"):  # a robot's trajectory, say
         raise OutputError(f"{final}: --layer writes a USD layer over a USD target; this output is not USD")
     if layer is not None and layer not in LAYER_MODES:
         raise OutputError(f"{final}: layer mode must be one of {', '.join(LAYER_MODES)}, got {layer!r}")
-    if layer is not None and final.suffix.lower() == ".usdz":
+    if layer is not None and is_package(final):
         raise OutputError(f"{final}: a layer over the target refers to it outside the file; write .usda, .usdc or "
                           f".usd (or leave out --layer for a self-contained .usdz)")  # fmt: skip
 
