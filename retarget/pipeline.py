@@ -1080,6 +1080,7 @@ def _load_target(target, skeleton: str | None) -> tuple[Skeleton, tuple]:
     from retarget.io import formats, load
 
     if formats.is_a(target, reads=True, target=False):
-        raise InputError(target, "a target must be a USD file (convert it first with `retarget convert`)")
+        kinds = " or ".join(dict.fromkeys(f.label for f in formats.FORMATS if f.target))
+        raise InputError(target, f"a target must be a {kinds} file (convert it first with `retarget convert`)")
     asset = load(target, skeleton)
     return asset.skeleton, asset.meshes

@@ -124,6 +124,8 @@ def test_unsupported_extensions_are_one_line_naming_the_file(walk, tmp_path):
         retarget.load(fbx)
     known = ", ".join(formats.extensions(reads=True))
     assert str(info.value) == f"{fbx}: not a file retarget reads (expected one of {known})"
+    with pytest.raises(InputError, match=r"clip\.fbx: no such file"):
+        retarget.load(tmp_path / "missing" / "clip.fbx")
     anim = walk.animation
     for out in (tmp_path / "out.fbx", tmp_path / "out.npz", tmp_path / "noext"):
         with pytest.raises(OutputError) as info:
@@ -139,6 +141,9 @@ def test_unsupported_extensions_are_one_line_naming_the_file(walk, tmp_path):
     bvh = variants.write_bvh(walk, tmp_path / "walk.bvh")
     result = CliRunner().invoke(cli, ["convert", str(bvh), str(tmp_path / "walk.fbx")])
     assert result.exit_code == 1 and f"{tmp_path / 'walk.fbx'}: output must end in one of .usd" in result.output
+    result = CliRunner().invoke(cli, ["run", str(bvh), str(bvh), "-o", str(tmp_path / "o.usda")])
+    assert result.exit_code == 1 and result.output.count("\n") == 1, result.output
+    assert f"{bvh}: a target must be a USD or robot model file" in result.output
 
 
 # --- a format added by this test alone ------------------------------------------------------------------------

@@ -108,9 +108,12 @@ def is_a(path: str | os.PathLike, **wanted: bool) -> bool:
 
 
 def reader(path: str | os.PathLike) -> Format:
-    """The format that reads ``path``, or an :class:`InputError` naming the file and every extension read."""
+    """The format that reads ``path``, or an :class:`InputError` naming the file and every extension read (or,
+    for a missing file, saying so first)."""
     f = format_of(path)
     if f is None or not f.reads:
+        if not os.path.lexists(path):
+            raise InputError(path, "no such file")
         known = extensions(reads=True)
         raise InputError(path, f"not a file retarget reads (expected one of {', '.join(known)})")
     return f
