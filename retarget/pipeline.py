@@ -1052,9 +1052,10 @@ def _load_target(target, skeleton: str | None) -> tuple[Skeleton, tuple]:
     if isinstance(target, Skeleton):
         return target, ()
     from retarget.errors import InputError
-    from retarget.io import is_bvh, load
+    from retarget.io import formats, load
 
-    if is_bvh(target):
-        raise InputError(target, "a target must be a USD file (convert it first with `retarget convert`)")
+    if formats.is_a(target, reads=True, target=False):
+        kinds = " or ".join(dict.fromkeys(f.label for f in formats.FORMATS if f.target))
+        raise InputError(target, f"a target must be a {kinds} file (convert it first with `retarget convert`)")
     asset = load(target, skeleton)
     return asset.skeleton, asset.meshes

@@ -12,13 +12,15 @@ from __future__ import annotations
 import contextlib
 import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
+from retarget.io import composed_files as composed_files  # the format-neutral one, for this module's users
+from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, check_input_file
+from retarget.io.formats import extensions, is_a
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import (
     OutputSet,
@@ -32,39 +34,12 @@ from retarget.outputs import (
 from retarget.rotations import matrix_to_quat, quat_normalize, transform_from_parts
 from retarget.skeleton import Skeleton, up_axis_matrix
 
-USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
+USD_EXTENSIONS = extensions(name="usd")
 
 
-class UnitsWarning(UserWarning):
-    """A stage does not author ``upAxis``, ``metersPerUnit`` or ``timeCodesPerSecond``; USD's fallback is used
-    (also: a SkelAnimation lacks one of its three attributes, so UsdSkel would not apply it)."""
-
-
-@dataclass(frozen=True)
-class StageInfo:
-    """Stage-level metadata, with whether each value was authored or is USD's fallback."""
-
-    up_axis: str
-    up_axis_authored: bool
-    meters_per_unit: float
-    meters_per_unit_authored: bool
-    time_codes_per_second: float
-    time_codes_per_second_authored: bool
-    start_time_code: float
-    end_time_code: float
-
-
-@dataclass(frozen=True, eq=False)
-class SkelAsset:
-    """One skeleton read from a file: the skeleton, its animation if bound, and the meshes skinned to it."""
-
-    path: str
-    skeleton: Skeleton
-    animation: Animation | None
-    meshes: tuple[SkinnedMesh, ...]
-    info: StageInfo
-    mesh_paths: tuple[str, ...] = field(default=())
-    animation_path: str = ""
+def is_package(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a USD package (a ``.usdz``, by :mod:`retarget.io.formats`)."""
+    return is_a(path, name="usd", package=True)
 
 
 def _pxr():
@@ -103,8 +78,6 @@ def quiet_usd(fn):
 def open_stage(path: str | os.PathLike):
     """Open a USD stage, turning every failure into an :class:`InputError` naming the file."""
     _, _, Tf, Usd, *_ = _pxr()
-    from retarget.io.bvh import check_input_file
-
     p = Path(path)
     check_input_file(p, "USD")
     if p.suffix.lower() not in USD_EXTENSIONS:
@@ -135,9 +108,9 @@ def _tf_reason(exc: Exception) -> str:
     return re.sub(r"^.*?:(\d+):(\d+): ", r"line \1, column \2: ", reason)[:200]
 
 
-def stage_info(stage) -> StageInfo:
+def stage_info(stage) -> AssetInfo:
     _, _, _, _, UsdGeom, _, _ = _pxr()
-    return StageInfo(
+    return AssetInfo(
         up_axis=str(UsdGeom.GetStageUpAxis(stage)),
         up_axis_authored=stage.HasAuthoredMetadata("upAxis"),
         meters_per_unit=float(UsdGeom.GetStageMetersPerUnit(stage)),
@@ -184,7 +157,7 @@ def _metric(m: np.ndarray, mpu: float) -> np.ndarray:
     return out
 
 
-def _warn_unauthored(path: Path, info: StageInfo) -> None:
+def _warn_unauthored(path: Path, info: AssetInfo) -> None:
     missing = [
         f"{name} (using {value})"
         for name, value, ok in (
@@ -197,7 +170,7 @@ def _warn_unauthored(path: Path, info: StageInfo) -> None:
         warnings.warn(f"{path}: no authored {', '.join(missing)}", UnitsWarning, stacklevel=3)
 
 
-def _read_skeleton(stage, skel_prim, path: Path, info: StageInfo, time: float) -> Skeleton:
+def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -> Skeleton:
     _, _, _, Usd, UsdGeom, UsdSkel, _ = _pxr()
     skel = UsdSkel.Skeleton(skel_prim)
     joints = skel.GetJointsAttr().Get()
@@ -288,7 +261,7 @@ def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
         raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
 
 
-def _check_stage(path: Path, info: StageInfo) -> None:
+def _check_stage(path: Path, info: AssetInfo) -> None:
     """Stage metadata in range: metersPerUnit positive and finite, timeCodesPerSecond positive and sane."""
     mpu, tcps = info.meters_per_unit, info.time_codes_per_second
     if not (np.isfinite(mpu) and 1e-9 <= mpu <= MAX_METRES):
@@ -302,7 +275,7 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
     return np.argsort(np.where(parents < np.arange(len(parents)), 0, 1), kind="stable")
 
 
-def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: StageInfo):
+def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: AssetInfo):
     """The SkelAnimation bound to ``skel_prim``, sampled at :func:`sample_times` with USD's own interpolation
     (``attr.Get(time)``: what ``UsdSkel.AnimQuery`` returns), and the per-frame transform above the skeleton
     when prims above it (or the skeleton prim itself) are animated."""
@@ -426,7 +399,7 @@ def _xform_time_samples(prim) -> set[float]:
     return out
 
 
-def _skeleton_to_world(skel_prim, info: StageInfo, time_codes: np.ndarray) -> np.ndarray:
+def _skeleton_to_world(skel_prim, info: AssetInfo, time_codes: np.ndarray) -> np.ndarray:
     """``(F, 4, 4)`` transform from the skeleton's space (metres) to the library's Y-up world at each time:
     the skeleton prim's local-to-world transform (what ``UsdSkel.SkeletonQuery.ComputeJointWorldTransforms``
     composes with an ``XformCache``), then the up-axis change."""
@@ -520,6 +493,23 @@ def read_animation(path: str | os.PathLike, skeleton: str | None = None) -> Anim
     return asset.animation
 
 
+def read(
+    path: str | os.PathLike, skeleton: str | None = None, *, meters_per_unit: float | None = None,
+    warn_units: bool = True,
+) -> SkelAsset:  # fmt: skip
+    """The format table's reader (:mod:`retarget.io.formats`): :func:`read_asset` (a USD file carries its own
+    units: ``meters_per_unit`` is not used)."""
+    return read_asset(path, skeleton, warn_units=warn_units)
+
+
+def read_all(path: str | os.PathLike, *, meters_per_unit: float | None = None, warn_units: bool = True):
+    """Every skeleton of a USD file, as one :class:`SkelAsset` each, in stage order; an error when it has none."""
+    found = find_skeletons(open_stage(path))
+    if not found:
+        raise InputError(path, "no UsdSkel Skeleton prim in this file")
+    return [read_asset(path, s, warn_units=warn_units) for s in found]
+
+
 # --- writing -------------------------------------------------------------------------------------------------
 
 
@@ -531,11 +521,6 @@ def check_output(out: Path, inputs: tuple[str | os.PathLike, ...]) -> None:
 class PackagingWarning(UserWarning):
     """An asset path the output names is left as a reference, neither copied beside the output nor packaged
     into a ``.usdz``: it is not one of the target's own files (inside the target's folder or its own ``.usdz``)."""
-
-
-def composed_files(*paths: str | os.PathLike) -> tuple[Path, ...]:
-    """:func:`layer_files` of each of ``paths`` that is a USD file (the others, BVH or robot models, are one file)."""
-    return tuple(f for p in paths if Path(p).suffix.lower() in USD_EXTENSIONS for f in layer_files(p))
 
 
 @quiet_usd
@@ -574,9 +559,9 @@ def localize_assets(layer, target: Path, out: Path) -> dict[str, tuple[Path, str
     from pxr import Ar, UsdUtils
 
     base = Path(os.path.realpath(target.parent))
-    package = Path(os.path.realpath(target)) if target.suffix.lower() == ".usdz" else None
+    package = Path(os.path.realpath(target)) if is_package(target) else None
     out_dir = Path(os.path.realpath(out.parent))
-    usdz = out.suffix.lower() == ".usdz"
+    usdz = is_package(out)
     prefix = "" if usdz else f"{target.stem}_assets/"
     files: dict[str, tuple[Path, str | None]] = {}
     refused: list[str] = []
@@ -640,7 +625,7 @@ def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) 
     its own when ``out`` is not in one)."""
     out = Path(out)
     outputs = owner(out)
-    if outputs is None and files and out.suffix.lower() != ".usdz":
+    if outputs is None and files and not is_package(out):
         with OutputSet(force=True) as own:
             own.add(out, USD_EXTENSIONS)
             _export_staged(layer_or_stage_export, own.staged(out), files, own)
@@ -650,7 +635,7 @@ def _atomic_export(layer_or_stage_export, out: Path, files: dict | None = None) 
 
 def _export_staged(layer_or_stage_export, out: Path, files: dict, outputs: OutputSet | None) -> None:
     _, _, Tf, _, _, _, _ = _pxr()
-    usdz = out.suffix.lower() == ".usdz"
+    usdz = is_package(out)
     final = final_name(out)
     with staging(out) as tmp:
         try:
@@ -820,11 +805,11 @@ def check_layer(out: str | os.PathLike, layer: str | None) -> None:
     output), a layer written as anything but USD, or as ``.usdz`` (a layer refers to the target outside the
     file)."""
     final = final_name(out)
-    if layer is not None and final.suffix.lower() not in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv)
+    if layer is not None and not is_a(final, name="usd"):  # a robot's trajectory, say
         raise OutputError(f"{final}: --layer writes a USD layer over a USD target; this output is not USD")
     if layer is not None and layer not in LAYER_MODES:
         raise OutputError(f"{final}: layer mode must be one of {', '.join(LAYER_MODES)}, got {layer!r}")
-    if layer is not None and final.suffix.lower() == ".usdz":
+    if layer is not None and is_package(final):
         raise OutputError(f"{final}: a layer over the target refers to it outside the file; write .usda, .usdc or "
                           f".usd (or leave out --layer for a self-contained .usdz)")  # fmt: skip
 
@@ -886,6 +871,23 @@ def write_retargeted(
             written.defaultPrim = target.GetRootLayer().defaultPrim  # the target's own, as sublayering keeps it
     _atomic_export(written.Export, out, files=files)
     return out
+
+
+def write(
+    data, path: str | os.PathLike, *, target: str | os.PathLike | None = None, layer: str | None = None,
+    inputs: tuple[str | os.PathLike, ...] = (),
+) -> Path:  # fmt: skip
+    """The format table's writer (:mod:`retarget.io.formats`): ``data`` (a :class:`~retarget.pipeline.Result`
+    or an :class:`Animation`) to the USD file ``path``. With the USD ``target`` it came from, the target asset
+    with the animation (:func:`write_retargeted`, or with ``layer`` a layer over it); without, a new asset of
+    the animation's skeleton and the result's target meshes (:func:`write_asset`)."""
+    animation = data if isinstance(data, Animation) else data.animation
+    if target is None and layer is not None:
+        raise OutputError(f"{final_name(path)}: a layer is written over the target file; none was given")
+    if target is None:
+        meshes = () if isinstance(data, Animation) else data.target_meshes
+        return write_asset(path, animation.skeleton, animation, meshes, inputs=inputs)
+    return write_retargeted(path, target, animation, inputs=inputs, layer=layer)
 
 
 def _flattened(target, animation: Animation):
