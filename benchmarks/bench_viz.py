@@ -41,8 +41,9 @@ def main() -> None:
     import rerun as rr
 
     from retarget.io import load
+    from retarget.viz.log import TARGET_COLOR, log_mesh, log_skeleton, preview_mesh
     from retarget.viz.preview_mesh import capsule_mesh
-    from retarget.viz.rerun_log import TARGET_COLOR, log_mesh, log_skeleton, preview_mesh, record_files
+    from retarget.viz.record import record_files
 
     asset = load(args.clip)
     anim, skel = asset.animation, asset.skeleton

@@ -6,7 +6,7 @@ Needs ``xvfb-run`` and a Vulkan software rasterizer (Debian: ``apt-get install x
 xauth``). The steps:
 
 1. retarget ``sample_data/source_walk.usda`` onto ``sample_data/target_character.usda`` with
-   :func:`retarget.pipeline.retarget` and record it with :func:`retarget.viz.rerun_log.record_result`
+   :func:`retarget.pipeline.retarget` and record it with :func:`retarget.viz.record.record_result`
    (``--files``, or a pipeline that fails, records the two files side by side with ``record_files``
    instead); the sample files are made with :mod:`retarget.samples` when ``sample_data/`` lacks them;
 2. start the viewer on that recording under Xvfb::
@@ -50,7 +50,7 @@ def sample_files(tmp: Path) -> tuple[Path, Path]:
 
 def record(source: Path, target: Path, rrd: Path, files_only: bool) -> str:
     """Write the recording; returns what it shows."""
-    from retarget.viz.rerun_log import record_files, record_result
+    from retarget.viz.record import record_files, record_result
 
     if not files_only:
         try:
@@ -75,7 +75,7 @@ def free_port() -> int:
 def screenshot(rrd: Path, out: Path, frame: int, timeout: float = 120.0) -> None:
     from rerun.experimental import ViewerClient
 
-    from retarget.viz.rerun_log import rerun_executable, viewer_env
+    from retarget.viz.viewer import rerun_executable, viewer_env
 
     port = free_port()
     # the pointer starts at the screen's centre: a screen twice the window's size keeps it (and its hover

@@ -20,7 +20,7 @@ def command(files: tuple[Path, ...], rrd: Path | None, axes: bool, force: bool) 
     side by side in rerun, with their own skinned meshes or a capsule preview; without --rrd, the rerun viewer
     opens (analytics off, bound to 127.0.0.1)."""
     from retarget.outputs import OutputSet
-    from retarget.viz.rerun_log import record_files
+    from retarget.viz.record import record_files
 
     with OutputSet(files, force=force) as outputs:
         outputs.add(rrd, (".rrd",))

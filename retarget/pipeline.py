@@ -1049,7 +1049,7 @@ def retarget_files(
         if report is not None:
             write_json_atomic(outs.staged(report), result.report)
         if rrd is not None:
-            from retarget.viz.rerun_log import record_result
+            from retarget.viz.record import record_result
 
             record_result(result, outs.staged(rrd), target_meshes=result.target_meshes, show_axes=show_axes)
     except BaseException:

@@ -90,7 +90,7 @@ def test_a_viewer_that_cannot_start_is_one_line_and_leaves_nothing(monkeypatch):
     import time
 
     from retarget.errors import RetargetError
-    from retarget.viz.rerun_log import start_viewer
+    from retarget.viz.viewer import start_viewer
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

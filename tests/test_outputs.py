@@ -47,7 +47,7 @@ def _untouched(folder, before, extra=()):
 
 def test_a_failing_recording_leaves_no_output(work, monkeypatch):
     folder, src, tgt, before = work
-    import retarget.viz.rerun_log as rerun_log
+    import retarget.viz.record as rerun_log
 
     def full_disk(result, path, **kw):
         Path(path).write_bytes(b"half a recording")
@@ -254,7 +254,7 @@ def _figure(tmp_path):
 
 def test_assets_copied_beside_an_output_are_in_its_transaction(tmp_path, monkeypatch):
     """The target's texture copied beside a .usda output appears with the outputs or not at all."""
-    import retarget.viz.rerun_log as rerun_log
+    import retarget.viz.record as rerun_log
 
     target, shots = _figure(tmp_path)
     real = rerun_log.record_result

@@ -147,9 +147,8 @@ def test_rigid_vertices_keep_their_distance_to_their_joint_in_any_pose(seed):
 
 
 def test_rest_normals_point_out_of_a_sphere():
-    from retarget.mesh import SkinnedMesh
+    from retarget.mesh import SkinnedMesh, rest_normals
     from retarget.viz.preview_mesh import _capsule
-    from retarget.viz.rerun_log import rest_normals
 
     points, triangles = _capsule(0.0, 2.0, (), (16, 24))
     mesh = SkinnedMesh("ball", points, np.full(len(triangles), 3), triangles.reshape(-1), np.zeros(len(points)),

@@ -8,7 +8,7 @@ from test_viz import Rrd
 from retarget.io import load
 from retarget.pipeline import retarget
 from retarget.rotations import quat_rotate
-from retarget.viz import rerun_log
+from retarget.viz.record import record_result
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -16,7 +16,7 @@ mujoco = pytest.importorskip("mujoco")
 def test_robot_meshes_move_with_the_bodies_and_joint_angles_are_plotted(tmp_path, test_robot):
     result = retarget(SAMPLE_DATA / "source_walk.usda", test_robot, frames=(0, 40))
     assert len(result.target_meshes) == 1
-    rrd = Rrd(rerun_log.record_result(result, tmp_path / "robot.rrd", target_meshes=result.target_meshes))
+    rrd = Rrd(record_result(result, tmp_path / "robot.rrd", target_meshes=result.target_meshes))
     skel = result.animation.skeleton
     robot = skel.robot
     model = mujoco.MjModel.from_xml_path(str(test_robot))

@@ -10,13 +10,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from conftest import small_skeleton, wavy_animation
 
 from retarget.errors import InputFileError, OutputError
 from retarget.io import usd
+from retarget.mesh import rigid_parts, skinned_vertices
 from retarget.rotations import quat_from_axis_angle, quat_rotate
-from retarget.viz import rerun_log
+from retarget.viz.layout import lateral_axis
+from retarget.viz.log import CONTACT_COLOR, preview_mesh
 from retarget.viz.preview_mesh import capsule_mesh
+from retarget.viz.record import reached_positions, record_files, record_result
+from retarget.viz.viewer import rerun_executable
 
 FRAMES = 12
 
@@ -30,6 +35,7 @@ class Rrd:
     def __init__(self, path: Path) -> None:
         from rerun.chunk import RrdReader
 
+        self.path = path
         reader = RrdReader(str(path))
         self.recordings = reader.recordings()
         self.blueprints = reader.blueprints()
@@ -40,6 +46,18 @@ class Rrd:
     @property
     def entities(self) -> set[str]:
         return set(self.chunks)
+
+    def view_origins(self) -> set[str]:
+        """The origin entity of every view of the recording's blueprint."""
+        from rerun.chunk import RrdReader
+
+        reader, out = RrdReader(str(self.path)), set()
+        for store in reader.blueprints():
+            for chunk in reader.stream(store=store).to_chunks():
+                batch = chunk.to_record_batch()
+                if "ViewBlueprint:space_origin" in batch.schema.names:
+                    out.update(v[0] for v in batch.column("ViewBlueprint:space_origin").to_pylist() if v)
+        return out
 
     def static(self, entity: str, component: str) -> np.ndarray:
         for chunk in self.chunks[entity]:
@@ -122,7 +140,7 @@ def clips(tmp_path) -> tuple[Path, Path]:
 
 def test_record_files_matches_usd_frame_by_frame(clips, tmp_path):
     walker, robot = clips
-    out = rerun_log.record_files([walker, robot], tmp_path / "view.rrd")
+    out = record_files([walker, robot], tmp_path / "view.rrd")
     assert out == tmp_path / "view.rrd" and sorted(p.name for p in tmp_path.iterdir()) == [
         "robot.usda",
         "view.rrd",
@@ -165,7 +183,7 @@ def test_blended_mesh_of_a_fast_clip_is_logged_at_mesh_fps(tmp_path):
     """A 120 Hz clip: the skeleton on every frame, the blended mesh on every 4th, each matching usd-core."""
     skel = small_skeleton()
     path = usd.write_asset(tmp_path / "fast.usda", skel, wavy_animation(skel, 13, fps=120.0), [capsule_mesh(skel)])
-    rrd = Rrd(rerun_log.record_files([path], tmp_path / "fast.rrd"))
+    rrd = Rrd(record_files([path], tmp_path / "fast.rrd"))
     frames, _ = rrd.temporal("world/fast/skeleton/joints", "Points3D:positions")
     np.testing.assert_array_equal(frames, np.arange(13))
     frames, vertices = rrd.temporal("world/fast/mesh/Body", "Mesh3D:vertex_positions")
@@ -176,12 +194,12 @@ def test_blended_mesh_of_a_fast_clip_is_logged_at_mesh_fps(tmp_path):
 
 def test_rigid_preview_transforms_put_the_capsules_on_the_joints(clips, tmp_path):
     _, robot = clips
-    rrd = Rrd(rerun_log.record_files([robot], tmp_path / "robot.rrd"))
+    rrd = Rrd(record_files([robot], tmp_path / "robot.rrd"))
     asset = usd.read_asset(robot)
     skel, anim = asset.skeleton, asset.animation
-    mesh = rerun_log.preview_mesh(skel)
-    expected = rerun_log.skinned_vertices(skel, anim, mesh)  # (F, V, 3) world
-    parts = rerun_log.rigid_parts(mesh)
+    mesh = preview_mesh(skel)
+    expected = skinned_vertices(skel, anim, mesh)  # (F, V, 3) world
+    parts = rigid_parts(mesh)
     assert parts is not None and sum(len(ids) for _, ids, _ in parts) == len(mesh.points)
     for joint, ids, _ in parts:
         entity = f"world/robot/mesh/Body/{skel.names[joint]}"
@@ -196,8 +214,8 @@ def test_rigid_preview_transforms_put_the_capsules_on_the_joints(clips, tmp_path
 
 def test_figures_stand_side_by_side_without_overlap(clips, tmp_path):
     walker, robot = clips
-    rrd = Rrd(rerun_log.record_files([walker, robot], tmp_path / "view.rrd"))
-    left = rerun_log.lateral_axis(small_skeleton())
+    rrd = Rrd(record_files([walker, robot], tmp_path / "view.rrd"))
+    left = lateral_axis(small_skeleton())
     assert left[0] > 0.5 and left[1] == 0.0  # toward the left leg, on +X (the skeleton's rest is skewed)
     ranges = []
     for name in ("walker", "robot"):
@@ -216,15 +234,15 @@ def test_several_skeletons_in_one_file_and_axes(clips, tmp_path):
     stage = Usd.Stage.Open(str(walker))
     stage.DefinePrim("/Other").GetReferences().AddReference(str(walker), "/Root")
     stage.GetRootLayer().Export(str(tmp_path / "two.usda"))
-    rrd = Rrd(rerun_log.record_files([tmp_path / "two.usda"], tmp_path / "two.rrd", show_axes=True))
+    rrd = Rrd(record_files([tmp_path / "two.usda"], tmp_path / "two.rrd", show_axes=True))
     assert {"world/two/Skeleton/skeleton/joints", "world/two/Skeleton_2/skeleton/joints"} <= rrd.entities
     _, vectors = rrd.temporal("world/two/Skeleton/skeleton/axes", "Arrows3D:vectors")
     assert len(vectors) == FRAMES and vectors[0].size == 7 * 3 * 3  # 3 axes per joint
 
 
 def test_rerun_verifies_the_file(clips, tmp_path):
-    out = rerun_log.record_files(list(clips), tmp_path / "view.rrd")
-    done = subprocess.run([rerun_log.rerun_executable(), "rrd", "verify", str(out)], capture_output=True, text=True,
+    out = record_files(list(clips), tmp_path / "view.rrd")
+    done = subprocess.run([rerun_executable(), "rrd", "verify", str(out)], capture_output=True, text=True,
                           env={**os.environ, "CI": "1"}, timeout=60)  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "verified without error" in done.stdout + done.stderr
@@ -234,14 +252,14 @@ def test_bad_inputs_leave_nothing_behind(clips, tmp_path):
     walker, _ = clips
     before = set(tmp_path.iterdir())
     with pytest.raises(InputFileError, match="no such file"):
-        rerun_log.record_files([walker, tmp_path / "missing.usda"], tmp_path / "out.rrd")
+        record_files([walker, tmp_path / "missing.usda"], tmp_path / "out.rrd")
     (tmp_path / "broken.usda").write_text("not usd")
     with pytest.raises(InputFileError, match="not a readable USD file"):
-        rerun_log.record_files([tmp_path / "broken.usda"], tmp_path / "out.rrd")
+        record_files([tmp_path / "broken.usda"], tmp_path / "out.rrd")
     with pytest.raises(OutputError, match="must end in .rrd"):
-        rerun_log.record_files([walker], tmp_path / "out.usda")
+        record_files([walker], tmp_path / "out.usda")
     with pytest.raises(OutputError, match="does not exist"):
-        rerun_log.record_files([walker], tmp_path / "nowhere" / "out.rrd")
+        record_files([walker], tmp_path / "nowhere" / "out.rrd")
     assert set(tmp_path.iterdir()) == before | {tmp_path / "broken.usda"}
 
 
@@ -273,7 +291,7 @@ def make_result(frames: int = FRAMES):
 
 def test_record_result_logs_source_target_goals_and_plots(tmp_path):
     result = make_result()
-    out = rerun_log.record_result(result, tmp_path / "run.rrd")
+    out = record_result(result, tmp_path / "run.rrd")
     rrd = Rrd(out)
     expected = {
         "world/source/skeleton/joints",
@@ -292,7 +310,7 @@ def test_record_result_logs_source_target_goals_and_plots(tmp_path):
     np.testing.assert_allclose(rrd.static("world/source/skeleton", "Transform3D:quaternion"),
                                result.alignment.heading, atol=1e-6)  # fmt: skip
     np.testing.assert_allclose(rrd.static("world/target/skeleton", "Transform3D:translation"), 0.0)
-    left = rerun_log.lateral_axis(result.animation.skeleton)
+    left = lateral_axis(result.animation.skeleton)
     source_offset = rrd.static("world/source/skeleton", "Transform3D:translation")
     src = quat_rotate(result.alignment.heading, result.source.world_positions()) + source_offset
     assert (src @ left).max() < (result.animation.world_positions() @ left).min()
@@ -301,11 +319,11 @@ def test_record_result_logs_source_target_goals_and_plots(tmp_path):
     np.testing.assert_array_equal(frames, np.arange(FRAMES))
     _, colors = rrd.temporal("world/target/goals/points", "Points3D:colors")
     _, strips = rrd.temporal("world/target/goals/errors", "LineStrips3D:strips")
-    reached = rerun_log.reached_positions(result)
+    reached = reached_positions(result)
     for k in (0, FRAMES - 1):
         np.testing.assert_allclose(goals[k].reshape(-1, 3), result.goals.positions[k], atol=1e-6)
         np.testing.assert_allclose(strips[k].reshape(-1, 2, 3)[:, 1], reached[k], atol=1e-6)
-    contact_rgba = (np.array([*rerun_log.CONTACT_COLOR, 255], np.uint32) << np.array([24, 16, 8, 0])).sum()
+    contact_rgba = (np.array([*CONTACT_COLOR, 255], np.uint32) << np.array([24, 16, 8, 0])).sum()
     assert colors[0][2] == contact_rgba and colors[-1][2] != contact_rgba
 
     _, errors = rrd.temporal("plots/position_error_mm", "Scalars:scalars")
@@ -324,7 +342,7 @@ def test_record_result_fails_without_leaving_a_file(tmp_path):
     result = make_result()
     broken = replace(result, goals=replace(result.goals, contact=np.zeros((FRAMES, 3), dtype=bool)))
     with pytest.raises(ValueError):
-        rerun_log.record_result(broken, tmp_path / "run.rrd")
+        record_result(broken, tmp_path / "run.rrd")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -341,24 +359,25 @@ def test_lateral_axis_points_to_the_characters_left():
                [-0.1, 0, 0], [0, -0.45, 0], [0, -0.45, 0.05], [0.2, 0.2, 0], [0.3, 0, 0], [0.25, 0, 0],
                [-0.2, 0.2, 0], [-0.3, 0, 0], [-0.25, 0, 0]]  # fmt: skip
     skel = Skeleton.from_offsets(names, parents, np.array(offsets, dtype=float))
-    np.testing.assert_allclose(rerun_log.lateral_axis(skel), [1, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(lateral_axis(skel), [1, 0, 0], atol=1e-9)
     # the same character turned to face -X in the world: its left is then +Z
     turn = np.array([[0.0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])
     turned = Skeleton(skel.joint_paths, skel.parents, skel.rest_translations, skel.rest_rotations, turn)
-    np.testing.assert_allclose(rerun_log.lateral_axis(turned), [0, 0, 1], atol=1e-9)
+    np.testing.assert_allclose(lateral_axis(turned), [0, 0, 1], atol=1e-9)
 
 
 def test_rigid_parts_only_for_unblended_meshes():
     skel = small_skeleton()
-    assert rerun_log.rigid_parts(capsule_mesh(skel)) is None
-    parts = rerun_log.rigid_parts(capsule_mesh(skel, blend=0.0))
+    assert rigid_parts(capsule_mesh(skel)) is None
+    parts = rigid_parts(capsule_mesh(skel, blend=0.0))
     assert parts is not None
     mesh = capsule_mesh(skel, blend=0.0)
     assert sum(len(tri) for _, _, tri in parts) == len(mesh.triangles)
 
 
 def test_importing_the_viz_package_does_not_import_rerun():
-    code = "import sys, retarget.viz, retarget.viz.rerun_log; print('rerun' in sys.modules)"
+    modules = "retarget.mesh, retarget.viz.log, retarget.viz.layout, retarget.viz.record, retarget.viz.viewer"
+    code = f"import sys, {modules}; print('rerun' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip() == "False", done.stderr
 
@@ -376,7 +395,7 @@ def test_record_result_of_a_real_retarget(tmp_path):
         paths = make_samples(tmp_path / "samples")
         source, target = paths["source_walk"], paths["target_character"]
     result = retarget(source, target, frames=(0, 10))
-    out = rerun_log.record_result(result, tmp_path / "run.rrd", target_meshes=load(target).meshes)
+    out = record_result(result, tmp_path / "run.rrd", target_meshes=load(target).meshes)
     rrd = Rrd(out)
     frames, goals = rrd.temporal("world/target/goals/points", "Points3D:positions")
     np.testing.assert_array_equal(frames, np.arange(10))
@@ -386,3 +405,153 @@ def test_record_result_of_a_real_retarget(tmp_path):
     assert any(e.startswith("world/target/mesh/") for e in rrd.entities)
     _, errors = rrd.temporal("plots/position_error_mm", "Scalars:scalars")
     assert errors[0].shape == (len(result.effector_names),)
+
+
+# --- foot contacts on the timeline ----------------------------------------------------------------------------
+
+
+def _changes(state: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Frames where a 1-D contact state changes (frame 0 when it starts planted) and ``down``/``up`` there."""
+    frames = np.flatnonzero(np.diff(state.astype(int), prepend=0))
+    return frames, ["down" if state[f] else "up" for f in frames]
+
+
+def test_record_result_shows_contact_phases_on_the_timeline(tmp_path):
+    """Every planted foot gets a 0/1 series and down/up events on the timeline, a strip in the blueprint, and its
+    held goal drawn as a planted point in the 3D view on exactly the frames it is held."""
+    from dataclasses import replace
+
+    result = make_result()
+    phases = np.zeros((FRAMES, 4), dtype=bool)
+    phases[2:7, 2] = True  # LeftLeg down on 2, up on 7
+    phases[:4, 3] = phases[9:, 3] = True  # RightLeg planted from the start, lifted, planted again
+    result = replace(result, goals=replace(result.goals, source_contact=phases))
+    held = result.goals.contact
+    rrd = Rrd(record_result(result, tmp_path / "run.rrd"))
+
+    assert {"contacts/LeftLeg", "contacts/RightLeg"} <= rrd.entities
+    assert not {"contacts/Hips", "contacts/Head"} & rrd.entities  # never planted: no strip
+    for k, name in ((2, "LeftLeg"), (3, "RightLeg")):
+        frames, values = rrd.temporal(f"contacts/{name}", "Scalars:scalars")
+        np.testing.assert_array_equal(frames, np.arange(FRAMES))
+        np.testing.assert_array_equal(np.concatenate(values), phases[:, k].astype(float))
+        at, text = rrd.temporal(f"contacts/{name}", "TextLog:text")
+        expected_at, words = _changes(phases[:, k])
+        np.testing.assert_array_equal(at, expected_at)
+        assert [str(t[0]) for t in text] == [f"{name} {w}" for w in words]
+    assert {"/contacts/LeftLeg", "/contacts/RightLeg", "/contacts"} <= rrd.view_origins()
+
+    # the planted points: the reached positions of the held foot effectors, nothing on the other frames
+    frames, planted = rrd.temporal("world/target/contacts", "Points3D:positions")
+    np.testing.assert_array_equal(frames, np.arange(FRAMES))
+    feet = [2, 3]
+    for f in range(FRAMES):
+        want = result.reached_positions[f, feet][held[f, feet]]
+        np.testing.assert_allclose(planted[f].reshape(-1, 3), want, atol=1e-6)
+    assert sum(len(p) for p in planted) > 0
+    rgba = (np.array([*CONTACT_COLOR, 255], np.uint32) << np.array([24, 16, 8, 0])).sum()
+    np.testing.assert_array_equal(rrd.static("world/target/contacts", "Points3D:colors")[:1], [rgba])
+
+
+def test_a_result_without_contacts_has_no_contact_strip(tmp_path):
+    from dataclasses import replace
+
+    result = make_result()
+    none = np.zeros((FRAMES, 4), dtype=bool)
+    result = replace(result, goals=replace(result.goals, contact=none, source_contact=none))
+    rrd = Rrd(record_result(result, tmp_path / "run.rrd"))
+    assert not any(e.startswith("contacts") or e.endswith("/contacts") for e in rrd.entities)
+    assert not any(o.startswith("/contacts") for o in rrd.view_origins())
+
+
+@pytest.fixture(scope="module")
+def lying_walk(tmp_path_factory):
+    """The sample walk as a file whose rest lies along +x, with Mixamo names, no toes, in Z-up centimetres,
+    retargeted onto the character with ``retarget run --rrd --report`` (through the same ``retarget_files``)."""
+    import json
+
+    import variants as V
+
+    from retarget.pipeline import retarget_files
+
+    if not (V.SAMPLE_DATA / "source_walk.usda").exists():
+        pytest.skip("the sample data is not in the checkout")
+    folder = tmp_path_factory.mktemp("contacts")
+    base = V.load_sources(90)[0]
+    v = V.z_up_cm(V.rename(V.remove_parts(V.x_rest(base), ("toe",), "no_toes"), "mixamo"))
+    source = V.write_usd(v, folder / "lying_walk.usda")
+    rrd, report = folder / "run.rrd", folder / "run.json"
+    result = retarget_files(source, V.SAMPLE_DATA / "target_character.usda", folder / "out.usda", rrd=rrd,
+                            report=report)  # fmt: skip
+    return source, V.usd_roles(v), result, Rrd(rrd), json.loads(report.read_text())
+
+
+def test_run_rrd_contacts_match_the_reported_contact_frames(lying_walk):
+    _, _, result, rrd, report = lying_walk
+    assert report["feet"], "the walk has feet"
+    planted = [foot for foot in report["feet"] if foot["contact_frames"]]
+    assert planted, "the walk plants its feet"
+    names = list(result.effector_names)
+    for foot in report["feet"]:
+        entity = f"contacts/{foot['name']}"
+        if not foot["contact_frames"]:
+            assert entity not in rrd.entities
+            continue
+        _, values = rrd.temporal(entity, "Scalars:scalars")
+        values = np.concatenate(values)
+        assert int(values.sum()) == foot["contact_frames"]
+        np.testing.assert_array_equal(values.astype(bool), result.goals.source_contact[:, names.index(foot["name"])])
+    assert {f"/contacts/{foot['name']}" for foot in planted} <= rrd.view_origins()
+
+
+def test_view_finds_the_same_contacts_from_the_motion(lying_walk, tmp_path):
+    """``retarget view`` of the source file alone (no result) detects each ankle's contacts from its motion: the
+    same frames the retarget found for the effectors on those ankles."""
+    from retarget.io import load
+    from retarget_cli.main import cli
+
+    source, roles, result, _, report = lying_walk
+    out = tmp_path / "view.rrd"
+    done = CliRunner().invoke(cli, ["view", str(source), "--rrd", str(out)])
+    assert done.exit_code == 0, done.output
+    rrd = Rrd(out)
+    stem = source.stem
+    sources = {e["name"]: e["source"].rsplit("/", 1)[-1] for e in report["effectors"]}  # joint paths
+    names = list(result.effector_names)
+    checked, shown = 0, []
+    for side in ("left", "right"):
+        ankle = roles[f"{side}_foot"]
+        entity = f"contacts/{stem}/{ankle}"
+        assert entity in rrd.entities
+        _, values = rrd.temporal(entity, "Scalars:scalars")
+        shown.append(np.concatenate(values).astype(bool))
+        for name, joint in sources.items():
+            if joint == ankle:
+                np.testing.assert_array_equal(shown[-1], result.goals.source_contact[:, names.index(name)])
+                checked += 1
+    assert checked >= 2
+    assert f"/contacts/{stem}/{roles['left_foot']}" in rrd.view_origins()
+    # the planted ankles drawn on the source's own skeleton (whose entity places it), where they are
+    anim = load(source).animation
+    ankles = [anim.skeleton.index(roles[f"{side}_foot"]) for side in ("left", "right")]
+    world = anim.world_positions()[:, ankles]
+    state = np.stack(shown, axis=1)
+    frames, planted = rrd.temporal(f"world/{stem}/skeleton/contacts", "Points3D:positions")
+    np.testing.assert_array_equal(frames, np.arange(len(state)))
+    for f in range(len(state)):
+        np.testing.assert_allclose(planted[f].reshape(-1, 3), world[f][state[f]], atol=1e-5)
+
+
+def test_view_of_a_still_or_non_humanoid_file_has_no_contacts(tmp_path):
+    from retarget.animation import Animation
+    from retarget.skeleton import Skeleton
+
+    still = usd.write_asset(tmp_path / "still.usda", small_skeleton(), None)  # a humanoid in its rest pose
+    chain = Skeleton.from_offsets(
+        ["a", "b", "c"], [-1, 0, 1], np.array([[0.0, 0.05, 0.0], [0.3, 0.0, 0.0], [0.3, 0, 0]])
+    )
+    moving = Animation.rest(chain, FRAMES, 24.0)
+    snake = usd.write_asset(tmp_path / "snake.usda", chain, moving)  # on the ground, still: but no feet
+    rrd = Rrd(record_files([still, snake], tmp_path / "view.rrd"))
+    assert not any(e.startswith("contacts") or e.endswith("/contacts") for e in rrd.entities)
+    assert not any(o.startswith("/contacts") for o in rrd.view_origins())
