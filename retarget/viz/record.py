@@ -316,7 +316,9 @@ def record_files(
     show_axes: bool = False,
 ) -> Path | None:
     """Show every skeleton of the USD or BVH files ``paths`` side by side, each with its own skinned meshes
-    or a capsule preview, in a viewer (``spawn``) and/or an ``.rrd`` file written atomically.
+    or a capsule preview, in a viewer (``spawn``) and/or an ``.rrd`` file written atomically. An animated
+    humanoid's foot contacts, found from its motion (:func:`motion_contacts`), are shown on the timeline under
+    the 3D view and as its planted joints.
 
     All files are read before anything is written, so a bad input leaves nothing behind.
     Returns ``rrd_path`` when a file was written.
@@ -330,21 +332,15 @@ def record_files(
     left = lateral_axis(figures[0].animation.skeleton)
     place_side_by_side(figures, left)
     lo, hi = scene_bounds(figures)
-    found = [(fig, *motion_contacts(fig.animation)) for fig in figures if fig.skeleton]
-    found = [(fig, joints, contact) for fig, joints, contact in found if joints]
-    contact_entities = []
-    for fig, joints, _ in found:
-        contact_entities += [
-            f"contacts/{fig.name}/{p}" for p in unique_names([fig.animation.skeleton.names[j] for j in joints])
-        ]
+    feet = [(fig, *motion_contacts(fig.animation)) for fig in figures]
+    feet = [(fig, [fig.animation.skeleton.names[j] for j in joints], joints, c) for fig, joints, c in feet if joints]
+    contact_entities = [f"contacts/{fig.name}/{part}" for fig, names, _, _ in feet for part in unique_names(names)]
 
     def log(rec) -> None:
         log_figures(rec, figures, show_axes)
-        for fig, joints, contact in found:
+        for fig, names, joints, contact in feet:
             anim = fig.animation
-            log_contacts(
-                rec, f"contacts/{fig.name}", contact, [anim.skeleton.names[j] for j in joints], seconds=anim.seconds
-            )
+            log_contacts(rec, f"contacts/{fig.name}", contact, names, seconds=anim.seconds)
             log_planted(rec, f"world/{fig.name}/skeleton/contacts", anim.world_positions()[:, joints], contact,
                         seconds=anim.seconds, radius=0.03 * max(anim.skeleton.height(), 0.1))  # fmt: skip
 
