@@ -464,30 +464,39 @@ def test_a_result_without_contacts_has_no_contact_strip(tmp_path):
     assert not any(o.startswith("/contacts") for o in rrd.view_origins())
 
 
-@pytest.fixture(scope="module")
-def lying_walk(tmp_path_factory):
-    """The sample walk as a file whose rest lies along +x, with Mixamo names, no toes, in Z-up centimetres,
-    retargeted onto the character with ``retarget run --rrd --report`` (through the same ``retarget_files``)."""
+@pytest.fixture(
+    scope="module", params=["walk lying, no toes, Z-up cm, Mixamo (USD)", "CMU under a ground root, UE5 (BVH)"]
+)
+def retargeted_clip(request, tmp_path_factory):
+    """A variant of a real clip retargeted onto the character as ``retarget run --rrd --report`` does it (through
+    the same ``retarget_files``): the sample walk with its rest lying along +x, Mixamo names, no toes, in Z-up
+    centimetres; the CMU clip (when beside the project) under an animated ground root bone with UE5 names, as a
+    BVH file."""
     import json
 
     import variants as V
 
     from retarget.pipeline import retarget_files
 
-    if not (V.SAMPLE_DATA / "source_walk.usda").exists():
-        pytest.skip("the sample data is not in the checkout")
     folder = tmp_path_factory.mktemp("contacts")
-    base = V.load_sources(90)[0]
-    v = V.z_up_cm(V.rename(V.remove_parts(V.x_rest(base), ("toe",), "no_toes"), "mixamo"))
-    source = V.write_usd(v, folder / "lying_walk.usda")
+    if request.param.startswith("walk"):
+        base = V.load_sources(90)[0]
+        v = V.z_up_cm(V.rename(V.remove_parts(V.x_rest(base), ("toe",), "no_toes"), "mixamo"))
+        source, roles = V.write_usd(v, folder / "retargeted_clip.usda"), V.usd_roles(v)
+    else:
+        if not V.CMU_BVH.exists():
+            pytest.skip("the CMU clip is not beside the project")
+        base = V.load_sources(150)[1]
+        v = V.rename(V.ground_root(base), "ue5")
+        source, roles = V.write_bvh(v, folder / "cmu_ue5.bvh"), v.roles
     rrd, report = folder / "run.rrd", folder / "run.json"
     result = retarget_files(source, V.SAMPLE_DATA / "target_character.usda", folder / "out.usda", rrd=rrd,
                             report=report)  # fmt: skip
-    return source, V.usd_roles(v), result, Rrd(rrd), json.loads(report.read_text())
+    return source, roles, result, Rrd(rrd), json.loads(report.read_text())
 
 
-def test_run_rrd_contacts_match_the_reported_contact_frames(lying_walk):
-    _, _, result, rrd, report = lying_walk
+def test_run_rrd_contacts_match_the_reported_contact_frames(retargeted_clip):
+    _, _, result, rrd, report = retargeted_clip
     assert report["feet"], "the walk has feet"
     planted = [foot for foot in report["feet"] if foot["contact_frames"]]
     assert planted, "the walk plants its feet"
@@ -504,13 +513,13 @@ def test_run_rrd_contacts_match_the_reported_contact_frames(lying_walk):
     assert {f"/contacts/{foot['name']}" for foot in planted} <= rrd.view_origins()
 
 
-def test_view_finds_the_same_contacts_from_the_motion(lying_walk, tmp_path):
+def test_view_finds_the_same_contacts_from_the_motion(retargeted_clip, tmp_path):
     """``retarget view`` of the source file alone (no result) detects each ankle's contacts from its motion: the
     same frames the retarget found for the effectors on those ankles."""
     from retarget.io import load
     from retarget_cli.main import cli
 
-    source, roles, result, _, report = lying_walk
+    source, roles, result, _, report = retargeted_clip
     out = tmp_path / "view.rrd"
     done = CliRunner().invoke(cli, ["view", str(source), "--rrd", str(out)])
     assert done.exit_code == 0, done.output
@@ -518,23 +527,25 @@ def test_view_finds_the_same_contacts_from_the_motion(lying_walk, tmp_path):
     stem = source.stem
     sources = {e["name"]: e["source"].rsplit("/", 1)[-1] for e in report["effectors"]}  # joint paths
     names = list(result.effector_names)
-    checked, shown = 0, []
-    for side in ("left", "right"):
-        ankle = roles[f"{side}_foot"]
-        entity = f"contacts/{stem}/{ankle}"
+    checked, shown, joints = 0, [], []
+    for role in ("left_foot", "left_toe", "right_foot", "right_toe"):  # ankles and toes, in the order logged
+        if role not in roles:
+            continue
+        joint = roles[role]
+        entity = f"contacts/{stem}/{joint}"
         assert entity in rrd.entities
         _, values = rrd.temporal(entity, "Scalars:scalars")
         shown.append(np.concatenate(values).astype(bool))
-        for name, joint in sources.items():
-            if joint == ankle:
+        joints.append(joint)
+        for name, source_joint in sources.items():
+            if source_joint == joint and role.endswith("foot"):
                 np.testing.assert_array_equal(shown[-1], result.goals.source_contact[:, names.index(name)])
                 checked += 1
     assert checked >= 2
     assert f"/contacts/{stem}/{roles['left_foot']}" in rrd.view_origins()
-    # the planted ankles drawn on the source's own skeleton (whose entity places it), where they are
+    # the planted joints drawn on the source's own skeleton (whose entity places it), where they are
     anim = load(source).animation
-    ankles = [anim.skeleton.index(roles[f"{side}_foot"]) for side in ("left", "right")]
-    world = anim.world_positions()[:, ankles]
+    world = anim.world_positions()[:, [anim.skeleton.index(j) for j in joints]]
     state = np.stack(shown, axis=1)
     frames, planted = rrd.temporal(f"world/{stem}/skeleton/contacts", "Points3D:positions")
     np.testing.assert_array_equal(frames, np.arange(len(state)))
