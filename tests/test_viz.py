@@ -511,6 +511,10 @@ def test_run_rrd_contacts_match_the_reported_contact_frames(retargeted_clip):
         assert int(values.sum()) == foot["contact_frames"]
         np.testing.assert_array_equal(values.astype(bool), result.goals.source_contact[:, names.index(foot["name"])])
     assert {f"/contacts/{foot['name']}" for foot in planted} <= rrd.view_origins()
+    env = {**os.environ, "CI": "1"}
+    done = subprocess.run([rerun_executable(), "rrd", "verify", str(rrd.path)], capture_output=True, text=True,
+                          env=env, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
 
 
 def test_view_finds_the_same_contacts_from_the_motion(retargeted_clip, tmp_path):
