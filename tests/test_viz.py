@@ -18,7 +18,7 @@ from retarget.io import usd
 from retarget.mesh import rigid_parts, skinned_vertices
 from retarget.rotations import quat_from_axis_angle, quat_rotate
 from retarget.viz.layout import lateral_axis
-from retarget.viz.log import CONTACT_COLOR, preview_mesh
+from retarget.viz.log import CONTACT_COLOR, PLANTED_STEP, preview_mesh
 from retarget.viz.preview_mesh import capsule_mesh
 from retarget.viz.record import reached_positions, record_files, record_result
 from retarget.viz.viewer import rerun_executable
@@ -410,6 +410,12 @@ def test_record_result_of_a_real_retarget(tmp_path):
 # --- foot contacts on the timeline ----------------------------------------------------------------------------
 
 
+def planted_frames(trace: np.ndarray) -> np.ndarray:
+    """A foot's contact trace read back: in its lane (a whole number) when lifted, ``PLANTED_STEP`` above it when
+    planted."""
+    return trace - np.floor(trace + 1e-9) > PLANTED_STEP / 2
+
+
 def _changes(state: np.ndarray) -> tuple[np.ndarray, list[str]]:
     """Frames where a 1-D contact state changes (frame 0 when it starts planted) and ``down``/``up`` there."""
     frames = np.flatnonzero(np.diff(state.astype(int), prepend=0))
@@ -431,15 +437,15 @@ def test_record_result_shows_contact_phases_on_the_timeline(tmp_path):
 
     assert {"contacts/LeftLeg", "contacts/RightLeg"} <= rrd.entities
     assert not {"contacts/Hips", "contacts/Head"} & rrd.entities  # never planted: no strip
-    for k, name in ((2, "LeftLeg"), (3, "RightLeg")):
+    for k, lane, name in ((2, 1, "LeftLeg"), (3, 0, "RightLeg")):  # the first foot in the top lane
         frames, values = rrd.temporal(f"contacts/{name}", "Scalars:scalars")
         np.testing.assert_array_equal(frames, np.arange(FRAMES))
-        np.testing.assert_array_equal(np.concatenate(values), phases[:, k].astype(float))
+        np.testing.assert_allclose(np.concatenate(values), lane + PLANTED_STEP * phases[:, k])
         at, text = rrd.temporal(f"contacts/{name}", "TextLog:text")
         expected_at, words = _changes(phases[:, k])
         np.testing.assert_array_equal(at, expected_at)
         assert [str(t[0]) for t in text] == [f"{name} {w}" for w in words]
-    assert {"/contacts/LeftLeg", "/contacts/RightLeg", "/contacts"} <= rrd.view_origins()
+    assert "/contacts" in rrd.view_origins()
 
     # the planted points: the reached positions of the held foot effectors, nothing on the other frames
     frames, planted = rrd.temporal("world/target/contacts", "Points3D:positions")
@@ -507,10 +513,10 @@ def test_run_rrd_contacts_match_the_reported_contact_frames(retargeted_clip):
             assert entity not in rrd.entities
             continue
         _, values = rrd.temporal(entity, "Scalars:scalars")
-        values = np.concatenate(values)
-        assert int(values.sum()) == foot["contact_frames"]
-        np.testing.assert_array_equal(values.astype(bool), result.goals.source_contact[:, names.index(foot["name"])])
-    assert {f"/contacts/{foot['name']}" for foot in planted} <= rrd.view_origins()
+        shown = planted_frames(np.concatenate(values))
+        assert int(shown.sum()) == foot["contact_frames"]
+        np.testing.assert_array_equal(shown, result.goals.source_contact[:, names.index(foot["name"])])
+    assert "/contacts" in rrd.view_origins()
     env = {**os.environ, "CI": "1"}
     done = subprocess.run([rerun_executable(), "rrd", "verify", str(rrd.path)], capture_output=True, text=True,
                           env=env, timeout=120)  # fmt: skip
@@ -539,14 +545,14 @@ def test_view_finds_the_same_contacts_from_the_motion(retargeted_clip, tmp_path)
         entity = f"contacts/{stem}/{joint}"
         assert entity in rrd.entities
         _, values = rrd.temporal(entity, "Scalars:scalars")
-        shown.append(np.concatenate(values).astype(bool))
+        shown.append(planted_frames(np.concatenate(values)))
         joints.append(joint)
         for name, source_joint in sources.items():
             if source_joint == joint and role.endswith("foot"):
                 np.testing.assert_array_equal(shown[-1], result.goals.source_contact[:, names.index(name)])
                 checked += 1
     assert checked >= 2
-    assert f"/contacts/{stem}/{roles['left_foot']}" in rrd.view_origins()
+    assert "/contacts" in rrd.view_origins()
     # the planted joints drawn on the source's own skeleton (whose entity places it), where they are
     anim = load(source).animation
     world = anim.world_positions()[:, [anim.skeleton.index(j) for j in joints]]
@@ -570,3 +576,27 @@ def test_view_of_a_still_or_non_humanoid_file_has_no_contacts(tmp_path):
     rrd = Rrd(record_files([still, snake], tmp_path / "view.rrd"))
     assert not any(e.startswith("contacts") or e.endswith("/contacts") for e in rrd.entities)
     assert not any(o.startswith("/contacts") for o in rrd.view_origins())
+
+
+def test_several_files_share_one_contact_plot_in_lanes_of_their_own(tmp_path):
+    """Two animated humanoids side by side: every foot of both in its own lane of the one contact plot, and the
+    same clip twice shows the same phases."""
+    import variants as V
+
+    walk = V.SAMPLE_DATA / "source_walk.usda"
+    if not walk.exists():
+        pytest.skip("the sample data is not in the checkout")
+    copy = tmp_path / "walk_copy.usda"
+    copy.write_bytes(walk.read_bytes())
+    rrd = Rrd(record_files([walk, copy], tmp_path / "view.rrd"))
+    first = sorted(e for e in rrd.entities if e.startswith("contacts/source_walk/"))
+    second = sorted(e for e in rrd.entities if e.startswith("contacts/walk_copy/"))
+    assert len(first) == len(second) == 4  # ankles and toes
+    lanes = []
+    for a, b in zip(first, second, strict=True):
+        ta, tb = (np.concatenate(rrd.temporal(e, "Scalars:scalars")[1]) for e in (a, b))
+        np.testing.assert_array_equal(planted_frames(ta), planted_frames(tb))
+        assert planted_frames(ta).any() and not planted_frames(ta).all()
+        lanes += [int(np.floor(ta.min() + 1e-9)), int(np.floor(tb.min() + 1e-9))]
+    assert sorted(lanes) == list(range(8))
+    assert min(int(np.floor(np.concatenate(rrd.temporal(e, "Scalars:scalars")[1]).min())) for e in first) == 4

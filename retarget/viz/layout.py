@@ -24,8 +24,6 @@ from retarget.viz.log import FRAME, UP
 
 LEGEND_SERIES = 8
 """Plots with more series than this hide their legend."""
-CONTACT_VIEWS = 6
-"""Up to this many feet get one contact strip each under the 3D view; more share one plot."""
 
 
 def lateral_axis(skeleton: Skeleton) -> np.ndarray:
@@ -153,11 +151,9 @@ def ground_height(figures: list[Figure]) -> float:
     return min(float(fig.animation.skeleton.rest_positions()[:, 1].min()) for fig in figures)
 
 
-def result_blueprint(
-    spatial, fps: float, effectors: int, passes: np.ndarray, robot: bool = False, contacts: Sequence[str] = ()
-):
-    """The blueprint of a retarget result: ``spatial`` (with the contact strip of the entities ``contacts``
-    under it, :func:`contact_strip`) beside the solver's plots; a robot's joint angles in a second tab."""
+def result_blueprint(spatial, fps: float, effectors: int, passes: np.ndarray, robot: bool = False, feet: int = 0):
+    """The blueprint of a retarget result: ``spatial`` (with the contact strip of ``feet`` feet under it,
+    :func:`contact_strip`) beside the solver's plots; a robot's joint angles in a second tab."""
     import rerun.blueprint as rrb
 
     # with many effectors a legend would hide the lines; hovering a line names it
@@ -190,50 +186,45 @@ def result_blueprint(
         )  # fmt: skip
         plots = rrb.Tabs(plots, joints, active_tab=0)
     return rrb.Blueprint(
-        rrb.Horizontal(with_contacts(spatial, contacts), plots, column_shares=[3, 2]),
+        rrb.Horizontal(with_contacts(spatial, feet), plots, column_shares=[3, 2]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         time_panel(fps),
     )
 
 
-def files_blueprint(spatial, fps: float, contacts: Sequence[str] = ()):
+def files_blueprint(spatial, fps: float, feet: int = 0):
     """The blueprint of :func:`retarget.viz.record.record_files`: ``spatial`` alone, or over the contact strip
-    of the entities ``contacts``."""
+    of ``feet`` feet."""
     import rerun.blueprint as rrb
 
     return rrb.Blueprint(
-        with_contacts(spatial, contacts),
+        with_contacts(spatial, feet),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         time_panel(fps),
     )
 
 
-def with_contacts(spatial, contacts: Sequence[str]):
-    """``spatial`` over the contact strip of ``contacts`` (:func:`contact_strip`), or alone when there are none."""
+def with_contacts(spatial, feet: int):
+    """``spatial`` over the contact strip of ``feet`` feet (:func:`contact_strip`), or alone when there are none."""
     import rerun.blueprint as rrb
 
-    if not contacts:
+    if not feet:
         return spatial
-    return rrb.Vertical(spatial, contact_strip(contacts), row_shares=[4, 1 if len(contacts) <= 2 else 1.5])
+    return rrb.Vertical(spatial, contact_strip(feet), row_shares=[4, min(0.6 + 0.2 * feet, 2.0)])
 
 
-def contact_strip(contacts: Sequence[str]):
-    """The foot contact phases for the eye, under the 3D view: one thin plot per foot entity of ``contacts``
-    (entity paths such as ``contacts/LeftFoot``, each a 0/1 series, :func:`retarget.viz.log.log_contacts`), or
-    one plot of them all beyond :data:`CONTACT_VIEWS` feet, beside the list of their down/up events."""
+def contact_strip(feet: int):
+    """The foot contact phases under the 3D view: one plot of the ``feet`` traces logged under ``/contacts``
+    (:func:`retarget.viz.log.log_contacts`: one lane per foot, stepping up while it is planted), beside the list of
+    their down/up events."""
     import rerun.blueprint as rrb
 
-    axis = rrb.ScalarAxis(range=(-0.15, 1.15), zoom_lock=True)
-    hidden = rrb.PlotLegend(visible=False)
-    paths = ["/" + c.strip("/") for c in contacts]
-    if len(paths) <= CONTACT_VIEWS:
-        views = [rrb.TimeSeriesView(origin=p, name=f"{p.split('/', 2)[-1]} planted", axis_y=axis, plot_legend=hidden)
-                 for p in paths]  # fmt: skip
-        plots = rrb.Vertical(*views) if len(views) > 1 else views[0]
-    else:
-        common = "/" + paths[0].strip("/").split("/")[0]
-        plots = rrb.TimeSeriesView(origin=common, name="Feet planted (1) or lifted (0)", axis_y=axis)
-    events = rrb.TextLogView(origin="/" + paths[0].strip("/").split("/")[0], name="Contact events")
+    from retarget.viz.log import PLANTED_STEP
+
+    axis = rrb.ScalarAxis(range=(-0.2, feet - 1 + PLANTED_STEP + 0.2), zoom_lock=True)
+    legend = rrb.PlotLegend(corner="LeftTop", visible=feet <= LEGEND_SERIES)
+    plots = rrb.TimeSeriesView(origin="/contacts", name="Foot contacts (up: planted)", axis_y=axis, plot_legend=legend)
+    events = rrb.TextLogView(origin="/contacts", name="Contact events")
     return rrb.Horizontal(plots, events, column_shares=[3, 1], name="Foot contacts")

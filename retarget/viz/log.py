@@ -46,6 +46,8 @@ def _rr():
     return rr
 
 
+PLANTED_STEP = 0.8
+"""How far a foot's trace steps up in its lane of the contact plot while the foot is planted (lanes are 1 apart)."""
 MESH_FPS = 30.0
 """Largest rate, in frames per second of the clip, at which a blended mesh's vertices are logged."""
 
@@ -356,27 +358,40 @@ def log_joint_angles(rec, entity: str, robot, qpos: np.ndarray, seconds: np.ndar
                colors=np.vstack([colors[limited], [[255, 60, 60], [255, 60, 60]]]))  # fmt: skip
 
 
-def log_contacts(rec, entity: str, contact: np.ndarray, names: Sequence[str], *, seconds: np.ndarray) -> None:
-    """Foot contact phases on the timeline: for each foot ``entity/<name>`` holds a Scalars series, 1 on the
-    frames the foot is planted and 0 on the others, and a TextLog ``"<name> down"`` / ``"<name> up"`` on each
-    frame its state changes (``down`` on frame 0 when it starts planted).
+def log_contacts(
+    rec,
+    entity: str,
+    contact: np.ndarray,
+    names: Sequence[str],
+    *,
+    seconds: np.ndarray,
+    lanes: Sequence[float] | None = None,
+) -> None:
+    """Foot contact phases on the timeline, drawn like a logic analyser's traces: for each foot ``entity/<name>``
+    holds a Scalars series in its own lane, ``lane`` while the foot is lifted and ``lane + PLANTED_STEP`` while it
+    is planted, and a TextLog ``"<name> down"`` / ``"<name> up"`` on each frame its state changes (``down`` on
+    frame 0 when it starts planted).
 
     Args:
         contact: ``(F, K)`` bool, per frame and foot.
         names: the ``K`` feet's labels (entity parts are made safe and unique).
         seconds: ``(F,)`` time of each frame.
+        lanes: ``(K,)`` each foot's lane, whole numbers; default ``K - 1, ..., 0`` (the first foot on top).
     """
     rr = _rr()
     seconds = np.asarray(seconds, dtype=np.float64).reshape(-1)
     state = np.asarray(contact, dtype=bool).reshape(len(seconds), -1)
-    if state.shape[1] != len(names):
-        raise ValueError(f"{state.shape[1]} feet but {len(names)} names")
-    colors = palette(len(names))
+    k_feet = state.shape[1]
+    if k_feet != len(names):
+        raise ValueError(f"{k_feet} feet but {len(names)} names")
+    lanes = np.arange(k_feet - 1, -1, -1.0) if lanes is None else np.asarray(lanes, dtype=np.float64)
+    colors = palette(k_feet)
     idx = _indexes(seconds)
     for k, (name, part) in enumerate(zip(names, unique_names(names), strict=True)):
         path = f"{entity}/{part}"
+        trace = lanes[k] + PLANTED_STEP * state[:, k]
         rec.log(path, rr.SeriesLines(names=[name], colors=[colors[k]], widths=[2.0]), static=True)
-        rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=state[:, k].astype(np.float64)))
+        rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=trace))
         changes = np.flatnonzero(np.diff(state[:, k].astype(np.int8), prepend=np.int8(0)))
         if len(changes):
             text = [f"{name} {'down' if state[c, k] else 'up'}" for c in changes]

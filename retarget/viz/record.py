@@ -13,8 +13,9 @@ A recording made by :func:`record_result` holds::
     world/target/goals/points      Points3D, one per effector, coloured by contact
     world/target/goals/errors      LineStrips3D from each goal to the position reached
     world/target/contacts          Points3D, the foot effectors held by a contact on each frame (CONTACT_COLOR)
-    contacts/<foot>                Scalars 1 while the source's foot is planted, 0 else; TextLog "<foot> down/up"
-                                   on the frames it changes (one per foot effector that is ever planted)
+    contacts/<foot>                Scalars, one lane per foot effector that is ever planted: the lane while the
+                                   source's foot is lifted, the lane + PLANTED_STEP while it is planted;
+                                   TextLog "<foot> down/up" on the frames it changes
     plots/position_error_mm        Scalars, one series per effector
     plots/orientation_error_deg    Scalars, one series per effector
     plots/passes                   Scalars, solver passes per frame
@@ -69,7 +70,6 @@ from retarget.viz.log import (
     log_skeleton,
     palette,
     preview_mesh,
-    unique_names,
 )
 from retarget.viz.viewer import VIEWER_PORT, start_viewer, viewer_url
 
@@ -190,7 +190,6 @@ def record_result(
     skel = target.skeleton
     feet, phases, held = result_contacts(result)
     foot_names = [names[k] for k in feet]
-    contact_entities = [f"contacts/{part}" for part in unique_names(foot_names)]
 
     def log(rec) -> None:
         log_figures(rec, figures, show_axes)
@@ -230,7 +229,7 @@ def record_result(
     lo, hi = scene_bounds(figures)
     spatial = spatial_view(lo, hi, left, ground_height(figures), "Source (blue) → target (orange)")
     robot = getattr(result, "qpos", None) is not None
-    blueprint = result_blueprint(spatial, target.fps, len(names), np.asarray(result.passes), robot, contact_entities)
+    blueprint = result_blueprint(spatial, target.fps, len(names), np.asarray(result.passes), robot, len(feet))
     _record(path, False, blueprint, f"retarget {skel.prim_path or 'target'}", log)
     return path
 
@@ -334,19 +333,22 @@ def record_files(
     lo, hi = scene_bounds(figures)
     feet = [(fig, *motion_contacts(fig.animation)) for fig in figures]
     feet = [(fig, [fig.animation.skeleton.names[j] for j in joints], joints, c) for fig, joints, c in feet if joints]
-    contact_entities = [f"contacts/{fig.name}/{part}" for fig, names, _, _ in feet for part in unique_names(names)]
+    lanes = sum(len(names) for _, names, _, _ in feet)
 
     def log(rec) -> None:
         log_figures(rec, figures, show_axes)
-        for fig, names, joints, contact in feet:
+        top = lanes
+        for fig, names, joints, contact in feet:  # every figure's feet in lanes of one plot, the first on top
             anim = fig.animation
-            log_contacts(rec, f"contacts/{fig.name}", contact, names, seconds=anim.seconds)
+            top -= len(names)
+            log_contacts(rec, f"contacts/{fig.name}", contact, names, seconds=anim.seconds,
+                         lanes=top + np.arange(len(names) - 1, -1, -1))  # fmt: skip
             log_planted(rec, f"world/{fig.name}/skeleton/contacts", anim.world_positions()[:, joints], contact,
                         seconds=anim.seconds, radius=0.03 * max(anim.skeleton.height(), 0.1))  # fmt: skip
 
     title = ", ".join(Path(p).name for p in paths)
     fps = max(fig.animation.fps for fig in figures)
-    blueprint = files_blueprint(spatial_view(lo, hi, left, ground_height(figures), title), fps, contact_entities)
+    blueprint = files_blueprint(spatial_view(lo, hi, left, ground_height(figures), title), fps, lanes)
     if spawn:
         start_viewer()
     try:
