@@ -47,13 +47,13 @@ def _untouched(folder, before, extra=()):
 
 def test_a_failing_recording_leaves_no_output(work, monkeypatch):
     folder, src, tgt, before = work
-    import retarget.viz.rerun_log as rerun_log
+    import retarget.viz.record as record
 
     def full_disk(result, path, **kw):
         Path(path).write_bytes(b"half a recording")
         raise OutputError(f"{path}: could not write (No space left on device)")
 
-    monkeypatch.setattr(rerun_log, "record_result", full_disk)
+    monkeypatch.setattr(record, "record_result", full_disk)
     r = _run("run", src, tgt, "-o", folder / "o.usda", "--rrd", folder / "o.rrd", "--report", folder / "o.json",
              "--frames", "0:3", "-q")  # fmt: skip
     assert r.exit_code == 1 and "No space left" in r.stderr
@@ -254,19 +254,19 @@ def _figure(tmp_path):
 
 def test_assets_copied_beside_an_output_are_in_its_transaction(tmp_path, monkeypatch):
     """The target's texture copied beside a .usda output appears with the outputs or not at all."""
-    import retarget.viz.rerun_log as rerun_log
+    import retarget.viz.record as record
 
     target, shots = _figure(tmp_path)
-    real = rerun_log.record_result
+    real = record.record_result
 
     def full_disk(result, path, **kw):
         raise OutputError(f"{path}: could not write (No space left on device)")
 
-    monkeypatch.setattr(rerun_log, "record_result", full_disk)
+    monkeypatch.setattr(record, "record_result", full_disk)
     r = _run("run", SOURCE, target, "-o", shots / "a.usda", "--rrd", shots / "a.rrd", "--frames", "0:2", "-q")
     assert r.exit_code == 1 and "No space left" in r.stderr
     assert list(shots.iterdir()) == []  # no texture, no assets folder, no partial file
-    monkeypatch.setattr(rerun_log, "record_result", real)
+    monkeypatch.setattr(record, "record_result", real)
     r = _run("run", SOURCE, target, "-o", shots / "a.usda", "--rrd", shots / "a.rrd", "--frames", "0:2", "-q")
     assert r.exit_code == 0, r.output
     skin = shots / "figure_assets" / "textures" / "skin.png"
