@@ -19,7 +19,7 @@ def command(out_dir: Path, no_rrd: bool, force: bool) -> None:
 
     The six files are written together or not at all; existing ones are refused unless --force."""
     from retarget.outputs import OutputSet
-    from retarget.pipeline import retarget_files
+    from retarget.pipeline import retarget_file
     from retarget.samples import sample_paths
 
     samples = sample_paths()
@@ -40,8 +40,8 @@ def command(out_dir: Path, no_rrd: bool, force: bool) -> None:
                 target = samples[f"target_{n}"]
                 click.echo(f"\n{samples['source_walk'].name} -> {target.name}")
                 usd_out, rrd, report = files[n]
-                result = retarget_files(samples["source_walk"], target, usd_out, rrd=rrd, report=report,
-                                        outputs=outputs, progress=progress_printer(n))  # fmt: skip
+                result = retarget_file(samples["source_walk"], target, usd_out, rrd=rrd, report=report,
+                                       outputs=outputs, progress=progress_printer(n))  # fmt: skip
                 summaries[n] = summary_lines(result.report)
                 for line in summaries[n]:
                     click.echo(f"  {line}")

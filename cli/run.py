@@ -73,11 +73,11 @@ def command(
     write OUT.
 
     OUT, --rrd and --report are written together or not at all; an existing one is refused unless --force."""
-    from retarget.pipeline import retarget_files
+    from retarget.pipeline import retarget_file
 
     progress = None if quiet else progress_printer("retargeting")
     announce_compile()
-    result = retarget_files(
+    result = retarget_file(
         source, target, out, config=config, frames=frames, progress=progress, rrd=rrd, report=report, force=force,
         show_axes=axes, source_skeleton=source_skeleton, target_skeleton=target_skeleton,
         reference_frame=reference_frame, allow_partial=allow_partial,

@@ -169,56 +169,34 @@ def output_names(clips: list[Path], out_dir: Path, ext: str) -> list[Path]:
 _CACHE: dict = {}
 
 
-def _setup(target: str, config: str | None) -> dict:
+def _reuse(target: str, config: str | None):
+    """This process's :class:`retarget.pipeline.Reuse` for ``(target, config)`` (a new one when they change)."""
+    from retarget.pipeline import Reuse
+
     key = (target, config)
     if _CACHE.get("key") != key:
-        from retarget.config import load_config
-        from retarget.io import load
-
-        asset = load(target)
         _CACHE.clear()
-        _CACHE.update(key=key, target=asset.skeleton, config=load_config(config) if config else None, retargeters={})
-    return _CACHE
+        _CACHE.update(key=key, reuse=Reuse(keep=True))
+    return _CACHE["reuse"]
 
 
 def retarget_clip(
     source: str, output: str, target: str, config: str | None, force: bool = True, layer: str | None = None,
     meters_per_unit: float | None = None, allow_partial: bool = False,
 ) -> ClipResult:  # fmt: skip
-    """Retarget one clip file and write its output (runs in a worker). Never raises: a failure of any kind is
-    the clip's ``error`` (a bug shows as ``internal error: TYPE: message``), and nothing is left written.
-    ``layer``, ``meters_per_unit`` and ``allow_partial`` are those of :func:`batch`."""
+    """Retarget one clip file and write its output (runs in a worker) with :func:`retarget.pipeline.retarget_file`,
+    as ``retarget run`` does, the config, the target and one retargeter per source skeleton kept between clips.
+    Never raises: a failure of any kind is the clip's ``error`` (a bug shows as ``internal error: TYPE:
+    message``), and nothing is left written. ``layer``, ``meters_per_unit`` and ``allow_partial`` are those of
+    :func:`batch`."""
     started = time.perf_counter()
     try:
-        from retarget.io import is_bvh, load
-        from retarget.io.mjcf import is_robot
-        from retarget.io.trajectory import TRAJECTORY_EXTENSIONS, write_result_trajectory
-        from retarget.io.usd import USD_EXTENSIONS, check_layer, composed_files, write_retargeted
-        from retarget.outputs import OutputSet
-        from retarget.pipeline import make_retargeter
+        from retarget.io import is_bvh
+        from retarget.pipeline import retarget_file
 
-        inputs = (source, target) + ((config,) if config else ())
-        inputs += composed_files(source, target)
-        with OutputSet(inputs, force=force) as outputs:
-            robot = is_robot(target)
-            outputs.add(output, TRAJECTORY_EXTENSIONS if robot else USD_EXTENSIONS)
-            check_layer(Path(output), layer)
-            state = _setup(target, config)
-            asset = load(source, meters_per_unit=meters_per_unit if is_bvh(source) else None)
-            if asset.animation is None:
-                raise InputError(source, "has no animation to retarget")
-            skel = asset.skeleton
-            sig = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes())
-            retargeter = state["retargeters"].get(sig)
-            if retargeter is None:  # one per source skeleton, made as `retarget run` makes it
-                retargeter = make_retargeter(asset.animation, state["target"], state["config"], None, allow_partial,
-                                             source, target)  # fmt: skip
-                state["retargeters"][sig] = retargeter
-            result = retargeter.run(asset.animation)
-            if robot:
-                write_result_trajectory(outputs.staged(output), result, target)
-            else:
-                write_retargeted(outputs.staged(output), target, result.animation, inputs=inputs, layer=layer)
+        result = retarget_file(source, target, output, config, force=force, layer=layer,
+                               meters_per_unit=meters_per_unit if is_bvh(source) else None,
+                               allow_partial=allow_partial, cache=_reuse(target, config))  # fmt: skip
         rep = result.report
         return ClipResult(
             source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),

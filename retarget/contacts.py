@@ -22,10 +22,12 @@ the standing height, heights within ``FLAT_BAND`` of it flattening smoothly onto
 hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor slides. Whatever the contact
 state, a foot goal never goes below its standing height above the ground, and the pipeline lifts the root on a
 frame where the solved foot still ends below it; it lowers the hips where the legs could not reach the feet
-(:meth:`retarget.pipeline.Retargeter._hips_give_way`).
+(:func:`retarget.goals.hips_give_way`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -48,13 +50,61 @@ LEVEL_PERCENTILE = 10
 a heel starting to lift takes it before the contact ends."""
 
 
-def foot_effectors(retargeter) -> list[int]:
-    """Indices of the effectors whose source joint is part of a foot (lowest band of the leg at rest)."""
-    rest = retargeter.source_standing.rest_positions()
-    floor = rest[retargeter.source_body, 1].min()
-    leg = retargeter.alignment.source_leg_length
-    height = rest[retargeter.source_joints, 1] - floor
-    return [k for k, h in enumerate(height) if h < FOOT_BAND * leg]
+@dataclass(frozen=True, eq=False)
+class Feet:
+    """The foot effectors as contacts and foot heights use them (built by :meth:`of`).
+
+    Attributes:
+        effectors: indices of the foot effectors among all ``num_effectors`` (:func:`foot_effectors`), in order.
+        num_effectors: ``E``, all effectors.
+        source_joints, target_joints: ``(K,)`` the foot effectors' joints.
+        source_heights, target_heights: ``(K,)`` those joints' heights in each skeleton's standing rest, metres.
+        source_lowest, target_lowest: each standing rest's lowest body joint's height, metres.
+        source_leg, target_leg: leg lengths, metres (:class:`retarget.alignment.Alignment`).
+    """
+
+    effectors: tuple[int, ...]
+    num_effectors: int
+    source_joints: np.ndarray
+    target_joints: np.ndarray
+    source_heights: np.ndarray
+    target_heights: np.ndarray
+    source_lowest: float
+    target_lowest: float
+    source_leg: float
+    target_leg: float
+
+    @classmethod
+    def of(
+        cls, source_joints: np.ndarray, target_joints: np.ndarray, feet: tuple[int, ...], source_rest: np.ndarray,
+        target_rest: np.ndarray, source_body: np.ndarray, target_body: np.ndarray, source_leg: float,
+        target_leg: float,
+    ) -> Feet:  # fmt: skip
+        """From every effector's ``(E,)`` source and target joints, the foot effectors ``feet``, the standing rests'
+        joint positions ``(J_source, 3)``, ``(J_target, 3)`` (Y up, metres), their body joints and leg lengths."""
+        sj, tj = np.asarray(source_joints)[list(feet)], np.asarray(target_joints)[list(feet)]
+        return cls(tuple(int(k) for k in feet), len(source_joints), sj, tj, source_rest[sj, 1], target_rest[tj, 1],
+                   float(source_rest[source_body, 1].min()), float(target_rest[target_body, 1].min()),
+                   float(source_leg), float(target_leg))  # fmt: skip
+
+    @property
+    def source_clearance(self) -> np.ndarray:
+        """``(K,)`` each source foot joint's height above its standing rest's lowest body joint, metres."""
+        return self.source_heights - self.source_lowest
+
+    @property
+    def target_clearance(self) -> np.ndarray:
+        """``(K,)`` each target foot joint's height above its standing rest's lowest body joint, metres."""
+        return self.target_heights - self.target_lowest
+
+
+def foot_effectors(rest: np.ndarray, body: np.ndarray, source_joints: np.ndarray, leg: float) -> tuple[int, ...]:
+    """Indices of the effectors whose source joint (``source_joints`` ``(E,)``) is part of a foot: lowest band
+    (``FOOT_BAND``) of the leg length ``leg`` (metres) above the lowest ``body`` joint, in the source's standing
+    rest ``rest`` ``(J_source, 3)`` (Y up, metres)."""
+    floor = rest[body, 1].min()
+    height = rest[source_joints, 1] - floor
+    return tuple(k for k, h in enumerate(height) if h < FOOT_BAND * leg)
 
 
 def _runs(x: np.ndarray) -> np.ndarray:
@@ -115,19 +165,19 @@ def detect_contacts(positions: np.ndarray, fps: float, leg_length: float, speed_
     return _drop_short(_hysteresis(low, high), MIN_FRAMES)
 
 
-def source_contacts(retargeter, positions: np.ndarray, fps: float) -> np.ndarray:
+def source_contacts(feet: Feet, positions: np.ndarray, fps: float, speed_only: bool = False) -> np.ndarray:
     """``(F, E)`` contact state of every effector (False for effectors that are not feet).
 
     Args:
+        feet: the foot effectors.
         positions: ``(F, J_source, 3)`` source joint positions in a Y-up world (any turn about Y).
         fps: frames per second of the clip.
+        speed_only: ignore heights (``[retarget] contacts = "speed"``).
     """
-    feet = retargeter.feet
-    out = np.zeros((len(positions), len(retargeter.source_joints)), dtype=bool)
-    if feet:
-        pos = positions[:, retargeter.source_joints[feet]]
-        speed_only = retargeter.config.retarget.contacts == "speed"
-        out[:, feet] = detect_contacts(pos, fps, retargeter.alignment.source_leg_length, speed_only)
+    out = np.zeros((len(positions), feet.num_effectors), dtype=bool)
+    if feet.effectors:
+        pos = positions[:, feet.source_joints]
+        out[:, list(feet.effectors)] = detect_contacts(pos, fps, feet.source_leg, speed_only)
     return out
 
 
@@ -184,7 +234,9 @@ def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, 
     return np.where(inside[:, None], (1.0 - w) * free + w * held, free)
 
 
-def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact: np.ndarray) -> np.ndarray:
+def foot_heights(
+    feet: Feet, src_pos: np.ndarray, pos_goal: np.ndarray, source_ground: float, ground: float, scale: float
+) -> np.ndarray:
     """Foot goals whose height is measured from the ground, not from the hips.
 
     A foot joint's goal height is the target joint's standing height above its ground plus the source joint's
@@ -193,40 +245,39 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact:
     target's, whatever the two skeletons' ankle heights, foot lengths and floors.
 
     Args:
+        feet: the foot effectors.
         src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world.
         pos_goal: ``(F, E, 3)`` effector goals in the target world.
-        contact: ``(F, E)`` source contact state (:func:`source_contacts`).
+        source_ground: the source's ground height (:func:`source_ground`), metres.
+        ground: the target's ground height, metres.
+        scale: target size over source size.
     """
-    feet = retargeter.feet
     out = pos_goal.copy()
-    if not feet:
+    if not feet.effectors:
         return out
-    tgt_rest, src_rest = retargeter.target_standing.rest_positions(), retargeter.source_standing.rest_positions()
-    tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
-    tgt_clear = tgt_rest[tj, 1] - tgt_rest[retargeter.target_body, 1].min()
-    src_clear = src_rest[sj, 1] - src_rest[retargeter.source_body, 1].min()
-    lift = src_pos[:, sj, 1] - source_ground(retargeter, src_pos, contact) - src_clear
-    out[:, feet, 1] = retargeter.ground_height() + tgt_clear + retargeter.alignment.scale * lift
+    lift = src_pos[:, feet.source_joints, 1] - source_ground - feet.source_clearance
+    out[:, list(feet.effectors), 1] = ground + feet.target_clearance + scale * lift
     return out
 
 
-def source_ground(retargeter, src_pos: np.ndarray, contact: np.ndarray) -> float:
+def source_ground(feet: Feet, src_pos: np.ndarray, contact: np.ndarray, body: np.ndarray) -> float:
     """The source's ground height, metres: each foot joint's contact level (:func:`contact_levels`) less its
-    standing clearance in the source's standing rest, averaged; the clip's floor (:func:`source_floor`) when no
-    foot is ever in contact.
+    standing clearance in the source's standing rest, averaged; the clip's floor (:func:`source_floor`, over the
+    ``body`` joints) when no foot is ever in contact.
 
     Args:
+        feet: the foot effectors.
         src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world.
         contact: ``(F, E)`` source contact state (:func:`source_contacts`).
+        body: the source's body joints (:attr:`retarget.humanoid.Labels.body`).
     """
-    floor = source_floor(src_pos[:, retargeter.source_body])
-    feet = [k for k in retargeter.feet if contact[:, k].any()]
-    if not feet:
+    floor = source_floor(src_pos[:, body])
+    held = [i for i, k in enumerate(feet.effectors) if contact[:, k].any()]
+    if not held:
         return floor
-    rest = retargeter.source_standing.rest_positions()
-    sj = retargeter.source_joints[feet]
-    clear = rest[sj, 1] - rest[retargeter.source_body, 1].min()
-    level = contact_levels(src_pos[:, sj, 1], contact[:, feet], floor + clear)
+    sj = feet.source_joints[held]
+    clear = feet.source_clearance[held]
+    level = contact_levels(src_pos[:, sj, 1], contact[:, [feet.effectors[i] for i in held]], floor + clear)
     return float(np.mean(level - clear))
 
 
@@ -239,30 +290,25 @@ def source_floor(positions: np.ndarray) -> float:
     return float(np.percentile(positions[..., 1].min(axis=1), 2))
 
 
-def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float) -> np.ndarray:
+def plant_feet(feet: Feet, contact: np.ndarray, pos_goal: np.ndarray, fps: float, ground: float) -> np.ndarray:
     """Hold foot goals still during source contacts and keep them above the ground.
 
     Args:
-        retargeter: the :class:`retarget.pipeline.Retargeter` (its skeletons, effectors, alignment).
+        feet: the foot effectors.
         contact: ``(F, E)`` source contact state (:func:`source_contacts`).
         pos_goal: ``(F, E, 3)`` effector position goals in the target world.
         fps: frames per second of the clip.
+        ground: the target's ground height, metres.
 
     Returns:
         The new ``(F, E, 3)`` goals.
     """
-    feet = retargeter.feet
     out = pos_goal.copy()
-    if not feet:
-        return out
-    ground = retargeter.ground_height()
-    rest = retargeter.target_standing.rest_positions()
-    baseline = rest[retargeter.target_joints, 1] - rest[retargeter.target_body, 1].min()
     blend = max(1, int(round(BLEND_SECONDS * fps)))
-    band = FLAT_BAND * retargeter.alignment.target_leg_length
-    for k in feet:
-        out[:, k] = held_track(out[:, k], contact[:, k], blend, ground + baseline[k], band)
-        out[:, k, 1] = np.maximum(out[:, k, 1], ground + baseline[k])
+    band = FLAT_BAND * feet.target_leg
+    for k, clear in zip(feet.effectors, feet.target_clearance, strict=True):
+        out[:, k] = held_track(out[:, k], contact[:, k], blend, ground + clear, band)
+        out[:, k, 1] = np.maximum(out[:, k, 1], ground + clear)
     return out
 
 

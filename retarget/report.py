@@ -1,14 +1,20 @@
 """Quality and speed figures, shared by the CLI summary, the ``--report`` JSON and the rerun plots.
 
 Every metric here is a plain function of arrays, so tests and benchmarks compute the same numbers as the
-report (and tests can compute them independently of a report).
+report (and tests can compute them independently of a report). :func:`build_report` makes the :class:`Report`
+of one retarget from typed values: the :class:`retarget.rig.Rig`, the clip, the output, the goals and the
+:class:`SolveOutcome`; :meth:`Report.to_json` is the ``--report`` file.
 """
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, fields
+
 import numpy as np
 
-from retarget.rotations import quat_angle_between
+from retarget.rotations import quat_angle_between, quat_rotate
 
 
 def stats(values: np.ndarray, scale: float = 1.0, digits: int = 3) -> dict:
@@ -58,9 +64,107 @@ def lowest_height(positions: np.ndarray, ground: float = 0.0) -> float:
     return float(positions[..., 1].min() - ground)
 
 
-def foot_figures(retargeter, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> list[dict]:
-    """Per foot effector (issue 15): its source contact frames and, over those frames, the target's slide, float,
-    penetration and hips-relative error beside the source's own figures.
+@dataclass(frozen=True, eq=False)
+class SolveOutcome:
+    """What the solve of one clip gave, as the report reads it.
+
+    Attributes:
+        position_error: ``(F, E)`` metres.
+        orientation_error: ``(F, E)`` degrees.
+        passes: ``(F,)`` solver passes per frame.
+        violation: ``(F, J)`` degrees the output lies outside the joint limits.
+        copy_violation: ``(F, J)`` degrees the pose copied from the source (the goals' initial rotations) lies
+            outside the joint limits.
+        seconds: wall time of the whole clip (goals, solve, post-solve steps), seconds.
+        solve_seconds: wall time of the solve and what follows it, seconds.
+        solve_cpu_seconds: this process's CPU time for the same, seconds.
+        warm_up_seconds: wall time of the kernels' warm-up (compile or cache load), seconds.
+        jumps_solved_again: frames solved again for a jump (:meth:`retarget.pipeline.Retargeter.resolve_jumps`).
+        qpos: ``(F, nq)`` a robot target's joint trajectory, else ``None``.
+        self_collision_frames: a robot's frames touching itself before avoidance, else ``None``.
+    """
+
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    passes: np.ndarray
+    violation: np.ndarray
+    copy_violation: np.ndarray
+    seconds: float
+    solve_seconds: float
+    solve_cpu_seconds: float = 0.0
+    warm_up_seconds: float = 0.0
+    jumps_solved_again: int = 0
+    qpos: np.ndarray | None = None
+    self_collision_frames: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Report(Mapping):
+    """The quality and speed figures of one retarget, in the ``--report`` JSON's keys and order (units in the key
+    names: ``_mm``, ``_deg``, ``_m``, ``_seconds``, ``_leg`` leg lengths). Read-only; ``report["frames"]`` reads a
+    figure, :meth:`to_json` gives the whole as plain JSON-ready values. ``robot`` (a robot target's figures,
+    :func:`retarget.robot_motion.robot_figures`) is left out of the JSON when ``None``."""
+
+    frames: int
+    fps: float
+    seconds: float
+    solve_seconds: float
+    frames_per_second: float
+    target_height_m: float
+    scale: float
+    heading_deg: float
+    position_error_mm: dict
+    position_error_pct_height: dict
+    end_effector_error_mm: dict
+    orientation_error_deg: dict
+    passes: dict
+    constraint_violation_deg: dict
+    quality: dict
+    feet: list
+    effectors: list
+    jumps_solved_again: int
+    reference: dict
+    limits: dict
+    warm_up_seconds: float
+    solve_cpu_seconds: float
+    robot: dict | None = None
+
+    def _keys(self) -> list[str]:
+        return [f.name for f in fields(self) if f.name != "robot" or self.robot is not None]
+
+    def __getitem__(self, key: str):
+        if key not in self._keys():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys())
+
+    def __len__(self) -> int:
+        return len(self._keys())
+
+    def to_json(self) -> dict:
+        """The report as a new dict of plain values (what ``--report`` writes)."""
+        return {k: copy.deepcopy(getattr(self, k)) for k in self._keys()}
+
+
+def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
+    """How much the joint limits change the motion: ``moved`` is ``(F, J)`` degrees by which the pose copied
+    from the source (each mapped joint turned as its source joint turns) lies outside the limits. Returns the
+    percentage of frames moved, the mean over those frames of the largest move, and the largest move with its
+    joint."""
+    per_frame = moved.max(axis=1) if moved.size else np.zeros(len(moved))
+    hit = per_frame > 1e-3
+    if not np.any(hit):
+        return {"frames_percent": 0.0, "mean_deg": 0.0, "max_deg": 0.0, "max_joint": None}
+    f, j = np.unravel_index(int(np.argmax(moved)), moved.shape)
+    return {"frames_percent": round(100.0 * float(np.mean(hit)), 2), "mean_deg": round(float(per_frame[hit].mean()), 3),
+            "max_deg": round(float(moved[f, j]), 3), "max_joint": names[j]}  # fmt: skip
+
+
+def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> list[dict]:
+    """Per foot effector of ``rig`` (a :class:`retarget.rig.Rig`): its source contact frames and, over those
+    frames, the target's slide, float, penetration and hips-relative error beside the source's own figures.
 
     * ``slide``: mean horizontal speed of the joint on the source's contact frames, leg lengths per second;
     * ``float``: mean height above the joint's standing height (its height in the standing rest above the
@@ -70,28 +174,26 @@ def foot_figures(retargeter, clip, tgt_pos: np.ndarray, source_contact: np.ndarr
       lengths and mm (times the target's leg).
 
     Args:
+        clip: the source :class:`retarget.animation.Animation`.
         tgt_pos: ``(F, J_target, 3)`` output joint positions, world.
         source_contact: ``(F, E)`` the source's contact state per effector.
     """
     from retarget.contacts import source_ground
-    from retarget.rotations import quat_rotate
 
-    r, a = retargeter, retargeter.alignment
-    feet = r.feet
-    if not feet:
+    a, effs, feet = rig.alignment, rig.effectors, rig.feet
+    if not feet.effectors:
         return []
     src_pos = quat_rotate(a.heading, clip.world_positions())
-    s_rest, t_rest = r.source_standing.rest_positions(), r.target_standing.rest_positions()
-    s_stand = source_ground(r, src_pos, source_contact) - s_rest[r.source_body, 1].min()
-    t_stand = r.ground_height() - t_rest[r.target_body, 1].min()
-    s_hips, t_hips = r.source_joints[r.root_effector], r.target_joints[r.root_effector]
+    s_stand = source_ground(feet, src_pos, source_contact, rig.source_body) - feet.source_lowest
+    t_stand = rig.ground - feet.target_lowest
+    s_hips, t_hips = effs.source_joints[effs.root], effs.target_joints[effs.root]
     out = []
-    for k in feet:
-        sj, tj, c = int(r.source_joints[k]), int(r.target_joints[k]), source_contact[:, k]
+    for i, k in enumerate(feet.effectors):
+        sj, tj, c = int(feet.source_joints[i]), int(feet.target_joints[i]), source_contact[:, k]
         side = {}
         for who, pos, j, stand, leg in (
-            ("target", tgt_pos, tj, t_stand + t_rest[tj, 1], a.target_leg_length),
-            ("source", src_pos, sj, s_stand + s_rest[sj, 1], a.source_leg_length),
+            ("target", tgt_pos, tj, t_stand + feet.target_heights[i], a.target_leg_length),
+            ("source", src_pos, sj, s_stand + feet.source_heights[i], a.source_leg_length),
         ):
             height = pos[:, j, 1] - stand
             side[who] = {
@@ -105,7 +207,7 @@ def foot_figures(retargeter, clip, tgt_pos: np.ndarray, source_contact: np.ndarr
         t_leg, s_leg = a.target_leg_length, a.source_leg_length
         t, s = side["target"], side["source"]
         out.append({
-            "name": r.effector_names[k],
+            "name": effs.names[k],
             "contact_frames": int(c.sum()),
             "slide_leg_per_s": round(t["slide"], 4), "source_slide_leg_per_s": round(s["slide"], 4),
             "float_leg": round(t["float"], 4), "float_mm": round(1000 * t["float"] * t_leg, 1),
@@ -118,52 +220,56 @@ def foot_figures(retargeter, clip, tgt_pos: np.ndarray, source_contact: np.ndarr
     return out
 
 
-def build_report(
-    retargeter, clip, out, tgt_pos, goals, pos_err, rot_err, passes, violation, seconds, solve_seconds
-) -> dict:
-    """The report of one retarget (see :class:`retarget.pipeline.Result`); ``tgt_pos`` is ``(F, J, 3)``, the
-    output's joint positions in the world."""
-    tgt = retargeter.target
+def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutcome) -> Report:
+    """The :class:`Report` of one retarget.
+
+    Args:
+        rig: the :class:`retarget.rig.Rig` retargeted with.
+        clip: the source :class:`retarget.animation.Animation` as retargeted.
+        out: the output :class:`retarget.animation.Animation` (the target's).
+        tgt_pos: ``(F, J, 3)`` the output's joint positions in the world, metres.
+        goals: the :class:`retarget.goals.Goals` solved for.
+        outcome: the solve's errors, passes, violations and timings.
+    """
+    tgt, effs, a = rig.target, rig.effectors, rig.alignment
+    pos_err, rot_err, passes = outcome.position_error, outcome.orientation_error, outcome.passes
     height = tgt.height()
     per = height if height > 1e-6 else 1.0  # a skeleton with no height (one joint): per metre
     f = clip.num_frames
-    effs = retargeter.config.effectors
     effectors = []
-    for k, e in enumerate(effs):
+    for k in range(len(effs)):
         effectors.append(
             {
-                "name": retargeter.effector_names[k],
-                "target": e.target,
-                "source": e.source,
+                "name": effs.names[k],
+                "target": effs.targets[k],
+                "source": effs.sources[k],
                 "position_error_mm": stats(pos_err[:, k], 1000.0, 2),
                 "orientation_error_deg": stats(rot_err[:, k], 1.0, 3),
                 "contact_frames": int(goals.contact[:, k].sum()),
             }
         )
     # an effector is judged only on what it asks for: an orientation-only effector has no position error
-    positional = np.array([e.position_weight > 0 for e in effs])
-    oriented = np.array([max(e.orientation_weights) > 0 for e in effs])
-    leaf = [k for k, j in enumerate(retargeter.target_joints)
-            if positional[k] and not set(retargeter.target_joints.tolist()) & tgt.descendants[j]]  # fmt: skip
+    positional = effs.position_weights > 0
+    oriented = effs.orientation_weights.max(axis=1) > 0
+    leaf = [k for k, j in enumerate(effs.target_joints)
+            if positional[k] and not set(effs.target_joints.tolist()) & tgt.descendants[j]]  # fmt: skip
     src_pos = clip.world_positions()
-    feet = retargeter.feet
+    feet = list(effs.feet)
     quality = {}
     if feet:
-        a = retargeter.alignment
-        tj = retargeter.target_joints[feet]
-        sj = retargeter.source_joints[feet]
+        tj = effs.target_joints[feet]
+        sj = effs.source_joints[feet]
         src_contact = goals.source_contact[:, feet]
-        ground = retargeter.ground_height()
         tgt_speed = contact_speed(tgt_pos[:, tj], src_contact, clip.fps, a.target_leg_length)
         src_speed = contact_speed(src_pos[:, sj], src_contact, clip.fps, a.source_leg_length)
         quality = {
             "foot_contact_speed_target": round(tgt_speed, 4),
             "foot_contact_speed_source": round(src_speed, 4),
-            "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], ground), 4),
+            "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], rig.ground), 4),
             "source_lowest_foot_height_m": round(lowest_height(src_pos[:, sj], 0.0), 4),
             "contact_fraction": round(float(src_contact.mean()), 3),
         }
-    src_jitter = jitter(src_pos * retargeter.alignment.scale)
+    src_jitter = jitter(src_pos * a.scale)
     quality.update(
         {
             "jitter_ratio": round(jitter(tgt_pos) / src_jitter, 3) if src_jitter > 0 else 0.0,
@@ -171,22 +277,38 @@ def build_report(
             "source_max_rotation_step_deg": round(max_rotation_step(clip.rotations), 2),
         }
     )
-    return {
-        "frames": f,
-        "fps": round(clip.fps, 3),
-        "seconds": round(seconds, 3),
-        "solve_seconds": round(solve_seconds, 3),
-        "frames_per_second": round(f / max(solve_seconds, 1e-9), 1),
-        "target_height_m": round(height, 4),
-        "scale": round(retargeter.alignment.scale, 4),
-        "heading_deg": round(retargeter.alignment.heading_deg, 2),
-        "position_error_mm": stats(pos_err[:, positional], 1000.0, 2),
-        "position_error_pct_height": stats(pos_err[:, positional], 100.0 / per, 3),
-        "end_effector_error_mm": stats(pos_err[:, leaf], 1000.0, 2),
-        "orientation_error_deg": stats(rot_err[:, oriented], 1.0, 3),
-        "passes": {"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
-        "constraint_violation_deg": stats(violation, 1.0, 4),
-        "quality": quality,
-        "feet": foot_figures(retargeter, clip, tgt_pos, goals.source_contact),
-        "effectors": effectors,
-    }
+    moved = outcome.copy_violation.copy()
+    # a joint split by axis (a robot's hip) gets the whole copied turn on one of its single-axis joints, which
+    # says nothing about what its limits do: left out
+    moved[:, list(rig.target_labels.split)] = 0.0
+    robot = None
+    if outcome.qpos is not None:
+        from retarget.robot_motion import robot_figures
+
+        robot = robot_figures(tgt, outcome.qpos, clip.fps, rig.config.robot)
+        robot["self_collision_frames_before_avoidance"] = outcome.self_collision_frames
+    return Report(
+        frames=f,
+        fps=round(clip.fps, 3),
+        seconds=round(outcome.seconds, 3),
+        solve_seconds=round(outcome.solve_seconds, 3),
+        frames_per_second=round(f / max(outcome.solve_seconds, 1e-9), 1),
+        target_height_m=round(height, 4),
+        scale=round(a.scale, 4),
+        heading_deg=round(a.heading_deg, 2),
+        position_error_mm=stats(pos_err[:, positional], 1000.0, 2),
+        position_error_pct_height=stats(pos_err[:, positional], 100.0 / per, 3),
+        end_effector_error_mm=stats(pos_err[:, leaf], 1000.0, 2),
+        orientation_error_deg=stats(rot_err[:, oriented], 1.0, 3),
+        passes={"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
+        constraint_violation_deg=stats(outcome.violation, 1.0, 4),
+        quality=quality,
+        feet=foot_figures(rig, clip, tgt_pos, goals.source_contact),
+        effectors=effectors,
+        jumps_solved_again=outcome.jumps_solved_again,
+        reference={"source": rig.source_reference.describe(), "target": rig.target_reference.describe()},
+        limits=limits_moved(moved, tgt.names),
+        warm_up_seconds=round(outcome.warm_up_seconds, 3),
+        solve_cpu_seconds=round(outcome.solve_cpu_seconds, 4),
+        robot=robot,
+    )

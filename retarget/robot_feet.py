@@ -22,19 +22,19 @@ from retarget.contacts import BLEND_SECONDS
 from retarget.rotations import quat_rotate
 
 
-def sole_drops(retargeter, rotations: np.ndarray) -> np.ndarray:
+def sole_drops(rig, rotations: np.ndarray) -> np.ndarray:
     """``(F, K)`` metres (<= 0 when the sole is below the effector point): the height of each foot effector's
     lowest collision point above the effector point, the foot turned by ``rotations`` ``(F, K, 4)`` (world
-    rotations of the foot joints' frames, xyzw), for the foot effectors :attr:`Retargeter.feet` in order;
-    ``NaN`` for a foot whose body has no collision geom."""
-    rt = retargeter
-    robot = rt.robot
+    rotations of the foot joints' frames, xyzw), for the foot effectors of ``rig`` (a
+    :class:`retarget.rig.Rig` with a robot target, :attr:`retarget.rig.EffectorMap.feet`) in order; ``NaN`` for a
+    foot whose body has no collision geom."""
+    robot, effs = rig.robot, rig.effectors
     out = np.full(rotations.shape[:2], np.nan)
-    for i, k in enumerate(rt.feet):
-        points = robot.collision_points[robot.collision_joints == int(rt.target_joints[k])]
+    for i, k in enumerate(effs.feet):
+        points = robot.collision_points[robot.collision_joints == int(effs.target_joints[k])]
         if not len(points):
             continue
-        local = points - rt.offsets[k]  # from the effector point, in the joint's frame
+        local = points - effs.offsets[k]  # from the effector point, in the joint's frame
         world = quat_rotate(rotations[:, i, None], local[None])  # (F, P, 3), Y up
         out[:, i] = world[..., 1].min(axis=1)
     return out
@@ -54,18 +54,18 @@ def contact_weight(contact: np.ndarray, blend: int) -> np.ndarray:
     return np.where(distance <= blend, 0.5 + 0.5 * np.cos(np.pi * distance / (blend + 1)), 0.0)
 
 
-def ground_soles(retargeter, pos_goal: np.ndarray, rot_goal: np.ndarray, contact: np.ndarray, fps: float):
+def ground_soles(rig, pos_goal: np.ndarray, rot_goal: np.ndarray, contact: np.ndarray, fps: float):
     """Foot goals ``(F, E, 3)`` (target world, Y up, metres) whose soles stand on the robot's floor
-    (:meth:`Retargeter.robot_floor`) during ``contact`` ``(F, E)`` and never go below it (see the module
+    (:attr:`retarget.rig.Rig.robot_floor`) during ``contact`` ``(F, E)`` and never go below it (see the module
     docstring); ``rot_goal`` ``(F, E, 4)`` are the goal rotations (world, xyzw)."""
-    rt = retargeter
+    feet = list(rig.effectors.feet)
     out = pos_goal.copy()
-    if not rt.feet:
+    if not feet:
         return out
-    floor = rt.robot_floor()
-    drops = sole_drops(rt, rot_goal[:, rt.feet])
+    floor = rig.robot_floor
+    drops = sole_drops(rig, rot_goal[:, feet])
     blend = max(1, int(round(BLEND_SECONDS * fps)))
-    for i, k in enumerate(rt.feet):
+    for i, k in enumerate(feet):
         if np.isnan(drops[0, i]):
             continue
         standing = floor - drops[:, i]  # the effector's height with its sole on the floor

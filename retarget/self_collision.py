@@ -35,24 +35,25 @@ MAX_PUSH = 0.15
 """Metres: the largest push of one effector goal (added up over the rounds)."""
 
 
-def pushable_effectors(retargeter) -> np.ndarray:
-    """``(E,)`` bool: the effectors a self-contact may push (see the module docstring)."""
-    rt = retargeter
-    legs = rt._leg_effectors() | set(rt.feet)
-    weights = np.array([e.position_weight for e in rt.config.effectors])
-    out = weights > 0
+def pushable_effectors(rig) -> np.ndarray:
+    """``(E,)`` bool: the effectors of ``rig`` (a :class:`retarget.rig.Rig`) a self-contact may push (see the
+    module docstring)."""
+    from retarget.goals import leg_effectors
+
+    effs = rig.effectors
+    legs = leg_effectors(rig.target, effs) | set(effs.feet)
+    out = effs.position_weights > 0
     out[list(legs)] = False
-    out[rt.root_effector] = False
+    out[effs.root] = False
     return out
 
 
-def contact_pushes(retargeter, contacts, pushable: np.ndarray) -> np.ndarray:
+def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
     """``(F, E, 3)`` goal displacements (skeleton space, metres) that move the touching limbs apart."""
-    rt = retargeter
-    tgt, robot = rt.target, rt.robot
+    tgt, robot, joints = rig.target, rig.robot, rig.effectors.target_joints
     body_joint = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
-    chains = [set(tgt.chain(int(j))) for j in rt.target_joints]
-    pushes = np.zeros((len(contacts), len(rt.target_joints), 3))
+    chains = [set(tgt.chain(int(j))) for j in joints]
+    pushes = np.zeros((len(contacts), len(joints), 3))
     for t, found in enumerate(contacts):
         for a, b, normal, dist in found:
             ja, jb = body_joint.get(a), body_joint.get(b)
@@ -82,24 +83,25 @@ def spread(pushes: np.ndarray, fps: float) -> np.ndarray:
     return np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), pushes, smooth)
 
 
-def avoid_self_collision(retargeter, pos_skel, rot_skel, rotations, translations, errors, fps: float) -> int:
+def avoid_self_collision(rig, solvers, pos_skel, rot_skel, rotations, translations, errors, fps: float) -> int:
     """Push goals out of self-contacts and solve the touched frames again (see the module docstring).
 
+    ``rig``: the :class:`retarget.rig.Rig` (a robot target); ``solvers``: the
+    :class:`retarget.solver.DmikSolver` for a run from the first frame and the one for a warm-started run.
     ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)`` and ``errors`` (position error, orientation error,
     passes, each ``(F, ...)``) are updated in place; ``pos_skel``, ``rot_skel`` are the goals in skeleton space.
     Returns how many frames touched before."""
     from retarget.io.mjcf import compile_model, self_contacts
 
-    rt = retargeter
-    model = compile_model(rt.robot.path)
-    pushable = pushable_effectors(rt)
+    model = compile_model(rig.robot.path)
+    pushable = pushable_effectors(rig)
     if not pushable.any():
         return 0
     total = np.zeros_like(pos_skel)
     check = np.arange(len(pos_skel))  # frames whose pose may touch: all at first, then the ones solved again
     touched_before = 0
     for _ in range(ROUNDS):
-        qpos = rt.robot.qpos(rt.target, translations[check], rotations[check])
+        qpos = rig.robot.qpos(rig.target, translations[check], rotations[check])
         contacts = [[] for _ in range(len(pos_skel))]
         for t, found in zip(check, self_contacts(model, qpos), strict=True):
             contacts[t] = found
@@ -107,13 +109,13 @@ def avoid_self_collision(retargeter, pos_skel, rot_skel, rotations, translations
         touched_before = touched_before or touched
         if not touched:
             break
-        step = spread(contact_pushes(rt, contacts, pushable), fps)
+        step = spread(contact_pushes(rig, contacts, pushable), fps)
         total += step
         norm = np.linalg.norm(total, axis=-1, keepdims=True)
         total *= np.minimum(1.0, MAX_PUSH / np.maximum(norm, 1e-12))
         check = np.flatnonzero(np.linalg.norm(step, axis=-1).max(axis=1) > MIN_PUSH)
         for start, stop in _runs(check):
-            solver = rt.solver if start == 0 else rt._warm_solver
+            solver = solvers[0] if start == 0 else solvers[1]
             r0 = rotations[start - 1] if start else rotations[0]
             t0 = translations[start - 1] if start else translations[0]
             res = solver.solve_sequence(pos_skel[start:stop] + total[start:stop], rot_skel[start:stop], r0, t0)

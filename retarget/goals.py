@@ -1,0 +1,323 @@
+"""Effector goals for every frame of a clip (retargeting steps 3 and 4, and the foot contacts of step 6).
+
+For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
+
+* **rotation**: ``R_goal = R_src(t) R_src_rest^-1 R_tgt_ref``, the source joint's world turn from its reference
+  pose applied to the target joint's reference pose, all in the heading-aligned world;
+* **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
+  scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
+  as the source hips do above the source's ground (:func:`hips_height`);
+* **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
+  copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
+  the root scaled; else the source's offsets from the root, scaled, for every effector;
+* **feet**: heights measured from the ground (:func:`retarget.contacts.foot_heights`), held still during source
+  contacts (:func:`retarget.contacts.plant_feet`), a robot's soles on its floor (:mod:`retarget.robot_feet`); the
+  hips come down where a leg could not reach its ankle's goal (:func:`hips_give_way`).
+
+Everything is a function of the frozen :class:`retarget.rig.Rig` and arrays, batched over frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from retarget.animation import Animation
+from retarget.contacts import foot_heights, gaussian_filter, plant_feet, smooth_goals, source_contacts, source_ground
+from retarget.errors import ConfigError
+from retarget.rig import EffectorMap, Rig, ankle_pairs
+from retarget.rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_rotate, transform_points
+from retarget.skeleton import Skeleton
+
+ROOT_MOTIONS = ("scaled", "in_place", "fixed")
+SOFT_REACH = 0.94
+"""Fraction of a leg's length beyond which an ankle goal's distance from the hip is eased onto the leg's length
+(see :func:`hips_give_way`)."""
+OWN_MARGIN = 0.02
+"""Fraction of a leg: a target leg up to this much straighter than the source's own (a planted foot held where
+the source's creeps) is left to reach without lowering the hips."""
+REACH_SMOOTHING = 0.05
+"""Seconds: how far a hips drop is spread in time."""
+
+
+@dataclass(frozen=True, eq=False)
+class Goals:
+    """Per-frame effector goals in the target's world (Y-up metres).
+
+    Attributes:
+        positions: ``(F, E, 3)``.
+        rotations: ``(F, E, 4)`` xyzw.
+        initial_rotations: ``(F, J, 4)`` target local rotations copied from the source (the solver's start).
+        root_positions: ``(F, 3)`` the root joint's goal position (world).
+        contact: ``(F, E)`` bool, effectors held by a foot contact.
+        source_contact: ``(F, E)`` bool, effectors whose source foot is planted (whether or not contacts
+            hold the goals).
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    initial_rotations: np.ndarray
+    root_positions: np.ndarray
+    contact: np.ndarray
+    source_contact: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Leg:
+    """A target leg whose ankle has an effector, with the source leg it follows.
+
+    Attributes:
+        hip: the target's thigh joint; ankle: its ankle's effector; reach: hip to ankle along the chain, metres.
+        source_hip: the source's thigh joint; source_reach: the same length on the source, metres.
+    """
+
+    hip: int
+    ankle: int
+    reach: float
+    source_hip: int
+    source_reach: float
+
+
+def build_goals(rig: Rig, clip: Animation) -> Goals:
+    """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world."""
+    a, effs, cfg = rig.alignment, rig.effectors, rig.config.retarget
+    src_world = clip.world_transforms()
+    src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
+    src_rot = quat_multiply(a.heading, matrix_to_quat(src_world[..., :3, :3]))
+    rest = rig.source.rest_transforms()
+    src_rest_rot = quat_multiply(a.heading, matrix_to_quat(rest[:, :3, :3]))
+    ref = rig.target.forward_kinematics(rig.target.rest_translations, a.reference_rotations)
+    ref_rot = matrix_to_quat(ref[:, :3, :3])
+    ref_pos = ref[:, :3, 3]
+
+    s_idx, t_idx = effs.source_joints, effs.target_joints
+    # R_goal = R_src(t) R_src_rest^-1 R_tgt_ref, all in the heading-aligned world
+    delta = quat_multiply(src_rot[:, s_idx], quat_conjugate(src_rest_rot[s_idx]))
+    rot_goal = quat_multiply(delta, ref_rot[t_idx])
+
+    s_root, t_root = s_idx[effs.root], t_idx[effs.root]
+    source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
+    src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
+    # origin), by the leg ratio; vertically see hips_height
+    rest_root = rig.source_rest.rest_positions()[s_root]
+    if rig.source_reference.kind != "rest":
+        rest_root = np.array([0.0, rest_root[1], 0.0])
+    disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
+    disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground) - ref_pos[t_root, 1]
+    mode = cfg.root_motion
+    if mode == "in_place":
+        disp[:, [0, 2]] = 0.0
+    elif mode == "fixed":
+        disp[:] = 0.0
+    elif mode != "scaled":
+        raise ConfigError(rig.config.path, "retarget.root_motion", f"must be one of {ROOT_MOTIONS}")
+    root_goal = ref_pos[t_root] + disp
+    if rig.target_reference.kind != "rest":  # a rest that does not stand has no place: the world origin
+        root_goal[:, [0, 2]] -= ref_pos[t_root, [0, 2]]
+    init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
+    if cfg.proportions == "chain":
+        legs = sorted(leg_effectors(rig.target, effs))
+        pos_goal = chain_goals(rig.target, effs, init, src_pos, root_goal, legs, a.scale)
+    else:
+        pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
+    pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
+
+    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, a.scale)
+    contact = np.zeros(pos_goal.shape[:2], dtype=bool)
+    if cfg.contacts:
+        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, rig.ground), source_contact
+        if rig.robot is not None:  # a robot's soles, from its collision geoms, on its floor
+            from retarget.robot_feet import ground_soles
+
+            pos_goal = ground_soles(rig, pos_goal, rot_goal, contact, clip.fps)
+    # a robot model's hips are placed by its own weights (retarget.robot_map) and soles (retarget.robot_feet)
+    drop = hips_give_way(rig, root_goal, rot_goal, pos_goal, src_pos, clip.fps) if rig.robot is None else None
+    if mode != "fixed" and drop is not None:
+        root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
+        rest = np.ones(len(t_idx), dtype=bool)
+        rest[list(effs.feet)] = False
+        pos_goal[:, rest, 1] -= drop[:, None]
+    if cfg.smoothing > 0:
+        pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
+        init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
+    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
+
+
+def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.ndarray:
+    """The root effector joint's (the hips') goal height ``(F,)``, metres, from the source root effector joint's
+    heights ``source_hips`` ``(F,)`` and the source's ground (:func:`retarget.contacts.source_ground`), metres.
+
+    The source hips' height above its ankles' standing height on its ground (found from its contacts, whatever its
+    rest and whether or not it has toes) scaled by the legs' ratio (each leg the standing hips above the ankles,
+    :attr:`retarget.alignment.Alignment.source_leg_length`), above the target ankles' standing height: the ratio
+    of the two standing hip heights measured from the ankles, the same ground as the foot goals'
+    (:func:`retarget.contacts.foot_heights`), so a straight source leg gives a straight target leg. With no ankle
+    mapped onto an ankle: the hips' height above the source's ground scaled by the ratio of the two standing
+    rests' hip heights.
+    """
+    a, effs = rig.alignment, rig.effectors
+    ankles = ankle_pairs(effs, rig.source_labels, rig.target_labels)
+    s_rest = rig.source_reference.standing_rest.rest_positions()
+    t_rest = rig.target_reference.standing_rest.rest_positions()
+    s_low, t_low = s_rest[rig.source_body, 1].min(), t_rest[rig.target_body, 1].min()
+    if ankles:
+        s, t = np.array(ankles).T
+        s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
+        return rig.ground + t_clear + a.scale * (source_hips - source_ground - s_clear)
+    s_h = s_rest[effs.source_joints[effs.root], 1] - s_low
+    t_h = t_rest[effs.target_joints[effs.root], 1] - t_low
+    ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
+    return rig.ground + ratio * (source_hips - source_ground)
+
+
+def legs(rig: Rig) -> list[Leg]:
+    """Each target leg whose ankle has an effector (the thigh role's joint, the effector on the foot role's
+    joint) and whose source has a thigh, with both chains' hip-to-ankle lengths."""
+    roles, src_roles, effs, out = rig.target_labels.roles, rig.source_labels.roles, rig.effectors, []
+    for side in ("left", "right"):
+        hip, ankle, s_hip = roles.get(f"{side}_thigh"), roles.get(f"{side}_foot"), src_roles.get(f"{side}_thigh")
+        hits = [k for k in effs.feet if int(effs.target_joints[k]) == ankle]
+        if hip is None or ankle is None or s_hip is None or not hits:
+            continue
+        reach = chain_length(rig.target, ankle, hip)
+        s_reach = chain_length(rig.source, int(effs.source_joints[hits[0]]), s_hip)
+        if reach > 0 and s_reach > 0:
+            out.append(Leg(int(hip), hits[0], reach, int(s_hip), s_reach))
+    return out
+
+
+def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) -> np.ndarray:
+    """Metres ``(F,)`` to lower the hips goal by so that both ankle goals are reachable, softly.
+
+    A leg's hip joint is where the root effector's goal (position ``root_goal`` ``(F, 3)``, rotation from
+    ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
+    and ``R`` the leg's length. The distance the leg is asked to span is eased onto ``R``
+    (:func:`soft_reach`), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
+    plus ``OWN_MARGIN``, times ``R``: a leg no straighter than the source's is left alone. The hips come down
+    by what that takes, vertically, so the feet keep their goals (the hips give way before the feet). The
+    larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
+    straightens smoothly and never snaps."""
+    found = legs(rig)
+    f = len(root_goal)
+    if not found:
+        return np.zeros(f)
+    effs, tgt = rig.effectors, rig.target
+    ref = tgt.forward_kinematics(tgt.rest_translations, rig.alignment.reference_rotations)
+    t_root = effs.target_joints[effs.root]
+    turn = quat_multiply(rot_goal[:, effs.root], quat_conjugate(matrix_to_quat(ref[t_root, :3, :3])))
+    drops = []
+    for leg in found:
+        h = root_goal + quat_rotate(turn, ref[leg.hip, :3, 3] - ref[t_root, :3, 3])
+        d = pos_goal[:, leg.ankle] - h
+        flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
+        dist = np.linalg.norm(d, axis=-1)
+        own = np.linalg.norm(src_pos[:, effs.source_joints[leg.ankle]] - src_pos[:, leg.source_hip], axis=-1)
+        own = own / leg.source_reach
+        want = np.maximum(soft_reach(dist, leg.reach), np.minimum(dist, (own + OWN_MARGIN) * leg.reach))
+        want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
+        drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
+    return spread_drop(np.max(drops, axis=0), fps)
+
+
+def chain_goals(
+    target: Skeleton, effectors: EffectorMap, copied: np.ndarray, src_pos: np.ndarray, root_goal: np.ndarray,
+    legs: list[int], scale: float,
+) -> np.ndarray:  # fmt: skip
+    """Position goals ``(F, E, 3)`` (target world) that follow the target's own proportions: where the effector
+    joints are when ``target`` takes the rotations copied from the source (``copied``, ``(F, J, 4)`` local) with
+    its root effector's joint on ``root_goal`` ``(F, 3)``.
+
+    Lengths are the target's, directions the source's, and bones the source lacks (a zero-length joint, an
+    unmapped spine joint) keep their reference pose, so every goal is reachable. The legs' effectors ``legs``
+    are the exception: ``scale`` is their own length ratio, so their goals are the source's offsets from the root
+    (``src_pos`` ``(F, J_source, 3)``), scaled, which keeps the source's stride and contacts.
+    """
+    world = target.forward_kinematics(target.rest_translations, copied)[..., :3, 3]  # (F, J, 3)
+    t_idx, s_idx, e_root = effectors.target_joints, effectors.source_joints, effectors.root
+    out = world[:, t_idx] + (root_goal - world[:, t_idx[e_root]])[:, None]
+    if legs:
+        offset = src_pos[:, s_idx[legs]] - src_pos[:, s_idx[e_root], None]
+        out[:, legs] = root_goal[:, None] + scale * offset
+    return out
+
+
+def leg_effectors(target: Skeleton, effectors: EffectorMap) -> set[int]:
+    """Effectors on the chains from the root effector's joint down to the feet."""
+    root_joint = int(effectors.target_joints[effectors.root])
+    chain_joints: set[int] = set()
+    for k in effectors.feet:
+        chain = target.chain(int(effectors.target_joints[k]), root_joint)
+        chain_joints.update(j for j in chain if j != root_joint)
+    return {e for e, j in enumerate(effectors.target_joints) if int(j) in chain_joints}
+
+
+def copy_rotations(
+    target: Skeleton, reference_rotations: np.ndarray, target_joints: np.ndarray, rot_goal: np.ndarray
+) -> np.ndarray:
+    """Target local rotations ``(F, J, 4)`` whose mapped joints (``target_joints`` ``(E,)``) take their goal's
+    world rotation (``rot_goal`` ``(F, E, 4)``, world xyzw; a joint mapped twice takes its first), the others
+    their reference pose's (``reference_rotations`` ``(J, 4)`` local): a direct copy."""
+    f = len(rot_goal)
+    local = np.broadcast_to(reference_rotations, (f, target.num_joints, 4)).copy()
+    world = np.empty_like(local)
+    goal_of = np.full(target.num_joints, -1)
+    for e, j in enumerate(target_joints):
+        if goal_of[j] < 0:
+            goal_of[j] = e
+    base = matrix_to_quat(target.skeleton_to_world[:3, :3])
+    for level in target._levels:
+        p = target.parents[level]
+        parent_world = np.where(p[None, :, None] >= 0, world[:, np.maximum(p, 0)], base)
+        world[:, level] = quat_multiply(parent_world, local[:, level])
+        mapped = goal_of[level] >= 0
+        if np.any(mapped):
+            js = level[mapped]
+            world[:, js] = rot_goal[:, goal_of[js]]
+            local[:, js] = quat_multiply(quat_conjugate(parent_world[:, mapped]), world[:, js])
+    return local
+
+
+def skeleton_space(target: Skeleton, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
+    """Goal positions ``(F, E, 3)`` and rotations ``(F, E, 4)`` in ``target``'s skeleton space, where the
+    solver works."""
+    inv = np.linalg.inv(target.skeleton_to_world)
+    return transform_points(inv, goals.positions), quat_multiply(matrix_to_quat(inv[:3, :3]), goals.rotations)
+
+
+def root_start(target: Skeleton, joint: int, goal: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """The root's local translation ``(3,)`` putting ``joint`` (the root effector's) on its world ``goal``
+    ``(3,)`` when ``target`` takes the local ``rotations`` ``(J, 4)``."""
+    root = int(np.flatnonzero(target.parents < 0)[0])
+    world = target.forward_kinematics(target.rest_translations, rotations)
+    shift = goal - world[joint, :3, 3]
+    trans = target.rest_translations[root].copy()
+    inv_rot = np.linalg.inv(target.skeleton_to_world[:3, :3])
+    return trans + inv_rot @ shift
+
+
+def spread_drop(drop: np.ndarray, fps: float) -> np.ndarray:
+    """A per-frame drop ``(F,)`` spread over ``REACH_SMOOTHING`` seconds: each frame's drop reaches its neighbours
+    (a running maximum) before a Gaussian smooths it, so the result is smooth and nowhere much smaller."""
+    width = max(1, int(round(REACH_SMOOTHING * fps)))
+    if len(drop) < 2 or not np.any(drop > 0):
+        return drop
+    padded = np.concatenate([np.repeat(drop[:1], width, 0), drop, np.repeat(drop[-1:], width, 0)])
+    return gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).max(axis=1), width / 2)
+
+
+def soft_reach(dist: np.ndarray, reach: float) -> np.ndarray:
+    """The distance a leg of length ``reach`` is asked to span for a goal ``dist`` away (metres, any shape):
+    ``dist`` up to ``SOFT_REACH * reach``, then eased onto ``reach`` (``R - (R - s) exp(-(D - s) / (R - s))``,
+    ``s = SOFT_REACH * R``), continuous in value and slope: the knee straightens smoothly, never fully."""
+    s = SOFT_REACH * reach
+    return np.where(dist > s, reach - (reach - s) * np.exp(-(dist - s) / max(reach - s, 1e-12)), dist)
+
+
+def chain_length(skeleton: Skeleton, joint: int, ancestor: int) -> float:
+    """Metres: the bone lengths from ``joint`` up to ``ancestor`` (0 when ``ancestor`` is not above it)."""
+    chain = skeleton.chain(int(joint), int(ancestor))
+    if chain[-1] != ancestor:
+        return 0.0
+    return float(sum(skeleton.bone_lengths[j] for j in chain[:-1]))

@@ -1,0 +1,271 @@
+"""After the solve: the legs reach the foot goals exactly, the feet stay above the ground, joints no effector
+drives copy their source's turn, and a ground root bone follows the hips (retargeting step 6, on the solved pose).
+
+Each is a function of the frozen :class:`retarget.rig.Rig` and of local rotations ``(F, J, 4)`` xyzw and
+translations ``(F, J, 3)`` in the target's skeleton space (metres); ``violation`` is the solver's measure of
+how far rotations lie outside the joint limits (:meth:`retarget.solver.DmikSolver.violation_deg`, ``(F, J, 4)``
+-> ``(F, J)`` degrees).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from retarget.animation import Animation
+from retarget.contacts import BLEND_SECONDS, gaussian_filter
+from retarget.goals import REACH_SMOOTHING, Goals, soft_reach, spread_drop
+from retarget.rig import Rig
+from retarget.rotations import (
+    matrix_to_quat,
+    quat_between,
+    quat_conjugate,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_rotate,
+    quat_slerp,
+    quat_to_matrix,
+    quat_to_rotvec,
+    swing_twist,
+)
+from retarget.skeleton import Skeleton
+
+
+def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, violation):
+    """Local ``(rotations, translations)`` (``(F, J, 4)``, ``(F, J, 3)``) with each leg bent, after the solve,
+    so its ankle lands exactly on its goal (an analytic two-bone IK: the knee stays in the plane it bends
+    in, the foot keeps its solved world orientation; a free ankle's goal through :func:`soft_reach`). Where a
+    held ankle's goal is still beyond its leg's reach from where the solve left the hips, the root first comes
+    down by what it takes (spread in time, :func:`spread_drop`): the hips give way before the feet. The
+    solver's residual on a planted foot (millimetres that change from frame to frame) would otherwise read as
+    sliding and floating.
+
+    Left alone: legs whose hip, knee and ankle are not parent and child in turn. A bend that would leave the
+    joint limits is taken only as far as it stays inside them. A robot's hip split into single-axis joints
+    bends only at its pitch joint and the knee, in the leg's plane (:func:`leg_chains`)."""
+    legs = leg_chains(rig)
+    if not legs:
+        return rotations, translations
+    tgt = rig.target
+    world = tgt.forward_kinematics(translations, rotations)
+    drops = []
+    for hip, knee, ankle, k, _, _ in legs:
+        pos = world[..., :3, 3]
+        goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), rig.effectors.offsets[k])
+        reach = (1 - 1e-3) * (np.linalg.norm(pos[:, knee] - pos[:, hip], axis=-1)
+                              + np.linalg.norm(pos[:, ankle] - pos[:, knee], axis=-1))  # fmt: skip
+        d = goal - pos[:, hip]
+        flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
+        need = -d[:, 1] - np.sqrt(np.maximum(reach**2 - flat**2, 0.0))
+        drops.append(np.where(goals.contact[:, k], np.maximum(need, 0.0), 0.0))
+    drop = spread_drop(np.max(drops, axis=0), fps)
+    if np.any(drop > 0):
+        up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
+        translations = translations.copy()
+        translations[:, tgt.parents < 0] -= drop[:, None, None] * up_in_skeleton
+        world = tgt.forward_kinematics(translations, rotations)
+    w_rot = matrix_to_quat(world[..., :3, :3])
+    pos = world[..., :3, 3]
+    out = rotations.copy()
+    blend = max(1.0, BLEND_SECONDS * fps)
+
+    def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
+        return gaussian_filter(goals.contact[:, e].astype(np.float64), blend / 2)
+
+    for hip, knee, ankle, k, toe, planar in legs:
+        h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
+        goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], rig.effectors.offsets[k])
+        if planar:  # hip pitch and knee turn about one axis: the goal is met in the leg's plane
+            normal = np.cross(kn - h, a - kn)
+            size = np.linalg.norm(normal, axis=-1)
+            good = size > 1e-8
+            if not good.any():
+                continue
+            last = np.maximum.accumulate(np.where(good, np.arange(len(good)), -1))
+            normal = (normal / np.maximum(size, 1e-12)[:, None])[np.where(last < 0, int(np.argmax(good)), last)]
+            goal = goal - np.sum((goal - h) * normal, axis=-1, keepdims=True) * normal
+        l1 = np.linalg.norm(kn - h, axis=-1)
+        l2 = np.linalg.norm(a - kn, axis=-1)
+        to_goal = goal - h
+        dist = np.linalg.norm(to_goal, axis=-1)
+        u = to_goal / np.maximum(dist, 1e-12)[:, None]
+        # a held ankle is met exactly (the hips came down for it); a free one through the soft reach limit,
+        # so a goal running out of reach straightens the knee smoothly
+        w = held(k)
+        d = w * dist + (1.0 - w) * soft_reach(dist, float(np.median(l1 + l2)))
+        d = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
+        bend = (kn - h) - np.sum((kn - h) * u, axis=-1, keepdims=True) * u
+        size = np.linalg.norm(bend, axis=-1, keepdims=True)
+        ok = size[:, 0] > 1e-4 * np.median(l1 + l2)
+        if not ok.any():
+            continue
+        # a straight leg has no bend plane of its own: it keeps the last one it had (the first, at the start)
+        last = np.maximum.accumulate(np.where(ok, np.arange(len(ok)), -1))
+        last = np.where(last < 0, int(np.argmax(ok)), last)
+        bend = (bend / np.maximum(size, 1e-12))[last]
+        bend = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
+        bend = bend / np.maximum(np.linalg.norm(bend, axis=-1, keepdims=True), 1e-12)
+        cos = np.clip((l1**2 + d**2 - l2**2) / np.maximum(2 * l1 * d, 1e-12), -1.0, 1.0)
+        new_knee = h + l1[:, None] * (cos[:, None] * u + np.sqrt(1 - cos**2)[:, None] * bend)
+        new_ankle = h + d[:, None] * u
+        r1 = quat_between(kn - h, new_knee - h)
+        r2 = quat_between(quat_rotate(r1, a - kn), new_ankle - new_knee)
+        w_hip = quat_multiply(r1, w_rot[:, hip])
+        w_knee = quat_multiply(r2, quat_multiply(r1, w_rot[:, knee]))
+        w_ankle = w_rot[:, ankle]
+        if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
+            t_joint = int(rig.effectors.target_joints[toe])
+            v = pos[:, t_joint] - a
+            toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], rig.effectors.offsets[toe])
+            length = np.linalg.norm(v, axis=-1)
+            rise = np.clip((toe_goal - new_ankle)[:, 1], -length, length)
+            ahead = v * [1.0, 0.0, 1.0]
+            ahead = ahead / np.maximum(np.linalg.norm(ahead, axis=-1, keepdims=True), 1e-12)
+            v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
+            turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
+            w_ankle = quat_multiply(turn, w_ankle)
+        parent = w_rot[:, int(tgt.parents[hip])]
+        local = (quat_multiply(quat_conjugate(parent), w_hip), quat_multiply(quat_conjugate(w_hip), w_knee),
+                 quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
+        for j, q in zip((hip, knee, ankle), local, strict=True):
+            out[:, j] = q
+    # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
+    # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
+    # never pops
+    before = violation(rotations)
+    share = np.zeros((len(out), len(legs)))
+    for t in (0.25, 0.5, 0.75, 1.0):
+        trial = quat_slerp(rotations, out, t)
+        after = violation(trial)
+        for i, (hip, knee, ankle, *_) in enumerate(legs):
+            joints = [hip, knee, ankle]
+            fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
+            share[fits & (share[:, i] == t - 0.25), i] = t
+    width = max(1, int(round(REACH_SMOOTHING * fps)))
+    final = rotations.copy()
+    for i, (hip, knee, ankle, *_) in enumerate(legs):
+        t = share[:, i]
+        if len(t) > 1 and np.any(t < 1):
+            padded = np.concatenate([np.repeat(t[:1], width), t, np.repeat(t[-1:], width)])
+            t = gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).min(axis=1),
+                                width / 2)  # fmt: skip
+        joints = [hip, knee, ankle]
+        final[:, joints] = quat_slerp(rotations[:, joints], out[:, joints], t[:, None])
+    out = final
+    return out, translations
+
+
+def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool]]:
+    """``(thigh joint, knee, ankle, ankle effector, toe effector, planar)`` of the legs :func:`reach_feet`
+    bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its
+    effector, the effector of a joint below the ankle (-1 if none), and whether the thigh joint is the pitch
+    axis of a hip split by axis (a robot's), whose leg only bends in its own plane."""
+    roles, out = rig.target_labels.roles, []
+    split = rig.target_labels.split
+    parents = rig.target.parents
+    for side in ("left", "right"):
+        knee, ankle = roles.get(f"{side}_shin"), roles.get(f"{side}_foot")
+        if knee is None or ankle is None or int(parents[ankle]) != knee or int(parents[knee]) < 0:
+            continue
+        hip = int(parents[knee])
+        hits = [k for k in rig.effectors.feet if int(rig.effectors.target_joints[k]) == ankle]
+        toes = [k for k in rig.effectors.feet if int(rig.effectors.target_joints[k]) in rig.target.descendants[ankle]]
+        planar = split.get(hip, ("", ""))[1] == "pitch"
+        if hits and parents[hip] >= 0 and not set(split) & {knee, ankle} and (planar or hip not in split):
+            out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1, planar))
+    return out
+
+
+def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+    """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""
+    feet = rig.effectors.target_joints[list(rig.effectors.feet)]
+    if not len(feet):
+        return translations
+    tgt = rig.target
+    world = tgt.forward_kinematics(translations, rotations)
+    depth = np.maximum(rig.ground - world[:, feet, 1, 3].min(axis=1), 0.0)  # (F,) metres
+    if not np.any(depth > 0):
+        return translations
+    up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
+    out = translations.copy()
+    out[:, tgt.parents < 0] += depth[:, None, None] * up_in_skeleton
+    return out
+
+
+def copy_passive(rig: Rig, passive: list[tuple[int, int]], clip: Animation, rotations: np.ndarray) -> np.ndarray:
+    """Local rotations ``(F, J, 4)`` with every passive joint (``passive``, :func:`passive_pairs`) turned from its
+    reference as its source joint turns from the source's (world turns, heading-aligned)."""
+    if not passive:
+        return rotations
+    tgt, a = rig.target, rig.alignment
+    src_world = matrix_to_quat(clip.world_transforms()[..., :3, :3])
+    src_ref = matrix_to_quat(rig.source.rest_transforms()[:, :3, :3])
+    ref = matrix_to_quat(tgt.rest_transforms()[:, :3, :3])
+    out = rotations.copy()
+    world = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, rotations)[..., :3, :3])
+    h = np.broadcast_to(a.heading, src_world.shape[:1] + (4,))
+    for t, s in sorted(passive):  # parents first
+        p = int(tgt.parents[t])
+        turn = quat_multiply(quat_multiply(h, src_world[:, s]), quat_conjugate(quat_multiply(a.heading, src_ref[s])))
+        goal = quat_multiply(turn, ref[t])
+        out[:, t] = quat_multiply(quat_conjugate(world[:, p]), goal)
+        world[:, t] = goal
+        for c in sorted(tgt.descendants[t]):  # keep the world rotations below up to date
+            world[:, c] = quat_multiply(world[:, int(tgt.parents[c])], out[:, c])
+    return out
+
+
+def ground_root_motion(rig: Rig, translations: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """When the target's root is a ground bone above the hips (Unreal's ``root``), move it under the hips on
+    the ground with the hips' heading, keeping every other joint where it is: the ground bone carries the
+    horizontal motion and the heading, the hips the height. ``(F, J, 3)``, ``(F, J, 4)`` local."""
+    g, hips = rig.target_labels.ground_root, rig.target_labels.roles.get("hips")
+    tgt = rig.target
+    if g is None or hips is None or int(tgt.parents[hips]) != g:
+        return translations, rotations
+    world = tgt.forward_kinematics(translations, rotations)  # (F, J, 4, 4)
+    ref = tgt.rest_transforms()
+    up = np.array([0.0, 1.0, 0.0])
+    turn = quat_multiply(matrix_to_quat(world[:, hips, :3, :3]), quat_conjugate(matrix_to_quat(ref[hips, :3, :3])))
+    _, yaw = swing_twist(turn, up)
+    new = np.broadcast_to(np.eye(4), world[:, g].shape).copy()
+    new[:, :3, :3] = quat_to_matrix(quat_multiply(yaw, matrix_to_quat(ref[g, :3, :3])))
+    offset = ref[hips, :3, 3] - ref[g, :3, 3]
+    offset[1] = 0.0
+    new[:, :3, 3] = world[:, hips, :3, 3] - quat_rotate(yaw, offset)
+    new[:, 1, 3] = rig.ground
+    trans, rots = translations.copy(), rotations.copy()
+    local = np.linalg.inv(tgt.skeleton_to_world) @ new
+    trans[:, g], rots[:, g] = local[:, :3, 3], matrix_to_quat(local[:, :3, :3])
+    inv = np.linalg.inv(new)
+    for c in tgt.children[g]:
+        child = inv @ world[:, c]
+        trans[:, c], rots[:, c] = child[:, :3, 3], matrix_to_quat(child[:, :3, :3])
+    return trans, rots
+
+
+def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """``(target, source)`` joints below mapped pairs that nothing maps and with no mapped joint below them,
+    matched child by child by name, else by their names' words and side (:func:`retarget.humanoid.parse_name`):
+    the fingers of two hands named alike."""
+    from retarget.humanoid import parse_name
+
+    mapped_t, mapped_s = {t for t, _ in pairs}, {s for _, s in pairs}
+    out: list[tuple[int, int]] = []
+    stack = list(pairs)
+    while stack:
+        t, s = stack.pop()
+        free_s: dict = {}
+        for c in source.children[s]:
+            if c not in mapped_s:
+                info = parse_name(source.names[c])
+                free_s.setdefault(source.names[c], []).append(c)
+                free_s.setdefault((info.side, info.words), []).append(c)
+        for c in target.children[t]:
+            if c in mapped_t or mapped_t & target.descendants[c]:  # the solver turns joints above effectors
+                continue
+            info = parse_name(target.names[c])
+            hits = free_s.get(target.names[c]) or free_s.get((info.side, info.words), [])
+            if len(hits) == 1 and info.words:
+                out.append((c, hits[0]))
+                stack.append((c, hits[0]))
+    return out
