@@ -20,7 +20,7 @@ from click.testing import CliRunner
 sys.path.insert(0, str(V.ROOT / "benchmarks"))
 import bench_quality as B  # noqa: E402
 
-from retarget.pipeline import retarget_files  # noqa: E402
+from retarget.pipeline import retarget_file  # noqa: E402
 from retarget_cli.main import cli  # noqa: E402
 
 FRAMES = 300
@@ -50,7 +50,7 @@ def _run(sources, name, tmp_path):
         pytest.skip("the CMU clip is not beside the project")
     path, roles = sources[name]
     out = tmp_path / "out.usda"
-    result = retarget_files(path, CHARACTER, out, frames=(0, FRAMES))
+    result = retarget_file(path, CHARACTER, out, frames=(0, FRAMES))
     t_roles = V.roles_from_labels(tuple(V.CHARACTER_LABELS), tuple(V.CHARACTER_LABELS.values()))
     return B.read_source(path, FRAMES), roles, B.read_usd(out), t_roles, B.read_usd(CHARACTER), result
 

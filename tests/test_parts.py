@@ -234,3 +234,38 @@ def test_report_keys_and_values_from_hand_built_inputs():
     json.dumps(data, allow_nan=False)  # plain JSON
     data["frames"] = 0  # a copy: the report is unchanged
     assert report["frames"] == 6 and report.to_json()["frames"] == 6
+
+
+# --- one retarget_file for run, demo and batch ------------------------------------------------------------------
+def test_run_and_a_batch_clip_write_the_same_file_through_one_retarget_file(tmp_path):
+    from conftest import SAMPLE_DATA
+
+    from retarget.batching import batch
+    from retarget.pipeline import Reuse, retarget_file
+
+    source, target = SAMPLE_DATA / "source_walk.usda", SAMPLE_DATA / "target_character.usda"
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for name in ("a", "b"):  # two clips of one skeleton: the batch worker builds one retargeter for both
+        (clips / f"{name}.usda").write_bytes(source.read_bytes())
+    run_out, report = tmp_path / "run.usda", tmp_path / "run.json"
+    retarget_file(source, target, run_out, report=report)
+    result = batch([clips], target, tmp_path / "out", jobs=1, ext=".usda")
+    assert [c.status for c in result.clips] == ["ok", "ok"]
+    for name in ("a", "b"):
+        assert (tmp_path / "out" / f"{name}.usda").read_bytes() == run_out.read_bytes()
+    written = json.loads(report.read_text())
+    assert result.clips[0].position_error_mm_mean == written["position_error_mm"]["mean"]
+    # a kept Reuse loads the target once and reuses the retargeter; a new one shares nothing
+    keep = Reuse(keep=True)
+    first = keep.retargeter(*_clip_and_target(keep, source, target))
+    assert keep.retargeter(*_clip_and_target(keep, source, target)) is first
+    fresh = Reuse()
+    assert fresh.retargeter(*_clip_and_target(fresh, source, target)) is not first
+
+
+def _clip_and_target(reuse, source, target):
+    from retarget.pipeline import _load_source
+
+    tgt, _ = reuse.target(target, None)
+    return _load_source(source, None), tgt, None, None, False, source, target

@@ -6,7 +6,7 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
 from retarget.io import load
-from retarget.pipeline import retarget_files
+from retarget.pipeline import retarget_file
 from retarget.robot_motion import limit_velocity
 from retarget_cli.main import cli
 
@@ -59,7 +59,7 @@ def check_trajectory(result, path, model_path):
 
 def test_run_writes_npz_that_plays_in_mujoco(tmp_path, test_robot):
     out = tmp_path / "walk.npz"
-    result = retarget_files(SOURCE, test_robot, out)
+    result = retarget_file(SOURCE, test_robot, out)
     qpos = check_trajectory(result, out, test_robot)
     rep = result.report["robot"]
     assert rep["range_violation_rad"]["frames"] == 0 and rep["velocity_violation_frames"] == 0
@@ -145,7 +145,7 @@ def test_batch_onto_g1_writes_what_run_writes(tmp_path, g1_xml):
 
 def test_cmu_onto_g1_plays_in_mujoco(tmp_path, g1_xml, cmu_bvh):
     out = tmp_path / "cmu.npz"
-    result = retarget_files(cmu_bvh, g1_xml, out, frames=(0, 240))
+    result = retarget_file(cmu_bvh, g1_xml, out, frames=(0, 240))
     qpos = check_trajectory(result, out, g1_xml)
     rep = result.report["robot"]
     assert rep["velocity_violation_frames"] == 0 and rep["self_collision_frames"] == 0
@@ -172,7 +172,7 @@ def test_self_collision_is_counted_and_avoided(tmp_path):
     path = tmp_path / "holsters.xml"
     path.write_text(test_robot_xml().replace(base, base + holsters))
     out = tmp_path / "walk.npz"
-    result = retarget_files(SOURCE, path, out)
+    result = retarget_file(SOURCE, path, out)
     rep = result.report["robot"]
     counted = int(self_collisions(compile_model(path), np.load(out)["qpos"]).sum())
     assert rep["self_collision_frames"] == counted
@@ -200,7 +200,7 @@ def test_a_free_prop_beside_the_robot_stays_put(tmp_path):
     path = tmp_path / "with_crate.xml"
     path.write_text(text)
     out = tmp_path / "walk.npz"
-    result = retarget_files(SOURCE, path, out)
+    result = retarget_file(SOURCE, path, out)
     assert result.animation.skeleton.names[0] == "base"
     qpos = check_trajectory(result, out, path)
     model = mujoco.MjModel.from_xml_path(str(path))
@@ -214,7 +214,7 @@ def test_a_fixed_base_robot_keeps_its_base(tmp_path):
     path = tmp_path / "bolted.xml"
     path.write_text(test_robot_xml().replace('<freejoint name="root"/>', ""))
     out = tmp_path / "walk.npz"
-    result = retarget_files(SOURCE, path, out)
+    result = retarget_file(SOURCE, path, out)
     check_trajectory(result, out, path)
     base = result.animation.world_transforms()[:, 0]
     np.testing.assert_allclose(base, np.broadcast_to(base[0], base.shape), atol=1e-9)
