@@ -83,7 +83,10 @@ class Feet:
         """From every effector's ``(E,)`` source and target joints, the foot effectors ``feet``, the standing rests'
         joint positions ``(J_source, 3)``, ``(J_target, 3)`` (Y up, metres), their body joints and leg lengths."""
         sj, tj = np.asarray(source_joints)[list(feet)], np.asarray(target_joints)[list(feet)]
-        return cls(tuple(int(k) for k in feet), len(source_joints), sj, tj, source_rest[sj, 1], target_rest[tj, 1],
+        arrays = sj, tj, source_rest[sj, 1], target_rest[tj, 1]
+        for a in arrays:  # a frozen value: its arrays too
+            a.setflags(write=False)
+        return cls(tuple(int(k) for k in feet), len(source_joints), *arrays,
                    float(source_rest[source_body, 1].min()), float(target_rest[target_body, 1].min()),
                    float(source_leg), float(target_leg))  # fmt: skip
 
