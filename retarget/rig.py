@@ -8,7 +8,8 @@ each can be called and tested on its own. :class:`retarget.pipeline.Retargeter` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from retarget.contacts import Feet, foot_effectors
 from retarget.errors import ConfigError
 from retarget.humanoid import Labels, Reference, label_skeleton, reference_pose
 from retarget.skeleton import Skeleton
+
+if TYPE_CHECKING:
+    from retarget.io.mjcf import RobotModel
 
 
 def _frozen(a, dtype) -> np.ndarray:
@@ -122,7 +126,7 @@ class Rig:
     alignment: Alignment
     feet: Feet
     ground: float
-    robot: object | None = None
+    robot: RobotModel | None = None
 
     @property
     def source(self) -> Skeleton:
@@ -166,7 +170,7 @@ def build_rig(
                            ankles[0] if ankles else (None, None))  # fmt: skip
     s_rest = src_ref.standing_rest.rest_positions()
     feet = foot_effectors(s_rest, source_body, effs.source_joints, alignment.source_leg_length)
-    effs = EffectorMap(**{**effs.__dict__, "feet": feet})
+    effs = replace(effs, feet=feet)
     robot = getattr(target, "robot", None)
     ground = ground_height(resolved, target, tgt, tgt_labels, target_body, alignment.target_leg_length, robot)
     t_rest = tgt_ref.standing_rest.rest_positions()
@@ -188,7 +192,8 @@ def ankle_pairs(effectors: EffectorMap, source_labels: Labels, target_labels: La
 
 
 def ground_height(
-    config: Config, target_rest: Skeleton, target: Skeleton, labels: Labels, body: np.ndarray, leg: float, robot,
+    config: Config, target_rest: Skeleton, target: Skeleton, labels: Labels, body: np.ndarray, leg: float,
+    robot: RobotModel | None,
 ) -> float:  # fmt: skip
     """The ground's height in the target world, metres: the config's; for a robot, as high above the floor
     (MuJoCo's z = 0) as its lowest joint is above the model's soles at rest; else the target's lowest body joint
