@@ -430,11 +430,12 @@ class Reuse:
         skel = clip.skeleton
         key = (skel.joint_paths, skel.rest_translations.tobytes(), skel.rest_rotations.tobytes(), id(target),
                id(config), reference_frame, allow_partial)  # fmt: skip
-        found = self._retargeters.get(key)
-        if found is None:
-            found = make_retargeter(clip, target, config, reference_frame, allow_partial, source_name, target_name)
-            if self.keep:
-                self._retargeters[key] = found
+        kept = self._retargeters.get(key)
+        if kept is not None and kept[0] is target and kept[1] is config:  # the very objects, not a reused id
+            return kept[2]
+        found = make_retargeter(clip, target, config, reference_frame, allow_partial, source_name, target_name)
+        if self.keep:
+            self._retargeters[key] = (target, config, found)
         return found
 
 
