@@ -142,8 +142,8 @@ def test_pipeline_solves_with_the_configs_own_settings_and_constraints(tmp_path)
     config = Config(solver=settings, effectors=effectors, constraints={knee: Hinge((1, 0, 0), 0, 120)})
     rt = Retargeter(source, target, load_config(save_config(config, tmp_path / "p.toml")))
     assert rt.settings == settings and rt.solver.settings == settings
-    kinds, params = joint_constraints(rt.target, rt.config, rt.target_labels)
-    assert kinds[target.index(knee)] == Hinge((1, 0, 0), 0, 120).pack(rt.target, target.index(knee))[0]
+    kinds, params = joint_constraints(rt.rig.target, rt.config, rt.rig.target_labels)
+    assert kinds[target.index(knee)] == Hinge((1, 0, 0), 0, 120).pack(rt.rig.target, target.index(knee))[0]
     assert np.count_nonzero(kinds) == 1
 
 

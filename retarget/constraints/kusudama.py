@@ -1,4 +1,4 @@
-r"""Kusudama: the directions a bone may point, as cones joined by tangent cones (dmik-notes 6.2-6.5).
+r"""Kusudama: the directions a bone may point, as cones joined by tangent cones (docs/dmik.md, section 3).
 
 The bone's swing is limited to a region of the unit sphere built from an ordered list of cones (a unit
 direction and a half-angle each). Two consecutive cones ``A`` (half-angle :math:`r_A`) and ``B``
@@ -205,7 +205,7 @@ def check_cones(directions, angles_rad) -> list[_Band | None]:
 
 
 def twist_reference(directions, angles_rad, bone_axis) -> np.ndarray:
-    """The middle of the allowed swing (dmik-notes 6.1): cone directions weighted by their radii, plus the
+    """The middle of the allowed swing (docs/dmik.md, section 3): cone directions weighted by their radii, plus the
     midpoint of each pair weighted by its mean radius plus the angle between; the bone axis if that middle is
     undefined or far from the bone axis."""
     b = _unit(bone_axis)

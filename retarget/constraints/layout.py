@@ -14,7 +14,7 @@ Swing-twist kinds (``KIND_CONE``, ``KIND_KUSUDAMA``, ``KIND_TWIST``), all vector
   sin of half the twist min, then of half the twist max;
 * ``[14:17]`` ``k``, the twist reference axis, and ``[17:21]`` the shortest arc from ``b`` to ``k``: the twist
   of a bone pointing along ``d`` is measured against the rest frame swung from ``b`` to ``k`` and then from
-  ``k`` to ``d`` (EWBIK's twist frame, dmik-notes 6.1), which moves the twist singularity to ``-k``, far
+  ``k`` to ``d`` (EWBIK's twist frame, docs/dmik.md section 3), which moves the twist singularity to ``-k``, far
   from the allowed swing; ``[21]`` / ``[22]`` twist min / max (rad), for reading back;
 * cone ``i`` at ``CONES + i * CONE_STRIDE``: direction (3), cos and sin of the half-angle;
 * the pair of cones ``i, i + 1`` at ``PAIRS + i * PAIR_STRIDE``: ``[0]`` 1 when a band joins them,

@@ -4,7 +4,7 @@ A rotation away from rest ``r`` (in the joint's rest frame) with bone axis ``b``
 ``r = Ref(d) * twist(b, tau)``, where ``d = r b`` is where the bone points and ``Ref(d)`` is the rotation
 without twist that carries the rest frame to ``d``: the shortest arc from ``b`` to the reference axis ``k``,
 then from ``k`` to ``d``. With ``k = b`` this is the plain swing-twist decomposition; a Kusudama sets ``k`` to
-the middle of its allowed swing, so the singular direction ``-k`` is far away (dmik-notes 6.1, 6.6).
+the middle of its allowed swing, so the singular direction ``-k`` is far away (docs/dmik.md, section 3).
 
 The twist ``tau`` is kept in :math:`[\tau_{min}, \tau_{max}]`; a twist outside goes to the nearer end going
 round the circle, so any range up to the full turn works, also one that straddles 180 degrees.

@@ -15,12 +15,12 @@ minimises one objective for the whole skeleton,
 
 (each ``+/-`` basis pair carries half the axis weight).
 
-Normalisation of the basis length (the seed's footnote 2). :math:`s` is the same for every bone and every
+Normalisation of the basis length (``docs/dmik.md`` section 2). :math:`s` is the same for every bone and every
 effector (``SolverSettings.basis_length``, by default the skeleton's mean bone length, so the result does
 not depend on the file's units). Because the pairs of every bone are then the pairs of :math:`F`, each bone's
 optimal rotation is an exact block-coordinate step on :math:`F`: a pass can never raise it. Scaling pairs by
 the distance from the bone, as the reference implementations do, gives each bone a different objective;
-proximal bones then undo distal ones and the solve does not settle (``dmik-notes.md`` section 11; the test
+proximal bones then undo distal ones and the solve does not settle (``docs/dmik.md`` section 2; the test
 ``test_uniform_basis_length_descends`` shows it). Leverage is not normalised away either: that a nearby
 effector pulls a bone less than a distant one is the true gradient of :math:`F`, not an artefact.
 
@@ -57,7 +57,7 @@ over the joints, children first, thus takes the same steps in O(joints + effecto
 (``SolverSettings.aggregate``); the effectors are placed once after the pass.
 
 Acceleration. Block-coordinate descent converges linearly, slowly along the coupled torso and spine modes
-(``dmik-notes.md`` section 11). A pass is a fixed-point map of the pose, so passes are accelerated by
+(``docs/dmik.md`` section 2). A pass is a fixed-point map of the pose, so passes are accelerated by
 Anderson mixing (``SolverSettings.acceleration``, the history depth): the pose is written in local
 coordinates (the vector part of each visited bone's rotation relative to a base pose, and the root's
 translation), the last few passes' changes give the least-squares extrapolation of the fixed point, and the
