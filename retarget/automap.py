@@ -22,6 +22,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from retarget.config import Config, EffectorConfig, RetargetConfig
 from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind
 from retarget.skeleton import Skeleton
@@ -163,6 +165,64 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
             chosen.append((i, k))
     for i, k in sorted(chosen):
         out.append((f"{name}_{tgt.index(t_mid[k]) + 1}", s_mid[i], t_mid[k]))
+    return out
+
+
+PASSIVE_MAX_DEG = 45.0
+"""Degrees: a free target joint copies the free source joint whose direction is nearest to its own in the aligned
+reference poses, when within this angle (:func:`passive_pairs`)."""
+
+
+def passive_pairs(
+    source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]], source_positions: np.ndarray,
+    target_positions: np.ndarray,
+) -> list[tuple[int, int]]:  # fmt: skip
+    """``(target, source)`` joints below mapped ``pairs`` that nothing maps and with no mapped joint below them
+    (the fingers of two hands): matched child by child by structure, never by name, so a renamed skeleton pairs
+    the same joints.
+
+    Below each matched pair, each free target child takes the free source child whose direction from their
+    parents is nearest (nearest pairs first, within :data:`PASSIVE_MAX_DEG`), and their children are matched
+    in turn. A child's direction is that of its subtree's centroid from the parent; a zero-length leaf has none,
+    and pairs only when it is the one child left on both sides (CMU's ``LThumb``).
+
+    Args:
+        source, target: the skeletons; ``pairs``: ``(target joint, source joint)`` mapped pairs.
+        source_positions: ``(J_s, 3)`` world positions of the source's reference pose turned onto the target's
+            heading; target_positions: ``(J_t, 3)`` those of the target's aligned reference pose (its mapped
+            bones pointing like the source's, :func:`retarget.alignment.align_rest`). Metres.
+    """
+    mapped_t, mapped_s = {t for t, _ in pairs}, {s for _, s in pairs}
+
+    def direction(skel: Skeleton, pos: np.ndarray, parent: int, child: int) -> np.ndarray | None:
+        sub = [child, *skel.descendants[child]]
+        d = pos[sub].mean(axis=0) - pos[parent]
+        n = np.linalg.norm(d)
+        return d / n if n > 1e-9 else None
+
+    out: list[tuple[int, int]] = []
+    stack = list(pairs)
+    cos_max = np.cos(np.radians(PASSIVE_MAX_DEG))
+    while stack:
+        t, s = stack.pop()
+        free_s = [(c, direction(source, source_positions, s, c)) for c in source.children[s] if c not in mapped_s]
+        free_t = [(c, direction(target, target_positions, t, c)) for c in target.children[t]
+                  if c not in mapped_t and not mapped_t & target.descendants[c]]  # fmt: skip
+        options = sorted((-float(np.dot(dt, ds)), ct, cs) for ct, dt in free_t for cs, ds in free_s
+                         if dt is not None and ds is not None)  # fmt: skip
+        used_t: set[int] = set()
+        used_s: set[int] = set()
+        for neg_cos, ct, cs in options:
+            if -neg_cos >= cos_max and ct not in used_t and cs not in used_s:
+                used_t.add(ct)
+                used_s.add(cs)
+                out.append((ct, cs))
+                stack.append((ct, cs))
+        left_t = [(c, d) for c, d in free_t if c not in used_t]
+        left_s = [(c, d) for c, d in free_s if c not in used_s]
+        if len(left_t) == 1 == len(left_s) and (left_t[0][1] is None or left_s[0][1] is None):
+            out.append((left_t[0][0], left_s[0][0]))  # the one left on both sides, with no direction to refute it
+            stack.append(out[-1])
     return out
 
 
