@@ -21,6 +21,7 @@ import numpy as np
 
 from retarget.alignment import Alignment, align_rest
 from retarget.animation import Animation
+from retarget.automap import passive_pairs
 from retarget.config import Config
 from retarget.contacts import (
     BLEND_SECONDS,
@@ -206,9 +207,11 @@ class Retargeter:
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
         # a robot has no skinning helpers: every body is a link whose hinge the solve and the qpos hold
         self.twist_joints = [] if self.robot else find_twist_joints(target, set(self.target_joints.tolist()))
-        self.passive = passive_pairs(source, target, pairs)
-        """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives and that
-        match by name (fingers): they copy the source's turn after the solve."""
+        aligned_t = target.forward_kinematics(target.rest_translations, self.alignment.reference_rotations)
+        aligned_s = quat_rotate(self.alignment.heading, source.rest_positions())
+        self.passive = passive_pairs(source, target, pairs, aligned_s, aligned_t[:, :3, 3])
+        """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives, matched by
+        structure (fingers, :func:`retarget.automap.passive_pairs`): they copy the source's turn after the solve."""
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
         warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
@@ -826,34 +829,6 @@ def _chain_length(skeleton: Skeleton, joint: int, ancestor: int) -> float:
     if chain[-1] != ancestor:
         return 0.0
     return float(sum(skeleton.bone_lengths[j] for j in chain[:-1]))
-
-
-def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """``(target, source)`` joints below mapped pairs that nothing maps and with no mapped joint below them,
-    matched child by child by name, else by their names' words and side (:func:`retarget.humanoid.parse_name`):
-    the fingers of two hands named alike."""
-    from retarget.humanoid import parse_name
-
-    mapped_t, mapped_s = {t for t, _ in pairs}, {s for _, s in pairs}
-    out: list[tuple[int, int]] = []
-    stack = list(pairs)
-    while stack:
-        t, s = stack.pop()
-        free_s: dict = {}
-        for c in source.children[s]:
-            if c not in mapped_s:
-                info = parse_name(source.names[c])
-                free_s.setdefault(source.names[c], []).append(c)
-                free_s.setdefault((info.side, info.words), []).append(c)
-        for c in target.children[t]:
-            if c in mapped_t or mapped_t & target.descendants[c]:  # the solver turns joints above effectors
-                continue
-            info = parse_name(target.names[c])
-            hits = free_s.get(target.names[c]) or free_s.get((info.side, info.words), [])
-            if len(hits) == 1 and info.words:
-                out.append((c, hits[0]))
-                stack.append((c, hits[0]))
-    return out
 
 
 def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
