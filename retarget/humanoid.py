@@ -790,4 +790,31 @@ def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
     fwd = np.cross(left, up)
     body = np.stack([left, up, fwd], axis=1)  # columns: the body's left, up, forward in the world
     root = int(np.flatnonzero(skeleton.parents < 0)[0])
-    return _turned(skeleton, _snapped(body.T), skeleton.rest_positions()[root])
+    turn = _snapped(body.T)
+    whole = _turned(skeleton, turn, skeleton.rest_positions()[root])
+    hips = labels.roles.get("hips")
+    if labels.ground_root is None or hips is None or int(skeleton.parents[hips]) != labels.ground_root:
+        return whole
+    # a ground root bone under the hips already in the lying rest (added to a rest that lay): turn the body
+    # about its hips and leave the ground bone where it is, below them, rather than swinging the body off it
+    body_only = _turned_below(skeleton, turn, hips)
+
+    def hips_over_root(sk: Skeleton) -> float:
+        pos = sk.rest_positions()
+        return float(_unit(pos[hips] - pos[labels.ground_root])[1])
+
+    return body_only if hips_over_root(body_only) > hips_over_root(whole) + 1e-6 else whole
+
+
+def _turned_below(skeleton: Skeleton, turn: np.ndarray, joint: int) -> Skeleton:
+    """``skeleton`` with ``joint`` and everything below it turned by the world rotation matrix ``turn`` about
+    ``joint`` (its local rotation changes; the rest of the skeleton stays)."""
+    from retarget.rotations import matrix_to_quat, quat_multiply
+
+    to_world = skeleton.skeleton_to_world[:3, :3]
+    turn_skel = np.linalg.inv(to_world) @ turn @ to_world
+    p = int(skeleton.parents[joint])
+    parent = skeleton.rest_transforms("skeleton")[p, :3, :3] if p >= 0 else np.eye(3)
+    rot = skeleton.rest_rotations.copy()
+    rot[joint] = quat_multiply(matrix_to_quat(parent.T @ turn_skel @ parent), rot[joint])
+    return reposed(skeleton, skeleton.rest_translations.copy(), rot)

@@ -1,0 +1,73 @@
+"""Variants used as targets (issue 14, point 6): the original clip retargeted onto a variant's skeleton (rest only,
+no motion) moves every joint the variant shares with the original as it moves on the original skeleton, to 1 mm
+mean joint position and 0.5 degrees mean bone direction (the benchmark's "as target" table,
+``benchmarks/bench_quality.py``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import variants as V
+
+from retarget.pipeline import retarget
+
+FRAMES = 90
+
+
+@pytest.fixture(scope="module")
+def variants_by_name() -> dict[str, V.Variant]:
+    out = {}
+    for base in V.load_sources(frames=FRAMES):
+        out.update({v.name: v for v in [base, *V.make_variants(base)]})
+    return out
+
+
+@pytest.fixture(scope="module")
+def outputs() -> dict:
+    """Output world positions ``(F, J, 3)`` of each (source, target skeleton) pair, computed once."""
+    return {}
+
+
+def _output(outputs: dict, src: V.Variant, tgt: V.Variant) -> np.ndarray:
+    if (src.name, tgt.name) not in outputs:
+        anim = retarget(src.animation, tgt.skeleton).animation
+        outputs[src.name, tgt.name] = anim.world_transforms()[..., :3, 3]
+    return outputs[src.name, tgt.name]
+
+
+def as_target_difference(variants_by_name: dict, outputs: dict, name: str) -> tuple[float, float]:
+    """Mean joint position (mm) and bone direction (deg) difference between the base clip onto the variant
+    ``name`` and onto the base's own skeleton, over the joints the variant shares with the base."""
+    base_name = name.split("+", 1)[0]
+    if base_name not in variants_by_name:
+        pytest.skip(f"{base_name} clip not available")
+    base, v = variants_by_name[base_name], variants_by_name[name]
+    a, b = _output(outputs, base, base), _output(outputs, base, v)
+    cols = [i for i, o in enumerate(v.origin) if o]
+    orig = [base.skeleton.index(v.origin[i]) for i in cols]
+    pa, pb = a[:, orig], b[:, cols]
+    mm = 1000 * float(np.linalg.norm(pa - pb, axis=-1).mean())
+    # bones between shared joints (a joint's nearest shared ancestor), of non-zero length in the original
+    where = {j: k for k, j in enumerate(orig)}
+    bones = []
+    for k, j in enumerate(orig):
+        p = int(base.skeleton.parents[j])
+        while p >= 0 and p not in where:
+            p = int(base.skeleton.parents[p])
+        if p >= 0 and np.linalg.norm(base.skeleton.rest_positions()[j] - base.skeleton.rest_positions()[p]) > 1e-4:
+            bones.append((k, where[p]))
+    kid, par = np.array(bones).T
+    u, w = pa[:, kid] - pa[:, par], pb[:, kid] - pb[:, par]
+    cos = np.sum(u * w, -1) / (np.linalg.norm(u, axis=-1) * np.linalg.norm(w, axis=-1))
+    return mm, float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean())
+
+
+RENAMED = ["leftright", "mixamo", "ue5", "opaque", "root+ue5", "x_rest+root+opaque", "root+ue5+z_up_cm"]
+"""Pure renamings (with structure changes that were already exact): the fingers must pair as on the original
+(they were paired by name: ``LeftFingerBase`` did not find ``LeftIndex1``, 1.36 mm and 3.2 degrees on CMU)."""
+
+
+@pytest.mark.parametrize("name", [f"{b}+{s}" for b in ("cmu", "walk") for s in RENAMED])
+def test_a_renamed_target_receives_the_clip_as_the_original(variants_by_name, outputs, name):
+    mm, deg = as_target_difference(variants_by_name, outputs, name)
+    assert mm < 1.0 and deg < 0.5, (name, mm, deg)
