@@ -409,10 +409,11 @@ class _Labeller:
         ground = self.ground_root(hips, up, legs_found)
         body = tuple(j for j in range(self.skel.num_joints) if j != ground and not self.info[j].helper)
         segments = {}
+        trunk = {*spine, *neck, *roles.values()}
         for role, j in roles.items():
             chain = []
-            while True:
-                nxt = [c for c in self.skel.children[j] if self.info[c].segment > 0]
+            while True:  # a numbered trunk joint (Rigify's DEF-spine.001) is the trunk's, not a segment
+                nxt = [c for c in self.skel.children[j] if self.info[c].segment > 0 and c not in trunk]
                 if len(nxt) != 1:
                     break
                 j = nxt[0]
@@ -466,17 +467,20 @@ class _Labeller:
         # geometric vote: the two longest consecutive bones are the long bones of the limb (thigh+shin,
         # upper arm+forearm); on a near tie the more distal pair wins (a long clavicle before the upper arm)
         structural = [k for k in range(n) if not self.info[chain[k]].ignored]
-        bones = {k: self.length[chain[k + 1]] for k in range(n - 1)}
+        # a segment bone (Rigify's upper_arm.L.001) is part of the bone it continues: bones run between the
+        # joints that are not segments
+        kept = [k for k in range(n) if not self.info[chain[k]].segment]
+        bones = [sum(self.length[chain[m]] for m in range(a + 1, b + 1)) for a, b in zip(kept, kept[1:], strict=False)]
         first_long = 0 if parts is LEG_PARTS else 1
-        pair = {k: bones[k] + bones[k + 1] for k in range(n - 2)}
+        pair = {k: bones[k] + bones[k + 1] for k in range(len(bones) - 1)}
         geometric = np.zeros_like(votes)
         if pair:
             longest = max(pair.values())
             k = max(i for i, s in pair.items() if s >= 0.9 * longest)
             for p in range(len(parts)):
-                row = k + p - first_long
-                if 0 <= row < n and row in structural:
-                    geometric[row, p] = 0.5
+                at = k + p - first_long
+                if 0 <= at < len(kept) and kept[at] in structural:
+                    geometric[kept[at], p] = 0.5
         votes += geometric
 
         @cache

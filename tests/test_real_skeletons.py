@@ -66,9 +66,10 @@ def test_map_and_preset_agree_on_every_role(all_variants):
         preset = humanoid_preset(skel, labels)
         mapped = {skel.index(m.target): m.role for m in auto_map(skel, skel).matches}
         roles = labels.joint_roles()
+        segments = {j for chain in labels.segments.values() for j in chain}  # held, continuing their bone
         for j in preset:
-            assert j in roles
-            if j in mapped and role_side(mapped[j]):
+            assert j in roles or j in segments
+            if j in roles and j in mapped and role_side(mapped[j]):
                 assert roles[j] == mapped[j], (skel.names[j], roles[j], mapped[j])
 
 

@@ -228,6 +228,11 @@ ROM = {
 foot, up for the clavicle), a bending joint's largest bend and width, and the twist range."""
 
 
+SEGMENT_TURN_DEG = 0.01
+"""Degrees a segment bone (Rigify's ``thigh.L.001``) may turn about its bone from its rest: held (a hinge's range
+cannot be empty), so the bone it continues bends as one bone, as on a skeleton without segments."""
+
+
 def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[int, Constraint]:
     """Anatomical limits for the joints of ``skeleton`` by their role (see the module's table and :data:`ROM`).
 
@@ -271,6 +276,11 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
         else:
             towards = {"foot": -up, "toe": up, "clavicle": up, "hand": fwd}.get(kind, fwd)
             out[j] = _cone(b, towards, limits["tilt"], limits["cone"], limits["twist"])
+    for role, segments in labels.segments.items():
+        if role in labels.unsure:
+            continue
+        for j in segments:  # a segment bone continues its bone (Rigify's thigh.L.001): held at its rest turn
+            out.setdefault(j, Hinge(tuple(dirs[j]), -SEGMENT_TURN_DEG, SEGMENT_TURN_DEG))
     return out
 
 
