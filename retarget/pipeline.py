@@ -677,8 +677,15 @@ class Retargeter:
                 turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
                 w_ankle = quat_multiply(turn, w_ankle)
             parent = w_rot[:, int(tgt.parents[hip])]
-            local = (quat_multiply(quat_conjugate(parent), w_hip), quat_multiply(quat_conjugate(w_hip), w_knee),
-                     quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
+
+            def via(w, top, joint):  # the world turn of joint's parent: top's, then the segment bones' between
+                for j in reversed(tgt.chain(int(tgt.parents[joint]), top)[:-1]):
+                    w = quat_multiply(w, rotations[:, j])
+                return w
+
+            local = (quat_multiply(quat_conjugate(parent), w_hip),
+                     quat_multiply(quat_conjugate(via(w_hip, hip, knee)), w_knee),
+                     quat_multiply(quat_conjugate(via(w_knee, knee, ankle)), w_ankle))  # fmt: skip
             for j, q in zip((hip, knee, ankle), local, strict=True):
                 out[:, j] = q
         # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
@@ -708,17 +715,26 @@ class Retargeter:
 
     def _leg_chains(self) -> list[tuple[int, int, int, int, int, bool]]:
         """``(thigh joint, knee, ankle, ankle effector, toe effector, planar)`` of the legs :meth:`_reach_feet`
-        bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its
+        bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child; either
+        through segment bones the preset holds, Rigify's ``thigh.L.001``), its
         effector, the effector of a joint below the ankle (-1 if none), and whether the thigh joint is the pitch
         axis of a hip split by axis (a robot's), whose leg only bends in its own plane."""
         roles, out = self.target_labels.roles, []
         split = self.target_labels.split
+        segments = {j for chain in self.target_labels.segments.values() for j in chain}  # held by the preset
         parents = self.target.parents
+
+        def parent(j: int) -> int:  # the parent, through segment bones (Rigify's .001)
+            p = int(parents[j])
+            while p in segments:
+                p = int(parents[p])
+            return p
+
         for side in ("left", "right"):
             knee, ankle = roles.get(f"{side}_shin"), roles.get(f"{side}_foot")
-            if knee is None or ankle is None or int(parents[ankle]) != knee or int(parents[knee]) < 0:
+            if knee is None or ankle is None or parent(ankle) != knee or parent(knee) < 0:
                 continue
-            hip = int(parents[knee])
+            hip = parent(knee)
             hits = [k for k in self.feet if int(self.target_joints[k]) == ankle]
             toes = [k for k in self.feet if int(self.target_joints[k]) in self.target.descendants[ankle]]
             planar = split.get(hip, ("", ""))[1] == "pitch"

@@ -71,3 +71,27 @@ RENAMED = ["leftright", "mixamo", "ue5", "opaque", "root+ue5", "x_rest+root+opaq
 def test_a_renamed_target_receives_the_clip_as_the_original(variants_by_name, outputs, name):
     mm, deg = as_target_difference(variants_by_name, outputs, name)
     assert mm < 1.0 and deg < 0.5, (name, mm, deg)
+
+
+@pytest.mark.parametrize("name", ["cmu+segments+rigify", "walk+segments+rigify"])
+def test_a_target_with_segment_bones_receives_the_clip_as_the_original(variants_by_name, outputs, name):
+    """Rigify's ``.001`` segments split each long bone: the preset holds them, the clavicles stay sure of their
+    role, and the legs still get their exact two-bone reach through them (7.9 mm / 1.4 degrees before on CMU)."""
+    mm, deg = as_target_difference(variants_by_name, outputs, name)
+    assert mm < 1.0 and deg < 0.5, (name, mm, deg)
+
+
+def test_segment_bones_are_held_and_the_trunk_is_not_a_segment(variants_by_name):
+    from retarget.constraints.hinge import Hinge
+    from retarget.constraints.presets import humanoid_preset
+    from retarget.humanoid import label_skeleton
+
+    v = variants_by_name["walk+segments+rigify"]
+    labels = label_skeleton(v.skeleton)
+    segs = {v.skeleton.names[j] for chain in labels.segments.values() for j in chain}
+    assert segs == {n for n, (part, _, _) in zip(v.skeleton.names, v.labels, strict=True) if part.endswith("_seg")}
+    assert not labels.unsure
+    preset = humanoid_preset(v.skeleton, labels)
+    for chain in labels.segments.values():
+        for j in chain:
+            assert isinstance(preset[j], Hinge) and preset[j].max_deg - preset[j].min_deg < 0.1
