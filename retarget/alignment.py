@@ -44,6 +44,9 @@ class Alignment:
         scale: target size over source size.
         source_leg_length: metres.
         target_leg_length: metres.
+        target_sole: metres the target's ground lies below its lowest joint in its standing rest: 0, except
+            for a target whose ankles end its legs (no toe joints): its ankles stand as high above the ground as
+            the source's do, scaled (see :func:`align_rest`).
     """
 
     heading: np.ndarray
@@ -52,6 +55,7 @@ class Alignment:
     scale: float
     source_leg_length: float
     target_leg_length: float
+    target_sole: float = 0.0
 
 
 def leg_length(skeleton: Skeleton, root: int, body: tuple[int, ...] | None = None, foot: int | None = None) -> float:
@@ -201,4 +205,20 @@ def align_rest(
     tgt_leg = leg_length(tgt_shape, t_root, tgt_body, t_ankle)
     if scale is None:
         scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
-    return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg)
+    sole = _sole(src_shape, tgt_shape, src_body, tgt_body, s_ankle, t_ankle, float(scale))
+    return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg, sole)
+
+
+def _sole(source: Skeleton, target: Skeleton, src_body, tgt_body, s_ankle, t_ankle, scale: float) -> float:
+    """Metres the target's ground lies below its lowest joint in its standing rest (``target``): a target
+    whose ankle has no joint below it (no toes) does not say how high its ankles stand, so they stand as high
+    above the ground as the source's ankle does above its lowest joint, scaled; 0 when the target has toes."""
+    if s_ankle is None or t_ankle is None:
+        return 0.0
+    body = set(tgt_body) if tgt_body else set(range(target.num_joints))
+    if body & target.descendants[t_ankle]:
+        return 0.0
+    sp, tp = source.rest_positions(), target.rest_positions()
+    s_low = sp[list(src_body), 1].min() if src_body else sp[:, 1].min()
+    t_low = tp[list(tgt_body), 1].min() if tgt_body else tp[:, 1].min()
+    return max(0.0, scale * float(sp[s_ankle, 1] - s_low) - float(tp[t_ankle, 1] - t_low))
