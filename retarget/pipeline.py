@@ -242,7 +242,7 @@ class Retargeter:
         leg = self.alignment.target_leg_length if hasattr(self, "alignment") else 0.0
         if hips is not None and leg > 0 and abs(pos[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg:
             return 0.0
-        return lowest
+        return lowest - (self.alignment.target_sole if hasattr(self, "alignment") else 0.0)  # toeless: below
 
     def robot_floor(self) -> float:
         """A robot target's floor in the target world: :meth:`ground_height` less the height of its lowest
@@ -343,7 +343,7 @@ class Retargeter:
         y = src_pos[:, self.source_joints[self.root_effector], 1]
         ground = source_ground(self, src_pos, contact)
         s_rest, t_rest = self.source_standing.rest_positions(), self.target_standing.rest_positions()
-        s_low, t_low = s_rest[self.source_body, 1].min(), t_rest[self.target_body, 1].min()
+        s_low, t_low = s_rest[self.source_body, 1].min(), t_rest[self.target_body, 1].min() - a.target_sole
         if ankles:
             s, t = np.array(ankles).T
             s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
