@@ -203,7 +203,7 @@ def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact:
         return out
     tgt_rest, src_rest = retargeter.target_standing.rest_positions(), retargeter.source_standing.rest_positions()
     tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
-    tgt_clear = tgt_rest[tj, 1] - tgt_rest[retargeter.target_body, 1].min()
+    tgt_clear = tgt_rest[tj, 1] - tgt_rest[retargeter.target_body, 1].min() + retargeter.alignment.target_sole
     src_clear = src_rest[sj, 1] - src_rest[retargeter.source_body, 1].min()
     lift = src_pos[:, sj, 1] - source_ground(retargeter, src_pos, contact) - src_clear
     out[:, feet, 1] = retargeter.ground_height() + tgt_clear + retargeter.alignment.scale * lift
@@ -221,6 +221,10 @@ def source_ground(retargeter, src_pos: np.ndarray, contact: np.ndarray) -> float
     """
     floor = source_floor(src_pos[:, retargeter.source_body])
     feet = [k for k in retargeter.feet if contact[:, k].any()]
+    # from the ankles when they are mapped (every humanoid target has them): the source's ground must not depend
+    # on whether the target has toes to map the source's onto
+    ankles = {s for s, _ in retargeter._ankles()}
+    feet = [k for k in feet if int(retargeter.source_joints[k]) in ankles] or feet
     if not feet:
         return floor
     rest = retargeter.source_standing.rest_positions()
@@ -257,7 +261,9 @@ def plant_feet(retargeter, contact: np.ndarray, pos_goal: np.ndarray, fps: float
         return out
     ground = retargeter.ground_height()
     rest = retargeter.target_standing.rest_positions()
-    baseline = rest[retargeter.target_joints, 1] - rest[retargeter.target_body, 1].min()
+    baseline = (
+        rest[retargeter.target_joints, 1] - rest[retargeter.target_body, 1].min() + retargeter.alignment.target_sole
+    )
     blend = max(1, int(round(BLEND_SECONDS * fps)))
     band = FLAT_BAND * retargeter.alignment.target_leg_length
     for k in feet:

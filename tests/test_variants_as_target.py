@@ -95,3 +95,14 @@ def test_segment_bones_are_held_and_the_trunk_is_not_a_segment(variants_by_name)
     for chain in labels.segments.values():
         for j in chain:
             assert isinstance(preset[j], Hinge) and preset[j].max_deg - preset[j].min_deg < 0.1
+
+
+@pytest.mark.parametrize(("name", "limit_mm"), [("cmu+no_toes", 2.5), ("walk+no_toes", 1.5),
+                                                ("cmu+x_rest+no_toes+mixamo", 2.5)])  # fmt: skip
+def test_a_target_without_toes_stands_its_ankles_as_the_original(variants_by_name, outputs, name, limit_mm):
+    """A toeless target does not say how high its ankles stand: they stand as high as the source's (scaled), and
+    the source's ground comes from its ankles whether or not the target has toes to map its toes onto (31 mm
+    before on CMU, the whole body sunk by the ankles' height). What is left is the toe effectors' missing pull
+    on the legs (about 1.8 mm on CMU, 1.1 mm on the walk)."""
+    mm, deg = as_target_difference(variants_by_name, outputs, name)
+    assert mm < limit_mm and deg < 0.5, (name, mm, deg)
