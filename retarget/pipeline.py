@@ -758,14 +758,15 @@ class Retargeter:
         return out
 
     def _copy_passive(self, clip: Animation, rotations: np.ndarray) -> np.ndarray:
-        """Local rotations ``(F, J, 4)`` with every passive joint (:attr:`passive`) turned from its reference
-        as its source joint turns from the source's (world turns, heading-aligned)."""
+        """Local rotations ``(F, J, 4)`` with every passive joint (:attr:`passive`) turned from the aligned
+        reference pose as its source joint turns from the source's (world turns, heading-aligned)."""
         if not self.passive:
             return rotations
         tgt, a = self.target, self.alignment
         src_world = matrix_to_quat(clip.world_transforms()[..., :3, :3])
         src_ref = matrix_to_quat(self.source.rest_transforms()[:, :3, :3])
-        ref = matrix_to_quat(tgt.rest_transforms()[:, :3, :3])
+        # from the aligned reference (mapped bones pointing like the source's): an arms-down rest's fingers hang
+        ref = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, a.reference_rotations)[:, :3, :3])
         out = rotations.copy()
         world = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, rotations)[..., :3, :3])
         h = np.broadcast_to(a.heading, src_world.shape[:1] + (4,))
