@@ -156,7 +156,9 @@ def align_rest(
     tgt_idx = np.array(list(mapping.keys()))
     src_idx = np.array([mapping[t] for t in tgt_idx])
     sp, tp = src_shape.rest_positions(), tgt_shape.rest_positions()
-    angle = best_heading(sp[src_idx] - sp[s_root], tp[tgt_idx] - tp[t_root])
+    fit = _without_arms(tgt_shape, tgt_idx)
+    fit = fit if np.count_nonzero(fit) >= 3 else np.ones(len(tgt_idx), dtype=bool)
+    angle = best_heading(sp[src_idx[fit]] - sp[s_root], tp[tgt_idx[fit]] - tp[t_root])
     heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), angle)
     src_dir_pos = quat_rotate(heading, src_pos)
 
@@ -207,6 +209,22 @@ def align_rest(
         scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
     sole = _sole(src_shape, tgt_shape, src_body, tgt_body, s_ankle, t_ankle, float(scale))
     return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg, sole)
+
+
+def _without_arms(skeleton: Skeleton, joints: np.ndarray) -> np.ndarray:
+    """``(len(joints),)`` bool: which ``joints`` are not in an arm (a clavicle or upper arm and all below it, by
+    :func:`retarget.humanoid.label_skeleton`): the facing is measured on the trunk and legs, which every rest
+    holds alike, not on arms a rest may hold out, forward or down."""
+    from retarget.humanoid import label_skeleton
+
+    labels = label_skeleton(skeleton)
+    arms: set[int] = set()
+    for side in ("left", "right"):
+        for part in ("clavicle", "upper_arm"):
+            j = labels.roles.get(f"{side}_{part}")
+            if j is not None:
+                arms |= {j, *skeleton.descendants[j]}
+    return np.array([int(j) not in arms for j in joints], dtype=bool)
 
 
 def _sole(source: Skeleton, target: Skeleton, src_body, tgt_body, s_ankle, t_ankle, scale: float) -> float:

@@ -106,3 +106,13 @@ def test_a_target_without_toes_stands_its_ankles_as_the_original(variants_by_nam
     on the legs (about 1.8 mm on CMU, 1.1 mm on the walk)."""
     mm, deg = as_target_difference(variants_by_name, outputs, name)
     assert mm < limit_mm and deg < 0.5, (name, mm, deg)
+
+
+@pytest.mark.parametrize("name", ["cmu+arms_down", "cmu+arms_down_zero", "walk+arms_down",
+                                  "cmu+segments+arms_down+axes_neg_y+rigify+z_up_cm"])  # fmt: skip
+def test_an_arms_down_target_receives_the_clip_as_the_original(variants_by_name, outputs, name):
+    """The fingers turn from the aligned reference (mapped bones pointing like the source's), not from the
+    arms-down rest (40 mm off), and the facing is measured without the arms (a 0.1 degree turn of the whole clip):
+    3.85 mm / 6.0 degrees before on CMU."""
+    mm, deg = as_target_difference(variants_by_name, outputs, name)
+    assert mm < 1.0 and deg < 0.5, (name, mm, deg)
