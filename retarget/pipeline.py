@@ -277,7 +277,7 @@ class Retargeter:
         if self.source_reference.kind != "rest":
             rest_root = np.array([0.0, rest_root[1], 0.0])
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
-        disp[:, 1] = self._hips_height(src_pos, source_contact, clip.fps) - ref_pos[t_root, 1]
+        disp[:, 1] = self._hips_height(src_pos, source_contact) - ref_pos[t_root, 1]
         mode = self.config.retarget.root_motion
         if mode == "in_place":
             disp[:, [0, 2]] = 0.0
@@ -295,7 +295,7 @@ class Retargeter:
             pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
         pos_goal = pos_goal + quat_rotate(rot_goal, self.offsets)
 
-        pos_goal = foot_heights(self, src_pos, pos_goal, source_contact, clip.fps)
+        pos_goal = foot_heights(self, src_pos, pos_goal, source_contact)
         contact = np.zeros(pos_goal.shape[:2], dtype=bool)
         if self.config.retarget.contacts:
             pos_goal, contact = plant_feet(self, source_contact, pos_goal, clip.fps), source_contact
@@ -327,9 +327,9 @@ class Retargeter:
                 out.append((s, t))
         return out
 
-    def _hips_height(self, src_pos: np.ndarray, contact: np.ndarray, fps: float | None = None) -> np.ndarray:
+    def _hips_height(self, src_pos: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """The root effector joint's (the hips') goal height ``(F,)``, metres, from source positions ``src_pos``
-        ``(F, J_source, 3)`` and contacts ``contact`` ``(F, E)`` (``fps``: the clip's, for the source's ground).
+        ``(F, J_source, 3)`` and contacts ``contact`` ``(F, E)``.
 
         The source hips' height above its ankles' standing height on its ground (found from its contacts,
         :func:`retarget.contacts.source_ground`, whatever its rest and whether or not it has toes) scaled by the
@@ -341,7 +341,7 @@ class Retargeter:
         """
         a, ankles = self.alignment, self._ankles()
         y = src_pos[:, self.source_joints[self.root_effector], 1]
-        ground = source_ground(self, src_pos, contact, fps)
+        ground = source_ground(self, src_pos, contact)
         s_rest, t_rest = self.source_standing.rest_positions(), self.target_standing.rest_positions()
         s_low, t_low = s_rest[self.source_body, 1].min(), t_rest[self.target_body, 1].min() - a.target_sole
         if ankles:
