@@ -184,9 +184,7 @@ def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, 
     return np.where(inside[:, None], (1.0 - w) * free + w * held, free)
 
 
-def foot_heights(
-    retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact: np.ndarray, fps: float | None = None
-) -> np.ndarray:
+def foot_heights(retargeter, src_pos: np.ndarray, pos_goal: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """Foot goals whose height is measured from the ground, not from the hips.
 
     A foot joint's goal height is the target joint's standing height above its ground plus the source joint's
@@ -198,7 +196,6 @@ def foot_heights(
         src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world.
         pos_goal: ``(F, E, 3)`` effector goals in the target world.
         contact: ``(F, E)`` source contact state (:func:`source_contacts`).
-        fps: frames per second of the clip, for :func:`source_ground`.
     """
     feet = retargeter.feet
     out = pos_goal.copy()
@@ -208,43 +205,32 @@ def foot_heights(
     tj, sj = retargeter.target_joints[feet], retargeter.source_joints[feet]
     tgt_clear = tgt_rest[tj, 1] - tgt_rest[retargeter.target_body, 1].min() + retargeter.alignment.target_sole
     src_clear = src_rest[sj, 1] - src_rest[retargeter.source_body, 1].min()
-    lift = src_pos[:, sj, 1] - source_ground(retargeter, src_pos, contact, fps) - src_clear
+    lift = src_pos[:, sj, 1] - source_ground(retargeter, src_pos, contact) - src_clear
     out[:, feet, 1] = retargeter.ground_height() + tgt_clear + retargeter.alignment.scale * lift
     return out
 
 
-def source_ground(retargeter, src_pos: np.ndarray, contact: np.ndarray, fps: float | None = None) -> float:
+def source_ground(retargeter, src_pos: np.ndarray, contact: np.ndarray) -> float:
     """The source's ground height, metres: each foot joint's contact level (:func:`contact_levels`) less its
     standing clearance in the source's standing rest, averaged; the clip's floor (:func:`source_floor`) when no
     foot is ever in contact.
 
-    The foot joints are the mapped ones and, given ``fps``, every other source joint in the foot band (its
-    contacts detected here), so the source's ground does not depend on whether the target has toes to map the
-    source's onto.
-
     Args:
         src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world.
         contact: ``(F, E)`` source contact state (:func:`source_contacts`).
-        fps: frames per second of the clip (``None``: the mapped foot joints only).
     """
     floor = source_floor(src_pos[:, retargeter.source_body])
     feet = [k for k in retargeter.feet if contact[:, k].any()]
-    joints, state = [int(j) for j in retargeter.source_joints[feet]], [contact[:, k] for k in feet]
-    rest = retargeter.source_standing.rest_positions()
-    low = rest[retargeter.source_body, 1].min()
-    if fps is not None:
-        mapped = set(retargeter.source_joints[retargeter.feet].tolist())
-        leg = retargeter.alignment.source_leg_length
-        extra = [j for j in retargeter.source_body if rest[j, 1] - low < FOOT_BAND * leg and j not in mapped]
-        if extra:
-            speed_only = retargeter.config.retarget.contacts == "speed"
-            found = detect_contacts(src_pos[:, extra], fps, leg, speed_only)
-            joints += [j for j, c in zip(extra, found.T, strict=True) if c.any()]
-            state += [c for c in found.T if c.any()]
-    if not joints:
+    # from the ankles when they are mapped (every humanoid target has them): the source's ground must not depend
+    # on whether the target has toes to map the source's onto
+    ankles = {s for s, _ in retargeter._ankles()}
+    feet = [k for k in feet if int(retargeter.source_joints[k]) in ankles] or feet
+    if not feet:
         return floor
-    clear = rest[joints, 1] - low
-    level = contact_levels(src_pos[:, joints, 1], np.stack(state, axis=1), floor + clear)
+    rest = retargeter.source_standing.rest_positions()
+    sj = retargeter.source_joints[feet]
+    clear = rest[sj, 1] - rest[retargeter.source_body, 1].min()
+    level = contact_levels(src_pos[:, sj, 1], contact[:, feet], floor + clear)
     return float(np.mean(level - clear))
 
 

@@ -82,7 +82,7 @@ def foot_figures(retargeter, clip, tgt_pos: np.ndarray, source_contact: np.ndarr
         return []
     src_pos = quat_rotate(a.heading, clip.world_positions())
     s_rest, t_rest = r.source_standing.rest_positions(), r.target_standing.rest_positions()
-    s_stand = source_ground(r, src_pos, source_contact, clip.fps) - s_rest[r.source_body, 1].min()
+    s_stand = source_ground(r, src_pos, source_contact) - s_rest[r.source_body, 1].min()
     t_stand = r.ground_height() - t_rest[r.target_body, 1].min() + a.target_sole
     s_hips, t_hips = r.source_joints[r.root_effector], r.target_joints[r.root_effector]
     out = []
