@@ -156,7 +156,7 @@ def align_rest(
     tgt_idx = np.array(list(mapping.keys()))
     src_idx = np.array([mapping[t] for t in tgt_idx])
     sp, tp = src_shape.rest_positions(), tgt_shape.rest_positions()
-    fit = _without_arms(tgt_shape, tgt_idx)
+    fit = _trunk_and_legs(tgt_shape, tgt_idx)
     fit = fit if np.count_nonzero(fit) >= 3 else np.ones(len(tgt_idx), dtype=bool)
     angle = best_heading(sp[src_idx[fit]] - sp[s_root], tp[tgt_idx[fit]] - tp[t_root])
     heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), angle)
@@ -211,16 +211,17 @@ def align_rest(
     return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg, sole)
 
 
-def _without_arms(skeleton: Skeleton, joints: np.ndarray) -> np.ndarray:
-    """``(len(joints),)`` bool: which ``joints`` are not in an arm (a clavicle or upper arm and all below it, by
-    :func:`retarget.humanoid.label_skeleton`): the facing is measured on the trunk and legs, which every rest
-    holds alike, not on arms a rest may hold out, forward or down."""
+def _trunk_and_legs(skeleton: Skeleton, joints: np.ndarray) -> np.ndarray:
+    """``(len(joints),)`` bool: which ``joints`` are neither in an arm (a clavicle or upper arm and all below it)
+    nor toes (and below), by :func:`retarget.humanoid.label_skeleton`: the facing is measured on the trunk and
+    legs down to the ankles, which every humanoid has and every rest holds alike, not on arms a rest may hold out,
+    forward or down, nor on toes one skeleton has and another lacks."""
     from retarget.humanoid import label_skeleton
 
     labels = label_skeleton(skeleton)
     arms: set[int] = set()
     for side in ("left", "right"):
-        for part in ("clavicle", "upper_arm"):
+        for part in ("clavicle", "upper_arm", "toe"):
             j = labels.roles.get(f"{side}_{part}")
             if j is not None:
                 arms |= {j, *skeleton.descendants[j]}
