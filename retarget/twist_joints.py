@@ -33,14 +33,21 @@ class TwistJoint:
     axis: tuple[float, float, float]
 
 
+ON_BONE_DEGREES = 5.0
+"""A leaf joint whose rest offset is within this angle of its parent's bone (towards the driven child), strictly
+between its ends, is a twist joint whatever its name (glTF-style ``arm_joint_L_7``)."""
+
+
 def find_twist_joints(skeleton: Skeleton, driven: set[int]) -> list[TwistJoint]:
-    """Twist joints of ``skeleton``: named like one (:func:`retarget.humanoid.is_twist_joint`), not among
-    ``driven`` (the joints effectors pull), with no
-    driven joint below them, under a parent that has a driven child to take the twist from."""
+    """Twist joints of ``skeleton``: not among ``driven`` (the joints effectors pull), with no driven joint below
+    them, under a parent that has a driven child to take the twist from, and either named like one
+    (:func:`retarget.humanoid.is_twist_joint`) or, by structure, a leaf lying on the bone from that parent to
+    its driven child (:data:`ON_BONE_DEGREES`), so a renamed rig finds the same ones."""
     out = []
+    cos_on = np.cos(np.radians(ON_BONE_DEGREES))
     for j, name in enumerate(skeleton.names):
         p = int(skeleton.parents[j])
-        if p < 0 or j in driven or not is_twist_joint(name) or driven & skeleton.descendants[j]:
+        if p < 0 or j in driven or driven & skeleton.descendants[j]:
             continue
         drivers = [c for c in skeleton.children[p] if c != j and (c in driven or driven & skeleton.descendants[c])]
         if not drivers:
@@ -51,8 +58,12 @@ def find_twist_joints(skeleton: Skeleton, driven: set[int]) -> list[TwistJoint]:
         if length < 1e-9:
             continue
         axis = bone / length
-        along = float(np.dot(skeleton.rest_translations[j], axis) / length)
-        out.append(TwistJoint(j, p, c, float(np.clip(along, 0.0, 1.0)), tuple(axis)))
+        offset = skeleton.rest_translations[j]
+        along = float(np.dot(offset, axis) / length)
+        on_bone = (not skeleton.children[j] and 0.02 < along < 0.98
+                   and np.dot(offset, axis) > cos_on * np.linalg.norm(offset))  # fmt: skip
+        if is_twist_joint(name) or on_bone:
+            out.append(TwistJoint(j, p, c, float(np.clip(along, 0.0, 1.0)), tuple(axis)))
     return out
 
 

@@ -18,6 +18,19 @@ def _arm() -> Skeleton:
     return Skeleton.from_offsets(names, parents, offsets)
 
 
+def test_twist_joints_are_found_by_structure_whatever_their_names():
+    """glTF-style numbered names: the leaves on the forearm and upper arm bones are the same twist joints."""
+    skel = _arm()
+    opaque = Skeleton.from_offsets([f"arm_joint_L_{k}" for k in range(5)], list(skel.parents), skel.rest_translations)
+    a = [(t.joint, t.driver, t.fraction) for t in find_twist_joints(skel, {0, 1, 2})]
+    b = [(t.joint, t.driver, t.fraction) for t in find_twist_joints(opaque, {0, 1, 2})]
+    assert a == b and len(a) == 2
+    # a leaf off the bone (a prop, a finger) is no twist joint
+    off = Skeleton.from_offsets(["a", "b", "c", "d"], [-1, 0, 1, 1], np.array([[0, 0, 0], [0.3, 0, 0], [0.25, 0, 0],
+                                                                              [0.1, 0.05, 0]]))  # fmt: skip
+    assert find_twist_joints(off, {0, 1, 2}) == []
+
+
 def _twist_angle(q, axis):
     _, t = swing_twist(q, axis)
     return 2 * np.arctan2(np.sum(t[..., :3] * axis, axis=-1), t[..., 3])
