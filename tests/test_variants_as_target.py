@@ -116,3 +116,26 @@ def test_an_arms_down_target_receives_the_clip_as_the_original(variants_by_name,
     3.85 mm / 6.0 degrees before on CMU."""
     mm, deg = as_target_difference(variants_by_name, outputs, name)
     assert mm < 1.0 and deg < 0.5, (name, mm, deg)
+
+
+@pytest.mark.parametrize("name", ["cmu+no_toes", "walk+no_toes"])
+def test_a_target_without_toes_is_the_original_without_its_toe_effectors(variants_by_name, name):
+    """What a toeless target lacks is only the toe effectors' pull on the legs: the original skeleton driven
+    without them gives the toeless target's output, to 0.2 mm (ground, sole and heading all agree)."""
+    from dataclasses import replace
+
+    from retarget.automap import auto_map, default_config
+    from retarget.pipeline import references
+
+    base_name = name.split("+", 1)[0]
+    if base_name not in variants_by_name:
+        pytest.skip(f"{base_name} clip not available")
+    base, v = variants_by_name[base_name], variants_by_name[name]
+    s, t = references(base.animation, base.skeleton, None)
+    config = default_config(auto_map(s.skeleton, t.skeleton), base.skeleton, base.skeleton)
+    config = replace(config, effectors=tuple(e for e in config.effectors if "toe" not in e.label))
+    a = retarget(base.animation, base.skeleton, config).animation.world_transforms()[..., :3, 3]
+    b = retarget(base.animation, v.skeleton).animation.world_transforms()[..., :3, 3]
+    cols = [i for i, o in enumerate(v.origin) if o]
+    orig = [base.skeleton.index(v.origin[i]) for i in cols]
+    assert 1000 * np.linalg.norm(b[:, cols] - a[:, orig], axis=-1).mean() < 0.2
