@@ -139,3 +139,16 @@ def test_a_target_without_toes_is_the_original_without_its_toe_effectors(variant
     cols = [i for i, o in enumerate(v.origin) if o]
     orig = [base.skeleton.index(v.origin[i]) for i in cols]
     assert 1000 * np.linalg.norm(b[:, cols] - a[:, orig], axis=-1).mean() < 0.2
+
+
+def test_map_names_the_held_segments(tmp_path, variants_by_name):
+    from click.testing import CliRunner
+
+    from retarget_cli.main import cli
+
+    v = variants_by_name["walk+segments+rigify"]
+    target = V.write_usd(v, tmp_path / "rigify.usda", rest_only=True)
+    out = tmp_path / "map.toml"
+    result = CliRunner().invoke(cli, ["map", str(V.SAMPLE_DATA / "source_walk.usda"), str(target), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "DEF_thigh_L_001 left_thigh segment hinge" in " ".join(result.output.split())  # the list wraps

@@ -30,6 +30,9 @@ neck        cone          65 round the rest direction tilted 5 forward; twist -9
 head        cone          65 round the rest direction; twist -90..90
 ==========  ============  ============================================================================
 
+A segment bone that continues a limb bone (Rigify's ``thigh.L.001``) is held at its rest turn (a hinge of
+:data:`SEGMENT_TURN_DEG`), so the bone it continues bends as one, as on a skeleton without segments.
+
 A robot's knees and elbows are hinges (bend -10..150 and -10..155). A joint split into single-axis joints
 (robots: ``left_hip_yaw``, ``left_hip_roll``, ``left_hip_pitch``) gets a hinge per axis
 about the body's up, forward or left axis, with the ranges of ``_AXIS_RANGES``.
@@ -287,6 +290,7 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
 def describe_preset(skeleton: Skeleton, preset: dict[int, Constraint], labels: Labels) -> list[tuple[str, str, str]]:
     """``(joint, role, constraint kind)`` rows for every joint the preset limits, in joint order."""
     roles = labels.joint_roles()
+    roles.update({j: f"{role} segment" for role, chain in labels.segments.items() for j in chain if j not in roles})
     return [(skeleton.names[j], roles.get(j, "?"), type(c).__name__.lower()) for j, c in sorted(preset.items())]
 
 
