@@ -44,6 +44,9 @@ class Alignment:
         scale: target size over source size.
         source_leg_length: metres.
         target_leg_length: metres.
+        target_sole: metres the target's ground lies below its lowest joint in its standing rest: 0, except
+            for a target whose ankles end its legs (no toe joints): its ankles stand as high above the ground as
+            the source's do, scaled (see :func:`align_rest`).
     """
 
     heading: np.ndarray
@@ -52,6 +55,7 @@ class Alignment:
     scale: float
     source_leg_length: float
     target_leg_length: float
+    target_sole: float = 0.0
 
 
 def leg_length(skeleton: Skeleton, root: int, body: tuple[int, ...] | None = None, foot: int | None = None) -> float:
@@ -152,7 +156,9 @@ def align_rest(
     tgt_idx = np.array(list(mapping.keys()))
     src_idx = np.array([mapping[t] for t in tgt_idx])
     sp, tp = src_shape.rest_positions(), tgt_shape.rest_positions()
-    angle = best_heading(sp[src_idx] - sp[s_root], tp[tgt_idx] - tp[t_root])
+    fit = _trunk_and_legs(tgt_shape, tgt_idx)
+    fit = fit if np.count_nonzero(fit) >= 3 else np.ones(len(tgt_idx), dtype=bool)
+    angle = best_heading(sp[src_idx[fit]] - sp[s_root], tp[tgt_idx[fit]] - tp[t_root])
     heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), angle)
     src_dir_pos = quat_rotate(heading, src_pos)
 
@@ -201,4 +207,37 @@ def align_rest(
     tgt_leg = leg_length(tgt_shape, t_root, tgt_body, t_ankle)
     if scale is None:
         scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
-    return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg)
+    sole = _sole(src_shape, tgt_shape, src_body, tgt_body, s_ankle, t_ankle, float(scale))
+    return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg, sole)
+
+
+def _trunk_and_legs(skeleton: Skeleton, joints: np.ndarray) -> np.ndarray:
+    """``(len(joints),)`` bool: which ``joints`` are neither in an arm (a clavicle or upper arm and all below it)
+    nor toes (and below), by :func:`retarget.humanoid.label_skeleton`: the facing is measured on the trunk and
+    legs down to the ankles, which every humanoid has and every rest holds alike, not on arms a rest may hold out,
+    forward or down, nor on toes one skeleton has and another lacks."""
+    from retarget.humanoid import label_skeleton
+
+    labels = label_skeleton(skeleton)
+    arms: set[int] = set()
+    for side in ("left", "right"):
+        for part in ("clavicle", "upper_arm", "toe"):
+            j = labels.roles.get(f"{side}_{part}")
+            if j is not None:
+                arms |= {j, *skeleton.descendants[j]}
+    return np.array([int(j) not in arms for j in joints], dtype=bool)
+
+
+def _sole(source: Skeleton, target: Skeleton, src_body, tgt_body, s_ankle, t_ankle, scale: float) -> float:
+    """Metres the target's ground lies below its lowest joint in its standing rest (``target``): a target
+    whose ankle has no joint below it (no toes) does not say how high its ankles stand, so they stand as high
+    above the ground as the source's ankle does above its lowest joint, scaled; 0 when the target has toes."""
+    if s_ankle is None or t_ankle is None:
+        return 0.0
+    body = set(tgt_body) if tgt_body else set(range(target.num_joints))
+    if body & target.descendants[t_ankle]:
+        return 0.0
+    sp, tp = source.rest_positions(), target.rest_positions()
+    s_low = sp[list(src_body), 1].min() if src_body else sp[:, 1].min()
+    t_low = tp[list(tgt_body), 1].min() if tgt_body else tp[:, 1].min()
+    return max(0.0, scale * float(sp[s_ankle, 1] - s_low) - float(tp[t_ankle, 1] - t_low))

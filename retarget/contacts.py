@@ -61,6 +61,10 @@ class Feet:
         source_heights, target_heights: ``(K,)`` those joints' heights in each skeleton's standing rest, metres.
         source_lowest, target_lowest: each standing rest's lowest body joint's height, metres.
         source_leg, target_leg: leg lengths, metres (:class:`retarget.alignment.Alignment`).
+        target_sole: metres the target's ground lies below its standing rest's lowest body joint: 0, except for a
+            toeless target, which stands on its sole (:attr:`retarget.alignment.Alignment.target_sole`).
+        source_ankle: ``(K,)`` bool, whether the foot joint is a source ankle mapped onto the target's ankle
+            (:func:`retarget.rig.ankle_pairs`): the source's ground is found from those when any is in contact.
     """
 
     effectors: tuple[int, ...]
@@ -73,22 +77,26 @@ class Feet:
     target_lowest: float
     source_leg: float
     target_leg: float
+    target_sole: float
+    source_ankle: np.ndarray
 
     @classmethod
     def of(
         cls, source_joints: np.ndarray, target_joints: np.ndarray, feet: tuple[int, ...], source_rest: np.ndarray,
         target_rest: np.ndarray, source_body: np.ndarray, target_body: np.ndarray, source_leg: float,
-        target_leg: float,
+        target_leg: float, target_sole: float = 0.0, source_ankles=(),
     ) -> Feet:  # fmt: skip
         """From every effector's ``(E,)`` source and target joints, the foot effectors ``feet``, the standing rests'
-        joint positions ``(J_source, 3)``, ``(J_target, 3)`` (Y up, metres), their body joints and leg lengths."""
+        joint positions ``(J_source, 3)``, ``(J_target, 3)`` (Y up, metres), their body joints and leg lengths,
+        the target's sole (metres) and the source ankles mapped onto the target's (source joint indices)."""
         sj, tj = np.asarray(source_joints)[list(feet)], np.asarray(target_joints)[list(feet)]
         arrays = sj, tj, source_rest[sj, 1], target_rest[tj, 1]
-        for a in arrays:  # a frozen value: its arrays too
+        ankle = np.isin(sj, np.asarray(list(source_ankles), dtype=np.int64))
+        for a in (*arrays, ankle):  # a frozen value: its arrays too
             a.setflags(write=False)
         return cls(tuple(int(k) for k in feet), len(source_joints), *arrays,
                    float(source_rest[source_body, 1].min()), float(target_rest[target_body, 1].min()),
-                   float(source_leg), float(target_leg))  # fmt: skip
+                   float(source_leg), float(target_leg), float(target_sole), ankle)  # fmt: skip
 
     @property
     def source_clearance(self) -> np.ndarray:
@@ -97,8 +105,9 @@ class Feet:
 
     @property
     def target_clearance(self) -> np.ndarray:
-        """``(K,)`` each target foot joint's height above its standing rest's lowest body joint, metres."""
-        return self.target_heights - self.target_lowest
+        """``(K,)`` each target foot joint's height above the ground it stands on in its standing rest (its lowest
+        body joint, or below it by :attr:`target_sole`), metres."""
+        return self.target_heights - self.target_lowest + self.target_sole
 
 
 def foot_effectors(rest: np.ndarray, body: np.ndarray, source_joints: np.ndarray, leg: float) -> tuple[int, ...]:
@@ -276,6 +285,9 @@ def source_ground(feet: Feet, src_pos: np.ndarray, contact: np.ndarray, body: np
     """
     floor = source_floor(src_pos[:, body])
     held = [i for i, k in enumerate(feet.effectors) if contact[:, k].any()]
+    # from the ankles when they are mapped (every humanoid target has them): the source's ground must not depend
+    # on whether the target has toes to map the source's onto
+    held = [i for i in held if feet.source_ankle[i]] or held
     if not held:
         return floor
     sj = feet.source_joints[held]

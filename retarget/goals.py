@@ -161,7 +161,8 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     ankles = ankle_pairs(effs, rig.source_labels, rig.target_labels)
     s_rest = rig.source_reference.standing_rest.rest_positions()
     t_rest = rig.target_reference.standing_rest.rest_positions()
-    s_low, t_low = s_rest[rig.source_body, 1].min(), t_rest[rig.target_body, 1].min()
+    # a toeless target stands on its sole, below its lowest joint (retarget.alignment.Alignment.target_sole)
+    s_low, t_low = s_rest[rig.source_body, 1].min(), t_rest[rig.target_body, 1].min() - a.target_sole
     if ankles:
         s, t = np.array(ankles).T
         s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))

@@ -409,10 +409,11 @@ class _Labeller:
         ground = self.ground_root(hips, up, legs_found)
         body = tuple(j for j in range(self.skel.num_joints) if j != ground and not self.info[j].helper)
         segments = {}
+        trunk = {*spine, *neck, *roles.values()}
         for role, j in roles.items():
             chain = []
-            while True:
-                nxt = [c for c in self.skel.children[j] if self.info[c].segment > 0]
+            while True:  # a numbered trunk joint (Rigify's DEF-spine.001) is the trunk's, not a segment
+                nxt = [c for c in self.skel.children[j] if self.info[c].segment > 0 and c not in trunk]
                 if len(nxt) != 1:
                     break
                 j = nxt[0]
@@ -466,17 +467,20 @@ class _Labeller:
         # geometric vote: the two longest consecutive bones are the long bones of the limb (thigh+shin,
         # upper arm+forearm); on a near tie the more distal pair wins (a long clavicle before the upper arm)
         structural = [k for k in range(n) if not self.info[chain[k]].ignored]
-        bones = {k: self.length[chain[k + 1]] for k in range(n - 1)}
+        # a segment bone (Rigify's upper_arm.L.001) is part of the bone it continues: bones run between the
+        # joints that are not segments
+        kept = [k for k in range(n) if not self.info[chain[k]].segment]
+        bones = [sum(self.length[chain[m]] for m in range(a + 1, b + 1)) for a, b in zip(kept, kept[1:], strict=False)]
         first_long = 0 if parts is LEG_PARTS else 1
-        pair = {k: bones[k] + bones[k + 1] for k in range(n - 2)}
+        pair = {k: bones[k] + bones[k + 1] for k in range(len(bones) - 1)}
         geometric = np.zeros_like(votes)
         if pair:
             longest = max(pair.values())
             k = max(i for i, s in pair.items() if s >= 0.9 * longest)
             for p in range(len(parts)):
-                row = k + p - first_long
-                if 0 <= row < n and row in structural:
-                    geometric[row, p] = 0.5
+                at = k + p - first_long
+                if 0 <= at < len(kept) and kept[at] in structural:
+                    geometric[kept[at], p] = 0.5
         votes += geometric
 
         @cache
@@ -790,4 +794,31 @@ def _upright(skeleton: Skeleton, labels: Labels) -> Skeleton:
     fwd = np.cross(left, up)
     body = np.stack([left, up, fwd], axis=1)  # columns: the body's left, up, forward in the world
     root = int(np.flatnonzero(skeleton.parents < 0)[0])
-    return _turned(skeleton, _snapped(body.T), skeleton.rest_positions()[root])
+    turn = _snapped(body.T)
+    whole = _turned(skeleton, turn, skeleton.rest_positions()[root])
+    hips = labels.roles.get("hips")
+    if labels.ground_root is None or hips is None or int(skeleton.parents[hips]) != labels.ground_root:
+        return whole
+    # a ground root bone under the hips already in the lying rest (added to a rest that lay): turn the body
+    # about its hips and leave the ground bone where it is, below them, rather than swinging the body off it
+    body_only = _turned_below(skeleton, turn, hips)
+
+    def hips_over_root(sk: Skeleton) -> float:
+        pos = sk.rest_positions()
+        return float(_unit(pos[hips] - pos[labels.ground_root])[1])
+
+    return body_only if hips_over_root(body_only) > hips_over_root(whole) + 1e-6 else whole
+
+
+def _turned_below(skeleton: Skeleton, turn: np.ndarray, joint: int) -> Skeleton:
+    """``skeleton`` with ``joint`` and everything below it turned by the world rotation matrix ``turn`` about
+    ``joint`` (its local rotation changes; the rest of the skeleton stays)."""
+    from retarget.rotations import matrix_to_quat, quat_multiply
+
+    to_world = skeleton.skeleton_to_world[:3, :3]
+    turn_skel = np.linalg.inv(to_world) @ turn @ to_world
+    p = int(skeleton.parents[joint])
+    parent = skeleton.rest_transforms("skeleton")[p, :3, :3] if p >= 0 else np.eye(3)
+    rot = skeleton.rest_rotations.copy()
+    rot[joint] = quat_multiply(matrix_to_quat(parent.T @ turn_skel @ parent), rot[joint])
+    return reposed(skeleton, skeleton.rest_translations.copy(), rot)

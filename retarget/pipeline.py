@@ -25,11 +25,12 @@ import numpy as np
 
 from retarget.alignment import Alignment
 from retarget.animation import Animation
+from retarget.automap import passive_pairs
 from retarget.config import Config, solver_effectors, solver_settings
 from retarget.errors import InputError, MappingError, RetargetError
 from retarget.goals import Goals, build_goals, root_start, skeleton_space
 from retarget.humanoid import Reference, label_skeleton, reference_pose
-from retarget.post_solve import copy_passive, ground_root_motion, keep_feet_above_ground, passive_pairs, reach_feet
+from retarget.post_solve import copy_passive, ground_root_motion, keep_feet_above_ground, reach_feet
 from retarget.report import Report, SolveOutcome, build_report
 from retarget.rig import build_rig, target_choice
 from retarget.rotations import matrix_to_quat, quat_angle_between, quat_continuous, quat_rotate
@@ -111,9 +112,11 @@ class Retargeter:
         self.solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=self.settings)
         # a robot has no skinning helpers: every body is a link whose hinge the solve and the qpos hold
         self.twist_joints = [] if self.robot else find_twist_joints(target, set(self.target_joints.tolist()))
-        self.passive = passive_pairs(rig.source, target, rig.effectors.pairs)
-        """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives and that
-        match by name (fingers): they copy the source's turn after the solve."""
+        aligned_t = target.forward_kinematics(target.rest_translations, rig.alignment.reference_rotations)
+        aligned_s = quat_rotate(rig.alignment.heading, rig.source.rest_positions())
+        self.passive = passive_pairs(rig.source, target, rig.effectors.pairs, aligned_s, aligned_t[:, :3, 3])
+        """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives, matched by
+        structure (fingers, :func:`retarget.automap.passive_pairs`): they copy the source's turn after the solve."""
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
         warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)

@@ -27,7 +27,6 @@ from retarget.rotations import (
     quat_to_rotvec,
     swing_twist,
 )
-from retarget.skeleton import Skeleton
 
 
 def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, violation):
@@ -39,9 +38,9 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     solver's residual on a planted foot (millimetres that change from frame to frame) would otherwise read as
     sliding and floating.
 
-    Left alone: legs whose hip, knee and ankle are not parent and child in turn. A bend that would leave the
-    joint limits is taken only as far as it stays inside them. A robot's hip split into single-axis joints
-    bends only at its pitch joint and the knee, in the leg's plane (:func:`leg_chains`)."""
+    Left alone: legs whose hip, knee and ankle are not parent and child in turn (through segment bones). A bend
+    that would leave the joint limits is taken only as far as it stays inside them. A robot's hip split into
+    single-axis joints bends only at its pitch joint and the knee, in the leg's plane (:func:`leg_chains`)."""
     legs = leg_chains(rig)
     if not legs:
         return rotations, translations
@@ -124,8 +123,15 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
             turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
             w_ankle = quat_multiply(turn, w_ankle)
         parent = w_rot[:, int(tgt.parents[hip])]
-        local = (quat_multiply(quat_conjugate(parent), w_hip), quat_multiply(quat_conjugate(w_hip), w_knee),
-                 quat_multiply(quat_conjugate(w_knee), w_ankle))  # fmt: skip
+
+        def via(w, top, joint):  # the world turn of joint's parent: top's, then the segment bones' between
+            for j in reversed(tgt.chain(int(tgt.parents[joint]), top)[:-1]):
+                w = quat_multiply(w, rotations[:, j])
+            return w
+
+        local = (quat_multiply(quat_conjugate(parent), w_hip),
+                 quat_multiply(quat_conjugate(via(w_hip, hip, knee)), w_knee),
+                 quat_multiply(quat_conjugate(via(w_knee, knee, ankle)), w_ankle))  # fmt: skip
         for j, q in zip((hip, knee, ankle), local, strict=True):
             out[:, j] = q
     # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
@@ -156,17 +162,26 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
 
 def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool]]:
     """``(thigh joint, knee, ankle, ankle effector, toe effector, planar)`` of the legs :func:`reach_feet`
-    bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child), its
-    effector, the effector of a joint below the ankle (-1 if none), and whether the thigh joint is the pitch
-    axis of a hip split by axis (a robot's), whose leg only bends in its own plane."""
+    bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child; either
+    through segment bones the preset holds, Rigify's ``thigh.L.001``), its effector, the effector of a joint below
+    the ankle (-1 if none), and whether the thigh joint is the pitch axis of a hip split by axis (a robot's), whose
+    leg only bends in its own plane."""
     roles, out = rig.target_labels.roles, []
     split = rig.target_labels.split
+    segments = {j for chain in rig.target_labels.segments.values() for j in chain}  # held by the preset
     parents = rig.target.parents
+
+    def parent(j: int) -> int:  # the parent, through segment bones (Rigify's .001)
+        p = int(parents[j])
+        while p in segments:
+            p = int(parents[p])
+        return p
+
     for side in ("left", "right"):
         knee, ankle = roles.get(f"{side}_shin"), roles.get(f"{side}_foot")
-        if knee is None or ankle is None or int(parents[ankle]) != knee or int(parents[knee]) < 0:
+        if knee is None or ankle is None or parent(ankle) != knee or parent(knee) < 0:
             continue
-        hip = int(parents[knee])
+        hip = parent(knee)
         hits = [k for k in rig.effectors.feet if int(rig.effectors.target_joints[k]) == ankle]
         toes = [k for k in rig.effectors.feet if int(rig.effectors.target_joints[k]) in rig.target.descendants[ankle]]
         planar = split.get(hip, ("", ""))[1] == "pitch"
@@ -192,14 +207,16 @@ def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.nda
 
 
 def copy_passive(rig: Rig, passive: list[tuple[int, int]], clip: Animation, rotations: np.ndarray) -> np.ndarray:
-    """Local rotations ``(F, J, 4)`` with every passive joint (``passive``, :func:`passive_pairs`) turned from its
-    reference as its source joint turns from the source's (world turns, heading-aligned)."""
+    """Local rotations ``(F, J, 4)`` with every passive joint (``passive``, :func:`retarget.automap.passive_pairs`)
+    turned from the aligned reference pose as its source joint turns from the source's (world turns,
+    heading-aligned)."""
     if not passive:
         return rotations
     tgt, a = rig.target, rig.alignment
     src_world = matrix_to_quat(clip.world_transforms()[..., :3, :3])
     src_ref = matrix_to_quat(rig.source.rest_transforms()[:, :3, :3])
-    ref = matrix_to_quat(tgt.rest_transforms()[:, :3, :3])
+    # from the aligned reference (mapped bones pointing like the source's): an arms-down rest's fingers hang
+    ref = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, a.reference_rotations)[:, :3, :3])
     out = rotations.copy()
     world = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, rotations)[..., :3, :3])
     h = np.broadcast_to(a.heading, src_world.shape[:1] + (4,))
@@ -241,31 +258,3 @@ def ground_root_motion(rig: Rig, translations: np.ndarray, rotations: np.ndarray
         child = inv @ world[:, c]
         trans[:, c], rots[:, c] = child[:, :3, 3], matrix_to_quat(child[:, :3, :3])
     return trans, rots
-
-
-def passive_pairs(source: Skeleton, target: Skeleton, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """``(target, source)`` joints below mapped pairs that nothing maps and with no mapped joint below them,
-    matched child by child by name, else by their names' words and side (:func:`retarget.humanoid.parse_name`):
-    the fingers of two hands named alike."""
-    from retarget.humanoid import parse_name
-
-    mapped_t, mapped_s = {t for t, _ in pairs}, {s for _, s in pairs}
-    out: list[tuple[int, int]] = []
-    stack = list(pairs)
-    while stack:
-        t, s = stack.pop()
-        free_s: dict = {}
-        for c in source.children[s]:
-            if c not in mapped_s:
-                info = parse_name(source.names[c])
-                free_s.setdefault(source.names[c], []).append(c)
-                free_s.setdefault((info.side, info.words), []).append(c)
-        for c in target.children[t]:
-            if c in mapped_t or mapped_t & target.descendants[c]:  # the solver turns joints above effectors
-                continue
-            info = parse_name(target.names[c])
-            hits = free_s.get(target.names[c]) or free_s.get((info.side, info.words), [])
-            if len(hits) == 1 and info.words:
-                out.append((c, hits[0]))
-                stack.append((c, hits[0]))
-    return out

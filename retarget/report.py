@@ -185,7 +185,7 @@ def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> 
         return []
     src_pos = quat_rotate(a.heading, clip.world_positions())
     s_stand = source_ground(feet, src_pos, source_contact, rig.source_body) - feet.source_lowest
-    t_stand = rig.ground - feet.target_lowest
+    t_stand = rig.ground - feet.target_lowest + feet.target_sole  # a toeless target stands on its sole
     s_hips, t_hips = effs.source_joints[effs.root], effs.target_joints[effs.root]
     out = []
     for i, k in enumerate(feet.effectors):

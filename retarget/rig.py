@@ -172,10 +172,12 @@ def build_rig(
     feet = foot_effectors(s_rest, source_body, effs.source_joints, alignment.source_leg_length)
     effs = replace(effs, feet=feet)
     robot = getattr(target, "robot", None)
-    ground = ground_height(resolved, target, tgt, tgt_labels, target_body, alignment.target_leg_length, robot)
+    ground = ground_height(resolved, target, tgt, tgt_labels, target_body, alignment.target_leg_length, robot,
+                           alignment.target_sole)  # fmt: skip
     t_rest = tgt_ref.standing_rest.rest_positions()
     foot_set = Feet.of(effs.source_joints, effs.target_joints, feet, s_rest, t_rest, source_body, target_body,
-                       alignment.source_leg_length, alignment.target_leg_length)  # fmt: skip
+                       alignment.source_leg_length, alignment.target_leg_length, alignment.target_sole,
+                       [s for s, _ in ankles])  # fmt: skip
     return Rig(resolved, source, target, src_ref, tgt_ref, src_labels, tgt_labels, source_body, target_body, effs,
                alignment, foot_set, ground, robot)  # fmt: skip
 
@@ -193,12 +195,13 @@ def ankle_pairs(effectors: EffectorMap, source_labels: Labels, target_labels: La
 
 def ground_height(
     config: Config, target_rest: Skeleton, target: Skeleton, labels: Labels, body: np.ndarray, leg: float,
-    robot: RobotModel | None,
+    robot: RobotModel | None, sole: float = 0.0,
 ) -> float:  # fmt: skip
     """The ground's height in the target world, metres: the config's; for a robot, as high above the floor
     (MuJoCo's z = 0) as its lowest joint is above the model's soles at rest; else the target's lowest body joint
-    in its reference pose ``target`` (``body`` its body joints), except for a rest rooted at the hips (BVH
-    style: the hips at the origin, the feet below it, ``leg`` the target's leg length), whose file puts the
+    in its reference pose ``target`` (``body`` its body joints) less ``sole`` (a toeless target's ground lies
+    below its ankles, :attr:`retarget.alignment.Alignment.target_sole`), except for a rest rooted at the hips
+    (BVH style: the hips at the origin, the feet below it, ``leg`` the target's leg length), whose file puts the
     ground at height 0."""
     if config.retarget.ground is not None:
         return float(config.retarget.ground)
@@ -209,7 +212,7 @@ def ground_height(
     hips = labels.roles.get("hips")
     if hips is not None and leg > 0 and abs(pos[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg:
         return 0.0
-    return lowest
+    return lowest - sole
 
 
 def rest_choice(side) -> str:
