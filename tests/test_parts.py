@@ -96,6 +96,32 @@ def test_foot_heights_and_planting_on_the_target():
     assert held[:, 1, 1].min() >= ground + 0.1 - 1e-12  # never below its standing height
 
 
+def test_the_source_ground_from_its_mapped_ankles_and_a_toeless_target_on_its_sole():
+    """An ankle (source joint 1) and a toe (joint 2) whose track stands 3 cm lower than its rest clearance says:
+    the source's ground comes from the ankle when it is a source ankle mapped onto the target's, else from both;
+    a target's sole (metres below its lowest joint) raises every foot's standing height above the ground."""
+    pos, first, last = _step_track()
+    pos[:, 2, 1] -= 0.03
+    source_rest = np.array([[0.0, 1.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.0]])
+    target_rest = np.array([[0.0, 2.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.0]])
+
+    def feet(sole=0.0, ankles=()):
+        return Feet.of(np.array([1, 2]), np.array([1, 2]), (0, 1), source_rest, target_rest, np.arange(3),
+                       np.arange(3), 1.0, 2.0, sole, ankles)  # fmt: skip
+
+    contact = source_contacts(feet(), pos, FPS)
+    assert contact[first].all() and contact[last].all()
+    assert source_ground(feet(ankles=(1,)), pos, contact, np.arange(3)) == pytest.approx(0.05, abs=1e-9)
+    assert source_ground(feet(), pos, contact, np.arange(3)) == pytest.approx(0.035, abs=1e-9)  # both levels
+    assert source_ground(feet(ankles=(2,)), pos, contact, np.arange(3)) == pytest.approx(0.02, abs=1e-9)
+    soled = feet(0.04, (1,))
+    assert np.allclose(soled.target_clearance, [0.24, 0.04])
+    heights = foot_heights(soled, pos, np.zeros((90, 2, 3)), 0.05, 0.3, 2.0)
+    assert np.allclose(heights[first, 0, 1], 0.3 + 0.24)  # the ankle stands its clearance and the sole up
+    held = plant_feet(soled, contact, heights, FPS, 0.3)
+    assert held[:, 1, 1].min() >= 0.3 + 0.04 - 1e-12
+
+
 # --- goals for a two-chain skeleton -----------------------------------------------------------------------------
 PATHS = ("root", "root/a1", "root/a1/a2", "root/b1", "root/b1/b2")
 
