@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
@@ -129,3 +131,30 @@ def announce_compile() -> None:
         from retarget.solver.precompile import start_helper
 
         start_helper()  # it compiles while the command reads its inputs
+
+
+def timings_option(fn):
+    """``--timings``: print the seconds spent per phase to stderr when the command ends."""
+    return click.option("--timings", is_flag=True,
+                        help="Print the wall seconds spent per phase (start-up and imports, read, setup, "
+                             "compiled-code load, goals, solve, post-solve, report, write) to stderr.")(fn)  # fmt: skip
+
+
+@contextmanager
+def timed_phases(enabled: bool) -> Iterator[None]:
+    """Record the phases of the block (:mod:`retarget.timings`) and, when ``enabled``, print them to stderr at
+    its end, Python's start-up first, then a total over the process's whole life so far. Nothing when not."""
+    if not enabled:
+        yield
+        return
+    import time
+
+    from retarget.timings import Timings, process_age
+
+    age = process_age()
+    timings = Timings(started=time.perf_counter() - age)
+    timings.add("start-up", age)
+    with timings.activate():
+        yield
+    for line in timings.lines():
+        click.echo(f"timings: {line}", err=True)

@@ -14,6 +14,8 @@ from ._common import (
     meters_per_unit_option,
     progress_printer,
     summary_lines,
+    timed_phases,
+    timings_option,
 )
 
 
@@ -65,15 +67,28 @@ from ._common import (
 @click.option("--force", is_flag=True, help="Overwrite OUT (and the --rrd/--report files) if they exist.")
 @click.option("--axes", is_flag=True, help="Show joint axes in the --rrd recording.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
+@timings_option
 def command(
     source, target, out, config, rrd, report, frames, start_at_zero, fps, layer, meters_per_unit, source_skeleton,
-    target_skeleton, reference_frame, allow_partial, force, axes, quiet,
+    target_skeleton, reference_frame, allow_partial, force, axes, quiet, timings,
 ) -> None:  # fmt: skip
     """Retarget the clip in SOURCE (USD or BVH) onto the skeleton in TARGET (USD, or a robot: MJCF or URDF) and
     write OUT.
 
     OUT, --rrd and --report are written together or not at all; an existing one is refused unless --force."""
-    from retarget.pipeline import retarget_file
+    with timed_phases(timings):
+        _run(source, target, out, config, rrd, report, frames, start_at_zero, fps, layer, meters_per_unit,
+             source_skeleton, target_skeleton, reference_frame, allow_partial, force, axes, quiet)  # fmt: skip
+
+
+def _run(
+    source, target, out, config, rrd, report, frames, start_at_zero, fps, layer, meters_per_unit, source_skeleton,
+    target_skeleton, reference_frame, allow_partial, force, axes, quiet,
+) -> None:  # fmt: skip
+    from retarget.timings import phase
+
+    with phase("imports"):
+        from retarget.pipeline import retarget_file
 
     progress = None if quiet else progress_printer("retargeting")
     announce_compile()
@@ -86,7 +101,9 @@ def command(
     from retarget.io.usd import USD_EXTENSIONS, validation_lines
 
     if out.suffix.lower() in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv) is not USD
-        for line in validation_lines(out, target):
+        with phase("write"):
+            lines = validation_lines(out, target)
+        for line in lines:
             click.echo(f"warning: {line}", err=True)
     if not quiet:
         ref = result.report["reference"]

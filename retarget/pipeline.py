@@ -35,6 +35,7 @@ from retarget.report import Report, SolveOutcome, build_report
 from retarget.rig import build_rig, target_choice
 from retarget.rotations import matrix_to_quat, quat_angle_between, quat_continuous, quat_rotate
 from retarget.skeleton import Skeleton
+from retarget.timings import phase
 from retarget.twist_joints import find_twist_joints, spread_twist
 
 JUMP_DEGREES = 20.0
@@ -150,9 +151,10 @@ class Retargeter:
         if frames is not None:
             clip = clip.frames(*frames)
         started = time.perf_counter()
-        goals = build_goals(rig, clip)
+        with phase("goals"):
+            goals = build_goals(rig, clip)
+            pos_skel, rot_skel = skeleton_space(rig.target, goals)
         tgt = rig.target
-        pos_skel, rot_skel = skeleton_space(tgt, goals)
         root = int(np.flatnonzero(tgt.parents < 0)[0])
         f = clip.num_frames
         rotations = np.empty((f, tgt.num_joints, 4))
@@ -167,58 +169,62 @@ class Retargeter:
             start_trans[root] = root_start(tgt, int(effs.target_joints[effs.root]), goals.root_positions[0], start_rot)
         if progress is not None:
             progress(0, f)
-        warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
-        solve_started, solve_cpu_started = time.perf_counter(), time.process_time()
-        done = 0
-        while done < f:
-            stop = min(f, done + CHUNK_FRAMES)
-            solver = self.solver if done == 0 else self._warm_solver
-            res = solver.solve_sequence(pos_skel[done:stop], rot_skel[done:stop], start_rot, start_trans)
-            rotations[done:stop] = res.rotations
-            translations[done:stop] = res.translations
-            pos_err[done:stop] = res.position_error
-            rot_err[done:stop] = res.orientation_error
-            passes[done:stop] = res.passes
-            start_rot, start_trans = res.rotations[-1], res.translations[-1]
-            done = stop
-            if progress is not None:
-                progress(done, f)
-        resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
-        touched = None
-        if rig.robot is not None:
-            from retarget.self_collision import avoid_self_collision
+        with phase("compiled-code load"):
+            warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
+        with phase("solve"):
+            solve_started, solve_cpu_started = time.perf_counter(), time.process_time()
+            done = 0
+            while done < f:
+                stop = min(f, done + CHUNK_FRAMES)
+                solver = self.solver if done == 0 else self._warm_solver
+                res = solver.solve_sequence(pos_skel[done:stop], rot_skel[done:stop], start_rot, start_trans)
+                rotations[done:stop] = res.rotations
+                translations[done:stop] = res.translations
+                pos_err[done:stop] = res.position_error
+                rot_err[done:stop] = res.orientation_error
+                passes[done:stop] = res.passes
+                start_rot, start_trans = res.rotations[-1], res.translations[-1]
+                done = stop
+                if progress is not None:
+                    progress(done, f)
+            resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
+            touched = None
+            if rig.robot is not None:
+                from retarget.self_collision import avoid_self_collision
 
-            touched = avoid_self_collision(rig, (self.solver, self._warm_solver), pos_skel, rot_skel, rotations,
-                                           translations, (pos_err, rot_err, passes), clip.fps)  # fmt: skip
-        solve_seconds = time.perf_counter() - solve_started
-        solve_cpu_seconds = time.process_time() - solve_cpu_started
-        contacts = rig.config.retarget.contacts
-        if contacts and rig.robot is None:  # a robot model's floor: retarget.robot_motion
-            rotations, translations = reach_feet(rig, goals, rotations, translations, clip.fps,
-                                                 self.solver.violation_deg)  # fmt: skip
-            # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
-            rotations = self.solver.rectify(rotations)
-            translations = keep_feet_above_ground(rig, rotations, translations)
-        rotations = copy_passive(rig, self.passive, clip, rotations)
-        translations, rotations = ground_root_motion(rig, translations, rotations)
-        rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
-        qpos = None
-        if rig.robot is not None:  # a robot keeps all of its collision geoms above the floor instead
-            from retarget.robot_motion import robot_trajectory
+                touched = avoid_self_collision(rig, (self.solver, self._warm_solver), pos_skel, rot_skel, rotations,
+                                               translations, (pos_err, rot_err, passes), clip.fps)  # fmt: skip
+            solve_seconds = time.perf_counter() - solve_started
+            solve_cpu_seconds = time.process_time() - solve_cpu_started
+        with phase("post-solve"):
+            contacts = rig.config.retarget.contacts
+            if contacts and rig.robot is None:  # a robot model's floor: retarget.robot_motion
+                rotations, translations = reach_feet(rig, goals, rotations, translations, clip.fps,
+                                                     self.solver.violation_deg)  # fmt: skip
+                # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
+                rotations = self.solver.rectify(rotations)
+                translations = keep_feet_above_ground(rig, rotations, translations)
+            rotations = copy_passive(rig, self.passive, clip, rotations)
+            translations, rotations = ground_root_motion(rig, translations, rotations)
+            rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
+            qpos = None
+            if rig.robot is not None:  # a robot keeps all of its collision geoms above the floor instead
+                from retarget.robot_motion import robot_trajectory
 
-            floor = rig.robot_floor if contacts else None
-            qpos, translations, rotations = robot_trajectory(rig.target_rest, translations, rotations, clip.fps,
-                                                             rig.config.robot, rig.config.path, floor)  # fmt: skip
-        out = Animation(rig.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
-        violation = self.solver.violation_deg(rotations)
-        seconds = time.perf_counter() - started
-        out_world = out.world_transforms()
-        copied = self.solver.violation_deg(goals.initial_rotations)
-        outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds, solve_cpu_seconds,
-                               warm_up_seconds, resolved, qpos, touched)  # fmt: skip
-        report = build_report(rig, clip, out, out_world[..., :3, 3], goals, outcome)
-        world = out_world[:, effs.target_joints]
-        reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), effs.offsets)
+                floor = rig.robot_floor if contacts else None
+                qpos, translations, rotations = robot_trajectory(rig.target_rest, translations, rotations, clip.fps,
+                                                                 rig.config.robot, rig.config.path, floor)  # fmt: skip
+            out = Animation(rig.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
+            violation = self.solver.violation_deg(rotations)
+            seconds = time.perf_counter() - started
+            out_world = out.world_transforms()
+            world = out_world[:, effs.target_joints]
+            reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), effs.offsets)
+        with phase("report"):
+            copied = self.solver.violation_deg(goals.initial_rotations)
+            outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
+                                   solve_cpu_seconds, warm_up_seconds, resolved, qpos, touched)  # fmt: skip
+            report = build_report(rig, clip, out, out_world[..., :3, 3], goals, outcome)
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
                       rig.ground, effs.names, qpos=qpos)  # fmt: skip
 
@@ -264,12 +270,23 @@ def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np
     if config.preset == "humanoid":
         from retarget.constraints.presets import humanoid_preset
 
+        with phase("compiled-code load"):  # the preset's probe is the first compiled call (numba's set-up)
+            _load_probe()
         limits.update(humanoid_preset(target, labels))
     robot = getattr(target, "robot", None)
     if robot is not None:  # a robot's own joint ranges (retarget.io.mjcf); [constraints.*] tables still win
         limits.update(robot.limits)
     limits.update({target.index(joint): c for joint, c in config.constraints.items()})
     return pack_constraints(target, limits)
+
+
+def _load_probe() -> None:
+    """Load the compiled kernel the humanoid preset probes its cones with (the process's first compiled call,
+    which also sets numba up), so that its cost shows as a cache load rather than as the preset's."""
+    from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
+
+    up = np.array([0.0, 1.0, 0.0])
+    swing_nearest(pack_swing_twist((0.0, 0.0, 0.0, 1.0), up, [up], [0.5]), (0.0, 1.0, 0.0))
 
 
 def retarget(
@@ -312,10 +329,12 @@ def retarget(
         A :class:`Result` with the target animation, its report and the target's meshes.
     """
     cache = cache or Reuse()
-    config = cache.config(config)
-    clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None), meters_per_unit)
-    tgt, meshes = cache.target(target, target_skeleton or (config.target.skeleton if config else None))
-    retargeter = cache.retargeter(clip, tgt, config, reference_frame, allow_partial, source, target)
+    with phase("read"):
+        config = cache.config(config)
+        clip = _load_source(source, source_skeleton or (config.source.skeleton if config else None), meters_per_unit)
+        tgt, meshes = cache.target(target, target_skeleton or (config.target.skeleton if config else None))
+    with phase("map and setup"):
+        retargeter = cache.retargeter(clip, tgt, config, reference_frame, allow_partial, source, target)
     # the reference frame counts in the whole clip; then the frames asked for, resampled and retimed
     if frames is not None:
         clip, frames = clip.frames(*frames), None
@@ -449,7 +468,8 @@ def retarget_file(
     from retarget.outputs import OutputSet, write_json_atomic
 
     inputs = (source, target) + ((config,) if isinstance(config, str | Path) else ())
-    inputs += composed_files(source, target)
+    with phase("read"):
+        inputs += composed_files(source, target)
     own = outputs is None
     outs = OutputSet(inputs, force=force) if own else outputs
     outs.inputs = tuple(dict.fromkeys((*outs.inputs, *map(Path, inputs))))
@@ -461,13 +481,16 @@ def retarget_file(
                 outs.add(path, extensions)
         check_layer(Path(out), layer)
         result = retarget(source, target, config, **kwargs)
-        save(result, out, target=target, layer=layer, inputs=inputs, outputs=outs)
+        with phase("write"):
+            save(result, out, target=target, layer=layer, inputs=inputs, outputs=outs)
         if report is not None:
-            write_json_atomic(outs.staged(report), result.report.to_json())
+            with phase("report"):
+                write_json_atomic(outs.staged(report), result.report.to_json())
         if rrd is not None:
-            from retarget.viz.record import record_result
+            with phase("rrd"):
+                from retarget.viz.record import record_result
 
-            record_result(result, outs.staged(rrd), target_meshes=result.target_meshes, show_axes=show_axes)
+                record_result(result, outs.staged(rrd), target_meshes=result.target_meshes, show_axes=show_axes)
     except BaseException:
         if own:
             outs.abort()
