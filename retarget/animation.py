@@ -101,11 +101,18 @@ class Animation:
 
     def world_transforms(self, space: str = "world") -> np.ndarray:
         """``(F, J, 4, 4)`` joint transforms (see :meth:`Skeleton.forward_kinematics`); in ``"world"`` space
-        through the per-frame :attr:`skeleton_to_world` when there is one."""
-        if space != "world" or self.skeleton_to_world is None:
-            return self.skeleton.forward_kinematics(self.translations, self.rotations, space)
-        local = self.skeleton.forward_kinematics(self.translations, self.rotations, "skeleton")
-        return self.skeleton_to_world[:, None] @ local
+        through the per-frame :attr:`skeleton_to_world` when there is one. Computed once per space (the goals,
+        the post-solve steps and the report all ask for the source's); each call returns its own copy."""
+        kept = self.__dict__.setdefault("_world", {})
+        found = kept.get(space)
+        if found is None:
+            if space != "world" or self.skeleton_to_world is None:
+                found = self.skeleton.forward_kinematics(self.translations, self.rotations, space)
+            else:
+                local = self.skeleton.forward_kinematics(self.translations, self.rotations, "skeleton")
+                found = self.skeleton_to_world[:, None] @ local
+            kept[space] = found
+        return found.copy()
 
     def world_positions(self, space: str = "world") -> np.ndarray:
         """``(F, J, 3)`` joint positions, metres."""
