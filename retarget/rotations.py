@@ -94,25 +94,36 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     """
     m = np.asarray(m, dtype=np.float64)[..., :3, :3]
     m = m / np.maximum(np.linalg.norm(m, axis=-2, keepdims=True), _EPS)
-    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    shape = m.shape[:-2]
+    m = m.reshape(-1, 3, 3)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
     trace = m00 + m11 + m22
-    cand = np.stack([trace, m00, m11, m22], axis=-1)
-    best = np.argmax(cand, axis=-1)
-    q = np.empty((*m.shape[:-2], 4))
-    # w largest
-    s = np.sqrt(np.maximum(1.0 + trace, _EPS)) * 2
-    qw = np.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
-                   (m[..., 1, 0] - m[..., 0, 1]) / s, 0.25 * s], axis=-1)  # fmt: skip
-    s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, _EPS)) * 2
-    qx = np.stack([0.25 * s, (m[..., 0, 1] + m[..., 1, 0]) / s,
-                   (m[..., 0, 2] + m[..., 2, 0]) / s, (m[..., 2, 1] - m[..., 1, 2]) / s], axis=-1)  # fmt: skip
-    s = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, _EPS)) * 2
-    qy = np.stack([(m[..., 0, 1] + m[..., 1, 0]) / s, 0.25 * s,
-                   (m[..., 1, 2] + m[..., 2, 1]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s], axis=-1)  # fmt: skip
-    s = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, _EPS)) * 2
-    qz = np.stack([(m[..., 0, 2] + m[..., 2, 0]) / s, (m[..., 1, 2] + m[..., 2, 1]) / s,
-                   0.25 * s, (m[..., 1, 0] - m[..., 0, 1]) / s], axis=-1)  # fmt: skip
-    q = np.choose(best[..., None], [qw, qx, qy, qz])
+    best = np.argmax(np.stack([trace, m00, m11, m22], axis=-1), axis=-1)
+    q = np.empty((len(m), 4))
+    # each matrix through its own branch only (the same arithmetic as computing all four and picking one)
+    for branch in range(4):
+        at = np.flatnonzero(best == branch)
+        if not len(at):
+            continue
+        b = m[at]
+        d0, d1, d2 = m00[at], m11[at], m22[at]
+        if branch == 0:  # w largest
+            s = np.sqrt(np.maximum(1.0 + trace[at], _EPS)) * 2
+            q[at] = np.stack([(b[:, 2, 1] - b[:, 1, 2]) / s, (b[:, 0, 2] - b[:, 2, 0]) / s,
+                              (b[:, 1, 0] - b[:, 0, 1]) / s, 0.25 * s], axis=-1)  # fmt: skip
+        elif branch == 1:
+            s = np.sqrt(np.maximum(1.0 + d0 - d1 - d2, _EPS)) * 2
+            q[at] = np.stack([0.25 * s, (b[:, 0, 1] + b[:, 1, 0]) / s,
+                              (b[:, 0, 2] + b[:, 2, 0]) / s, (b[:, 2, 1] - b[:, 1, 2]) / s], axis=-1)  # fmt: skip
+        elif branch == 2:
+            s = np.sqrt(np.maximum(1.0 - d0 + d1 - d2, _EPS)) * 2
+            q[at] = np.stack([(b[:, 0, 1] + b[:, 1, 0]) / s, 0.25 * s,
+                              (b[:, 1, 2] + b[:, 2, 1]) / s, (b[:, 0, 2] - b[:, 2, 0]) / s], axis=-1)  # fmt: skip
+        else:
+            s = np.sqrt(np.maximum(1.0 - d0 - d1 + d2, _EPS)) * 2
+            q[at] = np.stack([(b[:, 0, 2] + b[:, 2, 0]) / s, (b[:, 1, 2] + b[:, 2, 1]) / s,
+                              0.25 * s, (b[:, 1, 0] - b[:, 0, 1]) / s], axis=-1)  # fmt: skip
+    q = q.reshape(*shape, 4)
     q = quat_normalize(q)
     return np.where(q[..., 3:] < 0, -q, q)
 
