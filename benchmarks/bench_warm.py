@@ -1,0 +1,95 @@
+"""Warm-run benchmark (issue 19 point 1): ``retarget run`` of the CMU clip onto the bundled character, to USD with
+``--report``, with numba's cache already filled, on one core; and the same on its first 10 frames, whose wall is
+the command's fixed cost (start-up, imports, reading, compiled-code loads, writing).
+
+Each row runs the installed ``retarget`` command in a subprocess (``NUMBA_NUM_THREADS=1``, ``CI=1``) with
+``--timings``, after one untimed run that fills the numba cache. Printed: the median wall of ``--repeats`` runs
+as seen from outside, the median CPU seconds (user + system), then the median seconds of each phase
+``--timings`` reports (Python's start-up and imports, read, compiled-code load, map and setup, goals, solve,
+post-solve, report, write). A command without ``--timings`` (an older build, through ``--retarget``) gets its
+wall and CPU only. The machine's load average is printed first: on a shared machine wall time includes waiting
+for the CPU. The issue's figures: at most 1.0 s wall for the whole clip and 0.35 s for 10 frames.
+
+Python's bytecode cache matters for the fixed cost (every module compiled from source costs ~0.2 s more): the
+project's modules are compiled first (``compileall``), as an installed package would have them.
+
+Run (from the project root)::
+
+    .venv/bin/python benchmarks/bench_warm.py [--repeats 5] [--clip PATH] [--retarget PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import compileall
+import os
+import re
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CLIP = ROOT / ".." / "shared" / "data" / "cmu_01_01.bvh"
+TARGET = ROOT / "sample_data" / "target_character.usda"
+LINE = re.compile(r"^timings: (.+?)\s+(\d+\.\d+) s$")
+
+
+def run_once(argv: list[str], env: dict[str, str]) -> tuple[float, float, dict[str, float]]:
+    """``(wall, cpu, phases)`` of one command; raises if it fails."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.perf_counter()
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}):\n{proc.stderr}")
+    phases = {m[1].strip(): float(m[2]) for m in map(LINE.match, proc.stderr.splitlines()) if m}
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), phases
+
+
+def has_timings(exe: str) -> bool:
+    proc = subprocess.run([exe, "run", "--help"], capture_output=True, text=True)
+    return "--timings" in proc.stdout
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=5, help="runs per row; medians are shown")
+    parser.add_argument("--clip", type=Path, default=CLIP)
+    parser.add_argument("--retarget", default=None, help="the retarget command (default: beside this Python)")
+    args = parser.parse_args()
+    exe = args.retarget or str(Path(sys.executable).with_name("retarget"))
+    if not Path(exe).exists() and not shutil.which(exe):
+        raise SystemExit(f"no retarget command at {exe}")
+    if not args.clip.is_file():
+        raise SystemExit(f"no clip at {args.clip}")
+    if args.retarget is None:
+        for package in ("retarget", "cli"):
+            compileall.compile_dir(ROOT / package, quiet=1)
+    timings = has_timings(exe)
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "CI": "1"}
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}; {os.cpu_count()} cores; "
+          f"median of {args.repeats}; {exe}")  # fmt: skip
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, extra in (("cmu", []), ("cmu 0:10", ["--frames", "0:10"])):
+            argv = [exe, "run", str(args.clip), str(TARGET), "-o", f"{tmp}/out.usda", "--report", f"{tmp}/out.json",
+                    "--force", "-q", *extra, *(["--timings"] if timings else [])]  # fmt: skip
+            run_once(argv, env)  # fills the numba cache if it was not
+            rows[name] = [run_once(argv, env) for _ in range(args.repeats)]
+    med = statistics.median
+    phases = list(dict.fromkeys(p for runs in rows.values() for _, _, ph in runs for p in ph if p != "total"))
+    print(f"{'':<20s}" + "".join(f"{name:>10s}" for name in rows))
+    for label, pick in (("wall s", lambda r: r[0]), ("cpu s", lambda r: r[1])):
+        print(f"{label:<20s}" + "".join(f"{med(pick(r) for r in runs):10.3f}" for runs in rows.values()))
+    for p in phases:
+        print(f"  {p:<18s}" + "".join(f"{med(r[2].get(p, 0.0) for r in runs):10.3f}" for runs in rows.values()))
+
+
+if __name__ == "__main__":
+    main()
