@@ -93,7 +93,10 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     Matrices with scale are accepted; the columns are normalised first.
     """
     m = np.asarray(m, dtype=np.float64)[..., :3, :3]
-    m = m / np.maximum(np.linalg.norm(m, axis=-2, keepdims=True), _EPS)
+    # each column's length, summed row by row as np.linalg.norm sums them (the same bits, without its slow
+    # strided reduction)
+    norms = np.sqrt(m[..., 0:1, :] * m[..., 0:1, :] + m[..., 1:2, :] * m[..., 1:2, :] + m[..., 2:3, :] * m[..., 2:3, :])
+    m = m / np.maximum(norms, _EPS)
     shape = m.shape[:-2]
     m = m.reshape(-1, 3, 3)
     m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
