@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import warnings
 from pathlib import Path
 
@@ -43,7 +44,11 @@ def is_package(path: str | os.PathLike) -> bool:
 
 
 def _pxr():
-    from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+    from retarget.timings import phase
+
+    # the first USD call of the process imports usd-core (~0.15 s): an import, in --timings
+    with phase("imports") if "pxr.UsdSkel" not in sys.modules else contextlib.nullcontext():
+        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
     return Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
