@@ -15,7 +15,10 @@ project's modules are compiled first (``compileall``), as an installed package w
 
 Run (from the project root)::
 
-    .venv/bin/python benchmarks/bench_warm.py [--repeats 5] [--clip PATH] [--retarget PATH]
+    .venv/bin/python benchmarks/bench_warm.py [--repeats 5] [--clip PATH] [--retarget PATH] [--baseline PATH]
+
+``--baseline`` (another build's ``retarget`` command) is run in turn with this one, run for run (A, B, A, B...),
+so that both see the same load; its columns are printed beside.
 """
 
 from __future__ import annotations
@@ -62,33 +65,42 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs per row; medians are shown")
     parser.add_argument("--clip", type=Path, default=CLIP)
     parser.add_argument("--retarget", default=None, help="the retarget command (default: beside this Python)")
+    parser.add_argument("--baseline", default=None, help="another retarget command, run in turn with this one")
     args = parser.parse_args()
     exe = args.retarget or str(Path(sys.executable).with_name("retarget"))
-    if not Path(exe).exists() and not shutil.which(exe):
-        raise SystemExit(f"no retarget command at {exe}")
+    builds = {"": exe} if args.baseline is None else {"base ": args.baseline, "new ": exe}
+    for cmd in builds.values():
+        if not Path(cmd).exists() and not shutil.which(cmd):
+            raise SystemExit(f"no retarget command at {cmd}")
     if not args.clip.is_file():
         raise SystemExit(f"no clip at {args.clip}")
     if args.retarget is None:
         for package in ("retarget", "cli"):
             compileall.compile_dir(ROOT / package, quiet=1)
-    timings = has_timings(exe)
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "CI": "1"}
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}; {os.cpu_count()} cores; "
-          f"median of {args.repeats}; {exe}")  # fmt: skip
-    rows = {}
+          f"median of {args.repeats}; " + ", ".join(f"{k}{v}" for k, v in builds.items()))  # fmt: skip
+    rows: dict[str, list] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, extra in (("cmu", []), ("cmu 0:10", ["--frames", "0:10"])):
-            argv = [exe, "run", str(args.clip), str(TARGET), "-o", f"{tmp}/out.usda", "--report", f"{tmp}/out.json",
-                    "--force", "-q", *extra, *(["--timings"] if timings else [])]  # fmt: skip
-            run_once(argv, env)  # fills the numba cache if it was not
-            rows[name] = [run_once(argv, env) for _ in range(args.repeats)]
+            argvs = {}
+            for label, cmd in builds.items():
+                argvs[label] = [cmd, "run", str(args.clip), str(TARGET), "-o", f"{tmp}/out.usda", "--report",
+                                f"{tmp}/out.json", "--force", "-q", *extra,
+                                *(["--timings"] if has_timings(cmd) else [])]  # fmt: skip
+                run_once(argvs[label], env)  # fills the numba cache if it was not
+            for label in builds:
+                rows[f"{label}{name}"] = []
+            for _ in range(args.repeats):
+                for label, argv in argvs.items():
+                    rows[f"{label}{name}"].append(run_once(argv, env))
     med = statistics.median
     phases = list(dict.fromkeys(p for runs in rows.values() for _, _, ph in runs for p in ph if p != "total"))
-    print(f"{'':<20s}" + "".join(f"{name:>10s}" for name in rows))
+    print(f"{'':<20s}" + "".join(f"{name:>14s}" for name in rows))
     for label, pick in (("wall s", lambda r: r[0]), ("cpu s", lambda r: r[1])):
-        print(f"{label:<20s}" + "".join(f"{med(pick(r) for r in runs):10.3f}" for runs in rows.values()))
+        print(f"{label:<20s}" + "".join(f"{med(pick(r) for r in runs):14.3f}" for runs in rows.values()))
     for p in phases:
-        print(f"  {p:<18s}" + "".join(f"{med(r[2].get(p, 0.0) for r in runs):10.3f}" for runs in rows.values()))
+        print(f"  {p:<18s}" + "".join(f"{med(r[2].get(p, 0.0) for r in runs):14.3f}" for runs in rows.values()))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import announce_compile, progress_printer, summary_lines
+from ._common import announce_compile, progress_printer, summary_lines, timed_phases, timings_option
 
 
 @click.command("demo")
@@ -14,13 +14,22 @@ from ._common import announce_compile, progress_printer, summary_lines
               show_default=True, help="Folder for the results (created if needed).")  # fmt: skip
 @click.option("--no-rrd", is_flag=True, help="Skip the rerun recordings.")
 @click.option("--force", is_flag=True, help="Overwrite the results of an earlier demo in the folder.")
-def command(out_dir: Path, no_rrd: bool, force: bool) -> None:
+@timings_option
+def command(out_dir: Path, no_rrd: bool, force: bool, timings: bool) -> None:
     """Retarget the bundled walk onto the bundled character and robot: USD, rerun recording and report each.
 
     The six files are written together or not at all; existing ones are refused unless --force."""
-    from retarget.outputs import OutputSet
-    from retarget.pipeline import retarget_file
-    from retarget.samples import sample_paths
+    with timed_phases(timings):
+        _demo(out_dir, no_rrd, force)
+
+
+def _demo(out_dir: Path, no_rrd: bool, force: bool) -> None:
+    from retarget.timings import phase
+
+    with phase("imports"):
+        from retarget.outputs import OutputSet
+        from retarget.pipeline import retarget_file
+        from retarget.samples import sample_paths
 
     samples = sample_paths()
     announce_compile()

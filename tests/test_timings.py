@@ -63,3 +63,13 @@ def test_nested_phases_are_taken_out_of_the_outer_one():
     assert timings.seconds["inner"] >= 0.05 and timings.seconds["outer"] >= 0.01
     assert timings.seconds["outer"] + timings.seconds["inner"] <= span  # the inner phase counted once
     assert timings.lines()[-1].startswith("total")
+
+
+def test_demo_timings(tmp_path):
+    argv = [sys.executable, "-m", "retarget_cli", "demo", "--out", str(tmp_path / "demo"), "--no-rrd", "--timings"]
+    proc = subprocess.run(argv, capture_output=True, text=True, env={**os.environ, "CI": "1"})
+    assert proc.returncode == 0, proc.stderr
+    found = _phases(proc.stderr)
+    assert {"start-up", "imports", "read", "solve", "write", "report", "total"} <= set(found), proc.stderr
+    assert all(s > 0 for name, s in found.items() if name != "other"), proc.stderr
+    assert (tmp_path / "demo" / "walk_on_robot.report.json").is_file()
