@@ -179,8 +179,10 @@ class Retargeter:
         ankles = self._ankles()
         self.alignment = align_rest(source, target, pairs, pairs[root_t], None if scale == "auto" else float(scale),
                                     shapes, bodies, ankles[0] if ankles else (None, None))  # fmt: skip
-        self.feet = foot_effectors(self)
-        """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`)."""
+        fixed_base = self.robot is not None and self.robot.free_root is None
+        self.feet = [] if fixed_base else foot_effectors(self)
+        """Indices of the effectors on feet (see :func:`retarget.contacts.foot_effectors`); none on a robot bolted
+        to the world, whose feet are not planted on a floor its hips cannot follow."""
         kinds, params = joint_constraints(target, self.config, self.target_labels)
         self.constraint_kinds, self.constraint_params = kinds, params
         s = self.config.solver
@@ -190,8 +192,7 @@ class Retargeter:
             tolerance=s.tolerance,
             dampening=s.dampening,
             stabilize=s.stabilize,
-            # a fixed-base robot (no free joint) cannot move its root
-            translate_root=self.robot is None or self.robot.free_root is not None,
+            translate_root=not fixed_base,  # a fixed-base robot (no free joint) cannot move its root
         )
         effectors = [
             Effector(
@@ -252,6 +253,12 @@ class Retargeter:
         """Effector goals for every frame of ``clip`` (target world)."""
         a = self.alignment
         src_world = clip.world_transforms()
+        fixed_base = not self.settings.translate_root
+        if fixed_base:  # a robot bolted to the world follows the motion about the hips (retarget.robot_motion)
+            from retarget.robot_motion import pinned_motion
+
+            s_hips = self.source_joints[self.root_effector]
+            src_world = pinned_motion(src_world, s_hips, self.source.rest_transforms()[s_hips])
         src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
         src_rot = quat_multiply(a.heading, matrix_to_quat(src_world[..., :3, :3]))
         rest = self.source.rest_transforms()
@@ -275,7 +282,7 @@ class Retargeter:
             rest_root = np.array([0.0, rest_root[1], 0.0])
         disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
         disp[:, 1] = self._hips_height(src_pos, source_contact) - ref_pos[t_root, 1]
-        mode = self.config.retarget.root_motion
+        mode = "fixed" if fixed_base else self.config.retarget.root_motion
         if mode == "in_place":
             disp[:, [0, 2]] = 0.0
         elif mode == "fixed":

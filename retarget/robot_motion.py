@@ -23,6 +23,15 @@ from retarget.io.mjcf import compile_model, self_collisions
 from retarget.skeleton import Skeleton
 
 
+def pinned_motion(world: np.ndarray, joint: int, rest: np.ndarray) -> np.ndarray:
+    """Joint transforms ``(F, J, 4, 4)`` (any one space) of a motion moved rigidly, frame by frame, so that
+    ``joint`` stays at ``rest`` ``(4, 4)``: the motion about that joint, for a robot bolted to the world (no free
+    joint: its root cannot move or turn, so the source's hips are held where they stand and the rest of the body
+    moves about them)."""
+    carry = rest @ np.linalg.inv(world[:, joint])  # (F, 4, 4)
+    return carry[:, None] @ world
+
+
 def velocity_limits(skeleton: Skeleton, config: RobotConfig, path: str = "") -> np.ndarray:
     """``(H,)`` rad/s limit of each hinge joint (model order; ``inf`` for none) from the ``[robot]`` config.
 

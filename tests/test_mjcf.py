@@ -12,7 +12,7 @@ from conftest import ROOT
 from retarget.constraints import Hinge
 from retarget.constraints.kusudama import Kusudama
 from retarget.io import load
-from retarget.io.mjcf import Locked, read_robot
+from retarget.io.mjcf import Locked, compile_model, read_robot
 from retarget_cli.main import cli
 
 mujoco = pytest.importorskip("mujoco")
@@ -37,8 +37,10 @@ def random_qpos(model, robot, seed=0):
 
 
 def assert_bodies_match(path, seeds=3):
-    """Skeleton poses made from random qpos put every body where mujoco's forward kinematics does."""
-    model = mujoco.MjModel.from_xml_path(str(path))
+    """Skeleton poses made from random qpos put every body where mujoco's forward kinematics does (of the model
+    as the library compiles it: a URDF's links without joints kept as bodies, see tests/test_robot_fixed_base.py
+    for the model MuJoCo's ordinary loader gives)."""
+    model = compile_model(path)
     data = mujoco.MjData(model)
     skel = read_robot(path)
     robot = skel.robot

@@ -5,7 +5,12 @@ what to install). ``mujoco.MjModel.from_xml_path`` compiles MJCF and URDF alike;
 model's body tree, joints and geoms:
 
 * every body of the robot's tree (the world body's child holding the free joint, else its largest subtree) is a
-  skeleton joint named after the body, whose frame is the body's frame in MuJoCo's world (Z up, metres);
+  skeleton joint named after the body, whose frame is the body's frame in MuJoCo's world (Z up, metres); a URDF
+  is compiled with its links without joints kept as bodies (MuJoCo's URDF reader would weld a fixed-base
+  robot's base link into the world, leaving its legs and torso as separate trees);
+* a robot without a free joint is bolted to the world: its root is locked where the model puts it, and its qpos
+  has no root part. To let its root move, give it one: ``<freejoint/>`` in the MJCF root body, or in a URDF a
+  joint of ``type="floating"`` from a link named ``world`` to the base link;
 * a body with several rotational joints (``hip_x``, ``hip_y``, ``hip_z`` in one body) gets one skeleton joint per
   MuJoCo joint, at the joint's anchor, named after the joint, the last one taking the body's name: each carries
   one hinge limit, so together their limit is the product of the hinges;
@@ -263,7 +268,13 @@ def compile_model(path: str | os.PathLike):
 def _compiled(path: str, mtime_ns: int):
     mujoco = import_mujoco(path)
     try:
-        return mujoco.MjModel.from_xml_path(path)
+        if Path(path).suffix.lower() != ".urdf":
+            return mujoco.MjModel.from_xml_path(path)
+        # MuJoCo's URDF reader fuses links without joints into their parents, a fixed-base robot's base link
+        # into the world (leaving its legs and torso as separate trees): kept as bodies of their own
+        spec = mujoco.MjSpec.from_file(path)
+        spec.compiler.fusestatic = False
+        return spec.compile()
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
         raise InputError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
