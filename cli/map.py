@@ -80,7 +80,11 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
         click.echo(f"\nunmatched {label} joints ({len(joints)}):")
         click.echo(textwrap.fill(", ".join(joints) or "none", width=100, initial_indent="  ", subsequent_indent="  "))
     click.echo(f"\nreference pose: source {src_ref.describe()}, target {tgt_ref.describe()}")
+    problem = mapping.problem()
+    warning = f"\nWARNING: {problem}; `retarget run` refuses this map without --allow-partial" if problem else ""
     if robot:
+        if warning:
+            click.echo(warning)
         click.echo(f"\nwrote {out}: {len(config.effectors)} effectors, the robot's own joint ranges")
         return
     preset = humanoid_preset(tgt_ref.skeleton, labels[1])
@@ -91,9 +95,8 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
     unsure = sorted(labels[1].unsure)
     if unsure:
         click.echo(f"  no limit (unsure of the role): {', '.join(unsure)}")
-    problem = mapping.problem()
-    if problem:
-        click.echo(f"\nWARNING: {problem}; `retarget run` refuses this map without --allow-partial")
+    if warning:
+        click.echo(warning)
     click.echo(f"\nwrote {out}: {len(config.effectors)} effectors, humanoid constraint preset")
 
 

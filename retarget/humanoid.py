@@ -61,6 +61,9 @@ REQUIRED = {
 }  # fmt: skip
 """The body parts a humanoid map needs, each by the role that must be matched for it."""
 
+FORWARD_SHARE = 0.3
+"""A heel-to-toe step gives the body's forward only when its level part is at least this share of its length."""
+
 AXIS_WORDS = ("yaw", "pitch", "roll")
 """Words naming one single-axis joint of a joint split into several (robots: ``left_hip_pitch``)."""
 
@@ -529,7 +532,8 @@ class _Labeller:
                     d = self.pos[top] - self.pos[hips]
                     if np.linalg.norm(d) > 1e-6:
                         return _unit(d)
-            feet = [p[k] for p in leg_parts for k in ("foot", "shin") if k in p][:2]
+            # each leg's lowest part (its foot, else its shin): one per leg, so the mean lies between the legs
+            feet = [p["foot"] if "foot" in p else p["shin"] for p in leg_parts if {"foot", "shin"} & set(p)]
             if feet:
                 return _unit(self.pos[hips] - np.mean(self.pos[feet], axis=0), (0.0, 1.0, 0.0))
         return np.array([0.0, 1.0, 0.0])
@@ -538,8 +542,11 @@ class _Labeller:
         """``(forward, from_geometry)``: the average heel-to-toe direction, normal to up; else from the names'
         left and right; else +Z (made normal to up)."""
         steps = [self.pos[p["toe"]] - self.pos[p["foot"]] for p in leg_parts if {"foot", "toe"} <= set(p)]
-        v = np.sum(steps, axis=0) if steps else np.zeros(3)
-        v = v - (v @ up) * up
+        level = [d - (d @ up) * up for d in steps]
+        # a step that goes mostly down (a robot's ankle roll body just below its pitch body) says nothing about
+        # forward: its level part is the up vector's error
+        level = [v for v, d in zip(level, steps, strict=True) if np.linalg.norm(v) > FORWARD_SHARE * np.linalg.norm(d)]
+        v = np.sum(level, axis=0) if level else np.zeros(3)
         if np.linalg.norm(v) > 1e-6:
             return _unit(v), True
         sided = {s: [j for ch in chains for j in ch if self.info[j].side == s] for s in SIDES}
@@ -578,7 +585,10 @@ class _Labeller:
         return by_pose, False
 
     def trunk(self, hips: int | None, chest: int | None, head: int | None) -> tuple[list[int], list[int]]:
-        """The spine chain (above the hips, up to the chest) and the neck chain (between chest and head)."""
+        """The spine chain (above the hips, up to the chest) and the neck chain (between chest and head); without
+        a head (a robot whose torso carries the arms and nothing above), the spine up to the chest alone."""
+        if hips is not None and head is None and chest is not None and chest != hips and self.is_under(chest, hips):
+            return self.path(hips, chest), []
         if hips is None or head is None or not self.is_under(head, hips):
             return [], []
         if chest is None or chest == hips or not self.is_under(head, chest):

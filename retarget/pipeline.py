@@ -980,21 +980,26 @@ def make_retargeter(
     refused with :class:`~retarget.errors.MappingError` when it misses a required body part unless
     ``allow_partial``. ``source_name``, ``target_name``: the files, for the messages."""
     src_ref, tgt_ref = references(clip, target, config, reference_frame)
-    from retarget.robot_map import is_robot_skeleton, robot_config
+    from retarget.robot_map import is_robot_skeleton, mapping_config, robot_map
 
-    if config is None and is_robot_skeleton(target):  # a robot's bodies are labelled by retarget.robot_map
-        config = robot_config(src_ref.skeleton, target)
     if config is None:
         from retarget.automap import auto_map, default_config
+        from retarget.humanoid import REQUIRED
 
-        labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
-        mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
+        robot = is_robot_skeleton(target)
+        if robot:  # a robot's bodies are labelled by retarget.robot_map
+            mapping = robot_map(src_ref.skeleton, target)
+        else:
+            labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
+            mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
         problem = mapping.problem()
         if problem is not None and (not allow_partial or not mapping.target_humanoid or not mapping.matches):
-            where = target_name if not mapping.target_humanoid else source_name
+            # the file that lacks the part: the target when the source has it
+            lacks = not mapping.target_humanoid or any(REQUIRED[m] in mapping.source_only for m in mapping.missing)
+            where = target_name if lacks else source_name
             hint = "" if not mapping.target_humanoid else "; or pass --allow-partial"
             raise MappingError(f"{where if isinstance(where, str | Path) else 'input'}: {problem}{hint}")
-        config = default_config(mapping, clip.skeleton, target)
+        config = mapping_config(mapping, target) if robot else default_config(mapping, clip.skeleton, target)
     return Retargeter(clip.skeleton, target, config, src_ref, tgt_ref)
 
 

@@ -13,6 +13,10 @@ The robot is labelled by topology, with names only to break ties and to tell the
   toe, named so, keeps its own role);
 * the **left** side is the one whose names say so, else MuJoCo's and ROS's convention (x forward, y left).
 
+Names are read with the one humanoid vocabulary, :func:`retarget.humanoid.parse_name` (sides ``l_``, ``left_``,
+``_R``, ``KneeR``; a knee is a name that votes strongly for the ``shin`` part, an elbow for the ``forearm``, a toe
+for the ``toe``), so a robot's names mean what they mean on a character.
+
 The human's roles come from :func:`retarget.automap.label_skeleton` and keep its names (``left_thigh`` is the
 hip role, ``left_shin`` the knee, ``left_foot`` the ankle, ``left_upper_arm`` the shoulder, ``left_forearm`` the
 elbow, ``left_hand`` the wrist), so configs and reports read the same for robots and characters.
@@ -25,12 +29,11 @@ Example::
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
 from retarget.automap import DEFAULT_WEIGHTS, JointMatch, Mapping, label_skeleton, role_kind
 from retarget.config import Config, EffectorConfig, RetargetConfig, SolverConfig
+from retarget.humanoid import REQUIRED, parse_name
 from retarget.skeleton import Skeleton
 
 ROBOT_PARTS = {
@@ -40,21 +43,15 @@ ROBOT_PARTS = {
 """Role kind (as :mod:`retarget.automap` names it) -> the robot part it maps onto."""
 _LIMB_ROLES = ("thigh", "shin", "foot", "toe", "upper_arm", "forearm", "hand")
 ROBOT_ROLES = ("hips", "chest", "head", *(f"{side}_{part}" for side in ("left", "right") for part in _LIMB_ROLES))
-_LEFT = re.compile(r"(^|[^a-z])(l|left|lf)([^a-z]|$)|^left|left$", re.IGNORECASE)
-_RIGHT = re.compile(r"(^|[^a-z])(r|right|rt)([^a-z]|$)|^right|right$", re.IGNORECASE)
 _TINY = 1e-6
+_STRONG = 3.0
+"""A name's vote (:meth:`retarget.humanoid.NameInfo.votes`) that says which part a body is: ``knee``, ``elbow``,
+``toe`` and their synonyms vote this strongly, a bare ``leg`` or ``foot`` less."""
 
 
 def is_robot_skeleton(skeleton: Skeleton) -> bool:
     """Whether ``skeleton`` was read from a robot model (it carries the map back to the model's qpos)."""
     return getattr(skeleton, "robot", None) is not None
-
-
-def name_side(name: str) -> str | None:
-    """``"left"``, ``"right"`` or ``None`` from a body name (``left_knee_link``, ``l_hip_1``, ``KneeR``)."""
-    spaced = re.sub(r"([a-z])([A-Z])", r"\1_\2", name)
-    left, right = bool(_LEFT.search(spaced)), bool(_RIGHT.search(spaced))
-    return "left" if left and not right else "right" if right and not left else None
 
 
 def label_robot(robot: Skeleton) -> dict[str, int]:
@@ -78,14 +75,14 @@ def label_robot(robot: Skeleton) -> dict[str, int]:
             arms = [a, b]
     arm_sides = _sided(robot, arms, lateral) if arms else {}
     for side, leaf in legs.items():
-        roles.update({f"{side}_{k}": j for k, j in _limb(robot, pos, leaf, root, "knee", ("thigh", "shin", "foot"))})
+        roles.update({f"{side}_{k}": j for k, j in _limb(robot, pos, leaf, root, ("thigh", "shin", "foot"))})
     chest = None
     if arms:
         chest = _lca(robot, arms[0], arms[1])
         roles["chest"] = chest
         for side, leaf in arm_sides.items():
             parts = ("upper_arm", "forearm", "hand")
-            roles.update({f"{side}_{k}": j for k, j in _limb(robot, pos, leaf, chest, "elbow", parts)})
+            roles.update({f"{side}_{k}": j for k, j in _limb(robot, pos, leaf, chest, parts)})
         others = [j for j in rest if j not in arms and chest in robot.chain(j) and j != chest]
         if others:
             head = max(others, key=lambda j: pos[j, 1])
@@ -107,7 +104,7 @@ def _sided(robot: Skeleton, pair: list[int], lateral) -> dict[str, int]:
 
 def _chain_side(robot: Skeleton, leaf: int) -> str | None:
     for j in robot.chain(leaf):
-        side = name_side(robot.names[j])
+        side = parse_name(robot.names[j]).side
         if side is not None:
             return side
     return None
@@ -118,13 +115,19 @@ def _lca(robot: Skeleton, a: int, b: int) -> int:
     return next(j for j in robot.chain(b) if j in above)
 
 
-def _limb(robot: Skeleton, pos: np.ndarray, leaf: int, base: int, bend: str, parts: tuple[str, str, str]):
+def _says(robot: Skeleton, joint: int, part: str) -> bool:
+    """Whether the joint's name says strongly that it is ``part`` (a role kind: ``shin`` for a knee)."""
+    return parse_name(robot.names[joint], split_axes=True).votes(part) >= _STRONG
+
+
+def _limb(robot: Skeleton, pos: np.ndarray, leaf: int, base: int, parts: tuple[str, str, str]):
     """``(part, joint)`` pairs along the chain from below ``base`` down to ``leaf``: the upper part, the bend
-    (knee or elbow) and the end (ankle or wrist), plus a toe when the leaf is named one."""
+    (knee or elbow: the role kind ``parts[1]``) and the end (ankle or wrist), plus a toe when the leaf is named
+    one."""
     chain = robot.chain(leaf, base)[-2::-1]  # first body of the limb ... leaf
     if len(chain) < 3:
         return []
-    named = [k for k, j in enumerate(chain) if bend in robot.names[j].lower()]
+    named = [k for k, j in enumerate(chain) if _says(robot, j, parts[1])]
     if named:
         k_bend = named[0]
     else:
@@ -141,7 +144,7 @@ def _limb(robot: Skeleton, pos: np.ndarray, leaf: int, base: int, bend: str, par
         upper -= 1
     out = [(parts[0], chain[upper]), (parts[1], chain[k_bend])]
     end = len(chain) - 1
-    if parts[2] == "foot" and "toe" in robot.names[chain[end]].lower() and end - 1 > k_bend:
+    if parts[2] == "foot" and _says(robot, chain[end], "toe") and end - 1 > k_bend:
         out.append(("toe", chain[end]))
         end -= 1
     if end > k_bend:
@@ -159,12 +162,18 @@ def robot_map(source: Skeleton, robot: Skeleton) -> Mapping:
     order = [r for r in ROBOT_ROLES if r in src and r in tgt]
     matches = tuple(JointMatch(r, _ref(source, src[r]), _ref(robot, tgt[r])) for r in order)
     used_s, used_t = {src[r] for r in order}, {tgt[r] for r in order}
+    # the parts a humanoid map needs, as for a character (retarget.humanoid.REQUIRED); a head only on a robot
+    # that has one
+    required = {part: role for part, role in REQUIRED.items() if role != "head" or "head" in tgt}
     return Mapping(
         matches,
         tuple(_ref(source, j) for j in range(source.num_joints) if j not in used_s),
         tuple(_ref(robot, j) for j in range(robot.num_joints) if j not in used_t),
         tuple(r for r in ROBOT_ROLES if r in src and r not in tgt),
         tuple(r for r in ROBOT_ROLES if r in tgt and r not in src),
+        tuple(part for part, role in required.items() if role not in order),
+        target_humanoid={"left_foot", "right_foot"} <= set(tgt),
+        source_humanoid=labels.humanoid,
     )
 
 
