@@ -12,10 +12,17 @@ previous one.
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
 
-* frames/s: solved frames per second of solving on one core, the median of ``--repeats`` runs, the two solvers'
-  runs taken in turn so that a change in the machine's load falls on both: ``cpu`` from this process's CPU time
-  (steady on a shared machine), ``wall`` from the clock (`retarget`: the report's solve, after the warm-up,
-  jump and self-collision passes included);
+* frames/s, on one core, the median of ``--repeats`` runs, the two solvers' runs taken in turn so that a change
+  in the machine's load falls on both; ``cpu`` from this process's CPU time (steady on a shared machine), ``wall``
+  from the clock. Two spans are timed, each the same on both sides, the one-off compile left out of both:
+
+  - ``solve``: from the goals to the solved poses. `retarget`: the report's solve (the compiled solve of every
+    frame, the jump and self-collision passes; after the warm-up that loads the compiled kernels); mink: its
+    ``solve_ik`` loop.
+  - ``run``: what a user waits for from a loaded clip to the trajectory. `retarget`: the whole
+    ``Retargeter.run`` (goals, solve, qpos within the velocity limits and above the floor, and the report with
+    its self-collision count), less its warm-up; mink: the same goals (their building timed on their own) plus
+    its ``solve_ik`` loop (its configuration is the qpos).
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -173,9 +180,14 @@ def main() -> None:
     retargeter = Retargeter(clip.skeleton, robot_skel, config)
     retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
     model = mujoco.MjModel.from_xml_path(str(args.robot))
-    runs, timed = [], []
+    runs, run_cpu, goal_cpu, timed = [], [], [], []
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
+        cpu = time.process_time()
         runs.append(retargeter.run(clip))
+        run_cpu.append(time.process_time() - cpu - runs[-1].report["warm_up_seconds"])
+        cpu = time.process_time()
+        retargeter.goals(clip)
+        goal_cpu.append(time.process_time() - cpu)
         timed.append(mink_baseline(model, retargeter, runs[0].goals, args.iterations, clip.fps, args.position_scale))
     result = runs[0]
     robot = robot_skel.robot
@@ -193,15 +205,17 @@ def main() -> None:
     rows["retarget"] = figures(model, robot, result.qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                args.velocity_limit)  # fmt: skip
     f = clip.num_frames
-    rows["retarget"]["frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
-    rows["retarget"]["frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    rows["retarget"]["solve frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
+    rows["retarget"]["solve frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    rows["retarget"]["run frames/s cpu"] = f / float(np.median(run_cpu))
     qpos = timed[0][0]
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
-    rows["mink+daqp"]["frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
-    rows["mink+daqp"]["frames/s wall"] = f / float(np.median([t[1] for t in timed]))
+    rows["mink+daqp"]["solve frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
+    rows["mink+daqp"]["solve frames/s wall"] = f / float(np.median([t[1] for t in timed]))
+    rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(goal_cpu) + np.median([t[2] for t in timed]))
 
-    speeds = ["frames/s cpu", "frames/s wall"]
+    speeds = ["solve frames/s cpu", "solve frames/s wall", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
           f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
@@ -210,7 +224,8 @@ def main() -> None:
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
-    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock)")
+    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
+          f"from a loaded clip to the trajectory (goals, solve, qpos, report) {ratio[2]:.1f}x")  # fmt: skip
 
 
 def _fmt(v) -> str:

@@ -56,12 +56,26 @@ def limit_velocity(q: np.ndarray, max_step: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     if len(q) < 2 or not np.any(np.abs(np.diff(q, axis=0)) > max_step):
         return q.copy()
-    fwd, bwd = q.copy(), q.copy()
-    for t in range(1, len(q)):
-        fwd[t] = np.clip(q[t], fwd[t - 1] - max_step, fwd[t - 1] + max_step)
-    for t in range(len(q) - 2, -1, -1):
-        bwd[t] = np.clip(q[t], bwd[t + 1] - max_step, bwd[t + 1] + max_step)
-    return 0.5 * (fwd + bwd)
+    return 0.5 * (_rate_limited(q, max_step) + _rate_limited(q[::-1], max_step)[::-1])
+
+
+def _rate_limited(q: np.ndarray, max_step: np.ndarray) -> np.ndarray:
+    """The forward pass ``out[t] = clip(q[t], out[t-1] - max_step, out[t-1] + max_step)`` of ``q`` ``(F, H)``,
+    stepped only where it differs from ``q``: from each step that is too large until it has caught up again."""
+    out = q.copy()
+    too_fast = np.flatnonzero(np.any(np.abs(np.diff(q, axis=0)) > max_step, axis=1)) + 1
+    done = 0
+    for start in too_fast:
+        if start < done:
+            continue
+        t = start
+        while t < len(q):
+            out[t] = np.clip(q[t], out[t - 1] - max_step, out[t - 1] + max_step)
+            if np.array_equal(out[t], q[t]):
+                break
+            t += 1
+        done = t + 1
+    return out
 
 
 def robot_trajectory(

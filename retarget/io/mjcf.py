@@ -141,8 +141,12 @@ class RobotModel:
         ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
         if not len(self.collision_points):
             return np.full(len(world), np.inf)
-        rows = world[:, :, 1, :][:, self.collision_joints]  # (F, P, 4): the height row of each point's joint
-        return (rows[..., 3] + np.einsum("fpj,pj->fp", rows[..., :3], self.collision_points)).min(axis=1)
+        # height = row . (point, 1) with the height row of the point's joint: one product (F, 4J) @ (4J, P)
+        j, p = world.shape[1], len(self.collision_points)
+        lift = np.zeros((j, 4, p))
+        lift[self.collision_joints, :3, np.arange(p)] = self.collision_points
+        lift[self.collision_joints, 3, np.arange(p)] = 1.0
+        return (world[:, :, 1, :].reshape(len(world), 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
