@@ -13,6 +13,7 @@ from retarget.constraints import Hinge
 from retarget.constraints.kusudama import Kusudama
 from retarget.io import load
 from retarget.io.mjcf import Locked, compile_model, read_robot
+from retarget.skeleton import Skeleton
 from retarget_cli.main import cli
 
 mujoco = pytest.importorskip("mujoco")
@@ -154,3 +155,15 @@ def test_without_mujoco_a_robot_file_says_what_to_install(test_robot):
     assert proc.returncode == 1
     lines = (proc.stdout + proc.stderr).strip().splitlines()
     assert len(lines) == 1 and "pip install -e '.[robot]'" in lines[0] and str(test_robot) in lines[0]
+
+
+def test_a_robot_is_as_tall_as_its_geoms_from_the_soles_to_the_head(g1_xml, test_robot):
+    # G1's head is a mesh on its torso body: the body origins stop at the torso (1.05 m); G1 is 1.32 m tall
+    g1 = read_robot(g1_xml)
+    assert g1.height() == pytest.approx(1.32, abs=0.01)
+    assert g1.height() > Skeleton.height(g1) + 0.2
+    # the test robot: soles at z = 0.01 (box corners), the camera sphere's top at 0.93 + 0.08 + 0.12 + 0.42 + 0.08
+    bot = read_robot(test_robot)
+    assert bot.height() == pytest.approx(1.63 - 0.01, abs=1e-9)
+    info = json.loads(CliRunner().invoke(cli, ["inspect", str(g1_xml), "--json"]).output)
+    assert info["skeleton"]["height_m"] == pytest.approx(g1.height(), abs=1e-4)

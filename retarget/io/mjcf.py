@@ -123,6 +123,8 @@ class RobotModel:
             (:func:`rest_sole_height`): where its soles are when it stands in its reference pose.
         collision_points: ``(P, 3)`` the corners of every collision geom's bounding box, each in the frame of
             ``collision_joints`` ``(P,)``, its body's skeleton joint, metres: what must stay above the floor.
+        top_height: MuJoCo's world z of the robot's highest geom point at ``qpos0`` (a mesh's highest vertex, a
+            primitive's bounding box), metres; ``nan`` for a robot without geoms.
     """
 
     path: str
@@ -135,6 +137,13 @@ class RobotModel:
     sole_height: float = 0.0
     collision_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     collision_joints: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    top_height: float = float("nan")
+
+    @property
+    def height(self) -> float | None:
+        """Metres from the soles (:attr:`sole_height`) to the top of the robot (:attr:`top_height`) standing in its
+        reference pose, or ``None`` without geoms."""
+        return None if np.isnan(self.top_height) else self.top_height - self.sole_height
 
     def lowest_points(self, world: np.ndarray) -> np.ndarray:
         """``(F,)`` the height of the lowest collision point per frame, from joint transforms ``world``
@@ -242,6 +251,12 @@ class RobotSkeleton(Skeleton):
     """A :class:`Skeleton` made from a robot model; ``robot`` maps it back to the model's qpos."""
 
     robot: RobotModel | None = None
+
+    def height(self) -> float:
+        """The robot's height, metres: from its soles to its top (:attr:`RobotModel.height`, the geoms, not the
+        body origins: a head is a mesh on the torso's body), else the skeleton's."""
+        height = self.robot.height if self.robot is not None else None
+        return super().height() if height is None else float(height)
 
 
 def _wxyz(q: np.ndarray) -> np.ndarray:
@@ -407,7 +422,7 @@ def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
     points, point_joints = _collision_points(model, np.array(body_ids), np.array(offsets))
     robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
                        np.array(body_ids), np.array(offsets), limits, rest_sole_height(model), points,
-                       point_joints)  # fmt: skip
+                       point_joints, rest_top_height(model, np.flatnonzero(in_tree)))  # fmt: skip
     return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
                          skeleton.skeleton_to_world, meters_per_unit=1.0, up_axis="Z", robot=robot)  # fmt: skip
 
@@ -525,6 +540,29 @@ def rest_sole_height(model) -> float:
     mats = np.asarray(data.geom_xmat)[geoms].reshape(-1, 3, 3)
     world = np.asarray(data.geom_xpos)[geoms, None] + np.einsum("gij,gkj->gki", mats, local)
     return float(world[..., 2].min())
+
+
+def rest_top_height(model, bodies: np.ndarray) -> float:
+    """Height (MuJoCo's world z, metres) of the highest point of any geom on ``bodies`` at ``qpos0``: a mesh's
+    highest vertex, a primitive's highest bounding-box corner; ``nan`` when they have no geoms."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    top = -np.inf
+    for g in np.flatnonzero(np.isin(np.asarray(model.geom_bodyid), bodies)):
+        mat = np.asarray(data.geom_xmat[g]).reshape(3, 3)
+        if int(model.geom_type[g]) == 7:  # mesh
+            mesh = int(model.geom_dataid[g])
+            v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+            local = np.asarray(model.mesh_vert[v0 : v0 + nv], dtype=np.float64)
+        elif int(model.geom_type[g]) == 0:  # a plane has no top
+            continue
+        else:
+            aabb = np.asarray(model.geom_aabb[g], dtype=np.float64)
+            local = aabb[:3] + _CORNERS * aabb[3:]
+        top = max(top, float((data.geom_xpos[g, 2] + local @ mat[2]).max()))
+    return top if np.isfinite(top) else float("nan")
 
 
 def self_contacts(model, qpos: np.ndarray):
