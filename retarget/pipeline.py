@@ -542,6 +542,10 @@ class Retargeter:
         # a joint split by axis (a robot's hip) gets the whole copied turn on one of its single-axis joints,
         # which says nothing about what its limits do: left out
         moved[:, list(self.target_labels.split)] = 0.0
+        if self.robot is not None:  # a robot's hinges: only the turn about their axes (retarget.robot_motion)
+            from retarget.robot_motion import limit_moves
+
+            moved = limit_moves(tgt, goals.initial_rotations, self.target_joints, moved)
         report["limits"] = limits_moved(moved, tgt.names)
         report["warm_up_seconds"] = round(warm_up_seconds, 3)
         report["solve_cpu_seconds"] = round(solve_cpu_seconds, 4)  # this process's CPU time: steadier when shared

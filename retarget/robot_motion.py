@@ -20,6 +20,7 @@ import numpy as np
 from retarget.config import RobotConfig
 from retarget.errors import ConfigError
 from retarget.io.mjcf import compile_model, self_collisions
+from retarget.rotations import quat_conjugate, quat_multiply
 from retarget.skeleton import Skeleton
 
 
@@ -30,6 +31,42 @@ def pinned_motion(world: np.ndarray, joint: int, rest: np.ndarray) -> np.ndarray
     moves about them)."""
     carry = rest @ np.linalg.inv(world[:, joint])  # (F, 4, 4)
     return carry[:, None] @ world
+
+
+def limit_moves(skeleton: Skeleton, rotations: np.ndarray, mapped, moved: np.ndarray) -> np.ndarray:
+    """``(F, J)`` degrees by which a robot's joint limits move a copied pose (local ``rotations`` ``(F, J, 4)``,
+    each mapped joint turned as its source joint turns), from ``moved``, the solver's measure (the angle to the
+    nearest pose within the limits):
+
+    * a hinge takes only the turn about its own axis; the rest of a human joint's turn is a direction the robot
+      cannot turn, not a limit: a hinge's figure is how far that turn about its axis lies outside its range;
+    * a mapped joint that carries the turn of a chain of several hinges and balls (a hip's yaw, roll and pitch
+      bodies, a waist; the chain up to the nearest mapped joint above it) says nothing about what their limits
+      do, so it is left out (0); as are joints with no limit;
+    * a ball joint keeps the solver's measure of its cone.
+    """
+    robot = skeleton.robot
+    out = np.zeros_like(moved)
+    turning = {j.skeleton_joint: j for j in robot.joints if j.kind in ("hinge", "ball") and j.skeleton_joint >= 0}
+    mapped = {int(j) for j in mapped}
+    rest = skeleton.rest_rotations
+    for s in mapped:
+        chain = []
+        for k in skeleton.chain(s):
+            if k != s and k in mapped:
+                break
+            chain.append(k)
+        if s not in turning or sum(k in turning for k in chain) > 1:
+            continue
+        joint = turning[s]
+        if joint.kind == "ball":
+            out[:, s] = moved[:, s]
+        elif joint.range is not None:
+            r = quat_multiply(quat_conjugate(rest[s]), rotations[:, s])
+            angle = 2.0 * np.arctan2(r[:, :3] @ np.asarray(joint.axis), r[:, 3])
+            q = joint.qpos0[0] + (angle + np.pi) % (2.0 * np.pi) - np.pi
+            out[:, s] = np.degrees(np.maximum(joint.range[0] - q, 0.0) + np.maximum(q - joint.range[1], 0.0))
+    return out
 
 
 def velocity_limits(skeleton: Skeleton, config: RobotConfig, path: str = "") -> np.ndarray:

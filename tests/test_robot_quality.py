@@ -8,7 +8,7 @@ from retarget.constraints import pack_constraints
 from retarget.io import load
 from retarget.pipeline import Retargeter, retarget
 from retarget.robot_feet import contact_weight
-from retarget.rotations import matrix_to_quat
+from retarget.rotations import matrix_to_quat, quat_multiply
 from retarget.solver import DmikSolver, Effector, SolverSettings
 
 mujoco = pytest.importorskip("mujoco")
@@ -106,3 +106,26 @@ def test_a_robot_reference_is_its_model_pose(g1_xml):
 
     rt = Retargeter(clip.skeleton, robot, robot_config(clip.skeleton, robot))
     assert rt.target_reference.kind == "rest" and rt.target is robot
+
+
+def test_limits_moved_counts_a_hinge_range_not_the_turns_a_hinge_cannot_take(test_robot, g1_xml, cmu_bvh):
+    """A hinge takes only the turn about its axis: the report's "limits moved" counts how far that turn is outside
+    its range. A chain of hinges carrying one copied turn (G1's waist: yaw, roll and pitch bodies under
+    torso_link) is left out: it moved 100% of the frames before."""
+    from retarget.robot_motion import limit_moves
+    from retarget.rotations import quat_from_axis_angle
+
+    skel = load(test_robot).skeleton
+    knee = skel.index("l_hip_2")  # one hinge (l_j4, about y, 0 .. 150 degrees) below the mapped thigh
+    hip = skel.index("l_hip_1")  # the last of three hinges in one body
+    rots = np.broadcast_to(skel.rest_rotations, (4, skel.num_joints, 4)).copy()
+    turns = [((0, 1, 0), -20.0), ((0, 1, 0), 40.0), ((1, 0, 0), 30.0), ((0, 1, 0), 170.0)]
+    for f, (axis, deg) in enumerate(turns):  # the rest frames are the model's own: axes as the model's
+        rots[f, knee] = quat_multiply(skel.rest_rotations[knee], quat_from_axis_angle(np.array(axis, float),
+                                                                                     np.radians(deg)))  # fmt: skip
+        rots[f, hip] = rots[f, knee]
+    moved = limit_moves(skel, rots, [0, hip, knee], np.full((4, skel.num_joints), 99.0))
+    assert moved[:, knee] == pytest.approx([20.0, 0.0, 0.0, 20.0])
+    assert not moved[:, hip].any() and not moved[:, 0].any()
+    report = retarget(load(cmu_bvh).animation.frames(0, 300), load(g1_xml).skeleton).report["limits"]
+    assert report["max_joint"] != "torso_link" and report["frames_percent"] < 50.0, report
