@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 from conftest import test_robot_xml as robot_xml
+from test_robot_trajectory import play
 
 from retarget.io.mjcf import read_robot
 from retarget.pipeline import retarget_files
@@ -94,19 +95,6 @@ def test_inspect_lists_a_fixed_base_robot(fixed_robot):
     assert "free" not in result.output.split("joints (")[1] and "hinge" in result.output
 
 
-def _played(model_path, qpos) -> dict[str, np.ndarray]:
-    """Body name -> ``(F, 3)`` positions from mujoco's forward kinematics of each qpos row."""
-    model = mujoco.MjModel.from_xml_path(str(model_path))
-    data = mujoco.MjData(model)
-    out = []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        out.append(data.xpos.copy())
-    out = np.array(out)
-    return {model.body(b).name: out[:, b] for b in range(1, model.nbody)}
-
-
 def test_fixed_base_run_holds_the_root_and_plays_in_mujoco(fixed_robot, tmp_path):
     out = tmp_path / "motion.npz"
     result = CliRunner().invoke(cli, ["run", str(SOURCE), str(fixed_robot), "-o", str(out)])
@@ -120,7 +108,9 @@ def test_fixed_base_run_holds_the_root_and_plays_in_mujoco(fixed_robot, tmp_path
     keep = skel.robot.body_ids >= 0
     solved = dict(zip(np.array(skel.names)[keep], skel.robot.body_positions(skel, world).transpose(1, 0, 2),
                       strict=True))  # fmt: skip
-    played = _played(fixed_robot, qpos)
+    model = mujoco.MjModel.from_xml_path(str(fixed_robot))
+    xpos = play(fixed_robot, qpos)  # the ordinary loader: a URDF's base link welded into the world
+    played = {model.body(b).name: xpos[:, b] for b in range(1, model.nbody)}
     assert len(played) >= 10
     for name, where in played.items():
         np.testing.assert_allclose(where, solved[name], atol=1e-6, err_msg=name)
