@@ -3,12 +3,12 @@
     NUMBA_NUM_THREADS=1 python benchmarks/bench_robot.py [--frames N] [--iterations 4] [--repeats 3]
 
 Both solvers get the same goals: the effector goals `retarget` builds (the human's mapped joints scaled onto the
-robot, planted feet held, in MuJoCo's world) for the same bodies with the same weights. The baseline is written
-the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position costs in proportion to the effectors'
-position weights, the heaviest ``--position-scale`` (100), since a metre of error weighs against a radian, as in
-GMR's tables; orientation cost = the effector's orientation weight), ``ConfigurationLimit`` for the joint ranges,
-``solve_ik`` with the daqp QP solver a few times per frame (``--iterations``), each frame warm-started from the
-previous one.
+robot, planted feet held, in MuJoCo's world) for the same bodies. The baseline is written the way GMR-style tools
+do it: a mink ``FrameTask`` per mapped body (position costs in proportion to the position weights of
+:func:`baseline_weights`, the heaviest ``--position-scale`` (100), since a metre of error weighs against a
+radian, as in GMR's tables; orientation cost = its orientation weight), ``ConfigurationLimit`` for the joint
+ranges, ``solve_ik`` with the daqp QP solver a few times per frame (``--iterations``), each frame warm-started
+from the previous one.
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
 
@@ -53,11 +53,23 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 
 
+def baseline_weights() -> dict[str, tuple[float, float]]:
+    """Role kind -> (position, orientation) weight of the baseline's tasks: the robot weights `retarget` used when
+    this benchmark was first tuned (arm links turned as the human's at 0.1, the elbow's place at 0.3). `retarget`
+    now gives the arm links no orientation goal and holds the elbow's place at 3 (retarget/robot_map.py); the same
+    on mink's tasks makes its QP chatter (foot slide 2.3 m/s, 10 first-frame flips), so it keeps these."""
+    from retarget.automap import DEFAULT_WEIGHTS
+
+    return {**DEFAULT_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0), "foot": (30.0, 1.0),
+            "shin": (0.0, 0.5), "upper_arm": (0.0, 0.1), "forearm": (0.3, 0.1)}  # fmt: skip
+
+
 def mink_baseline(model, retargeter, goals, iterations: int, fps: float, position_scale: float):
     """``(qpos (F, nq), wall seconds, CPU seconds)``: per-frame QP IK with mink on the retargeter's goals (MuJoCo
-    world)."""
+    world), a task per effector weighted by :func:`baseline_weights`."""
     import mink
 
+    from retarget.humanoid import role_kind
     from retarget.rotations import quat_normalize
 
     skel = retargeter.target
@@ -65,12 +77,11 @@ def mink_baseline(model, retargeter, goals, iterations: int, fps: float, positio
     rot = quat_normalize(rot)
     configuration = mink.Configuration(model)
     tasks = []
-    heaviest = max(e.position_weight for e in retargeter.config.effectors)
-    for e, j in enumerate(retargeter.target_joints):
-        eff = retargeter.config.effectors[e]
-        cost = position_scale * eff.position_weight / heaviest
-        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=cost,
-                                    orientation_cost=max(eff.orientation_weights), lm_damping=0.0))  # fmt: skip
+    weights = [baseline_weights()[role_kind(name)] for name in retargeter.effector_names]
+    heaviest = max(w[0] for w in weights)
+    for (position, orientation), j in zip(weights, retargeter.target_joints, strict=True):
+        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=position_scale * position / heaviest,
+                                    orientation_cost=orientation, lm_damping=0.0))  # fmt: skip
     limits = [mink.ConfigurationLimit(model)]
     q = model.qpos0.copy()
     root = retargeter.robot.joints[0]

@@ -85,7 +85,8 @@ def test_g1_soles_grounded_and_goals_tracked(g1_xml, cmu_bvh):
     names = result.effector_names
     ends = [k for k, n in enumerate(names) if n.endswith(("_hand", "_foot"))]
     feet = [k for k, n in enumerate(names) if n.endswith("_foot")]
-    assert np.nanmean(result.position_error[:, ends]) < 1.2e-3  # 2.5 mm before
+    # 2.5 mm before exact hinge steps; 1.0 mm with the arm links' orientation goals, 1.4 with the elbow's place
+    assert np.nanmean(result.position_error[:, ends]) < 1.6e-3
     # the hips give way first: 10 mm since their height follows the standing-hip ratio (issue 15), 5.7 mm before hinges
     assert np.nanmean(result.position_error[:, names.index("hips")]) < 12e-3
     soles = sole_heights(g1_xml, result.qpos, ["left_ankle_roll_link", "right_ankle_roll_link"])
@@ -129,3 +130,20 @@ def test_limits_moved_counts_a_hinge_range_not_the_turns_a_hinge_cannot_take(tes
     assert not moved[:, hip].any() and not moved[:, 0].any()
     report = retarget(load(cmu_bvh).animation.frames(0, 300), load(g1_xml).skeleton).report["limits"]
     assert report["max_joint"] != "torso_link" and report["frames_percent"] < 50.0, report
+
+
+def test_g1_does_not_depend_on_the_source_rest(g1_xml, cmu_bvh):
+    """The same CMU motion from its T-pose rest and from an arms-down rest (tests/variants.py) puts G1's bodies in
+    nearly the same places (36 mm apart on average, its left arm on another branch, when the arm links copied
+    the source's turns, whose twist about the bone comes from the rest)."""
+    import variants as V
+
+    cmu = next(v for v in V.load_sources(frames=None) if v.name == "cmu")
+    g1 = load(g1_xml).skeleton
+    robot = g1.robot
+    places = []
+    for v in (cmu, V.arms_down(cmu)):
+        result = retarget(v.animation, g1)
+        places.append(robot.body_positions(g1, result.animation.world_transforms("skeleton")))
+    apart = np.linalg.norm(places[1] - places[0], axis=-1)
+    assert apart.mean() < 0.012, apart.mean()
