@@ -152,6 +152,8 @@ def robot_figures(skeleton: Skeleton, qpos: np.ndarray, fps: float, config: Robo
     fastest = int(np.argmax(speed.max(axis=0))) if speed.size else 0
     return {
         "nq": robot.nq,
+        # no free joint: the root stays where the model puts it (give the model one to let it move)
+        "fixed_base": robot.free_root is None,
         "hinge_joints": len(cols),
         "range_violation_rad": {
             "max": float(outside.max()) if outside.size else 0.0,

@@ -129,7 +129,7 @@ def test_fixed_base_follows_the_motion_about_the_hips(fixed_robot, tmp_path):
     feet = [e["position_error_mm"]["mean"] for e in rep["effectors"] if e["name"].endswith("_foot")]
     assert len(feet) == 2 and max(feet) < 15.0, feet
     assert rep["feet"] == []  # nothing is planted: the robot's hips cannot follow a floor
-    assert rep["robot"]["range_violation_rad"]["frames"] == 0
+    assert rep["robot"]["range_violation_rad"]["frames"] == 0 and rep["robot"]["fixed_base"] is True
 
 
 def test_a_floating_urdf_joint_moves_the_root(tmp_path):
@@ -139,4 +139,4 @@ def test_a_floating_urdf_joint_moves_the_root(tmp_path):
     skel = read_robot(path)
     assert skel.robot.free_root is not None and skel.robot.qpos_names[:3] == ("float_x", "float_y", "float_z")
     res = retarget_files(SOURCE, path, tmp_path / "m.npz")
-    assert np.ptp(res.qpos[:, 0]) > 0.3  # it walks
+    assert np.ptp(res.qpos[:, 0]) > 0.3 and res.report["robot"]["fixed_base"] is False  # it walks
