@@ -3,19 +3,26 @@
     NUMBA_NUM_THREADS=1 python benchmarks/bench_robot.py [--frames N] [--iterations 4] [--repeats 3]
 
 Both solvers get the same goals: the effector goals `retarget` builds (the human's mapped joints scaled onto the
-robot, planted feet held, in MuJoCo's world) for the same bodies with the same weights. The baseline is written
-the way GMR-style tools do it: a mink ``FrameTask`` per mapped body (position costs in proportion to the effectors'
-position weights, the heaviest ``--position-scale`` (100), since a metre of error weighs against a radian, as in
-GMR's tables; orientation cost = the effector's orientation weight), ``ConfigurationLimit`` for the joint ranges,
-``solve_ik`` with the daqp QP solver a few times per frame (``--iterations``), each frame warm-started from the
-previous one.
+robot, planted feet held, in MuJoCo's world) for the same bodies. The baseline is written the way GMR-style tools
+do it: a mink ``FrameTask`` per mapped body (position costs in proportion to the position weights of
+:func:`baseline_weights`, the heaviest ``--position-scale`` (100), since a metre of error weighs against a
+radian, as in GMR's tables; orientation cost = its orientation weight), ``ConfigurationLimit`` for the joint
+ranges, ``solve_ik`` with the daqp QP solver a few times per frame (``--iterations``), each frame warm-started
+from the previous one.
 
 Every figure is computed from the two qpos trajectories with mujoco in the same way:
 
-* frames/s: solved frames per second of solving on one core, the median of ``--repeats`` runs, the two solvers'
-  runs taken in turn so that a change in the machine's load falls on both: ``cpu`` from this process's CPU time
-  (steady on a shared machine), ``wall`` from the clock (`retarget`: the report's solve, after the warm-up,
-  jump and self-collision passes included);
+* frames/s, on one core, the median of ``--repeats`` runs, the two solvers' runs taken in turn so that a change
+  in the machine's load falls on both; ``cpu`` from this process's CPU time (steady on a shared machine), ``wall``
+  from the clock. Two spans are timed, each the same on both sides, the one-off compile left out of both:
+
+  - ``solve``: from the goals to the solved poses. `retarget`: the report's solve (the compiled solve of every
+    frame, the jump and self-collision passes; after the warm-up that loads the compiled kernels); mink: its
+    ``solve_ik`` loop.
+  - ``run``: what a user waits for from a loaded clip to the trajectory. `retarget`: the whole
+    ``Retargeter.run`` (goals, solve, qpos within the velocity limits and above the floor, and the report with
+    its self-collision count), less its warm-up; mink: the same goals (their building timed on their own) plus
+    its ``solve_ik`` loop (its configuration is the qpos).
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -46,11 +53,23 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 
 
+def baseline_weights() -> dict[str, tuple[float, float]]:
+    """Role kind -> (position, orientation) weight of the baseline's tasks: the robot weights `retarget` used when
+    this benchmark was first tuned (arm links turned as the human's at 0.1, the elbow's place at 0.3). `retarget`
+    now gives the arm links no orientation goal and holds the elbow's place at 3 (retarget/robot_map.py); the same
+    on mink's tasks makes its QP chatter (foot slide 2.3 m/s, 10 first-frame flips), so it keeps these."""
+    from retarget.automap import DEFAULT_WEIGHTS
+
+    return {**DEFAULT_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0), "foot": (30.0, 1.0),
+            "shin": (0.0, 0.5), "upper_arm": (0.0, 0.1), "forearm": (0.3, 0.1)}  # fmt: skip
+
+
 def mink_baseline(model, retargeter, goals, iterations: int, fps: float, position_scale: float):
     """``(qpos (F, nq), wall seconds, CPU seconds)``: per-frame QP IK with mink on the retargeter's goals (MuJoCo
-    world)."""
+    world), a task per effector weighted by :func:`baseline_weights`."""
     import mink
 
+    from retarget.humanoid import role_kind
     from retarget.rotations import quat_normalize
 
     skel = retargeter.target
@@ -58,12 +77,11 @@ def mink_baseline(model, retargeter, goals, iterations: int, fps: float, positio
     rot = quat_normalize(rot)
     configuration = mink.Configuration(model)
     tasks = []
-    heaviest = max(e.position_weight for e in retargeter.config.effectors)
-    for e, j in enumerate(retargeter.target_joints):
-        eff = retargeter.config.effectors[e]
-        cost = position_scale * eff.position_weight / heaviest
-        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=cost,
-                                    orientation_cost=max(eff.orientation_weights), lm_damping=0.0))  # fmt: skip
+    weights = [baseline_weights()[role_kind(name)] for name in retargeter.effector_names]
+    heaviest = max(w[0] for w in weights)
+    for (position, orientation), j in zip(weights, retargeter.target_joints, strict=True):
+        tasks.append(mink.FrameTask(skel.names[j], "body", position_cost=position_scale * position / heaviest,
+                                    orientation_cost=orientation, lm_damping=0.0))  # fmt: skip
     limits = [mink.ConfigurationLimit(model)]
     q = model.qpos0.copy()
     root = retargeter.robot.joints[0]
@@ -173,9 +191,14 @@ def main() -> None:
     retargeter = Retargeter(clip.skeleton, robot_skel, config)
     retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
     model = mujoco.MjModel.from_xml_path(str(args.robot))
-    runs, timed = [], []
+    runs, run_cpu, goal_cpu, timed = [], [], [], []
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
+        cpu = time.process_time()
         runs.append(retargeter.run(clip))
+        run_cpu.append(time.process_time() - cpu - runs[-1].report["warm_up_seconds"])
+        cpu = time.process_time()
+        retargeter.goals(clip)
+        goal_cpu.append(time.process_time() - cpu)
         timed.append(mink_baseline(model, retargeter, runs[0].goals, args.iterations, clip.fps, args.position_scale))
     result = runs[0]
     robot = robot_skel.robot
@@ -193,15 +216,17 @@ def main() -> None:
     rows["retarget"] = figures(model, robot, result.qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                args.velocity_limit)  # fmt: skip
     f = clip.num_frames
-    rows["retarget"]["frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
-    rows["retarget"]["frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    rows["retarget"]["solve frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
+    rows["retarget"]["solve frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    rows["retarget"]["run frames/s cpu"] = f / float(np.median(run_cpu))
     qpos = timed[0][0]
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
-    rows["mink+daqp"]["frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
-    rows["mink+daqp"]["frames/s wall"] = f / float(np.median([t[1] for t in timed]))
+    rows["mink+daqp"]["solve frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
+    rows["mink+daqp"]["solve frames/s wall"] = f / float(np.median([t[1] for t in timed]))
+    rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(goal_cpu) + np.median([t[2] for t in timed]))
 
-    speeds = ["frames/s cpu", "frames/s wall"]
+    speeds = ["solve frames/s cpu", "solve frames/s wall", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
           f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
@@ -210,7 +235,8 @@ def main() -> None:
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
-    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock)")
+    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
+          f"from a loaded clip to the trajectory (goals, solve, qpos, report) {ratio[2]:.1f}x")  # fmt: skip
 
 
 def _fmt(v) -> str:
