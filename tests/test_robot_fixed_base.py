@@ -11,8 +11,13 @@ from conftest import SAMPLE_DATA
 from conftest import test_robot_xml as robot_xml
 from test_robot_trajectory import play
 
+from retarget import load
+from retarget.goals import build_goals
 from retarget.io.mjcf import read_robot
 from retarget.pipeline import retarget_files
+from retarget.rig import build_rig
+from retarget.robot_map import robot_config
+from retarget.rotations import quat_angle_between
 from retarget_cli.main import cli
 
 mujoco = pytest.importorskip("mujoco")
@@ -130,6 +135,23 @@ def test_fixed_base_follows_the_motion_about_the_hips(fixed_robot, tmp_path):
     assert len(feet) == 2 and max(feet) < 15.0, feet
     assert rep["feet"] == []  # nothing is planted: the robot's hips cannot follow a floor
     assert rep["robot"]["range_violation_rad"]["frames"] == 0 and rep["robot"]["fixed_base"] is True
+
+
+def test_a_fixed_base_rig_has_no_feet_and_its_goals_hold_the_root(fixed_robot):
+    # the parts on their own (retarget.rig, retarget.goals): the source's hips walk, the root goal stays put
+    clip = load(SOURCE).animation
+    robot = read_robot(fixed_robot)
+    rig = build_rig(clip.skeleton, robot, robot_config(clip.skeleton, robot))
+    assert rig.fixed_base and rig.effectors.feet == () and len(rig.feet.effectors) == 0
+    goals = build_goals(rig, clip)
+    hips = clip.world_positions()[:, rig.effectors.source_joints[rig.effectors.root]]
+    assert np.ptp(hips[:, [0, 2]], axis=0).max() > 0.3  # the source walks
+    root = goals.root_positions
+    np.testing.assert_allclose(root, np.broadcast_to(root[0], root.shape), atol=1e-9)
+    assert not goals.contact.any()
+    # the effectors follow the motion about the hips: the root effector's goal never turns (the walk's hips do)
+    turn = goals.rotations[:, rig.effectors.root]
+    assert quat_angle_between(turn, np.broadcast_to(turn[0], turn.shape)).max() < 1e-6
 
 
 def test_a_floating_urdf_joint_moves_the_root(tmp_path):
