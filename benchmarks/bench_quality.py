@@ -397,12 +397,12 @@ def _selected(name: str, pattern: str | None) -> bool:
 
 def run_pair(src: Clip, tgt_path: Path, out: Path, frames: int) -> tuple[Motion, Motion, dict, float]:
     """Retarget as ``retarget run`` does (default config, written USD); the source and output motion read back."""
-    from retarget.pipeline import retarget_files
+    from retarget.pipeline import retarget_file
 
     started = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = retarget_files(src.path, tgt_path, out, frames=(0, frames))
+        result = retarget_file(src.path, tgt_path, out, frames=(0, frames))
     wall = time.perf_counter() - started
     return read_source(src.path, frames), read_usd(out), result.report, wall
 

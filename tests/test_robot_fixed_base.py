@@ -14,7 +14,7 @@ from test_robot_trajectory import play
 from retarget import load
 from retarget.goals import build_goals
 from retarget.io.mjcf import read_robot
-from retarget.pipeline import retarget_files
+from retarget.pipeline import retarget_file
 from retarget.rig import build_rig
 from retarget.robot_map import robot_config
 from retarget.rotations import quat_angle_between
@@ -126,7 +126,7 @@ def test_fixed_base_run_holds_the_root_and_plays_in_mujoco(fixed_robot, tmp_path
 
 
 def test_fixed_base_follows_the_motion_about_the_hips(fixed_robot, tmp_path):
-    res = retarget_files(SOURCE, fixed_robot, tmp_path / "m.npz")
+    res = retarget_file(SOURCE, fixed_robot, tmp_path / "m.npz")
     rep = res.report
     # the walk is carried by the hips; a fixed robot's hands and feet follow the body about them (a root that
     # stayed while the goals walked away left the effectors metres from them)
@@ -160,5 +160,5 @@ def test_a_floating_urdf_joint_moves_the_root(tmp_path):
     path.write_text(humanoid_urdf(floating=True))
     skel = read_robot(path)
     assert skel.robot.free_root is not None and skel.robot.qpos_names[:3] == ("float_x", "float_y", "float_z")
-    res = retarget_files(SOURCE, path, tmp_path / "m.npz")
+    res = retarget_file(SOURCE, path, tmp_path / "m.npz")
     assert np.ptp(res.qpos[:, 0]) > 0.3 and res.report["robot"]["fixed_base"] is False  # it walks

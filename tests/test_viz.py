@@ -475,14 +475,14 @@ def test_a_result_without_contacts_has_no_contact_strip(tmp_path):
 )
 def retargeted_clip(request, tmp_path_factory):
     """A variant of a real clip retargeted onto the character as ``retarget run --rrd --report`` does it (through
-    the same ``retarget_files``): the sample walk with its rest lying along +x, Mixamo names, no toes, in Z-up
+    the same ``retarget_file``): the sample walk with its rest lying along +x, Mixamo names, no toes, in Z-up
     centimetres; the CMU clip (when beside the project) under an animated ground root bone with UE5 names, as a
     BVH file."""
     import json
 
     import variants as V
 
-    from retarget.pipeline import retarget_files
+    from retarget.pipeline import retarget_file
 
     folder = tmp_path_factory.mktemp("contacts")
     if request.param.startswith("walk"):
@@ -496,7 +496,7 @@ def retargeted_clip(request, tmp_path_factory):
         v = V.rename(V.ground_root(base), "ue5")
         source, roles = V.write_bvh(v, folder / "cmu_ue5.bvh"), v.roles
     rrd, report = folder / "run.rrd", folder / "run.json"
-    result = retarget_files(source, V.SAMPLE_DATA / "target_character.usda", folder / "out.usda", rrd=rrd,
+    result = retarget_file(source, V.SAMPLE_DATA / "target_character.usda", folder / "out.usda", rrd=rrd,
                             report=report)  # fmt: skip
     return source, roles, result, Rrd(rrd), json.loads(report.read_text())
 
