@@ -83,6 +83,11 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world."""
     a, effs, cfg = rig.alignment, rig.effectors, rig.config.retarget
     src_world = clip.world_transforms()
+    if rig.fixed_base:  # a robot bolted to the world follows the motion about the hips (retarget.robot_motion)
+        from retarget.robot_motion import pinned_motion
+
+        s_hips = effs.source_joints[effs.root]
+        src_world = pinned_motion(src_world, s_hips, rig.source.rest_transforms()[s_hips])
     src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
     src_rot = quat_multiply(a.heading, matrix_to_quat(src_world[..., :3, :3]))
     rest = rig.source.rest_transforms()
@@ -106,7 +111,7 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         rest_root = np.array([0.0, rest_root[1], 0.0])
     disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
     disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground) - ref_pos[t_root, 1]
-    mode = cfg.root_motion
+    mode = "fixed" if rig.fixed_base else cfg.root_motion
     if mode == "in_place":
         disp[:, [0, 2]] = 0.0
     elif mode == "fixed":

@@ -20,7 +20,53 @@ import numpy as np
 from retarget.config import RobotConfig
 from retarget.errors import ConfigError
 from retarget.io.mjcf import compile_model, self_collisions
+from retarget.rotations import quat_conjugate, quat_multiply
 from retarget.skeleton import Skeleton
+
+
+def pinned_motion(world: np.ndarray, joint: int, rest: np.ndarray) -> np.ndarray:
+    """Joint transforms ``(F, J, 4, 4)`` (any one space) of a motion moved rigidly, frame by frame, so that
+    ``joint`` stays at ``rest`` ``(4, 4)``: the motion about that joint, for a robot bolted to the world (no free
+    joint: its root cannot move or turn, so the source's hips are held where they stand and the rest of the body
+    moves about them)."""
+    carry = rest @ np.linalg.inv(world[:, joint])  # (F, 4, 4)
+    return carry[:, None] @ world
+
+
+def limit_moves(skeleton: Skeleton, rotations: np.ndarray, mapped, moved: np.ndarray) -> np.ndarray:
+    """``(F, J)`` degrees by which a robot's joint limits move a copied pose (local ``rotations`` ``(F, J, 4)``,
+    each mapped joint turned as its source joint turns), from ``moved``, the solver's measure (the angle to the
+    nearest pose within the limits):
+
+    * a hinge takes only the turn about its own axis; the rest of a human joint's turn is a direction the robot
+      cannot turn, not a limit: a hinge's figure is how far that turn about its axis lies outside its range;
+    * a mapped joint that carries the turn of a chain of several hinges and balls (a hip's yaw, roll and pitch
+      bodies, a waist; the chain up to the nearest mapped joint above it) says nothing about what their limits
+      do, so it is left out (0); as are joints with no limit;
+    * a ball joint keeps the solver's measure of its cone.
+    """
+    robot = skeleton.robot
+    out = np.zeros_like(moved)
+    turning = {j.skeleton_joint: j for j in robot.joints if j.kind in ("hinge", "ball") and j.skeleton_joint >= 0}
+    mapped = {int(j) for j in mapped}
+    rest = skeleton.rest_rotations
+    for s in mapped:
+        chain = []
+        for k in skeleton.chain(s):
+            if k != s and k in mapped:
+                break
+            chain.append(k)
+        if s not in turning or sum(k in turning for k in chain) > 1:
+            continue
+        joint = turning[s]
+        if joint.kind == "ball":
+            out[:, s] = moved[:, s]
+        elif joint.range is not None:
+            r = quat_multiply(quat_conjugate(rest[s]), rotations[:, s])
+            angle = 2.0 * np.arctan2(r[:, :3] @ np.asarray(joint.axis), r[:, 3])
+            q = joint.qpos0[0] + (angle + np.pi) % (2.0 * np.pi) - np.pi
+            out[:, s] = np.degrees(np.maximum(joint.range[0] - q, 0.0) + np.maximum(q - joint.range[1], 0.0))
+    return out
 
 
 def velocity_limits(skeleton: Skeleton, config: RobotConfig, path: str = "") -> np.ndarray:
@@ -47,12 +93,26 @@ def limit_velocity(q: np.ndarray, max_step: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     if len(q) < 2 or not np.any(np.abs(np.diff(q, axis=0)) > max_step):
         return q.copy()
-    fwd, bwd = q.copy(), q.copy()
-    for t in range(1, len(q)):
-        fwd[t] = np.clip(q[t], fwd[t - 1] - max_step, fwd[t - 1] + max_step)
-    for t in range(len(q) - 2, -1, -1):
-        bwd[t] = np.clip(q[t], bwd[t + 1] - max_step, bwd[t + 1] + max_step)
-    return 0.5 * (fwd + bwd)
+    return 0.5 * (_rate_limited(q, max_step) + _rate_limited(q[::-1], max_step)[::-1])
+
+
+def _rate_limited(q: np.ndarray, max_step: np.ndarray) -> np.ndarray:
+    """The forward pass ``out[t] = clip(q[t], out[t-1] - max_step, out[t-1] + max_step)`` of ``q`` ``(F, H)``,
+    stepped only where it differs from ``q``: from each step that is too large until it has caught up again."""
+    out = q.copy()
+    too_fast = np.flatnonzero(np.any(np.abs(np.diff(q, axis=0)) > max_step, axis=1)) + 1
+    done = 0
+    for start in too_fast:
+        if start < done:
+            continue
+        t = start
+        while t < len(q):
+            out[t] = np.clip(q[t], out[t - 1] - max_step, out[t - 1] + max_step)
+            if np.array_equal(out[t], q[t]):
+                break
+            t += 1
+        done = t + 1
+    return out
 
 
 def robot_trajectory(
@@ -92,6 +152,8 @@ def robot_figures(skeleton: Skeleton, qpos: np.ndarray, fps: float, config: Robo
     fastest = int(np.argmax(speed.max(axis=0))) if speed.size else 0
     return {
         "nq": robot.nq,
+        # no free joint: the root stays where the model puts it (give the model one to let it move)
+        "fixed_base": robot.free_root is None,
         "hinge_joints": len(cols),
         "range_violation_rad": {
             "max": float(outside.max()) if outside.size else 0.0,

@@ -5,7 +5,12 @@ what to install). ``mujoco.MjModel.from_xml_path`` compiles MJCF and URDF alike;
 model's body tree, joints and geoms:
 
 * every body of the robot's tree (the world body's child holding the free joint, else its largest subtree) is a
-  skeleton joint named after the body, whose frame is the body's frame in MuJoCo's world (Z up, metres);
+  skeleton joint named after the body, whose frame is the body's frame in MuJoCo's world (Z up, metres); a URDF
+  is compiled with its links without joints kept as bodies (MuJoCo's URDF reader would weld a fixed-base
+  robot's base link into the world, leaving its legs and torso as separate trees);
+* a robot without a free joint is bolted to the world: its root is locked where the model puts it, and its qpos
+  has no root part. To let its root move, give it one: ``<freejoint/>`` in the MJCF root body, or in a URDF a
+  joint of ``type="floating"`` from a link named ``world`` to the base link;
 * a body with several rotational joints (``hip_x``, ``hip_y``, ``hip_z`` in one body) gets one skeleton joint per
   MuJoCo joint, at the joint's anchor, named after the joint, the last one taking the body's name: each carries
   one hinge limit, so together their limit is the product of the hinges;
@@ -120,6 +125,8 @@ class RobotModel:
             (:func:`rest_sole_height`): where its soles are when it stands in its reference pose.
         collision_points: ``(P, 3)`` the corners of every collision geom's bounding box, each in the frame of
             ``collision_joints`` ``(P,)``, its body's skeleton joint, metres: what must stay above the floor.
+        top_height: MuJoCo's world z of the robot's highest geom point at ``qpos0`` (a mesh's highest vertex, a
+            primitive's bounding box), metres; ``nan`` for a robot without geoms.
     """
 
     path: str
@@ -132,14 +139,25 @@ class RobotModel:
     sole_height: float = 0.0
     collision_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     collision_joints: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    top_height: float = float("nan")
+
+    @property
+    def height(self) -> float | None:
+        """Metres from the soles (:attr:`sole_height`) to the top of the robot (:attr:`top_height`) standing in its
+        reference pose, or ``None`` without geoms."""
+        return None if np.isnan(self.top_height) else self.top_height - self.sole_height
 
     def lowest_points(self, world: np.ndarray) -> np.ndarray:
         """``(F,)`` the height of the lowest collision point per frame, from joint transforms ``world``
         ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
         if not len(self.collision_points):
             return np.full(len(world), np.inf)
-        rows = world[:, :, 1, :][:, self.collision_joints]  # (F, P, 4): the height row of each point's joint
-        return (rows[..., 3] + np.einsum("fpj,pj->fp", rows[..., :3], self.collision_points)).min(axis=1)
+        # height = row . (point, 1) with the height row of the point's joint: one product (F, 4J) @ (4J, P)
+        j, p = world.shape[1], len(self.collision_points)
+        lift = np.zeros((j, 4, p))
+        lift[self.collision_joints, :3, np.arange(p)] = self.collision_points
+        lift[self.collision_joints, 3, np.arange(p)] = 1.0
+        return (world[:, :, 1, :].reshape(len(world), 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -236,6 +254,12 @@ class RobotSkeleton(Skeleton):
 
     robot: RobotModel | None = None
 
+    def height(self) -> float:
+        """The robot's height, metres: from its soles to its top (:attr:`RobotModel.height`, the geoms, not the
+        body origins: a head is a mesh on the torso's body), else the skeleton's."""
+        height = self.robot.height if self.robot is not None else None
+        return super().height() if height is None else float(height)
+
 
 def _wxyz(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
@@ -265,7 +289,13 @@ def compile_model(path: str | os.PathLike):
 def _compiled(path: str, mtime_ns: int):
     mujoco = import_mujoco(path)
     try:
-        return mujoco.MjModel.from_xml_path(path)
+        if Path(path).suffix.lower() != ".urdf":
+            return mujoco.MjModel.from_xml_path(path)
+        # MuJoCo's URDF reader fuses links without joints into their parents, a fixed-base robot's base link
+        # into the world (leaving its legs and torso as separate trees): kept as bodies of their own
+        spec = mujoco.MjSpec.from_file(path)
+        spec.compiler.fusestatic = False
+        return spec.compile()
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
         raise InputError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
@@ -407,7 +437,7 @@ def skeleton_from_model(model, path: str = "") -> RobotSkeleton:
     points, point_joints = _collision_points(model, np.array(body_ids), np.array(offsets))
     robot = RobotModel(path, int(model.nq), np.array(model.qpos0, dtype=np.float64), tuple(joints),
                        np.array(body_ids), np.array(offsets), limits, rest_sole_height(model), points,
-                       point_joints)  # fmt: skip
+                       point_joints, rest_top_height(model, np.flatnonzero(in_tree)))  # fmt: skip
     return RobotSkeleton(skeleton.joint_paths, skeleton.parents, skeleton.rest_translations, skeleton.rest_rotations,
                          skeleton.skeleton_to_world, meters_per_unit=1.0, up_axis="Z", robot=robot)  # fmt: skip
 
@@ -530,6 +560,29 @@ def rest_sole_height(model) -> float:
     mats = np.asarray(data.geom_xmat)[geoms].reshape(-1, 3, 3)
     world = np.asarray(data.geom_xpos)[geoms, None] + np.einsum("gij,gkj->gki", mats, local)
     return float(world[..., 2].min())
+
+
+def rest_top_height(model, bodies: np.ndarray) -> float:
+    """Height (MuJoCo's world z, metres) of the highest point of any geom on ``bodies`` at ``qpos0``: a mesh's
+    highest vertex, a primitive's highest bounding-box corner; ``nan`` when they have no geoms."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    top = -np.inf
+    for g in np.flatnonzero(np.isin(np.asarray(model.geom_bodyid), bodies)):
+        mat = np.asarray(data.geom_xmat[g]).reshape(3, 3)
+        if int(model.geom_type[g]) == 7:  # mesh
+            mesh = int(model.geom_dataid[g])
+            v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+            local = np.asarray(model.mesh_vert[v0 : v0 + nv], dtype=np.float64)
+        elif int(model.geom_type[g]) == 0:  # a plane has no top
+            continue
+        else:
+            aabb = np.asarray(model.geom_aabb[g], dtype=np.float64)
+            local = aabb[:3] + _CORNERS * aabb[3:]
+        top = max(top, float((data.geom_xpos[g, 2] + local @ mat[2]).max()))
+    return top if np.isfinite(top) else float("nan")
 
 
 def self_contacts(model, qpos: np.ndarray):
