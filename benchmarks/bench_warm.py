@@ -19,6 +19,10 @@ Run (from the project root)::
 
 ``--baseline`` (another build's ``retarget`` command) is run in turn with this one, run for run (A, B, A, B...),
 so that both see the same load; its columns are printed beside.
+
+``--in-process`` times only what grows with the clip, steadier on a loaded machine: one :class:`Retargeter`, then
+``Retargeter.run`` of a freshly read clip ``--repeats`` times in this process, the median seconds of its phases
+(goals, solve, post-solve, report) printed.
 """
 
 from __future__ import annotations
@@ -60,13 +64,40 @@ def has_timings(exe: str) -> bool:
     return "--timings" in proc.stdout
 
 
+def in_process(clip_path: Path, repeats: int) -> None:
+    """Median seconds of each phase of ``Retargeter.run`` on a freshly read ``clip_path``, ``repeats`` runs."""
+    from retarget.io import load
+    from retarget.pipeline import Reuse, retarget
+    from retarget.timings import Timings
+
+    cache = Reuse(keep=True)
+    retarget(clip_path, TARGET, cache=cache)  # builds the retargeter and loads the compiled code
+    (_, _, retargeter), *_ = cache._retargeters.values()
+    runs = []
+    for _ in range(repeats):
+        clip = load(clip_path).animation  # nothing kept from an earlier run
+        timings = Timings()
+        with timings.activate():
+            retargeter.run(clip)
+        runs.append(timings.seconds)
+    import retarget
+
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}; Retargeter.run of {clip_path.name} "
+          f"in one process, median of {repeats}; {Path(retarget.__file__).parent}")  # fmt: skip
+    for name in runs[0]:
+        print(f"  {name:<18s}{statistics.median(r[name] for r in runs):10.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per row; medians are shown")
     parser.add_argument("--clip", type=Path, default=CLIP)
     parser.add_argument("--retarget", default=None, help="the retarget command (default: beside this Python)")
     parser.add_argument("--baseline", default=None, help="another retarget command, run in turn with this one")
+    parser.add_argument("--in-process", action="store_true", help="time Retargeter.run's phases in this process")
     args = parser.parse_args()
+    if args.in_process:
+        return in_process(args.clip, args.repeats)
     exe = args.retarget or str(Path(sys.executable).with_name("retarget"))
     builds = {"": exe} if args.baseline is None else {"base ": args.baseline, "new ": exe}
     for cmd in builds.values():
