@@ -14,6 +14,9 @@ MAX_FPS = 10_000.0
 """The highest frame rate :meth:`Animation.resample` makes (mocap runs at 30 to 1,000 frames per second)."""
 MAX_FRAMES = 10_000_000
 """The most frames :meth:`Animation.resample` makes (a day at 120 frames per second)."""
+KEEP_WORLD_BYTES = 256 * 2**20
+""":meth:`Animation.world_transforms` keeps its result (for the next call) up to this size, bytes: a long clip's
+transforms are computed on each call instead, as they are not kept beside the clip."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,22 +104,31 @@ class Animation:
 
     def world_transforms(self, space: str = "world") -> np.ndarray:
         """``(F, J, 4, 4)`` joint transforms (see :meth:`Skeleton.forward_kinematics`); in ``"world"`` space
-        through the per-frame :attr:`skeleton_to_world` when there is one. Computed once per space (the goals,
-        the post-solve steps and the report all ask for the source's); each call returns its own copy."""
-        kept = self.__dict__.setdefault("_world", {})
-        found = kept.get(space)
-        if found is None:
-            if space != "world" or self.skeleton_to_world is None:
-                found = self.skeleton.forward_kinematics(self.translations, self.rotations, space)
-            else:
-                local = self.skeleton.forward_kinematics(self.translations, self.rotations, "skeleton")
-                found = self.skeleton_to_world[:, None] @ local
-            kept[space] = found
-        return found.copy()
+        through the per-frame :attr:`skeleton_to_world` when there is one. Computed once per space (the reference
+        pose, the goals and the report all ask for the source's) up to :data:`KEEP_WORLD_BYTES`; each call
+        returns its own copy."""
+        found, kept = self._world(space)
+        return found.copy() if kept else found
 
     def world_positions(self, space: str = "world") -> np.ndarray:
         """``(F, J, 3)`` joint positions, metres."""
-        return self.world_transforms(space)[..., :3, 3]
+        found, kept = self._world(space)
+        return found[..., :3, 3].copy() if kept else found[..., :3, 3]
+
+    def _world(self, space: str) -> tuple[np.ndarray, bool]:
+        """The ``(F, J, 4, 4)`` transforms and whether they are the kept ones (never to be changed in place)."""
+        kept = self.__dict__.setdefault("_kept_world", {})
+        if space in kept:
+            return kept[space], True
+        if space != "world" or self.skeleton_to_world is None:
+            found = self.skeleton.forward_kinematics(self.translations, self.rotations, space)
+        else:
+            local = self.skeleton.forward_kinematics(self.translations, self.rotations, "skeleton")
+            found = self.skeleton_to_world[:, None] @ local
+        if found.nbytes > KEEP_WORLD_BYTES:
+            return found, False
+        kept[space] = found
+        return found, True
 
     def frames(self, start: int | None = None, stop: int | None = None) -> Animation:
         """The frames ``start:stop`` (Python slice semantics)."""
