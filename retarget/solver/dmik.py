@@ -68,10 +68,10 @@ Iterations. Passes repeat until no effector's error changes by more than ``toler
 the budget is spent; the pose with the lowest :math:`F` is returned, so the result is never worse than the
 warm start (brought inside the constraints first) whatever the constraints do.
 
-Everything per frame is one compiled call on flat arrays (:func:`retarget.solver.kernels.solve_frame`), and a
-clip is one compiled loop over frames (:func:`retarget.solver.kernels.solve_frames`) that warm-starts each frame
-from the previous solution. This module is the Python face of the solver: the goals, settings and model
-arrays; the kernels live in :mod:`retarget.solver.kernels` and the accelerator in :mod:`retarget.solver.anderson`.
+A clip is one compiled loop over frames on flat arrays (:func:`retarget.solver.kernels.solve_frames`) that
+warm-starts each frame from the previous solution; one frame is solved as a clip of one. This module is the
+Python face of the solver: the goals, settings and model arrays; the kernels live in
+:mod:`retarget.solver.kernels` and the accelerator in :mod:`retarget.solver.anderson`.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ import numpy as np
 from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH
 from retarget.errors import SolverError
 from retarget.skeleton import Skeleton
-from retarget.solver.kernels import CFG_WIDTH, evaluate, solve_frame, solve_frames
+from retarget.solver.kernels import CFG_WIDTH, evaluate, solve_frames
 
 AGGREGATE_ABOVE = 3.0
 """Effector entries per joint (the sum over the visited bones of the effectors they see, over the joints) above
@@ -360,11 +360,15 @@ class DmikSolver:
         """
         r, t = self._pose(rotations, translations)
         gp, gr = self._goals(goal_positions, goal_rotations, frames=False)
-        m = self.num_effectors
-        pos_err, ori_err = np.empty(m), np.empty(m)
+        m, n = self.num_effectors, self.skeleton.num_joints
+        rot, trans = np.empty((1, n, 4)), np.empty((1, n, 3))
+        pos_err, ori_err = np.empty((1, m)), np.empty((1, m))
+        passes = np.zeros(1, dtype=np.int64)
         budget = self.settings.iterations if iterations is None else int(iterations)
-        passes = solve_frame(*self._model(), self._config(tolerance), gp, gr, r, t, budget, pos_err, ori_err)
-        return SolveResult(r, t, pos_err, ori_err, np.asarray(passes, dtype=np.int64))
+        # a clip of one frame: the same compiled kernel as solve_sequence, none other to compile on a first run
+        solve_frames(*self._model(), self._config(tolerance), gp[None], gr[None], r, t, budget, budget, rot, trans,
+                     pos_err, ori_err, passes)  # fmt: skip
+        return SolveResult(rot[0], trans[0], pos_err[0], ori_err[0], np.asarray(passes[0]))
 
     def solve_sequence(
         self,

@@ -1,8 +1,8 @@
 """The compiled DMIK solver: numba kernels on the flat model arrays that :class:`retarget.solver.dmik.DmikSolver`
 builds (the algorithm is described in :mod:`retarget.solver.dmik`).
 
-Entry points: :func:`solve_frame` (one frame, in place), :func:`solve_frames` (a clip, each frame warm-started
-from the one before) and :func:`evaluate` (the objective of a pose). The model is passed as arrays:
+Entry points: :func:`solve_frames` (a clip, each frame warm-started from the one before; one frame is a clip of
+one) and :func:`evaluate` (the objective of a pose). The model is passed as arrays:
 
 * ``parents (J,)``; ``order (T,)`` the visited bones, children first; ``start (T + 1,)``, ``list_eff (L,)``,
   ``list_factor (L,)`` the effectors each visited bone sees (CSR) with their falloff factors;
@@ -463,117 +463,6 @@ def _unchart(order, parents, rot0, x, rot, trans):
 
 
 @njit(cache=True, error_model="numpy")
-def solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
-                params, cfg, goal_pos, goal_rot, rot, trans, iterations, pos_err, ori_err):  # fmt: skip
-    """Solve one frame in place: ``rot`` (J, 4) and ``trans`` (J, 3) hold the warm start and get the result.
-
-    ``goal_pos`` (E, 3) and ``goal_rot`` (E, 4) are the goals in skeleton space; ``pos_err``, ``ori_err`` (E,)
-    receive the residuals (metres, degrees). The model arrays come from :class:`DmikSolver`. Returns the
-    number of passes used.
-    """
-    n = parents.shape[0]
-    ne = eff_joint.shape[0]
-    ok = np.empty((ne, 2), dtype=np.bool_)
-    goal = np.empty((ne, GOAL_WIDTH))
-    _prepare_goals(eff_wpos, eff_wori, goal_pos, goal_rot, ok, goal)
-    glob = np.empty((n, GLOB_WIDTH))
-    eff = np.empty((ne, EFF_WIDTH))
-    err = np.empty(ne)
-    prev = np.empty(ne)
-    s2 = cfg[_BASIS] * cfg[_BASIS]
-    _rectify_pose(kinds, params, rot)
-    _forward(parents, rot, trans, glob)
-    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
-    best = _effector_errors(goal, eff, s2, prev)
-    best_rot = rot.copy()
-    best_trans = trans.copy()
-    # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart)
-    depth = int(cfg[_ACCEL])
-    dim = 3 * order.shape[0]
-    for i in range(order.shape[0]):
-        if parents[order[i]] < 0:
-            dim += 3
-    base = rot.copy()
-    x = np.empty(dim)
-    _chart(order, parents, base, rot, trans, x)
-    g = np.empty(dim)
-    cand = np.empty(dim)
-    f_prev = np.empty(dim)
-    g_prev = np.empty(dim)
-    rows = max(depth, 1)
-    d_f = np.empty((rows, dim))
-    d_g = np.empty((rows, dim))
-    gram = np.empty((rows, rows))
-    coef = np.empty(rows)
-    plain_rot = rot.copy()
-    plain_trans = trans.copy()
-    plain_eff = eff.copy()
-    cand_err = np.empty(ne)
-    count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
-    passes = 0
-    current = True  # whether glob holds the frames of rot/trans (a pass leaves its descendants' frames stale)
-    aggregate = cfg[_AGGREGATE] > 0.0
-    mom = np.empty((n if aggregate else 0, MOM_WIDTH))
-    for _ in range(iterations):
-        if not current:
-            _forward(parents, rot, trans, glob)
-        _pass(order, start, parents, list_eff, list_factor, eff_joint, kinds, params, cfg, goal, rot, trans, glob,
-              eff, mom)  # fmt: skip
-        current = False
-        if aggregate:  # the aggregated pass moved no effector: place them
-            _forward(parents, rot, trans, glob)
-            _place_effectors(eff_joint, eff_offset, goal, glob, eff)
-            current = True
-        passes += 1
-        total = _effector_errors(goal, eff, s2, err)  # the effectors followed every step
-        if depth > 0:
-            _chart(order, parents, base, rot, trans, g)
-            count = anderson_mix(x, g, f_prev, g_prev, d_f, d_g, count, gram, coef, cand)
-            if count == 0:
-                _copy1(g, x)
-            else:
-                _copy2(rot, plain_rot)
-                _copy2(trans, plain_trans)
-                _copy2(eff, plain_eff)
-                _unchart(order, parents, base, cand, rot, trans)
-                for b in order:
-                    if kinds[b] != KIND_NONE:
-                        put4(rot, b, _rectified(kinds[b], params[b], get4(rot, b)))
-                _forward(parents, rot, trans, glob)
-                _place_effectors(eff_joint, eff_offset, goal, glob, eff)
-                cand_total = _effector_errors(goal, eff, s2, cand_err)
-                if cand_total < total:
-                    total = cand_total
-                    _copy1(cand_err, err)
-                    current = True
-                else:
-                    # the extrapolation did not pay: keep the plain pass and restart the history about it
-                    _copy2(plain_rot, rot)
-                    _copy2(plain_trans, trans)
-                    _copy2(plain_eff, eff)
-                    _copy2(rot, base)
-                    current = False  # glob holds the candidate's frames
-                    count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
-                _chart(order, parents, base, rot, trans, x)
-        if total < best or cfg[_GLOBAL] == 0.0:
-            best = total
-            _copy2(rot, best_rot)
-            _copy2(trans, best_trans)
-        change = 0.0
-        for e in range(ne):
-            change = max(change, abs(err[e] - prev[e]))
-            prev[e] = err[e]
-        if change <= cfg[_TOL]:
-            break
-    _copy2(best_rot, rot)
-    _copy2(best_trans, trans)
-    _forward(parents, rot, trans, glob)
-    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
-    _final_errors(eff_joint, eff_wori, goal_rot, ok, goal, eff, glob, pos_err, ori_err)
-    return passes
-
-
-@njit(cache=True, error_model="numpy")
 def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
              params, cfg, goal_pos, goal_rot, rot, trans):  # fmt: skip
     """The objective F (square metres) of a pose (``rot`` (J, 4), ``trans`` (J, 3)) for the goals."""
@@ -594,15 +483,123 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                  ori_err, passes):  # fmt: skip
     """Solve frames ``goal_pos`` (F, E, 3), ``goal_rot`` (F, E, 4) in order, each warm-started from the one
     before (the first from ``rot0`` (J, 4), ``trans0`` (J, 3)); results go to ``rot`` (F, J, 4), ``trans``
-    (F, J, 3), ``pos_err``, ``ori_err`` (F, E) and ``passes`` (F,)."""
+    (F, J, 3), ``pos_err`` (metres), ``ori_err`` (degrees) (F, E) and ``passes`` (F,). The first frame has
+    ``first_iterations`` passes at most, the others ``iterations``; one frame is solved as a clip of one.
+
+    A frame: its goals (in skeleton space) are prepared and the warm start is brought inside the constraints;
+    then passes (:func:`_pass`, Anderson-accelerated) until no effector's error changes by more than the
+    tolerance, keeping the pose of the lowest objective. The frame's body is written here, not in a kernel of
+    its own: every compiled kernel re-optimises the machine code of all the kernels it calls, so one level
+    fewer is about a second less of first-run compile.
+    """
+    n = parents.shape[0]
+    ne = eff_joint.shape[0]
     for f in range(goal_pos.shape[0]):
+        # one frame, in place in rot[f], trans[f] (warm start: the frame before, or rot0, trans0), residuals in
+        # pos_err[f] (metres), ori_err[f] (degrees), the passes used in passes[f]
+        gp, gr, r, t, pe, oe = goal_pos[f], goal_rot[f], rot[f], trans[f], pos_err[f], ori_err[f]
         if f == 0:
-            _copy2(rot0, rot[0])
-            _copy2(trans0, trans[0])
+            _copy2(rot0, r)
+            _copy2(trans0, t)
         else:
-            _copy2(rot[f - 1], rot[f])
-            _copy2(trans[f - 1], trans[f])
+            _copy2(rot[f - 1], r)
+            _copy2(trans[f - 1], t)
         budget = first_iterations if f == 0 else iterations
-        passes[f] = solve_frame(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos,
-                                eff_wori, kinds, params, cfg, goal_pos[f], goal_rot[f], rot[f], trans[f], budget,
-                                pos_err[f], ori_err[f])  # fmt: skip
+        ok = np.empty((ne, 2), dtype=np.bool_)
+        goal = np.empty((ne, GOAL_WIDTH))
+        _prepare_goals(eff_wpos, eff_wori, gp, gr, ok, goal)
+        glob = np.empty((n, GLOB_WIDTH))
+        eff = np.empty((ne, EFF_WIDTH))
+        err = np.empty(ne)
+        prev = np.empty(ne)
+        s2 = cfg[_BASIS] * cfg[_BASIS]
+        _rectify_pose(kinds, params, r)
+        _forward(parents, r, t, glob)
+        _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+        best = _effector_errors(goal, eff, s2, prev)
+        best_rot = r.copy()
+        best_trans = t.copy()
+        # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart)
+        depth = int(cfg[_ACCEL])
+        dim = 3 * order.shape[0]
+        for i in range(order.shape[0]):
+            if parents[order[i]] < 0:
+                dim += 3
+        base = r.copy()
+        x = np.empty(dim)
+        _chart(order, parents, base, r, t, x)
+        g = np.empty(dim)
+        cand = np.empty(dim)
+        f_prev = np.empty(dim)
+        g_prev = np.empty(dim)
+        rows = max(depth, 1)
+        d_f = np.empty((rows, dim))
+        d_g = np.empty((rows, dim))
+        gram = np.empty((rows, rows))
+        coef = np.empty(rows)
+        plain_rot = r.copy()
+        plain_trans = t.copy()
+        plain_eff = eff.copy()
+        cand_err = np.empty(ne)
+        count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
+        used = 0
+        current = True  # whether glob holds the frames of r/t (a pass leaves its descendants' frames stale)
+        aggregate = cfg[_AGGREGATE] > 0.0
+        mom = np.empty((n if aggregate else 0, MOM_WIDTH))
+        for _ in range(budget):
+            if not current:
+                _forward(parents, r, t, glob)
+            _pass(order, start, parents, list_eff, list_factor, eff_joint, kinds, params, cfg, goal, r, t, glob,
+                  eff, mom)  # fmt: skip
+            current = False
+            if aggregate:  # the aggregated pass moved no effector: place them
+                _forward(parents, r, t, glob)
+                _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                current = True
+            used += 1
+            total = _effector_errors(goal, eff, s2, err)  # the effectors followed every step
+            if depth > 0:
+                _chart(order, parents, base, r, t, g)
+                count = anderson_mix(x, g, f_prev, g_prev, d_f, d_g, count, gram, coef, cand)
+                if count == 0:
+                    _copy1(g, x)
+                else:
+                    _copy2(r, plain_rot)
+                    _copy2(t, plain_trans)
+                    _copy2(eff, plain_eff)
+                    _unchart(order, parents, base, cand, r, t)
+                    for b in order:
+                        if kinds[b] != KIND_NONE:
+                            put4(r, b, _rectified(kinds[b], params[b], get4(r, b)))
+                    _forward(parents, r, t, glob)
+                    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                    cand_total = _effector_errors(goal, eff, s2, cand_err)
+                    if cand_total < total:
+                        total = cand_total
+                        _copy1(cand_err, err)
+                        current = True
+                    else:
+                        # the extrapolation did not pay: keep the plain pass and restart the history about it
+                        _copy2(plain_rot, r)
+                        _copy2(plain_trans, t)
+                        _copy2(plain_eff, eff)
+                        _copy2(r, base)
+                        current = False  # glob holds the candidate's frames
+                        count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
+                    _chart(order, parents, base, r, t, x)
+            if total < best or cfg[_GLOBAL] == 0.0:
+                best = total
+                _copy2(r, best_rot)
+                _copy2(t, best_trans)
+            change = 0.0
+            for e in range(ne):
+                change = max(change, abs(err[e] - prev[e]))
+                prev[e] = err[e]
+            if change <= cfg[_TOL]:
+                break
+        _copy2(best_rot, r)
+        _copy2(best_trans, t)
+        _forward(parents, r, t, glob)
+        _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+        _final_errors(eff_joint, eff_wori, gr, ok, goal, eff, glob, pe, oe)
+        passes[f] = used

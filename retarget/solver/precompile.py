@@ -31,7 +31,7 @@ MAIN_SHARE = ("_rectify_pose", "_pass")
 
 
 def _signatures(solver) -> dict[str, tuple]:
-    """Each kernel's argument types, as :func:`retarget.solver.kernels.solve_frame` passes them for ``solver``."""
+    """Each kernel's argument types, as :func:`retarget.solver.kernels.solve_frames` passes them for ``solver``."""
     from numba import typeof
 
     f64_1, f64_2 = typeof(np.empty(1)), typeof(np.empty((1, 1)))
