@@ -65,10 +65,11 @@ def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_pat
     cache = tmp_path / "numba-cache"
     script = (
         "from retarget.pipeline import retarget\n"
-        "from retarget.solver.precompile import HELPER_SHARE, MAIN_SHARE, _helper_solver, _kernel, compile_share\n"
+        "from retarget.solver.precompile import AFTER_HELPER, HELPER_SHARE, MAIN_SHARE, _helper_solver, _kernel\n"
+        "from retarget.solver.precompile import compile_share\n"
         "compile_share(_helper_solver(), HELPER_SHARE)  # what the helper process compiles, here\n"
         f"retarget({str(SOURCE)!r}, {str(ROBOT)!r}, frames=(0, 3))\n"
-        "for name in HELPER_SHARE + MAIN_SHARE:\n"
+        "for name in HELPER_SHARE + MAIN_SHARE + AFTER_HELPER:\n"
         "    print(name, len(_kernel(name).signatures))\n"
     )
     env = {**_env(cache), "RETARGET_STRICT_PRECOMPILE": "1"}

@@ -2,12 +2,23 @@
 
 numba compiles one function at a time in a process, and when a kernel calls another it first looks in its
 on-disk cache. :func:`shared_first_compile` therefore starts a second Python process (``python -m
-retarget.solver.precompile``) that compiles one half of the kernels into the cache (:data:`HELPER_SHARE`) while
-this process compiles the other half (:data:`MAIN_SHARE`); then the solve compiles what calls them and finds the
-helper's half in the cache. Each kernel is compiled for the exact argument types the solve passes it (built
-from a real :class:`~retarget.solver.dmik.DmikSolver`'s model), and nothing is run. Nothing depends on the
-helper: if it is slow, fails or is missing, this process compiles what it lacks itself. The helper is ended
-when the context exits, whatever happens, so no process is left running.
+retarget.solver.precompile``) that compiles kernels into the cache while this process compiles others; the
+solve then compiles what calls them and finds the helper's in the cache. Each kernel is compiled for the exact
+argument types the solve passes it (built from a real :class:`~retarget.solver.dmik.DmikSolver`'s model), and
+nothing is run.
+
+The kernels form a chain that no second core shortens: the constraint code (``_rectified``, which compiles
+the constraint dispatch under it) and the rotation fit (``rotation_from_entries``) before the pass that calls
+both (``_pass``), and the pass before the solve (``solve_frames``). So the helper starts with the constraint
+code (it starts when the command starts, while this process still reads the inputs) while this process
+compiles the rotation fit; this process then waits for the constraint code and compiles the pass while the
+helper compiles the leaves (:data:`HELPER_SHARE`). While it waits, this process takes leaves from the end of
+the helper's list, so neither core idles; the helper reports each kernel it has compiled on its stdout, and
+either process loads from the cache what the other compiled already.
+
+Nothing depends on the helper: if it is slow, fails or is missing, this process compiles what it lacks itself
+(it waits at most :data:`WAIT_SECONDS` for it). The helper is ended when the context exits, whatever happens,
+so no process is left running.
 """
 
 from __future__ import annotations
@@ -15,19 +26,26 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import select
 import subprocess
 import sys
+import time
 import warnings
 from collections.abc import Iterator
 
 import numpy as np
 
-HELPER_SHARE = ("rotation_from_entries", "anderson_mix", "_prepare_goals", "_forward", "_place_effectors",
-                "_effector_errors", "_chart", "_unchart", "_final_errors")  # fmt: skip
-"""Kernels the helper process compiles: leaves of the solve that do not reach the constraint kernels (which this
-process compiles anyway), in the order the solve needs them."""
-MAIN_SHARE = ("_rectify_pose", "_pass")
-"""Kernels this process compiles before the solve (the constraint dispatch under them is the largest part)."""
+HELPER_SHARE = ("_rectified", "anderson_mix", "_final_errors", "_prepare_goals", "_rectify_pose", "_forward",
+                "_place_effectors", "_effector_errors", "_chart", "_unchart")  # fmt: skip
+"""Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
+constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
+from the end of the list while it waits."""
+MAIN_SHARE = ("rotation_from_entries",)
+"""Kernels this process compiles while the helper compiles the constraint code."""
+AFTER_HELPER = ("_pass",)
+"""Kernels this process compiles once the helper has compiled the constraint code they call."""
+WAIT_SECONDS = 20.0
+"""The longest this process waits for the helper at each step before compiling what it lacks itself."""
 
 
 def _signatures(solver) -> dict[str, tuple]:
@@ -50,6 +68,7 @@ def _signatures(solver) -> dict[str, tuple]:
         "_chart": (t["order"], t["parents"], f64_2, f64_2, f64_2, f64_1),
         "_unchart": (t["order"], t["parents"], f64_2, f64_1, f64_2, f64_2),
         "_final_errors": (t["eff_joint"], t["eff_wori"], f64_2, ok, f64_2, f64_2, f64_2, f64_1, f64_1),
+        "_rectified": (typeof(solver._kinds[0]), typeof(solver._params[0]), typeof((0.0,) * 4)),
         "_rectify_pose": (t["kinds"], t["params"], f64_2),
         "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["eff_joint"], t["kinds"],
                   t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2, f64_2),
@@ -78,7 +97,50 @@ def compile_share(solver, names: tuple[str, ...]) -> None:
             warnings.warn(f"precompile skipped {name}: {exc}", RuntimeWarning, stacklevel=2)
 
 
-_helper: subprocess.Popen | None = None
+class _Helper:
+    """The helper process and what it has reported compiled (one kernel name per line on its stdout)."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self.done: set[str] = set()
+        """What the helper reported compiled."""
+        self.mine: set[str] = set()
+        """What this process compiled of the helper's share."""
+        self.ended = False
+        self._partial = b""
+
+    def poll(self, timeout: float) -> None:
+        """Read what the helper reported, waiting up to ``timeout`` seconds for a line."""
+        if self.ended:
+            return
+        ready, _, _ = select.select([self.proc.stdout], [], [], max(0.0, timeout))
+        if not ready:
+            return
+        chunk = os.read(self.proc.stdout.fileno(), 4096)
+        if not chunk:
+            self.ended = True
+            return
+        *lines, self._partial = (self._partial + chunk).split(b"\n")
+        self.done.update(line.decode(errors="replace").strip() for line in lines)
+
+    def share(self, solver, first: int) -> None:
+        """Until the first ``first`` kernels of :data:`HELPER_SHARE` are in the cache (or the helper ends, or
+        :data:`WAIT_SECONDS` pass): compile, from the end of the list, kernels the helper has not reached (never
+        the one it compiles now, the first it has not reported), looking at its reports after each; then wait."""
+        deadline = time.monotonic() + WAIT_SECONDS
+        while True:
+            self.poll(0.0)
+            pending = [name for name in HELPER_SHARE if name not in self.done and name not in self.mine]
+            if not set(pending) & set(HELPER_SHARE[:first]) or self.ended or time.monotonic() >= deadline:
+                return
+            if len(pending) > 1:
+                compile_share(solver, (pending[-1],))
+                self.mine.add(pending[-1])
+            else:
+                self.poll(deadline - time.monotonic())
+
+
+_helper: _Helper | None = None
 """The helper process of this process, once started (by :func:`start_helper` or :func:`shared_first_compile`)."""
 
 
@@ -89,13 +151,14 @@ def start_helper() -> bool:
     from retarget.solver.compile_cache import solver_is_cached
 
     if _helper is not None:
-        return _helper.poll() is None
+        return _helper.proc.poll() is None
     if solver_is_cached() is not False or (os.cpu_count() or 1) < 2:
         return False
     with contextlib.suppress(OSError):
-        _helper = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile", str(os.getpid())],
-                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.DEVNULL)  # fmt: skip
+        proc = subprocess.Popen([sys.executable, "-m", "retarget.solver.precompile", str(os.getpid())],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                stderr=subprocess.DEVNULL)  # fmt: skip
+        _helper = _Helper(proc)
         atexit.register(stop_helper)
     return _helper is not None
 
@@ -104,20 +167,28 @@ def stop_helper() -> None:
     """End the helper process, if one runs (its compiled kernels are already in the cache)."""
     global _helper
     if _helper is not None:
-        _helper.kill()
-        _helper.wait()
+        _helper.proc.kill()
+        _helper.proc.wait()
+        _helper.proc.stdout.close()
         _helper = None
 
 
 @contextlib.contextmanager
 def shared_first_compile(solver) -> Iterator[None]:
     """Within the context, a first compile is shared with the helper process (started here unless a command
-    started it already); nothing happens when the solver is already in numba's cache or one core is free."""
+    started it already); nothing happens when the solver is already in numba's cache or one core is free.
+    Before the context's body (the solve, which compiles the top kernel), this process compiles
+    :data:`MAIN_SHARE`, then :data:`AFTER_HELPER` once the helper has the constraint code, helping with the
+    helper's leaves while it waits, and waits for the rest of them."""
     if _helper is None and not start_helper():
         yield
         return
     try:
+        helper = _helper
         compile_share(solver, MAIN_SHARE)
+        helper.share(solver, 1)  # the constraint code
+        compile_share(solver, AFTER_HELPER)
+        helper.share(solver, len(HELPER_SHARE))
         yield
     finally:
         stop_helper()
@@ -133,8 +204,9 @@ def _helper_solver():
 
 
 def main(parent: int | None = None) -> None:
-    """The helper process: compile :data:`HELPER_SHARE`, and end with the process that started it (Linux:
-    ``PR_SET_PDEATHSIG``), so a killed run leaves nothing behind."""
+    """The helper process: compile :data:`HELPER_SHARE`, printing each kernel's name when it is in the cache,
+    and end with the process that started it (Linux: ``PR_SET_PDEATHSIG``), so a killed run leaves nothing
+    behind."""
     import ctypes
     import signal
 
@@ -142,7 +214,10 @@ def main(parent: int | None = None) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
     if parent is not None and os.getppid() != parent:  # it was gone before the signal was asked for
         return
-    compile_share(_helper_solver(), HELPER_SHARE)
+    solver = _helper_solver()
+    for name in HELPER_SHARE:
+        compile_share(solver, (name,))
+        print(name, flush=True)
 
 
 if __name__ == "__main__":
