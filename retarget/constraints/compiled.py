@@ -65,48 +65,38 @@ __all__ = [
 ]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _rectify_rest(kind, row, r):
-    """``(r', changed)``: the allowed rotation-from-rest nearest to ``r``."""
-    if kind == KIND_HINGE:
-        return hinge_project(row, r)
-    if kind == KIND_CONE or kind == KIND_KUSUDAMA or kind == KIND_TWIST:
-        x = qrot(r, vec(row, 4))
-        swung = False
-        if row[N_CONES] > 0.0:
-            inside, y = swing_nearest(row, x)
-            if not inside:
-                r = qmul(arc(x, y), r)
-                x = y
-                swung = True
-        r, twisted = twist_clamp(row, r, x)
-        return r, swung or twisted
-    return r, False
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rectify_tuple(kind, row, q):
+@njit(cache=True, error_model="numpy")
+def rectify_quat(kind, row, q):
+    """``(q', changed)`` for a local rotation given as an xyzw 4-tuple: the nearest allowed one, as a unit
+    4-tuple in the hemisphere of ``q``, and whether it differs from ``q``. Allocates nothing: the fastest form
+    for compiled callers. The dispatch is written out here, not inlined from smaller kernels: numba copies the
+    whole body of an inlined kernel at every inlining, and nested inlinings cost 0.6 s of a first compile."""
     if kind == KIND_NONE:
         return q, False
     if row[VERSION] != LAYOUT_VERSION:
         raise ValueError("constraint row of another layout: repack it, or clear a stale numba cache")
     r0 = quat(row, 0)
     r = qunit(qmul(qconj(r0), q))
-    fixed, changed = _rectify_rest(kind, row, r)
+    # the allowed rotation-from-rest nearest to r
+    changed = False
+    if kind == KIND_HINGE:
+        r, changed = hinge_project(row, r)
+    elif kind == KIND_CONE or kind == KIND_KUSUDAMA or kind == KIND_TWIST:
+        x = qrot(r, vec(row, 4))
+        if row[N_CONES] > 0.0:
+            inside, y = swing_nearest(row, x)
+            if not inside:
+                r = qmul(arc(x, y), r)
+                x = y
+                changed = True
+        r, twisted = twist_clamp(row, r, x)
+        changed = changed or twisted
     if not changed:
         return q, False
-    o = qunit(qmul(r0, fixed))
+    o = qunit(qmul(r0, r))
     if o[0] * q[0] + o[1] * q[1] + o[2] * q[2] + o[3] * q[3] < 0.0:
         o = (-o[0], -o[1], -o[2], -o[3])
     return o, True
-
-
-@njit(cache=True, error_model="numpy")
-def rectify_quat(kind, row, q):
-    """``(q', changed)`` for a local rotation given as an xyzw 4-tuple: the nearest allowed one, as a unit
-    4-tuple in the hemisphere of ``q``, and whether it differs from ``q``. Allocates nothing: the fastest form
-    for compiled callers."""
-    return _rectify_tuple(kind, row, q)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -114,7 +104,7 @@ def rectify_into(kind, row, q, out):
     """Write the allowed local rotation nearest to ``q`` into ``out`` (both ``(4,)`` xyzw); ``True`` when it
     differs from ``q``. ``out`` keeps the hemisphere of ``q``; ``out`` may be ``q``. Inlined into compiled
     callers."""
-    o, changed = _rectify_tuple(kind, row, (q[0], q[1], q[2], q[3]))
+    o, changed = rectify_quat(kind, row, (q[0], q[1], q[2], q[3]))
     out[0], out[1], out[2], out[3] = o
     return changed
 
