@@ -112,7 +112,8 @@ def _with_rest(k: Kusudama, rest_dir: np.ndarray, margin: float = 5.0) -> Kusuda
     """``k``, with an extra cone round the rest direction unless rest is inside by ``margin`` degrees."""
     dirs = [np.asarray(c.direction) for c in k.cones]
     row = pack_swing_twist((0.0, 0.0, 0.0, 1.0), rest_dir, dirs, np.radians([c.angle_deg for c in k.cones]))
-    if all(swing_nearest(row, tuple(p))[0] for p in _probes(rest_dir, margin)):
+    # the kernel's Python source: a first run compiles it in the solver's helper process, not here, before the solve
+    if all(swing_nearest.py_func(row, tuple(p))[0] for p in _probes(rest_dir, margin)):
         return k
     extra = Cone(tuple(rest_dir), margin + 10.0)
     nearest = int(np.argmax([np.dot(_unit(d), rest_dir) for d in dirs]))
