@@ -4,10 +4,12 @@ import os
 import subprocess
 import sys
 
+import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
 from retarget.solver.compile_cache import compile_notice, solver_is_cached
+from retarget.solver.precompile import HELPER_SHARE
 from retarget_cli.main import cli
 
 SOURCE = SAMPLE_DATA / "source_walk.usda"
@@ -78,3 +80,33 @@ def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_pat
     assert _processes_with_cache(cache) == []
     counts = dict(line.split() for line in out.stdout.splitlines())
     assert counts and all(n == "1" for n in counts.values()), counts
+
+
+def test_this_process_compiles_the_pass_on_the_helpers_constraint_code(tmp_path):
+    """The helper reports each kernel it compiled; this process waits for the constraint code rather than
+    compiling it again (it loads it from the cache), and between them every kernel of the helper's share is
+    compiled once."""
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("no helper on one core: nothing to share")
+    script = (
+        "from retarget.solver import precompile as p\n"
+        "assert p.start_helper()\n"
+        "helper, solver = p._helper, p._helper_solver()\n"
+        "p.compile_share(solver, p.MAIN_SHARE)\n"
+        "helper.share(solver, 1)\n"
+        "p.compile_share(solver, p.AFTER_HELPER)\n"
+        "helper.share(solver, len(p.HELPER_SHARE))\n"
+        "p.stop_helper()\n"
+        "rect = p._kernel('_rectified').stats\n"
+        "print('helper', *sorted(helper.done))\n"
+        "print('mine', *sorted(helper.mine))\n"
+        "print('rectified', sum(rect.cache_hits.values()), sum(rect.cache_misses.values()))\n"
+    )
+    env = {**_env(tmp_path / "numba-cache"), "RETARGET_STRICT_PRECOMPILE": "1"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    lines = {line.split()[0]: line.split()[1:] for line in out.stdout.splitlines()}
+    assert "_rectified" in lines["helper"] and "_rectified" not in lines["mine"]
+    assert set(lines["helper"]) | set(lines["mine"]) >= set(HELPER_SHARE)
+    assert lines["rectified"] == ["1", "0"]  # loaded from the helper's compile, never compiled here
+    assert _processes_with_cache(tmp_path / "numba-cache") == []
