@@ -7,7 +7,7 @@ second. :func:`compile_notice` reads numba's cache index without loading anythin
 
 from __future__ import annotations
 
-FIRST_COMPILE_SECONDS = 15
+FIRST_COMPILE_SECONDS = 8
 """About how long the first compile takes on two cores (``benchmarks/bench_startup.py``, cold minus warm)."""
 
 
