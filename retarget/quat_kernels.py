@@ -91,13 +91,16 @@ def arc(u, v):
     return qunit(arc_scaled(u, v))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def vec(row, i):
+    """``row[i:i + 3]`` as a tuple. Inlined (one line): a kernel of its own is compiled again for every literal
+    ``i`` a caller passes (``vec(row, 4)``, ``vec(row, TWIST_AXIS)``)."""
     return (row[i], row[i + 1], row[i + 2])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def quat(row, i):
+    """``row[i:i + 4]`` as a tuple, inlined like :func:`vec`."""
     return (row[i], row[i + 1], row[i + 2], row[i + 3])
 
 
