@@ -1,13 +1,14 @@
-r"""DMIK: weighted multi-effector inverse kinematics by per-bone optimal rotations (see ``seed/DMIK.md``).
+r"""DMIK: weighted multi-effector inverse kinematics by per-bone optimal rotations (see ``docs/dmik.md``).
 
 The objective. Each effector ``e`` pins a point on a joint (the joint origin plus an ``offset`` in the joint's
-frame) and the joint's frame to a goal position :math:`t_e` and goal orientation :math:`G_e`. As the seed
-describes, a goal is a set of up to seven point pairs: the origin pair :math:`p_e \leftrightarrow t_e`, and
-for each basis axis :math:`A` with a non-zero weight the pairs :math:`\pm s X_A \leftrightarrow \pm s Y_A`
-(:math:`X_A` the effector's axis, :math:`Y_A = G_e \hat A` the goal's). The basis pairs are free vectors:
-they turn with the bones but are not translated, so a position weight and an orientation weight mean exactly
-what they say (the seed's pairs :math:`p \pm sX \leftrightarrow t \pm sY` would add the orientation weight to
-the position term as well), and the ``+/-`` keeps them out of the centroid that moves the root. The solver
+frame) and the joint's frame to a goal position :math:`t_e` and goal orientation :math:`G_e`. As in DMIK
+(``docs/dmik.md`` section 1), a goal is a set of up to seven point pairs: the origin pair
+:math:`p_e \leftrightarrow t_e`, and for each basis axis :math:`A` with a non-zero weight the pairs
+:math:`\pm s X_A \leftrightarrow \pm s Y_A` (:math:`X_A` the effector's axis, :math:`Y_A = G_e \hat A` the
+goal's). The basis pairs are free vectors: they turn with the bones but are not translated, so a position
+weight and an orientation weight mean exactly what they say (the reference implementations' pairs
+:math:`p \pm sX \leftrightarrow t \pm sY` would add the orientation weight to the position term as well),
+and the ``+/-`` keeps them out of the centroid that moves the root. The solver
 minimises one objective for the whole skeleton,
 
 .. math:: F = \sum_e \Big( w^{pos}_e \lVert p_e - t_e \rVert^2
