@@ -1,4 +1,4 @@
-"""DMIK solver benchmark: how the cost of one pass grows with the skeleton (issue 19, point 3).
+"""DMIK solver benchmark: how the cost of one pass grows with the skeleton.
 
 Skeletons are made here, humanoid-like trees whose chains and branches all grow with a size ``k``: a spine of
 ``2k`` joints with a one-joint rib on each side of every other spine joint, a neck and head of ``2k``, two arms

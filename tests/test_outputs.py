@@ -1,5 +1,5 @@
 """A command's outputs are all or nothing, never an input or each other, and never overwrite unasked
-(issue 12 point 3; issue 16 items 1-4, 12, 14, 16). The CLI as a user runs it, on real files."""
+The CLI as a user runs it, on real files."""
 
 import os
 import shutil

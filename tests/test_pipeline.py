@@ -2,7 +2,7 @@
 
 Figures computed here from the output animation itself (not from the report): foot, hand and head positions
 relative to the hips as a fraction of leg length against the scaled source's, limb directions against the
-source's, joint limits, and the speed and ground figures of issue 7.
+source's, joint limits, and the speed and ground figures.
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ def relative_errors(result, pairs):
     """Per (end role, base role): |target (end - base) / target chain - H source (end - base) / source chain|.
 
     The chain is the rest length from base to end, except from the hips, where it is the leg length (the
-    issue's measure for feet). Also returns where the source chain is not stretched beyond 97% of its length.
+    quality benchmark's measure for feet, benchmarks/bench_quality.py). Also returns where the source chain is
+    not stretched beyond 97% of its length.
     """
     joints = _role_joints(result, sorted({r for p in pairs for r in p}))
     src_skel, tgt_skel = result.source.skeleton, result.animation.skeleton
@@ -90,7 +91,7 @@ def reach(result, end, base):
 def test_feet_hands_head_follow_the_source(runs, name):
     """Feet relative to the hips (heights: above the ground) within 2.5% of the leg length where the source leg
     is not at full stretch (the 95th percentile within three times that: planted feet stand still and the hips
-    come down where the legs cannot reach, issue 15); hands relative to the shoulder within 5% of
+    come down where the legs cannot reach); hands relative to the shoulder within 5% of
     the arm's length, the head relative to the chest within 5% of the neck's (mean; the 95th percentile within
     twice that)."""
     result = runs[name]
@@ -106,7 +107,7 @@ def test_feet_hands_head_follow_the_source(runs, name):
             # the upper body follows the target's own proportions: reachable on every frame
             limit, ok = 0.05, np.ones(result.animation.num_frames, bool)
         assert errors[end][ok].mean() < limit, (name, end, errors[end][ok].mean())
-        # a planted foot stands still where the source's own foot creeps and wobbles (issue 15): its 95th
+        # a planted foot stands still where the source's own foot creeps and wobbles: its 95th
         # percentile, on the frames around a contact, is allowed three times the mean's limit
         spread = 3 if end.endswith("foot") else 2
         assert np.percentile(errors[end][ok], 95) < spread * limit, (name, end)

@@ -1,4 +1,4 @@
-"""Motion quality on the sample clip (issue 7): planted feet stay planted, nothing sinks, nothing flips.
+"""Motion quality on the sample clip: planted feet stay planted, nothing sinks, nothing flips.
 
 The figures are computed here from the output animation, with the metric functions of :mod:`retarget.report`.
 """

@@ -1,4 +1,4 @@
-"""Robot quality: hinge chains that converge, soles on the floor during contacts, goals tracked (issue 18, point 4)."""
+"""Robot quality: hinge chains that converge, soles on the floor during contacts, goals tracked."""
 
 import numpy as np
 import pytest
@@ -87,7 +87,7 @@ def test_g1_soles_grounded_and_goals_tracked(g1_xml, cmu_bvh):
     feet = [k for k, n in enumerate(names) if n.endswith("_foot")]
     # 2.5 mm before exact hinge steps; 1.0 mm with the arm links' orientation goals, 1.4 with the elbow's place
     assert np.nanmean(result.position_error[:, ends]) < 1.6e-3
-    # the hips give way first: 10 mm since their height follows the standing-hip ratio (issue 15), 5.7 mm before hinges
+    # the hips give way first: 10 mm since their height follows the standing-hip ratio, 5.7 mm before hinges
     assert np.nanmean(result.position_error[:, names.index("hips")]) < 12e-3
     soles = sole_heights(g1_xml, result.qpos, ["left_ankle_roll_link", "right_ankle_roll_link"])
     contact = result.goals.source_contact[:, feet]

@@ -1,4 +1,4 @@
-"""Variants used as targets (issue 14, point 6): the original clip retargeted onto a variant's skeleton (rest only,
+"""Variants used as targets: the original clip retargeted onto a variant's skeleton (rest only,
 no motion) moves every joint the variant shares with the original as it moves on the original skeleton, to 1 mm
 mean joint position and 0.5 degrees mean bone direction (the benchmark's "as target" table,
 ``benchmarks/bench_quality.py``)."""

@@ -1,4 +1,4 @@
-"""Variants of a real clip: the SAME world motion re-expressed the ways real files differ (issue 14, point 6).
+"""Variants of a real clip: the SAME world motion re-expressed the ways real files differ (docs/quality.md).
 
 Each variant is built from a real :class:`~retarget.animation.Animation` (the CMU BVH, the sample walk) by exact
 operations that leave every original joint's world position unchanged on every frame (to rounding, ~1e-12 m):
@@ -608,7 +608,7 @@ def make_variants(base: Variant) -> list[Variant]:
     out.append(z_up_cm(base))
     # combinations real files have
     out.append(rename(ground_root(x_rest(base)), "opaque"))
-    out.append(rename(bone_axes(x_rest(ground_root(base)), "x"), "suffix"))  # the mocap library of issue 14
+    out.append(rename(bone_axes(x_rest(ground_root(base)), "x"), "suffix"))  # a mocap library's export style
     out.append(z_up_cm(rename(ground_root(base), "ue5")))
     out.append(rename(remove_parts(x_rest(base), ("toe",), "no_toes"), "mixamo"))
     out.append(z_up_cm(rename(bone_axes(arms_down(rigify_segments(base)), "-y"), "rigify")))

@@ -1,5 +1,6 @@
-"""Issue 16, items 5-11, 13, 15-17, 19 (1-4, 12 and 14 are in test_outputs.py): the CLI as a user runs it, on
-real files. Each test fails without its fix."""
+"""Hostile input through the CLI as a user runs it, on real files (outputs that are all or nothing are in
+test_outputs.py): odd names, degenerate units and transforms, huge values, broken lines, clips that raise, killed
+batches, a full disk, non-regular files, bounded memory. Each test fails without its fix."""
 
 import os
 import shutil
@@ -42,7 +43,7 @@ def _refused(result, path, *words):
         assert w in lines[0], err
 
 
-def test_5_mixamo_names_keep_their_hierarchy(tmp_path):
+def test_mixamo_names_keep_their_hierarchy(tmp_path):
     bvh = tmp_path / "mixamo.bvh"
     bvh.write_text(bvh_text(names=[f"mixamorig:{n}" for n in NAMES]))
     out = tmp_path / "mixamo.usda"
@@ -81,14 +82,14 @@ def test_5_mixamo_names_keep_their_hierarchy(tmp_path):
         ),
     ],
 )
-def test_6_19_degenerate_units_and_transforms(tmp_path, old, new, words):
+def test_degenerate_units_and_transforms(tmp_path, old, new, words):
     clip = edited(usd_clip(tmp_path / "ok.usda"), tmp_path / "bad.usda", old, new)
     _refused(_run("inspect", clip), clip, *words)
     _refused(_run("run", clip, ROBOT, "-o", tmp_path / "o.usda"), clip, *words)
     assert not (tmp_path / "o.usda").exists()
 
 
-def test_7_an_animation_listing_a_joint_twice(tmp_path):
+def test_an_animation_listing_a_joint_twice(tmp_path):
     ok = usd_clip(tmp_path / "ok.usda")
     text = ok.read_text()
     at = text.index("def SkelAnimation")
@@ -98,7 +99,7 @@ def test_7_an_animation_listing_a_joint_twice(tmp_path):
     _refused(_run("inspect", clip), clip, "animation", "lists joint 'Hips/Spine/Head' twice")
 
 
-def test_8_huge_values_never_reach_an_output(tmp_path):
+def test_huge_values_never_reach_an_output(tmp_path):
     bvh = tmp_path / "huge.bvh"
     text = bvh_text()
     lines = text.splitlines()
@@ -116,7 +117,7 @@ def test_8_huge_values_never_reach_an_output(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "big.usda", "c.toml", "huge.bvh", "ok.usda"]
 
 
-def test_9_a_line_too_long_then_one_too_short(tmp_path):
+def test_a_line_too_long_then_one_too_short(tmp_path):
     columns = 6 + 3 * (len(NAMES) - 1)
     motion = [" ".join(["0"] * (columns // 2)), " ".join(["0"] * (columns - columns // 2))]  # frame 0 wraps
     motion += [" ".join(["1"] * (columns + 1)), " ".join(["2"] * (columns - 1))]
@@ -125,7 +126,7 @@ def test_9_a_line_too_long_then_one_too_short(tmp_path):
     _refused(_run("inspect", bvh), bvh, "line", "values more than")
 
 
-def test_10_a_clip_that_raises_anything_is_isolated(tmp_path, monkeypatch):
+def test_a_clip_that_raises_anything_is_isolated(tmp_path, monkeypatch):
     lib = tmp_path / "lib"
     lib.mkdir()
     shutil.copy(SOURCE, lib / "good.usda")
@@ -169,7 +170,7 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
-def test_11_workers_die_with_a_killed_batch(tmp_path):
+def test_workers_die_with_a_killed_batch(tmp_path):
     out, proc = start_batch(tmp_path, SOURCE, ROBOT, 8, "--jobs", "2", stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)  # fmt: skip
     deadline = time.monotonic() + 120
@@ -191,7 +192,7 @@ def test_11_workers_die_with_a_killed_batch(tmp_path):
     assert (sorted(p.name for p in out.iterdir()) if out.exists() else []) == written  # nothing written after
 
 
-def test_13_a_full_disk_during_the_recording(tmp_path, tiny_disk):
+def test_a_full_disk_during_the_recording(tmp_path, tiny_disk):
     proc = _cli("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "--rrd", tiny_disk / "r.rrd", "--frames", "0:60")
     assert proc.returncode == 1, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "r.rrd" in proc.stderr and "Traceback" not in proc.stderr
@@ -208,7 +209,7 @@ def test_13_a_full_disk_during_the_recording(tmp_path, tiny_disk):
         ("tcps -30 usdc", ["timeCodesPerSecond"]),
     ],
 )
-def test_15_19_usd_refusals_are_one_line(tmp_path, case, words):
+def test_usd_refusals_are_one_line(tmp_path, case, words):
     ok = usd_clip(tmp_path / "ok.usda")
     bad = tmp_path / "bad.usda"
     if case == "space in a joint":
@@ -245,7 +246,7 @@ def test_15_19_usd_refusals_are_one_line(tmp_path, case, words):
     # short ids: pytest puts the id in PYTEST_CURRENT_TEST, and a 1,500-deep BVH there is too big an environment
     ids=["1500 deep", "frame time 1e-300", "frame time 1e300", "byte-order mark", "slash in a name"],
 )
-def test_15_19_bvh_headers(tmp_path, text, code, words):
+def test_bvh_headers(tmp_path, text, code, words):
     bvh = tmp_path / "clip.bvh"
     bvh.write_text(text, encoding="utf-8")
     proc = _cli("convert", bvh, tmp_path / "o.usda")
@@ -260,7 +261,7 @@ def test_15_19_bvh_headers(tmp_path, text, code, words):
         assert skel.names[1] == text.split("JOINT ", 1)[1].split()[0]  # and the original name
 
 
-def test_15_19_meters_per_unit_and_toml(tmp_path):
+def test_meters_per_unit_and_toml(tmp_path):
     bvh = tmp_path / "clip.bvh"
     bvh.write_text(bvh_text())
     _refused(_run("convert", bvh, tmp_path / "o.usda", "--meters-per-unit", "inf"), bvh, "meters per unit")
@@ -273,7 +274,7 @@ def test_15_19_meters_per_unit_and_toml(tmp_path):
     assert _run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", cfg, "--frames", "0:2", "-q").exit_code == 0
 
 
-def test_19_two_effectors_on_one_point_of_a_joint_are_refused(tmp_path):
+def test_two_effectors_on_one_point_of_a_joint_are_refused(tmp_path):
     """Two effectors may share a target joint at different offsets (heel and toe); the same effector twice would
     silently double its weight."""
     cfg = tmp_path / "walk.toml"
@@ -291,7 +292,7 @@ def test_19_two_effectors_on_one_point_of_a_joint_are_refused(tmp_path):
     assert _run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "-c", moved, "--frames", "0:2", "-q").exit_code == 0
 
 
-def test_19_map_writes_a_config_run_accepts_with_odd_names(tmp_path):
+def test_map_writes_a_config_run_accepts_with_odd_names(tmp_path):
     bvh = tmp_path / "odd.bvh"
     bvh.write_text(bvh_text(names=["Hips", "Spine\x7f", *NAMES[2:]]))
     cfg = tmp_path / "odd.toml"
@@ -300,7 +301,7 @@ def test_19_map_writes_a_config_run_accepts_with_odd_names(tmp_path):
     assert r.exit_code == 0, r.output
 
 
-def test_16_batch_names_stay_inside_the_out_dir_and_resume(tmp_path):
+def test_batch_names_stay_inside_the_out_dir_and_resume(tmp_path):
     lib = tmp_path / "lib"
     lib.mkdir()
     usd_clip(lib / "walk.usda")
@@ -316,7 +317,7 @@ def test_16_batch_names_stay_inside_the_out_dir_and_resume(tmp_path):
     assert not list(Path("/").glob("__*walk*"))
 
 
-def test_17_non_regular_files_are_refused(tmp_path):
+def test_non_regular_files_are_refused(tmp_path):
     fifo = tmp_path / "pipe.bvh"
     os.mkfifo(fifo)
     zero = tmp_path / "zero.bvh"
@@ -335,7 +336,7 @@ def _peak_rss_kib(code: str) -> int:
     return int(proc.stdout.split()[-1])
 
 
-def test_17_bvh_memory_is_bounded(tmp_path):
+def test_bvh_memory_is_bounded(tmp_path):
     """Reading a BVH needs at most 3x its size beyond what the reader needs for a tiny file."""
     frames = 12000
     text = bvh_text(frames=1).rsplit("MOTION", 1)[0]
