@@ -1,13 +1,14 @@
-r"""DMIK: weighted multi-effector inverse kinematics by per-bone optimal rotations (see ``seed/DMIK.md``).
+r"""DMIK: weighted multi-effector inverse kinematics by per-bone optimal rotations (see ``docs/dmik.md``).
 
 The objective. Each effector ``e`` pins a point on a joint (the joint origin plus an ``offset`` in the joint's
-frame) and the joint's frame to a goal position :math:`t_e` and goal orientation :math:`G_e`. As the seed
-describes, a goal is a set of up to seven point pairs: the origin pair :math:`p_e \leftrightarrow t_e`, and
-for each basis axis :math:`A` with a non-zero weight the pairs :math:`\pm s X_A \leftrightarrow \pm s Y_A`
-(:math:`X_A` the effector's axis, :math:`Y_A = G_e \hat A` the goal's). The basis pairs are free vectors:
-they turn with the bones but are not translated, so a position weight and an orientation weight mean exactly
-what they say (the seed's pairs :math:`p \pm sX \leftrightarrow t \pm sY` would add the orientation weight to
-the position term as well), and the ``+/-`` keeps them out of the centroid that moves the root. The solver
+frame) and the joint's frame to a goal position :math:`t_e` and goal orientation :math:`G_e`. As in DMIK
+(``docs/dmik.md`` section 1), a goal is a set of up to seven point pairs: the origin pair
+:math:`p_e \leftrightarrow t_e`, and for each basis axis :math:`A` with a non-zero weight the pairs
+:math:`\pm s X_A \leftrightarrow \pm s Y_A` (:math:`X_A` the effector's axis, :math:`Y_A = G_e \hat A` the
+goal's). The basis pairs are free vectors: they turn with the bones but are not translated, so a position
+weight and an orientation weight mean exactly what they say (the reference implementations' pairs
+:math:`p \pm sX \leftrightarrow t \pm sY` would add the orientation weight to the position term as well),
+and the ``+/-`` keeps them out of the centroid that moves the root. The solver
 minimises one objective for the whole skeleton,
 
 .. math:: F = \sum_e \Big( w^{pos}_e \lVert p_e - t_e \rVert^2
@@ -68,10 +69,10 @@ Iterations. Passes repeat until no effector's error changes by more than ``toler
 the budget is spent; the pose with the lowest :math:`F` is returned, so the result is never worse than the
 warm start (brought inside the constraints first) whatever the constraints do.
 
-Everything per frame is one compiled call on flat arrays (:func:`retarget.solver.kernels.solve_frame`), and a
-clip is one compiled loop over frames (:func:`retarget.solver.kernels.solve_frames`) that warm-starts each frame
-from the previous solution. This module is the Python face of the solver: the goals, settings and model
-arrays; the kernels live in :mod:`retarget.solver.kernels` and the accelerator in :mod:`retarget.solver.anderson`.
+A clip is one compiled loop over frames on flat arrays (:func:`retarget.solver.kernels.solve_frames`) that
+warm-starts each frame from the previous solution; one frame is solved as a clip of one. This module is the
+Python face of the solver: the goals, settings and model arrays; the kernels live in
+:mod:`retarget.solver.kernels` and the accelerator in :mod:`retarget.solver.anderson`.
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ import numpy as np
 from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH
 from retarget.errors import SolverError
 from retarget.skeleton import Skeleton
-from retarget.solver.kernels import CFG_WIDTH, evaluate, solve_frame, solve_frames
+from retarget.solver.kernels import CFG_WIDTH, evaluate, solve_frames
 
 AGGREGATE_ABOVE = 3.0
 """Effector entries per joint (the sum over the visited bones of the effectors they see, over the joints) above
@@ -386,11 +387,15 @@ class DmikSolver:
         """
         r, t = self._pose(rotations, translations)
         gp, gr = self._goals(goal_positions, goal_rotations, frames=False)
-        m = self.num_effectors
-        pos_err, ori_err = np.empty(m), np.empty(m)
+        m, n = self.num_effectors, self.skeleton.num_joints
+        rot, trans = np.empty((1, n, 4)), np.empty((1, n, 3))
+        pos_err, ori_err = np.empty((1, m)), np.empty((1, m))
+        passes = np.zeros(1, dtype=np.int64)
         budget = self.settings.iterations if iterations is None else int(iterations)
-        passes = solve_frame(*self._model(), self._config(tolerance), gp, gr, r, t, budget, pos_err, ori_err)
-        return SolveResult(r, t, pos_err, ori_err, np.asarray(passes, dtype=np.int64))
+        # a clip of one frame: the same compiled kernel as solve_sequence, none other to compile on a first run
+        solve_frames(*self._model(), self._config(tolerance), gp[None], gr[None], r, t, budget, budget, rot, trans,
+                     pos_err, ori_err, passes)  # fmt: skip
+        return SolveResult(rot[0], trans[0], pos_err[0], ori_err[0], np.asarray(passes[0]))
 
     def solve_sequence(
         self,
