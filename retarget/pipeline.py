@@ -270,23 +270,12 @@ def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np
     if config.preset == "humanoid":
         from retarget.constraints.presets import humanoid_preset
 
-        with phase("compiled-code load"):  # the preset's probe is the first compiled call (numba's set-up)
-            _load_probe()
         limits.update(humanoid_preset(target, labels))
     robot = getattr(target, "robot", None)
     if robot is not None:  # a robot's own joint ranges (retarget.io.mjcf); [constraints.*] tables still win
         limits.update(robot.limits)
     limits.update({target.index(joint): c for joint, c in config.constraints.items()})
     return pack_constraints(target, limits)
-
-
-def _load_probe() -> None:
-    """Load the compiled kernel the humanoid preset probes its cones with (the process's first compiled call,
-    which also sets numba up), so that its cost shows as a cache load rather than as the preset's."""
-    from retarget.constraints.kusudama import pack_swing_twist, swing_nearest
-
-    up = np.array([0.0, 1.0, 0.0])
-    swing_nearest(pack_swing_twist((0.0, 0.0, 0.0, 1.0), up, [up], [0.5]), (0.0, 1.0, 0.0))
 
 
 def retarget(
