@@ -130,8 +130,9 @@ def main() -> None:
     print(f"{'':<20s}" + "".join(f"{name:>14s}" for name in rows))
     for label, pick in (("wall s", lambda r: r[0]), ("cpu s", lambda r: r[1])):
         print(f"{label:<20s}" + "".join(f"{med(pick(r) for r in runs):14.3f}" for runs in rows.values()))
-    for p in phases:
-        print(f"  {p:<18s}" + "".join(f"{med(r[2].get(p, 0.0) for r in runs):14.3f}" for runs in rows.values()))
+    for p in phases:  # a build without --timings: "-"
+        cells = [[r[2][p] for r in runs if p in r[2]] for runs in rows.values()]
+        print(f"  {p:<18s}" + "".join(f"{med(c):14.3f}" if c else f"{'-':>14s}" for c in cells))
 
 
 if __name__ == "__main__":
