@@ -31,7 +31,7 @@ from retarget.rig import EffectorMap, Rig, ankle_pairs
 from retarget.rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_rotate, transform_points
 from retarget.skeleton import Skeleton
 
-SOFT_REACH = 0.94
+SOFT_REACH = 0.97
 """Fraction of a leg's length beyond which an ankle goal's distance from the hip is eased onto the leg's length
 (see :func:`hips_give_way`)."""
 OWN_MARGIN = 0.02
@@ -104,7 +104,8 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     rest_root = rig.source_rest.rest_positions()[s_root]
     if rig.source_reference.kind != "rest":
         rest_root = np.array([0.0, rest_root[1], 0.0])
-    disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
+    stride = leg_ratio(rig)
+    disp = stride * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
     disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground) - ref_pos[t_root, 1]
     mode = cfg.root_motion
     if mode == "in_place":
@@ -119,12 +120,12 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
     if cfg.proportions == "chain":
         legs = sorted(leg_effectors(rig.target, effs))
-        pos_goal = chain_goals(rig.target, effs, init, src_pos, root_goal, legs, a.scale)
+        pos_goal = chain_goals(rig.target, effs, init, src_pos, root_goal, legs, stride)
     else:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
 
-    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, a.scale)
+    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, height_ratio(rig))
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     if cfg.contacts:
         pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, rig.ground), source_contact
@@ -166,11 +167,30 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     if ankles:
         s, t = np.array(ankles).T
         s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
-        return rig.ground + t_clear + a.scale * (source_hips - source_ground - s_clear)
+        return rig.ground + t_clear + height_ratio(rig) * (source_hips - source_ground - s_clear)
     s_h = s_rest[effs.source_joints[effs.root], 1] - s_low
     t_h = t_rest[effs.target_joints[effs.root], 1] - t_low
     ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
     return rig.ground + ratio * (source_hips - source_ground)
+
+
+def leg_ratio(rig: Rig) -> float:
+    """The target's legs over the source's, each from the thigh joint to the ankle along the chain (thigh and shin,
+    :func:`legs`), averaged over the legs: horizontal root motion and the feet's offsets from the hips scale by it,
+    so the stride and the feet's place under the hips, in leg lengths, are the source's. The alignment's scale
+    (the standing hips' heights' ratio, :attr:`retarget.alignment.Alignment.scale`) without such legs."""
+    found = legs(rig)
+    if not found:
+        return rig.alignment.scale
+    return float(np.mean([g.reach for g in found]) / np.mean([g.source_reach for g in found]))
+
+
+def height_ratio(rig: Rig) -> float:
+    """Heights above the ground (the hips', a lifted foot's) scale by the standing hips' heights' ratio, but never
+    by less than the legs' (:func:`leg_ratio`): a target whose hips sit lower above its thighs than the source's,
+    relative to its legs, would otherwise bend its knees more than the source does. Where its legs cannot reach
+    that high the hips give way (:func:`hips_give_way`)."""
+    return max(rig.alignment.scale, leg_ratio(rig))
 
 
 def legs(rig: Rig) -> list[Leg]:

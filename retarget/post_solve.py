@@ -40,16 +40,24 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
 
     Left alone: legs whose hip, knee and ankle are not parent and child in turn (through segment bones). A bend
     that would leave the joint limits is taken only as far as it stays inside them. A robot's hip split into
-    single-axis joints bends only at its pitch joint and the knee, in the leg's plane (:func:`leg_chains`)."""
+    single-axis joints bends at its pitch joint and the knee, in the leg's plane (:func:`leg_chains`), after its
+    roll joint has turned that plane onto a held ankle's goal (:func:`roll_onto`): without the roll the ankle
+    keeps the goal's offset from the plane, which creeps as the solve's residual changes (a robot's planted feet
+    slid 0.011-0.016 leg/s)."""
     legs = leg_chains(rig)
     if not legs:
         return rotations, translations
-    tgt = rig.target
+    tgt, offsets = rig.target, rig.effectors.offsets
     world = tgt.forward_kinematics(translations, rotations)
+    blend = max(1.0, BLEND_SECONDS * fps)
+
+    def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
+        return gaussian_filter(goals.contact[:, e].astype(np.float64), blend / 2)
+
     drops = []
-    for hip, knee, ankle, k, _, _ in legs:
+    for hip, knee, ankle, k, *_ in legs:
         pos = world[..., :3, 3]
-        goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), rig.effectors.offsets[k])
+        goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), offsets[k])
         reach = (1 - 1e-3) * (np.linalg.norm(pos[:, knee] - pos[:, hip], axis=-1)
                               + np.linalg.norm(pos[:, ankle] - pos[:, knee], axis=-1))  # fmt: skip
         d = goal - pos[:, hip]
@@ -63,16 +71,13 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
         translations[:, tgt.parents < 0] -= drop[:, None, None] * up_in_skeleton
         world = tgt.forward_kinematics(translations, rotations)
     w_rot = matrix_to_quat(world[..., :3, :3])
+    rest_rot = matrix_to_quat(tgt.rest_transforms()[:, :3, :3])
     pos = world[..., :3, 3]
     out = rotations.copy()
-    blend = max(1.0, BLEND_SECONDS * fps)
-
-    def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
-        return gaussian_filter(goals.contact[:, e].astype(np.float64), blend / 2)
-
-    for hip, knee, ankle, k, toe, planar in legs:
+    for hip, knee, ankle, k, toe, planar, roll in legs:
         h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
-        goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], rig.effectors.offsets[k])
+        w_top, w_thigh, w_shin = w_rot[:, int(tgt.parents[hip])], w_rot[:, hip], w_rot[:, knee]
+        goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], offsets[k])
         if planar:  # hip pitch and knee turn about one axis: the goal is met in the leg's plane
             normal = np.cross(kn - h, a - kn)
             size = np.linalg.norm(normal, axis=-1)
@@ -81,6 +86,14 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
                 continue
             last = np.maximum.accumulate(np.where(good, np.arange(len(good)), -1))
             normal = (normal / np.maximum(size, 1e-12)[:, None])[np.where(last < 0, int(np.argmax(good)), last)]
+            if roll >= 0:  # the hip's roll joint first turns the leg's plane onto a held ankle's goal
+                r = pos[:, roll]
+                turn = quat_multiply(w_rot[:, int(tgt.parents[roll])], quat_conjugate(rest_rot[int(tgt.parents[roll])]))
+                q = roll_onto(r, h, normal, goal, quat_rotate(turn, np.array([0.0, 1.0, 0.0])), held(k))
+                h, kn, a = (r + quat_rotate(q, x - r) for x in (h, kn, a))
+                normal = quat_rotate(q, normal)
+                w_top, w_thigh, w_shin = (quat_multiply(q, w) for w in (w_top, w_thigh, w_shin))
+                out[:, roll] = quat_multiply(quat_conjugate(w_rot[:, int(tgt.parents[roll])]), w_top)
             goal = goal - np.sum((goal - h) * normal, axis=-1, keepdims=True) * normal
         l1 = np.linalg.norm(kn - h, axis=-1)
         l2 = np.linalg.norm(a - kn, axis=-1)
@@ -108,13 +121,13 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
         new_ankle = h + d[:, None] * u
         r1 = quat_between(kn - h, new_knee - h)
         r2 = quat_between(quat_rotate(r1, a - kn), new_ankle - new_knee)
-        w_hip = quat_multiply(r1, w_rot[:, hip])
-        w_knee = quat_multiply(r2, quat_multiply(r1, w_rot[:, knee]))
+        w_hip = quat_multiply(r1, w_thigh)
+        w_knee = quat_multiply(r2, quat_multiply(r1, w_shin))
         w_ankle = w_rot[:, ankle]
         if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
             t_joint = int(rig.effectors.target_joints[toe])
-            v = pos[:, t_joint] - a
-            toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], rig.effectors.offsets[toe])
+            v = pos[:, t_joint] - pos[:, ankle]
+            toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], offsets[toe])
             length = np.linalg.norm(v, axis=-1)
             rise = np.clip((toe_goal - new_ankle)[:, 1], -length, length)
             ahead = v * [1.0, 0.0, 1.0]
@@ -122,7 +135,7 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
             v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
             turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
             w_ankle = quat_multiply(turn, w_ankle)
-        parent = w_rot[:, int(tgt.parents[hip])]
+        parent = w_top
 
         def via(w, top, joint):  # the world turn of joint's parent: top's, then the segment bones' between
             for j in reversed(tgt.chain(int(tgt.parents[joint]), top)[:-1]):
@@ -142,30 +155,54 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     for t in (0.25, 0.5, 0.75, 1.0):
         trial = quat_slerp(rotations, out, t)
         after = violation(trial)
-        for i, (hip, knee, ankle, *_) in enumerate(legs):
-            joints = [hip, knee, ankle]
+        for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
+            joints = [hip, knee, ankle] + [roll] * (roll >= 0)
             fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
             share[fits & (share[:, i] == t - 0.25), i] = t
     width = max(1, int(round(REACH_SMOOTHING * fps)))
     final = rotations.copy()
-    for i, (hip, knee, ankle, *_) in enumerate(legs):
+    for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
         t = share[:, i]
         if len(t) > 1 and np.any(t < 1):
             padded = np.concatenate([np.repeat(t[:1], width), t, np.repeat(t[-1:], width)])
             t = gaussian_filter(np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1).min(axis=1),
                                 width / 2)  # fmt: skip
-        joints = [hip, knee, ankle]
+        joints = [hip, knee, ankle] + [roll] * (roll >= 0)
         final[:, joints] = quat_slerp(rotations[:, joints], out[:, joints], t[:, None])
     out = final
     return out, translations
 
 
-def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool]]:
-    """``(thigh joint, knee, ankle, ankle effector, toe effector, planar)`` of the legs :func:`reach_feet`
+def roll_onto(pivot, hip, normal, goal, up, weight) -> np.ndarray:
+    """``(F, 4)`` world turns (xyzw) about the hip's roll axis through ``pivot`` (the roll joint, ``(F, 3)``) that
+    bring the plane a split hip's pitch and knee bend in (through ``hip``, normal ``normal``, ``(F, 3)``, metres,
+    Y-up world) onto ``goal`` ``(F, 3)``, taken ``weight`` ``(F,)`` (0..1) of the way. The roll axis is normal to
+    the pitch axis and to the yaw axis above it (``up``, ``(F, 3)``: the pelvis' up), as in a yaw-roll-pitch
+    hip; no turn where the goal cannot lie in any such plane."""
+    f = np.cross(up, normal)
+    f = f / np.maximum(np.linalg.norm(f, axis=-1, keepdims=True), 1e-12)
+    n = normal - np.sum(normal * f, axis=-1, keepdims=True) * f
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    m = np.cross(f, n)
+    v = goal - pivot
+    vn, vm = np.sum(v * n, axis=-1), np.sum(v * m, axis=-1)
+    rho = np.hypot(vn, vm)
+    d0 = np.sum((hip - pivot) * n, axis=-1)
+    # the goal turned by -psi about f lands in the plane: vn cos(psi) + vm sin(psi) = d0
+    beta = np.arctan2(vm, vn)
+    c = np.clip(d0 / np.maximum(rho, 1e-12), -1.0, 1.0)
+    a1, a2 = ((x + np.pi) % (2 * np.pi) - np.pi for x in (beta + np.arccos(c), beta - np.arccos(c)))
+    psi = np.where(np.abs(a1) < np.abs(a2), a1, a2)
+    psi = np.where(rho > np.abs(d0), psi, 0.0) * weight
+    return quat_from_rotvec(f * psi[:, None])
+
+
+def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool, int]]:
+    """``(thigh joint, knee, ankle, ankle effector, toe effector, planar, roll)`` of the legs :func:`reach_feet`
     bends: the joint the thigh bone hangs from (the knee's parent), the knee, the ankle (the knee's child; either
     through segment bones the preset holds, Rigify's ``thigh.L.001``), its effector, the effector of a joint below
-    the ankle (-1 if none), and whether the thigh joint is the pitch axis of a hip split by axis (a robot's), whose
-    leg only bends in its own plane."""
+    the ankle (-1 if none), whether the thigh joint is the pitch axis of a hip split by axis (a robot's), whose
+    leg only bends in its own plane, and that hip's roll joint when it is the pitch joint's parent (-1 if not)."""
     roles, out = rig.target_labels.roles, []
     split = rig.target_labels.split
     segments = {j for chain in rig.target_labels.segments.values() for j in chain}  # held by the preset
@@ -185,8 +222,11 @@ def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool]]:
         hits = [k for k in rig.effectors.feet if int(rig.effectors.target_joints[k]) == ankle]
         toes = [k for k in rig.effectors.feet if int(rig.effectors.target_joints[k]) in rig.target.descendants[ankle]]
         planar = split.get(hip, ("", ""))[1] == "pitch"
+        roll = int(parents[hip]) if planar and split.get(int(parents[hip]), ("", ""))[1] == "roll" else -1
+        if roll >= 0 and parents[roll] < 0:
+            roll = -1
         if hits and parents[hip] >= 0 and not set(split) & {knee, ankle} and (planar or hip not in split):
-            out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1, planar))
+            out.append((hip, int(knee), int(ankle), hits[0], toes[0] if toes else -1, planar, roll))
     return out
 
 

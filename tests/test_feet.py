@@ -153,3 +153,56 @@ def test_summary_and_report_give_each_foot_beside_the_source(sources, tmp_path):
     # the report's figures are the file's: the planted ankle is still and on the ground
     assert ankle["slide_leg_per_s"] <= min(0.01, ankle["source_slide_leg_per_s"])
     assert abs(ankle["float_leg"]) <= 0.01 and ankle["penetration_leg"] <= 0.01
+
+
+ROBOT = V.SAMPLE_DATA / "target_robot.usda"
+
+
+def _on(sources, name, target, labels, tmp_path):
+    if name not in sources:
+        pytest.skip("the CMU clip is not beside the project")
+    path, roles = sources[name]
+    out = tmp_path / f"{name}.{target.stem}.usda"
+    result = retarget_file(path, target, out, frames=(0, FRAMES))
+    t_roles = V.roles_from_labels(tuple(labels), tuple(labels.values()))
+    return B.read_source(path, FRAMES), roles, B.read_usd(out), t_roles, B.read_usd(target), result
+
+
+@pytest.mark.parametrize("name", ["walk", "cmu"])
+def test_the_feet_keep_their_place_under_the_hips(sources, name, tmp_path):
+    """Hips-relative feet (the benchmark's ``feet%``) onto the character, whose hips sit lower above its thighs
+    than either source's: its pelvis height scales by the legs' ratio, not below, and the hips give way only where
+    its legs cannot reach (the standing hips' ratio alone left CMU's 5.7% of a leg off)."""
+    src, s_roles, out, t_roles, tgt_rest, _ = _on(sources, name, CHARACTER, V.CHARACTER_LABELS, tmp_path)
+    row = B.measure(src, s_roles, out, t_roles, tgt_rest)
+    assert row["feet"] <= {"walk": 2.0, "cmu": 4.2}[name], row["feet"]
+    assert row["bone_mean"] <= 5.0 and abs(row["float"]) <= 1.0 and row["pen"] <= 1.0, row
+
+
+@pytest.mark.parametrize("name", ["walk", "cmu"])
+def test_a_robots_planted_ankles_stay_put(sources, name, tmp_path):
+    """The robot's split hip (yaw, roll, pitch) reaches a held ankle's goal off the leg's plane with its roll
+    joint: the ankle is still during the source's contacts (it crept 0.011-0.016 leg/s in-plane only)."""
+    src, s_roles, out, t_roles, tgt_rest, _ = _on(sources, name, ROBOT, V.ROBOT_LABELS, tmp_path)
+    row = B.measure(src, s_roles, out, t_roles, tgt_rest)
+    assert row["slide"] <= min(0.01, row["src_slide"]), (row["slide"], row["src_slide"])
+    assert abs(row["float"]) <= 1.0 and row["pen"] <= 1.0 and row["bone_mean"] <= 9.0, row
+
+
+def test_roll_onto_brings_the_legs_plane_onto_the_goal():
+    from retarget.post_solve import roll_onto
+    from retarget.rotations import quat_rotate
+
+    rng = np.random.default_rng(3)
+    f = 50
+    pivot = rng.normal(size=(f, 3)) * 0.02
+    hip = pivot + np.array([0.015, -0.02, 0.0])
+    normal = np.tile([1.0, 0.0, 0.0], (f, 1))
+    up = np.tile([0.0, 1.0, 0.0], (f, 1))
+    goal = hip + np.column_stack([rng.uniform(-0.05, 0.05, f), rng.uniform(-0.6, -0.4, f), rng.uniform(-0.2, 0.2, f)])
+    q = roll_onto(pivot, hip, normal, goal, up, np.ones(f))
+    h, n = pivot + quat_rotate(q, hip - pivot), quat_rotate(q, normal)
+    assert np.abs(np.sum((goal - h) * n, axis=-1)).max() < 1e-9  # the goal lies in the turned plane
+    axis = np.cross(up, normal)
+    assert np.abs(np.sum(quat_rotate(q, axis) * axis, axis=-1) - 1).max() < 1e-9  # a turn about the roll axis
+    assert np.allclose(roll_onto(pivot, hip, normal, goal, up, np.zeros(f)), [0, 0, 0, 1])

@@ -17,7 +17,7 @@ import pytest
 from retarget.animation import Animation
 from retarget.config import Config, EffectorConfig, RetargetConfig
 from retarget.contacts import Feet, foot_effectors, foot_heights, plant_feet, source_contacts, source_ground
-from retarget.goals import Goals, build_goals, copy_rotations, leg_effectors, soft_reach
+from retarget.goals import SOFT_REACH, Goals, build_goals, copy_rotations, leg_effectors, soft_reach
 from retarget.report import Report, SolveOutcome, build_report
 from retarget.rig import build_rig, effector_map
 from retarget.rotations import matrix_to_quat, quat_angle_between, quat_from_rotvec
@@ -201,10 +201,10 @@ def test_copy_rotations_turns_only_the_mapped_joints():
 
 
 def test_soft_reach_is_continuous_and_never_reaches_the_leg():
-    d = np.linspace(0.0, 3.0, 3001)
+    d = np.linspace(0.0, 1.5, 1501)  # farther, the gap to the leg is below float precision
     out = soft_reach(d, 1.0)
     assert np.all(out < 1.0) and np.all(np.diff(out) >= 0) and np.abs(np.diff(out)).max() < 2e-3
-    assert np.array_equal(out[d <= 0.94], d[d <= 0.94])
+    assert np.array_equal(out[d <= SOFT_REACH], d[d <= SOFT_REACH])
 
 
 def test_an_effector_map_without_effectors_names_the_config():
