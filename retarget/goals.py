@@ -6,7 +6,7 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
   pose applied to the target joint's reference pose, all in the heading-aligned world;
 * **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
   scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
-  as the source hips do above the source's ground (:func:`hips_height`);
+  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`);
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
@@ -104,8 +104,7 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     rest_root = rig.source_rest.rest_positions()[s_root]
     if rig.source_reference.kind != "rest":
         rest_root = np.array([0.0, rest_root[1], 0.0])
-    stride = leg_ratio(rig)
-    disp = stride * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
+    disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
     disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground) - ref_pos[t_root, 1]
     mode = cfg.root_motion
     if mode == "in_place":
@@ -120,7 +119,7 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
     if cfg.proportions == "chain":
         legs = sorted(leg_effectors(rig.target, effs))
-        pos_goal = chain_goals(rig.target, effs, init, src_pos, root_goal, legs, stride)
+        pos_goal = chain_goals(rig.target, effs, init, src_pos, root_goal, legs, a.scale)
     else:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
@@ -151,9 +150,9 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     heights ``source_hips`` ``(F,)`` and the source's ground (:func:`retarget.contacts.source_ground`), metres.
 
     The source hips' height above its ankles' standing height on its ground (found from its contacts, whatever its
-    rest and whether or not it has toes) scaled by the legs' ratio (each leg the standing hips above the ankles,
-    :attr:`retarget.alignment.Alignment.source_leg_length`), above the target ankles' standing height: the ratio
-    of the two standing hip heights measured from the ankles, the same ground as the foot goals'
+    rest and whether or not it has toes) scaled by :func:`height_ratio` (the ratio of the two standing hip heights
+    measured from the ankles, :attr:`retarget.alignment.Alignment.source_leg_length`, or the thighs' and shins'
+    when that is larger), above the target ankles' standing height, the same ground as the foot goals'
     (:func:`retarget.contacts.foot_heights`), so a straight source leg gives a straight target leg. With no ankle
     mapped onto an ankle: the hips' height above the source's ground scaled by the ratio of the two standing
     rests' hip heights.
@@ -176,9 +175,9 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
 
 def leg_ratio(rig: Rig) -> float:
     """The target's legs over the source's, each from the thigh joint to the ankle along the chain (thigh and shin,
-    :func:`legs`), averaged over the legs: horizontal root motion and the feet's offsets from the hips scale by it,
-    so the stride and the feet's place under the hips, in leg lengths, are the source's. The alignment's scale
-    (the standing hips' heights' ratio, :attr:`retarget.alignment.Alignment.scale`) without such legs."""
+    :func:`legs`), averaged over the legs; the alignment's scale (the standing hips' heights' ratio,
+    :attr:`retarget.alignment.Alignment.scale`) without such legs. (Horizontal motion keeps the alignment's scale:
+    the legs' ratio there bent CMU's bones more onto the character and the robot's, for no better feet.)"""
     found = legs(rig)
     if not found:
         return rig.alignment.scale
