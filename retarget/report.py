@@ -281,6 +281,10 @@ def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutco
     # a joint split by axis (a robot's hip) gets the whole copied turn on one of its single-axis joints, which
     # says nothing about what its limits do: left out
     moved[:, list(rig.target_labels.split)] = 0.0
+    if rig.robot is not None:  # a robot's hinges: only the turn about their axes (retarget.robot_motion)
+        from retarget.robot_motion import limit_moves
+
+        moved = limit_moves(tgt, goals.initial_rotations, effs.target_joints, moved)
     robot = None
     if outcome.qpos is not None:
         from retarget.robot_motion import robot_figures

@@ -43,7 +43,8 @@ class EffectorMap:
         position_weights: ``(E,)`` (0: an orientation-only effector).
         orientation_weights: ``(E, 3)`` per axis (all 0: a position-only effector).
         root: the effector carrying the root motion (an index into the effectors).
-        feet: the effectors on feet (:func:`retarget.contacts.foot_effectors`), in order.
+        feet: the effectors on feet (:func:`retarget.contacts.foot_effectors`), in order; none on a robot bolted
+            to the world (:attr:`Rig.fixed_base`).
     """
 
     target_joints: np.ndarray
@@ -139,6 +140,13 @@ class Rig:
         return self.target_reference.skeleton
 
     @property
+    def fixed_base(self) -> bool:
+        """Whether the target is a robot bolted to the world (no free joint): its root cannot move or turn, the
+        goals follow the source's motion about its hips (:func:`retarget.robot_motion.pinned_motion`) and no
+        effector is a foot."""
+        return self.robot is not None and self.robot.free_root is None
+
+    @property
     def robot_floor(self) -> float:
         """A robot target's floor in the target world: :attr:`ground` less the height of its lowest joint above
         its soles at rest (MuJoCo's z = 0 by default), metres."""
@@ -169,9 +177,11 @@ def build_rig(
                            (tuple(source_body.tolist()), tuple(target_body.tolist())),
                            ankles[0] if ankles else (None, None))  # fmt: skip
     s_rest = src_ref.standing_rest.rest_positions()
-    feet = foot_effectors(s_rest, source_body, effs.source_joints, alignment.source_leg_length)
-    effs = replace(effs, feet=feet)
     robot = getattr(target, "robot", None)
+    # none on a robot bolted to the world, whose feet are not planted on a floor its hips cannot follow
+    fixed = robot is not None and robot.free_root is None
+    feet = () if fixed else foot_effectors(s_rest, source_body, effs.source_joints, alignment.source_leg_length)
+    effs = replace(effs, feet=feet)
     ground = ground_height(resolved, target, tgt, tgt_labels, target_body, alignment.target_leg_length, robot,
                            alignment.target_sole)  # fmt: skip
     t_rest = tgt_ref.standing_rest.rest_positions()
