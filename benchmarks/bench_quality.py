@@ -1,4 +1,4 @@
-"""Motion quality as a user would look at it (issue 14, point 7): every source onto every target, from the files.
+"""Motion quality as a user would look at it: every source onto every target, from the files.
 
     python benchmarks/bench_quality.py [--frames 300] [--pairs PATTERN] [--keep DIR]
 
@@ -26,11 +26,11 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
   hand, never a limb on another limb nor an upper arm on a ``.001`` segment), and hips, head, each arm and each leg
   must be driven: otherwise ``MAP WRONG``.
 
-A row that breaks a target of issue 14 (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
+A row that breaks a quality target (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
 slack, feet <= 3% leg, the map right) is marked ``!`` with the reasons (B bone, H hands, D head, F feet, M map,
-E error, O: a variant's output differs from the original clip's by more than 1 mm or 0.5 deg, issue 14 point 6).
+E error, O: a variant's output differs from the original clip's by more than 1 mm or 0.5 deg).
 
-Then the identity check (issue 14, point 4): each clip onto its own skeleton (the same variant written rest-only to
+Then the identity check: each clip onto its own skeleton (the same variant written rest-only to
 USD) with the default config: mean joint position error (mm) and mean bone direction error (deg) over all joints
 and frames, from the files, no heading alignment; ``!`` above 1 mm or 0.5 deg.
 
@@ -70,7 +70,7 @@ REQUIRED = ("hips", "head") + tuple(f"{s}_{p}" for s in ("left", "right")
 CONTACT_HEIGHT, CONTACT_SPEED = 0.03, 0.25
 """Source contact: within this fraction of a leg of the foot's clip minimum, moving slower (leg/s)."""
 COPY_SLACK = 0.1
-"""% of a leg: hands or head farther than the rotation copy's by more than this break issue 14's target."""
+"""% of a leg: hands or head farther than the rotation copy's by more than this break the target."""
 
 
 # --- reading files back -----------------------------------------------------------------------------------------
@@ -499,15 +499,15 @@ def main() -> None:
                       f"{wall:5.2f}"
                       + ("  ! " + "".join(flags) if flags else "")
                       + (f"  MAP WRONG: {'; '.join(problems[:3])}" if problems else ""))  # fmt: skip
-        print(f"\n{broken} pair(s) outside issue 14's targets (! B bone mean > 5 deg, H hands / D head farther than "
+        print(f"\n{broken} pair(s) outside the quality targets (! B bone mean > 5 deg, H hands / D head farther than "
               "the rotation copy, F feet > 3% leg, M map wrong, E error, O output differs from the original clip's);\n"
               "orig: mean joint position (mm) and bone direction (deg) difference from the original clip's output on "
-              "the same target (issue 14 point 6: <= 1 mm, 0.5 deg)")  # fmt: skip
+              "the same target (target: <= 1 mm, 0.5 deg)")  # fmt: skip
         if args.no_identity:
             return
 
         print("\nas target: the original clip onto each variant's skeleton (rest only) vs onto the original's, over")
-        print("the original joints (issue 14 point 6: <= 1 mm and 0.5 deg)")
+        print("the original joints (target: <= 1 mm and 0.5 deg)")
         print(f"{'pair':52s} {'pos mm':>8s} {'bone deg':>8s}  flags")
         for tgt in clips:
             src = by_name[tgt.base]
@@ -525,7 +525,7 @@ def main() -> None:
             print(f"{name:52s} {mm:8.2f} {deg:8.3f}" + ("  !" if mm > 1.0 or deg > 0.5 else ""))
 
         print("\nidentity: each clip onto its own skeleton (written rest-only to USD), default config; 'root-free':")
-        print("the position error with each frame's hips offset removed (issue 14 point 4: <= 1 mm, 0.5 deg)")
+        print("the position error with each frame's hips offset removed (target: <= 1 mm, 0.5 deg)")
         print(f"{'clip':52s} {'pos mm':>8s} {'root-free':>9s} {'bone deg':>8s}  flags")
         for src in clips:
             name = f"{src.name} -> self"
