@@ -6,7 +6,7 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
   pose applied to the target joint's reference pose, all in the heading-aligned world;
 * **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
   scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
-  as the source hips do above the source's ground (:func:`hips_height`);
+  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`);
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
@@ -31,7 +31,7 @@ from retarget.rig import EffectorMap, Rig, ankle_pairs
 from retarget.rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_rotate, transform_points
 from retarget.skeleton import Skeleton
 
-SOFT_REACH = 0.94
+SOFT_REACH = 0.97
 """Fraction of a leg's length beyond which an ankle goal's distance from the hip is eased onto the leg's length
 (see :func:`hips_give_way`)."""
 OWN_MARGIN = 0.02
@@ -129,7 +129,7 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
 
-    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, a.scale)
+    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, height_ratio(rig))
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     if cfg.contacts:
         pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, rig.ground), source_contact
@@ -155,9 +155,9 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     heights ``source_hips`` ``(F,)`` and the source's ground (:func:`retarget.contacts.source_ground`), metres.
 
     The source hips' height above its ankles' standing height on its ground (found from its contacts, whatever its
-    rest and whether or not it has toes) scaled by the legs' ratio (each leg the standing hips above the ankles,
-    :attr:`retarget.alignment.Alignment.source_leg_length`), above the target ankles' standing height: the ratio
-    of the two standing hip heights measured from the ankles, the same ground as the foot goals'
+    rest and whether or not it has toes) scaled by :func:`height_ratio` (the ratio of the two standing hip heights
+    measured from the ankles, :attr:`retarget.alignment.Alignment.source_leg_length`, or the thighs' and shins'
+    when that is larger), above the target ankles' standing height, the same ground as the foot goals'
     (:func:`retarget.contacts.foot_heights`), so a straight source leg gives a straight target leg. With no ankle
     mapped onto an ankle: the hips' height above the source's ground scaled by the ratio of the two standing
     rests' hip heights.
@@ -171,11 +171,31 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     if ankles:
         s, t = np.array(ankles).T
         s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
-        return rig.ground + t_clear + a.scale * (source_hips - source_ground - s_clear)
+        return rig.ground + t_clear + height_ratio(rig) * (source_hips - source_ground - s_clear)
     s_h = s_rest[effs.source_joints[effs.root], 1] - s_low
     t_h = t_rest[effs.target_joints[effs.root], 1] - t_low
     ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
     return rig.ground + ratio * (source_hips - source_ground)
+
+
+def leg_ratio(rig: Rig) -> float:
+    """The target's legs over the source's, each from the thigh joint to the ankle along the chain (thigh and shin,
+    :func:`legs`), averaged over the legs; the alignment's scale (the standing hips' heights' ratio,
+    :attr:`retarget.alignment.Alignment.scale`) without such legs. (Horizontal motion keeps the alignment's scale:
+    the legs' ratio there left CMU's feet farther from their place under the character's hips, 3.7% of a leg
+    against 3.3%, and bent the walk onto the robot 2.0 degrees against 1.8.)"""
+    found = legs(rig)
+    if not found:
+        return rig.alignment.scale
+    return float(np.mean([g.reach for g in found]) / np.mean([g.source_reach for g in found]))
+
+
+def height_ratio(rig: Rig) -> float:
+    """Heights above the ground (the hips', a lifted foot's) scale by the standing hips' heights' ratio, but never
+    by less than the legs' (:func:`leg_ratio`): a target whose hips sit lower above its thighs than the source's,
+    relative to its legs, would otherwise bend its knees more than the source does. Where its legs cannot reach
+    that high the hips give way (:func:`hips_give_way`)."""
+    return max(rig.alignment.scale, leg_ratio(rig))
 
 
 def legs(rig: Rig) -> list[Leg]:
