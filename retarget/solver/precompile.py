@@ -40,6 +40,9 @@ HELPER_SHARE = ("_rectified", "anderson_mix", "_final_errors", "_prepare_goals",
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
 constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
 from the end of the list while it waits."""
+CALLS = {"_rectify_pose": "_rectified"}
+"""Kernels of :data:`HELPER_SHARE` that call another of it: this process takes one only once the helper has
+reported what it calls (else it would compile the callee too, which a slow helper, on numba 0.61, made it do)."""
 MAIN_SHARE = ("rotation_from_entries",)
 """Kernels this process compiles while the helper compiles the constraint code."""
 AFTER_HELPER = ("_pass",)
@@ -128,16 +131,19 @@ class _Helper:
     def share(self, solver, first: int) -> None:
         """Until the first ``first`` kernels of :data:`HELPER_SHARE` are in the cache (or the helper ends, or
         :data:`WAIT_SECONDS` pass): compile, from the end of the list, kernels the helper has not reached (never
-        the one it compiles now, the first it has not reported), looking at its reports after each; then wait."""
+        the one it compiles now, the first it has not reported, nor one calling a kernel it has not reported, see
+        :data:`CALLS`), looking at its reports after each; then wait."""
         deadline = time.monotonic() + WAIT_SECONDS
         while True:
             self.poll(0.0)
             pending = [name for name in HELPER_SHARE if name not in self.done and name not in self.mine]
             if not set(pending) & set(HELPER_SHARE[:first]) or self.ended or time.monotonic() >= deadline:
                 return
-            if len(pending) > 1:
-                compile_share(solver, (pending[-1],))
-                self.mine.add(pending[-1])
+            # never the one it compiles now (the first pending), nor one that calls a kernel it has not reported
+            takeable = [name for name in pending[1:] if CALLS.get(name, "") not in pending]
+            if takeable:
+                compile_share(solver, (takeable[-1],))
+                self.mine.add(takeable[-1])
             else:
                 self.poll(deadline - time.monotonic())
 
