@@ -63,6 +63,11 @@ class SolverError(RetargetError, ValueError):
     """The solver cannot work with its settings, effectors or goals (wrong shape, range or count)."""
 
 
+class ConstraintError(RetargetError, ValueError):
+    """A joint limit that cannot be built: a range outside -180..180 degrees, inverted or empty, cones that do not
+    make a region (a config reports it as a :class:`ConfigError` at its key path)."""
+
+
 class OutputError(RetargetError):
     """An output cannot be written: it would overwrite an input or another output, it exists, or its folder is
     missing or not writable."""

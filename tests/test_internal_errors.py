@@ -100,3 +100,18 @@ def test_error_family():
 
     with pytest.raises(errors.SolverError):
         SolverSettings(dampening=-1)
+
+
+def test_a_joint_limit_that_cannot_be_built_is_a_retarget_error():
+    """Limits built in code raise the family's ConstraintError (still a ValueError, as Python code expects)."""
+    from retarget.constraints import Hinge
+    from retarget.constraints.kusudama import Cone, Kusudama
+
+    for build, words in (
+        (lambda: Hinge((1, 0, 0), 90, 10), "inverted"),
+        (lambda: Hinge((1, 0, 0), 0, 200), "outside -180..180"),
+        (lambda: Kusudama([Cone((0, 1, 0), 200.0)]), "outside 0..180"),
+    ):
+        with pytest.raises(errors.ConstraintError, match=words) as info:
+            build()
+        assert isinstance(info.value, errors.RetargetError) and isinstance(info.value, ValueError)

@@ -45,6 +45,7 @@ from retarget.constraints.layout import (
     VERSION,
 )
 from retarget.constraints.twist import twist_clamp
+from retarget.errors import ConstraintError
 from retarget.quat_kernels import angle_between, arc, qconj, qmul, qrot, quat, qunit, vec
 
 __all__ = [
@@ -152,7 +153,7 @@ def violations(kinds, params, rotations):
 def _batch(rotations: np.ndarray, joints: int) -> np.ndarray:
     q = np.ascontiguousarray(rotations, dtype=np.float64)
     if q.shape[-2:] != (joints, 4):
-        raise ValueError(f"rotations must be (..., {joints}, 4), got {q.shape}")
+        raise ConstraintError(f"rotations must be (..., {joints}, 4), got {q.shape}")
     return q.reshape(-1, joints, 4)
 
 

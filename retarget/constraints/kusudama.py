@@ -53,6 +53,7 @@ from retarget.constraints.layout import (
     new_row,
 )
 from retarget.constraints.twist import check_range, write_twist
+from retarget.errors import ConstraintError
 from retarget.quat_kernels import any_perpendicular, dot, vec
 
 _EPS = 1e-12
@@ -162,7 +163,7 @@ def _band(a, ra: float, b, rb: float, names: tuple[str, str]) -> _Band | None:
     if between <= abs(ra - rb) + 1e-9:
         return None
     if ra + rb >= np.pi - 1e-9:
-        raise ValueError(f"{names[0]} and {names[1]} have half-angles adding up to "
+        raise ConstraintError(f"{names[0]} and {names[1]} have half-angles adding up to "
                          f"{np.degrees(ra + rb):.6g} degrees; consecutive cones need less than 180")  # fmt: skip
     t = 0.5 * (np.pi - ra - rb)
     ca, cb = np.cos(ra + t), np.cos(rb + t)
@@ -185,7 +186,7 @@ def _band(a, ra: float, b, rb: float, names: tuple[str, str]) -> _Band | None:
         if gap < t - 1e-9:
             small, large = (names[1], names[0]) if rb < ra else names
             out = between + min(ra, rb) - max(ra, rb)
-            raise ValueError(f"{small} sticks out of {large} by only {np.degrees(out):.3g} degrees, so the "
+            raise ConstraintError(f"{small} sticks out of {large} by only {np.degrees(out):.3g} degrees, so the "
                              f"tangent cones joining them would cut into the band; merge the two cones or "
                              f"move them apart")  # fmt: skip
     return _Band(t, axb, centres, (normals[0], normals[1]))
@@ -198,7 +199,7 @@ def check_cones(directions, angles_rad) -> list[_Band | None]:
     for i in range(len(directions) - 1):
         a, b = _unit(directions[i]), _unit(directions[i + 1])
         if np.dot(a, b) < np.cos(np.radians(179.5)):
-            raise ValueError(f"cones[{i}] and cones[{i + 1}] point (almost) opposite ways, so the band joining "
+            raise ConstraintError(f"cones[{i}] and cones[{i + 1}] point (almost) opposite ways, so the band joining "
                              f"them could go round either side; put a cone between them")  # fmt: skip
         bands.append(_band(a, angles_rad[i], b, angles_rad[i + 1], (f"cones[{i}]", f"cones[{i + 1}]")))
     return bands
@@ -230,7 +231,7 @@ def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg
     :func:`twist_reference`, or the bone axis without cones). No cones gives a twist-only row."""
     n = len(directions)
     if n > MAX_CONES:
-        raise ValueError(f"at most {MAX_CONES} cones, got {n}")
+        raise ConstraintError(f"at most {MAX_CONES} cones, got {n}")
     row = new_row()
     row[0:4] = rest_rotation
     row[4:7] = _unit(bone_axis)
@@ -252,7 +253,7 @@ def pack_swing_twist(rest_rotation, bone_axis, directions, angles_rad, twist_deg
     if twist_axis is not None:
         k = _unit(twist_axis)
         if np.dot(k, row[4:7]) < np.cos(np.radians(150.0)):
-            raise ValueError("the twist axis points (almost) against the bone, where twist is undefined")
+            raise ConstraintError("the twist axis points (almost) against the bone, where twist is undefined")
     else:
         k = twist_reference(dirs, angles_rad, row[4:7]) if n else row[4:7]
     write_twist(row, k, twist_deg)
@@ -270,7 +271,7 @@ class Cone:
         object.__setattr__(self, "direction", check_axis(self.direction, "cone direction"))
         a = float(self.angle_deg)
         if not (np.isfinite(a) and 0.0 < a <= 180.0):
-            raise ValueError(f"cone angle {a:g} is outside 0..180 degrees (0 excluded)")
+            raise ConstraintError(f"cone angle {a:g} is outside 0..180 degrees (0 excluded)")
         object.__setattr__(self, "angle_deg", a)
 
 
@@ -288,7 +289,7 @@ class Kusudama(Constraint):
     def __post_init__(self) -> None:
         cones = tuple(c if isinstance(c, Cone) else Cone(*c) for c in self.cones)
         if not 1 <= len(cones) <= MAX_CONES:
-            raise ValueError(f"a kusudama needs 1 to {MAX_CONES} cones, got {len(cones)}")
+            raise ConstraintError(f"a kusudama needs 1 to {MAX_CONES} cones, got {len(cones)}")
         object.__setattr__(self, "cones", cones)
         if self.twist is not None:
             object.__setattr__(self, "twist", check_range(*self.twist, "twist"))

@@ -32,6 +32,7 @@ from retarget.constraints.layout import (
     TWIST_MIN,
     TWIST_ON,
 )
+from retarget.errors import ConstraintError
 from retarget.quat_kernels import arc, arc_scaled, qconj, qmul, quat, qunit, vec
 from retarget.rotations import quat_between
 
@@ -123,15 +124,15 @@ def write_twist(row: np.ndarray, reference_axis, limits_deg: tuple[float, float]
 
 
 def check_range(lo: float, hi: float, what: str) -> tuple[float, float]:
-    """``(lo, hi)`` as floats, or ``ValueError`` naming ``what`` unless ``-180 <= lo < hi <= 180``."""
+    """``(lo, hi)`` as floats, or ``ConstraintError`` naming ``what`` unless ``-180 <= lo < hi <= 180``."""
     lo, hi = float(lo), float(hi)
     for name, v in (("min", lo), ("max", hi)):
         if not np.isfinite(v) or not -180.0 <= v <= 180.0:
-            raise ValueError(f"{what} {name} {v:g} is outside -180..180 degrees")
+            raise ConstraintError(f"{what} {name} {v:g} is outside -180..180 degrees")
     if lo > hi:
-        raise ValueError(f"{what} range is inverted: min {lo:g} is above max {hi:g}")
+        raise ConstraintError(f"{what} range is inverted: min {lo:g} is above max {hi:g}")
     if lo == hi:
-        raise ValueError(f"{what} range is empty: min and max are both {lo:g}")
+        raise ConstraintError(f"{what} range is empty: min and max are both {lo:g}")
     return lo, hi
 
 
