@@ -229,6 +229,7 @@ class RobotModel:
         trans = np.broadcast_to(skeleton.rest_translations, (f, skeleton.num_joints, 3)).copy()
         rots = np.broadcast_to(skeleton.rest_rotations, (f, skeleton.num_joints, 4)).copy()
         rest = skeleton.rest_rotations
+        hinges = []
         for j, a, s in self._driven():
             if j.kind == "free":
                 trans[:, s] = qpos[:, a : a + 3]
@@ -236,7 +237,13 @@ class RobotModel:
             elif j.kind == "ball":
                 rots[:, s] = quat_multiply(rest[s], _xyzw(qpos[:, a : a + 4]))
             elif j.kind == "hinge":
-                rots[:, s] = quat_multiply(rest[s], quat_from_axis_angle(np.asarray(j.axis), qpos[:, a] - j.qpos0[0]))
+                hinges.append((j, a, s))
+        if hinges:  # every hinge at once: (F, H) angles about (H, 3) axes
+            axes = np.array([j.axis for j, _, _ in hinges], dtype=np.float64)
+            ref = np.array([j.qpos0[0] for j, _, _ in hinges], dtype=np.float64)
+            cols = np.array([a for _, a, _ in hinges])
+            joints = np.array([s for _, _, s in hinges])
+            rots[:, joints] = quat_multiply(rest[joints], quat_from_axis_angle(axes, qpos[:, cols] - ref))
         rots /= np.linalg.norm(rots, axis=-1, keepdims=True)
         return trans, rots
 
