@@ -188,12 +188,12 @@ class Retargeter:
                 if progress is not None:
                     progress(done, f)
             resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
-            touched = None
+            touched, memo = None, {}
             if rig.robot is not None:
                 from retarget.self_collision import avoid_self_collision
 
                 touched = avoid_self_collision(rig, (self.solver, self._warm_solver), pos_skel, rot_skel, rotations,
-                                               translations, (pos_err, rot_err, passes), clip.fps)  # fmt: skip
+                                               translations, (pos_err, rot_err, passes), clip.fps, memo)  # fmt: skip
             solve_seconds = time.perf_counter() - solve_started
             solve_cpu_seconds = time.process_time() - solve_cpu_started
         with phase("post-solve"):
@@ -223,7 +223,7 @@ class Retargeter:
         with phase("report"):
             copied = self.solver.violation_deg(goals.initial_rotations)
             outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
-                                   solve_cpu_seconds, warm_up_seconds, resolved, qpos, touched)  # fmt: skip
+                                   solve_cpu_seconds, warm_up_seconds, resolved, qpos, touched, memo)  # fmt: skip
             report = build_report(rig, clip, out, out_world[..., :3, 3], goals, outcome)
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
                       rig.ground, effs.names, qpos=qpos)  # fmt: skip

@@ -82,6 +82,7 @@ class SolveOutcome:
         jumps_solved_again: frames solved again for a jump (:meth:`retarget.pipeline.Retargeter.resolve_jumps`).
         qpos: ``(F, nq)`` a robot target's joint trajectory, else ``None``.
         self_collision_frames: a robot's frames touching itself before avoidance, else ``None``.
+        self_contact_memo: the solve's :func:`retarget.io.mjcf.self_contacts` memo (a robot's), else ``None``.
     """
 
     position_error: np.ndarray
@@ -96,6 +97,7 @@ class SolveOutcome:
     jumps_solved_again: int = 0
     qpos: np.ndarray | None = None
     self_collision_frames: int | None = None
+    self_contact_memo: dict | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -289,7 +291,7 @@ def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutco
     if outcome.qpos is not None:
         from retarget.robot_motion import robot_figures
 
-        robot = robot_figures(tgt, outcome.qpos, clip.fps, rig.config.robot)
+        robot = robot_figures(tgt, outcome.qpos, clip.fps, rig.config.robot, outcome.self_contact_memo)
         robot["self_collision_frames_before_avoidance"] = outcome.self_collision_frames
     return Report(
         frames=f,

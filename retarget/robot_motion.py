@@ -138,8 +138,11 @@ def robot_trajectory(
     return qpos, trans, rots
 
 
-def robot_figures(skeleton: Skeleton, qpos: np.ndarray, fps: float, config: RobotConfig) -> dict:
-    """The report's ``robot`` section: joint range and speed figures of a trajectory ``(F, nq)``."""
+def robot_figures(
+    skeleton: Skeleton, qpos: np.ndarray, fps: float, config: RobotConfig, memo: dict | None = None
+) -> dict:
+    """The report's ``robot`` section: joint range and speed figures of a trajectory ``(F, nq)`` (``memo``: the
+    solve's :func:`retarget.io.mjcf.self_contacts` memo, for frames the self-collision count has seen)."""
     robot = skeleton.robot
     cols, hinges = robot.hinge_columns()
     q = qpos[:, cols]
@@ -163,5 +166,7 @@ def robot_figures(skeleton: Skeleton, qpos: np.ndarray, fps: float, config: Robo
         "max_joint_speed_rad_s": round(float(speed.max()), 4) if speed.size else 0.0,
         "fastest_joint": hinges[fastest].name if speed.size else None,
         "velocity_violation_frames": int(np.any(over, axis=1).sum()),
-        "self_collision_frames": int(self_collisions(compile_model(robot.path), qpos).sum()) if robot.path else None,
+        "self_collision_frames": int(self_collisions(compile_model(robot.path), qpos, memo).sum())
+        if robot.path
+        else None,
     }

@@ -53,22 +53,32 @@ def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
     tgt, robot, joints = rig.target, rig.robot, rig.effectors.target_joints
     body_joint = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
     chains = [set(tgt.chain(int(j))) for j in joints]
+    moves: dict[tuple[int, int], list[tuple[int, bool]]] = {}  # (a, b) -> (effector, moves with a) that move
+
+    def moving(a: int, b: int) -> list[tuple[int, bool]]:
+        """The effectors a contact between bodies ``a`` and ``b`` pushes, each with whether it moves with ``a``."""
+        ja, jb = body_joint.get(a), body_joint.get(b)
+        if ja is None or jb is None:
+            return []
+        out = []
+        for e, chain in enumerate(chains):
+            if not pushable[e]:
+                continue
+            if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
+                out.append((e, True))
+            elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
+                out.append((e, False))
+        return out
+
     pushes = np.zeros((len(contacts), len(joints), 3))
     for t, found in enumerate(contacts):
         for a, b, normal, dist in found:
-            ja, jb = body_joint.get(a), body_joint.get(b)
-            if ja is None or jb is None:
-                continue
+            pair = moves.get((a, b))
+            if pair is None:
+                pair = moves[(a, b)] = moving(a, b)
             depth = CLEARANCE - dist
-            for e, chain in enumerate(chains):
-                if not pushable[e]:
-                    continue
-                if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
-                    step = -normal * depth  # body1 moves against the normal, away from body2
-                elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
-                    step = normal * depth
-                else:
-                    continue
+            for e, with_a in pair:
+                step = -normal * depth if with_a else normal * depth  # body1 moves against the normal
                 # the deepest contact sets the push along its normal
                 along = float(pushes[t, e] @ step) / max(float(step @ step), 1e-12)
                 if along < 1.0:
@@ -83,14 +93,17 @@ def spread(pushes: np.ndarray, fps: float) -> np.ndarray:
     return np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), pushes, smooth)
 
 
-def avoid_self_collision(rig, solvers, pos_skel, rot_skel, rotations, translations, errors, fps: float) -> int:
+def avoid_self_collision(
+    rig, solvers, pos_skel, rot_skel, rotations, translations, errors, fps: float, memo: dict | None = None
+) -> int:
     """Push goals out of self-contacts and solve the touched frames again (see the module docstring).
 
     ``rig``: the :class:`retarget.rig.Rig` (a robot target); ``solvers``: the
     :class:`retarget.solver.DmikSolver` for a run from the first frame and the one for a warm-started run.
     ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)`` and ``errors`` (position error, orientation error,
     passes, each ``(F, ...)``) are updated in place; ``pos_skel``, ``rot_skel`` are the goals in skeleton space.
-    Returns how many frames touched before."""
+    ``memo``: :func:`retarget.io.mjcf.self_contacts`'s, for the report's count to reuse. Returns how many frames
+    touched before."""
     from retarget.io.mjcf import compile_model, self_contacts
 
     model = compile_model(rig.robot.path)
@@ -103,7 +116,7 @@ def avoid_self_collision(rig, solvers, pos_skel, rot_skel, rotations, translatio
     for _ in range(ROUNDS):
         qpos = rig.robot.qpos(rig.target, translations[check], rotations[check])
         contacts = [[] for _ in range(len(pos_skel))]
-        for t, found in zip(check, self_contacts(model, qpos), strict=True):
+        for t, found in zip(check, self_contacts(model, qpos, memo), strict=True):
             contacts[t] = found
         touched = sum(bool(c) for c in contacts)
         touched_before = touched_before or touched

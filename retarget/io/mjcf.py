@@ -592,35 +592,63 @@ def rest_top_height(model, bodies: np.ndarray) -> float:
     return top if np.isfinite(top) else float("nan")
 
 
-def self_contacts(model, qpos: np.ndarray):
+def _quaternion_columns(model) -> np.ndarray:
+    """``(Q, 4)`` qpos columns of the free and ball joints' quaternions (w first)."""
+    types, starts = np.asarray(model.jnt_type), np.asarray(model.jnt_qposadr)
+    firsts = [int(a) + (3 if int(t) == 0 else 0) for t, a in zip(types, starts, strict=True) if int(t) in (0, 1)]
+    return np.array([[a, a + 1, a + 2, a + 3] for a in firsts], dtype=np.int64).reshape(-1, 4)
+
+
+def _memo_keys(model, qpos: np.ndarray) -> list[bytes]:
+    """A key per qpos row: its bytes with every quaternion turned to ``w >= 0`` (``q`` and ``-q`` give MuJoCo the
+    same rotation matrices to the last bit, so the same contacts)."""
+    q = np.array(qpos, dtype=np.float64)
+    for cols in _quaternion_columns(model):
+        q[:, cols] *= np.where(q[:, cols[0]] < 0, -1.0, 1.0)[:, None]
+    return [row.tobytes() for row in q]
+
+
+def self_contacts(model, qpos: np.ndarray, memo: dict | None = None):
     """For each frame of ``qpos`` ``(F, nq)``, the contacts MuJoCo's collision detection finds between collision
     geoms of two robot bodies that are not parent and child (contacts with the world are left out): a list per
     frame of ``(body1, body2, normal, distance)``, the normal ``(3,)`` pointing from body1 to body2 in MuJoCo's
-    world and the distance in metres (negative: penetration)."""
+    world and the distance in metres (negative: penetration).
+
+    ``memo``: a dict (empty at first) kept by the caller and passed to each call; a frame whose
+    qpos (up to quaternion signs) one of them saw takes the contacts found then (a solve's last check and the
+    report's count on the final trajectory share most frames)."""
     import mujoco
 
     data = mujoco.MjData(model)
     parent = np.asarray(model.body_parentid)
     body = np.asarray(model.geom_bodyid)
+    qpos = np.asarray(qpos, dtype=np.float64)
+    memo = {} if memo is None else memo
+    if memo.get("model") is not model:  # another model's contacts (an edited file compiled again): forgotten
+        memo.clear()
+        memo["model"] = model
     out = []
-    for q in np.asarray(qpos, dtype=np.float64):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        if not data.ncon:
-            out.append([])
-            continue
-        con = data.contact
-        a, b = body[con.geom1], body[con.geom2]
-        keep = np.flatnonzero((a != 0) & (b != 0) & (a != b) & (parent[a] != b) & (parent[b] != a))
-        normals, dists = con.frame[keep, :3], con.dist[keep]
-        out.append([(int(a[k]), int(b[k]), normals[i].copy(), float(dists[i])) for i, k in enumerate(keep)])
+    for q, key in zip(qpos, _memo_keys(model, qpos), strict=True):
+        found = memo.get(key)
+        if found is None:
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_collision(model, data)
+            found = []
+            if data.ncon:
+                con = data.contact
+                a, b = body[con.geom1], body[con.geom2]
+                keep = np.flatnonzero((a != 0) & (b != 0) & (a != b) & (parent[a] != b) & (parent[b] != a))
+                normals, dists = con.frame[keep, :3], con.dist[keep]
+                found = [(int(a[k]), int(b[k]), normals[i].copy(), float(dists[i])) for i, k in enumerate(keep)]
+            memo[key] = found
+        out.append(found)
     return out
 
 
-def self_collisions(model, qpos: np.ndarray) -> np.ndarray:
-    """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` with a contact of :func:`self_contacts`."""
-    return np.array([bool(c) for c in self_contacts(model, qpos)], dtype=bool)
+def self_collisions(model, qpos: np.ndarray, memo: dict | None = None) -> np.ndarray:
+    """``(F,)`` bool: frames of ``qpos`` ``(F, nq)`` with a contact of :func:`self_contacts` (``memo``: its)."""
+    return np.array([bool(c) for c in self_contacts(model, qpos, memo)], dtype=bool)
 
 
 def _primitive(kind: int, size: np.ndarray):
