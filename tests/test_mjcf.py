@@ -167,3 +167,41 @@ def test_a_robot_is_as_tall_as_its_geoms_from_the_soles_to_the_head(g1_xml, test
     assert bot.height() == pytest.approx(1.63 - 0.01, abs=1e-9)
     info = json.loads(CliRunner().invoke(cli, ["inspect", str(g1_xml), "--json"]).output)
     assert info["skeleton"]["height_m"] == pytest.approx(g1.height(), abs=1e-4)
+
+
+def _same_contacts(a, b):
+    return len(a) == len(b) and all(
+        len(x) == len(y)
+        and all(p[:2] == q[:2] and np.array_equal(p[2], q[2]) and p[3] == q[3] for p, q in zip(x, y, strict=True))
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+def test_self_contacts_memo_gives_what_a_fresh_check_finds(tmp_path):
+    from conftest import test_robot_xml
+
+    from retarget.io.mjcf import self_contacts
+
+    # boxes hung from the pelvis where the hands swing, so that random poses touch on some frames
+    holsters = '<geom type="box" pos="0 0.26 -0.07" size="0.08 0.03 0.08"/>'
+    holsters += holsters.replace("0.26", "-0.26")
+    base = '<geom type="box" size="0.07 0.12 0.06"/>'
+    path = tmp_path / "holsters.xml"
+    path.write_text(test_robot_xml().replace(base, base + holsters))
+    model, robot = compile_model(path), read_robot(path).robot
+    qpos = np.array([random_qpos(model, robot, seed) for seed in range(40)])
+    fresh = self_contacts(model, qpos)
+    assert 0 < sum(map(bool, fresh)) < len(qpos)
+    memo: dict = {}
+    assert _same_contacts(self_contacts(model, qpos[:25], memo), fresh[:25])
+    flipped = qpos.copy()
+    free = robot.free_root.qpos_address
+    flipped[:, free + 3 : free + 7] *= -1.0  # the same rotations
+    assert _same_contacts(self_contacts(model, flipped, memo), fresh)
+    assert len([k for k in memo if k != "model"]) == len(qpos)  # the first 25 were not checked again
+    # another model (the file edited: no holsters) forgets the memo's contacts
+    other = tmp_path / "plain.xml"
+    other.write_text(test_robot_xml())
+    plain = compile_model(other)
+    assert _same_contacts(self_contacts(plain, qpos, memo), self_contacts(plain, qpos))
+    assert not _same_contacts(self_contacts(plain, qpos), fresh)
