@@ -128,13 +128,13 @@ def robot_trajectory(
     cols, _ = robot.hinge_columns()
     if len(cols) and fps > 0:
         qpos[:, cols] = limit_velocity(qpos[:, cols], velocity_limits(skeleton, config, path) / fps)
+    trans, rots = robot.pose(skeleton, qpos)
     if floor is not None and robot.free_root is not None:
-        trans, rots = robot.pose(skeleton, qpos)
         depth = np.maximum(floor - robot.lowest_points(skeleton.forward_kinematics(trans, rots)), 0.0)
         up = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
-        a = robot.free_root.qpos_address
+        a, root = robot.free_root.qpos_address, robot.free_root.skeleton_joint
         qpos[:, a : a + 3] += depth[:, None] * up
-    trans, rots = robot.pose(skeleton, qpos)
+        trans[:, root] = qpos[:, a : a + 3]  # the lift moves the root only: the rest of the pose stands
     return qpos, trans, rots
 
 
