@@ -72,6 +72,9 @@ def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
 
     pushes = np.zeros((len(contacts), len(joints), 3))
     for t, found in enumerate(contacts):
+        if not found:
+            continue
+        frame: dict[int, np.ndarray] = {}  # effector -> its push on this frame, built up contact by contact
         for a, b, normal, dist in found:
             pair = moves.get((a, b))
             if pair is None:
@@ -79,10 +82,16 @@ def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
             depth = CLEARANCE - dist
             for e, with_a in pair:
                 step = -normal * depth if with_a else normal * depth  # body1 moves against the normal
+                push = frame.get(e)
+                if push is None:  # the first contact: along = 0, the whole step
+                    frame[e] = step
+                    continue
                 # the deepest contact sets the push along its normal
-                along = float(pushes[t, e] @ step) / max(float(step @ step), 1e-12)
+                along = float(push @ step) / max(float(step @ step), 1e-12)
                 if along < 1.0:
-                    pushes[t, e] += (1.0 - max(along, 0.0)) * step
+                    frame[e] = push + (1.0 - max(along, 0.0)) * step
+        for e, push in frame.items():
+            pushes[t, e] = push
     return pushes
 
 
