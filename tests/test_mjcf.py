@@ -177,19 +177,13 @@ def _same_contacts(a, b):
     )
 
 
-def test_self_contacts_memo_gives_what_a_fresh_check_finds(tmp_path):
+def test_self_contacts_memo_gives_what_a_fresh_check_finds(test_robot, tmp_path):
     from conftest import test_robot_xml
 
     from retarget.io.mjcf import self_contacts
 
-    # boxes hung from the pelvis where the hands swing, so that random poses touch on some frames
-    holsters = '<geom type="box" pos="0 0.26 -0.07" size="0.08 0.03 0.08"/>'
-    holsters += holsters.replace("0.26", "-0.26")
-    base = '<geom type="box" size="0.07 0.12 0.06"/>'
-    path = tmp_path / "holsters.xml"
-    path.write_text(test_robot_xml().replace(base, base + holsters))
-    model, robot = compile_model(path), read_robot(path).robot
-    qpos = np.array([random_qpos(model, robot, seed) for seed in range(40)])
+    model, robot = compile_model(test_robot), read_robot(test_robot).robot
+    qpos = np.array([random_qpos(model, robot, seed) for seed in range(40)])  # random poses: a third touch
     fresh = self_contacts(model, qpos)
     assert 0 < sum(map(bool, fresh)) < len(qpos)
     memo: dict = {}
@@ -199,9 +193,9 @@ def test_self_contacts_memo_gives_what_a_fresh_check_finds(tmp_path):
     flipped[:, free + 3 : free + 7] *= -1.0  # the same rotations
     assert _same_contacts(self_contacts(model, flipped, memo), fresh)
     assert len([k for k in memo if k != "model"]) == len(qpos)  # the first 25 were not checked again
-    # another model (the file edited: no holsters) forgets the memo's contacts
-    other = tmp_path / "plain.xml"
-    other.write_text(test_robot_xml())
-    plain = compile_model(other)
-    assert _same_contacts(self_contacts(plain, qpos, memo), self_contacts(plain, qpos))
-    assert not _same_contacts(self_contacts(plain, qpos), fresh)
+    # another model (the file edited: thicker thighs) forgets the memo's contacts
+    other = tmp_path / "thick.xml"
+    other.write_text(test_robot_xml().replace('size="0.04"', 'size="0.09"'))
+    thick = compile_model(other)
+    assert _same_contacts(self_contacts(thick, qpos, memo), self_contacts(thick, qpos))
+    assert not _same_contacts(self_contacts(thick, qpos), fresh)
