@@ -17,6 +17,9 @@ MAX_FRAMES = 10_000_000
 KEEP_WORLD_BYTES = 256 * 2**20
 """:meth:`Animation.world_transforms` keeps its result (for the next call) up to this size, bytes: a long clip's
 transforms are computed on each call instead, as they are not kept beside the clip."""
+WORLD_CHUNK = 8192
+"""Frames whose ``(F, J, 4, 4)`` transforms :meth:`Animation.world_pose` holds at once for a clip too long to keep
+them (:data:`KEEP_WORLD_BYTES`): 8192 frames of 64 joints are 64 MB."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,9 +114,32 @@ class Animation:
         return found.copy() if kept else found
 
     def world_positions(self, space: str = "world") -> np.ndarray:
-        """``(F, J, 3)`` joint positions, metres."""
+        """``(F, J, 3)`` joint positions, metres (a long clip's computed in chunks, :meth:`world_pose`)."""
+        if self._chunked(space):
+            return self.world_pose(space)[0]
         found, kept = self._world(space)
         return found[..., :3, 3].copy() if kept else found[..., :3, 3]
+
+    def world_pose(self, space: str = "world", chunk: int = WORLD_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+        """``(positions, rotations)``: ``(F, J, 3)`` joint positions, metres, and ``(F, J, 4)`` joint rotations,
+        xyzw, in ``space`` (see :meth:`world_transforms`). A clip whose transforms :meth:`world_transforms` keeps
+        (or would keep) gets them from there; a longer one is computed ``chunk`` frames at a time, never holding
+        more than ``chunk`` frames of ``(J, 4, 4)`` transforms (the same values, frame by frame)."""
+        if not self._chunked(space):
+            found, _ = self._world(space)
+            return found[..., :3, 3].copy(), matrix_to_quat(found[..., :3, :3])
+        positions = np.empty((self.num_frames, self.skeleton.num_joints, 3))
+        rotations = np.empty((self.num_frames, self.skeleton.num_joints, 4))
+        for start in range(0, self.num_frames, chunk):
+            part = slice(start, start + chunk)
+            found, _ = self.at(part)._world(space)  # kept, if at all, by the chunk's own short-lived Animation
+            positions[part], rotations[part] = found[..., :3, 3], matrix_to_quat(found[..., :3, :3])
+        return positions, rotations
+
+    def _chunked(self, space: str) -> bool:
+        """Whether this clip's transforms in ``space`` are too many to keep (and none are kept)."""
+        kept = self.__dict__.get("_kept_world", {})
+        return space not in kept and self.num_frames * self.skeleton.num_joints * 128 > KEEP_WORLD_BYTES
 
     def _world(self, space: str) -> tuple[np.ndarray, bool]:
         """The ``(F, J, 4, 4)`` transforms and whether they are the kept ones (never to be changed in place)."""

@@ -82,14 +82,17 @@ class Leg:
 def build_goals(rig: Rig, clip: Animation) -> Goals:
     """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world."""
     a, effs, cfg = rig.alignment, rig.effectors, rig.config.retarget
-    src_world = clip.world_transforms()
     if rig.fixed_base:  # a robot bolted to the world follows the motion about the hips (retarget.robot_motion)
         from retarget.robot_motion import pinned_motion
 
         s_hips = effs.source_joints[effs.root]
-        src_world = pinned_motion(src_world, s_hips, rig.source.rest_transforms()[s_hips])
-    src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
-    src_rot = quat_multiply(a.heading, matrix_to_quat(src_world[..., :3, :3]))
+        src_world = pinned_motion(clip.world_transforms(), s_hips, rig.source.rest_transforms()[s_hips])
+        src_pos, src_rot = src_world[..., :3, 3], matrix_to_quat(src_world[..., :3, :3])
+        del src_world
+    else:  # (F, J, 3), (F, J, 4): a long clip's in chunks, never all its (F, J, 4, 4) transforms
+        src_pos, src_rot = clip.world_pose()
+    src_pos = quat_rotate(a.heading, src_pos)
+    src_rot = quat_multiply(a.heading, src_rot)
     rest = rig.source.rest_transforms()
     src_rest_rot = quat_multiply(a.heading, matrix_to_quat(rest[:, :3, :3]))
     ref = rig.target.forward_kinematics(rig.target.rest_translations, a.reference_rotations)

@@ -33,7 +33,7 @@ from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.post_solve import copy_passive, ground_root_motion, keep_feet_above_ground, reach_feet
 from retarget.report import Report, SolveOutcome, build_report
 from retarget.rig import build_rig, target_choice
-from retarget.rotations import matrix_to_quat, quat_angle_between, quat_continuous, quat_rotate
+from retarget.rotations import quat_angle_between, quat_continuous, quat_rotate
 from retarget.skeleton import Skeleton
 from retarget.timings import phase
 from retarget.twist_joints import find_twist_joints, spread_twist
@@ -217,14 +217,15 @@ class Retargeter:
             out = Animation(rig.target_rest, translations, rotations, clip.time_codes, clip.time_codes_per_second)
             violation = self.solver.violation_deg(rotations)
             seconds = time.perf_counter() - started
-            out_world = out.world_transforms()
-            world = out_world[:, effs.target_joints]
-            reached = world[..., :3, 3] + quat_rotate(matrix_to_quat(world[..., :3, :3]), effs.offsets)
+            out_pos, out_rot = out.world_pose()  # (F, J, 3), (F, J, 4): chunked on a long clip
+            tj = effs.target_joints
+            reached = out_pos[:, tj] + quat_rotate(out_rot[:, tj], effs.offsets)
+            del out_rot
         with phase("report"):
             copied = self.solver.violation_deg(goals.initial_rotations)
             outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
                                    solve_cpu_seconds, warm_up_seconds, resolved, qpos, touched)  # fmt: skip
-            report = build_report(rig, clip, out, out_world[..., :3, 3], goals, outcome)
+            report = build_report(rig, clip, out, out_pos, goals, outcome)
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
                       rig.ground, effs.names, qpos=qpos)  # fmt: skip
 

@@ -253,7 +253,7 @@ def copy_passive(rig: Rig, passive: list[tuple[int, int]], clip: Animation, rota
     if not passive:
         return rotations
     tgt, a = rig.target, rig.alignment
-    src_world = matrix_to_quat(clip.world_transforms()[..., :3, :3])
+    src_world = clip.world_pose()[1]  # (F, J_source, 4)
     src_ref = matrix_to_quat(rig.source.rest_transforms()[:, :3, :3])
     # from the aligned reference (mapped bones pointing like the source's): an arms-down rest's fingers hang
     ref = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, a.reference_rotations)[:, :3, :3])
