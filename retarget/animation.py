@@ -120,16 +120,18 @@ class Animation:
         found, kept = self._world(space)
         return found[..., :3, 3].copy() if kept else found[..., :3, 3]
 
-    def world_pose(self, space: str = "world", chunk: int = WORLD_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    def world_pose(self, space: str = "world", chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(positions, rotations)``: ``(F, J, 3)`` joint positions, metres, and ``(F, J, 4)`` joint rotations,
         xyzw, in ``space`` (see :meth:`world_transforms`). A clip whose transforms :meth:`world_transforms` keeps
         (or would keep) gets them from there; a longer one is computed ``chunk`` frames at a time, never holding
-        more than ``chunk`` frames of ``(J, 4, 4)`` transforms (the same values, frame by frame)."""
+        more than ``chunk`` (default :data:`WORLD_CHUNK`) frames of ``(J, 4, 4)`` transforms (the same values,
+        frame by frame)."""
         if not self._chunked(space):
             found, _ = self._world(space)
             return found[..., :3, 3].copy(), matrix_to_quat(found[..., :3, :3])
         positions = np.empty((self.num_frames, self.skeleton.num_joints, 3))
         rotations = np.empty((self.num_frames, self.skeleton.num_joints, 4))
+        chunk = chunk or WORLD_CHUNK
         for start in range(0, self.num_frames, chunk):
             part = slice(start, start + chunk)
             found, _ = self.at(part)._world(space)  # kept, if at all, by the chunk's own short-lived Animation
