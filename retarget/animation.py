@@ -8,7 +8,7 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.rotations import matrix_to_quat, quat_slerp, quat_to_matrix
-from retarget.skeleton import Skeleton
+from retarget.skeleton import Skeleton, pose_in_chunks
 
 MAX_FPS = 10_000.0
 """The highest frame rate :meth:`Animation.resample` makes (mocap runs at 30 to 1,000 frames per second)."""
@@ -17,9 +17,6 @@ MAX_FRAMES = 10_000_000
 KEEP_WORLD_BYTES = 256 * 2**20
 """:meth:`Animation.world_transforms` keeps its result (for the next call) up to this size, bytes: a long clip's
 transforms are computed on each call instead, as they are not kept beside the clip."""
-WORLD_CHUNK = 8192
-"""Frames whose ``(F, J, 4, 4)`` transforms :meth:`Animation.world_pose` holds at once for a clip too long to keep
-them (:data:`KEEP_WORLD_BYTES`): 8192 frames of 64 joints are 64 MB."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,20 +120,14 @@ class Animation:
     def world_pose(self, space: str = "world", chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(positions, rotations)``: ``(F, J, 3)`` joint positions, metres, and ``(F, J, 4)`` joint rotations,
         xyzw, in ``space`` (see :meth:`world_transforms`). A clip whose transforms :meth:`world_transforms` keeps
-        (or would keep) gets them from there; a longer one is computed ``chunk`` frames at a time, never holding
-        more than ``chunk`` (default :data:`WORLD_CHUNK`) frames of ``(J, 4, 4)`` transforms (the same values,
-        frame by frame)."""
+        (or would keep) gets them from there; a longer one is computed ``chunk`` frames at a time
+        (:func:`retarget.skeleton.pose_in_chunks`), never holding all of its ``(F, J, 4, 4)`` transforms."""
         if not self._chunked(space):
             found, _ = self._world(space)
             return found[..., :3, 3].copy(), matrix_to_quat(found[..., :3, :3])
-        positions = np.empty((self.num_frames, self.skeleton.num_joints, 3))
-        rotations = np.empty((self.num_frames, self.skeleton.num_joints, 4))
-        chunk = chunk or WORLD_CHUNK
-        for start in range(0, self.num_frames, chunk):
-            part = slice(start, start + chunk)
-            found, _ = self.at(part)._world(space)  # kept, if at all, by the chunk's own short-lived Animation
-            positions[part], rotations[part] = found[..., :3, 3], matrix_to_quat(found[..., :3, :3])
-        return positions, rotations
+        # each chunk's transforms kept, if at all, by its own short-lived Animation
+        return pose_in_chunks(self.num_frames, self.skeleton.num_joints, lambda part: self.at(part)._world(space)[0],
+                              chunk)  # fmt: skip
 
     def _chunked(self, space: str) -> bool:
         """Whether this clip's transforms in ``space`` are too many to keep (and none are kept)."""

@@ -263,7 +263,7 @@ def chain_goals(
     are the exception: ``scale`` is their own length ratio, so their goals are the source's offsets from the root
     (``src_pos`` ``(F, J_source, 3)``), scaled, which keeps the source's stride and contacts.
     """
-    world = target.forward_kinematics(target.rest_translations, copied)[..., :3, 3]  # (F, J, 3)
+    world = target.world_pose(target.rest_translations, copied)[0]  # (F, J, 3)
     t_idx, s_idx, e_root = effectors.target_joints, effectors.source_joints, effectors.root
     out = world[:, t_idx] + (root_goal - world[:, t_idx[e_root]])[:, None]
     if legs:

@@ -48,7 +48,7 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     if not legs:
         return rotations, translations
     tgt, offsets = rig.target, rig.effectors.offsets
-    world = tgt.forward_kinematics(translations, rotations)
+    pos, w_rot = tgt.world_pose(translations, rotations)  # (F, J, 3), (F, J, 4) world
     blend = max(1.0, BLEND_SECONDS * fps)
 
     def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
@@ -56,8 +56,7 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
 
     drops = []
     for hip, knee, ankle, k, *_ in legs:
-        pos = world[..., :3, 3]
-        goal = goals.positions[:, k] - quat_rotate(matrix_to_quat(world[:, ankle, :3, :3]), offsets[k])
+        goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], offsets[k])
         reach = (1 - 1e-3) * (np.linalg.norm(pos[:, knee] - pos[:, hip], axis=-1)
                               + np.linalg.norm(pos[:, ankle] - pos[:, knee], axis=-1))  # fmt: skip
         d = goal - pos[:, hip]
@@ -69,10 +68,8 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
         up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
         translations = translations.copy()
         translations[:, tgt.parents < 0] -= drop[:, None, None] * up_in_skeleton
-        world = tgt.forward_kinematics(translations, rotations)
-    w_rot = matrix_to_quat(world[..., :3, :3])
+        pos, w_rot = tgt.world_pose(translations, rotations)
     rest_rot = matrix_to_quat(tgt.rest_transforms()[:, :3, :3])
-    pos = world[..., :3, 3]
     out = rotations.copy()
     for hip, knee, ankle, k, toe, planar, roll in legs:
         h, kn, a = pos[:, hip], pos[:, knee], pos[:, ankle]
@@ -236,8 +233,8 @@ def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.nda
     if not len(feet):
         return translations
     tgt = rig.target
-    world = tgt.forward_kinematics(translations, rotations)
-    depth = np.maximum(rig.ground - world[:, feet, 1, 3].min(axis=1), 0.0)  # (F,) metres
+    heights = tgt.world_pose(translations, rotations)[0][:, feet, 1]
+    depth = np.maximum(rig.ground - heights.min(axis=1), 0.0)  # (F,) metres
     if not np.any(depth > 0):
         return translations
     up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
@@ -258,7 +255,7 @@ def copy_passive(rig: Rig, passive: list[tuple[int, int]], clip: Animation, rota
     # from the aligned reference (mapped bones pointing like the source's): an arms-down rest's fingers hang
     ref = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, a.reference_rotations)[:, :3, :3])
     out = rotations.copy()
-    world = matrix_to_quat(tgt.forward_kinematics(tgt.rest_translations, rotations)[..., :3, :3])
+    world = tgt.world_pose(tgt.rest_translations, rotations)[1]
     h = np.broadcast_to(a.heading, src_world.shape[:1] + (4,))
     for t, s in sorted(passive):  # parents first
         p = int(tgt.parents[t])

@@ -14,7 +14,25 @@ from functools import cached_property
 import numpy as np
 
 from retarget.errors import SkeletonError
-from retarget.rotations import quat_identity, transform_from_parts, transform_points
+from retarget.rotations import matrix_to_quat, quat_identity, transform_from_parts, transform_points
+
+POSE_CHUNK = 8192
+"""Frames whose ``(J, 4, 4)`` transforms :func:`pose_in_chunks` holds at once: 8192 frames of 64 joints are 64 MB."""
+
+
+def pose_in_chunks(num_frames: int, num_joints: int, transforms, chunk: int | None = None):
+    """``(positions, rotations)``: ``(F, J, 3)`` joint positions and ``(F, J, 4)`` xyzw joint rotations from
+    ``transforms(frames)`` (a slice of frames -> their ``(n, J, 4, 4)`` transforms), called ``chunk`` (default
+    :data:`POSE_CHUNK`) frames at a time: a long clip's ``(F, J, 4, 4)`` are never all held (the same values, frame
+    by frame)."""
+    chunk = chunk or POSE_CHUNK
+    positions, rotations = np.empty((num_frames, num_joints, 3)), np.empty((num_frames, num_joints, 4))
+    for start in range(0, num_frames, chunk):
+        part = slice(start, start + chunk)
+        found = transforms(part)
+        positions[part], rotations[part] = found[..., :3, 3], matrix_to_quat(found[..., :3, :3])
+    return positions, rotations
+
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 """Rotation taking a Z-up frame into the library's Y-up frame: (x, y, z) -> (x, z, -y)."""
@@ -186,6 +204,19 @@ class Skeleton:
         for level in self._levels[1:]:
             out[..., level, :, :] = out[..., self.parents[level], :, :] @ local[..., level, :, :]
         return out
+
+    def world_pose(
+        self, translations: np.ndarray, rotations: np.ndarray, space: str = "world", chunk: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`forward_kinematics` of ``(F, J, 3)`` (or ``(J, 3)``, every frame's) local translations and
+        ``(F, J, 4)`` local rotations as ``(F, J, 3)`` joint positions, metres, and ``(F, J, 4)`` joint rotations,
+        xyzw, computed ``chunk`` frames at a time (:func:`pose_in_chunks`)."""
+        trans = np.asarray(translations)
+
+        def transforms(part: slice) -> np.ndarray:
+            return self.forward_kinematics(trans[part] if trans.ndim == 3 else trans, rotations[part], space)
+
+        return pose_in_chunks(len(rotations), self.num_joints, transforms, chunk)
 
     def rest_transforms(self, space: str = "world") -> np.ndarray:
         """``(J, 4, 4)`` rest-pose joint transforms."""

@@ -1,8 +1,8 @@
 """Long clips (issue 19 point 4): the chunked world-pose path gives exactly the values of the whole-clip one.
 
 A 20x repeat of the sample walk is retargeted through ``retarget run`` (click's CliRunner) twice: once as today,
-once with :data:`retarget.animation.KEEP_WORLD_BYTES` at 0 and a 97-frame :data:`retarget.animation.WORLD_CHUNK`,
-so that every world pose of the clip and of the output is computed chunk by chunk. The USD files and the reports
+once with :data:`retarget.animation.KEEP_WORLD_BYTES` at 0 and a 97-frame :data:`retarget.skeleton.POSE_CHUNK`,
+so that every world pose (clip, goals, post-solve steps, output) is computed chunk by chunk. The USD files and the reports
 (less their timings) must be the same.
 """
 
@@ -15,6 +15,7 @@ from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
 import retarget.animation as animation
+import retarget.skeleton as skeleton
 from retarget.io import load
 from retarget.io.usd import write_asset
 from retarget_cli.main import cli
@@ -59,7 +60,7 @@ def test_chunked_long_clip_gives_the_same_outputs(tmp_path, monkeypatch):
     usd, report = run("whole")
     assert report["frames"] == n * clip.num_frames
     monkeypatch.setattr(animation, "KEEP_WORLD_BYTES", 0)
-    monkeypatch.setattr(animation, "WORLD_CHUNK", 97)
+    monkeypatch.setattr(skeleton, "POSE_CHUNK", 97)
     chunked_usd, chunked_report = run("chunked")
     assert chunked_report == report
     assert chunked_usd.replace(b"chunked", b"whole") == usd
