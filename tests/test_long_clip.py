@@ -2,8 +2,8 @@
 
 A 20x repeat of the sample walk is retargeted through ``retarget run`` (click's CliRunner) twice: once as today,
 once with :data:`retarget.animation.KEEP_WORLD_BYTES` at 0 and a 97-frame :data:`retarget.skeleton.POSE_CHUNK`,
-so that every world pose (clip, goals, post-solve steps, output) is computed chunk by chunk. The USD files and the reports
-(less their timings) must be the same.
+so that every world pose (clip, goals, post-solve steps, output) is computed chunk by chunk. The USD files and the
+reports (less their timings) must be the same.
 """
 
 from __future__ import annotations
