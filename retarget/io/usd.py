@@ -707,8 +707,9 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     ta, ra, sa = anim.CreateTranslationsAttr(), anim.CreateRotationsAttr(), anim.CreateScalesAttr()
     trans = (animation.translations / mpu).astype(np.float32)
     rots = animation.rotations.astype(np.float32)
-    scales = np.ones_like(animation.translations) if animation.scales is None else animation.scales
-    scales = scales.astype(np.float16)
+    # USD's half floats; float32 and float16 copies only (a long clip's float64 copies would double the memory)
+    shape = animation.translations.shape
+    scales = np.ones(shape, np.float16) if animation.scales is None else animation.scales.astype(np.float16)
     for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
         if not np.all(np.isfinite(arr)):
             raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
