@@ -13,6 +13,20 @@ Run (from the project root)::
     .venv/bin/python benchmarks/bench_long.py [--multiples 1,10,hour] [--clip PATH] [--keep DIR]
 
 A multiple is an integer or ``hour`` (the clip repeated until it holds 432,000 frames, cut there).
+
+Measured on the shared 2-core machine (load ~1-1.7), onto ``sample_data/target_character.usda`` (22 joints, 22
+effectors), one run each::
+
+        clip   frames   wall s  frames/s  peak MB
+           1     2752     1.95      1410      304
+          10    27520    12.18      2260      795     (before the chunked world poses: 904)
+          40   110080    52.02      2116     1824
+        hour   432000   226.51      1907     6363
+
+Time is linear in the clip (1,900-2,260 frames/s from 10x to the hour; the 1x row includes the ~1 s fixed cost),
+memory is not yet bounded: about 13 KB more per frame, most of it whole-clip float64 arrays (source clip 1.7 KB,
+goals 2.0 KB, goals in skeleton space 1.2 KB, solved pose 1.2 KB, errors and violations 0.5 KB, reached points
+0.5 KB per frame) and the post-solve foot reach's per-leg temporaries (the peak, ~7.6 KB per frame).
 """
 
 from __future__ import annotations
