@@ -8,7 +8,7 @@ import numpy as np
 
 from retarget.errors import InputError
 from retarget.rotations import matrix_to_quat, quat_slerp, quat_to_matrix
-from retarget.skeleton import Skeleton
+from retarget.skeleton import Skeleton, pose_in_chunks
 
 MAX_FPS = 10_000.0
 """The highest frame rate :meth:`Animation.resample` makes (mocap runs at 30 to 1,000 frames per second)."""
@@ -111,9 +111,28 @@ class Animation:
         return found.copy() if kept else found
 
     def world_positions(self, space: str = "world") -> np.ndarray:
-        """``(F, J, 3)`` joint positions, metres."""
+        """``(F, J, 3)`` joint positions, metres (a long clip's computed in chunks, :meth:`world_pose`)."""
+        if self._chunked(space):
+            return self.world_pose(space)[0]
         found, kept = self._world(space)
         return found[..., :3, 3].copy() if kept else found[..., :3, 3]
+
+    def world_pose(self, space: str = "world", chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(positions, rotations)``: ``(F, J, 3)`` joint positions, metres, and ``(F, J, 4)`` joint rotations,
+        xyzw, in ``space`` (see :meth:`world_transforms`). A clip whose transforms :meth:`world_transforms` keeps
+        (or would keep) gets them from there; a longer one is computed ``chunk`` frames at a time
+        (:func:`retarget.skeleton.pose_in_chunks`), never holding all of its ``(F, J, 4, 4)`` transforms."""
+        if not self._chunked(space):
+            found, _ = self._world(space)
+            return found[..., :3, 3].copy(), matrix_to_quat(found[..., :3, :3])
+        # each chunk's transforms kept, if at all, by its own short-lived Animation
+        return pose_in_chunks(self.num_frames, self.skeleton.num_joints, lambda part: self.at(part)._world(space)[0],
+                              chunk)  # fmt: skip
+
+    def _chunked(self, space: str) -> bool:
+        """Whether this clip's transforms in ``space`` are too many to keep (and none are kept)."""
+        kept = self.__dict__.get("_kept_world", {})
+        return space not in kept and self.num_frames * self.skeleton.num_joints * 128 > KEEP_WORLD_BYTES
 
     def _world(self, space: str) -> tuple[np.ndarray, bool]:
         """The ``(F, J, 4, 4)`` transforms and whether they are the kept ones (never to be changed in place)."""

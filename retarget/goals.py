@@ -82,14 +82,17 @@ class Leg:
 def build_goals(rig: Rig, clip: Animation) -> Goals:
     """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world."""
     a, effs, cfg = rig.alignment, rig.effectors, rig.config.retarget
-    src_world = clip.world_transforms()
     if rig.fixed_base:  # a robot bolted to the world follows the motion about the hips (retarget.robot_motion)
         from retarget.robot_motion import pinned_motion
 
         s_hips = effs.source_joints[effs.root]
-        src_world = pinned_motion(src_world, s_hips, rig.source.rest_transforms()[s_hips])
-    src_pos = quat_rotate(a.heading, src_world[..., :3, 3])
-    src_rot = quat_multiply(a.heading, matrix_to_quat(src_world[..., :3, :3]))
+        src_world = pinned_motion(clip.world_transforms(), s_hips, rig.source.rest_transforms()[s_hips])
+        src_pos, src_rot = src_world[..., :3, 3], matrix_to_quat(src_world[..., :3, :3])
+        del src_world
+    else:  # (F, J, 3), (F, J, 4): a long clip's in chunks, never all its (F, J, 4, 4) transforms
+        src_pos, src_rot = clip.world_pose()
+    src_pos = quat_rotate(a.heading, src_pos)
+    src_rot = quat_multiply(a.heading, src_rot)
     rest = rig.source.rest_transforms()
     src_rest_rot = quat_multiply(a.heading, matrix_to_quat(rest[:, :3, :3]))
     ref = rig.target.forward_kinematics(rig.target.rest_translations, a.reference_rotations)
@@ -260,7 +263,7 @@ def chain_goals(
     are the exception: ``scale`` is their own length ratio, so their goals are the source's offsets from the root
     (``src_pos`` ``(F, J_source, 3)``), scaled, which keeps the source's stride and contacts.
     """
-    world = target.forward_kinematics(target.rest_translations, copied)[..., :3, 3]  # (F, J, 3)
+    world = target.world_pose(target.rest_translations, copied)[0]  # (F, J, 3)
     t_idx, s_idx, e_root = effectors.target_joints, effectors.source_joints, effectors.root
     out = world[:, t_idx] + (root_goal - world[:, t_idx[e_root]])[:, None]
     if legs:
