@@ -63,9 +63,9 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
     exists is refused before any work unless --skip-existing (keep it) or --force (replace it).
     """
     from retarget.batching import batch
-    from retarget.io.mjcf import is_robot
+    from retarget.io import formats
 
-    fmt = fmt or ("npz" if is_robot(target) else "usdc")
+    fmt = fmt or ("npz" if formats.is_a(target, robot=True) else "usdc")
     if not quiet:
         announce_compile()
     bar = None

@@ -502,7 +502,6 @@ retarget_files = retarget_file
 def _load_source(source, skeleton: str | None, meters_per_unit: float | None = None) -> Animation:
     if isinstance(source, Animation):
         return source
-    from retarget.errors import InputError
     from retarget.io import load
 
     asset = load(source, skeleton, meters_per_unit=meters_per_unit)
@@ -514,7 +513,6 @@ def _load_source(source, skeleton: str | None, meters_per_unit: float | None = N
 def _load_target(target, skeleton: str | None) -> tuple[Skeleton, tuple]:
     if isinstance(target, Skeleton):
         return target, ()
-    from retarget.errors import InputError
     from retarget.io import formats, load
 
     if formats.is_a(target, reads=True, target=False):

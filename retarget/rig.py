@@ -144,7 +144,7 @@ class Rig:
         """Whether the target is a robot bolted to the world (no free joint): its root cannot move or turn, the
         goals follow the source's motion about its hips (:func:`retarget.robot_motion.pinned_motion`) and no
         effector is a foot."""
-        return self.robot is not None and self.robot.free_root is None
+        return self.robot is not None and self.robot.fixed_base
 
     @property
     def robot_floor(self) -> float:
@@ -179,7 +179,7 @@ def build_rig(
     s_rest = src_ref.standing_rest.rest_positions()
     robot = getattr(target, "robot", None)
     # none on a robot bolted to the world, whose feet are not planted on a floor its hips cannot follow
-    fixed = robot is not None and robot.free_root is None
+    fixed = robot is not None and robot.fixed_base
     feet = () if fixed else foot_effectors(s_rest, source_body, effs.source_joints, alignment.source_leg_length)
     effs = replace(effs, feet=feet)
     ground = ground_height(resolved, target, tgt, tgt_labels, target_body, alignment.target_leg_length, robot,

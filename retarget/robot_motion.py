@@ -156,7 +156,7 @@ def robot_figures(
     return {
         "nq": robot.nq,
         # no free joint: the root stays where the model puts it (give the model one to let it move)
-        "fixed_base": robot.free_root is None,
+        "fixed_base": robot.fixed_base,
         "hinge_joints": len(cols),
         "range_violation_rad": {
             "max": float(outside.max()) if outside.size else 0.0,

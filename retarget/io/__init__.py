@@ -22,7 +22,6 @@ __all__ = [
     "composed_files",
     "describe",
     "formats",
-    "is_bvh",
     "load",
     "load_all",
     "save",
@@ -87,11 +86,6 @@ def describe(path: str | os.PathLike, meters_per_unit: float | None = None) -> d
     if own is not None:
         return own(path, meters_per_unit)
     return describe_assets(path, fmt, load_all(path, meters_per_unit=meters_per_unit, warn_units=False))
-
-
-def is_bvh(path: str | os.PathLike) -> bool:
-    """Whether ``path`` is a file without units of its own (a BVH), by :mod:`retarget.io.formats`."""
-    return formats.is_a(path, reads=True, units=True)
 
 
 def save(

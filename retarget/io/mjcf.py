@@ -39,11 +39,10 @@ from retarget.constraints.hinge import Hinge, pack_hinge
 from retarget.constraints.layout import KIND_HINGE
 from retarget.errors import InputError
 from retarget.io.asset import AssetInfo, SkelAsset
-from retarget.io.formats import extensions, format_of, is_a
+from retarget.io.formats import format_of
 from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
 from retarget.skeleton import Skeleton, up_axis_matrix
 
-ROBOT_EXTENSIONS = extensions(reads=True, robot=True)
 INSTALL_HINT = "install the robot extra: pip install -e '.[robot]'"
 BALL_CONE_SHARE = 0.9
 """A ball joint of range ``r`` becomes a swing cone of ``0.9 r`` and the twist that keeps the whole turn within
@@ -52,11 +51,6 @@ BALL_CONE_SHARE = 0.9
 FREE, BALL, SLIDE, HINGE = 0, 1, 2, 3
 """MuJoCo's ``mjtJoint`` codes."""
 _KIND_NAMES = {FREE: "free", BALL: "ball", SLIDE: "slide", HINGE: "hinge"}
-
-
-def is_robot(path: str | os.PathLike) -> bool:
-    """Whether ``path`` names a robot model file (by its format, :mod:`retarget.io.formats`)."""
-    return is_a(path, reads=True, robot=True)
 
 
 def import_mujoco(path: str | os.PathLike = ""):
@@ -180,6 +174,11 @@ class RobotModel:
     def free_root(self) -> RobotJoint | None:
         """The free joint of the robot's root, or ``None`` for a robot bolted to the world."""
         return next((j for j in self.joints if j.kind == "free" and j.skeleton_joint >= 0), None)
+
+    @property
+    def fixed_base(self) -> bool:
+        """Whether the robot is bolted to the world (no free root joint): its root cannot move or turn."""
+        return self.free_root is None
 
     def _driven(self) -> list[tuple[RobotJoint, int, int]]:
         """``(joint, qpos address, skeleton joint)`` of every joint that turns a skeleton joint."""
