@@ -306,6 +306,10 @@ class OutputSet:
         for made in reversed(missing):
             try:
                 made.mkdir()
+            except FileExistsError:
+                if made.is_dir():
+                    continue  # another run (a batch worker) made it meanwhile: theirs, not ours to remove
+                raise OutputError(f"{out}: could not make folder {made} (a file is in the way)") from None
             except OSError as exc:
                 raise OutputError(f"{out}: could not make folder {made} ({exc.strerror or exc})") from None
             self._made_dirs.append(made)

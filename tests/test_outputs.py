@@ -157,6 +157,26 @@ def test_a_file_written_meanwhile_is_not_replaced(tmp_path):
     assert out.read_text() == "first" and os.listdir(tmp_path) == ["o.json"]
 
 
+def test_a_folder_another_run_makes_meanwhile_is_shared(tmp_path, monkeypatch):
+    """Two batch workers copying one texture both find its folder missing; the one that makes it second
+    goes on (the race CI met), and does not remove the other's folder when it fails."""
+    folder = tmp_path / "figure_assets"
+    make = Path.mkdir
+
+    def made_by_another_run_first(self, *args, **kwargs):
+        if self == folder:
+            make(self)  # the other worker wins the race
+        return make(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "mkdir", made_by_another_run_first)
+    outputs = OutputSet()
+    staged = outputs.attach(folder / "skin.png")
+    monkeypatch.undo()
+    staged.write_bytes(b"png")
+    outputs.abort()
+    assert folder.is_dir() and os.listdir(folder) == []
+
+
 def test_batch_summary_never_overwrites_an_input(work):
     folder, src, tgt, before = work
     cfg = folder / "walk.csv"  # a config of any name: the summary's .csv must not land on it
