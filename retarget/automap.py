@@ -50,6 +50,14 @@ the root motion. Intermediate joints are orientation-heavy with low weights: the
 not be reachable on other proportions, while bone directions always are. Every depth falloff is left at 1, so
 the hand and foot goals still pull the bones above the elbows and knees."""
 
+HINGE_ARM_WEIGHTS: dict[str, tuple[float, float]] = {"upper_arm": (0.3, 0.0), "forearm": (3.0, 0.0)}
+"""The arm's links on a target whose elbows are hinges (a robot's, or the preset's on a skeleton whose joints are
+split by axis, :func:`retarget.constraints.presets.hinged`): no orientation goals, the elbow held at its place
+instead. A copied turn carries the source upper arm's twist about its bone, which puts a one-axis elbow's bend
+off the source's; the elbow's place does not (with :data:`DEFAULT_WEIGHTS` CMU's arms on the sample robot came
+out 8 to 10 degrees off the source's, the preset's elbow hinges turning the copied pose 34 degrees on average;
+0.4 to 0.9 with these)."""
+
 # --- pairing two skeletons -----------------------------------------------------------------------------------
 
 
@@ -245,11 +253,15 @@ def auto_config(source: Skeleton, target: Skeleton) -> Config:
 
 
 def default_config(mapping: Mapping, source: Skeleton, target: Skeleton) -> Config:
-    """A starting config: one effector per matched role with :data:`DEFAULT_WEIGHTS`, the hips effector carrying
-    root motion, and the humanoid constraint preset."""
+    """A starting config: one effector per matched role with :data:`DEFAULT_WEIGHTS` (the arm's links with
+    :data:`HINGE_ARM_WEIGHTS` on a target the preset gives hinged elbows), the hips effector carrying root motion,
+    and the humanoid constraint preset."""
+    from retarget.constraints.presets import hinged
+
+    weights = {**DEFAULT_WEIGHTS, **HINGE_ARM_WEIGHTS} if hinged(label_skeleton(target)) else DEFAULT_WEIGHTS
     effectors = []
     for m in mapping.matches:
-        position, orientation = DEFAULT_WEIGHTS[role_kind(m.role)]
+        position, orientation = weights[role_kind(m.role)]
         effectors.append(EffectorConfig(m.target, m.source, position, orientation, name=m.role))
     hips = mapping.get("hips")
     root = hips.target if hips is not None else None

@@ -27,8 +27,16 @@ from retarget.animation import Animation
 from retarget.config import ROOT_MOTIONS
 from retarget.contacts import foot_heights, gaussian_filter, plant_feet, smooth_goals, source_contacts, source_ground
 from retarget.errors import ConfigError
+from retarget.humanoid import Labels
 from retarget.rig import EffectorMap, Rig, ankle_pairs
-from retarget.rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_rotate, transform_points
+from retarget.rotations import (
+    matrix_to_quat,
+    quat_between,
+    quat_conjugate,
+    quat_multiply,
+    quat_rotate,
+    transform_points,
+)
 from retarget.skeleton import Skeleton
 
 SOFT_REACH = 0.97
@@ -102,6 +110,8 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     s_idx, t_idx = effs.source_joints, effs.target_joints
     # R_goal = R_src(t) R_src_rest^-1 R_tgt_ref, all in the heading-aligned world
     delta = quat_multiply(src_rot[:, s_idx], quat_conjugate(src_rest_rot[s_idx]))
+    # the trunk's goals then follow the source trunk's shape (its joints need not match the target's)
+    delta = follow_trunk(rig, delta, src_pos, quat_rotate(a.heading, rig.source.rest_positions()), ref_pos)
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
@@ -151,6 +161,81 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
     return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
+
+
+def trunk_sections(labels: Labels) -> list[list[int]]:
+    """A skeleton's trunk as two chains of joint indices, bottom first: hips up to the chest (the joint the arms
+    hang from), and the chest up to the head; a section without its ends is left out."""
+    hips, head = labels.roles.get("hips"), labels.roles.get("head")
+    if hips is None:
+        return []
+    chest = labels.spine[-1] if labels.spine else hips
+    out = [[hips, *labels.spine]] if labels.spine else []
+    if head is not None:
+        out.append([chest, *labels.neck, head])
+    return out
+
+
+def _arc_points(positions: np.ndarray, chain: list[int]) -> tuple[np.ndarray, float]:
+    """Cumulative bone lengths along ``chain`` (metres, ``(len(chain),)``) in ``positions`` ``(J, 3)``, and the
+    chain's length."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions[chain], axis=0), axis=-1))])
+    return arc, float(arc[-1])
+
+
+def _point_at(pos: np.ndarray, chain: list[int], arc: np.ndarray, s: float) -> np.ndarray:
+    """The point ``s`` metres along ``chain`` (``arc`` its cumulative lengths) in ``pos`` ``(F, J, 3)``,
+    ``(F, 3)``."""
+    k = int(np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(chain) - 2))
+    span = arc[k + 1] - arc[k]
+    t = (s - arc[k]) / span if span > 0 else 0.0
+    return (1.0 - t) * pos[:, chain[k]] + t * pos[:, chain[k + 1]]
+
+
+TRUNK_MIN = 0.02
+"""Fraction of a trunk section's length: a stretch of it shorter than this has no direction to follow."""
+
+
+def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.ndarray,
+                 ref_pos: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The effectors' world turns ``delta`` ``(F, E, 4)`` (each source joint's turn from its reference pose),
+    with each trunk effector's turned further so that its stretch of the target's trunk points as the same stretch
+    of the source's trunk does, as far as the joint's other bones allow.
+
+    The trunk is two sections (:func:`trunk_sections`): hips to chest, chest to head. A target trunk joint sits at
+    a fraction of its section's length (in the target's aligned reference pose ``ref_pos`` ``(J_t, 3)``); the same
+    fraction of the source's section (its reference ``src_ref`` ``(J_s, 3)`` for the lengths, its motion
+    ``src_pos`` ``(F, J_s, 3)``; heading-aligned world, metres) is its place on the source. From each mapped trunk
+    joint to the next one up, the target's stretch, turned with the lower joint's source turn, is turned further
+    onto the direction of the source's stretch between their places: where the source bends in between (CMU's
+    lower back and spine under a robot's one-piece torso; a zero-length source bone at the hips) or its reference
+    trunk leans otherwise, the lower joint takes that turn too (the shortest arc). The hips' turn tilts the hip
+    joints with it (a rigid pelvis carrying both the legs and a one-piece trunk, as a robot's, follows the trunk:
+    on CMU onto the sample robot that cost its thighs 1 to 2 degrees and saved its trunk 23; laying the thighs'
+    and the trunk's bones together over the source's, by weighted least squares, kept 12 of the 23). On a clip
+    onto its own skeleton every stretch already points as the source's: nothing changes."""
+    effs = rig.effectors
+    s_sections, t_sections = trunk_sections(rig.source_labels), trunk_sections(rig.target_labels)
+    if len(s_sections) != len(t_sections):
+        return delta
+    first: dict[int, int] = {}
+    for e, j in enumerate(effs.target_joints.tolist()):
+        first.setdefault(j, e)
+    out = delta.copy()
+    for s_chain, t_chain in zip(s_sections, t_sections, strict=True):
+        s_arc, s_len = _arc_points(src_ref, s_chain)
+        t_arc, t_len = _arc_points(ref_pos, t_chain)
+        if s_len <= 0 or t_len <= 0:
+            continue
+        mapped = [(j, t_arc[k] / t_len) for k, j in enumerate(t_chain) if j in first]
+        for (ja, fa), (jb, fb) in zip(mapped, mapped[1:], strict=False):
+            if fb - fa < TRUNK_MIN:
+                continue
+            e = first[ja]
+            now = _point_at(src_pos, s_chain, s_arc, fb * s_len) - _point_at(src_pos, s_chain, s_arc, fa * s_len)
+            turned = quat_rotate(delta[:, e], np.broadcast_to(ref_pos[jb] - ref_pos[ja], now.shape))
+            out[:, e] = quat_multiply(quat_between(turned, now), delta[:, e])
+    return out
 
 
 def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.ndarray:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from retarget.automap import DEFAULT_WEIGHTS, JointMatch, Mapping, label_skeleton, role_kind
+from retarget.automap import DEFAULT_WEIGHTS, HINGE_ARM_WEIGHTS, JointMatch, Mapping, label_skeleton, role_kind
 from retarget.config import Config, EffectorConfig, RetargetConfig, SolverConfig
 from retarget.humanoid import REQUIRED, parse_name
 from retarget.skeleton import Skeleton
@@ -194,20 +194,20 @@ ROBOT_TOLERANCE = 1e-4
 of the default 1e-5 on CMU onto G1, the same effector errors)."""
 
 
-ROBOT_WEIGHTS = {**DEFAULT_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0),
-                 "foot": (30.0, 1.0), "shin": (0.0, 0.5), "upper_arm": (0.3, 0.0), "forearm": (3.0, 0.0)}  # fmt: skip
-"""Role kind -> (position_weight, orientation_weight) on a robot: those of :data:`retarget.automap.DEFAULT_WEIGHTS`,
-but the head, wrists and ankles held to their places thirty times harder and the pelvis ten times (a robot's
-segments rarely match the human's, and where its hands and feet are matters more than how its links turn; the
-hips give way before the feet do), the knee without a position goal (its place follows from the thigh's turn and
-the ankle's goal), and the arm's links without orientation goals, the elbow held at its place instead (a
-robot's arm reaches the hand's goal with its own links; and a link's copied turn takes its twist about the bone
-from the source's rest pose: the same CMU motion from an arms-down rest and from its T-pose put G1's left arm on
-another branch with arm orientations at 0.1, its bodies 36 mm apart on average, 6 mm with the elbow's place,
-for hands and feet 0.4 mm further from their goals). On CMU onto G1 (``benchmarks/bench_robot.py``) the ends
-at 30 took the solver's mean hand and foot error from 1.5 to 0.5 mm (all of them 10, arm orientations 0.5) and
-the soles while planted from 1.5 to 0.9 mm above the floor; a pelvis at 5 with the rest as here lost the torso's
-branch (12 cm off)."""
+ROBOT_WEIGHTS = {**DEFAULT_WEIGHTS, **HINGE_ARM_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0),
+                 "foot": (30.0, 1.0), "shin": (0.0, 0.5)}  # fmt: skip
+"""Role kind -> (position_weight, orientation_weight) on a robot: those of :data:`retarget.automap.DEFAULT_WEIGHTS`, but
+the head, wrists and ankles held to their places thirty times harder and the pelvis ten times (a robot's segments
+rarely match the human's, and where its hands and feet are matters more than how its links turn; the hips give way
+before the feet do), the knee without a position goal (its place follows from the thigh's turn and the ankle's goal),
+and the arm's links without orientation goals, the elbow held at its place instead
+(:data:`retarget.automap.HINGE_ARM_WEIGHTS`: a robot's arm reaches the hand's goal with its own links; and a link's
+copied turn takes its twist about the bone from the source's rest pose: the same CMU motion from an arms-down rest
+and from its T-pose put G1's left arm on another branch with arm orientations at 0.1, its bodies 36 mm apart on
+average, 6 mm with the elbow's place, for hands and feet 0.4 mm further from their goals). On CMU onto G1
+(``benchmarks/bench_robot.py``) the ends at 30 took the solver's mean hand and foot error from 1.5 to 0.5 mm (all of
+them 10, arm orientations 0.5) and the soles while planted from 1.5 to 0.9 mm above the floor; a pelvis at 5 with the
+rest as here lost the torso's branch (12 cm off)."""
 
 
 def mapping_config(mapping: Mapping, robot: Skeleton) -> Config:

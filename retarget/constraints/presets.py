@@ -252,7 +252,7 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
     up, left, fwd = labels.up, labels.left, labels.forward
     frame = (up, left, fwd)
     dirs = bone_directions(skeleton)
-    robot = bool(labels.split)
+    robot = hinged(labels)
     out: dict[int, Constraint] = {}
     for j, role in labels.joint_roles().items():
         if role in labels.unsure:
@@ -286,6 +286,12 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
         for j in segments:  # a segment bone continues its bone (Rigify's thigh.L.001): held at its rest turn
             out.setdefault(j, Hinge(tuple(dirs[j]), -SEGMENT_TURN_DEG, SEGMENT_TURN_DEG))
     return out
+
+
+def hinged(labels: Labels) -> bool:
+    """Whether the preset gives a skeleton's knees and elbows hinges: one whose joints are split into single-axis
+    joints (a robot's ``left_hip_pitch``), whose bending joints then are one-axis too."""
+    return bool(labels.split)
 
 
 def describe_preset(skeleton: Skeleton, preset: dict[int, Constraint], labels: Labels) -> list[tuple[str, str, str]]:
