@@ -186,8 +186,12 @@ def rotation_copy(src: Motion, s_roles: dict[str, str], tgt_rest: Motion, t_role
     Each role bone ``a -> b`` of the target is laid along ``D_a(t) v_ab``: ``v_ab`` the source's bone from ``a`` to
     ``b`` in its reference pose (its rest when that stands, else its first frame), ``D_a(t)`` the source joint
     ``a``'s world rotation from that reference to frame ``t``; its length is the target's rest length. Where the
-    source has no such bone (CMU's clavicles and neck start where its chest joint is), the target's own rest bone,
-    turned to the source's facing, takes ``v_ab``'s place."""
+    source has no such bone (CMU's clavicles and neck start where its chest joint is), or where the target's bone
+    is one rigid piece that the source bends in the middle (a target without clavicles: its chest-to-shoulder
+    offset, where the source has a clavicle joint between), the target's own rest bone, turned to the source's
+    facing, takes ``v_ab``'s place: the copy is a pose the target can take. (Laid along the source's
+    chest-to-shoulder direction instead, the sample robot's shoulders sat lower and farther in than its body
+    allows: hands 11.6% of a leg from the walk's, against 12.8% for a copy the robot can take.)"""
     sp = src.positions
     ref_world = src.rest if stands(src, s_roles, src.rest[:, :3, 3]) else src.world[0]
     ref_p = ref_world[:, :3, 3]
@@ -211,7 +215,8 @@ def rotation_copy(src: Motion, s_roles: dict[str, str], tgt_rest: Motion, t_role
         delta = src.world[:, ja, :3, :3] @ ref_world[ja, :3, :3].T  # (F, 3, 3)
         t_bone = tp[tgt_rest.index(t_roles[b])] - tp[tgt_rest.index(t_roles[a])]
         s_bone = ref_p[jb] - ref_p[ja]
-        if np.linalg.norm(s_bone) < 1e-4 * leg:
+        rigid = not clav and b.endswith("upper_arm") and any(f"{s}_clavicle" in s_roles for s in ("left", "right"))
+        if rigid or np.linalg.norm(s_bone) < 1e-4 * leg:
             s_bone = facing @ t_bone
         v = delta @ s_bone
         length = np.linalg.norm(t_bone)

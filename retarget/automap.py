@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from retarget.config import Config, EffectorConfig, RetargetConfig
+from retarget.constraints.presets import hinged
 from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind
 from retarget.skeleton import Skeleton
 
@@ -82,6 +83,8 @@ class Mapping:
             without toes).
         missing: required body parts (:data:`retarget.humanoid.REQUIRED`) not matched.
         target_humanoid, source_humanoid: whether two legs were found in each.
+        target_hinged: whether the humanoid preset gives the target hinged knees and elbows
+            (:func:`retarget.constraints.presets.hinged`, from the same labels).
     """
 
     matches: tuple[JointMatch, ...]
@@ -92,6 +95,7 @@ class Mapping:
     missing: tuple[str, ...] = ()
     target_humanoid: bool = True
     source_humanoid: bool = True
+    target_hinged: bool = False
 
     def problem(self) -> str | None:
         """Why the map is not a whole humanoid map (one line), or ``None`` when every required part matched."""
@@ -146,6 +150,7 @@ def auto_map(source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] |
         tuple(part for part, role in REQUIRED.items() if not any(m.role == role for m in matches)),
         tgt.humanoid,
         src.humanoid,
+        hinged(tgt),
     )
 
 
@@ -256,9 +261,7 @@ def default_config(mapping: Mapping, source: Skeleton, target: Skeleton) -> Conf
     """A starting config: one effector per matched role with :data:`DEFAULT_WEIGHTS` (the arm's links with
     :data:`HINGE_ARM_WEIGHTS` on a target the preset gives hinged elbows), the hips effector carrying root motion,
     and the humanoid constraint preset."""
-    from retarget.constraints.presets import hinged
-
-    weights = {**DEFAULT_WEIGHTS, **HINGE_ARM_WEIGHTS} if hinged(label_skeleton(target)) else DEFAULT_WEIGHTS
+    weights = {**DEFAULT_WEIGHTS, **HINGE_ARM_WEIGHTS} if mapping.target_hinged else DEFAULT_WEIGHTS
     effectors = []
     for m in mapping.matches:
         position, orientation = weights[role_kind(m.role)]

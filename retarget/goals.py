@@ -198,22 +198,22 @@ TRUNK_MIN = 0.02
 
 def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.ndarray,
                  ref_pos: np.ndarray) -> np.ndarray:  # fmt: skip
-    """The effectors' world turns ``delta`` ``(F, E, 4)`` (each source joint's turn from its reference pose),
-    with each trunk effector's turned further so that its stretch of the target's trunk points as the same stretch
-    of the source's trunk does, as far as the joint's other bones allow.
+    """The effectors' world turns ``delta`` ``(F, E, 4)`` (each source joint's turn from its reference pose), with each
+    trunk effector's turned further so that its stretch of the target's trunk points as the same stretch of the
+    source's trunk does.
 
-    The trunk is two sections (:func:`trunk_sections`): hips to chest, chest to head. A target trunk joint sits at
-    a fraction of its section's length (in the target's aligned reference pose ``ref_pos`` ``(J_t, 3)``); the same
-    fraction of the source's section (its reference ``src_ref`` ``(J_s, 3)`` for the lengths, its motion
-    ``src_pos`` ``(F, J_s, 3)``; heading-aligned world, metres) is its place on the source. From each mapped trunk
-    joint to the next one up, the target's stretch, turned with the lower joint's source turn, is turned further
-    onto the direction of the source's stretch between their places: where the source bends in between (CMU's
-    lower back and spine under a robot's one-piece torso; a zero-length source bone at the hips) or its reference
-    trunk leans otherwise, the lower joint takes that turn too (the shortest arc). The hips' turn tilts the hip
-    joints with it (a rigid pelvis carrying both the legs and a one-piece trunk, as a robot's, follows the trunk:
-    on CMU onto the sample robot that cost its thighs 1 to 2 degrees and saved its trunk 23; laying the thighs'
-    and the trunk's bones together over the source's, by weighted least squares, kept 12 of the 23). On a clip
-    onto its own skeleton every stretch already points as the source's: nothing changes."""
+    The trunk is two sections (:func:`trunk_sections`): hips to chest, chest to head. A target trunk joint sits at a
+    fraction of its section's length (in the target's aligned reference pose ``ref_pos`` ``(J_t, 3)``); the same
+    fraction of the source's section (its reference ``src_ref`` ``(J_s, 3)`` for the lengths, its motion ``src_pos``
+    ``(F, J_s, 3)``; heading-aligned world, metres) is its place on the source. From each mapped trunk joint to the
+    next one up, the target's stretch, turned with the lower joint's source turn, is turned further (the shortest
+    arc) onto the direction of the source's stretch between their places: where the source bends in between (CMU's
+    lower back and spine under a robot's one-piece torso; CMU's zero-length bone at the hips) or its reference trunk
+    leans otherwise, the lower joint takes that turn too. The hips' turn tilts the hip joints with it: a rigid
+    pelvis carrying both the legs and a one-piece trunk follows the trunk (CMU onto the sample robot: trunk 26 -> 2
+    degrees, thighs 1 to 2 degrees more off the source's). The chest keeps the source chest's turn: the arms hang
+    from it and that turn places the source's shoulders. On a clip onto its own skeleton every stretch already
+    points as the source's: nothing changes."""
     effs = rig.effectors
     s_sections, t_sections = trunk_sections(rig.source_labels), trunk_sections(rig.target_labels)
     if len(s_sections) != len(t_sections):
@@ -222,6 +222,7 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     for e, j in enumerate(effs.target_joints.tolist()):
         first.setdefault(j, e)
     out = delta.copy()
+    chest = rig.target_labels.spine[-1] if rig.target_labels.spine else None
     for s_chain, t_chain in zip(s_sections, t_sections, strict=True):
         s_arc, s_len = _arc_points(src_ref, s_chain)
         t_arc, t_len = _arc_points(ref_pos, t_chain)
@@ -229,7 +230,7 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
             continue
         mapped = [(j, t_arc[k] / t_len) for k, j in enumerate(t_chain) if j in first]
         for (ja, fa), (jb, fb) in zip(mapped, mapped[1:], strict=False):
-            if fb - fa < TRUNK_MIN:
+            if fb - fa < TRUNK_MIN or ja == chest:
                 continue
             e = first[ja]
             now = _point_at(src_pos, s_chain, s_arc, fb * s_len) - _point_at(src_pos, s_chain, s_arc, fa * s_len)
