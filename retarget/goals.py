@@ -213,7 +213,8 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     pelvis carrying both the legs and a one-piece trunk follows the trunk (CMU onto the sample robot: trunk 26 -> 2
     degrees, thighs 1 to 2 degrees more off the source's). The chest keeps the source chest's turn: the arms hang
     from it and that turn places the source's shoulders. On a clip onto its own skeleton every stretch already
-    points as the source's: nothing changes."""
+    points as the source's: nothing changes; nor where the two trunks do not have the same sections (a target without
+    a head, as the Unitree G1, whose waist joints take the source's bend)."""
     effs = rig.effectors
     s_sections, t_sections = trunk_sections(rig.source_labels), trunk_sections(rig.target_labels)
     if len(s_sections) != len(t_sections):
