@@ -213,8 +213,9 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     pelvis carrying both the legs and a one-piece trunk follows the trunk (CMU onto the sample robot: trunk 26 -> 2
     degrees, thighs 1 to 2 degrees more off the source's). The chest keeps the source chest's turn: the arms hang
     from it and that turn places the source's shoulders. On a clip onto its own skeleton every stretch already
-    points as the source's: nothing changes; nor where the two trunks do not have the same sections (a target without
-    a head, as the Unitree G1, whose waist joints take the source's bend)."""
+    points as the source's: nothing changes; nor where the two trunks do not have the same sections (a target
+    without a head, as the Unitree G1, whose waist joints take the source's bend); nor the root of a robot bolted
+    to the world."""
     effs = rig.effectors
     s_sections, t_sections = trunk_sections(rig.source_labels), trunk_sections(rig.target_labels)
     if len(s_sections) != len(t_sections):
@@ -234,6 +235,8 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
             if fb - fa < TRUNK_MIN or ja == chest:
                 continue
             e = first[ja]
+            if rig.fixed_base and e == effs.root:  # a robot bolted to the world: its root never turns
+                continue
             now = _point_at(src_pos, s_chain, s_arc, fb * s_len) - _point_at(src_pos, s_chain, s_arc, fa * s_len)
             turned = quat_rotate(delta[:, e], np.broadcast_to(ref_pos[jb] - ref_pos[ja], now.shape))
             out[:, e] = quat_multiply(quat_between(turned, now), delta[:, e])
