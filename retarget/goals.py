@@ -3,7 +3,8 @@
 For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
 
 * **rotation**: ``R_goal = R_src(t) R_src_rest^-1 R_tgt_ref``, the source joint's world turn from its reference
-  pose applied to the target joint's reference pose, all in the heading-aligned world;
+  pose applied to the target joint's reference pose, all in the heading-aligned world; a trunk joint's turned
+  further so that the trunk follows the source trunk's shape (:func:`follow_trunk`);
 * **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
   scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
   as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`);
@@ -211,7 +212,7 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     lower back and spine under a robot's one-piece torso; CMU's zero-length bone at the hips) or its reference trunk
     leans otherwise, the lower joint takes that turn too. The hips' turn tilts the hip joints with it: a rigid
     pelvis carrying both the legs and a one-piece trunk follows the trunk (CMU onto the sample robot: trunk 26 -> 2
-    degrees, thighs 1 to 2 degrees more off the source's). The chest keeps the source chest's turn: the arms hang
+    degrees, thighs 3 degrees more off the source's). The chest keeps the source chest's turn: the arms hang
     from it and that turn places the source's shoulders. On a clip onto its own skeleton every stretch already
     points as the source's: nothing changes; nor where the two trunks do not have the same sections (a target
     without a head, as the Unitree G1, whose waist joints take the source's bend); nor the root of a robot bolted

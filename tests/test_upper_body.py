@@ -34,10 +34,7 @@ def targets() -> dict[str, B.Clip]:
 
 @pytest.fixture(scope="module")
 def sources() -> dict[str, V.Variant]:
-    out = {}
-    for base in V.load_sources(frames=FRAMES):
-        out.update({v.name: v for v in [base, *V.make_variants(base)]})
-    return out
+    return V.all_by_name(FRAMES)
 
 
 def _run(v: V.Variant, target: B.Clip, folder) -> tuple[B.Motion, B.Motion, B.Motion]:

@@ -16,10 +16,7 @@ FRAMES = 90
 
 @pytest.fixture(scope="module")
 def variants_by_name() -> dict[str, V.Variant]:
-    out = {}
-    for base in V.load_sources(frames=FRAMES):
-        out.update({v.name: v for v in [base, *V.make_variants(base)]})
-    return out
+    return V.all_by_name(FRAMES)
 
 
 @pytest.fixture(scope="module")

@@ -630,6 +630,14 @@ def load_sources(frames: int | None = 300) -> list[Variant]:
     return out
 
 
+def all_by_name(frames: int | None = 300) -> dict[str, Variant]:
+    """Every real source (:func:`load_sources`) and every variant of each (:func:`make_variants`), by name."""
+    out = {}
+    for base in load_sources(frames):
+        out.update({v.name: v for v in [base, *make_variants(base)]})
+    return out
+
+
 # --- writing ---------------------------------------------------------------------------------------------------
 
 _USD_UNSAFE = re.compile(r"[^A-Za-z0-9_]")
