@@ -57,7 +57,7 @@ split by axis, :func:`retarget.constraints.presets.hinged`): no orientation goal
 instead. A copied turn carries the source upper arm's twist about its bone, which puts a one-axis elbow's bend
 off the source's; the elbow's place does not (with :data:`DEFAULT_WEIGHTS` CMU's arms on the sample robot came
 out 8 to 10 degrees off the source's, the preset's elbow hinges turning the copied pose 34 degrees on average;
-0.4 to 0.9 with these)."""
+0.5 to 1.0 with these)."""
 
 # --- pairing two skeletons -----------------------------------------------------------------------------------
 
