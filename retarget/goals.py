@@ -215,8 +215,10 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     degrees, thighs 3 degrees more off the source's). The chest keeps the source chest's turn: the arms hang
     from it and that turn places the source's shoulders. On a clip onto its own skeleton every stretch already
     points as the source's: nothing changes; nor where the two trunks do not have the same sections (a target
-    without a head, as the Unitree G1, whose waist joints take the source's bend); nor the root of a robot bolted
-    to the world."""
+    without a head, as the Unitree G1, whose waist joints take the source's bend); nor in a section where the
+    target has as many joints as the source (each takes its source joint's turn, the bend comes with them: turned
+    further, CMU onto the sample character's longer trunk carried the hands 4% of a leg past the rotation copy's);
+    nor the root of a robot bolted to the world."""
     effs = rig.effectors
     s_sections, t_sections = trunk_sections(rig.source_labels), trunk_sections(rig.target_labels)
     if len(s_sections) != len(t_sections):
@@ -227,6 +229,8 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     out = delta.copy()
     chest = rig.target_labels.spine[-1] if rig.target_labels.spine else None
     for s_chain, t_chain in zip(s_sections, t_sections, strict=True):
+        if len(t_chain) >= len(s_chain):
+            continue  # a joint for each of the source's: their own turns already bend it as the source's
         s_arc, s_len = _arc_points(src_ref, s_chain)
         t_arc, t_len = _arc_points(ref_pos, t_chain)
         if s_len <= 0 or t_len <= 0:

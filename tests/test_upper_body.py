@@ -117,6 +117,17 @@ def test_hands_are_no_farther_than_the_rotation_copy_on_variants(tmp_path, sourc
     assert row["bone_mean"] < 5.0
 
 
+@pytest.mark.skipif(not V.CMU_BVH.exists(), reason="needs ../shared/data/cmu_01_01.bvh")
+def test_a_trunk_with_as_many_joints_keeps_the_hands_by_the_copy(tmp_path, sources, targets):
+    # CMU's lower back onto the character's four trunk joints: turning them further to follow the source's bend
+    # carried the hands past the rotation copy's (45.4 against 42.1% of a leg; bench_quality --pairs "cmu ->")
+    v = sources["cmu"]
+    src, out, rest = _run(v, targets["character"], tmp_path)
+    row = B.measure(src, V.usd_roles(v), out, targets["character"].roles, rest)
+    assert row["hands"] <= row["copy_hands"] + B.COPY_SLACK, row
+    assert row["bone_mean"] < 5.0
+
+
 def test_no_variant_maps_a_limb_onto_another_limb(sources, targets):
     from retarget.io.mjcf import read_robot
 
