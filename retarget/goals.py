@@ -53,6 +53,9 @@ class Goals:
         contact: ``(F, E)`` bool, effectors held by a foot contact.
         source_contact: ``(F, E)`` bool, effectors whose source foot is planted (whether or not contacts
             hold the goals).
+        ground: the ground's height in the target world for this clip, metres (:func:`clip_ground`).
+        source_ground: the source's, in its (heading-aligned) world, metres
+            (:func:`retarget.contacts.source_ground`).
     """
 
     positions: np.ndarray
@@ -61,6 +64,8 @@ class Goals:
     root_positions: np.ndarray
     contact: np.ndarray
     source_contact: np.ndarray | None = None
+    ground: float = 0.0
+    source_ground: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -107,13 +112,14 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
     source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
     src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    ground = clip_ground(rig, src_ground)
     # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
     # origin), by the leg ratio; vertically see hips_height
     rest_root = rig.source_rest.rest_positions()[s_root]
     if rig.source_reference.kind != "rest":
         rest_root = np.array([0.0, rest_root[1], 0.0])
     disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
-    disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground) - ref_pos[t_root, 1]
+    disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground, ground) - ref_pos[t_root, 1]
     mode = "fixed" if rig.fixed_base else cfg.root_motion
     if mode == "in_place":
         disp[:, [0, 2]] = 0.0
@@ -132,10 +138,10 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
 
-    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, height_ratio(rig))
+    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     if cfg.contacts:
-        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, rig.ground), source_contact
+        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground), source_contact
         if rig.robot is not None:  # a robot's soles, from its collision geoms, on its floor
             from retarget.robot_feet import ground_soles
 
@@ -150,12 +156,21 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     if cfg.smoothing > 0:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
-    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
+    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground)
 
 
-def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.ndarray:
+def clip_ground(rig: Rig, source_ground: float) -> float:
+    """The target's ground for a clip whose source ground is ``source_ground`` (metres,
+    :func:`retarget.contacts.source_ground`): :attr:`Rig.ground`, or, when the two rests share their files'
+    convention (:attr:`retarget.rig.Rig.shared_ground`), the source's ground scaled by the alignment's scale,
+    metres in the target world."""
+    return rig.alignment.scale * source_ground if rig.shared_ground else rig.ground
+
+
+def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float, ground: float) -> np.ndarray:
     """The root effector joint's (the hips') goal height ``(F,)``, metres, from the source root effector joint's
-    heights ``source_hips`` ``(F,)`` and the source's ground (:func:`retarget.contacts.source_ground`), metres.
+    heights ``source_hips`` ``(F,)``, the source's ground (:func:`retarget.contacts.source_ground`) and the
+    target's (:func:`clip_ground`), metres.
 
     The source hips' height above its ankles' standing height on its ground (found from its contacts, whatever its
     rest and whether or not it has toes) scaled by :func:`height_ratio` (the ratio of the two standing hip heights
@@ -174,11 +189,11 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     if ankles:
         s, t = np.array(ankles).T
         s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
-        return rig.ground + t_clear + height_ratio(rig) * (source_hips - source_ground - s_clear)
+        return ground + t_clear + height_ratio(rig) * (source_hips - source_ground - s_clear)
     s_h = s_rest[effs.source_joints[effs.root], 1] - s_low
     t_h = t_rest[effs.target_joints[effs.root], 1] - t_low
     ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
-    return rig.ground + ratio * (source_hips - source_ground)
+    return ground + ratio * (source_hips - source_ground)
 
 
 def leg_ratio(rig: Rig) -> float:

@@ -203,9 +203,9 @@ class Retargeter:
                                                      self.solver.violation_deg)  # fmt: skip
                 # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
                 rotations = self.solver.rectify(rotations)
-                translations = keep_feet_above_ground(rig, rotations, translations)
+                translations = keep_feet_above_ground(rig, rotations, translations, goals.ground)
             rotations = copy_passive(rig, self.passive, clip, rotations)
-            translations, rotations = ground_root_motion(rig, translations, rotations)
+            translations, rotations = ground_root_motion(rig, translations, rotations, clip, goals)
             rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
             qpos = None
             if rig.robot is not None:  # a robot keeps all of its collision geoms above the floor instead
@@ -227,7 +227,7 @@ class Retargeter:
                                    solve_cpu_seconds, warm_up_seconds, resolved, qpos, touched, memo)  # fmt: skip
             report = build_report(rig, clip, out, out_pos, goals, outcome)
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
-                      rig.ground, effs.names, qpos=qpos)  # fmt: skip
+                      goals.ground, effs.names, qpos=qpos)  # fmt: skip
 
     def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
         """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first

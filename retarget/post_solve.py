@@ -227,14 +227,15 @@ def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool, int]]:
     return out
 
 
-def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
-    """Lift the root on frames where a foot joint ended below the ground (by the solver's residual)."""
+def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.ndarray, ground: float) -> np.ndarray:
+    """Lift the root on frames where a foot joint ended below the ground (``ground``, metres in the target world,
+    :attr:`retarget.goals.Goals.ground`; by the solver's residual)."""
     feet = rig.effectors.target_joints[list(rig.effectors.feet)]
     if not len(feet):
         return translations
     tgt = rig.target
     heights = tgt.world_pose(translations, rotations)[0][:, feet, 1]
-    depth = np.maximum(rig.ground - heights.min(axis=1), 0.0)  # (F,) metres
+    depth = np.maximum(ground - heights.min(axis=1), 0.0)  # (F,) metres
     if not np.any(depth > 0):
         return translations
     up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
@@ -268,25 +269,41 @@ def copy_passive(rig: Rig, passive: list[tuple[int, int]], clip: Animation, rota
     return out
 
 
-def ground_root_motion(rig: Rig, translations: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """When the target's root is a ground bone above the hips (Unreal's ``root``), move it under the hips on
-    the ground with the hips' heading, keeping every other joint where it is: the ground bone carries the
-    horizontal motion and the heading, the hips the height. ``(F, J, 3)``, ``(F, J, 4)`` local."""
+def ground_root_motion(
+    rig: Rig, translations: np.ndarray, rotations: np.ndarray, clip: Animation, goals: Goals
+) -> tuple[np.ndarray, np.ndarray]:
+    """When the target's root is a ground bone above the hips (Unreal's ``root``), move it on the ground, keeping
+    every other joint where it is, and return the new local ``(F, J, 3)`` translations and ``(F, J, 4)``
+    rotations (target skeleton space).
+
+    With a ground bone in the source as well (``clip``, the source animation), the target's follows it
+    (:func:`source_ground_bone`): the same turn from its reference pose, its horizontal motion from its rest
+    place scaled by the alignment's scale, its height above the source's ground scaled, above the target's
+    (``goals``: the clip's, :attr:`retarget.goals.Goals.ground`), so a source whose root bone stays still keeps a
+    still root, and one whose root carries the root motion passes it on. Otherwise it goes under the hips with
+    the hips' heading, on the ground: the ground bone carries the horizontal motion and the heading, the hips the
+    height."""
     g, hips = rig.target_labels.ground_root, rig.target_labels.roles.get("hips")
     tgt = rig.target
     if g is None or hips is None or int(tgt.parents[hips]) != g:
         return translations, rotations
     world = tgt.forward_kinematics(translations, rotations)  # (F, J, 4, 4)
     ref = tgt.rest_transforms()
-    up = np.array([0.0, 1.0, 0.0])
-    turn = quat_multiply(matrix_to_quat(world[:, hips, :3, :3]), quat_conjugate(matrix_to_quat(ref[hips, :3, :3])))
-    _, yaw = swing_twist(turn, up)
     new = np.broadcast_to(np.eye(4), world[:, g].shape).copy()
-    new[:, :3, :3] = quat_to_matrix(quat_multiply(yaw, matrix_to_quat(ref[g, :3, :3])))
-    offset = ref[hips, :3, 3] - ref[g, :3, 3]
-    offset[1] = 0.0
-    new[:, :3, 3] = world[:, hips, :3, 3] - quat_rotate(yaw, offset)
-    new[:, 1, 3] = rig.ground
+    followed = source_ground_bone(rig, clip, goals)
+    if followed is not None:
+        pos, turn = followed
+        new[:, :3, :3] = quat_to_matrix(quat_multiply(turn, matrix_to_quat(ref[g, :3, :3])))
+        new[:, :3, 3] = pos
+    else:
+        up = np.array([0.0, 1.0, 0.0])
+        turn = quat_multiply(matrix_to_quat(world[:, hips, :3, :3]), quat_conjugate(matrix_to_quat(ref[hips, :3, :3])))
+        _, yaw = swing_twist(turn, up)
+        new[:, :3, :3] = quat_to_matrix(quat_multiply(yaw, matrix_to_quat(ref[g, :3, :3])))
+        offset = ref[hips, :3, 3] - ref[g, :3, 3]
+        offset[1] = 0.0
+        new[:, :3, 3] = world[:, hips, :3, 3] - quat_rotate(yaw, offset)
+        new[:, 1, 3] = goals.ground
     trans, rots = translations.copy(), rotations.copy()
     local = np.linalg.inv(tgt.skeleton_to_world) @ new
     trans[:, g], rots[:, g] = local[:, :3, 3], matrix_to_quat(local[:, :3, :3])
@@ -295,3 +312,29 @@ def ground_root_motion(rig: Rig, translations: np.ndarray, rotations: np.ndarray
         child = inv @ world[:, c]
         trans[:, c], rots[:, c] = child[:, :3, 3], matrix_to_quat(child[:, :3, :3])
     return trans, rots
+
+
+def source_ground_bone(rig: Rig, clip: Animation, goals: Goals) -> tuple[np.ndarray, np.ndarray] | None:
+    """Where the target's ground bone goes when it follows the source's (:func:`ground_root_motion`): world
+    positions ``(F, 3)`` (metres, Y up) and world turns from the target's reference pose ``(F, 4)`` xyzw, in the
+    heading-aligned world; ``None`` when the source has no ground bone at its root. A rest place is the bone's
+    rest position, or the world origin horizontally for a reference pose that is not the rest (as the hips'
+    goals, :func:`retarget.goals.build_goals`)."""
+    s_g = rig.source_labels.ground_root
+    if s_g is None or int(rig.source.parents[s_g]) >= 0:
+        return None
+    a, src = rig.alignment, rig.source
+    s2w = src.skeleton_to_world
+    pos = quat_rotate(a.heading, clip.translations[:, s_g] @ s2w[:3, :3].T + s2w[:3, 3])
+    rot = quat_multiply(a.heading, quat_multiply(matrix_to_quat(s2w[:3, :3]), clip.rotations[:, s_g]))
+    rest_rot = quat_multiply(a.heading, matrix_to_quat(src.rest_transforms()[s_g, :3, :3]))
+    turn = quat_multiply(rot, quat_conjugate(rest_rot))
+    s_rest = quat_rotate(a.heading, rig.source_rest.rest_positions()[s_g])
+    t_rest = rig.target.rest_positions()[rig.target_labels.ground_root].copy()
+    if rig.source_reference.kind != "rest":
+        s_rest[[0, 2]] = 0.0
+    if rig.target_reference.kind != "rest":
+        t_rest[[0, 2]] = 0.0
+    out = t_rest + a.scale * (pos - s_rest)
+    out[:, 1] = goals.ground + a.scale * (pos[:, 1] - goals.source_ground)
+    return out, turn

@@ -164,7 +164,7 @@ def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
             "max_deg": round(float(moved[f, j]), 3), "max_joint": names[j]}  # fmt: skip
 
 
-def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> list[dict]:
+def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray, ground: float) -> list[dict]:
     """Per foot effector of ``rig`` (a :class:`retarget.rig.Rig`): its source contact frames and, over those
     frames, the target's slide, float, penetration and hips-relative error beside the source's own figures.
 
@@ -179,6 +179,7 @@ def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> 
         clip: the source :class:`retarget.animation.Animation`.
         tgt_pos: ``(F, J_target, 3)`` output joint positions, world.
         source_contact: ``(F, E)`` the source's contact state per effector.
+        ground: the target's ground for the clip, metres (:attr:`retarget.goals.Goals.ground`).
     """
     from retarget.contacts import source_ground
 
@@ -187,7 +188,7 @@ def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> 
         return []
     src_pos = quat_rotate(a.heading, clip.world_positions())
     s_stand = source_ground(feet, src_pos, source_contact, rig.source_body) - feet.source_lowest
-    t_stand = rig.ground - feet.target_lowest + feet.target_sole  # a toeless target stands on its sole
+    t_stand = ground - feet.target_lowest + feet.target_sole  # a toeless target stands on its sole
     s_hips, t_hips = effs.source_joints[effs.root], effs.target_joints[effs.root]
     out = []
     for i, k in enumerate(feet.effectors):
@@ -267,7 +268,7 @@ def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutco
         quality = {
             "foot_contact_speed_target": round(tgt_speed, 4),
             "foot_contact_speed_source": round(src_speed, 4),
-            "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], rig.ground), 4),
+            "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], goals.ground), 4),
             "source_lowest_foot_height_m": round(lowest_height(src_pos[:, sj], 0.0), 4),
             "contact_fraction": round(float(src_contact.mean()), 3),
         }
@@ -309,7 +310,7 @@ def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutco
         passes={"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
         constraint_violation_deg=stats(outcome.violation, 1.0, 4),
         quality=quality,
-        feet=foot_figures(rig, clip, tgt_pos, goals.source_contact),
+        feet=foot_figures(rig, clip, tgt_pos, goals.source_contact, goals.ground),
         effectors=effectors,
         jumps_solved_again=outcome.jumps_solved_again,
         reference={"source": rig.source_reference.describe(), "target": rig.target_reference.describe()},

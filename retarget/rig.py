@@ -110,7 +110,12 @@ class Rig:
         effectors: the effector map, feet included.
         alignment: heading, reference rotations, scale and leg lengths (:func:`retarget.alignment.align_rest`).
         feet: the foot effectors' clearances and legs (:class:`retarget.contacts.Feet`).
-        ground: the ground's height in the target world, metres (:func:`ground_height`).
+        ground: the ground's height in the target world, metres (:func:`ground_height`); a clip's goals may put it
+            elsewhere (:attr:`shared_ground`, :func:`retarget.goals.clip_ground`).
+        shared_ground: whether the target's ground is only its file's convention (a rest rooted at the hips, BVH
+            style: the ground at height 0, :func:`ground_height`) and the source's rest is rooted at its hips as
+            well: the two files then share the convention, and the target's ground is the source's, found from the
+            clip's contacts, scaled (a clip onto its own skeleton stands where it stood).
         robot: a robot target's model (:class:`retarget.io.mjcf.RobotModel`), else ``None``.
     """
 
@@ -127,6 +132,7 @@ class Rig:
     alignment: Alignment
     feet: Feet
     ground: float
+    shared_ground: bool = False
     robot: RobotModel | None = None
 
     @property
@@ -184,12 +190,18 @@ def build_rig(
     effs = replace(effs, feet=feet)
     ground = ground_height(resolved, target, tgt, tgt_labels, target_body, alignment.target_leg_length, robot,
                            alignment.target_sole)  # fmt: skip
+    shared = (
+        resolved.retarget.ground is None
+        and robot is None
+        and rooted_at_hips(tgt.rest_positions(), tgt_labels, target_body, alignment.target_leg_length)
+        and rooted_at_hips(src.rest_positions(), src_labels, source_body, alignment.source_leg_length)
+    )
     t_rest = tgt_ref.standing_rest.rest_positions()
     foot_set = Feet.of(effs.source_joints, effs.target_joints, feet, s_rest, t_rest, source_body, target_body,
                        alignment.source_leg_length, alignment.target_leg_length, alignment.target_sole,
                        [s for s, _ in ankles])  # fmt: skip
     return Rig(resolved, source, target, src_ref, tgt_ref, src_labels, tgt_labels, source_body, target_body, effs,
-               alignment, foot_set, ground, robot)  # fmt: skip
+               alignment, foot_set, ground, bool(shared), robot)  # fmt: skip
 
 
 def ankle_pairs(effectors: EffectorMap, source_labels: Labels, target_labels: Labels) -> list[tuple[int, int]]:
@@ -218,11 +230,18 @@ def ground_height(
     if robot is not None:
         return float(target_rest.rest_positions()[:, 1].min()) - robot.sole_height
     pos = target.rest_positions()
-    lowest = float(pos[body, 1].min())
-    hips = labels.roles.get("hips")
-    if hips is not None and leg > 0 and abs(pos[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg:
+    if rooted_at_hips(pos, labels, body, leg):
         return 0.0
-    return lowest - sole
+    return float(pos[body, 1].min()) - sole
+
+
+def rooted_at_hips(positions: np.ndarray, labels: Labels, body: np.ndarray, leg: float) -> bool:
+    """Whether a rest (joint positions ``(J, 3)``, Y up, metres; ``labels`` its labels, ``body`` its body
+    joints, ``leg`` its leg length in metres) is rooted at the hips, BVH style: the hips at height 0 and the feet
+    below them, so that its file's motion puts the ground at height 0."""
+    hips = labels.roles.get("hips")
+    lowest = float(positions[body, 1].min())
+    return hips is not None and leg > 0 and abs(positions[hips, 1]) < 0.1 * leg and lowest < -0.5 * leg
 
 
 def rest_choice(side) -> str:
