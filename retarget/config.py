@@ -44,6 +44,12 @@ ROOT_MOTIONS = ("scaled", "in_place", "fixed")
 """``scaled``: the root follows the source's path times the scale; ``in_place``: the horizontal path is removed
 (height and turns kept); ``fixed``: the root stays at its first-frame position and heading."""
 PROPORTIONS = ("chain", "uniform")
+PLANTINGS = ("auto", "source", "still")
+"""``[retarget] planting``, what a held foot does during a source contact: ``source``: it keeps the source's own
+path (scaled), reached exactly, as low as the source's own feet go: the retarget adds no slide and removes none;
+``still``: it stands still at its standing height, never below it (the source's own creep and wobble removed);
+``auto``: ``source`` onto legs that are the source's own (:func:`retarget.goals.same_legs`: a clip onto its own
+skeleton, or a re-expression of it, reproduces it), ``still`` onto any other legs."""
 PRESETS = ("humanoid",)
 REFERENCES = ("auto", "rest")
 
@@ -85,9 +91,10 @@ class RetargetConfig:
             ``"chain"`` builds each goal from its parent effector's goal along the source's direction at the
             target's own segment length (reachable by construction; a long-armed target keeps its reach);
             ``"uniform"`` scales every goal's offset from the root by ``scale`` (the source's shape, scaled).
-        contacts: hold a target foot still while the source foot is planted, and keep feet above the ground
-            (``True``); ``"speed"``: the same, with contacts found from the feet's speed alone (noisy heights);
-            ``False``: no hold.
+        contacts: hold a target foot while the source foot is planted (as ``planting`` says), and keep feet
+            above the ground (``True``); ``"speed"``: the same, with contacts found from the feet's speed alone
+            (noisy heights); ``False``: no hold.
+        planting: what a held foot does, one of :data:`PLANTINGS`.
         ground: ground height in the target's world (metres, up axis), or ``None`` for the target's rest feet.
         smoothing: seconds; the standard deviation of a zero-phase Gaussian filter applied to every goal
             trajectory before solving. ``0`` (the default) leaves goals as they are.
@@ -102,6 +109,7 @@ class RetargetConfig:
     ground: float | None = None
     smoothing: float = 0.0
     root_joint: str | None = None
+    planting: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -342,11 +350,12 @@ def _retarget(t: Table) -> RetargetConfig:
         root_motion=t.choice("root_motion", d.root_motion, ROOT_MOTIONS),
         proportions=t.choice("proportions", d.proportions, PROPORTIONS),
         contacts=_contacts(t, d.contacts),
+        planting=t.choice("planting", d.planting, PLANTINGS),
         ground=t.number("ground", None, -1e4, 1e4, "metres"),
         smoothing=t.number("smoothing", d.smoothing, 0.0, 60.0, "seconds"),
         root_joint=t.string("root_joint", None),
     )
-    t.finish(["scale", "root_motion", "proportions", "contacts", "ground", "smoothing", "root_joint"])
+    t.finish(["scale", "root_motion", "proportions", "contacts", "planting", "ground", "smoothing", "root_joint"])
     return out
 
 
@@ -466,7 +475,8 @@ def dump_config(config: Config, header: str = "") -> str:
         _line("scale", r.scale, '"auto" (target leg length / source leg length) or a factor'),
         _line("root_motion", r.root_motion, " | ".join(ROOT_MOTIONS)),
         _line("proportions", r.proportions, "chain: target segment lengths | uniform: the source's shape scaled"),
-        _line("contacts", r.contacts, 'hold planted feet still, on the ground; "speed": found from speed alone'),
+        _line("contacts", r.contacts, 'hold planted feet (planting), on the ground; "speed": found from speed'),
+        _line("planting", r.planting, "auto | source: keep the source's own foot path | still: stand still"),
         _line("ground", r.ground, "metres, target up axis; unset: the target's rest feet"),
         _line("smoothing", r.smoothing, "seconds: Gaussian filter width on the goals; 0 = off"),
         _line("root_joint", r.root_joint, "target joint carrying root motion; unset: the effector nearest the root"),

@@ -305,8 +305,10 @@ def source_floor(positions: np.ndarray) -> float:
     return float(np.percentile(positions[..., 1].min(axis=1), 2))
 
 
-def plant_feet(feet: Feet, contact: np.ndarray, pos_goal: np.ndarray, fps: float, ground: float) -> np.ndarray:
-    """Hold foot goals still during source contacts and keep them above the ground.
+def plant_feet(
+    feet: Feet, contact: np.ndarray, pos_goal: np.ndarray, fps: float, ground: float, still: bool = True
+) -> np.ndarray:
+    """Hold foot goals during source contacts and keep them above the ground.
 
     Args:
         feet: the foot effectors.
@@ -314,16 +316,21 @@ def plant_feet(feet: Feet, contact: np.ndarray, pos_goal: np.ndarray, fps: float
         pos_goal: ``(F, E, 3)`` effector position goals in the target world.
         fps: frames per second of the clip.
         ground: the target's ground height, metres.
+        still: hold each planted foot still at its standing height (:func:`held_track`; ``[retarget] planting =
+            "still"``; the default); otherwise (``"source"``) the goal keeps the source's own path, which the
+            post-solve reaches exactly (:func:`retarget.post_solve.reach_feet`): the retarget adds no slide and
+            removes none, and the goal goes as low as the source's own foot does.
 
     Returns:
-        The new ``(F, E, 3)`` goals.
+        The new ``(F, E, 3)`` goals; held still, never below a foot's standing height above ``ground``.
     """
     out = pos_goal.copy()
     blend = max(1, int(round(BLEND_SECONDS * fps)))
     band = FLAT_BAND * feet.target_leg
     for k, clear in zip(feet.effectors, feet.target_clearance, strict=True):
-        out[:, k] = held_track(out[:, k], contact[:, k], blend, ground + clear, band)
-        out[:, k, 1] = np.maximum(out[:, k, 1], ground + clear)
+        if still:
+            out[:, k] = held_track(out[:, k], contact[:, k], blend, ground + clear, band)
+            out[:, k, 1] = np.maximum(out[:, k, 1], ground + clear)
     return out
 
 

@@ -10,8 +10,9 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
-* **feet**: heights measured from the ground (:func:`retarget.contacts.foot_heights`), held still during source
-  contacts (:func:`retarget.contacts.plant_feet`), a robot's soles on its floor (:mod:`retarget.robot_feet`); the
+* **feet**: heights measured from the ground (:func:`retarget.contacts.foot_heights`), held during source
+  contacts (:func:`retarget.contacts.plant_feet`: on the source's own path, or still with ``planting = "still"``),
+  a robot's soles on its floor (:mod:`retarget.robot_feet`); the
   hips come down where a leg could not reach its ankle's goal (:func:`hips_give_way`).
 
 Everything is a function of the frozen :class:`retarget.rig.Rig` and arrays, batched over frames.
@@ -56,6 +57,8 @@ class Goals:
         ground: the ground's height in the target world for this clip, metres (:func:`clip_ground`).
         source_ground: the source's, in its (heading-aligned) world, metres
             (:func:`retarget.contacts.source_ground`).
+        floor: metres, target world: no foot joint ends below it (``ground``, or lower where the held feet keep
+            the source's own path and the source's feet go below its ground, :data:`retarget.config.PLANTINGS`).
     """
 
     positions: np.ndarray
@@ -66,6 +69,7 @@ class Goals:
     source_contact: np.ndarray | None = None
     ground: float = 0.0
     source_ground: float = 0.0
+    floor: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -139,9 +143,14 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
 
     pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
+    floor = ground
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     if cfg.contacts:
-        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground), source_contact
+        still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
+        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground, still), source_contact
+        if not still and rig.feet.effectors:  # the feet go as low as the source's own do, scaled
+            low = float(src_pos[:, rig.feet.source_joints, 1].min()) - src_ground
+            floor = ground + min(0.0, height_ratio(rig) * low)
         if rig.robot is not None:  # a robot's soles, from its collision geoms, on its floor
             from retarget.robot_feet import ground_soles
 
@@ -156,7 +165,18 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     if cfg.smoothing > 0:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
-    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground)
+    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor)
+
+
+def same_legs(rig: Rig, tolerance: float = 0.005) -> bool:
+    """Whether the target's legs are the source's own: each leg (:func:`legs`) as long, hip to ankle, within
+    ``tolerance`` of its length, and the alignment's scale 1 within it (a clip onto its own skeleton, or onto a
+    re-expression of it: other names, rests, axes, units, root bones). ``[retarget] planting = "auto"`` keeps
+    the source's own foot path on such legs (:data:`retarget.config.PLANTINGS`)."""
+    found = legs(rig)
+    if not found or abs(rig.alignment.scale - 1.0) > tolerance:
+        return False
+    return all(abs(g.reach - g.source_reach) <= tolerance * g.source_reach for g in found)
 
 
 def clip_ground(rig: Rig, source_ground: float) -> float:

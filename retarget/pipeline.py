@@ -203,7 +203,7 @@ class Retargeter:
                                                      self.solver.violation_deg)  # fmt: skip
                 # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
                 rotations = self.solver.rectify(rotations)
-                translations = keep_feet_above_ground(rig, rotations, translations, goals.ground)
+                translations = keep_feet_above_ground(rig, rotations, translations, goals.floor)
             rotations = copy_passive(rig, self.passive, clip, rotations)
             translations, rotations = ground_root_motion(rig, translations, rotations, clip, goals)
             rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)

@@ -227,15 +227,15 @@ def leg_chains(rig: Rig) -> list[tuple[int, int, int, int, int, bool, int]]:
     return out
 
 
-def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.ndarray, ground: float) -> np.ndarray:
-    """Lift the root on frames where a foot joint ended below the ground (``ground``, metres in the target world,
-    :attr:`retarget.goals.Goals.ground`; by the solver's residual)."""
+def keep_feet_above_ground(rig: Rig, rotations: np.ndarray, translations: np.ndarray, floor: float) -> np.ndarray:
+    """Lift the root on frames where a foot joint ended below ``floor`` (metres in the target world: the ground,
+    or the source's own lowest feet, :attr:`retarget.goals.Goals.floor`; by the solver's residual)."""
     feet = rig.effectors.target_joints[list(rig.effectors.feet)]
     if not len(feet):
         return translations
     tgt = rig.target
     heights = tgt.world_pose(translations, rotations)[0][:, feet, 1]
-    depth = np.maximum(ground - heights.min(axis=1), 0.0)  # (F,) metres
+    depth = np.maximum(floor - heights.min(axis=1), 0.0)  # (F,) metres
     if not np.any(depth > 0):
         return translations
     up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])

@@ -84,7 +84,7 @@ def test_bvh_reader_never_crashes(tmp_path, text):
 
 KEYS = ["version", "source", "target", "solver", "retarget", "effector", "constraints", "skeleton", "iterations",
         "first_frame_iterations", "tolerance", "dampening", "stabilize", "scale", "root_motion", "proportions",
-        "contacts", "ground", "smoothing", "root_joint", "target", "position_weight", "orientation_weight",
+        "contacts", "planting", "ground", "smoothing", "root_joint", "target", "position_weight", "orientation_weight",
         "depth_falloff", "offset", "name", "preset", "type", "axis", "min", "max", "cones", "direction", "angle",
         "twist", "bogus"]  # fmt: skip
 scalars = st.one_of(st.integers(-5, 300), st.floats(allow_nan=True, allow_infinity=True), st.booleans(),

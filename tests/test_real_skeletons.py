@@ -239,16 +239,14 @@ def _identity(v: V.Variant, contacts: bool = True) -> tuple[float, float]:
 
 @pytest.mark.parametrize("name", ["walk", "cmu", "cmu+opaque", "walk+segments+rigify", "walk+x_rest", "cmu+x_rest"])
 def test_a_clip_onto_its_own_skeleton_reproduces_it(all_variants, name):
-    """Identity: bones within half a degree with the default config (fingers, Rigify segments and a lying rest
-    included); the solve alone within 1 mm. The default config's foot contacts hold each planted foot exactly
-    still, ankle and toe each on its standing height, where the source's own feet creep (0.04-0.07 leg/s),
-    wobble and pitch, which costs 3 to 6 mm and up to 1.4 degrees more (the feet's and shins' bones)."""
+    """Identity: within 1 mm and half a degree with the default config (fingers, Rigify segments and a lying rest
+    included): on its own legs a planted foot keeps the source's own path (``planting = "auto"``), and the solve
+    alone does the same (tests/test_identity.py measures it from the files, the root placement included)."""
     v = next((x for x in all_variants if x.name == name), None)
     if v is None:
         pytest.skip("the CMU clip is not beside the project")
     pos, bone = _identity(v)
-    assert bone <= 1.5
-    assert pos <= 6.5
+    assert pos <= 1.0 and bone <= 0.5, (pos, bone)
     pos, bone = _identity(v, contacts=False)
     # CMU's unmapped LHipJoint/RHipJoint keep the lying rest's frame: the thigh's root is a little off
     assert pos <= 1.0 and bone <= (0.5 if name != "cmu+x_rest" else 1.0)
