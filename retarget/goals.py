@@ -28,7 +28,7 @@ from retarget.animation import Animation
 from retarget.config import ROOT_MOTIONS
 from retarget.contacts import foot_heights, gaussian_filter, plant_feet, smooth_goals, source_contacts, source_ground
 from retarget.errors import ConfigError
-from retarget.rig import EffectorMap, Rig, ankle_pairs
+from retarget.rig import EffectorMap, Rig, ankle_pairs, rooted_at_hips
 from retarget.rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_rotate, transform_points
 from retarget.skeleton import Skeleton
 
@@ -181,10 +181,22 @@ def same_legs(rig: Rig, tolerance: float = 0.005) -> bool:
 
 def clip_ground(rig: Rig, source_ground: float) -> float:
     """The target's ground for a clip whose source ground is ``source_ground`` (metres,
-    :func:`retarget.contacts.source_ground`): :attr:`Rig.ground`, or, when the two rests share their files'
-    convention (:attr:`retarget.rig.Rig.shared_ground`), the source's ground scaled by the alignment's scale,
-    metres in the target world."""
-    return rig.alignment.scale * source_ground if rig.shared_ground else rig.ground
+    :func:`retarget.contacts.source_ground`), target world, metres: the config's; when the two rests share their
+    files' convention (:attr:`retarget.rig.Rig.shared_ground`) the source's ground scaled by the alignment's scale;
+    on legs that are the source's own (:func:`same_legs`, not a robot) whose rest stands in its clip's world (its
+    reference is its rest, not rooted at the hips) :attr:`Rig.ground` moved by as much as the clip's ground lies
+    above the source's standing rest's lowest body joint (a clip whose floor is not its rest's stands where it
+    stood); else :attr:`Rig.ground`."""
+    if rig.config.retarget.ground is not None:
+        return rig.ground
+    if rig.shared_ground:
+        return rig.alignment.scale * source_ground
+    placed = rig.source_reference.kind == "rest" and not rooted_at_hips(
+        rig.source.rest_positions(), rig.source_labels, rig.source_body, rig.alignment.source_leg_length
+    )
+    if placed and rig.robot is None and same_legs(rig):
+        return rig.ground + source_ground - rig.feet.source_lowest
+    return rig.ground
 
 
 def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float, ground: float) -> np.ndarray:

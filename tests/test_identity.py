@@ -3,7 +3,8 @@ user tries it first: the source file, its skeleton written rest-only to USD as t
 pipeline, the written USD read back with usd-core, every joint (the root placement included) within 1 mm and every
 bone within 0.5 degrees, on average. Each of the contributions that once broke it has a case here: the hips' height
 over a ground found from the clip's contacts (CMU's rest is rooted at the hips, its floor is not at 0), a ground
-root bone that stays still in the source, legs that end at the ankle, and the foot contacts (``planting =
+root bone that stays still in the source, legs that end at the ankle, a clip whose floor lies 3 cm above its
+rest's, and the foot contacts (``planting =
 "auto"`` keeps the source's own foot path on its own legs; ``"still"`` removes its creep, and the clip is then
 no longer reproduced). The CMU cases skip when ``../shared/data`` is absent; the walk's always run.
 """
@@ -13,20 +14,33 @@ from __future__ import annotations
 import sys
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import variants as V
 
 sys.path.insert(0, str(V.ROOT / "benchmarks"))
 import bench_quality as B  # noqa: E402
 
+from retarget.animation import Animation  # noqa: E402
 from retarget.automap import auto_map, default_config  # noqa: E402
 from retarget.goals import same_legs  # noqa: E402
 from retarget.io import load  # noqa: E402
 from retarget.pipeline import make_retargeter, references, retarget_file  # noqa: E402
 
 FRAMES = 200
-CASES = ["walk", "walk+static_root+suffix", "walk+no_toes", "walk+root+ue5+z_up_cm", "cmu", "cmu+static_root+suffix",
-         "cmu+no_toes", "cmu+root+ue5"]  # fmt: skip
+CASES = ["walk", "walk+static_root+suffix", "walk+no_toes", "walk+root+ue5+z_up_cm", "walk+raised", "cmu",
+         "cmu+static_root+suffix", "cmu+no_toes", "cmu+root+ue5", "cmu+raised"]  # fmt: skip
+
+
+def _raised(v: V.Variant, by: float) -> V.Variant:
+    """``v`` with its whole motion ``by`` metres higher than its rest stands (a clip whose floor is not its rest's:
+    another stage, a calibration offset)."""
+    a = v.animation
+    up = np.linalg.inv(a.skeleton.skeleton_to_world[:3, :3]) @ np.array([0.0, by, 0.0])
+    t = a.translations.copy()
+    t[:, a.skeleton.parents < 0] += up
+    return replace(v, name=f"{v.name}+raised", animation=Animation(a.skeleton, t, a.rotations, a.time_codes,
+                                                                    a.time_codes_per_second))  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +49,8 @@ def variants() -> dict[str, V.Variant]:
     for base in V.load_sources(FRAMES):
         for v in [base, *V.make_variants(base)]:
             out[v.name] = v
+        raised = _raised(base, 0.03)
+        out[raised.name] = raised
     return out
 
 
