@@ -1,6 +1,6 @@
 """Motion quality as a user would look at it: every source onto every target, from the files.
 
-    python benchmarks/bench_quality.py [--frames 300] [--pairs PATTERN] [--keep DIR]
+    python benchmarks/bench_quality.py [--frames 300] [--pairs PATTERN] [--keep DIR] [--planting MODE]
 
 Sources: the sample walk, the CMU clip (``../shared/data/cmu_01_01.bvh``, when present) and every variant of both
 made by ``tests/variants.py`` (the same world motion re-expressed: other names, rests, root bones, axes, units).
@@ -436,7 +436,13 @@ def main() -> None:
     parser.add_argument("--pairs", default=None, help="only pairs 'SOURCE -> TARGET' matching (glob or substring)")
     parser.add_argument("--keep", type=Path, default=None, help="write the variants and outputs here")
     parser.add_argument("--no-identity", action="store_true", help="skip the identity and as-target checks")
+    parser.add_argument("--planting", choices=("auto", "source", "still"), default=None,
+                        help="[retarget] planting of the default config (default: its own, auto)")  # fmt: skip
     args = parser.parse_args()
+    if args.planting:
+        from bench_identity_parts import switch_off
+
+        switch_off({args.planting} - {"auto"})
 
     import retarget
 
