@@ -181,22 +181,20 @@ def same_legs(rig: Rig, tolerance: float = 0.005) -> bool:
 
 def clip_ground(rig: Rig, source_ground: float) -> float:
     """The target's ground for a clip whose source ground is ``source_ground`` (metres,
-    :func:`retarget.contacts.source_ground`), target world, metres: the config's; when the two rests share their
-    files' convention (:attr:`retarget.rig.Rig.shared_ground`) the source's ground scaled by the alignment's scale;
-    on legs that are the source's own (:func:`same_legs`, not a robot) whose rest stands in its clip's world (its
-    reference is its rest, not rooted at the hips) :attr:`Rig.ground` moved by as much as the clip's ground lies
-    above the source's standing rest's lowest body joint (a clip whose floor is not its rest's stands where it
-    stood); else :attr:`Rig.ground`."""
-    if rig.config.retarget.ground is not None:
+    :func:`retarget.contacts.source_ground`), target world, metres: :attr:`Rig.ground`, except on legs that are the
+    source's own (:func:`same_legs`; not a robot, no ``[retarget] ground``), where the clip stands where it stood:
+    when the two rests share their files' convention (:attr:`retarget.rig.Rig.shared_ground`) the source's ground
+    scaled by the alignment's scale; when the source's rest stands in its clip's world (its reference is its rest,
+    not rooted at the hips) :attr:`Rig.ground` moved by as much as the clip's ground lies above the source's
+    standing rest's lowest body joint."""
+    if rig.config.retarget.ground is not None or rig.robot is not None or not same_legs(rig):
         return rig.ground
     if rig.shared_ground:
         return rig.alignment.scale * source_ground
     placed = rig.source_reference.kind == "rest" and not rooted_at_hips(
         rig.source.rest_positions(), rig.source_labels, rig.source_body, rig.alignment.source_leg_length
     )
-    if placed and rig.robot is None and same_legs(rig):
-        return rig.ground + source_ground - rig.feet.source_lowest
-    return rig.ground
+    return rig.ground + source_ground - rig.feet.source_lowest if placed else rig.ground
 
 
 def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float, ground: float) -> np.ndarray:

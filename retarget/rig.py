@@ -114,8 +114,8 @@ class Rig:
             elsewhere (:attr:`shared_ground`, :func:`retarget.goals.clip_ground`).
         shared_ground: whether the target's ground is only its file's convention (a rest rooted at the hips, BVH
             style: the ground at height 0, :func:`ground_height`) and the source's rest is rooted at its hips as
-            well: the two files then share the convention, and the target's ground is the source's, found from the
-            clip's contacts, scaled (a clip onto its own skeleton stands where it stood).
+            well: the two files then share the convention, and on the source's own legs the target's ground is the
+            source's, found from the clip's contacts, scaled (a clip onto its own skeleton stands where it stood).
         robot: a robot target's model (:class:`retarget.io.mjcf.RobotModel`), else ``None``.
     """
 

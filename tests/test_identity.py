@@ -104,3 +104,19 @@ def test_other_legs_are_not_the_sources_own(variants):
     clip = variants["walk"].animation
     character = load(V.SAMPLE_DATA / "target_character.usda").skeleton
     assert not same_legs(make_retargeter(clip, character, None).rig)
+
+
+def test_a_hips_rooted_clip_onto_its_own_skeleton_stands_where_it_stood(variants, tmp_path):
+    """The walk written as BVH (its rest rooted at the hips, the ground only its file's convention y = 0, while its
+    feet stand 2.5 cm higher) onto that skeleton written rest-only: the target's ground is the source's, found from
+    the clip's contacts, not y = 0 (25 mm off before)."""
+    v = variants["walk"]
+    bvh = V.write_bvh(v, tmp_path / "walk.bvh")
+    clip = load(bvh).animation
+    own = V.write_usd(replace(v, name="walk_bvh", animation=clip), tmp_path / "walk_bvh.rest.usda", rest_only=True)
+    rig = make_retargeter(clip, load(own).skeleton, None).rig
+    assert rig.shared_ground and rig.ground == 0.0
+    out = tmp_path / "out.usda"
+    retarget_file(bvh, own, out, frames=(0, FRAMES))
+    pos, _, bone = B.identity_errors(B.read_source(bvh, FRAMES), B.read_usd(out), v.roles["hips"])
+    assert pos <= 1.0 and bone <= 0.5, (pos, bone)
