@@ -13,7 +13,7 @@ import numpy as np
 
 from retarget.animation import Animation
 from retarget.contacts import BLEND_SECONDS, gaussian_filter
-from retarget.goals import REACH_SMOOTHING, Goals, soft_reach, spread_drop
+from retarget.goals import REACH_SMOOTHING, Goals, same_legs, soft_reach, spread_drop
 from retarget.rig import Rig
 from retarget.rotations import (
     matrix_to_quat,
@@ -276,12 +276,12 @@ def ground_root_motion(
     every other joint where it is, and return the new local ``(F, J, 3)`` translations and ``(F, J, 4)``
     rotations (target skeleton space).
 
-    With a ground bone in the source as well (``clip``, the source animation), the target's follows it
-    (:func:`source_ground_bone`): the same turn from its reference pose, its horizontal motion from its rest
-    place scaled by the alignment's scale, its height above the source's ground scaled, above the target's
-    (``goals``: the clip's, :attr:`retarget.goals.Goals.ground`), so a source whose root bone stays still keeps a
-    still root, and one whose root carries the root motion passes it on. Otherwise it goes under the hips with
-    the hips' heading, on the ground: the ground bone carries the horizontal motion and the heading, the hips the
+    On legs that are the source's own (:func:`retarget.goals.same_legs`) with a ground bone in the source as well
+    (``clip``, the source animation), the target's follows it (:func:`source_ground_bone`): the same turn from its
+    reference pose, its horizontal motion from its rest place scaled by the alignment's scale, its height above
+    the source's ground scaled, above the target's (``goals``: the clip's, :attr:`retarget.goals.Goals.ground`),
+    so a clip whose root bone stays still comes back with a still root. Otherwise it goes under the hips with the
+    hips' heading, on the ground: the ground bone carries the horizontal motion and the heading, the hips the
     height."""
     g, hips = rig.target_labels.ground_root, rig.target_labels.roles.get("hips")
     tgt = rig.target
@@ -290,7 +290,7 @@ def ground_root_motion(
     world = tgt.forward_kinematics(translations, rotations)  # (F, J, 4, 4)
     ref = tgt.rest_transforms()
     new = np.broadcast_to(np.eye(4), world[:, g].shape).copy()
-    followed = source_ground_bone(rig, clip, goals)
+    followed = source_ground_bone(rig, clip, goals) if same_legs(rig) else None
     if followed is not None:
         pos, turn = followed
         new[:, :3, :3] = quat_to_matrix(quat_multiply(turn, matrix_to_quat(ref[g, :3, :3])))

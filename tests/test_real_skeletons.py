@@ -158,6 +158,25 @@ def test_a_ground_root_on_the_target_stays_on_the_ground(all_variants):
     assert world[:, hips, 1].min() > result.ground + 0.5
 
 
+def test_a_still_source_root_onto_other_legs_leaves_the_motion_to_the_targets_ground_root(all_variants):
+    """A source whose ground root bone stays at the origin (the hips carry everything) onto a ground-root target
+    with other legs (20% longer bones): the target's root still carries the walk on the ground (issue 14 point 5);
+    only on the source's own legs does it follow the source's still root (tests/test_identity.py)."""
+    from dataclasses import replace
+
+    still = next(x for x in all_variants if x.name == "walk+static_root+suffix")
+    rooted = next(x for x in all_variants if x.name == "walk+root+ue5")
+    target = replace(rooted.skeleton, rest_translations=1.2 * rooted.skeleton.rest_translations)
+    result = retarget(still.animation, target)
+    world = result.animation.world_transforms()[..., :3, 3]
+    root, hips = target.index(rooted.roles["root"]), target.index(rooted.roles["hips"])
+    assert np.allclose(world[:, root, 1], result.ground, atol=1e-6)
+    assert np.allclose(world[:, root, [0, 2]], world[:, hips, [0, 2]], atol=0.06)
+    assert np.ptp(world[:, root, [0, 2]], axis=0).max() > 0.3
+    own = retarget(still.animation, still.skeleton).animation.world_transforms()[..., :3, 3]
+    assert np.abs(own[:, still.skeleton.index(still.roles["root"])]).max() < 1e-6  # on its own legs: still
+
+
 def _two_bones() -> Skeleton:
     return Skeleton.from_offsets(["base", "mid", "tip"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]]))
 
