@@ -11,8 +11,9 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
-* **feet**: heights measured from the ground (:func:`retarget.contacts.foot_heights`), held still during source
-  contacts (:func:`retarget.contacts.plant_feet`), a robot's soles on its floor (:mod:`retarget.robot_feet`); the
+* **feet**: heights measured from the ground (:func:`retarget.contacts.foot_heights`), held during source
+  contacts (:func:`retarget.contacts.plant_feet`: on the source's own path, or still with ``planting = "still"``),
+  a robot's soles on its floor (:mod:`retarget.robot_feet`); the
   hips come down where a leg could not reach its ankle's goal (:func:`hips_give_way`).
 
 Everything is a function of the frozen :class:`retarget.rig.Rig` and arrays, batched over frames.
@@ -29,7 +30,7 @@ from retarget.config import ROOT_MOTIONS
 from retarget.contacts import foot_heights, gaussian_filter, plant_feet, smooth_goals, source_contacts, source_ground
 from retarget.errors import ConfigError
 from retarget.humanoid import Labels
-from retarget.rig import EffectorMap, Rig, ankle_pairs
+from retarget.rig import EffectorMap, Rig, ankle_pairs, rooted_at_hips
 from retarget.rotations import (
     matrix_to_quat,
     quat_between,
@@ -62,6 +63,11 @@ class Goals:
         contact: ``(F, E)`` bool, effectors held by a foot contact.
         source_contact: ``(F, E)`` bool, effectors whose source foot is planted (whether or not contacts
             hold the goals).
+        ground: the ground's height in the target world for this clip, metres (:func:`clip_ground`).
+        source_ground: the source's, in its (heading-aligned) world, metres
+            (:func:`retarget.contacts.source_ground`).
+        floor: metres, target world: no foot joint ends below it (``ground``, or lower where the held feet keep
+            the source's own path and the source's feet go below its ground, :data:`retarget.config.PLANTINGS`).
     """
 
     positions: np.ndarray
@@ -70,6 +76,9 @@ class Goals:
     root_positions: np.ndarray
     contact: np.ndarray
     source_contact: np.ndarray | None = None
+    ground: float = 0.0
+    source_ground: float = 0.0
+    floor: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -118,13 +127,14 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
     source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
     src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    ground = clip_ground(rig, src_ground)
     # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
     # origin), by the leg ratio; vertically see hips_height
     rest_root = rig.source_rest.rest_positions()[s_root]
     if rig.source_reference.kind != "rest":
         rest_root = np.array([0.0, rest_root[1], 0.0])
     disp = a.scale * (src_pos[:, s_root] - quat_rotate(a.heading, rest_root))
-    disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground) - ref_pos[t_root, 1]
+    disp[:, 1] = hips_height(rig, src_pos[:, s_root, 1], src_ground, ground) - ref_pos[t_root, 1]
     mode = "fixed" if rig.fixed_base else cfg.root_motion
     if mode == "in_place":
         disp[:, [0, 2]] = 0.0
@@ -143,10 +153,15 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
 
-    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, rig.ground, height_ratio(rig))
+    pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
+    floor = ground
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     if cfg.contacts:
-        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, rig.ground), source_contact
+        still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
+        pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground, still), source_contact
+        if not still and rig.feet.effectors:  # the feet go as low as the source's own do, scaled
+            low = float(src_pos[:, rig.feet.source_joints, 1].min()) - src_ground
+            floor = ground + min(0.0, height_ratio(rig) * low)
         if rig.robot is not None:  # a robot's soles, from its collision geoms, on its floor
             from retarget.robot_feet import ground_soles
 
@@ -161,7 +176,7 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     if cfg.smoothing > 0:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
-    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
+    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor)
 
 
 def trunk_sections(labels: Labels) -> list[list[int]]:
@@ -248,9 +263,39 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     return out
 
 
-def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.ndarray:
+def same_legs(rig: Rig, tolerance: float = 0.005) -> bool:
+    """Whether the target's legs are the source's own: each leg (:func:`legs`) as long, hip to ankle, within
+    ``tolerance`` of its length, and the alignment's scale 1 within it (a clip onto its own skeleton, or onto a
+    re-expression of it: other names, rests, axes, units, root bones). ``[retarget] planting = "auto"`` keeps
+    the source's own foot path on such legs (:data:`retarget.config.PLANTINGS`)."""
+    found = legs(rig)
+    if not found or abs(rig.alignment.scale - 1.0) > tolerance:
+        return False
+    return all(abs(g.reach - g.source_reach) <= tolerance * g.source_reach for g in found)
+
+
+def clip_ground(rig: Rig, source_ground: float) -> float:
+    """The target's ground for a clip whose source ground is ``source_ground`` (metres,
+    :func:`retarget.contacts.source_ground`), target world, metres: :attr:`Rig.ground`, except on legs that are the
+    source's own (:func:`same_legs`; not a robot, no ``[retarget] ground``), where the clip stands where it stood:
+    when the two rests share their files' convention (:attr:`retarget.rig.Rig.shared_ground`) the source's ground
+    scaled by the alignment's scale; when the source's rest stands in its clip's world (its reference is its rest,
+    not rooted at the hips) :attr:`Rig.ground` moved by as much as the clip's ground lies above the source's
+    standing rest's lowest body joint."""
+    if rig.config.retarget.ground is not None or rig.robot is not None or not same_legs(rig):
+        return rig.ground
+    if rig.shared_ground:
+        return rig.alignment.scale * source_ground
+    placed = rig.source_reference.kind == "rest" and not rooted_at_hips(
+        rig.source.rest_positions(), rig.source_labels, rig.source_body, rig.alignment.source_leg_length
+    )
+    return rig.ground + source_ground - rig.feet.source_lowest if placed else rig.ground
+
+
+def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float, ground: float) -> np.ndarray:
     """The root effector joint's (the hips') goal height ``(F,)``, metres, from the source root effector joint's
-    heights ``source_hips`` ``(F,)`` and the source's ground (:func:`retarget.contacts.source_ground`), metres.
+    heights ``source_hips`` ``(F,)``, the source's ground (:func:`retarget.contacts.source_ground`) and the
+    target's (:func:`clip_ground`), metres.
 
     The source hips' height above its ankles' standing height on its ground (found from its contacts, whatever its
     rest and whether or not it has toes) scaled by :func:`height_ratio` (the ratio of the two standing hip heights
@@ -269,11 +314,11 @@ def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.n
     if ankles:
         s, t = np.array(ankles).T
         s_clear, t_clear = float(np.mean(s_rest[s, 1] - s_low)), float(np.mean(t_rest[t, 1] - t_low))
-        return rig.ground + t_clear + height_ratio(rig) * (source_hips - source_ground - s_clear)
+        return ground + t_clear + height_ratio(rig) * (source_hips - source_ground - s_clear)
     s_h = s_rest[effs.source_joints[effs.root], 1] - s_low
     t_h = t_rest[effs.target_joints[effs.root], 1] - t_low
     ratio = t_h / s_h if s_h > 1e-6 and t_h > 1e-6 else a.scale
-    return rig.ground + ratio * (source_hips - source_ground)
+    return ground + ratio * (source_hips - source_ground)
 
 
 def leg_ratio(rig: Rig) -> float:

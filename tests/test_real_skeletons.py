@@ -158,6 +158,25 @@ def test_a_ground_root_on_the_target_stays_on_the_ground(all_variants):
     assert world[:, hips, 1].min() > result.ground + 0.5
 
 
+def test_a_still_source_root_onto_other_legs_leaves_the_motion_to_the_targets_ground_root(all_variants):
+    """A source whose ground root bone stays at the origin (the hips carry everything) onto a ground-root target
+    with other legs (20% longer bones): the target's root still carries the walk on the ground (issue 14 point 5);
+    only on the source's own legs does it follow the source's still root (tests/test_identity.py)."""
+    from dataclasses import replace
+
+    still = next(x for x in all_variants if x.name == "walk+static_root+suffix")
+    rooted = next(x for x in all_variants if x.name == "walk+root+ue5")
+    target = replace(rooted.skeleton, rest_translations=1.2 * rooted.skeleton.rest_translations)
+    result = retarget(still.animation, target)
+    world = result.animation.world_transforms()[..., :3, 3]
+    root, hips = target.index(rooted.roles["root"]), target.index(rooted.roles["hips"])
+    assert np.allclose(world[:, root, 1], result.ground, atol=1e-6)
+    assert np.allclose(world[:, root, [0, 2]], world[:, hips, [0, 2]], atol=0.06)
+    assert np.ptp(world[:, root, [0, 2]], axis=0).max() > 0.3
+    own = retarget(still.animation, still.skeleton).animation.world_transforms()[..., :3, 3]
+    assert np.abs(own[:, still.skeleton.index(still.roles["root"])]).max() < 1e-6  # on its own legs: still
+
+
 def _two_bones() -> Skeleton:
     return Skeleton.from_offsets(["base", "mid", "tip"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]]))
 
@@ -239,16 +258,14 @@ def _identity(v: V.Variant, contacts: bool = True) -> tuple[float, float]:
 
 @pytest.mark.parametrize("name", ["walk", "cmu", "cmu+opaque", "walk+segments+rigify", "walk+x_rest", "cmu+x_rest"])
 def test_a_clip_onto_its_own_skeleton_reproduces_it(all_variants, name):
-    """Identity: bones within half a degree with the default config (fingers, Rigify segments and a lying rest
-    included); the solve alone within 1 mm. The default config's foot contacts hold each planted foot exactly
-    still, ankle and toe each on its standing height, where the source's own feet creep (0.04-0.07 leg/s),
-    wobble and pitch, which costs 3 to 6 mm and up to 1.4 degrees more (the feet's and shins' bones)."""
+    """Identity: within 1 mm and half a degree with the default config (fingers, Rigify segments and a lying rest
+    included): on its own legs a planted foot keeps the source's own path (``planting = "auto"``), and the solve
+    alone does the same (tests/test_identity.py measures it from the files, the root placement included)."""
     v = next((x for x in all_variants if x.name == name), None)
     if v is None:
         pytest.skip("the CMU clip is not beside the project")
     pos, bone = _identity(v)
-    assert bone <= 1.5
-    assert pos <= 6.5
+    assert pos <= 1.0 and bone <= 0.5, (pos, bone)
     pos, bone = _identity(v, contacts=False)
     # CMU's unmapped LHipJoint/RHipJoint keep the lying rest's frame: the thigh's root is a little off
     assert pos <= 1.0 and bone <= (0.5 if name != "cmu+x_rest" else 1.0)
