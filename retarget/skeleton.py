@@ -58,7 +58,9 @@ class Skeleton:
         rest_rotations: ``(J, 4)`` rest local rotations, xyzw.
         skeleton_to_world: ``(4, 4)`` transform from skeleton space (metres) to the Y-up world (at the first time
             code; when the prims above are animated, :attr:`Animation.skeleton_to_world` holds it per frame).
-        meters_per_unit: the source file's units, for writing back.
+        meters_per_unit: metres per unit of the skeleton's own values in its file, for writing back: the
+            stage's ``metersPerUnit`` times any uniform scale of the prims above the skeleton (which
+            ``skeleton_to_world`` then does not hold: it is a rotation and a translation).
         up_axis: the source file's up axis, ``"Y"`` or ``"Z"``.
         prim_path: the Skeleton prim's path in its file, if it came from one.
         joint_names: the joints' own names when they differ from the last components of their paths (a BVH

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 from conftest import small_skeleton, wavy_animation
 
 from retarget.io.usd import write_asset
@@ -96,3 +97,44 @@ def start_batch(tmp_path: Path, source: Path, target: Path, clips: int, *args: s
         *args,
     ]
     return out, subprocess.Popen(cmd, env={**os.environ, "CI": "1"}, cwd=root, **popen)
+
+
+def wrapper(path: Path, asset: Path, prim: str = "/Hero", *, up: str = "Y", mpu: float = 1.0,
+            rotate_x: float = 0.0, scale: tuple[float, float, float] | None = None,
+            instanceable: bool = False) -> Path:  # fmt: skip
+    """A stage (written with usd-core) that brings ``asset`` in by a reference on ``prim``, as a scene
+    assembly does: its own up axis and unit, a rotation about X and a scale on ``prim`` (an asset in
+    centimetres placed in a metre scene under ``scale = 0.01``), optionally instanceable."""
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, up)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    p = stage.DefinePrim(prim)
+    p.GetReferences().AddReference(os.path.relpath(asset, path.parent))
+    xf = UsdGeom.Xformable(p)
+    if rotate_x:
+        xf.AddRotateXOp().Set(rotate_x)
+    if scale is not None:
+        xf.AddScaleOp().Set(scale)
+    p.SetInstanceable(instanceable)
+    stage.SetDefaultPrim(p)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def joint_world_metres(path: Path, time: float) -> np.ndarray:
+    """``(J, 3)`` joint world positions of the one skeleton of ``path`` at ``time``, as UsdSkel computes them,
+    in metres in a Y-up world (whatever the file's units and up axis)."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    stage = Usd.Stage.Open(str(path))
+    skel = next(p for p in stage.Traverse(Usd.TraverseInstanceProxies()) if p.IsA(UsdSkel.Skeleton))
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root.Find(skel), Usd.TraverseInstanceProxies())
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(skel))
+    xf = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(time)))).reshape(-1, 4, 4)
+    pos = xf[:, 3, :3] * UsdGeom.GetStageMetersPerUnit(stage)
+    if UsdGeom.GetStageUpAxis(stage) == "Z":
+        pos = np.stack([pos[:, 0], pos[:, 2], -pos[:, 1]], axis=1)
+    return pos

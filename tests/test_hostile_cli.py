@@ -10,10 +10,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
-from hostile_files import NAMES, bvh_text, chain_bvh, edited, start_batch, usd_clip
+from hostile_files import NAMES, bvh_text, chain_bvh, edited, joint_world_metres, start_batch, usd_clip, wrapper
 
 from retarget.io import usd
 from retarget_cli.main import cli
@@ -355,3 +356,38 @@ def test_bvh_memory_is_bounded(tmp_path):
     size_kib = big.stat().st_size / 1024
     assert size_kib > 15000
     assert peak - base <= 3 * size_kib, (peak, base, size_kib)
+
+
+CHARACTER = SAMPLE_DATA / "target_character.usda"
+
+
+def _report(path):
+    import json
+
+    return json.loads(Path(path).read_text())
+
+
+def test_a_scaled_placement_is_a_unit_of_its_own(tmp_path):
+    """A centimetre character referenced into a Y-up metre scene under ``rotateX = -90, scale = 0.01`` (how
+    scene assembly and FBX-derived exports place one) retargets as the character itself: it was solved as if
+    the 0.01 were a rigid transform (2.5 km of error, exit 0). The source under a scale of 100 the same."""
+    scene = wrapper(tmp_path / "scene.usda", CHARACTER, rotate_x=-90.0, scale=(0.01, 0.01, 0.01))
+    source = wrapper(tmp_path / "src.usda", SOURCE, "/Walker", mpu=0.01, scale=(100.0, 100.0, 100.0))
+    for name, src, tgt in (("plain", SOURCE, CHARACTER), ("scene", SOURCE, scene), ("both", source, scene)):
+        r = _run("run", src, tgt, "-o", tmp_path / f"out_{name}.usda", "--report", tmp_path / f"{name}.json",
+                 "--frames", "0:8", "-q")  # fmt: skip
+        assert r.exit_code == 0, r.output
+    plain, scaled, both = (_report(tmp_path / f"{n}.json") for n in ("plain", "scene", "both"))
+    assert scaled["position_error_mm"]["mean"] < 50, scaled["position_error_mm"]
+    for other in (scaled, both):
+        assert other["position_error_mm"]["mean"] == pytest.approx(plain["position_error_mm"]["mean"], abs=0.05)
+    for t in (0.0, 7.0):  # what UsdSkel shows: the same motion, in metres
+        want = joint_world_metres(tmp_path / "out_plain.usda", t)
+        np.testing.assert_allclose(joint_world_metres(tmp_path / "out_scene.usda", t), want, atol=1e-4)
+        np.testing.assert_allclose(joint_world_metres(tmp_path / "out_both.usda", t), want, atol=1e-4)
+
+
+def test_an_uneven_scale_above_a_skeleton_is_refused(tmp_path):
+    scene = wrapper(tmp_path / "scene.usda", CHARACTER, rotate_x=-90.0, scale=(0.01, 0.02, 0.01))
+    _refused(_run("run", SOURCE, scene, "-o", tmp_path / "o.usda"), scene, "unevenly")
+    assert not (tmp_path / "o.usda").exists()

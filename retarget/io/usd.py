@@ -213,13 +213,14 @@ def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -
     order = _topological_order(parents)
     if not np.array_equal(order, np.arange(n)):
         raise InputError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
-    mpu = info.meters_per_unit
+    xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
+    to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], info.meters_per_unit)
+    _check_placement(path, where, to_world)
+    to_world, scale = _without_scale(path, where, to_world)
+    mpu = info.meters_per_unit * scale  # a scale above the skeleton is a unit of its own
     local = _metric(local, mpu)
     if np.any(np.abs(local[:, :3, 3]) > MAX_METRES):
         raise InputError(path, f"{where} rest pose places a joint more than {MAX_METRES:g} m away")
-    xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
-    to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], mpu)
-    _check_placement(path, where, to_world)
     names = skel.GetJointNamesAttr().Get()
     return Skeleton(
         joint_names=tuple(str(x) for x in names) if names is not None and len(names) == n else None,
@@ -264,6 +265,33 @@ def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
                                f"skeletons are not supported: apply the mirror to the joints instead")  # fmt: skip
     if np.any(np.abs(m[:, :3, 3]) > MAX_METRES) or np.abs(dets).max() > MAX_METRES**3:
         raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
+
+
+def _without_scale(path: Path, where: str, to_world: np.ndarray, scale: float | None = None):
+    """``(rigid, scale)``: the transform above a skeleton (``(4, 4)`` or ``(F, 4, 4)``, checked by
+    :func:`_check_placement`) split into a rotation and translation and the uniform scale it holds (a character
+    exported in centimetres under a ``scale = 0.01``, say), which the reader folds into the skeleton's unit, as
+    the solver and the goals take the skeleton's placement as rigid. ``scale`` given: the scale every frame
+    must hold (that of the skeleton's placement). A non-uniform scale or a shear (which would bend the bones'
+    angles) and a scale that changes over time are refused."""
+    m = np.array(to_world, dtype=np.float64)
+    rot = m[..., :3, :3]
+    sv = np.linalg.svd(rot.reshape(-1, 3, 3), compute_uv=False)
+    if np.any(sv.max(axis=1) > sv.min(axis=1) * (1 + 1e-5)):
+        k = int(np.argmax(sv.max(axis=1) / sv.min(axis=1)))
+        raise InputError(path, f"the transforms above {where} scale it unevenly (by {sv[k].min():.6g} to "
+                               f"{sv[k].max():.6g} along different axes) or shear it; only a uniform scale is "
+                               f"supported")  # fmt: skip
+    scales = sv.mean(axis=1)
+    s = float(scales[0]) if scale is None else scale
+    if np.any(np.abs(scales - s) > 1e-5 * s):
+        raise InputError(path, f"the transforms above {where} change its scale over time (from {s:.6g} to "
+                               f"{float(scales[np.argmax(np.abs(scales - s))]):.6g}); an animated scale is not "
+                               f"supported")  # fmt: skip
+    if abs(s - 1.0) < 1e-9:
+        return m, 1.0
+    m[..., :3, :3] /= s
+    return m, s
 
 
 def _check_stage(path: Path, info: AssetInfo) -> None:
@@ -324,7 +352,7 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
     trans = np.broadcast_to(skeleton.rest_translations, (f, j, 3)).copy()
     rots = np.broadcast_to(skeleton.rest_rotations, (f, j, 4)).copy()
     scales = np.ones((f, j, 3))
-    mpu = info.meters_per_unit
+    mpu = skeleton.meters_per_unit  # the stage's unit times any scale above the skeleton
     for key, attr in attrs.items():
         if not (attr and attr.HasAuthoredValue()):
             continue
@@ -360,6 +388,8 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
     to_world = _skeleton_to_world(skel_prim, info, time_codes) if xform_keys else None
     if to_world is not None:
         _check_placement(path, f"skeleton {skel_prim.GetPath()}", to_world)
+        to_world, _ = _without_scale(path, f"skeleton {skel_prim.GetPath()}", to_world,
+                                     skeleton.meters_per_unit / info.meters_per_unit)  # fmt: skip
     anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second,
                      scales if has_scale else None, to_world)  # fmt: skip
     return anim, str(anim_prim.GetPath())
@@ -866,7 +896,8 @@ def write_retargeted(
     if layer is None and stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
     skel_prim = stage.GetPrimAtPath(skel_path) if layer is None else stage.OverridePrim(skel_path)
-    anim = _named(out, _author_animation, stage, str(anim_path), animation, info.meters_per_unit)
+    unit = animation.skeleton.meters_per_unit  # the stage's, times any scale above the skeleton (as read)
+    anim = _named(out, _author_animation, stage, str(anim_path), animation, unit)
     UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     if layer is None:
         written, files = stage.GetRootLayer(), localize_assets(stage.GetRootLayer(), Path(target_path), final)
