@@ -391,3 +391,25 @@ def test_an_uneven_scale_above_a_skeleton_is_refused(tmp_path):
     scene = wrapper(tmp_path / "scene.usda", CHARACTER, rotate_x=-90.0, scale=(0.01, 0.02, 0.01))
     _refused(_run("run", SOURCE, scene, "-o", tmp_path / "o.usda"), scene, "unevenly")
     assert not (tmp_path / "o.usda").exists()
+
+
+def test_a_target_inside_an_instance_is_animated(tmp_path):
+    """An instanceable reference to the character: the flattened output was an internal error (USD refuses to
+    author below an instance) and a --layer output exited 0 with the character not moving (USD ignores a
+    layer's opinions below an instance). Every output now shows what the plain character's does."""
+    scene = wrapper(tmp_path / "scene.usda", CHARACTER, "/Character", up="Z", mpu=0.01, instanceable=True)
+    outs = {"plain": (CHARACTER,), "flat": (scene,), "sub": (scene, "--layer"),
+            "ref": (scene, "--layer", "reference"), "pkg": (scene,)}  # fmt: skip
+    for name, (target, *extra) in outs.items():
+        out = tmp_path / (f"{name}.usdz" if name == "pkg" else f"{name}.usda")
+        proc = _cli("run", SOURCE, target, "-o", out, "--frames", "0:6", "-q", *extra)
+        assert proc.returncode == 0, proc.stderr
+        assert name == "plain" or "makes not instanceable" in proc.stderr, proc.stderr
+    for t in (0.0, 5.0):
+        want = joint_world_metres(tmp_path / "plain.usda", t)
+        assert np.ptp(want, axis=0).max() > 0.5
+        for name in ("flat", "sub", "ref"):
+            np.testing.assert_allclose(joint_world_metres(tmp_path / f"{name}.usda", t), want, atol=1e-6)
+        np.testing.assert_allclose(joint_world_metres(tmp_path / "pkg.usdz", t), want, atol=1e-6)
+    moved = joint_world_metres(tmp_path / "plain.usda", 5.0) - joint_world_metres(tmp_path / "plain.usda", 0.0)
+    assert np.abs(moved).max() > 0.05  # the animation is there to compare

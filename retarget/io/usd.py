@@ -895,6 +895,7 @@ def write_retargeted(
     anim_path = parent.AppendChild(anim_name)
     if layer is None and stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
+    _uninstance(target, stage, parent, target_path, final)
     skel_prim = stage.GetPrimAtPath(skel_path) if layer is None else stage.OverridePrim(skel_path)
     unit = animation.skeleton.meters_per_unit  # the stage's, times any scale above the skeleton (as read)
     anim = _named(out, _author_animation, stage, str(anim_path), animation, unit)
@@ -908,6 +909,24 @@ def write_retargeted(
             written.defaultPrim = target.GetRootLayer().defaultPrim  # the target's own, as sublayering keeps it
     _atomic_export(written.Export, out, files=files)
     return out
+
+
+def _uninstance(target, stage, skel_path, target_path, final: Path) -> None:
+    """Make the instances above the skeleton ``skel_path`` (an ``Sdf.Path``) of ``target`` not instanceable
+    in ``stage`` (the flattened target, or the layer over it), with a warning: a skeleton inside an instance is
+    the shared prototype's, which can be neither edited nor given an animation of its own (USD refuses to
+    author below an instance, and ignores a layer's opinions there)."""
+    instances = [p for p in skel_path.GetPrefixes()[:-1] if target.GetPrimAtPath(p).IsInstance()]
+    for p in instances:
+        prim = stage.GetPrimAtPath(p)
+        (prim if prim and prim.IsInstance() else stage.OverridePrim(p)).SetInstanceable(False)
+    if instances:
+        warnings.warn(
+            f"{target_path}: skeleton {skel_path} is inside the instance {instances[0]}, which {final} "
+            f"makes not instanceable so that it can hold its own animation",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def write(
