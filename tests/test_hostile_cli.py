@@ -413,3 +413,76 @@ def test_a_target_inside_an_instance_is_animated(tmp_path):
         np.testing.assert_allclose(joint_world_metres(tmp_path / "pkg.usdz", t), want, atol=1e-6)
     moved = joint_world_metres(tmp_path / "plain.usda", 5.0) - joint_world_metres(tmp_path / "plain.usda", 0.0)
     assert np.abs(moved).max() > 0.05  # the animation is there to compare
+
+
+def test_bvh_names_with_spaces_read_whole(tmp_path):
+    """3ds Max Biped exports name joints ``Bip01 L Thigh``: the reader took ``Bip01`` as the name and refused
+    the line."""
+    names = [f"Bip01 {n}" for n in NAMES]
+    bvh = tmp_path / "biped.bvh"
+    bvh.write_text(bvh_text(names=names).replace("JOINT Bip01 Head", "JOINT\tBip01   Head"))
+    plain = tmp_path / "plain.bvh"
+    plain.write_text(bvh_text())
+    for f in (bvh, plain):
+        assert _run("convert", f, tmp_path / f"{f.stem}.usda").exit_code == 0
+    biped = usd.read_animation(tmp_path / "biped.usda")
+    assert biped.skeleton.names == tuple(names) and biped.skeleton.joint_paths[1] == "Bip01_Hips/Bip01_Spine"
+    want = usd.read_animation(tmp_path / "plain.usda").world_positions()
+    np.testing.assert_allclose(biped.world_positions(), want, atol=1e-9)
+
+
+def _scaled_bvh(scale: str) -> str:
+    """:func:`bvh_text` with 9 channels on the root, its scale channels all ``scale``."""
+    text = bvh_text().replace("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+                              "CHANNELS 9 Xposition Yposition Zposition Zrotation Xrotation Yrotation Xscale Yscale "
+                              "Zscale", 1)  # fmt: skip
+    head, motion = text.split("Frame Time: 0.0333333\n")
+    rows = [r.split() for r in motion.splitlines()]
+    return head + "Frame Time: 0.0333333\n" + "".join(" ".join(r[:6] + scale.split() + r[6:]) + "\n" for r in rows)
+
+
+def test_bvh_scale_channels(tmp_path):
+    """Joints with 9 channels (position, rotation, scale) were refused; a uniform scale now moves the
+    children as far as the same file with its offsets scaled does; an uneven one is refused by name."""
+    from hostile_files import OFFSETS
+
+    (tmp_path / "one.bvh").write_text(_scaled_bvh("1 1 1"))
+    (tmp_path / "two.bvh").write_text(_scaled_bvh("2 2 2"))
+    doubled = [OFFSETS[0]] + [" ".join(str(2 * float(v)) for v in o.split()) for o in OFFSETS[1:]]
+    (tmp_path / "long.bvh").write_text(bvh_text(offsets=doubled))
+    (tmp_path / "plain.bvh").write_text(bvh_text())
+    for name in ("one", "two", "long", "plain"):
+        r = _run("convert", tmp_path / f"{name}.bvh", tmp_path / f"{name}.usda", "--meters-per-unit", "0.01")
+        assert r.exit_code == 0, r.output
+    world = {n: usd.read_animation(tmp_path / f"{n}.usda").world_positions() for n in ("one", "two", "long", "plain")}
+    np.testing.assert_allclose(world["one"], world["plain"], atol=1e-9)
+    np.testing.assert_allclose(world["two"], world["long"], atol=1e-9)
+    uneven = tmp_path / "uneven.bvh"
+    uneven.write_text(_scaled_bvh("1 2 1"))
+    _refused(_run("inspect", uneven), uneven, "scales joint 'Hips' by (1, 2, 1)", "uniform")
+
+
+def test_usd_joint_scales_move_the_children(tmp_path):
+    """A SkelAnimation scaling a joint (UsdSkel applies it) was read with the scale dropped: the children at
+    their unscaled places, silently. The reader's joints now sit where UsdSkel puts them."""
+    from pxr import Usd, UsdSkel, Vt
+
+    clip = usd_clip(tmp_path / "clip.usda")
+    stage = Usd.Stage.Open(str(clip))
+    anim = next(UsdSkel.Animation(p) for p in stage.Traverse() if p.IsA(UsdSkel.Animation))
+    attr = anim.GetScalesAttr()
+    for t in attr.GetTimeSamples():
+        s = np.array(attr.Get(t))
+        s[1] = 1.5  # the spine
+        attr.Set(Vt.Vec3hArray.FromNumpy(s.astype(np.float16)), t)
+    stage.GetRootLayer().Save()
+    ours = usd.read_animation(clip)
+    for k, t in enumerate(ours.time_codes):
+        np.testing.assert_allclose(ours.world_positions()[k], joint_world_metres(clip, t), atol=1e-5)
+    stage = Usd.Stage.Open(str(clip))
+    attr = next(UsdSkel.Animation(p) for p in stage.Traverse() if p.IsA(UsdSkel.Animation)).GetScalesAttr()
+    s = np.array(attr.Get(0.0))
+    s[2] = (1.0, 3.0, 1.0)
+    attr.Set(Vt.Vec3hArray.FromNumpy(s.astype(np.float16)), 0.0)
+    stage.GetRootLayer().Save()
+    _refused(_run("inspect", clip), clip, "scales joint", "uniform")

@@ -1,4 +1,5 @@
-"""BVH reader: any channel order, 3- and 6-channel joints, End Sites, into an :class:`Animation`.
+"""BVH reader: any channel order, 3-, 6- and 9-channel joints (scale channels), End Sites, into an
+:class:`Animation`.
 
 BVH has no units and no up axis. The world is taken as Y-up (what nearly every BVH exporter writes) and the
 unit is either given (``meters_per_unit``) or guessed: of the units BVH files are found in (millimetres,
@@ -17,14 +18,16 @@ import numpy as np
 
 from retarget.animation import Animation
 from retarget.errors import InputError
-from retarget.io.asset import AssetInfo, SkelAsset, check_input_file
+from retarget.io.asset import AssetInfo, SkelAsset, bake_joint_scales, check_input_file
 from retarget.rotations import euler_to_quat, quat_identity
 from retarget.skeleton import Skeleton
 
 COMMON_UNITS = {"mm": 0.001, "cm": 0.01, "inch": 0.0254, "cmu": 0.0254 / 0.45, "m": 1.0}
 """Metres per BVH unit for the unit guess."""
 
-_CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
+_CHANNELS = {f"{axis}{kind}" for axis in "XYZ" for kind in ("position", "rotation", "scale")}
+"""Channel names; a joint's scale channels (``Xscale``, a joint's local transform being translate, rotate,
+scale) are read when uniform (see :func:`retarget.io.asset.bake_joint_scales`)."""
 
 
 @dataclass
@@ -129,6 +132,8 @@ class _Parser:
         name = self.next("a joint name")
         if name in ("{", "}"):
             self.fail("a joint has no name")
+        while self.pending and self.pending[-1] != "{":  # a name with spaces (3ds Max: ``Bip01 L Thigh``)
+            name += " " + self.pending.pop()
         self.expect("{")
         self.expect("OFFSET")
         offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
@@ -307,6 +312,8 @@ class _Clip:
         offsets = np.stack([j.offset for j in joints])
         self.trans = np.broadcast_to(offsets, (frames, len(joints), 3)).copy()
         self.rots = quat_identity((frames, len(joints)))
+        scaled = any(c.endswith("scale") for j in joints for c in j.channels)
+        self.scales = np.ones((frames, len(joints), 3)) if scaled else None
 
     def fill(self, motion: np.ndarray, start: int) -> None:
         """Frames ``start .. start + len(motion)`` from their motion rows ``(m, C)``, degrees and file units."""
@@ -315,6 +322,8 @@ class _Clip:
         for k, j in enumerate(self.joints):
             for c in (c for c in j.channels if c.endswith("position")):
                 trans[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
+            for c in (c for c in j.channels if c.endswith("scale")):
+                self.scales[start : start + f, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
             rot = [c for c in j.channels if c.endswith("rotation")]
             if rot:
                 order = "".join(c[0] for c in rot)
@@ -342,6 +351,8 @@ class _Clip:
         rate = 1.0 / frame_time
         tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
         self.trans *= mpu
+        if self.scales is not None and not np.allclose(self.scales, 1.0, rtol=0, atol=1e-6):
+            self.trans = bake_joint_scales(path, "the motion", skeleton, self.trans, self.scales)
         return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps), float(mpu)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.io import composed_files as composed_files  # the format-neutral one, for this module's users
-from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, check_input_file
+from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, bake_joint_scales, check_input_file
 from retarget.io.formats import extensions, is_a
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import (
@@ -384,14 +384,14 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
         fk, jk = np.argwhere(norms < 1e-6)[0]
         raise InputError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
-    has_scale = not np.allclose(scales, 1.0)
+    if not np.allclose(scales, 1.0, rtol=0, atol=1e-6):  # UsdSkel applies them: their effect is kept
+        trans = bake_joint_scales(path, f"animation {anim_prim.GetPath()}", skeleton, trans, scales)
     to_world = _skeleton_to_world(skel_prim, info, time_codes) if xform_keys else None
     if to_world is not None:
         _check_placement(path, f"skeleton {skel_prim.GetPath()}", to_world)
         to_world, _ = _without_scale(path, f"skeleton {skel_prim.GetPath()}", to_world,
                                      skeleton.meters_per_unit / info.meters_per_unit)  # fmt: skip
-    anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second,
-                     scales if has_scale else None, to_world)  # fmt: skip
+    anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second, None, to_world)
     return anim, str(anim_prim.GetPath())
 
 
