@@ -375,9 +375,16 @@ def references(clip: Animation, target: Skeleton, config: Config | None, frame: 
     """``(source, target)`` :class:`retarget.humanoid.Reference` poses: ``frame`` or the config's
     ``[source] reference`` for the source (searched in ``clip``), the config's ``[target] reference`` for the
     target (rest only)."""
+    from retarget.errors import ConfigError
+
     src_choice = frame if frame is not None else (config.source.reference if config else "auto")
     tgt_choice = target_choice(target, config)
-    return reference_pose(clip.skeleton, clip, src_choice), reference_pose(target, None, tgt_choice)
+    try:
+        source = reference_pose(clip.skeleton, clip, src_choice)
+    except ConfigError as exc:  # named where the frame was given: the command line or the config file
+        where = ("--reference-frame", "") if frame is not None else ("source.reference", config.path if config else "")
+        raise ConfigError(exc.path or where[1] or None, where[0], exc.reason) from None
+    return source, reference_pose(target, None, tgt_choice)
 
 
 class Reuse:

@@ -486,3 +486,79 @@ def test_usd_joint_scales_move_the_children(tmp_path):
     attr.Set(Vt.Vec3hArray.FromNumpy(s.astype(np.float16)), 0.0)
     stage.GetRootLayer().Save()
     _refused(_run("inspect", clip), clip, "scales joint", "uniform")
+
+
+ARM_URDF = """<?xml version="1.0"?>
+<robot name="arm">
+  <link name="base"/>
+  <link name="l1"><visual><geometry><mesh filename="meshes/l1.dae"/></geometry></visual></link>
+  <link name="l2"><collision><geometry><mesh filename="package://arm/meshes/{mesh}"/></geometry></collision></link>
+  <link name="l3"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><mimic joint="j2" multiplier="0.5"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def _tetra_obj(path: Path) -> Path:
+    """A closed OBJ tetrahedron, 10 cm."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    return path
+
+
+def test_a_kinematic_urdf_with_missing_meshes(tmp_path):
+    """A URDF as ROS packages ship them: links without <inertial>, meshes named by package:// paths that are
+    not there. MuJoCo refused both ('mass and inertia of moving bodies', 'Error opening file'); the joints are
+    all a retarget needs, so the model is read, a missing mesh left out with a warning, one found beside the
+    model used."""
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(ARM_URDF.format(mesh="l2.obj"))
+    proc = _cli("inspect", urdf)
+    assert proc.returncode == 0, proc.stderr
+    assert "3 joints" in proc.stdout or "j3" in proc.stdout, proc.stdout
+    warn = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(warn) == 1 and "package://arm/meshes/l2.obj" in warn[0] and "not found" in warn[0], proc.stderr
+    config = tmp_path / "arm.toml"
+    config.write_text('version = 1\n[retarget]\nscale = 1.0\ncontacts = false\n'
+                      '[[effector]]\nname = "hand"\ntarget = "l3"\nsource = "Head"\n')  # fmt: skip
+    clip = tmp_path / "clip.bvh"
+    clip.write_text(bvh_text())
+    r = _run("run", clip, urdf, "-c", config, "-o", tmp_path / "arm.npz", "-q")
+    assert r.exit_code == 0, r.output
+    assert np.load(tmp_path / "arm.npz")["qpos"].shape[0] == 3
+    _tetra_obj(tmp_path / "meshes" / "l2.obj")  # the package's mesh beside the model: used, no warning
+    (tmp_path / "arm2.urdf").write_text(ARM_URDF.format(mesh="l2.obj"))
+    proc = _cli("inspect", tmp_path / "arm2.urdf")
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
+def test_an_mjcf_with_a_missing_mesh_and_an_include(tmp_path):
+    (tmp_path / "legs.xml").write_text(
+        '<mujoco><body name="leg" pos="0 0 -0.2"><joint name="hip" axis="0 1 0"/>'
+        '<geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.05"/></body></mujoco>'
+    )
+    model = tmp_path / "robot.xml"
+    model.write_text(
+        '<mujoco model="m"><asset><mesh name="m" file="gone/torso.stl"/></asset><worldbody>'
+        '<body name="torso" pos="0 0 1"><freejoint/><geom type="mesh" mesh="m"/>'
+        '<geom type="sphere" size="0.1"/><include file="legs.xml"/></body></worldbody></mujoco>'
+    )
+    proc = _cli("inspect", model)
+    assert proc.returncode == 0, proc.stderr
+    assert "gone/torso.stl" in proc.stderr and "hip" in proc.stdout, (proc.stdout, proc.stderr)
+    (tmp_path / "legs.xml").unlink()
+    _refused(_run("inspect", model), model, "legs.xml")
+
+
+def test_a_reference_frame_out_of_range_names_where_it_was_given(tmp_path):
+    clip = tmp_path / "clip.bvh"
+    clip.write_text(bvh_text())
+    config = tmp_path / "c.toml"
+    config.write_text("version = 1\n[source]\nreference = 99\n")
+    _refused(_run("run", clip, ROBOT, "-c", config, "-o", tmp_path / "o.usda"), config, "source.reference", "99")
+    _refused(_run("run", clip, ROBOT, "--reference-frame", "99", "-o", tmp_path / "o.usda"), "--reference-frame")

@@ -294,17 +294,63 @@ def compile_model(path: str | os.PathLike):
 @lru_cache(maxsize=4)
 def _compiled(path: str, mtime_ns: int):
     mujoco = import_mujoco(path)
+    urdf = Path(path).suffix.lower() == ".urdf"
     try:
-        if Path(path).suffix.lower() != ".urdf":
+        if not urdf:
             return mujoco.MjModel.from_xml_path(path)
-        # MuJoCo's URDF reader fuses links without joints into their parents, a fixed-base robot's base link
-        # into the world (leaving its legs and torso as separate trees): kept as bodies of their own
-        spec = mujoco.MjSpec.from_file(path)
-        spec.compiler.fusestatic = False
-        return spec.compile()
+        return _spec(mujoco, path, urdf, repair=False).compile()
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
+    try:  # what a kinematic retarget does not need: masses, and the shapes of meshes that are not there
+        model = _spec(mujoco, path, urdf, repair=True).compile()
+    except (ValueError, mujoco.FatalError):
         raise InputError(path, f"MuJoCo cannot compile this model ({reason[:300]})") from None
+    return model
+
+
+def _spec(mujoco, path: str, urdf: bool, *, repair: bool):
+    """The ``MjSpec`` of a model file. A URDF keeps its links without joints as bodies of their own (MuJoCo's
+    URDF reader fuses them into their parents, a fixed-base robot's base link into the world, leaving its legs
+    and torso as separate trees). ``repair``: moving bodies without mass (URDF links without ``<inertial>``,
+    which kinematics does not need) get a tiny one, and meshes whose files are missing (``package://`` paths of
+    a ROS package that is not beside the file, say) are found beside the model or left out with their geoms,
+    with a warning naming them."""
+    spec = mujoco.MjSpec.from_file(path)
+    if urdf:
+        spec.compiler.fusestatic = False
+    if not repair:
+        return spec
+    spec.compiler.boundmass, spec.compiler.boundinertia = 1e-6, 1e-12
+    folder = Path(path).parent / (spec.meshdir or "")
+    missing = []
+    for mesh in list(spec.meshes):
+        if not mesh.file:
+            continue
+        found = _mesh_file(Path(path).parent, folder, mesh.file)
+        if found is not None:
+            mesh.file = str(found)
+            continue
+        missing.append(mesh.file)
+        for geom in [g for g in spec.geoms if g.meshname == mesh.name]:
+            spec.delete(geom)
+        spec.delete(mesh)
+    if missing:
+        import warnings
+
+        warnings.warn(f"{path}: {len(missing)} mesh file(s) not found ({', '.join(missing[:3])}"
+                      f"{', ...' if len(missing) > 3 else ''}); their geoms are left out (the joints are "
+                      f"retargeted as they are; the preview and the self-contact checks lose those shapes)",
+                      UserWarning, stacklevel=2)  # fmt: skip
+    return spec
+
+
+def _mesh_file(model_dir: Path, mesh_dir: Path, file: str) -> Path | None:
+    """Where a model's mesh ``file`` is: as given (absolute, or under the mesh folder), or for a ROS
+    ``package://NAME/rest`` path, ``rest`` under the model's folder or its parent (a package checked out
+    beside it); ``None`` when none exists. Only regular files count (never a device or a folder)."""
+    rel = file.split("://", 1)[1].split("/", 1)[-1] if file.startswith("package://") else file
+    candidates = [Path(rel)] if os.path.isabs(rel) else [mesh_dir / rel, model_dir / rel, model_dir.parent / rel]
+    return next((c for c in candidates if c.is_file()), None)
 
 
 def names(model, kind: str) -> list[str]:
