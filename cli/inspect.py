@@ -29,7 +29,8 @@ def command(file, as_json: bool, meters_per_unit: float | None) -> None:
         return "" if flag else f" (not authored: {fmt.label} fallback)"
 
     click.echo(f"{info['file']}  [{info['format']}]")
-    no_axis = f" ({fmt.label} has none: taken as Y-up)" if fmt.units else None  # a format without units (BVH)
+    guess = "its skeleton stands along Z" if info["up_axis"] == "Z" else "taken as Y-up"
+    no_axis = f" ({fmt.label} has none: {guess})" if fmt.units else None  # a format without units (BVH)
     click.echo(f"  up axis          {info['up_axis']}{no_axis or authored(info['up_axis_authored'])}")
     units = {"authored": "", "fallback": f" (not authored: {fmt.label} fallback)", "given": " (given)",
              "guessed": " (guessed from the skeleton's height; set it with --meters-per-unit)"}  # fmt: skip

@@ -562,3 +562,29 @@ def test_a_reference_frame_out_of_range_names_where_it_was_given(tmp_path):
     config.write_text("version = 1\n[source]\nreference = 99\n")
     _refused(_run("run", clip, ROBOT, "-c", config, "-o", tmp_path / "o.usda"), config, "source.reference", "99")
     _refused(_run("run", clip, ROBOT, "--reference-frame", "99", "-o", tmp_path / "o.usda"), "--reference-frame")
+
+
+def test_a_z_up_bvh_stands_up(tmp_path):
+    """A BVH from a Z-up exporter (3ds Max: the spine along +Z) was read as Y-up: the figure retargeted lying on
+    its back, exit 0. Its up axis is now guessed from the rest skeleton, so it reads as the same file
+    written Y-up."""
+    from hostile_files import OFFSETS
+
+    def z_up(v: str) -> str:
+        x, y, z = v.split()
+        return f"{x} {-float(z):g} {y}"
+
+    rows = 6 + 3 * (len(NAMES) - 1) - 6
+    y_rows = [f"1 90 {5 * f} 0 0 {10 * f} " + " ".join(["0 20 0"] * (rows // 3)) for f in range(4)]
+    z_rows = [f"1 {-5 * f} 90 {10 * f} 0 0 " + " ".join(["0 20 0"] * (rows // 3)) for f in range(4)]
+    (tmp_path / "y.bvh").write_text(bvh_text(frames=4, motion=y_rows))
+    (tmp_path / "z.bvh").write_text(bvh_text(offsets=[z_up(o) for o in OFFSETS], frames=4, motion=z_rows))
+    proc = _cli("inspect", tmp_path / "z.bvh")
+    assert "up axis          Z (BVH has none: its skeleton stands along Z)" in proc.stdout, proc.stdout
+    for n in ("y", "z"):
+        assert _run("convert", tmp_path / f"{n}.bvh", tmp_path / f"{n}.usda").exit_code == 0
+    want = usd.read_animation(tmp_path / "y.usda").world_positions()
+    assert np.ptp(want[0], axis=0)[1] > 0.5  # standing along Y
+    np.testing.assert_allclose(usd.read_animation(tmp_path / "z.usda").world_positions(), want, atol=1e-9)
+    for t in (0.0, 3.0):  # what UsdSkel shows of the converted file
+        np.testing.assert_allclose(joint_world_metres(tmp_path / "z.usda", t), want[int(t)], atol=1e-5)

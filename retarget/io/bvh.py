@@ -1,8 +1,9 @@
 """BVH reader: any channel order, 3-, 6- and 9-channel joints (scale channels), End Sites, into an
 :class:`Animation`.
 
-BVH has no units and no up axis. The world is taken as Y-up (what nearly every BVH exporter writes) and the
-unit is either given (``meters_per_unit``) or guessed: of the units BVH files are found in (millimetres,
+BVH has no units and no up axis. The world is taken as Y-up (what nearly every BVH exporter writes), unless the
+rest skeleton stands along Z (its Z extent more than twice its Y extent: 3ds Max and other Z-up exporters), and
+the unit is either given (``meters_per_unit``) or guessed: of the units BVH files are found in (millimetres,
 centimetres, inches, CMU units of inches / 0.45, metres) the one that makes the rest skeleton closest to
 1.7 m tall.
 """
@@ -20,7 +21,7 @@ from retarget.animation import Animation
 from retarget.errors import InputError
 from retarget.io.asset import AssetInfo, SkelAsset, bake_joint_scales, check_input_file
 from retarget.rotations import euler_to_quat, quat_identity
-from retarget.skeleton import Skeleton
+from retarget.skeleton import Skeleton, up_axis_matrix
 
 COMMON_UNITS = {"mm": 0.001, "cm": 0.01, "inch": 0.0254, "cmu": 0.0254 / 0.45, "m": 1.0}
 """Metres per BVH unit for the unit guess."""
@@ -160,13 +161,13 @@ def read(
     warn_units: bool = True,
 ) -> SkelAsset:  # fmt: skip
     """The format table's reader (:mod:`retarget.io.formats`): the clip of :func:`read_bvh_units` as a
-    :class:`SkelAsset` (no meshes; Y-up, the unit ``meters_per_unit`` or guessed). A BVH holds one skeleton, so
-    ``skeleton`` is not used; ``info.meters_per_unit`` is the unit the file was read in, with
-    ``meters_per_unit_authored`` true only when it was given (false: guessed). ``warn_units`` is not used
-    (:mod:`retarget.io.bvh` says BVH has no unit)."""
+    :class:`SkelAsset` (no meshes; Y-up or Z-up as :func:`guess_up_axis` finds, the unit ``meters_per_unit`` or
+    guessed). A BVH holds one skeleton, so ``skeleton`` is not used; ``info.meters_per_unit`` is the unit the
+    file was read in, with ``meters_per_unit_authored`` true only when it was given (false: guessed).
+    ``warn_units`` is not used (:mod:`retarget.io.bvh` says BVH has no unit)."""
     anim, mpu = read_bvh_units(path, meters_per_unit)
-    info = AssetInfo("Y", False, mpu, meters_per_unit is not None, anim.time_codes_per_second, True,
-                     float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
+    info = AssetInfo(anim.skeleton.up_axis, False, mpu, meters_per_unit is not None, anim.time_codes_per_second,
+                     True, float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
     return SkelAsset(str(path), anim.skeleton, anim, (), info)
 
 
@@ -188,7 +189,8 @@ def read_bvh_units(
         max_frames: read at most this many frames.
 
     Returns:
-        ``(animation, meters_per_unit)``: an :class:`Animation` in metres, Y-up, time codes ``0..F-1`` at
+        ``(animation, meters_per_unit)``: an :class:`Animation` in metres (its skeleton Y-up, or Z-up as
+        :func:`guess_up_axis` finds, placed in the Y-up world by its ``skeleton_to_world``), time codes ``0..F-1`` at
         ``round(1 / Frame Time)`` per second (the exact rate when it is not close to a whole number), and the
         metres per unit it was read with (``meters_per_unit``, or the guess). End Sites are not joints. Joint
         names that are not valid USD path elements (``mixamorig:Hips``) get valid paths (``mixamorig_Hips``); the
@@ -345,9 +347,10 @@ class _Clip:
             mpu = guess_meters_per_unit(_height(skel_units))
         if not (np.isfinite(mpu) and mpu > 0):
             raise InputError(path, f"meters per unit must be a positive finite number, got {mpu}")
+        up = guess_up_axis(skel_units)
         skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
-                            meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton",
-                            joint_names=tuple(names))  # fmt: skip
+                            skeleton_to_world=up_axis_matrix(up), meters_per_unit=1.0, up_axis=up,
+                            prim_path="/Root/Skeleton", joint_names=tuple(names))  # fmt: skip
         rate = 1.0 / frame_time
         tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
         self.trans *= mpu
@@ -367,6 +370,15 @@ def _unique_siblings(names: list[str], parents: list[int]) -> list[str]:
         seen.add((p, unique))
         out.append(unique)
     return out
+
+
+def guess_up_axis(skeleton: Skeleton) -> str:
+    """``"Z"`` when the rest skeleton stands along Z (its Z extent more than twice its Y extent: a Z-up
+    exporter's biped), else ``"Y"`` (a Y-up biped, and a Y-up quadruped, longer along Z than tall but not
+    twice as long)."""
+    pos = skeleton.rest_positions()
+    extent = pos.max(axis=0) - pos.min(axis=0)
+    return "Z" if extent[2] > 2.0 * extent[1] else "Y"
 
 
 def _height(skeleton: Skeleton) -> float:
