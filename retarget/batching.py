@@ -13,10 +13,11 @@ import glob
 import io
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from retarget.errors import InputError, OutputError, RetargetError
@@ -40,6 +41,9 @@ class ClipResult:
     position_error_mm_max: float = 0.0
     orientation_error_deg_mean: float = 0.0
     constraint_violation_deg_max: float = 0.0
+    warnings: tuple[str, ...] = ()
+    """What the clip's retarget warned about (a unit fallback, say), each once: caught in the worker, which has
+    no terminal of its own, and said again by :func:`batch` in the batch's process."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +81,7 @@ class BatchResult:
         writer = csv.DictWriter(buf, fieldnames=fields)
         writer.writeheader()
         for c in self.clips:
-            writer.writerow(asdict(c))
+            writer.writerow({**asdict(c), "warnings": "; ".join(c.warnings)})
         return buf.getvalue()
 
     def write_summary(
@@ -191,21 +195,24 @@ def retarget_clip(
     message``), and nothing is left written. ``layer``, ``meters_per_unit`` and ``allow_partial`` are those of
     :func:`batch`."""
     started = time.perf_counter()
-    try:
-        from retarget.pipeline import retarget_file
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            from retarget.pipeline import retarget_file
 
-        result = retarget_file(source, target, output, config, force=force, layer=layer,
-                               meters_per_unit=meters_per_unit if formats.is_a(source, units=True) else None,
-                               allow_partial=allow_partial, cache=_reuse(target, config))  # fmt: skip
-        rep = result.report
-        return ClipResult(
-            source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
-            rep["frames_per_second"], rep["position_error_mm"]["mean"], rep["position_error_mm"]["max"],
-            rep["orientation_error_deg"]["mean"], rep["constraint_violation_deg"]["max"],
-        )  # fmt: skip
-    except Exception as exc:
-        return ClipResult(source, output, "failed", clip_error(source, exc),
-                          seconds=round(time.perf_counter() - started, 3))  # fmt: skip
+            result = retarget_file(source, target, output, config, force=force, layer=layer,
+                                   meters_per_unit=meters_per_unit if formats.is_a(source, units=True) else None,
+                                   allow_partial=allow_partial, cache=_reuse(target, config))  # fmt: skip
+            rep = result.report
+            found = ClipResult(
+                source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),
+                rep["frames_per_second"], rep["position_error_mm"]["mean"], rep["position_error_mm"]["max"],
+                rep["orientation_error_deg"]["mean"], rep["constraint_violation_deg"]["max"],
+            )  # fmt: skip
+        except Exception as exc:
+            found = ClipResult(source, output, "failed", clip_error(source, exc),
+                               seconds=round(time.perf_counter() - started, 3))  # fmt: skip
+    return replace(found, warnings=tuple(dict.fromkeys(" ".join(str(w.message).split()) for w in caught)))
 
 
 def clip_error(source: str, exc: BaseException) -> str:
@@ -322,6 +329,8 @@ def batch(
         nonlocal done
         results[k] = r
         done += 1
+        for line in r.warnings:
+            warnings.warn(line, UserWarning, stacklevel=2)
         if progress is not None:
             progress(done, len(clips), r)
 

@@ -588,3 +588,28 @@ def test_a_z_up_bvh_stands_up(tmp_path):
     np.testing.assert_allclose(usd.read_animation(tmp_path / "z.usda").world_positions(), want, atol=1e-9)
     for t in (0.0, 3.0):  # what UsdSkel shows of the converted file
         np.testing.assert_allclose(joint_world_metres(tmp_path / "z.usda", t), want[int(t)], atol=1e-5)
+
+
+def test_batch_workers_warnings_are_one_line_each_and_in_the_summary(tmp_path):
+    """A warning raised in a batch worker reached stderr as Python's two-line form (``file:line: UnitsWarning:
+    ...`` and the source line), before the table; it is now said once, as ``warning: ...``, at the end, and
+    kept in the summary."""
+    import json
+
+    from pxr import Usd, UsdSkel
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for k in range(2):
+        clip = lib / f"c{k}.usda"
+        shutil.copy(SOURCE, clip)
+        stage = Usd.Stage.Open(str(clip))
+        anim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Animation))
+        anim.RemoveProperty("scales")
+        stage.GetRootLayer().Save()
+    proc = _cli("batch", lib, "--target", ROBOT, "--out-dir", tmp_path / "out", "--jobs", "2", "-q")
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 2 and all(line.startswith("warning: ") and "authors no scales" in line for line in lines)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert all("authors no scales" in c["warnings"][0] for c in summary["clips"])
