@@ -613,3 +613,17 @@ def test_batch_workers_warnings_are_one_line_each_and_in_the_summary(tmp_path):
     assert len(lines) == 2 and all(line.startswith("warning: ") and "authors no scales" in line for line in lines)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert all("authors no scales" in c["warnings"][0] for c in summary["clips"])
+
+
+def test_a_validation_issue_of_the_target_is_said_to_be_the_targets(tmp_path):
+    """The target's own issue (no defaultPrim) was blamed on the output, as USD's message names each file."""
+    from pxr import Sdf
+
+    target = tmp_path / "scene.usda"
+    layer = Sdf.Layer.CreateNew(str(target))
+    layer.subLayerPaths.append(os.path.relpath(CHARACTER, tmp_path))
+    layer.Save()
+    proc = _cli("run", SOURCE, target, "-o", tmp_path / "o.usda", "--frames", "0:4", "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert "MissingDefaultPrim" in proc.stderr and f"from the target {target}" in proc.stderr, proc.stderr
+    assert "validation issue(s) in" not in proc.stderr, proc.stderr

@@ -999,9 +999,18 @@ def _layer_over(authored, out: Path, target: Path, root: object, mode: str):
 def validate_output(out: str | os.PathLike, target: str | os.PathLike) -> tuple[list[str], list[str]]:
     """The :func:`validate` errors of an output split into those retargeting caused and those the target
     asset already has (the same validator, message and prim in both)."""
-    inherited = set(validate(target))
+    inherited = {_unnamed(e, target) for e in validate(target)}
     found = validate(out)
-    return [e for e in found if e not in inherited], [e for e in found if e in inherited]
+    caused = [e for e in found if _unnamed(e, out) not in inherited]
+    return caused, [e for e in found if e not in caused]
+
+
+def _unnamed(message: str, path: str | os.PathLike) -> str:
+    """A validation message with the file's own path taken out (``Stage with root layer <PATH> has no
+    defaultPrim``), so that an output's message and its target's compare equal."""
+    for name in sorted({os.path.realpath(path), os.path.abspath(path), str(path)}, key=len, reverse=True):
+        message = message.replace(name, "<file>")
+    return message
 
 
 def validation_lines(out: str | os.PathLike, target: str | os.PathLike) -> list[str]:
