@@ -153,7 +153,7 @@ class Animation:
         """The frames ``start:stop`` (Python slice semantics)."""
         s = slice(start, stop)
         if len(range(*s.indices(self.num_frames))) == 0:
-            raise InputError(f"frame range {start}:{stop} is empty for a {self.num_frames}-frame clip")
+            raise InputError(f"--frames {start}:{stop} is empty for a {self.num_frames}-frame clip")
         return self.at(s)
 
     def at(self, frames: slice | np.ndarray) -> Animation:

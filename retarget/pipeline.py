@@ -327,7 +327,10 @@ def retarget(
         retargeter = cache.retargeter(clip, tgt, config, reference_frame, allow_partial, source, target)
     # the reference frame counts in the whole clip; then the frames asked for, resampled and retimed
     if frames is not None:
-        clip, frames = clip.frames(*frames), None
+        try:
+            clip, frames = clip.frames(*frames), None
+        except InputError as exc:
+            raise exc.in_file(source) if isinstance(source, str | Path) else exc from None
     if fps is not None:
         try:
             clip = clip.resample(fps)

@@ -627,3 +627,26 @@ def test_a_validation_issue_of_the_target_is_said_to_be_the_targets(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "MissingDefaultPrim" in proc.stderr and f"from the target {target}" in proc.stderr, proc.stderr
     assert "validation issue(s) in" not in proc.stderr, proc.stderr
+
+
+def test_a_utf16_bvh_reads_as_its_utf8_twin(tmp_path):
+    text = bvh_text().replace("\n", "\r\n")
+    (tmp_path / "w.bvh").write_text(text, encoding="utf-16")  # Windows tools: a byte-order mark, CRLF
+    (tmp_path / "u.bvh").write_text(text, encoding="utf-8")
+    for n in ("w", "u"):
+        assert _run("convert", tmp_path / f"{n}.bvh", tmp_path / f"{n}.usda").exit_code == 0
+    np.testing.assert_array_equal(usd.read_animation(tmp_path / "w.usda").world_positions(),
+                                  usd.read_animation(tmp_path / "u.usda").world_positions())  # fmt: skip
+
+
+def test_messages_name_the_file_and_the_way_out(tmp_path):
+    """An empty --frames range named no file; several skeletons did not say which option chooses one."""
+    _refused(_run("run", SOURCE, ROBOT, "-o", tmp_path / "o.usda", "--frames", "5:2"), SOURCE, "--frames 5:2")
+    from pxr import Usd
+
+    two = tmp_path / "two.usda"
+    stage = Usd.Stage.CreateNew(str(two))
+    for name in ("A", "B"):
+        stage.DefinePrim(f"/{name}").GetReferences().AddReference(os.path.relpath(SOURCE, tmp_path))
+    stage.GetRootLayer().Save()
+    _refused(_run("run", two, ROBOT, "-o", tmp_path / "o.usda"), two, "/A/", "/B/", "--source-skeleton")

@@ -184,7 +184,7 @@ def read_bvh_units(
     """Read a BVH file, and say in which unit it was read.
 
     Args:
-        path: the ``.bvh`` file (a regular file; UTF-8, a byte-order mark allowed).
+        path: the ``.bvh`` file (a regular file; UTF-8, a byte-order mark allowed, or UTF-16 with one).
         meters_per_unit: metres per BVH unit; ``None`` guesses it from the skeleton's height.
         max_frames: read at most this many frames.
 
@@ -204,7 +204,7 @@ def read_bvh_units(
     if meters_per_unit is not None and not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise InputError(p, f"meters per unit must be a positive finite number, got {meters_per_unit}")
     try:
-        with open(p, encoding="utf-8-sig", errors="replace", newline=None) as f:
+        with open(p, encoding=_encoding(p), errors="replace", newline=None) as f:
             lines = iter(f)
             parser = _Parser(p, lines)
             if parser.peek() != "HIERARCHY":
@@ -232,6 +232,14 @@ def read_bvh_units(
     except OSError as exc:
         raise InputError(p, exc.strerror or str(exc)) from None
     return clip.finish(p, frame_time, meters_per_unit)
+
+
+def _encoding(p: Path) -> str:
+    """UTF-16 when the file starts with its byte-order mark (Windows tools write BVH so), else UTF-8 (a
+    byte-order mark allowed)."""
+    with open(p, "rb") as f:
+        head = f.read(2)
+    return "utf-16" if head in (b"\xff\xfe", b"\xfe\xff") else "utf-8-sig"
 
 
 MOTION_CHUNK = 1024

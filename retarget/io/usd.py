@@ -140,7 +140,8 @@ def _choose_skeleton(stage, path: Path, skeleton: str | None) -> str:
         raise InputError(path, "no UsdSkel Skeleton prim in this file")
     if skeleton is None:
         if len(found) > 1:
-            raise InputError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
+            raise InputError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)} (with --source-"
+                                   f"skeleton or --target-skeleton, or the config's skeleton = ...)")  # fmt: skip
         return found[0]
     if skeleton in found:
         return skeleton
