@@ -138,3 +138,44 @@ def joint_world_metres(path: Path, time: float) -> np.ndarray:
     if UsdGeom.GetStageUpAxis(stage) == "Z":
         pos = np.stack([pos[:, 0], pos[:, 2], -pos[:, 1]], axis=1)
     return pos
+
+
+def under_scaled_root(source: Path, out: Path, scale: float = 0.01) -> Path:
+    """``source`` (a one-skeleton UsdSkel clip) with a new root joint ``Armature`` whose rest transform scales
+    by ``scale``, every length below it divided by ``scale`` (an FBX-derived rig: centimetres under a 0.01
+    joint); UsdSkel shows it exactly as ``source``. Written with usd-core."""
+    from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt
+
+    src = Usd.Stage.Open(str(source))
+    sk = UsdSkel.Skeleton(next(p for p in src.Traverse() if p.IsA(UsdSkel.Skeleton)))
+    an = UsdSkel.BindingAPI(sk.GetPrim()).GetAnimationSource()
+    an = UsdSkel.Animation(src.GetPrimAtPath(an.GetPath()))
+    joints = ["Armature"] + [f"Armature/{j}" for j in sk.GetJointsAttr().Get()]
+    rest = [Gf.Matrix4d(1).SetScale(Gf.Vec3d(scale, scale, scale))]
+    for m in sk.GetRestTransformsAttr().Get():
+        m = Gf.Matrix4d(m)
+        rest.append(m.SetTranslateOnly(m.ExtractTranslation() / scale))
+    parents = list(UsdSkel.Topology(joints).GetParentIndices())
+    world: list = []
+    for i, m in enumerate(rest):
+        world.append(m if parents[i] < 0 else m * world[parents[i]])
+    stage = Usd.Stage.CreateNew(str(out))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(src))
+    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(src))
+    stage.SetTimeCodesPerSecond(src.GetTimeCodesPerSecond())
+    stage.SetStartTimeCode(src.GetStartTimeCode())
+    stage.SetEndTimeCode(src.GetEndTimeCode())
+    UsdSkel.Root.Define(stage, "/R")
+    skel = UsdSkel.Skeleton.Define(stage, "/R/Skel")
+    skel.CreateJointsAttr(joints)
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray(rest))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray(world))
+    anim = UsdSkel.Animation.Define(stage, "/R/Anim")
+    anim.CreateJointsAttr([f"Armature/{j}" for j in an.GetJointsAttr().Get()])
+    for t in an.GetRotationsAttr().GetTimeSamples():
+        anim.CreateRotationsAttr().Set(an.GetRotationsAttr().Get(t), t)
+        anim.CreateTranslationsAttr().Set(Vt.Vec3fArray([v / scale for v in an.GetTranslationsAttr().Get(t)]), t)
+        anim.CreateScalesAttr().Set(an.GetScalesAttr().Get(t), t)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    stage.GetRootLayer().Save()
+    return out

@@ -650,3 +650,22 @@ def test_messages_name_the_file_and_the_way_out(tmp_path):
         stage.DefinePrim(f"/{name}").GetReferences().AddReference(os.path.relpath(SOURCE, tmp_path))
     stage.GetRootLayer().Save()
     _refused(_run("run", two, ROBOT, "-o", tmp_path / "o.usda"), two, "/A/", "/B/", "--source-skeleton")
+
+
+def test_a_scaled_root_joint_reads_as_usdskel_shows_it(tmp_path):
+    """A rig with a root joint scaled 0.01 over centimetres (as FBX-derived rigs have) was read with the
+    scale dropped: 100 times too big (256 m off what UsdSkel shows), exit 0 with a made-up retarget scale."""
+    from hostile_files import under_scaled_root
+
+    clip = under_scaled_root(SOURCE, tmp_path / "scaled.usda")
+    ours = usd.read_animation(clip)
+    for t in (0.0, 40.0, 150.0):
+        k = int(np.flatnonzero(ours.time_codes == t)[0])
+        np.testing.assert_allclose(ours.world_positions()[k], joint_world_metres(clip, t), atol=1e-5)
+    for name, src in (("plain", SOURCE), ("scaled", clip)):
+        r = _run("run", src, CHARACTER, "-o", tmp_path / f"o_{name}.usda", "--report", tmp_path / f"{name}.json",
+                 "--frames", "0:6", "-q")  # fmt: skip
+        assert r.exit_code == 0, r.output
+    plain, scaled = _report(tmp_path / "plain.json"), _report(tmp_path / "scaled.json")
+    assert scaled["scale"] == pytest.approx(plain["scale"], rel=1e-3)
+    assert scaled["position_error_mm"]["mean"] == pytest.approx(plain["position_error_mm"]["mean"], abs=0.5)

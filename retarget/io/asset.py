@@ -125,26 +125,28 @@ def _skeleton_summary(asset: SkelAsset, label: str) -> dict:
     return entry
 
 
-def bake_joint_scales(path: Path, where: str, skeleton: Skeleton, translations: np.ndarray,
+def bake_joint_scales(path: Path, where: str, names, parents: np.ndarray, translations: np.ndarray,
                       scales: np.ndarray) -> np.ndarray:  # fmt: skip
     """Translations ``(F, J, 3)`` (metres) with the joints' uniform local ``scales`` ``(F, J, 3)`` (a BVH's
     ``Xscale`` channels, a SkelAnimation's ``scales``) folded in: a joint scaled by ``s`` moves its children
     ``s`` times as far (its local transform is translate, rotate, scale, as in UsdSkel), which is all a uniform
     scale changes in the joints' world positions and rotations. The library's poses carry no scale, so an
     uneven scale (which would shear the children), or a zero or negative one (a mirror), is refused with an
-    :class:`InputError` naming the joint and the frame (``where`` says what in ``path`` holds them)."""
+    :class:`InputError` naming the joint (``names``, one per joint; ``parents`` ``(J,)``, parents first) and the
+    frame (``where`` says what in ``path`` holds them)."""
     spread = scales.max(axis=-1) - scales.min(axis=-1)
     bad = (spread > 1e-4 * np.abs(scales).max(axis=-1)) | (scales.min(axis=-1) <= 1e-9)
     if np.any(bad):
         f, j = (int(x) for x in np.argwhere(bad)[0])
         value = ", ".join(f"{v:.6g}" for v in scales[f, j])
-        raise InputError(path, f"{where} scales joint {skeleton.names[j]!r} by ({value}) at frame {f}; only a "
+        raise InputError(path, f"{where} scales joint {names[j]!r} by ({value}) at frame {f}; only a "
                                f"uniform positive joint scale is supported")  # fmt: skip
     uniform = scales.mean(axis=-1)
     cumulative = np.empty_like(uniform)
-    for j, p in enumerate(skeleton.parents):
+    parents = np.asarray(parents)
+    for j, p in enumerate(parents):
         cumulative[:, j] = uniform[:, j] * (cumulative[:, p] if p >= 0 else 1.0)
     out = np.array(translations, dtype=np.float64)
-    child = np.flatnonzero(skeleton.parents >= 0)
-    out[:, child] *= cumulative[:, skeleton.parents[child]][..., None]
+    child = np.flatnonzero(parents >= 0)
+    out[:, child] *= cumulative[:, parents[child]][..., None]
     return out

@@ -363,7 +363,7 @@ class _Clip:
         tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
         self.trans *= mpu
         if self.scales is not None and not np.allclose(self.scales, 1.0, rtol=0, atol=1e-6):
-            self.trans = bake_joint_scales(path, "the motion", skeleton, self.trans, self.scales)
+            self.trans = bake_joint_scales(path, "the motion", names, skeleton.parents, self.trans, self.scales)
         return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps), float(mpu)
 
 

@@ -176,7 +176,10 @@ def _warn_unauthored(path: Path, info: AssetInfo) -> None:
         warnings.warn(f"{path}: no authored {', '.join(missing)}", UnitsWarning, stacklevel=3)
 
 
-def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -> Skeleton:
+def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float):
+    """``(skeleton, unscaled)``: the skeleton, and when its rest pose scales joints (a root joint of scale 0.01
+    over centimetres, say), their rest translations before that scale was folded in (``(J, 3)``, metres) and
+    the scales (``(J, 3)``) for :func:`_read_animation`; else ``None``."""
     _, _, _, Usd, UsdGeom, UsdSkel, _ = _pxr()
     skel = UsdSkel.Skeleton(skel_prim)
     joints = skel.GetJointsAttr().Get()
@@ -223,17 +226,26 @@ def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -
     if np.any(np.abs(local[:, :3, 3]) > MAX_METRES):
         raise InputError(path, f"{where} rest pose places a joint more than {MAX_METRES:g} m away")
     names = skel.GetJointNamesAttr().Get()
+    names = tuple(str(x) for x in names) if names is not None and len(names) == n else None
+    trans, unscaled = local[:, :3, 3], None
+    scales = np.linalg.norm(local[:, :3, :3], axis=1)  # each column's length: the joint's scale on that axis
+    if not np.allclose(scales, 1.0, rtol=0, atol=1e-6):  # UsdSkel applies them: their effect is kept
+        if np.any(scales < 1e-9):
+            raise InputError(path, f"{where} rest pose scales a joint to nothing")
+        unscaled = (trans, scales)
+        local[:, :3, :3] /= scales[:, None, :]
+        trans = bake_joint_scales(path, f"{where} rest pose", names or joints, parents, trans[None], scales[None])[0]
     return Skeleton(
-        joint_names=tuple(str(x) for x in names) if names is not None and len(names) == n else None,
+        joint_names=names,
         joint_paths=tuple(joints),
         parents=parents,
-        rest_translations=local[:, :3, 3],
+        rest_translations=trans,
         rest_rotations=matrix_to_quat(local[:, :3, :3]),
         skeleton_to_world=to_world,
         meters_per_unit=mpu,
         up_axis=info.up_axis,
         prim_path=str(skel_prim.GetPath()),
-    )
+    ), unscaled
 
 
 def _check_joint_paths(path: Path, where: str, joints: list[str]) -> None:
@@ -309,7 +321,7 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
     return np.argsort(np.where(parents < np.arange(len(parents)), 0, 1), kind="stable")
 
 
-def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: AssetInfo):
+def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: AssetInfo, unscaled=None):
     """The SkelAnimation bound to ``skel_prim``, sampled at :func:`sample_times` with USD's own interpolation
     (``attr.Get(time)``: what ``UsdSkel.AnimQuery`` returns), and the per-frame transform above the skeleton
     when prims above it (or the skeleton prim itself) are animated."""
@@ -350,9 +362,10 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
     xform_keys = _xform_time_samples(skel_prim)
     time_codes = sample_times(stage, keys | xform_keys)
     f, j = len(time_codes), skeleton.num_joints
-    trans = np.broadcast_to(skeleton.rest_translations, (f, j, 3)).copy()
+    rest_t, rest_s = unscaled if unscaled is not None else (skeleton.rest_translations, np.ones((j, 3)))
+    trans = np.broadcast_to(rest_t, (f, j, 3)).copy()
     rots = np.broadcast_to(skeleton.rest_rotations, (f, j, 4)).copy()
-    scales = np.ones((f, j, 3))
+    scales = np.broadcast_to(rest_s, (f, j, 3)).copy()  # an unanimated joint keeps its rest scale
     mpu = skeleton.meters_per_unit  # the stage's unit times any scale above the skeleton
     for key, attr in attrs.items():
         if not (attr and attr.HasAuthoredValue()):
@@ -386,7 +399,8 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
         raise InputError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
     if not np.allclose(scales, 1.0, rtol=0, atol=1e-6):  # UsdSkel applies them: their effect is kept
-        trans = bake_joint_scales(path, f"animation {anim_prim.GetPath()}", skeleton, trans, scales)
+        trans = bake_joint_scales(path, f"animation {anim_prim.GetPath()}", skeleton.names, skeleton.parents, trans,
+                                  scales)  # fmt: skip
     to_world = _skeleton_to_world(skel_prim, info, time_codes) if xform_keys else None
     if to_world is not None:
         _check_placement(path, f"skeleton {skel_prim.GetPath()}", to_world)
@@ -506,8 +520,8 @@ def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_uni
     skel_path = _choose_skeleton(stage, p, skeleton)
     prim = stage.GetPrimAtPath(skel_path)
     try:
-        skel = _read_skeleton(stage, prim, p, info, info.start_time_code)
-        anim, anim_path = _read_animation(stage, prim, skel, p, info)
+        skel, unscaled = _read_skeleton(stage, prim, p, info, info.start_time_code)
+        anim, anim_path = _read_animation(stage, prim, skel, p, info, unscaled)
     except InputError as exc:
         raise exc.in_file(p) from None
     except RetargetError as exc:
