@@ -179,3 +179,38 @@ def under_scaled_root(source: Path, out: Path, scale: float = 0.01) -> Path:
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     stage.GetRootLayer().Save()
     return out
+
+
+def target_under_scaled_root(target: Path, out: Path, scale: float = 0.5) -> Path:
+    """The skinned ``target`` asset with a new root joint ``Armature`` whose rest transform scales by
+    ``scale``, every rest length below it divided by ``scale`` and the bind transforms scaled to match (the
+    meshes keep their joints through ``skel:joints``): UsdSkel shows and skins it exactly as ``target``."""
+    from pxr import Gf, Sdf, Usd, UsdSkel, Vt
+
+    layer = Usd.Stage.Open(str(target)).Flatten()
+    layer.Export(str(out))
+    stage = Usd.Stage.Open(str(out))
+    prim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton))
+    skel = UsdSkel.Skeleton(prim)
+    old = [str(j) for j in skel.GetJointsAttr().Get()]
+    joints = ["Armature"] + [f"Armature/{j}" for j in old]
+    rest = [Gf.Matrix4d(1).SetScale(Gf.Vec3d(scale, scale, scale))]
+    for m in skel.GetRestTransformsAttr().Get():
+        m = Gf.Matrix4d(m)
+        rest.append(m.SetTranslateOnly(m.ExtractTranslation() / scale))
+    bind = [Gf.Matrix4d(rest[0])]
+    for m in skel.GetBindTransformsAttr().Get():
+        m = Gf.Matrix4d(m)
+        t = m.ExtractTranslation()
+        bind.append((Gf.Matrix4d(1).SetScale(Gf.Vec3d(scale, scale, scale)) * m).SetTranslateOnly(t))
+    skel.GetJointsAttr().Set(Vt.TokenArray(joints))
+    skel.GetRestTransformsAttr().Set(Vt.Matrix4dArray(rest))
+    skel.GetBindTransformsAttr().Set(Vt.Matrix4dArray(bind))
+    for mesh in stage.Traverse():
+        binding = UsdSkel.BindingAPI(mesh)
+        if mesh.HasAPI(UsdSkel.BindingAPI) and binding.GetJointIndicesPrimvar():
+            named = binding.GetJointsAttr().Get()
+            binding.CreateJointsAttr(Vt.TokenArray([f"Armature/{j}" for j in (named or old)]))
+    stage.GetRootLayer().Save()
+    assert Sdf.Layer.FindOrOpen(str(out))
+    return out

@@ -669,3 +669,23 @@ def test_a_scaled_root_joint_reads_as_usdskel_shows_it(tmp_path):
     plain, scaled = _report(tmp_path / "plain.json"), _report(tmp_path / "scaled.json")
     assert scaled["scale"] == pytest.approx(plain["scale"], rel=1e-3)
     assert scaled["position_error_mm"]["mean"] == pytest.approx(plain["position_error_mm"]["mean"], abs=0.5)
+
+
+def test_a_target_with_a_scaled_root_joint_skins_as_the_target(tmp_path):
+    """The target's rest joint scales are written back as its animation's scales: written as 1, the meshes
+    (bound with transforms holding the scale) were skinned twice their size."""
+    from hostile_files import target_under_scaled_root
+    from usd_figure import usd_skinned_points
+
+    scaled = target_under_scaled_root(CHARACTER, tmp_path / "scaled_target.usda")
+    for t in (0.0,):  # the test asset itself is what UsdSkel shows of the character
+        np.testing.assert_allclose(usd_skinned_points(scaled, t, "/Character/Body"),
+                                   usd_skinned_points(CHARACTER, t, "/Character/Body"), atol=1e-3)  # fmt: skip
+    for name, tgt, extra in (("plain", CHARACTER, ()), ("scaled", scaled, ()), ("layer", scaled, ("--layer",))):
+        r = _run("run", SOURCE, tgt, "-o", tmp_path / f"o_{name}.usda", "--frames", "0:6", "-q", *extra)
+        assert r.exit_code == 0, r.output
+    for t in (0.0, 5.0):
+        want = usd_skinned_points(tmp_path / "o_plain.usda", t, "/Character/Body")
+        for name in ("scaled", "layer"):
+            got = usd_skinned_points(tmp_path / f"o_{name}.usda", t, "/Character/Body")
+            np.testing.assert_allclose(got, want, atol=0.2)  # centimetres: the solves differ by float rounding

@@ -745,7 +745,11 @@ def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | 
         stage.SetEndTimeCode(float(animation.time_codes[-1]))
 
 
-def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
+def _author_animation(stage, anim_path: str, animation: Animation, mpu: float, rest_scales=None):
+    """The SkelAnimation of ``animation`` at ``anim_path``, lengths in units of ``mpu`` metres. ``rest_scales``
+    (``(J, 3)``, the target's rest joint scales, which the reader folded into its lengths): written as the
+    joints' scales, with the translations below them unfolded, so that skinning (against bind transforms that
+    hold those scales) stays the size it was."""
     _, Sdf, _, _, _, UsdSkel, Vt = _pxr()
     anim = UsdSkel.Animation.Define(stage, anim_path)
     anim.CreateJointsAttr(Vt.TokenArray(list(animation.skeleton.joint_paths)))
@@ -755,6 +759,14 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     # USD's half floats; float32 and float16 copies only (a long clip's float64 copies would double the memory)
     shape = animation.translations.shape
     scales = np.ones(shape, np.float16) if animation.scales is None else animation.scales.astype(np.float16)
+    if rest_scales is not None:
+        parents = animation.skeleton.parents
+        cumulative = np.ones(len(parents))
+        for j, p in enumerate(parents):
+            cumulative[j] = rest_scales[j].mean() * (cumulative[p] if p >= 0 else 1.0)
+        child = np.flatnonzero(parents >= 0)
+        trans[:, child] /= cumulative[parents[child]][:, None].astype(np.float32)
+        scales = np.broadcast_to(rest_scales.astype(np.float16), shape)
     for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
         if not np.all(np.isfinite(arr)):
             raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
@@ -913,7 +925,9 @@ def write_retargeted(
     _uninstance(target, stage, parent, target_path, final)
     skel_prim = stage.GetPrimAtPath(skel_path) if layer is None else stage.OverridePrim(skel_path)
     unit = animation.skeleton.meters_per_unit  # the stage's, times any scale above the skeleton (as read)
-    anim = _named(out, _author_animation, stage, str(anim_path), animation, unit)
+    _, unscaled = _read_skeleton(target, target.GetPrimAtPath(skel_path), Path(target_path), info, 0.0)
+    rest_scales = None if unscaled is None else unscaled[1]
+    anim = _named(out, _author_animation, stage, str(anim_path), animation, unit, rest_scales)
     UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     if layer is None:
         written, files = stage.GetRootLayer(), localize_assets(stage.GetRootLayer(), Path(target_path), final)
