@@ -91,11 +91,13 @@ def check_output_path(
     force: bool = True,
 ) -> Path:
     """``path`` as a :class:`Path` if a file can be written there, else an :class:`OutputError` that says why:
-    a wrong extension (when ``extensions`` are given), one of ``inputs`` (see :func:`same_file`), a folder or
-    anything but a regular file, a missing or read-only parent folder, a name too long, or an existing file
-    when ``force`` is false. Call it before long work."""
+    ``-`` (taken for standard output), a wrong extension (when ``extensions`` are given), one of ``inputs``
+    (see :func:`same_file`), a folder or anything but a regular file, a missing or read-only parent folder, a
+    name too long, or an existing file when ``force`` is false. Call it before long work."""
     out = Path(path)
     parent = out.parent if str(out.parent) else Path(".")
+    if str(path) == "-":  # the shell's "standard output": a file named "-" would be a surprise
+        raise OutputError("-: outputs are files; give a file name (writing to standard output is not supported)")
     if len(os.fsencode(out.name)) > _name_max(parent):
         raise OutputError(f"{out}: the file name is longer than {_name_max(parent)} bytes")
     if extensions and out.suffix.lower() not in extensions:

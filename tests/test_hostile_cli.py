@@ -689,3 +689,16 @@ def test_a_target_with_a_scaled_root_joint_skins_as_the_target(tmp_path):
         for name in ("scaled", "layer"):
             got = usd_skinned_points(tmp_path / f"o_{name}.usda", t, "/Character/Body")
             np.testing.assert_allclose(got, want, atol=0.2)  # centimetres: the solves differ by float rounding
+
+
+@pytest.mark.parametrize("args", [("run", "{clip}", ROBOT, "-o", "o.usda", "--report", "-"),
+                                  ("run", "{clip}", ROBOT, "-o", "-"), ("map", "{clip}", ROBOT, "-o", "-"),
+                                  ("convert", "{clip}", "-")])  # fmt: skip
+def test_a_dash_is_not_taken_for_a_file_name(tmp_path, monkeypatch, args):
+    """``--report -`` (standard output, to a shell user) wrote a file named ``-`` in the working folder."""
+    clip = tmp_path / "clip.bvh"
+    clip.write_text(bvh_text())
+    monkeypatch.chdir(tmp_path)
+    r = _run(*(str(a).format(clip=clip) for a in args))
+    _refused(r, "-", "standard output")
+    assert sorted(os.listdir(tmp_path)) == ["clip.bvh"]
