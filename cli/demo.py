@@ -60,4 +60,6 @@ def _demo(out_dir: Path, no_rrd: bool, force: bool) -> None:
         raise
     click.echo("\nwrote " + ", ".join(str(p) for n in names for p in files[n] if p is not None))
     if not no_rrd:
-        click.echo(f"\nLook at a result with:  rerun {out_dir / 'walk_on_character.rrd'}")
+        import shlex
+
+        click.echo(f"\nLook at a result with:  rerun {shlex.quote(str(out_dir / 'walk_on_character.rrd'))}")

@@ -702,3 +702,14 @@ def test_a_dash_is_not_taken_for_a_file_name(tmp_path, monkeypatch, args):
     r = _run(*(str(a).format(clip=clip) for a in args))
     _refused(r, "-", "standard output")
     assert sorted(os.listdir(tmp_path)) == ["clip.bvh"]
+
+
+def test_demo_hint_is_a_command_that_runs_with_a_space_in_the_folder(tmp_path):
+    import shlex
+
+    out = tmp_path / "my demo"
+    r = _run("demo", "--out", out)
+    assert r.exit_code == 0, r.output
+    hint = next(line for line in r.output.splitlines() if line.startswith("Look at a result with:"))
+    words = shlex.split(hint.split(":", 1)[1])
+    assert words[0] == "rerun" and Path(words[1]).is_file(), hint
