@@ -522,7 +522,9 @@ def test_a_kinematic_urdf_with_missing_meshes(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "3 joints" in proc.stdout or "j3" in proc.stdout, proc.stdout
     warn = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(warn) == 1 and "package://arm/meshes/l2.obj" in warn[0] and "not found" in warn[0], proc.stderr
+    assert len(warn) == 2 and all(line.startswith("warning: ") for line in warn), proc.stderr
+    assert "package://arm/meshes/l2.obj" in warn[0] and "not found" in warn[0], proc.stderr
+    assert "j3~j2" in warn[1] and "solved independently" in warn[1], proc.stderr  # the <mimic>, said
     config = tmp_path / "arm.toml"
     config.write_text('version = 1\n[retarget]\nscale = 1.0\ncontacts = false\n'
                       '[[effector]]\nname = "hand"\ntarget = "l3"\nsource = "Head"\n')  # fmt: skip
@@ -534,7 +536,7 @@ def test_a_kinematic_urdf_with_missing_meshes(tmp_path):
     _tetra_obj(tmp_path / "meshes" / "l2.obj")  # the package's mesh beside the model: used, no warning
     (tmp_path / "arm2.urdf").write_text(ARM_URDF.format(mesh="l2.obj"))
     proc = _cli("inspect", tmp_path / "arm2.urdf")
-    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert proc.returncode == 0 and "not found" not in proc.stderr, proc.stderr
 
 
 def test_an_mjcf_with_a_missing_mesh_and_an_include(tmp_path):

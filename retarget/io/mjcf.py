@@ -383,10 +383,27 @@ def robot_root(model) -> int:
 def read_robot(path: str | os.PathLike) -> RobotSkeleton:
     """The robot in an MJCF or URDF file as a target skeleton (see the module docstring)."""
     model = compile_model(path)
+    _warn_coupled_joints(path, model)
     try:
         return skeleton_from_model(model, str(path))
     except ValueError as exc:
         raise InputError(path, str(exc)) from None
+
+
+def _warn_coupled_joints(path: str | os.PathLike, model) -> None:
+    """A warning naming the joints an equality couples (a URDF ``<mimic>``, an MJCF ``<equality><joint>``): the
+    retarget solves every joint on its own, so its trajectory may break the coupling."""
+    import warnings
+
+    import mujoco
+
+    joints = names(model, "joint")
+    pairs = [f"{joints[model.eq_obj1id[i]]}~{joints[model.eq_obj2id[i]]}" for i in range(model.neq)
+             if model.eq_type[i] == mujoco.mjtEq.mjEQ_JOINT and model.eq_obj2id[i] >= 0]  # fmt: skip
+    if pairs:
+        warnings.warn(f"{path}: joints coupled by an equality (a URDF mimic) are solved independently, so the "
+                      f"trajectory may break the coupling: {', '.join(pairs[:4])}{', ...' if len(pairs) > 4 else ''}",
+                      UserWarning, stacklevel=3)  # fmt: skip
 
 
 def read(
