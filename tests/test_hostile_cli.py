@@ -715,3 +715,17 @@ def test_demo_hint_is_a_command_that_runs_with_a_space_in_the_folder(tmp_path):
     hint = next(line for line in r.output.splitlines() if line.startswith("Look at a result with:"))
     words = shlex.split(hint.split(":", 1)[1])
     assert words[0] == "rerun" and Path(words[1]).is_file(), hint
+
+
+def test_a_skeleton_name_matching_several_says_so(tmp_path):
+    from pxr import Usd
+
+    two = tmp_path / "two.usda"
+    stage = Usd.Stage.CreateNew(str(two))
+    for name in ("A", "B"):
+        stage.DefinePrim(f"/{name}").GetReferences().AddReference(os.path.relpath(SOURCE, tmp_path))
+    stage.GetRootLayer().Save()
+    r = _run("run", two, ROBOT, "-o", tmp_path / "o.usda", "--source-skeleton", "Skeleton")
+    _refused(r, two, "could be any of /A/Skeleton, /B/Skeleton", "whole path")
+    assert _run("run", two, ROBOT, "-o", tmp_path / "o.usda", "--source-skeleton", "B/Skeleton", "--frames", "0:3",
+                "-q").exit_code == 0  # fmt: skip

@@ -148,6 +148,8 @@ def _choose_skeleton(stage, path: Path, skeleton: str | None) -> str:
     ends = [f for f in found if f.endswith("/" + skeleton.strip("/"))]
     if len(ends) == 1:
         return ends[0]
+    if ends:
+        raise InputError(path, f"skeleton {skeleton!r} could be any of {', '.join(ends)}: give its whole path")
     raise InputError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
 
 
