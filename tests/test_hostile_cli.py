@@ -729,3 +729,12 @@ def test_a_skeleton_name_matching_several_says_so(tmp_path):
     _refused(r, two, "could be any of /A/Skeleton, /B/Skeleton", "whole path")
     assert _run("run", two, ROBOT, "-o", tmp_path / "o.usda", "--source-skeleton", "B/Skeleton", "--frames", "0:3",
                 "-q").exit_code == 0  # fmt: skip
+
+
+@pytest.mark.parametrize("unit", ["1e-12", "1e3"])
+def test_a_bvh_unit_making_an_absurd_figure_is_refused(tmp_path, unit):
+    """``--meters-per-unit 1e-12`` wrote a 0.00 m figure, exit 0."""
+    clip = tmp_path / "clip.bvh"
+    clip.write_text(bvh_text())
+    _refused(_run("convert", clip, tmp_path / "o.usda", "--meters-per-unit", unit), clip, "m tall", "--meters-per-unit")
+    assert not (tmp_path / "o.usda").exists()

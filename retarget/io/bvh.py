@@ -40,6 +40,8 @@ class _Joint:
     first_column: int
 
 
+MIN_HEIGHT_M, MAX_HEIGHT_M = 1e-3, 1e4
+"""The rest skeleton's size (largest extent, metres) a BVH may be read at: beyond, the unit is wrong."""
 MAX_ABS_VALUE = 1e9
 """Largest magnitude a BVH offset or channel value may have (file units); beyond it, metres overflow."""
 USD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -355,6 +357,10 @@ class _Clip:
             mpu = guess_meters_per_unit(_height(skel_units))
         if not (np.isfinite(mpu) and mpu > 0):
             raise InputError(path, f"meters per unit must be a positive finite number, got {mpu}")
+        tall = _height(skel_units) * mpu
+        if tall > 0 and not MIN_HEIGHT_M <= tall <= MAX_HEIGHT_M:
+            raise InputError(path, f"at {mpu:g} metres per unit the skeleton is {tall:.3g} m tall; give a --meters-"
+                                   f"per-unit that makes it {MIN_HEIGHT_M:g} to {MAX_HEIGHT_M:g} m")  # fmt: skip
         up = guess_up_axis(skel_units)
         skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
                             skeleton_to_world=up_axis_matrix(up), meters_per_unit=1.0, up_axis=up,
