@@ -327,7 +327,10 @@ def retarget(
         retargeter = cache.retargeter(clip, tgt, config, reference_frame, allow_partial, source, target)
     # the reference frame counts in the whole clip; then the frames asked for, resampled and retimed
     if frames is not None:
-        clip, frames = clip.frames(*frames), None
+        try:
+            clip, frames = clip.frames(*frames), None
+        except InputError as exc:
+            raise exc.in_file(source) if isinstance(source, str | Path) else exc from None
     if fps is not None:
         try:
             clip = clip.resample(fps)
@@ -375,9 +378,16 @@ def references(clip: Animation, target: Skeleton, config: Config | None, frame: 
     """``(source, target)`` :class:`retarget.humanoid.Reference` poses: ``frame`` or the config's
     ``[source] reference`` for the source (searched in ``clip``), the config's ``[target] reference`` for the
     target (rest only)."""
+    from retarget.errors import ConfigError
+
     src_choice = frame if frame is not None else (config.source.reference if config else "auto")
     tgt_choice = target_choice(target, config)
-    return reference_pose(clip.skeleton, clip, src_choice), reference_pose(target, None, tgt_choice)
+    try:
+        source = reference_pose(clip.skeleton, clip, src_choice)
+    except ConfigError as exc:  # named where the frame was given: the command line or the config file
+        where = ("--reference-frame", "") if frame is not None else ("source.reference", config.path if config else "")
+        raise ConfigError(exc.path or where[1] or None, where[0], exc.reason) from None
+    return source, reference_pose(target, None, tgt_choice)
 
 
 class Reuse:

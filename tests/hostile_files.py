@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 from conftest import small_skeleton, wavy_animation
 
 from retarget.io.usd import write_asset
@@ -96,3 +97,120 @@ def start_batch(tmp_path: Path, source: Path, target: Path, clips: int, *args: s
         *args,
     ]
     return out, subprocess.Popen(cmd, env={**os.environ, "CI": "1"}, cwd=root, **popen)
+
+
+def wrapper(path: Path, asset: Path, prim: str = "/Hero", *, up: str = "Y", mpu: float = 1.0,
+            rotate_x: float = 0.0, scale: tuple[float, float, float] | None = None,
+            instanceable: bool = False) -> Path:  # fmt: skip
+    """A stage (written with usd-core) that brings ``asset`` in by a reference on ``prim``, as a scene
+    assembly does: its own up axis and unit, a rotation about X and a scale on ``prim`` (an asset in
+    centimetres placed in a metre scene under ``scale = 0.01``), optionally instanceable."""
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, up)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    p = stage.DefinePrim(prim)
+    p.GetReferences().AddReference(os.path.relpath(asset, path.parent))
+    xf = UsdGeom.Xformable(p)
+    if rotate_x:
+        xf.AddRotateXOp().Set(rotate_x)
+    if scale is not None:
+        xf.AddScaleOp().Set(scale)
+    p.SetInstanceable(instanceable)
+    stage.SetDefaultPrim(p)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def joint_world_metres(path: Path, time: float) -> np.ndarray:
+    """``(J, 3)`` joint world positions of the one skeleton of ``path`` at ``time``, as UsdSkel computes them,
+    in metres in a Y-up world (whatever the file's units and up axis)."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    stage = Usd.Stage.Open(str(path))
+    skel = next(p for p in stage.Traverse(Usd.TraverseInstanceProxies()) if p.IsA(UsdSkel.Skeleton))
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root.Find(skel), Usd.TraverseInstanceProxies())
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(skel))
+    xf = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(time)))).reshape(-1, 4, 4)
+    pos = xf[:, 3, :3] * UsdGeom.GetStageMetersPerUnit(stage)
+    if UsdGeom.GetStageUpAxis(stage) == "Z":
+        pos = np.stack([pos[:, 0], pos[:, 2], -pos[:, 1]], axis=1)
+    return pos
+
+
+def under_scaled_root(source: Path, out: Path, scale: float = 0.01) -> Path:
+    """``source`` (a one-skeleton UsdSkel clip) with a new root joint ``Armature`` whose rest transform scales
+    by ``scale``, every length below it divided by ``scale`` (an FBX-derived rig: centimetres under a 0.01
+    joint); UsdSkel shows it exactly as ``source``. Written with usd-core."""
+    from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt
+
+    src = Usd.Stage.Open(str(source))
+    sk = UsdSkel.Skeleton(next(p for p in src.Traverse() if p.IsA(UsdSkel.Skeleton)))
+    an = UsdSkel.BindingAPI(sk.GetPrim()).GetAnimationSource()
+    an = UsdSkel.Animation(src.GetPrimAtPath(an.GetPath()))
+    joints = ["Armature"] + [f"Armature/{j}" for j in sk.GetJointsAttr().Get()]
+    rest = [Gf.Matrix4d(1).SetScale(Gf.Vec3d(scale, scale, scale))]
+    for m in sk.GetRestTransformsAttr().Get():
+        m = Gf.Matrix4d(m)
+        rest.append(m.SetTranslateOnly(m.ExtractTranslation() / scale))
+    parents = list(UsdSkel.Topology(joints).GetParentIndices())
+    world: list = []
+    for i, m in enumerate(rest):
+        world.append(m if parents[i] < 0 else m * world[parents[i]])
+    stage = Usd.Stage.CreateNew(str(out))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(src))
+    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(src))
+    stage.SetTimeCodesPerSecond(src.GetTimeCodesPerSecond())
+    stage.SetStartTimeCode(src.GetStartTimeCode())
+    stage.SetEndTimeCode(src.GetEndTimeCode())
+    UsdSkel.Root.Define(stage, "/R")
+    skel = UsdSkel.Skeleton.Define(stage, "/R/Skel")
+    skel.CreateJointsAttr(joints)
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray(rest))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray(world))
+    anim = UsdSkel.Animation.Define(stage, "/R/Anim")
+    anim.CreateJointsAttr([f"Armature/{j}" for j in an.GetJointsAttr().Get()])
+    for t in an.GetRotationsAttr().GetTimeSamples():
+        anim.CreateRotationsAttr().Set(an.GetRotationsAttr().Get(t), t)
+        anim.CreateTranslationsAttr().Set(Vt.Vec3fArray([v / scale for v in an.GetTranslationsAttr().Get(t)]), t)
+        anim.CreateScalesAttr().Set(an.GetScalesAttr().Get(t), t)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    stage.GetRootLayer().Save()
+    return out
+
+
+def target_under_scaled_root(target: Path, out: Path, scale: float = 0.5) -> Path:
+    """The skinned ``target`` asset with a new root joint ``Armature`` whose rest transform scales by
+    ``scale``, every rest length below it divided by ``scale`` and the bind transforms scaled to match (the
+    meshes keep their joints through ``skel:joints``): UsdSkel shows and skins it exactly as ``target``."""
+    from pxr import Gf, Sdf, Usd, UsdSkel, Vt
+
+    layer = Usd.Stage.Open(str(target)).Flatten()
+    layer.Export(str(out))
+    stage = Usd.Stage.Open(str(out))
+    prim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton))
+    skel = UsdSkel.Skeleton(prim)
+    old = [str(j) for j in skel.GetJointsAttr().Get()]
+    joints = ["Armature"] + [f"Armature/{j}" for j in old]
+    rest = [Gf.Matrix4d(1).SetScale(Gf.Vec3d(scale, scale, scale))]
+    for m in skel.GetRestTransformsAttr().Get():
+        m = Gf.Matrix4d(m)
+        rest.append(m.SetTranslateOnly(m.ExtractTranslation() / scale))
+    bind = [Gf.Matrix4d(rest[0])]
+    for m in skel.GetBindTransformsAttr().Get():
+        m = Gf.Matrix4d(m)
+        t = m.ExtractTranslation()
+        bind.append((Gf.Matrix4d(1).SetScale(Gf.Vec3d(scale, scale, scale)) * m).SetTranslateOnly(t))
+    skel.GetJointsAttr().Set(Vt.TokenArray(joints))
+    skel.GetRestTransformsAttr().Set(Vt.Matrix4dArray(rest))
+    skel.GetBindTransformsAttr().Set(Vt.Matrix4dArray(bind))
+    for mesh in stage.Traverse():
+        binding = UsdSkel.BindingAPI(mesh)
+        if mesh.HasAPI(UsdSkel.BindingAPI) and binding.GetJointIndicesPrimvar():
+            named = binding.GetJointsAttr().Get()
+            binding.CreateJointsAttr(Vt.TokenArray([f"Armature/{j}" for j in (named or old)]))
+    stage.GetRootLayer().Save()
+    assert Sdf.Layer.FindOrOpen(str(out))
+    return out

@@ -1,7 +1,9 @@
-"""BVH reader: any channel order, 3- and 6-channel joints, End Sites, into an :class:`Animation`.
+"""BVH reader: any channel order, 3-, 6- and 9-channel joints (scale channels), End Sites, into an
+:class:`Animation`.
 
-BVH has no units and no up axis. The world is taken as Y-up (what nearly every BVH exporter writes) and the
-unit is either given (``meters_per_unit``) or guessed: of the units BVH files are found in (millimetres,
+BVH has no units and no up axis. The world is taken as Y-up (what nearly every BVH exporter writes), unless the
+rest skeleton stands along Z (its Z extent more than twice its Y extent: 3ds Max and other Z-up exporters), and
+the unit is either given (``meters_per_unit``) or guessed: of the units BVH files are found in (millimetres,
 centimetres, inches, CMU units of inches / 0.45, metres) the one that makes the rest skeleton closest to
 1.7 m tall.
 """
@@ -17,14 +19,16 @@ import numpy as np
 
 from retarget.animation import Animation
 from retarget.errors import InputError
-from retarget.io.asset import AssetInfo, SkelAsset, check_input_file
+from retarget.io.asset import AssetInfo, SkelAsset, bake_joint_scales, check_input_file
 from retarget.rotations import euler_to_quat, quat_identity
-from retarget.skeleton import Skeleton
+from retarget.skeleton import Skeleton, up_axis_matrix
 
 COMMON_UNITS = {"mm": 0.001, "cm": 0.01, "inch": 0.0254, "cmu": 0.0254 / 0.45, "m": 1.0}
 """Metres per BVH unit for the unit guess."""
 
-_CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
+_CHANNELS = {f"{axis}{kind}" for axis in "XYZ" for kind in ("position", "rotation", "scale")}
+"""Channel names; a joint's scale channels (``Xscale``, a joint's local transform being translate, rotate,
+scale) are read when uniform (see :func:`retarget.io.asset.bake_joint_scales`)."""
 
 
 @dataclass
@@ -36,6 +40,8 @@ class _Joint:
     first_column: int
 
 
+MIN_HEIGHT_M, MAX_HEIGHT_M = 1e-3, 1e4
+"""The rest skeleton's size (largest extent, metres) a BVH may be read at: beyond, the unit is wrong."""
 MAX_ABS_VALUE = 1e9
 """Largest magnitude a BVH offset or channel value may have (file units); beyond it, metres overflow."""
 USD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -129,6 +135,8 @@ class _Parser:
         name = self.next("a joint name")
         if name in ("{", "}"):
             self.fail("a joint has no name")
+        while self.pending and self.pending[-1] != "{":  # a name with spaces (3ds Max: ``Bip01 L Thigh``)
+            name += " " + self.pending.pop()
         self.expect("{")
         self.expect("OFFSET")
         offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
@@ -155,13 +163,13 @@ def read(
     warn_units: bool = True,
 ) -> SkelAsset:  # fmt: skip
     """The format table's reader (:mod:`retarget.io.formats`): the clip of :func:`read_bvh_units` as a
-    :class:`SkelAsset` (no meshes; Y-up, the unit ``meters_per_unit`` or guessed). A BVH holds one skeleton, so
-    ``skeleton`` is not used; ``info.meters_per_unit`` is the unit the file was read in, with
-    ``meters_per_unit_authored`` true only when it was given (false: guessed). ``warn_units`` is not used
-    (:mod:`retarget.io.bvh` says BVH has no unit)."""
+    :class:`SkelAsset` (no meshes; Y-up or Z-up as :func:`guess_up_axis` finds, the unit ``meters_per_unit`` or
+    guessed). A BVH holds one skeleton, so ``skeleton`` is not used; ``info.meters_per_unit`` is the unit the
+    file was read in, with ``meters_per_unit_authored`` true only when it was given (false: guessed).
+    ``warn_units`` is not used (:mod:`retarget.io.bvh` says BVH has no unit)."""
     anim, mpu = read_bvh_units(path, meters_per_unit)
-    info = AssetInfo("Y", False, mpu, meters_per_unit is not None, anim.time_codes_per_second, True,
-                     float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
+    info = AssetInfo(anim.skeleton.up_axis, False, mpu, meters_per_unit is not None, anim.time_codes_per_second,
+                     True, float(anim.time_codes[0]), float(anim.time_codes[-1]))  # fmt: skip
     return SkelAsset(str(path), anim.skeleton, anim, (), info)
 
 
@@ -178,12 +186,13 @@ def read_bvh_units(
     """Read a BVH file, and say in which unit it was read.
 
     Args:
-        path: the ``.bvh`` file (a regular file; UTF-8, a byte-order mark allowed).
+        path: the ``.bvh`` file (a regular file; UTF-8, a byte-order mark allowed, or UTF-16 with one).
         meters_per_unit: metres per BVH unit; ``None`` guesses it from the skeleton's height.
         max_frames: read at most this many frames.
 
     Returns:
-        ``(animation, meters_per_unit)``: an :class:`Animation` in metres, Y-up, time codes ``0..F-1`` at
+        ``(animation, meters_per_unit)``: an :class:`Animation` in metres (its skeleton Y-up, or Z-up as
+        :func:`guess_up_axis` finds, placed in the Y-up world by its ``skeleton_to_world``), time codes ``0..F-1`` at
         ``round(1 / Frame Time)`` per second (the exact rate when it is not close to a whole number), and the
         metres per unit it was read with (``meters_per_unit``, or the guess). End Sites are not joints. Joint
         names that are not valid USD path elements (``mixamorig:Hips``) get valid paths (``mixamorig_Hips``); the
@@ -197,7 +206,7 @@ def read_bvh_units(
     if meters_per_unit is not None and not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise InputError(p, f"meters per unit must be a positive finite number, got {meters_per_unit}")
     try:
-        with open(p, encoding="utf-8-sig", errors="replace", newline=None) as f:
+        with open(p, encoding=_encoding(p), errors="replace", newline=None) as f:
             lines = iter(f)
             parser = _Parser(p, lines)
             if parser.peek() != "HIERARCHY":
@@ -225,6 +234,14 @@ def read_bvh_units(
     except OSError as exc:
         raise InputError(p, exc.strerror or str(exc)) from None
     return clip.finish(p, frame_time, meters_per_unit)
+
+
+def _encoding(p: Path) -> str:
+    """UTF-16 when the file starts with its byte-order mark (Windows tools write BVH so), else UTF-8 (a
+    byte-order mark allowed)."""
+    with open(p, "rb") as f:
+        head = f.read(2)
+    return "utf-16" if head in (b"\xff\xfe", b"\xfe\xff") else "utf-8-sig"
 
 
 MOTION_CHUNK = 1024
@@ -307,6 +324,8 @@ class _Clip:
         offsets = np.stack([j.offset for j in joints])
         self.trans = np.broadcast_to(offsets, (frames, len(joints), 3)).copy()
         self.rots = quat_identity((frames, len(joints)))
+        scaled = any(c.endswith("scale") for j in joints for c in j.channels)
+        self.scales = np.ones((frames, len(joints), 3)) if scaled else None
 
     def fill(self, motion: np.ndarray, start: int) -> None:
         """Frames ``start .. start + len(motion)`` from their motion rows ``(m, C)``, degrees and file units."""
@@ -315,6 +334,8 @@ class _Clip:
         for k, j in enumerate(self.joints):
             for c in (c for c in j.channels if c.endswith("position")):
                 trans[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
+            for c in (c for c in j.channels if c.endswith("scale")):
+                self.scales[start : start + f, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
             rot = [c for c in j.channels if c.endswith("rotation")]
             if rot:
                 order = "".join(c[0] for c in rot)
@@ -336,12 +357,19 @@ class _Clip:
             mpu = guess_meters_per_unit(_height(skel_units))
         if not (np.isfinite(mpu) and mpu > 0):
             raise InputError(path, f"meters per unit must be a positive finite number, got {mpu}")
+        tall = _height(skel_units) * mpu
+        if tall > 0 and not MIN_HEIGHT_M <= tall <= MAX_HEIGHT_M:
+            raise InputError(path, f"at {mpu:g} metres per unit the skeleton is {tall:.3g} m tall; give a --meters-"
+                                   f"per-unit that makes it {MIN_HEIGHT_M:g} to {MAX_HEIGHT_M:g} m")  # fmt: skip
+        up = guess_up_axis(skel_units)
         skeleton = Skeleton(skel_units.joint_paths, skel_units.parents, offsets * mpu, quat_identity((n,)),
-                            meters_per_unit=1.0, up_axis="Y", prim_path="/Root/Skeleton",
-                            joint_names=tuple(names))  # fmt: skip
+                            skeleton_to_world=up_axis_matrix(up), meters_per_unit=1.0, up_axis=up,
+                            prim_path="/Root/Skeleton", joint_names=tuple(names))  # fmt: skip
         rate = 1.0 / frame_time
         tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
         self.trans *= mpu
+        if self.scales is not None and not np.allclose(self.scales, 1.0, rtol=0, atol=1e-6):
+            self.trans = bake_joint_scales(path, "the motion", names, skeleton.parents, self.trans, self.scales)
         return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps), float(mpu)
 
 
@@ -356,6 +384,15 @@ def _unique_siblings(names: list[str], parents: list[int]) -> list[str]:
         seen.add((p, unique))
         out.append(unique)
     return out
+
+
+def guess_up_axis(skeleton: Skeleton) -> str:
+    """``"Z"`` when the rest skeleton stands along Z (its Z extent more than twice its Y extent: a Z-up
+    exporter's biped), else ``"Y"`` (a Y-up biped, and a Y-up quadruped, longer along Z than tall but not
+    twice as long)."""
+    pos = skeleton.rest_positions()
+    extent = pos.max(axis=0) - pos.min(axis=0)
+    return "Z" if extent[2] > 2.0 * extent[1] else "Y"
 
 
 def _height(skeleton: Skeleton) -> float:

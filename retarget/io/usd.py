@@ -20,7 +20,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.io import composed_files as composed_files  # the format-neutral one, for this module's users
-from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, check_input_file
+from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, bake_joint_scales, check_input_file
 from retarget.io.formats import extensions, is_a
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import (
@@ -140,13 +140,16 @@ def _choose_skeleton(stage, path: Path, skeleton: str | None) -> str:
         raise InputError(path, "no UsdSkel Skeleton prim in this file")
     if skeleton is None:
         if len(found) > 1:
-            raise InputError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)}")
+            raise InputError(path, f"{len(found)} skeletons, choose one of: {', '.join(found)} (with --source-"
+                                   f"skeleton or --target-skeleton, or the config's skeleton = ...)")  # fmt: skip
         return found[0]
     if skeleton in found:
         return skeleton
     ends = [f for f in found if f.endswith("/" + skeleton.strip("/"))]
     if len(ends) == 1:
         return ends[0]
+    if ends:
+        raise InputError(path, f"skeleton {skeleton!r} could be any of {', '.join(ends)}: give its whole path")
     raise InputError(path, f"no skeleton {skeleton!r}; the file has: {', '.join(found)}")
 
 
@@ -175,7 +178,10 @@ def _warn_unauthored(path: Path, info: AssetInfo) -> None:
         warnings.warn(f"{path}: no authored {', '.join(missing)}", UnitsWarning, stacklevel=3)
 
 
-def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -> Skeleton:
+def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float):
+    """``(skeleton, unscaled)``: the skeleton, and when its rest pose scales joints (a root joint of scale 0.01
+    over centimetres, say), their rest translations before that scale was folded in (``(J, 3)``, metres) and
+    the scales (``(J, 3)``) for :func:`_read_animation`; else ``None``."""
     _, _, _, Usd, UsdGeom, UsdSkel, _ = _pxr()
     skel = UsdSkel.Skeleton(skel_prim)
     joints = skel.GetJointsAttr().Get()
@@ -213,25 +219,35 @@ def _read_skeleton(stage, skel_prim, path: Path, info: AssetInfo, time: float) -
     order = _topological_order(parents)
     if not np.array_equal(order, np.arange(n)):
         raise InputError(path, f"skeleton {skel_prim.GetPath()} lists a joint before its parent")
-    mpu = info.meters_per_unit
+    xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
+    to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], info.meters_per_unit)
+    _check_placement(path, where, to_world)
+    to_world, scale = _without_scale(path, where, to_world)
+    mpu = info.meters_per_unit * scale  # a scale above the skeleton is a unit of its own
     local = _metric(local, mpu)
     if np.any(np.abs(local[:, :3, 3]) > MAX_METRES):
         raise InputError(path, f"{where} rest pose places a joint more than {MAX_METRES:g} m away")
-    xf = UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode(time))
-    to_world = up_axis_matrix(info.up_axis) @ _metric(_matrices([xf])[0], mpu)
-    _check_placement(path, where, to_world)
     names = skel.GetJointNamesAttr().Get()
+    names = tuple(str(x) for x in names) if names is not None and len(names) == n else None
+    trans, unscaled = local[:, :3, 3], None
+    scales = np.linalg.norm(local[:, :3, :3], axis=1)  # each column's length: the joint's scale on that axis
+    if not np.allclose(scales, 1.0, rtol=0, atol=1e-6):  # UsdSkel applies them: their effect is kept
+        if np.any(scales < 1e-9):
+            raise InputError(path, f"{where} rest pose scales a joint to nothing")
+        unscaled = (trans, scales)
+        local[:, :3, :3] /= scales[:, None, :]
+        trans = bake_joint_scales(path, f"{where} rest pose", names or joints, parents, trans[None], scales[None])[0]
     return Skeleton(
-        joint_names=tuple(str(x) for x in names) if names is not None and len(names) == n else None,
+        joint_names=names,
         joint_paths=tuple(joints),
         parents=parents,
-        rest_translations=local[:, :3, 3],
+        rest_translations=trans,
         rest_rotations=matrix_to_quat(local[:, :3, :3]),
         skeleton_to_world=to_world,
         meters_per_unit=mpu,
         up_axis=info.up_axis,
         prim_path=str(skel_prim.GetPath()),
-    )
+    ), unscaled
 
 
 def _check_joint_paths(path: Path, where: str, joints: list[str]) -> None:
@@ -266,6 +282,33 @@ def _check_placement(path: Path, where: str, to_world: np.ndarray) -> None:
         raise InputError(path, f"the transforms above {where} move or scale it beyond {MAX_METRES:g} m")
 
 
+def _without_scale(path: Path, where: str, to_world: np.ndarray, scale: float | None = None):
+    """``(rigid, scale)``: the transform above a skeleton (``(4, 4)`` or ``(F, 4, 4)``, checked by
+    :func:`_check_placement`) split into a rotation and translation and the uniform scale it holds (a character
+    exported in centimetres under a ``scale = 0.01``, say), which the reader folds into the skeleton's unit, as
+    the solver and the goals take the skeleton's placement as rigid. ``scale`` given: the scale every frame
+    must hold (that of the skeleton's placement). A non-uniform scale or a shear (which would bend the bones'
+    angles) and a scale that changes over time are refused."""
+    m = np.array(to_world, dtype=np.float64)
+    rot = m[..., :3, :3]
+    sv = np.linalg.svd(rot.reshape(-1, 3, 3), compute_uv=False)
+    if np.any(sv.max(axis=1) > sv.min(axis=1) * (1 + 1e-5)):
+        k = int(np.argmax(sv.max(axis=1) / sv.min(axis=1)))
+        raise InputError(path, f"the transforms above {where} scale it unevenly (by {sv[k].min():.6g} to "
+                               f"{sv[k].max():.6g} along different axes) or shear it; only a uniform scale is "
+                               f"supported")  # fmt: skip
+    scales = sv.mean(axis=1)
+    s = float(scales[0]) if scale is None else scale
+    if np.any(np.abs(scales - s) > 1e-5 * s):
+        raise InputError(path, f"the transforms above {where} change its scale over time (from {s:.6g} to "
+                               f"{float(scales[np.argmax(np.abs(scales - s))]):.6g}); an animated scale is not "
+                               f"supported")  # fmt: skip
+    if abs(s - 1.0) < 1e-9:
+        return m, 1.0
+    m[..., :3, :3] /= s
+    return m, s
+
+
 def _check_stage(path: Path, info: AssetInfo) -> None:
     """Stage metadata in range: metersPerUnit positive and finite, timeCodesPerSecond positive and sane."""
     mpu, tcps = info.meters_per_unit, info.time_codes_per_second
@@ -280,7 +323,7 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
     return np.argsort(np.where(parents < np.arange(len(parents)), 0, 1), kind="stable")
 
 
-def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: AssetInfo):
+def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: AssetInfo, unscaled=None):
     """The SkelAnimation bound to ``skel_prim``, sampled at :func:`sample_times` with USD's own interpolation
     (``attr.Get(time)``: what ``UsdSkel.AnimQuery`` returns), and the per-frame transform above the skeleton
     when prims above it (or the skeleton prim itself) are animated."""
@@ -321,10 +364,11 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
     xform_keys = _xform_time_samples(skel_prim)
     time_codes = sample_times(stage, keys | xform_keys)
     f, j = len(time_codes), skeleton.num_joints
-    trans = np.broadcast_to(skeleton.rest_translations, (f, j, 3)).copy()
+    rest_t, rest_s = unscaled if unscaled is not None else (skeleton.rest_translations, np.ones((j, 3)))
+    trans = np.broadcast_to(rest_t, (f, j, 3)).copy()
     rots = np.broadcast_to(skeleton.rest_rotations, (f, j, 4)).copy()
-    scales = np.ones((f, j, 3))
-    mpu = info.meters_per_unit
+    scales = np.broadcast_to(rest_s, (f, j, 3)).copy()  # an unanimated joint keeps its rest scale
+    mpu = skeleton.meters_per_unit  # the stage's unit times any scale above the skeleton
     for key, attr in attrs.items():
         if not (attr and attr.HasAuthoredValue()):
             continue
@@ -356,12 +400,15 @@ def _read_animation(stage, skel_prim, skeleton: Skeleton, path: Path, info: Asse
         fk, jk = np.argwhere(norms < 1e-6)[0]
         raise InputError(path, f"animation {anim_prim.GetPath()} has a zero quaternion at time "
                                    f"{time_codes[fk]:g}, joint {skeleton.joint_paths[jk]}")  # fmt: skip
-    has_scale = not np.allclose(scales, 1.0)
+    if not np.allclose(scales, 1.0, rtol=0, atol=1e-6):  # UsdSkel applies them: their effect is kept
+        trans = bake_joint_scales(path, f"animation {anim_prim.GetPath()}", skeleton.names, skeleton.parents, trans,
+                                  scales)  # fmt: skip
     to_world = _skeleton_to_world(skel_prim, info, time_codes) if xform_keys else None
     if to_world is not None:
         _check_placement(path, f"skeleton {skel_prim.GetPath()}", to_world)
-    anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second,
-                     scales if has_scale else None, to_world)  # fmt: skip
+        to_world, _ = _without_scale(path, f"skeleton {skel_prim.GetPath()}", to_world,
+                                     skeleton.meters_per_unit / info.meters_per_unit)  # fmt: skip
+    anim = Animation(skeleton, trans, quat_normalize(rots), time_codes, info.time_codes_per_second, None, to_world)
     return anim, str(anim_prim.GetPath())
 
 
@@ -475,8 +522,8 @@ def read_asset(path: str | os.PathLike, skeleton: str | None = None, *, warn_uni
     skel_path = _choose_skeleton(stage, p, skeleton)
     prim = stage.GetPrimAtPath(skel_path)
     try:
-        skel = _read_skeleton(stage, prim, p, info, info.start_time_code)
-        anim, anim_path = _read_animation(stage, prim, skel, p, info)
+        skel, unscaled = _read_skeleton(stage, prim, p, info, info.start_time_code)
+        anim, anim_path = _read_animation(stage, prim, skel, p, info, unscaled)
     except InputError as exc:
         raise exc.in_file(p) from None
     except RetargetError as exc:
@@ -700,7 +747,11 @@ def _set_stage_metadata(stage, up_axis: str, mpu: float, animation: Animation | 
         stage.SetEndTimeCode(float(animation.time_codes[-1]))
 
 
-def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
+def _author_animation(stage, anim_path: str, animation: Animation, mpu: float, rest_scales=None):
+    """The SkelAnimation of ``animation`` at ``anim_path``, lengths in units of ``mpu`` metres. ``rest_scales``
+    (``(J, 3)``, the target's rest joint scales, which the reader folded into its lengths): written as the
+    joints' scales, with the translations below them unfolded, so that skinning (against bind transforms that
+    hold those scales) stays the size it was."""
     _, Sdf, _, _, _, UsdSkel, Vt = _pxr()
     anim = UsdSkel.Animation.Define(stage, anim_path)
     anim.CreateJointsAttr(Vt.TokenArray(list(animation.skeleton.joint_paths)))
@@ -710,6 +761,14 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     # USD's half floats; float32 and float16 copies only (a long clip's float64 copies would double the memory)
     shape = animation.translations.shape
     scales = np.ones(shape, np.float16) if animation.scales is None else animation.scales.astype(np.float16)
+    if rest_scales is not None:
+        parents = animation.skeleton.parents
+        cumulative = np.ones(len(parents))
+        for j, p in enumerate(parents):
+            cumulative[j] = rest_scales[j].mean() * (cumulative[p] if p >= 0 else 1.0)
+        child = np.flatnonzero(parents >= 0)
+        trans[:, child] /= cumulative[parents[child]][:, None].astype(np.float32)
+        scales = np.broadcast_to(rest_scales.astype(np.float16), shape)
     for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
         if not np.all(np.isfinite(arr)):
             raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
@@ -865,8 +924,12 @@ def write_retargeted(
     anim_path = parent.AppendChild(anim_name)
     if layer is None and stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
+    _uninstance(target, stage, parent, target_path, final)
     skel_prim = stage.GetPrimAtPath(skel_path) if layer is None else stage.OverridePrim(skel_path)
-    anim = _named(out, _author_animation, stage, str(anim_path), animation, info.meters_per_unit)
+    unit = animation.skeleton.meters_per_unit  # the stage's, times any scale above the skeleton (as read)
+    _, unscaled = _read_skeleton(target, target.GetPrimAtPath(skel_path), Path(target_path), info, 0.0)
+    rest_scales = None if unscaled is None else unscaled[1]
+    anim = _named(out, _author_animation, stage, str(anim_path), animation, unit, rest_scales)
     UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     if layer is None:
         written, files = stage.GetRootLayer(), localize_assets(stage.GetRootLayer(), Path(target_path), final)
@@ -877,6 +940,24 @@ def write_retargeted(
             written.defaultPrim = target.GetRootLayer().defaultPrim  # the target's own, as sublayering keeps it
     _atomic_export(written.Export, out, files=files)
     return out
+
+
+def _uninstance(target, stage, skel_path, target_path, final: Path) -> None:
+    """Make the instances above the skeleton ``skel_path`` (an ``Sdf.Path``) of ``target`` not instanceable
+    in ``stage`` (the flattened target, or the layer over it), with a warning: a skeleton inside an instance is
+    the shared prototype's, which can be neither edited nor given an animation of its own (USD refuses to
+    author below an instance, and ignores a layer's opinions there)."""
+    instances = [p for p in skel_path.GetPrefixes()[:-1] if target.GetPrimAtPath(p).IsInstance()]
+    for p in instances:
+        prim = stage.GetPrimAtPath(p)
+        (prim if prim and prim.IsInstance() else stage.OverridePrim(p)).SetInstanceable(False)
+    if instances:
+        warnings.warn(
+            f"{target_path}: skeleton {skel_path} is inside the instance {instances[0]}, which {final} "
+            f"makes not instanceable so that it can hold its own animation",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def write(
@@ -949,9 +1030,18 @@ def _layer_over(authored, out: Path, target: Path, root: object, mode: str):
 def validate_output(out: str | os.PathLike, target: str | os.PathLike) -> tuple[list[str], list[str]]:
     """The :func:`validate` errors of an output split into those retargeting caused and those the target
     asset already has (the same validator, message and prim in both)."""
-    inherited = set(validate(target))
+    inherited = {_unnamed(e, target) for e in validate(target)}
     found = validate(out)
-    return [e for e in found if e not in inherited], [e for e in found if e in inherited]
+    caused = [e for e in found if _unnamed(e, out) not in inherited]
+    return caused, [e for e in found if e not in caused]
+
+
+def _unnamed(message: str, path: str | os.PathLike) -> str:
+    """A validation message with the file's own path taken out (``Stage with root layer <PATH> has no
+    defaultPrim``), so that an output's message and its target's compare equal."""
+    for name in sorted({os.path.realpath(path), os.path.abspath(path), str(path)}, key=len, reverse=True):
+        message = message.replace(name, "<file>")
+    return message
 
 
 def validation_lines(out: str | os.PathLike, target: str | os.PathLike) -> list[str]:
