@@ -19,7 +19,7 @@ Everything is a function of the frozen :class:`retarget.rig.Rig` and arrays, bat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -79,8 +79,12 @@ class Leg:
     source_reach: float
 
 
-def build_goals(rig: Rig, clip: Animation) -> Goals:
-    """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world."""
+def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float] | None = None) -> Goals:
+    """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world.
+
+    ``contacts``: ``(source_contact (F, E) bool, source ground in metres)`` found on the whole clip when ``clip``
+    is a part of it (:func:`source_contacts_of`; a long clip's goals are built part by part,
+    :mod:`retarget.pipeline`); default: found on ``clip``."""
     a, effs, cfg = rig.alignment, rig.effectors, rig.config.retarget
     if rig.fixed_base:  # a robot bolted to the world follows the motion about the hips (retarget.robot_motion)
         from retarget.robot_motion import pinned_motion
@@ -105,8 +109,11 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
-    source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
-    src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    if contacts is None:
+        source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
+        src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    else:
+        source_contact, src_ground = contacts
     # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
     # origin), by the leg ratio; vertically see hips_height
     rest_root = rig.source_rest.rest_positions()[s_root]
@@ -151,6 +158,23 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
     return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact)
+
+
+def source_contacts_of(rig: Rig, clip: Animation, chunk: int) -> tuple[np.ndarray, float]:
+    """``(source_contact (F, E) bool, source ground height in metres)`` of the whole ``clip``, as
+    :func:`build_goals` finds them, from its world poses computed ``chunk`` frames at a time: only the foot
+    joints' positions and each frame's lowest body joint are kept (``(F, K + 1, 3)``, not ``(F, J, 3)``)."""
+    feet, heading = rig.feet, rig.alignment.heading
+    k = len(feet.source_joints)
+    kept = np.zeros((clip.num_frames, k + 1, 3))  # column 0: the lowest body joint's height; then the feet
+    for start in range(0, clip.num_frames, chunk):
+        part = slice(start, start + chunk)
+        pos = quat_rotate(heading, clip.at(part).world_pose()[0])
+        kept[part, 0, 1] = pos[:, rig.source_body, 1].min(axis=1)
+        kept[part, 1:] = pos[:, feet.source_joints]
+    compact = replace(feet, source_joints=np.arange(1, k + 1))
+    contact = source_contacts(compact, kept, clip.fps, rig.config.retarget.contacts == "speed")
+    return contact, source_ground(compact, kept, contact, np.array([0]))
 
 
 def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.ndarray:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +27,9 @@ from retarget.alignment import Alignment
 from retarget.animation import Animation
 from retarget.automap import passive_pairs
 from retarget.config import Config, solver_effectors, solver_settings
+from retarget.contacts import BLEND_SECONDS
 from retarget.errors import InputError, MappingError, RetargetError
-from retarget.goals import Goals, build_goals, root_start, skeleton_space
+from retarget.goals import Goals, build_goals, root_start, skeleton_space, source_contacts_of
 from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.post_solve import copy_passive, ground_root_motion, keep_feet_above_ground, reach_feet
 from retarget.report import Report, SolveOutcome, build_report
@@ -43,6 +44,16 @@ JUMP_DEGREES = 20.0
 again (see :meth:`Retargeter.resolve_jumps`)."""
 CHUNK_FRAMES = 256
 """Frames solved per compiled call; between calls the progress callback runs."""
+LONG_FRAMES = 16_384
+"""A human target's clip of more frames is retargeted in pieces (:meth:`Retargeter._run_in_pieces`)."""
+PIECE_FRAMES = 8192
+"""Frames per piece of a long clip (rounded up to a multiple of ``CHUNK_FRAMES``)."""
+HALO_SECONDS = 0.5
+"""Seconds of solved frames on each side of a piece that its post-solve steps see (their blends reach
+``1.5 BLEND_SECONDS + 5 REACH_SMOOTHING``, 0.43 s)."""
+GOAL_MARGIN_SECONDS = 0.2
+"""Seconds of frames on each side of a piece's goals that its hips' drop sees (``2.5 REACH_SMOOTHING``), plus
+three standard deviations of ``[retarget] smoothing``."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,12 +161,13 @@ class Retargeter:
             raise RetargetError("the clip's skeleton is not the retargeter's source skeleton")
         if frames is not None:
             clip = clip.frames(*frames)
+        if self._in_pieces(clip):
+            return self._run_in_pieces(clip, progress)
         started = time.perf_counter()
         with phase("goals"):
             goals = build_goals(rig, clip)
             pos_skel, rot_skel = skeleton_space(rig.target, goals)
         tgt = rig.target
-        root = int(np.flatnonzero(tgt.parents < 0)[0])
         f = clip.num_frames
         rotations = np.empty((f, tgt.num_joints, 4))
         translations = np.broadcast_to(tgt.rest_translations, (f, tgt.num_joints, 3)).copy()
@@ -163,30 +175,15 @@ class Retargeter:
         rot_err = np.empty_like(pos_err)
         passes = np.empty(f, dtype=np.int64)
 
-        start_rot = goals.initial_rotations[0]
-        start_trans = tgt.rest_translations.copy()
-        if self.settings.translate_root:
-            start_trans[root] = root_start(tgt, int(effs.target_joints[effs.root]), goals.root_positions[0], start_rot)
+        start_rot, start_trans = self._start_pose(goals)
         if progress is not None:
             progress(0, f)
         with phase("compiled-code load"):
             warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], start_rot, start_trans)
         with phase("solve"):
             solve_started, solve_cpu_started = time.perf_counter(), time.process_time()
-            done = 0
-            while done < f:
-                stop = min(f, done + CHUNK_FRAMES)
-                solver = self.solver if done == 0 else self._warm_solver
-                res = solver.solve_sequence(pos_skel[done:stop], rot_skel[done:stop], start_rot, start_trans)
-                rotations[done:stop] = res.rotations
-                translations[done:stop] = res.translations
-                pos_err[done:stop] = res.position_error
-                rot_err[done:stop] = res.orientation_error
-                passes[done:stop] = res.passes
-                start_rot, start_trans = res.rotations[-1], res.translations[-1]
-                done = stop
-                if progress is not None:
-                    progress(done, f)
+            into = rotations, translations, pos_err, rot_err, passes
+            self._solve(pos_skel, rot_skel, (start_rot, start_trans), into, 0, progress, f)
             resolved = self.resolve_jumps(clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes)
             touched, memo = None, {}
             if rig.robot is not None:
@@ -198,15 +195,8 @@ class Retargeter:
             solve_cpu_seconds = time.process_time() - solve_cpu_started
         with phase("post-solve"):
             contacts = rig.config.retarget.contacts
-            if contacts and rig.robot is None:  # a robot model's floor: retarget.robot_motion
-                rotations, translations = reach_feet(rig, goals, rotations, translations, clip.fps,
-                                                     self.solver.violation_deg)  # fmt: skip
-                # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
-                rotations = self.solver.rectify(rotations)
-                translations = keep_feet_above_ground(rig, rotations, translations)
-            rotations = copy_passive(rig, self.passive, clip, rotations)
-            translations, rotations = ground_root_motion(rig, translations, rotations)
-            rotations = quat_continuous(spread_twist(tgt, rotations, self.twist_joints), axis=0)
+            rotations, translations = self._post_solve(goals, clip, rotations, translations)
+            rotations = quat_continuous(rotations, axis=0)
             qpos = None
             if rig.robot is not None:  # a robot keeps all of its collision geoms above the floor instead
                 from retarget.robot_motion import robot_trajectory
@@ -229,6 +219,155 @@ class Retargeter:
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
                       rig.ground, effs.names, qpos=qpos)  # fmt: skip
 
+    def _start_pose(self, goals: Goals) -> tuple[np.ndarray, np.ndarray]:
+        """The first frame's starting pose ``((J, 4), (J, 3))``: the rotations copied from the source, the root
+        placed so the root effector's joint is on its goal (when the root translates)."""
+        tgt, effs = self.rig.target, self.rig.effectors
+        start_rot, start_trans = goals.initial_rotations[0], tgt.rest_translations.copy()
+        if self.settings.translate_root:
+            root = int(np.flatnonzero(tgt.parents < 0)[0])
+            start_trans[root] = root_start(tgt, int(effs.target_joints[effs.root]), goals.root_positions[0], start_rot)
+        return start_rot, start_trans
+
+    def _in_pieces(self, clip: Animation) -> bool:
+        """Whether ``clip`` is retargeted :data:`PIECE_FRAMES` frames at a time (:meth:`_run_in_pieces`): a human
+        target's clip longer than :data:`LONG_FRAMES` whose frames are evenly spaced (every part then has the
+        clip's frame rate)."""
+        if self.rig.robot is not None or clip.num_frames <= LONG_FRAMES:
+            return False
+        steps = np.diff(clip.time_codes)
+        return bool(np.all(steps == steps[0]))
+
+    def _run_in_pieces(self, clip: Animation, progress: ProgressCallback | None) -> Result:
+        """:meth:`run` on a long clip in bounded memory: goals, solve, jumps, post-solve steps, world poses and
+        the report's inputs piece by piece (:data:`PIECE_FRAMES` frames, a multiple of ``CHUNK_FRAMES``), with the
+        same results as the whole-clip path.
+
+        What crosses the pieces: the solve's warm start (the last frame as solved), the frame before a piece for
+        the jumps (as solved and as mended), the output's quaternion signs (made continuous from the last frame
+        written), and the source contacts and ground, found on the whole clip first
+        (:func:`retarget.goals.source_contacts_of`, only the feet's tracks kept). Each piece's goals are built on
+        the piece widened by ``margin`` frames (the hips' drop and the goal filter reach that far) and on to the
+        ends of any contact that reaches into it (a planted foot is held at its median over the whole contact);
+        its post-solve steps run on the piece widened by ``halo`` solved frames (their Gaussian blends and running
+        extrema), one piece behind the solve. Kept over the whole clip: the source clip, the solve's output
+        before its post-solve steps, the output, the per-frame errors and violations (float64), and the goals
+        the recording draws (positions and rotations in float32)."""
+        rig, effs, tgt = self.rig, self.rig.effectors, self.rig.target
+        started = time.perf_counter()
+        f, fps, j, e = clip.num_frames, clip.fps, tgt.num_joints, len(effs)
+        halo = int(np.ceil(HALO_SECONDS * fps)) + 2
+        margin = int(np.ceil((GOAL_MARGIN_SECONDS + 3.0 * rig.config.retarget.smoothing) * fps)) + 2
+        blend = max(1, int(round(BLEND_SECONDS * fps)))
+        piece = max(PIECE_FRAMES, 2 * halo)
+        piece = -(-piece // CHUNK_FRAMES) * CHUNK_FRAMES
+        with phase("goals"):
+            contacts = source_contacts_of(rig, clip, piece)
+
+        def window(lo: int, hi: int) -> Goals:  # the goals of frames lo:hi, exactly as on the whole clip
+            a, b = _covering_contacts(contacts[0], max(0, lo - margin), min(f, hi + margin), blend)
+            part = build_goals(rig, clip.at(slice(a, b)), (contacts[0][a:b], contacts[1]))
+            return _goal_frames(part, slice(lo - a, hi - a))
+
+        solved = np.empty((f, j, 4)), np.broadcast_to(tgt.rest_translations, (f, j, 3)).copy()
+        pos_err, rot_err, passes = np.empty((f, e)), np.empty((f, e)), np.empty(f, dtype=np.int64)
+        out_rot, out_trans = np.empty((f, j, 4)), np.empty((f, j, 3))
+        violation, copied, reached = np.empty((f, j)), np.empty((f, j)), np.empty((f, e, 3))
+        out_pos = np.empty((f, j, 3))
+        kept = {"positions": np.empty((f, e, 3), np.float32), "rotations": np.empty((f, e, 4), np.float32),
+                "root_positions": np.empty((f, 3), np.float32)}  # fmt: skip
+        initial = None
+        solve_seconds = solve_cpu_seconds = warm_up_seconds = 0.0
+        resolved, start, behind = 0, None, None
+        if progress is not None:
+            progress(0, f)
+        for s in [*range(0, f, piece), f]:
+            if s < f:
+                stop = min(f, s + piece)
+                lo, hi = max(0, s - halo), min(f, stop + halo)
+                with phase("goals"):
+                    goals = window(lo, hi)
+                    mine = _goal_frames(goals, slice(s - lo, stop - lo))
+                    pos_skel, rot_skel = skeleton_space(tgt, mine)
+                    for name, array in kept.items():
+                        array[s:stop] = getattr(mine, name)
+                if s == 0:
+                    initial = mine.initial_rotations[:1].copy()
+                    start = self._start_pose(mine)
+                    with phase("compiled-code load"):
+                        warm_up_seconds = self._warm_up(pos_skel[0], rot_skel[0], *start)
+                with phase("solve"):
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    unmended = start[0]  # the frame before this piece as solved, before any jump was mended
+                    start = self._solve(pos_skel, rot_skel, start, (*solved, pos_err, rot_err, passes), s, progress, f)
+                    first = max(0, s - 1)  # the frame before the piece: mended already, never solved again
+                    arrays = [a[first:stop] for a in (*solved, pos_err, rot_err, passes)]
+                    pad = (lambda x: x) if s == 0 else (lambda x: np.concatenate([x[:1], x]))
+                    resolved += self.resolve_jumps(clip.at(slice(first, stop)), pad(pos_skel), pad(rot_skel), *arrays,
+                                                   before=None if s == 0 else unmended)  # fmt: skip
+                    solve_seconds += time.perf_counter() - t0
+                    solve_cpu_seconds += time.process_time() - c0
+                copied[s:stop] = self.solver.violation_deg(mine.initial_rotations)
+            if behind is not None:  # the piece before: its halo of solved frames after it is ready now
+                (ps, pe, plo, phi), pgoals = behind
+                with phase("post-solve"):
+                    rot, trans = self._post_solve(pgoals, clip.at(slice(plo, phi)), solved[0][plo:phi],
+                                                  solved[1][plo:phi])  # fmt: skip
+                    rot, trans = rot[ps - plo : pe - plo], trans[ps - plo : pe - plo]
+                    # signs continue from the last frame written
+                    rot = quat_continuous(rot if ps == 0 else np.concatenate([out_rot[ps - 1 : ps], rot]))[ps > 0 :]
+                    out_rot[ps:pe], out_trans[ps:pe] = rot, trans
+                    violation[ps:pe] = self.solver.violation_deg(rot)
+                    pos, w_rot = rig.target_rest.world_pose(trans, rot)
+                    out_pos[ps:pe], tj = pos, effs.target_joints
+                    reached[ps:pe] = pos[:, tj] + quat_rotate(w_rot[:, tj], effs.offsets)
+            behind = ((s, stop, lo, hi), goals) if s < f else None
+        seconds = time.perf_counter() - started
+        contact, source_contact = contacts[0] if rig.config.retarget.contacts else np.zeros((f, e), bool), contacts[0]
+        goals = Goals(kept["positions"], kept["rotations"], initial, kept["root_positions"], contact, source_contact)
+        out = Animation(rig.target_rest, out_trans, out_rot, clip.time_codes, clip.time_codes_per_second)
+        with phase("report"):
+            outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
+                                   solve_cpu_seconds, warm_up_seconds, resolved)  # fmt: skip
+            report = build_report(rig, clip, out, out_pos, goals, outcome)
+        return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
+                      rig.ground, effs.names)  # fmt: skip
+
+    def _solve(self, pos_skel, rot_skel, start, into, at: int, progress, total: int):
+        """Solve the goals ``pos_skel`` ``(n, E, 3)``, ``rot_skel`` ``(n, E, 4)`` (skeleton space) in
+        ``CHUNK_FRAMES`` calls from the pose ``start`` ``((J, 4), (J, 3))``, each call warm-started from the last,
+        the clip's first frame (``at == 0``) with the first frame's budget. The rotations, translations, position
+        and orientation errors and passes go into the arrays ``into`` at frames ``at:at + n``; ``progress`` is told
+        ``(at + done, total)``. Returns the last frame's pose as solved (the next frame's warm start)."""
+        done, n = 0, len(pos_skel)
+        while done < n:
+            stop = min(n, done + CHUNK_FRAMES)
+            solver = self.solver if at + done == 0 else self._warm_solver
+            res = solver.solve_sequence(pos_skel[done:stop], rot_skel[done:stop], *start)
+            parts = res.rotations, res.translations, res.position_error, res.orientation_error, res.passes
+            for array, part in zip(into, parts, strict=True):
+                array[at + done : at + stop] = part
+            start = res.rotations[-1], res.translations[-1]
+            done = stop
+            if progress is not None:
+                progress(at + done, total)
+        return start
+
+    def _post_solve(self, goals: Goals, clip: Animation, rotations, translations):
+        """The post-solve steps of a human target (:mod:`retarget.post_solve`, the twist joints) on the solved local
+        ``rotations`` ``(F, J, 4)`` and ``translations`` ``(F, J, 3)`` (skeleton space, metres) of ``clip``'s
+        frames; returns the new ``(rotations, translations)`` (quaternion signs not yet made continuous)."""
+        rig = self.rig
+        if rig.config.retarget.contacts and rig.robot is None:  # a robot model's floor: retarget.robot_motion
+            rotations, translations = reach_feet(rig, goals, rotations, translations, clip.fps,
+                                                 self.solver.violation_deg)  # fmt: skip
+            # the legs' exact reach is bent within the limits; rounding can still leave a hair outside them
+            rotations = self.solver.rectify(rotations)
+            translations = keep_feet_above_ground(rig, rotations, translations)
+        rotations = copy_passive(rig, self.passive, clip, rotations)
+        translations, rotations = ground_root_motion(rig, translations, rotations)
+        return spread_twist(rig.target, rotations, self.twist_joints), translations
+
     def _warm_up(self, goal_positions, goal_rotations, rotations, translations) -> float:
         """Run every compiled kernel once on one frame, so that numba's compilation (tens of seconds the first
         time, a cache load after) is not counted as solving time. Returns the seconds it took."""
@@ -240,14 +379,20 @@ class Retargeter:
             self.solver.solve(rotations, translations, goal_positions, goal_rotations, iterations=1)
         return time.perf_counter() - started
 
-    def resolve_jumps(self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes) -> int:
+    def resolve_jumps(
+        self, clip, pos_skel, rot_skel, rotations, translations, pos_err, rot_err, passes, before=None
+    ) -> int:  # fmt: skip
         """Solve again, from the previous frame's pose with the first frame's budget, every frame where a joint
         turned more than ``JUMP_DEGREES`` beyond the source's own largest turn on that frame; keep the new
-        solution when it turns less. Arrays are updated in place; returns how many frames were replaced."""
+        solution when it turns less. Arrays are updated in place; returns how many frames were replaced.
+        ``before``: the first frame's rotations ``(J, 4)`` as solved when ``rotations[0]`` holds them mended (a
+        piece of a long clip, whose first frame is the last of the piece before): which frames jumped is judged
+        on the solve's own output, as on the whole clip."""
         if clip.num_frames < 2:
             return 0
         src_step = np.degrees(quat_angle_between(clip.rotations[1:], clip.rotations[:-1]).max(axis=1))
-        steps = np.degrees(quat_angle_between(rotations[1:], rotations[:-1]).max(axis=1))
+        earlier = rotations[:-1] if before is None else np.concatenate([before[None], rotations[1:-1]])
+        steps = np.degrees(quat_angle_between(rotations[1:], earlier).max(axis=1))
         replaced = 0
         budget = self.settings.first_frame_iterations
         for f in np.flatnonzero(steps > src_step + JUMP_DEGREES) + 1:
@@ -260,6 +405,29 @@ class Retargeter:
                 pos_err[f], rot_err[f], passes[f] = res.position_error, res.orientation_error, res.passes
                 replaced += 1
         return replaced
+
+
+def _goal_frames(goals: Goals, frames: slice) -> Goals:
+    """The goals of ``frames`` (a slice of their frames)."""
+    pick = [None if v is None else v[frames] for v in (getattr(goals, k.name) for k in fields(Goals))]
+    return Goals(*pick)
+
+
+def _covering_contacts(contact: np.ndarray, lo: int, hi: int, blend: int) -> tuple[int, int]:
+    """Frames ``lo:hi`` widened to hold every contact (``contact`` ``(F, E)`` bool, the whole clip's) that reaches
+    within ``blend`` frames of them, whole: a planted foot's goal is the median over its contact, blended in and
+    out over ``blend`` frames (:func:`retarget.contacts.held_track`)."""
+    f = len(contact)
+    a, b = lo, hi
+    for c in np.flatnonzero(contact[max(0, lo - blend) : lo].any(axis=0)):
+        first = max(0, lo - blend) + int(np.argmax(contact[max(0, lo - blend) : lo, c]))
+        free = np.flatnonzero(~contact[:first, c])
+        a = min(a, int(free[-1]) + 1 if len(free) else 0)
+    for c in np.flatnonzero(contact[hi : hi + blend].any(axis=0)):
+        last = hi + int(np.flatnonzero(contact[hi : hi + blend, c])[-1])
+        free = np.flatnonzero(~contact[last:, c])
+        b = max(b, last + int(free[0]) if len(free) else f)
+    return a, b
 
 
 def joint_constraints(target: Skeleton, config: Config, labels=None) -> tuple[np.ndarray, np.ndarray]:
