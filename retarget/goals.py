@@ -162,19 +162,35 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float] | 
 
 def source_contacts_of(rig: Rig, clip: Animation, chunk: int) -> tuple[np.ndarray, float]:
     """``(source_contact (F, E) bool, source ground height in metres)`` of the whole ``clip``, as
-    :func:`build_goals` finds them, from its world poses computed ``chunk`` frames at a time: only the foot
-    joints' positions and each frame's lowest body joint are kept (``(F, K + 1, 3)``, not ``(F, J, 3)``)."""
-    feet, heading = rig.feet, rig.alignment.heading
-    k = len(feet.source_joints)
-    kept = np.zeros((clip.num_frames, k + 1, 3))  # column 0: the lowest body joint's height; then the feet
+    :func:`build_goals` finds them, from its world poses computed ``chunk`` frames at a time: only the feet's
+    tracks are kept (:func:`foot_tracks`, ``(F, K + 1, 3)``, not ``(F, J, 3)``)."""
+    kept = np.empty((clip.num_frames, len(rig.feet.source_joints) + 1, 3))
     for start in range(0, clip.num_frames, chunk):
         part = slice(start, start + chunk)
-        pos = quat_rotate(heading, clip.at(part).world_pose()[0])
-        kept[part, 0, 1] = pos[:, rig.source_body, 1].min(axis=1)
-        kept[part, 1:] = pos[:, feet.source_joints]
-    compact = replace(feet, source_joints=np.arange(1, k + 1))
-    contact = source_contacts(compact, kept, clip.fps, rig.config.retarget.contacts == "speed")
-    return contact, source_ground(compact, kept, contact, np.array([0]))
+        kept[part] = foot_tracks(rig, quat_rotate(rig.alignment.heading, clip.at(part).world_pose()[0]))
+    contact = source_contacts(_tracked_feet(rig), kept, clip.fps, rig.config.retarget.contacts == "speed")
+    return contact, foot_ground(rig, kept, contact)
+
+
+def foot_tracks(rig: Rig, src_pos: np.ndarray) -> np.ndarray:
+    """``(F, K + 1, 3)`` what the source's contacts and ground are found from, of its heading-aligned joint
+    positions ``src_pos`` ``(F, J_source, 3)`` (metres): each frame's lowest body joint's height (column 0, y
+    only), then the foot joints' positions (:attr:`retarget.contacts.Feet.source_joints`)."""
+    out = np.zeros((len(src_pos), len(rig.feet.source_joints) + 1, 3))
+    out[:, 0, 1] = src_pos[:, rig.source_body, 1].min(axis=1)
+    out[:, 1:] = src_pos[:, rig.feet.source_joints]
+    return out
+
+
+def foot_ground(rig: Rig, tracks: np.ndarray, contact: np.ndarray) -> float:
+    """The source's ground height, metres (:func:`retarget.contacts.source_ground`), from its :func:`foot_tracks`
+    ``(F, K + 1, 3)`` and its contact state ``(F, E)``."""
+    return source_ground(_tracked_feet(rig), tracks, contact, np.array([0]))
+
+
+def _tracked_feet(rig: Rig):
+    """The rig's :class:`retarget.contacts.Feet` whose source joints are the columns of :func:`foot_tracks`."""
+    return replace(rig.feet, source_joints=np.arange(1, len(rig.feet.source_joints) + 1))
 
 
 def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float) -> np.ndarray:

@@ -32,7 +32,7 @@ from retarget.errors import InputError, MappingError, RetargetError
 from retarget.goals import Goals, build_goals, root_start, skeleton_space, source_contacts_of
 from retarget.humanoid import Reference, label_skeleton, reference_pose
 from retarget.post_solve import copy_passive, ground_root_motion, keep_feet_above_ground, reach_feet
-from retarget.report import Report, SolveOutcome, build_report
+from retarget.report import Report, SolveOutcome, Tracks, build_report
 from retarget.rig import build_rig, target_choice
 from retarget.rotations import quat_angle_between, quat_continuous, quat_rotate
 from retarget.skeleton import Skeleton
@@ -273,7 +273,7 @@ class Retargeter:
         pos_err, rot_err, passes = np.empty((f, e)), np.empty((f, e)), np.empty(f, dtype=np.int64)
         out_rot, out_trans = np.empty((f, j, 4)), np.empty((f, j, 3))
         violation, copied, reached = np.empty((f, j)), np.empty((f, j)), np.empty((f, e, 3))
-        out_pos = np.empty((f, j, 3))
+        tracks = Tracks(rig, f)
         kept = {"positions": np.empty((f, e, 3), np.float32), "rotations": np.empty((f, e, 4), np.float32),
                 "root_positions": np.empty((f, 3), np.float32)}  # fmt: skip
         initial = None
@@ -319,8 +319,10 @@ class Retargeter:
                     out_rot[ps:pe], out_trans[ps:pe] = rot, trans
                     violation[ps:pe] = self.solver.violation_deg(rot)
                     pos, w_rot = rig.target_rest.world_pose(trans, rot)
-                    out_pos[ps:pe], tj = pos, effs.target_joints
+                    tj = effs.target_joints
                     reached[ps:pe] = pos[:, tj] + quat_rotate(w_rot[:, tj], effs.offsets)
+                with phase("report"):
+                    tracks.add(clip.at(slice(ps, pe)), rot, pos)
             behind = ((s, stop, lo, hi), goals) if s < f else None
         seconds = time.perf_counter() - started
         contact, source_contact = contacts[0] if rig.config.retarget.contacts else np.zeros((f, e), bool), contacts[0]
@@ -329,7 +331,7 @@ class Retargeter:
         with phase("report"):
             outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
                                    solve_cpu_seconds, warm_up_seconds, resolved)  # fmt: skip
-            report = build_report(rig, clip, out, out_pos, goals, outcome)
+            report = build_report(rig, clip, out, tracks, goals, outcome)
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
                       rig.ground, effs.names)  # fmt: skip
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from retarget.goals import foot_ground, foot_tracks
 from retarget.rotations import quat_angle_between, quat_rotate
 
 
@@ -49,7 +50,13 @@ def jitter(positions: np.ndarray) -> float:
     """Mean norm of second differences of joint positions (metres per frame squared), ``(F, J, 3)``."""
     if len(positions) < 3:
         return 0.0
-    return float(np.linalg.norm(np.diff(positions, n=2, axis=0), axis=-1).mean())
+    return float(second_steps(positions).mean())
+
+
+def second_steps(positions: np.ndarray) -> np.ndarray:
+    """``(F - 2, J)`` norms of the second differences of joint positions ``(F, J, 3)`` (metres per frame
+    squared)."""
+    return np.linalg.norm(np.diff(positions, n=2, axis=0), axis=-1)
 
 
 def max_rotation_step(rotations: np.ndarray) -> float:
@@ -62,6 +69,56 @@ def max_rotation_step(rotations: np.ndarray) -> float:
 def lowest_height(positions: np.ndarray, ground: float = 0.0) -> float:
     """Lowest height of the given points above the ground, metres (negative: below)."""
     return float(positions[..., 1].min() - ground)
+
+
+class Tracks:
+    """What the report reads of a clip's and its output's frames, gathered piece by piece (:meth:`add`, in
+    order), so a long clip's ``(F, J, 3)`` positions are never all held: the foot effectors' and the hips' joint
+    positions over the whole clip (target world, and the source's heading-aligned, with each frame's lowest
+    source body joint), and running sums and maxima of the jitter and the rotation steps, which carry the last
+    frames of one piece into the next."""
+
+    def __init__(self, rig, frames: int) -> None:
+        """For ``frames`` frames of a clip retargeted with ``rig`` (a :class:`retarget.rig.Rig`)."""
+        effs = rig.effectors
+        self.rig, self.frames, self.filled = rig, frames, 0
+        self.target_joints = np.array([*effs.target_joints[list(effs.feet)], effs.target_joints[effs.root]], int)
+        k = len(rig.feet.source_joints)
+        self.target = np.empty((frames, k + 1, 3))
+        """``(F, K + 1, 3)`` the output's foot effector joints, then its hips (the root effector's joint)."""
+        self.source = np.zeros((frames, k + 2, 3))
+        """``(F, K + 2, 3)`` heading-aligned source: the lowest body joint's height (column 0, y only), the foot
+        joints (:attr:`retarget.contacts.Feet.source_joints`), the hips."""
+        self.jitter_sum, self.source_jitter_sum, self.jitter_count, self.source_jitter_count = 0.0, 0.0, 0, 0
+        self.max_step, self.source_max_step = 0.0, 0.0
+        self._last = None
+
+    def add(self, clip, rotations: np.ndarray, tgt_pos: np.ndarray) -> None:
+        """The next frames: ``clip`` (those of the source :class:`retarget.animation.Animation`), the output's
+        local ``rotations`` ``(n, J, 4)`` and world joint positions ``tgt_pos`` ``(n, J, 3)``, metres."""
+        rig, a = self.rig, self.rig.alignment
+        src_pos = clip.world_positions()
+        part = slice(self.filled, self.filled + len(tgt_pos))
+        self.target[part] = tgt_pos[:, self.target_joints]
+        aligned = quat_rotate(a.heading, src_pos)
+        self.source[part, :-1] = foot_tracks(rig, aligned)
+        self.source[part, -1] = aligned[:, rig.effectors.source_joints[rig.effectors.root]]
+        now = (tgt_pos, src_pos * a.scale, rotations, clip.rotations)
+        tgt, src, rot, src_rot = now if self._last is None else (
+            np.concatenate([x, y]) for x, y in zip(self._last, now, strict=True))  # fmt: skip
+        if len(tgt) >= 3:
+            self.jitter_sum += float(second_steps(tgt).sum())
+            self.source_jitter_sum += float(second_steps(src).sum())
+            self.jitter_count += (len(tgt) - 2) * tgt.shape[1]
+            self.source_jitter_count += (len(src) - 2) * src.shape[1]
+        self.max_step = max(self.max_step, max_rotation_step(rot))
+        self.source_max_step = max(self.source_max_step, max_rotation_step(src_rot))
+        self._last = tuple(x[-2:] for x in (tgt, src)) + tuple(x[-1:] for x in (rot, src_rot))
+        self.filled = part.stop
+
+    def jitter(self) -> tuple[float, float]:
+        """Mean :func:`jitter` of the output and of the scaled source."""
+        return self.jitter_sum / max(self.jitter_count, 1), self.source_jitter_sum / max(self.source_jitter_count, 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,7 +221,7 @@ def limits_moved(moved: np.ndarray, names: tuple[str, ...]) -> dict:
             "max_deg": round(float(moved[f, j]), 3), "max_joint": names[j]}  # fmt: skip
 
 
-def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> list[dict]:
+def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray) -> list[dict]:
     """Per foot effector of ``rig`` (a :class:`retarget.rig.Rig`): its source contact frames and, over those
     frames, the target's slide, float, penetration and hips-relative error beside the source's own figures.
 
@@ -176,22 +233,19 @@ def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> 
       lengths and mm (times the target's leg).
 
     Args:
-        clip: the source :class:`retarget.animation.Animation`.
-        tgt_pos: ``(F, J_target, 3)`` output joint positions, world.
+        fps: the clip's frames per second.
+        tracks: the feet's and hips' tracks of the output and the source (:class:`Tracks`).
         source_contact: ``(F, E)`` the source's contact state per effector.
     """
-    from retarget.contacts import source_ground
-
     a, effs, feet = rig.alignment, rig.effectors, rig.feet
     if not feet.effectors:
         return []
-    src_pos = quat_rotate(a.heading, clip.world_positions())
-    s_stand = source_ground(feet, src_pos, source_contact, rig.source_body) - feet.source_lowest
+    tgt_pos, src_pos = tracks.target, tracks.source
+    s_stand = foot_ground(rig, src_pos[:, :-1], source_contact) - feet.source_lowest
     t_stand = rig.ground - feet.target_lowest + feet.target_sole  # a toeless target stands on its sole
-    s_hips, t_hips = effs.source_joints[effs.root], effs.target_joints[effs.root]
     out = []
     for i, k in enumerate(feet.effectors):
-        sj, tj, c = int(feet.source_joints[i]), int(feet.target_joints[i]), source_contact[:, k]
+        sj, tj, c = i + 1, i, source_contact[:, k]
         side = {}
         for who, pos, j, stand, leg in (
             ("target", tgt_pos, tj, t_stand + feet.target_heights[i], a.target_leg_length),
@@ -199,12 +253,12 @@ def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> 
         ):
             height = pos[:, j, 1] - stand
             side[who] = {
-                "slide": contact_speed(pos[:, j : j + 1], c[:, None], clip.fps, leg),
+                "slide": contact_speed(pos[:, j : j + 1], c[:, None], fps, leg),
                 "float": float(height[c].mean() / leg) if c.any() else 0.0,
                 "penetration": float(max(0.0, -height.min()) / leg) if len(height) else 0.0,
             }
-        rel_t = (tgt_pos[:, tj] - tgt_pos[:, t_hips]) / a.target_leg_length
-        rel_s = (src_pos[:, sj] - src_pos[:, s_hips]) / a.source_leg_length
+        rel_t = (tgt_pos[:, tj] - tgt_pos[:, -1]) / a.target_leg_length
+        rel_s = (src_pos[:, sj] - src_pos[:, -1]) / a.source_leg_length
         hips = float(np.linalg.norm(rel_t - rel_s, axis=-1).mean()) if len(rel_t) else 0.0
         t_leg, s_leg = a.target_leg_length, a.source_leg_length
         t, s = side["target"], side["source"]
@@ -222,14 +276,15 @@ def foot_figures(rig, clip, tgt_pos: np.ndarray, source_contact: np.ndarray) -> 
     return out
 
 
-def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutcome) -> Report:
+def build_report(rig, clip, out, tgt_pos: np.ndarray | Tracks, goals, outcome: SolveOutcome) -> Report:
     """The :class:`Report` of one retarget.
 
     Args:
         rig: the :class:`retarget.rig.Rig` retargeted with.
         clip: the source :class:`retarget.animation.Animation` as retargeted.
         out: the output :class:`retarget.animation.Animation` (the target's).
-        tgt_pos: ``(F, J, 3)`` the output's joint positions in the world, metres.
+        tgt_pos: ``(F, J, 3)`` the output's joint positions in the world, metres, or the :class:`Tracks` of
+            ``clip``, ``out`` and those positions (a long clip's, gathered piece by piece).
         goals: the :class:`retarget.goals.Goals` solved for.
         outcome: the solve's errors, passes, violations and timings.
     """
@@ -255,28 +310,30 @@ def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutco
     oriented = effs.orientation_weights.max(axis=1) > 0
     leaf = [k for k, j in enumerate(effs.target_joints)
             if positional[k] and not set(effs.target_joints.tolist()) & tgt.descendants[j]]  # fmt: skip
-    src_pos = clip.world_positions()
+    tracks = tgt_pos
+    if not isinstance(tracks, Tracks):
+        tracks = Tracks(rig, f)
+        tracks.add(clip, out.rotations, tgt_pos)
     feet = list(effs.feet)
     quality = {}
     if feet:
-        tj = effs.target_joints[feet]
-        sj = effs.source_joints[feet]
         src_contact = goals.source_contact[:, feet]
-        tgt_speed = contact_speed(tgt_pos[:, tj], src_contact, clip.fps, a.target_leg_length)
-        src_speed = contact_speed(src_pos[:, sj], src_contact, clip.fps, a.source_leg_length)
+        tgt_feet, src_feet = tracks.target[:, :-1], tracks.source[:, 1:-1]
+        tgt_speed = contact_speed(tgt_feet, src_contact, clip.fps, a.target_leg_length)
+        src_speed = contact_speed(src_feet, src_contact, clip.fps, a.source_leg_length)
         quality = {
             "foot_contact_speed_target": round(tgt_speed, 4),
             "foot_contact_speed_source": round(src_speed, 4),
-            "lowest_foot_height_m": round(lowest_height(tgt_pos[:, tj], rig.ground), 4),
-            "source_lowest_foot_height_m": round(lowest_height(src_pos[:, sj], 0.0), 4),
+            "lowest_foot_height_m": round(lowest_height(tgt_feet, rig.ground), 4),
+            "source_lowest_foot_height_m": round(lowest_height(src_feet, 0.0), 4),
             "contact_fraction": round(float(src_contact.mean()), 3),
         }
-    src_jitter = jitter(src_pos * a.scale)
+    tgt_jitter, src_jitter = tracks.jitter()
     quality.update(
         {
-            "jitter_ratio": round(jitter(tgt_pos) / src_jitter, 3) if src_jitter > 0 else 0.0,
-            "max_rotation_step_deg": round(max_rotation_step(out.rotations), 2),
-            "source_max_rotation_step_deg": round(max_rotation_step(clip.rotations), 2),
+            "jitter_ratio": round(tgt_jitter / src_jitter, 3) if src_jitter > 0 else 0.0,
+            "max_rotation_step_deg": round(tracks.max_step, 2),
+            "source_max_rotation_step_deg": round(tracks.source_max_step, 2),
         }
     )
     moved = outcome.copy_violation.copy()
@@ -309,7 +366,7 @@ def build_report(rig, clip, out, tgt_pos: np.ndarray, goals, outcome: SolveOutco
         passes={"mean": round(float(passes.mean()), 2), "max": int(passes.max())},
         constraint_violation_deg=stats(outcome.violation, 1.0, 4),
         quality=quality,
-        feet=foot_figures(rig, clip, tgt_pos, goals.source_contact),
+        feet=foot_figures(rig, clip.fps, tracks, goals.source_contact),
         effectors=effectors,
         jumps_solved_again=outcome.jumps_solved_again,
         reference={"source": rig.source_reference.describe(), "target": rig.target_reference.describe()},
