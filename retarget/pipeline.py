@@ -75,6 +75,10 @@ class Result:
         target_meshes: the target file's skinned meshes (empty when given a :class:`Skeleton`).
         qpos: ``(F, nq)`` a robot target's joint trajectory in MuJoCo's convention
             (:mod:`retarget.robot_motion`), ``None`` for other targets.
+
+    A long clip's (retargeted in pieces, :meth:`Retargeter._run_in_pieces`) keeps what only the recording draws in
+    float32: ``reached_positions`` and the goals' positions, rotations and root positions (its goals'
+    ``initial_rotations`` are the first frame's alone, ``(1, J, 4)``).
     """
 
     animation: Animation
@@ -269,10 +273,12 @@ class Retargeter:
             part = build_goals(rig, clip.at(slice(a, b)), (contacts[0][a:b], contacts[1]))
             return _goal_frames(part, slice(lo - a, hi - a))
 
-        solved = np.empty((f, j, 4)), np.broadcast_to(tgt.rest_translations, (f, j, 3)).copy()
+        # the solve writes into the output, which the post-solve steps then overwrite a piece behind; the solved
+        # frames before the piece being post-solved are kept aside (``tail``)
+        solved = out_rot, out_trans = np.empty((f, j, 4)), np.empty((f, j, 3))
+        tail = solved[0][:0], solved[1][:0]
         pos_err, rot_err, passes = np.empty((f, e)), np.empty((f, e)), np.empty(f, dtype=np.int64)
-        out_rot, out_trans = np.empty((f, j, 4)), np.empty((f, j, 3))
-        violation, copied, reached = np.empty((f, j)), np.empty((f, j)), np.empty((f, e, 3))
+        violation, copied, reached = np.empty((f, j)), np.empty((f, j), np.float32), np.empty((f, e, 3), np.float32)
         tracks = Tracks(rig, f)
         kept = {"positions": np.empty((f, e, 3), np.float32), "rotations": np.empty((f, e, 4), np.float32),
                 "root_positions": np.empty((f, 3), np.float32)}  # fmt: skip
@@ -311,9 +317,10 @@ class Retargeter:
             if behind is not None:  # the piece before: its halo of solved frames after it is ready now
                 (ps, pe, plo, phi), pgoals = behind
                 with phase("post-solve"):
-                    rot, trans = self._post_solve(pgoals, clip.at(slice(plo, phi)), solved[0][plo:phi],
-                                                  solved[1][plo:phi])  # fmt: skip
+                    rot, trans = (np.concatenate([t, x[ps:phi]]) for t, x in zip(tail, solved, strict=True))
+                    rot, trans = self._post_solve(pgoals, clip.at(slice(plo, phi)), rot, trans)
                     rot, trans = rot[ps - plo : pe - plo], trans[ps - plo : pe - plo]
+                    tail = tuple(x[max(0, pe - halo) : pe].copy() for x in solved)  # the next piece's, as solved
                     # signs continue from the last frame written
                     rot = quat_continuous(rot if ps == 0 else np.concatenate([out_rot[ps - 1 : ps], rot]))[ps > 0 :]
                     out_rot[ps:pe], out_trans[ps:pe] = rot, trans

@@ -56,6 +56,8 @@ def _pxr():
 MAX_METRES = 1e6
 """Largest distance (metres) a rest pose, an animation or a transform above a skeleton may hold."""
 MAX_TIME_CODES_PER_SECOND = 1e6
+WRITE_CHUNK = 4096
+"""Frames of an animation converted to USD's float types at a time when it is written."""
 
 
 def quiet_usd(fn):
@@ -705,21 +707,31 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float):
     anim = UsdSkel.Animation.Define(stage, anim_path)
     anim.CreateJointsAttr(Vt.TokenArray(list(animation.skeleton.joint_paths)))
     ta, ra, sa = anim.CreateTranslationsAttr(), anim.CreateRotationsAttr(), anim.CreateScalesAttr()
-    trans = (animation.translations / mpu).astype(np.float32)
-    rots = animation.rotations.astype(np.float32)
-    # USD's half floats; float32 and float16 copies only (a long clip's float64 copies would double the memory)
-    shape = animation.translations.shape
-    scales = np.ones(shape, np.float16) if animation.scales is None else animation.scales.astype(np.float16)
-    for name, arr in (("translations", trans), ("rotations", rots), ("scales", scales)):
-        if not np.all(np.isfinite(arr)):
-            raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
-                              f"floats); nothing written")  # fmt: skip
+    # USD's floats and half floats, WRITE_CHUNK frames at a time: a long clip's whole float32 copies are never made,
+    # and a clip without scales shares one unit-scale array over all its samples
+    f, shape = animation.num_frames, animation.translations.shape[1:]
+    unit = Vt.Vec3hArray.FromNumpy(np.ones(shape, np.float16)) if animation.scales is None else None
+
+    def chunks():
+        for start in range(0, f, WRITE_CHUNK):
+            part = slice(start, start + WRITE_CHUNK)
+            trans = (animation.translations[part] / mpu).astype(np.float32)
+            rots = animation.rotations[part].astype(np.float32)
+            scales = None if unit is not None else animation.scales[part].astype(np.float16)
+            yield start, trans, rots, scales
+
+    for _, *arrays in chunks():  # everything checked before anything is authored
+        for name, arr in zip(("translations", "rotations", "scales"), arrays, strict=True):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                raise OutputError(f"the animation's {name} would hold NaN or infinite values (out of range for USD's "
+                                  f"floats); nothing written")  # fmt: skip
     with Sdf.ChangeBlock():
-        for k, t in enumerate(animation.time_codes):
-            tc = float(t)
-            ta.Set(Vt.Vec3fArray.FromNumpy(trans[k]), tc)
-            ra.Set(Vt.QuatfArray.FromNumpy(rots[k]), tc)
-            sa.Set(Vt.Vec3hArray.FromNumpy(scales[k]), tc)
+        for start, trans, rots, scales in chunks():
+            for k, t in enumerate(animation.time_codes[start : start + len(trans)]):
+                tc = float(t)
+                ta.Set(Vt.Vec3fArray.FromNumpy(trans[k]), tc)
+                ra.Set(Vt.QuatfArray.FromNumpy(rots[k]), tc)
+                sa.Set(unit if scales is None else Vt.Vec3hArray.FromNumpy(scales[k]), tc)
     return anim
 
 
