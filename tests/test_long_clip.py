@@ -1,4 +1,5 @@
-"""Long clips (issue 19 point 4): the chunked world-pose path gives exactly the values of the whole-clip one.
+"""Long clips (issue 19 point 4): the chunked world-pose path gives exactly the values of the whole-clip one, and a
+clip retargeted in pieces (forced small: 256 frames, a boundary inside a foot contact) the whole clip's output.
 
 A 20x repeat of the sample walk is retargeted through ``retarget run`` (click's CliRunner) twice: once as today,
 once with :data:`retarget.animation.KEEP_WORLD_BYTES` at 0 and a 97-frame :data:`retarget.skeleton.POSE_CHUNK`,
@@ -9,15 +10,20 @@ reports (less their timings) must be the same.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
 
 import retarget.animation as animation
+import retarget.pipeline as pipeline
 import retarget.skeleton as skeleton
+from retarget.automap import auto_map, default_config
 from retarget.io import load
 from retarget.io.usd import write_asset
+from retarget.pipeline import retarget
+from retarget.rotations import quat_angle_between
 from retarget_cli.main import cli
 
 
@@ -64,3 +70,81 @@ def test_chunked_long_clip_gives_the_same_outputs(tmp_path, monkeypatch):
     chunked_usd, chunked_report = run("chunked")
     assert chunked_report == report
     assert chunked_usd.replace(b"chunked", b"whole") == usd
+
+
+# --- a long clip in pieces (retarget.pipeline.Retargeter._run_in_pieces) -------------------------------------------
+def _repeat(clip, reps: np.ndarray):
+    """``clip``'s frames ``reps`` (indices) as a new clip, one time code per frame."""
+    return clip._with(clip.time_codes[0] + np.arange(len(reps), dtype=np.float64), clip.translations[reps],
+                      clip.rotations[reps], None, None)  # fmt: skip
+
+
+def _whole_and_pieces(monkeypatch, source, target, config=None, piece=256):
+    """``retarget`` on the whole clip, then with every clip cut into ``piece``-frame pieces."""
+    whole = retarget(source, target, config)
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "LONG_FRAMES", 0)
+        m.setattr(pipeline, "PIECE_FRAMES", piece)
+        parts = retarget(source, target, config)
+    return whole, parts
+
+
+def _same(whole, parts, piece: int) -> None:
+    """The two results within 1e-6 m and 1e-4 degrees, their reports (less timings) the same, and a piece boundary
+    inside a source foot contact."""
+    a, b = whole.animation, parts.animation
+    assert np.abs(a.translations - b.translations).max() < 1e-6
+    assert np.degrees(quat_angle_between(a.rotations, b.rotations)).max() < 1e-4
+    assert np.allclose(whole.position_error, parts.position_error, rtol=0, atol=1e-9)
+    assert np.allclose(whole.violation, parts.violation, rtol=0, atol=1e-6)
+    assert np.abs(whole.reached_positions - parts.reached_positions).max() < 1e-6
+    assert np.array_equal(whole.goals.source_contact, parts.goals.source_contact)
+    assert np.abs(whole.goals.positions - parts.goals.positions).max() < 1e-6
+    assert _timeless(parts.report.to_json()) == _timeless(whole.report.to_json())
+    contact = whole.goals.source_contact.any(axis=1)
+    cuts = np.arange(piece, a.num_frames, piece)
+    assert len(cuts) and np.any(contact[cuts] & contact[cuts - 1]), "no piece boundary inside a contact"
+
+
+def test_cmu_in_pieces_gives_the_whole_clips_output(monkeypatch, cmu_bvh):
+    whole, parts = _whole_and_pieces(monkeypatch, str(cmu_bvh), str(SAMPLE_DATA / "target_character.usda"))
+    _same(whole, parts, 256)
+    assert whole.report["jumps_solved_again"] == parts.report["jumps_solved_again"]
+
+
+def test_sample_walk_in_pieces_with_a_long_stand_and_smoothing(monkeypatch):
+    """The sample walk at 30 frames/s: walked, then its first frame held for 40 s (one contact over many pieces,
+    held at its median over all of it), walked again; with goal smoothing (a wider margin)."""
+    clip = load(SAMPLE_DATA / "source_walk.usda").animation
+    n = clip.num_frames
+    reps = np.concatenate([np.tile(np.arange(n), 3), np.zeros(1200, dtype=np.int64), np.tile(np.arange(n), 3)])
+    long = _repeat(clip, reps)
+    target = load(SAMPLE_DATA / "target_character.usda").skeleton
+    cfg = default_config(auto_map(long.skeleton, target), long.skeleton, target)
+    cfg = replace(cfg, retarget=replace(cfg.retarget, smoothing=0.05))
+    whole, parts = _whole_and_pieces(monkeypatch, long, target, cfg)
+    assert whole.goals.source_contact[3 * n : 3 * n + 1200].any(axis=0).any()
+    _same(whole, parts, 256)
+
+
+def test_long_clip_through_the_cli_in_pieces(tmp_path, monkeypatch):
+    """``retarget run`` of a long clip written to USD: the file read back holds the whole path's values."""
+    clip = load(SAMPLE_DATA / "source_walk.usda").animation
+    source = tmp_path / "long_walk.usda"
+    long = _repeat(clip, np.tile(np.arange(clip.num_frames), 8))
+    write_asset(source, long.skeleton, long)
+    target = SAMPLE_DATA / "target_character.usda"
+
+    def run(name: str):
+        out, rep = tmp_path / f"{name}.usdc", tmp_path / f"{name}.json"
+        done = CliRunner().invoke(cli, ["run", str(source), str(target), "-o", str(out), "--report", str(rep)])
+        assert done.exit_code == 0, done.output
+        return load(out).animation, _timeless(json.loads(rep.read_text()))
+
+    whole, report = run("whole")
+    monkeypatch.setattr(pipeline, "LONG_FRAMES", 0)
+    monkeypatch.setattr(pipeline, "PIECE_FRAMES", 256)
+    parts, parts_report = run("parts")
+    assert parts_report == report and parts.num_frames == 8 * clip.num_frames
+    assert np.abs(parts.translations - whole.translations).max() < 1e-6
+    assert np.degrees(quat_angle_between(parts.rotations, whole.rotations)).max() < 1e-4
