@@ -19,6 +19,10 @@ KEEP_WORLD_BYTES = 256 * 2**20
 transforms are computed on each call instead, as they are not kept beside the clip."""
 
 
+def _is_float32(a) -> bool:
+    return isinstance(a, np.ndarray) and a.dtype == np.float32
+
+
 @dataclass(frozen=True, eq=False)
 class Animation:
     """Local joint poses over frames.
@@ -27,6 +31,9 @@ class Animation:
         skeleton: the joints being animated.
         translations: ``(F, J, 3)`` local translations, metres.
         rotations: ``(F, J, 4)`` local rotations, xyzw, unit.
+
+        Both are float64, or float32 when given so (a long clip's output, :mod:`retarget.pipeline`, held in the
+        precision USD stores it in); unit to float32's precision, they are not normalised again.
         time_codes: ``(F,)`` USD time codes of the frames.
         time_codes_per_second: how many time codes make a second.
         scales: ``(F, J, 3)`` local scales, or ``None`` for unit scale.
@@ -46,8 +53,9 @@ class Animation:
 
     def __post_init__(self) -> None:
         j = self.skeleton.num_joints
-        t = np.asarray(self.translations, dtype=np.float64)
-        r = np.asarray(self.rotations, dtype=np.float64)
+        single = _is_float32(self.translations) and _is_float32(self.rotations)
+        t = np.asarray(self.translations, dtype=np.float32 if single else np.float64)
+        r = np.asarray(self.rotations, dtype=t.dtype)
         if t.ndim != 3 or t.shape[1:] != (j, 3):
             raise InputError(f"translations must be (F, {j}, 3), got {t.shape}")
         if r.shape != (*t.shape[:2], 4):
@@ -67,7 +75,7 @@ class Animation:
             f, k = np.argwhere(norms < 1e-6)[0]
             raise InputError(f"zero quaternion at frame {f}, joint {self.skeleton.joint_paths[k]!r}")
         norms -= 1.0
-        if np.abs(norms, out=norms).max() > 1e-12:  # not unit already (a unit clip is not copied)
+        if np.abs(norms, out=norms).max() > (1e-6 if single else 1e-12):  # not unit already (a unit clip is not copied)
             r = r / np.sqrt(np.einsum("...i,...i->...", r, r))[..., None]
         if not self.time_codes_per_second > 0:
             raise InputError(f"timeCodesPerSecond must be positive, got {self.time_codes_per_second}")

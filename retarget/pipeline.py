@@ -273,16 +273,16 @@ class Retargeter:
             part = build_goals(rig, clip.at(slice(a, b)), (contacts[0][a:b], contacts[1]))
             return _goal_frames(part, slice(lo - a, hi - a))
 
-        # the solve writes into the output, which the post-solve steps then overwrite a piece behind; the solved
-        # frames before the piece being post-solved are kept aside (``tail``)
-        solved = out_rot, out_trans = np.empty((f, j, 4)), np.empty((f, j, 3))
-        tail = solved[0][:0], solved[1][:0]
+        # float64 solved poses of this piece (``now``) and the one before (``before``, post-solved a piece behind)
+        # and the last ``halo`` frames of the one before that (``tail``); the output is float32, as USD stores it
+        out_rot, out_trans = np.empty((f, j, 4), np.float32), np.empty((f, j, 3), np.float32)
+        now = before = tail = (np.empty((0, j, 4)), np.empty((0, j, 3)))
         pos_err, rot_err, passes = np.empty((f, e)), np.empty((f, e)), np.empty(f, dtype=np.int64)
         violation, copied, reached = np.empty((f, j)), np.empty((f, j), np.float32), np.empty((f, e, 3), np.float32)
         tracks = Tracks(rig, f)
         kept = {"positions": np.empty((f, e, 3), np.float32), "rotations": np.empty((f, e, 4), np.float32),
                 "root_positions": np.empty((f, 3), np.float32)}  # fmt: skip
-        initial = None
+        initial = last = None
         solve_seconds = solve_cpu_seconds = warm_up_seconds = 0.0
         resolved, start, behind = 0, None, None
         if progress is not None:
@@ -305,24 +305,33 @@ class Retargeter:
                 with phase("solve"):
                     t0, c0 = time.perf_counter(), time.process_time()
                     unmended = start[0]  # the frame before this piece as solved, before any jump was mended
-                    start = self._solve(pos_skel, rot_skel, start, (*solved, pos_err, rot_err, passes), s, progress, f)
-                    first = max(0, s - 1)  # the frame before the piece: mended already, never solved again
-                    arrays = [a[first:stop] for a in (*solved, pos_err, rot_err, passes)]
+                    before, now = now, (np.empty((stop - s, j, 4)), np.empty((stop - s, j, 3)))
+                    into = (*now, pos_err[s:stop], rot_err[s:stop], passes[s:stop])
+                    start = self._solve(pos_skel, rot_skel, start, into, s, progress, f)
+                    # with the frame before the piece (mended already, never solved again)
+                    first = max(0, s - 1)
+                    poses = [np.concatenate([b[len(b) - (s - first) :], x]) for b, x in zip(before, now, strict=True)]
                     pad = (lambda x: x) if s == 0 else (lambda x: np.concatenate([x[:1], x]))
-                    resolved += self.resolve_jumps(clip.at(slice(first, stop)), pad(pos_skel), pad(rot_skel), *arrays,
+                    resolved += self.resolve_jumps(clip.at(slice(first, stop)), pad(pos_skel), pad(rot_skel), *poses,
+                                                   *(a[first:stop] for a in (pos_err, rot_err, passes)),
                                                    before=None if s == 0 else unmended)  # fmt: skip
+                    now = tuple(x[s - first :] for x in poses)
                     solve_seconds += time.perf_counter() - t0
                     solve_cpu_seconds += time.process_time() - c0
                 copied[s:stop] = self.solver.violation_deg(mine.initial_rotations)
             if behind is not None:  # the piece before: its halo of solved frames after it is ready now
                 (ps, pe, plo, phi), pgoals = behind
                 with phase("post-solve"):
-                    rot, trans = (np.concatenate([t, x[ps:phi]]) for t, x in zip(tail, solved, strict=True))
+                    if s == f:  # no piece after the last
+                        before, now = now, tuple(x[:0] for x in now)
+                    parts = zip(tail, before, now, strict=True)
+                    rot, trans = (np.concatenate([t, b, x[: phi - pe]]) for t, b, x in parts)
                     rot, trans = self._post_solve(pgoals, clip.at(slice(plo, phi)), rot, trans)
                     rot, trans = rot[ps - plo : pe - plo], trans[ps - plo : pe - plo]
-                    tail = tuple(x[max(0, pe - halo) : pe].copy() for x in solved)  # the next piece's, as solved
+                    tail = tuple(b[max(0, len(b) - halo) :] for b in before)  # the next piece's, as solved
                     # signs continue from the last frame written
-                    rot = quat_continuous(rot if ps == 0 else np.concatenate([out_rot[ps - 1 : ps], rot]))[ps > 0 :]
+                    rot = quat_continuous(rot if last is None else np.concatenate([last, rot]))[last is not None :]
+                    last = rot[-1:]
                     out_rot[ps:pe], out_trans[ps:pe] = rot, trans
                     violation[ps:pe] = self.solver.violation_deg(rot)
                     pos, w_rot = rig.target_rest.world_pose(trans, rot)
@@ -345,9 +354,10 @@ class Retargeter:
     def _solve(self, pos_skel, rot_skel, start, into, at: int, progress, total: int):
         """Solve the goals ``pos_skel`` ``(n, E, 3)``, ``rot_skel`` ``(n, E, 4)`` (skeleton space) in
         ``CHUNK_FRAMES`` calls from the pose ``start`` ``((J, 4), (J, 3))``, each call warm-started from the last,
-        the clip's first frame (``at == 0``) with the first frame's budget. The rotations, translations, position
-        and orientation errors and passes go into the arrays ``into`` at frames ``at:at + n``; ``progress`` is told
-        ``(at + done, total)``. Returns the last frame's pose as solved (the next frame's warm start)."""
+        the clip's first frame (``at == 0``: these are frames ``at:at + n`` of the clip) with the first frame's
+        budget. The rotations, translations, position and orientation errors and passes go into the ``n``-frame
+        arrays ``into``; ``progress`` is told ``(at + done, total)``. Returns the last frame's pose as solved (the
+        next frame's warm start)."""
         done, n = 0, len(pos_skel)
         while done < n:
             stop = min(n, done + CHUNK_FRAMES)
@@ -355,7 +365,7 @@ class Retargeter:
             res = solver.solve_sequence(pos_skel[done:stop], rot_skel[done:stop], *start)
             parts = res.rotations, res.translations, res.position_error, res.orientation_error, res.passes
             for array, part in zip(into, parts, strict=True):
-                array[at + done : at + stop] = part
+                array[done:stop] = part
             start = res.rotations[-1], res.translations[-1]
             done = stop
             if progress is not None:

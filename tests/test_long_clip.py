@@ -23,7 +23,7 @@ from retarget.automap import auto_map, default_config
 from retarget.io import load
 from retarget.io.usd import write_asset
 from retarget.pipeline import retarget
-from retarget.rotations import quat_angle_between
+from retarget.rotations import quat_angle_between, quat_normalize
 from retarget_cli.main import cli
 
 
@@ -94,7 +94,7 @@ def _same(whole, parts, piece: int) -> None:
     inside a source foot contact."""
     a, b = whole.animation, parts.animation
     assert np.abs(a.translations - b.translations).max() < 1e-6
-    assert np.degrees(quat_angle_between(a.rotations, b.rotations)).max() < 1e-4
+    assert np.degrees(quat_angle_between(a.rotations, quat_normalize(np.float64(b.rotations)))).max() < 1e-4
     assert np.allclose(whole.position_error, parts.position_error, rtol=0, atol=1e-9)
     assert np.allclose(whole.violation, parts.violation, rtol=0, atol=1e-6)
     assert np.abs(whole.reached_positions - parts.reached_positions).max() < 1e-6
@@ -147,4 +147,4 @@ def test_long_clip_through_the_cli_in_pieces(tmp_path, monkeypatch):
     parts, parts_report = run("parts")
     assert parts_report == report and parts.num_frames == 8 * clip.num_frames
     assert np.abs(parts.translations - whole.translations).max() < 1e-6
-    assert np.degrees(quat_angle_between(parts.rotations, whole.rotations)).max() < 1e-4
+    assert np.degrees(quat_angle_between(quat_normalize(np.float64(parts.rotations)), whole.rotations)).max() < 1e-4
