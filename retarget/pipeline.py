@@ -318,7 +318,8 @@ class Retargeter:
                     now = tuple(x[s - first :] for x in poses)
                     solve_seconds += time.perf_counter() - t0
                     solve_cpu_seconds += time.process_time() - c0
-                copied[s:stop] = self.solver.violation_deg(mine.initial_rotations)
+                with phase("report"):
+                    copied[s:stop] = self.solver.violation_deg(mine.initial_rotations)
             if behind is not None:  # the piece before: its halo of solved frames after it is ready now
                 (ps, pe, plo, phi), pgoals = behind
                 with phase("post-solve"):
