@@ -148,3 +148,17 @@ def test_long_clip_through_the_cli_in_pieces(tmp_path, monkeypatch):
     assert parts_report == report and parts.num_frames == 8 * clip.num_frames
     assert np.abs(parts.translations - whole.translations).max() < 1e-6
     assert np.degrees(quat_angle_between(quat_normalize(np.float64(parts.rotations)), whole.rotations)).max() < 1e-4
+
+
+def test_variants_in_pieces(monkeypatch, cmu_bvh):
+    """The CMU clip as a Z-up centimetre source with a ground root bone, onto the walk's skeleton with an animated
+    ground root bone (the post-solve moves it under the hips) and Rigify segment bones, each in 256-frame pieces."""
+    import variants as V
+
+    from retarget.io.bvh import read_bvh
+
+    source = V.z_up_cm(V.rename(V.ground_root(V.original("cmu", read_bvh(cmu_bvh), V.CMU_LABELS)), "ue5"))
+    walk = V.original("walk", load(SAMPLE_DATA / "source_walk.usda").animation, V.WALK_LABELS)
+    for target in (V.rename(V.ground_root(walk, animated=True), "ue5"), V.rename(V.rigify_segments(walk), "rigify")):
+        whole, parts = _whole_and_pieces(monkeypatch, source.animation, target.skeleton)
+        _same(whole, parts, 256)
