@@ -46,7 +46,7 @@ CHUNK_FRAMES = 256
 """Frames solved per compiled call; between calls the progress callback runs."""
 LONG_FRAMES = 16_384
 """A human target's clip of more frames is retargeted in pieces (:meth:`Retargeter._run_in_pieces`)."""
-PIECE_FRAMES = 8192
+PIECE_FRAMES = 4096
 """Frames per piece of a long clip (rounded up to a multiple of ``CHUNK_FRAMES``)."""
 HALO_SECONDS = 0.5
 """Seconds of solved frames on each side of a piece that its post-solve steps see (their blends reach
