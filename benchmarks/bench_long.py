@@ -14,19 +14,33 @@ Run (from the project root)::
 
 A multiple is an integer or ``hour`` (the clip repeated until it holds 432,000 frames, cut there).
 
-Measured on the shared 2-core machine (load ~1-1.7), onto ``sample_data/target_character.usda`` (22 joints, 22
-effectors), one run each::
+Before the pieces (commit 3d54136), on the shared 2-core machine (load ~1-1.7), onto
+``sample_data/target_character.usda`` (22 joints, 22 effectors), one run each::
 
         clip   frames   wall s  frames/s  peak MB
            1     2752     1.95      1410      304
-          10    27520    12.18      2260      795     (before the chunked world poses: 904)
+          10    27520    12.18      2260      795
           40   110080    52.02      2116     1824
         hour   432000   226.51      1907     6363
 
-Time is linear in the clip (1,900-2,260 frames/s from 10x to the hour; the 1x row includes the ~1 s fixed cost),
-memory is not yet bounded: about 13 KB more per frame, most of it whole-clip float64 arrays (source clip 1.7 KB,
-goals 2.0 KB, goals in skeleton space 1.2 KB, solved pose 1.2 KB, errors and violations 0.5 KB, reached points
-0.5 KB per frame) and the post-solve foot reach's per-leg temporaries (the peak, ~7.6 KB per frame).
+With a human target's long clip retargeted in pieces (:meth:`retarget.pipeline.Retargeter._run_in_pieces`,
+4096 frames), ``--multiples 1,10,hour``, one run each, the machine at load 5-12 (so the wall times are two to three
+times the quiet machine's; the frames/s compare within the run only)::
+
+        clip   frames   wall s  frames/s  peak MB
+           1     2752     4.74       581      301
+          10    27520    33.24       828      494
+        hour   432000   583.20       741     2411
+
+Time stays linear in the clip (the hour runs at the 10x clip's frames/s; the 1x row holds the fixed cost). Memory
+is 2.6 times lower but not yet within the issue's 1.5 GB: what is still held over the whole hour, per frame, is the
+source clip (float64, 31 joints: 1.74 KB, 753 MB), the output (float32: 0.62 KB), the goals and reached points the
+recording draws (float32: 0.89 KB), the errors and violations (0.61 KB) and the report's foot tracks (0.26 KB),
+about 4.1 KB (1.78 GB) beside 172 MB of imports and ~150 MB of one piece's temporaries; the report's statistics
+add ~250 MB at the end. The largest ``VmRSS`` (``/proc/self/status``, sampled every 5 ms) in each phase of an
+in-process ``retarget_file`` of the hour: read 1.02 GB, solve 2.09 GB, report 2.34 GB, write 2.37 GB. The source
+alone leaves no room for the rest under 1.5 GB: meeting it needs the source read in pieces too (or held as its
+file's channels) and the USD layer filled piece by piece.
 """
 
 from __future__ import annotations
