@@ -21,7 +21,7 @@ Everything is a function of the frozen :class:`retarget.rig.Rig` and arrays, bat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -97,8 +97,13 @@ class Leg:
     source_reach: float
 
 
-def build_goals(rig: Rig, clip: Animation) -> Goals:
-    """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world."""
+def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, float] | None = None) -> Goals:
+    """Effector goals for every frame of ``clip`` (an animation of ``rig``'s source skeleton), target world.
+
+    ``contacts``: ``(source_contact (F, E) bool, source ground in metres, the source foot joints' lowest height in
+    metres)`` (heading-aligned world) found on the whole clip when ``clip``
+    is a part of it (:func:`source_contacts_of`; a long clip's goals are built part by part,
+    :mod:`retarget.pipeline`); default: found on ``clip``."""
     a, effs, cfg = rig.alignment, rig.effectors, rig.config.retarget
     if rig.fixed_base:  # a robot bolted to the world follows the motion about the hips (retarget.robot_motion)
         from retarget.robot_motion import pinned_motion
@@ -125,8 +130,11 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
-    source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
-    src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    if contacts is None:
+        source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
+        src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
+    else:
+        source_contact, src_ground, feet_lowest = contacts
     ground = clip_ground(rig, src_ground)
     # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
     # origin), by the leg ratio; vertically see hips_height
@@ -160,7 +168,8 @@ def build_goals(rig: Rig, clip: Animation) -> Goals:
         still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
         pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground, still), source_contact
         if not still and rig.feet.effectors:  # the feet go as low as the source's own do, scaled
-            low = float(src_pos[:, rig.feet.source_joints, 1].min()) - src_ground
+            lowest = float(src_pos[:, rig.feet.source_joints, 1].min()) if contacts is None else feet_lowest
+            low = lowest - src_ground
             floor = ground + min(0.0, height_ratio(rig) * low)
         if rig.robot is not None:  # a robot's soles, from its collision geoms, on its floor
             from retarget.robot_feet import ground_soles
@@ -290,6 +299,41 @@ def clip_ground(rig: Rig, source_ground: float) -> float:
         rig.source.rest_positions(), rig.source_labels, rig.source_body, rig.alignment.source_leg_length
     )
     return rig.ground + source_ground - rig.feet.source_lowest if placed else rig.ground
+
+
+def source_contacts_of(rig: Rig, clip: Animation, chunk: int) -> tuple[np.ndarray, float, float]:
+    """``(source_contact (F, E) bool, source ground height in metres, the foot joints' lowest height in metres)``
+    of the whole ``clip`` (heading-aligned world), as
+    :func:`build_goals` finds them, from its world poses computed ``chunk`` frames at a time: only the feet's
+    tracks are kept (:func:`foot_tracks`, ``(F, K + 1, 3)``, not ``(F, J, 3)``)."""
+    kept = np.empty((clip.num_frames, len(rig.feet.source_joints) + 1, 3))
+    for start in range(0, clip.num_frames, chunk):
+        part = slice(start, start + chunk)
+        kept[part] = foot_tracks(rig, quat_rotate(rig.alignment.heading, clip.at(part).world_pose()[0]))
+    contact = source_contacts(_tracked_feet(rig), kept, clip.fps, rig.config.retarget.contacts == "speed")
+    lowest = float(kept[:, 1:, 1].min()) if kept.shape[1] > 1 and len(kept) else 0.0
+    return contact, foot_ground(rig, kept, contact), lowest
+
+
+def foot_tracks(rig: Rig, src_pos: np.ndarray) -> np.ndarray:
+    """``(F, K + 1, 3)`` what the source's contacts and ground are found from, of its heading-aligned joint
+    positions ``src_pos`` ``(F, J_source, 3)`` (metres): each frame's lowest body joint's height (column 0, y
+    only), then the foot joints' positions (:attr:`retarget.contacts.Feet.source_joints`)."""
+    out = np.zeros((len(src_pos), len(rig.feet.source_joints) + 1, 3))
+    out[:, 0, 1] = src_pos[:, rig.source_body, 1].min(axis=1)
+    out[:, 1:] = src_pos[:, rig.feet.source_joints]
+    return out
+
+
+def foot_ground(rig: Rig, tracks: np.ndarray, contact: np.ndarray) -> float:
+    """The source's ground height, metres (:func:`retarget.contacts.source_ground`), from its :func:`foot_tracks`
+    ``(F, K + 1, 3)`` and its contact state ``(F, E)``."""
+    return source_ground(_tracked_feet(rig), tracks, contact, np.array([0]))
+
+
+def _tracked_feet(rig: Rig):
+    """The rig's :class:`retarget.contacts.Feet` whose source joints are the columns of :func:`foot_tracks`."""
+    return replace(rig.feet, source_joints=np.arange(1, len(rig.feet.source_joints) + 1))
 
 
 def hips_height(rig: Rig, source_hips: np.ndarray, source_ground: float, ground: float) -> np.ndarray:
