@@ -43,7 +43,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CLIP = ROOT / ".." / "shared" / "data" / "cmu_01_01.bvh"
 TARGET = ROOT / "sample_data" / "target_character.usda"
-LINE = re.compile(r"^timings: (.+?)\s+(\d+\.\d+) s$")
+LINE = re.compile(r"^timings: (.+?)\s+(\d+\.\d+) s(?:\s+\(cpu\s+(\d+\.\d+) s\))?$")
 
 
 def run_once(argv: list[str], env: dict[str, str]) -> tuple[float, float, dict[str, float]]:

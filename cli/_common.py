@@ -143,7 +143,8 @@ def timings_option(fn):
 @contextmanager
 def timed_phases(enabled: bool) -> Iterator[None]:
     """Record the phases of the block (:mod:`retarget.timings`) and, when ``enabled``, print them to stderr at
-    its end, Python's start-up first, then a total over the process's whole life so far. Nothing when not."""
+    its end (wall and CPU seconds), Python's start-up first, then a total over the process's whole life so far.
+    Nothing when not."""
     if not enabled:
         yield
         return
@@ -151,9 +152,9 @@ def timed_phases(enabled: bool) -> Iterator[None]:
 
     from retarget.timings import Timings, process_age
 
-    age = process_age()
-    timings = Timings(started=time.perf_counter() - age)
-    timings.add("start-up", age)
+    age, cpu = process_age(), time.process_time()  # this process's CPU so far: its start-up's
+    timings = Timings(started=time.perf_counter() - age, cpu_started=0.0)
+    timings.add("start-up", age, cpu)
     with timings.activate():
         yield
     for line in timings.lines():

@@ -16,7 +16,7 @@ SOURCE = SAMPLE_DATA / "source_walk.usda"
 CHARACTER = SAMPLE_DATA / "target_character.usda"
 PHASES = ("start-up", "imports", "read", "compiled-code load", "map and setup", "goals", "solve", "post-solve",
           "report", "write")  # fmt: skip
-LINE = re.compile(r"^timings: (.+?)\s+(\d+\.\d+) s$")
+LINE = re.compile(r"^timings: (.+?)\s+(\d+\.\d+) s(?:\s+\(cpu\s+(\d+\.\d+) s\))?$")
 
 
 def _phases(stderr: str) -> dict[str, float]:
