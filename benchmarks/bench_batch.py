@@ -1,11 +1,23 @@
-"""Batch throughput: `retarget batch` with --jobs 1 and --jobs 2, as a user runs it (a fresh process each time).
+"""Batch throughput (issue 19 point 5): `retarget batch` with --jobs 1, --jobs 2 and on a Dask cluster, as a user
+runs it (a fresh command each time).
 
-    python benchmarks/bench_batch.py [--copies 20] [--repeats 3] [--cmu ../shared/data/cmu_01_01.bvh]
+    python benchmarks/bench_batch.py [--copies 20] [--repeats 5] [--cmu ../shared/data/cmu_01_01.bvh] [--no-dask]
 
-Two libraries: 20 copies of the bundled 151-frame sample clip (5 s at 30 fps), where start-up (imports,
-loading the compiled solver from the numba cache, the first clip) weighs as much as the work, and 6 copies of
-the 2752-frame CMU clip, where the work dominates. Prints clips per second (median of the repeats), frames per
-second, and the scaling factor from 1 to 2 jobs.
+Two libraries: ``--copies`` copies of the bundled 151-frame sample clip (5 s at 30 fps), where start-up (imports,
+loading the compiled solver from the numba cache, the first clip's setup) weighs as much as the work, and 6
+copies of the 2752-frame CMU clip, where the work dominates. The runs of one library alternate (--jobs 1,
+--jobs 2, Dask, --jobs 1, ...) so that each sees the same load on a shared machine. Printed per row: clips per
+second and frames per second of the median wall, the wall of every run (how noisy it is), and the scaling from
+1 to 2 jobs: the ratio of the median walls, and the median of the ratios of the runs taken side by side. The
+issue asks at least 1.85x on the long clips and 1.6x on the short ones.
+
+The Dask row runs the same command with ``--scheduler`` on a local cluster of 2 single-threaded worker
+processes, started once (a cluster outlives a batch): its first batch (workers importing and loading the solver
+from cold) is shown apart, the median is of the later ones. "per core" is clips/s divided by the worker processes
+(2 for both); the issue asks the Dask path at least as fast per core as the local pool.
+
+The load average before each library is printed: on a machine shared with other work, a second job cannot get a
+second core that is busy, and the walls say so.
 """
 
 from __future__ import annotations
@@ -21,32 +33,52 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "CI": "1"}
 
 
-def run_batch(lib: Path, target: Path, out: Path, jobs: int) -> float:
+def run_batch(lib: Path, target: Path, out: Path, jobs: int, scheduler: str | None = None) -> float:
+    """Wall seconds of one ``retarget batch`` command (raises if it fails)."""
+    where = ["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)]
     started = time.perf_counter()
     subprocess.run([sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(target),
-                    "--out-dir", str(out), "--jobs", str(jobs), "--quiet"], check=True, cwd=ROOT, capture_output=True,
-                   env={**os.environ, "NUMBA_NUM_THREADS": "1", "CI": "1"})  # fmt: skip
+                    "--out-dir", str(out), *where, "--quiet"], check=True, cwd=ROOT, capture_output=True,
+                   env={**os.environ, **ENV})  # fmt: skip
     return time.perf_counter() - started
 
 
-def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: int, repeats: int) -> None:
-    rates = {}
-    for jobs in (1, 2):
-        times = [run_batch(lib, target, tmp / f"out_{name}_{jobs}_{r}", jobs) for r in range(repeats)]
-        t = statistics.median(times)
-        rates[jobs] = copies / t
-        print(f"{name:28s} --jobs {jobs}: {rates[jobs]:6.2f} clips/s, {copies * frames / t:7.0f} frames/s "
-              f"(median of {repeats}: {t:.2f} s)")  # fmt: skip
-    print(f"{name:28s} scaling 1 -> 2 jobs: {rates[2] / rates[1]:.2f}x on {os.cpu_count()} cores")
+def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: int, repeats: int,
+            scheduler: str | None) -> None:  # fmt: skip
+    print(f"{name}: load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores")
+    rows = {"--jobs 1": [], "--jobs 2": [], "dask, 2 workers": []}
+    if scheduler:
+        first = run_batch(lib, target, tmp / f"out_{name}_dask_first", 2, scheduler)
+        print(f"  dask, 2 workers, first batch on the fresh cluster: {copies / first:6.2f} clips/s ({first:.2f} s)")
+    for r in range(repeats):
+        rows["--jobs 1"].append(run_batch(lib, target, tmp / f"out_{name}_1_{r}", 1))
+        rows["--jobs 2"].append(run_batch(lib, target, tmp / f"out_{name}_2_{r}", 2))
+        if scheduler:
+            rows["dask, 2 workers"].append(run_batch(lib, target, tmp / f"out_{name}_d_{r}", 2, scheduler))
+    med = {}
+    for label, walls in rows.items():
+        if not walls:
+            continue
+        med[label] = t = statistics.median(walls)
+        print(f"  {label:16s} {copies / t:6.2f} clips/s ({copies / t / 2:5.2f} per core), {copies * frames / t:7.0f} "
+              f"frames/s; median {t:.2f} s of {' '.join(f'{w:.2f}' for w in walls)}")  # fmt: skip
+    pairs = [a / b for a, b in zip(rows["--jobs 1"], rows["--jobs 2"], strict=True)]
+    print(f"  scaling 1 -> 2 jobs: {med['--jobs 1'] / med['--jobs 2']:.2f}x (ratio of medians); side by side "
+          f"{statistics.median(pairs):.2f}x, from {min(pairs):.2f}x to {max(pairs):.2f}x")  # fmt: skip
+    if "dask, 2 workers" in med:
+        print(f"  dask per core / local pool per core: {med['--jobs 2'] / med['dask, 2 workers']:.2f}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--copies", type=int, default=20)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--cmu", type=Path, default=ROOT.parent / "shared" / "data" / "cmu_01_01.bvh")
+    parser.add_argument("--no-dask", action="store_true", help="leave out the Dask rows")
+    parser.add_argument("--only", choices=("short", "long"), default=None, help="one library only")
     args = parser.parse_args()
 
     from retarget.io import load
@@ -55,22 +87,37 @@ def main() -> None:
 
     samples = sample_paths()
     target = samples["target_robot"]
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        lib = tmp / "sample"
-        lib.mkdir()
-        for k in range(args.copies):
-            shutil.copy(samples["source_walk"], lib / f"walk_{k:03d}.usda")
-        run_batch(lib / "walk_000.usda", target, tmp / "warm", 1)  # fill the numba cache
-        measure(f"{args.copies} x sample (151 frames)", lib, target, tmp, args.copies, 151, args.repeats)
-        if args.cmu.exists():
-            clip = load(args.cmu).animation
-            lib = tmp / "cmu"
+    cluster = client = None
+    if not args.no_dask:
+        os.environ.update(ENV)  # the workers' environment
+        from distributed import Client, LocalCluster
+
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    scheduler = None if cluster is None else cluster.scheduler_address
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            lib = tmp / "sample"
             lib.mkdir()
-            first = write_asset(lib / "cmu_000.usdc", clip.skeleton, clip)
-            for k in range(1, 6):
-                shutil.copy(first, lib / f"cmu_{k:03d}.usdc")
-            measure("6 x CMU 01_01 (2752 frames)", lib, target, tmp, 6, clip.num_frames, args.repeats)
+            for k in range(args.copies):
+                shutil.copy(samples["source_walk"], lib / f"walk_{k:03d}.usda")
+            run_batch(lib / "walk_000.usda", target, tmp / "warm", 1)  # fill the numba cache
+            if args.only != "long":
+                measure(f"{args.copies} x sample (151 frames)", lib, target, tmp, args.copies, 151, args.repeats,
+                        scheduler)  # fmt: skip
+            if args.cmu.exists() and args.only != "short":
+                clip = load(args.cmu).animation
+                lib = tmp / "cmu"
+                lib.mkdir()
+                first = write_asset(lib / "cmu_000.usdc", clip.skeleton, clip)
+                for k in range(1, 6):
+                    shutil.copy(first, lib / f"cmu_{k:03d}.usdc")
+                measure("6 x CMU 01_01 (2752 frames)", lib, target, tmp, 6, clip.num_frames, args.repeats, scheduler)
+    finally:
+        if client is not None:
+            client.close()
+            cluster.close()
 
 
 if __name__ == "__main__":

@@ -62,7 +62,9 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed. An output that
     exists is refused before any work unless --skip-existing (keep it) or --force (replace it).
     """
-    from retarget.batching import batch
+    from retarget.batching import batch, start_fork_server
+
+    start_fork_server(jobs, scheduler)  # its imports overlap this process's
     from retarget.io import formats
 
     fmt = fmt or ("npz" if formats.is_a(target, robot=True) else "usdc")

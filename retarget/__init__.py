@@ -13,7 +13,6 @@ recording::
 :func:`load` and :func:`save` choose the format by the file's extension (:mod:`retarget.io.formats`).
 """
 
-from retarget.animation import Animation
 from retarget.errors import (
     ConfigError,
     InputError,
@@ -23,14 +22,23 @@ from retarget.errors import (
     SkeletonError,
     SolverError,
 )
-from retarget.io import SkelAsset, load, save
-from retarget.skeleton import Skeleton
 
 __version__ = "0.1.0"
+
+_LAZY = {"Animation": "retarget.animation", "SkelAsset": "retarget.io", "load": "retarget.io", "save": "retarget.io",
+         "Skeleton": "retarget.skeleton"}  # fmt: skip
+"""Names imported from their module on first use: ``import retarget`` (and ``retarget.errors``, which every
+command imports to turn errors into one line) stays light, without numpy."""
 
 
 def __getattr__(name: str):
     # the entry points import the pipeline lazily, so ``import retarget`` stays light
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
     if name == "retarget":
         from retarget.pipeline import retarget
 

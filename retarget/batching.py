@@ -13,9 +13,9 @@ import glob
 import io
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -267,7 +267,7 @@ def batch(
         allow_partial: retarget clips whose automatic map misses an arm, a leg or the head (default: such a clip
             fails with the missing part named, as ``retarget run`` refuses it).
     """
-    from retarget.outputs import check_output_path, same_file
+    from retarget.outputs import same_file
 
     started = time.perf_counter()
     out = Path(out_dir)
@@ -278,10 +278,27 @@ def batch(
     clips = [c for c in find_clips(sources, exclude=out) if not same_file(c, target)]  # the target is no clip
     if not clips:
         raise InputError(f"no clips to retarget in {', '.join(map(str, sources))} besides the target")
-    if scheduler is None and (jobs or os.cpu_count() or 1) > 1 and len(clips) > 1:
-        _worker_context()
     target = str(Path(target))
     config = None if config is None else str(Path(config))
+    workers = 1 if scheduler is not None else min(jobs or os.cpu_count() or 1, len(clips))
+    with ExitStack() as stack:
+        # the workers start now and warm up (imports, the target, the config, the compiled solver) while this
+        # process checks the inputs and outputs
+        pool = stack.enter_context(_pool(workers, target, config)) if workers > 1 else None
+        return _checked_batch(clips, target, out, config, pool, started, skip_existing=skip_existing, force=force,
+                              ext=ext, progress=progress, scheduler=scheduler, summary=summary, layer=layer,
+                              meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
+
+
+def _checked_batch(
+    clips: list[Path], target: str, out: Path, config: str | None, pool: ProcessPoolExecutor | None, started: float,
+    *, skip_existing: bool, force: bool, ext: str, progress: Progress | None, scheduler: str | None,
+    summary: str | os.PathLike | None, layer: str | None, meters_per_unit: float | None, allow_partial: bool,
+) -> BatchResult:  # fmt: skip
+    """:func:`batch` once its clips are found (and its workers, ``pool``, started): check everything, then
+    retarget the clips that are to be, longest first, in ``pool`` (or on ``scheduler``, or here)."""
+    from retarget.outputs import check_output_path, same_file
+
     if config is not None:
         from retarget.config import load_config
 
@@ -331,15 +348,16 @@ def batch(
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
+    todo.sort(key=lambda k: -_size(clips[k]))  # longest first: no long clip left alone at the end
     args = {k: (str(clips[k]), str(outputs[k]), target, config, force, layer, meters_per_unit, allow_partial)
             for k in todo}  # fmt: skip
     if client is not None:
         _run_dask(client, args, finish)
-    elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:
+    elif pool is None:
         for k in todo:
             finish(k, retarget_clip(*args[k]))
     else:
-        _run_processes(min(jobs or os.cpu_count() or 1, len(todo)), args, finish)
+        _run_processes(pool, args, finish)
     result = BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started)
     if summary is not None:
         result.write_summary(summary, inputs=inputs, force=True)
@@ -361,6 +379,14 @@ def _one_thread_each():
                 os.environ[k] = v
 
 
+def start_fork_server(jobs: int | None = None, scheduler: str | None = None) -> None:
+    """Start the fork server batch workers come from, now, when a batch of ``jobs`` (default: one per core)
+    would have workers (no ``scheduler``): a command calls it first, so that the server's imports overlap the
+    command's own. Idempotent; :func:`batch` starts it anyway."""
+    if scheduler is None and (jobs or os.cpu_count() or 1) > 1:
+        _worker_context()
+
+
 def _worker_context():
     """The multiprocessing context of the workers, its server started (idempotent).
 
@@ -373,31 +399,77 @@ def _worker_context():
 
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
-                                "pxr.Usd", "pxr.UsdSkel"])  # fmt: skip
+                                "retarget.io.bvh", "retarget.solver.cache_load", "retarget.solver.precompile",
+                                "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom", "pxr.UsdUtils"])  # fmt: skip
     with _one_thread_each():  # the server's environment is the workers'
         forkserver.ensure_running()
     return ctx
 
 
-def _run_processes(jobs: int, args: dict, finish) -> None:
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=_worker_context(), initializer=_die_with_parent,
-                             initargs=(os.getpid(),)) as pool:  # fmt: skip
-        pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
-        try:
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    k = pending.pop(fut)
-                    try:
-                        r = fut.result()
-                    except Exception as exc:  # the worker died (killed, out of memory): this clip failed
-                        r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
-                    finish(k, r)
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            _kill_workers(pool)
-            raise
+def _size(path: Path) -> int:
+    """Bytes of a clip file: how long it is, near enough to order the work (0 when it cannot be read)."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+@contextmanager
+def _pool(workers: int, target: str, config: str | None) -> Iterator[ProcessPoolExecutor]:
+    """``workers`` worker processes, started at once (forked from the warm fork server, then each warming up,
+    :func:`_start_worker`), ended with the block: left at once, whatever was not done is cancelled and the
+    workers are ended (a worker must not write after the batch stopped)."""
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_worker_context(), initializer=_start_worker,
+                               initargs=(os.getpid(), target, config))  # fmt: skip
+    try:
+        for _ in range(workers):  # each submission starts a process while none is idle
+            pool.submit(os.getpid)
+        yield pool
+    except BaseException:
+        _kill_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _start_worker(parent: int, target: str, config: str | None) -> None:
+    """Worker initializer: end with the batch's process (:func:`_die_with_parent`), then :func:`warm_up`."""
+    _die_with_parent(parent)
+    warm_up(target, config)
+
+
+def warm_up(target: str, config: str | None) -> None:
+    """Make this process ready for its first clip of a batch onto ``target`` with ``config``: read both into
+    the worker's :class:`retarget.pipeline.Reuse` and load the compiled solver from numba's cache
+    (:func:`retarget.solver.cache_load.load_kernels`). Never raises: a bad target or config is the batch's to
+    refuse (and each clip's to report), and anything not done here is done by the first clip."""
+    try:
+        from retarget.solver.cache_load import load_kernels
+
+        reuse = _reuse(target, config)
+        found = reuse.config(config)
+        reuse.target(target, found.target.skeleton if found is not None else None)
+        load_kernels()
+    except Exception:  # noqa: BLE001, S110 - see above: the first clip meets the same problem and reports it
+        pass
+
+
+def _run_processes(pool: ProcessPoolExecutor, args: dict, finish) -> None:
+    pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
+    try:
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                k = pending.pop(fut)
+                try:
+                    r = fut.result()
+                except Exception as exc:  # the worker died (killed, out of memory): this clip failed
+                    r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
+                finish(k, r)
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        raise
 
 
 PARENT_POLL_SECONDS = 0.5
@@ -465,7 +537,9 @@ def _dask_client(address: str):
 def _run_dask(client, args: dict, finish) -> None:
     distributed = _dask()
     with client:
-        futures = {client.submit(retarget_clip, *a, pure=False): k for k, a in args.items()}
+        # in the order given (longest first): a higher priority runs earlier
+        futures = {client.submit(retarget_clip, *a, pure=False, priority=len(args) - rank): k
+                   for rank, (k, a) in enumerate(args.items())}  # fmt: skip
         for fut in distributed.as_completed(futures):
             k = futures[fut]
             try:

@@ -10,10 +10,26 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from retarget.errors import InputError
 from retarget.io import formats
-from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning
+
+if TYPE_CHECKING:
+    from retarget.io.asset import SkelAsset
+
+_ASSET_NAMES = ("AssetInfo", "SkelAsset", "UnitsWarning")
+"""Names of :mod:`retarget.io.asset`, imported on first use: the table of formats (``retarget batch``'s clip
+discovery) needs no numpy."""
+
+
+def __getattr__(name: str):
+    if name in _ASSET_NAMES:
+        from retarget.io import asset
+
+        return getattr(asset, name)
+    raise AttributeError(f"module 'retarget.io' has no attribute {name!r}")
+
 
 __all__ = [
     "AssetInfo",

@@ -60,3 +60,23 @@ def _light_loader(cache, rtsys):
         return None  # the guard swallowed an I/O error: compile instead
 
     return load_overload
+
+
+def load_kernels() -> bool:
+    """Load now, from numba's cache, the compiled kernels a retarget calls from Python (the solve and the
+    rectify pass), for the argument types every solver passes them, by solving one frame of a small skeleton
+    (:func:`retarget.solver.precompile._helper_solver`): a batch worker does it while the batch still checks
+    its inputs. Nothing is compiled: with the solver not in the cache (or that unknown) this returns ``False``
+    at once and the first solve compiles it as usual."""
+    import numpy as np
+
+    from retarget.solver.compile_cache import solver_is_cached
+    from retarget.solver.precompile import _helper_solver
+
+    if not solver_is_cached():
+        return False
+    solver = _helper_solver()
+    rest = solver.solve(None, None, np.zeros((solver.num_effectors, 3)))
+    solver.solve_sequence(np.zeros((1, solver.num_effectors, 3)), None, rest.rotations, rest.translations)
+    solver.rectify(rest.rotations[None])
+    return True
