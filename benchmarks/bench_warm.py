@@ -6,9 +6,10 @@ Each row runs the installed ``retarget`` command in a subprocess (``NUMBA_NUM_TH
 ``--timings``, after one untimed run that fills the numba cache. Printed: the median wall of ``--repeats`` runs
 as seen from outside, the median CPU seconds (user + system), then the median seconds of each phase
 ``--timings`` reports (Python's start-up and imports, read, compiled-code load, map and setup, goals, solve,
-post-solve, report, write). A command without ``--timings`` (an older build, through ``--retarget``) gets its
-wall and CPU only. The machine's load average is printed first: on a shared machine wall time includes waiting
-for the CPU. The issue's figures: at most 1.0 s wall for the whole clip and 0.35 s for 10 frames.
+post-solve, report, write), wall, then the same phases' CPU seconds (``PHASE cpu``, from builds that print
+them). A command without ``--timings`` (an older build, through ``--retarget``) gets its wall and CPU only.
+The machine's load average is printed first: on a shared machine wall time includes waiting for the CPU. The
+issue's figures: at most 1.0 s wall for the whole clip and 0.35 s for 10 frames.
 
 Python's bytecode cache matters for the fixed cost (every module compiled from source costs ~0.2 s more): the
 project's modules are compiled first (``compileall``), as an installed package would have them.
@@ -56,6 +57,7 @@ def run_once(argv: list[str], env: dict[str, str]) -> tuple[float, float, dict[s
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}):\n{proc.stderr}")
     phases = {m[1].strip(): float(m[2]) for m in map(LINE.match, proc.stderr.splitlines()) if m}
+    phases.update({f"{m[1].strip()} cpu": float(m[3]) for m in map(LINE.match, proc.stderr.splitlines()) if m and m[3]})
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), phases
 
 
@@ -127,6 +129,7 @@ def main() -> None:
                     rows[f"{label}{name}"].append(run_once(argv, env))
     med = statistics.median
     phases = list(dict.fromkeys(p for runs in rows.values() for _, _, ph in runs for p in ph if p != "total"))
+    phases.sort(key=lambda p: p.endswith(" cpu"))  # the wall of every phase, then their CPU
     print(f"{'':<20s}" + "".join(f"{name:>14s}" for name in rows))
     for label, pick in (("wall s", lambda r: r[0]), ("cpu s", lambda r: r[1])):
         print(f"{label:<20s}" + "".join(f"{med(pick(r) for r in runs):14.3f}" for runs in rows.values()))

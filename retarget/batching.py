@@ -299,13 +299,11 @@ def _checked_batch(
     retarget the clips that are to be, longest first, in ``pool`` (or on ``scheduler``, or here)."""
     from retarget.outputs import check_output_path, same_file
 
-    if config is not None:
-        from retarget.config import load_config
-
-        load_config(config)  # fail before any work on a bad config
-    from retarget.io import load
-
-    load(target)  # and on a bad target
+    # fail before any work on a bad config or target: read here, or by a worker (which keeps them) while this
+    # process checks the outputs, so that it imports neither numba nor usd-core
+    problem = None if pool is None else pool.submit(input_problem, target, config)
+    if pool is None:
+        _read_inputs(target, config)
     inputs = [*clips, Path(target), *([Path(config)] if config else [])]
     outputs = output_names(clips, out, ext)
     summaries = [] if summary is None else [Path(summary), Path(summary).with_suffix(".csv")]
@@ -326,6 +324,8 @@ def _checked_batch(
         for src in inputs:
             if same_file(src, dst):
                 raise OutputError(f"{dst}: refusing to overwrite an input file ({src})")
+    if problem is not None:
+        _raise_problem(problem.result())
     client = None if scheduler is None else _dask_client(scheduler)  # connected before anything is written
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
@@ -446,12 +446,44 @@ def warm_up(target: str, config: str | None) -> None:
     try:
         from retarget.solver.cache_load import load_kernels
 
-        reuse = _reuse(target, config)
-        found = reuse.config(config)
-        reuse.target(target, found.target.skeleton if found is not None else None)
+        _read_inputs(target, config)
         load_kernels()
     except Exception:  # noqa: BLE001, S110 - see above: the first clip meets the same problem and reports it
         pass
+
+
+def _read_inputs(target: str, config: str | None) -> None:
+    """Read the batch's config and target into this process's :class:`retarget.pipeline.Reuse` (for its
+    clips); a bad one raises the error ``retarget run`` would."""
+    reuse = _reuse(target, config)
+    found = reuse.config(config)
+    reuse.target(target, found.target.skeleton if found is not None else None)
+
+
+def input_problem(target: str, config: str | None) -> tuple[str, str] | None:
+    """:func:`_read_inputs` in a worker: ``None`` when both are good, else the error's class name (of
+    :mod:`retarget.errors`) and its one-line message, which :func:`_raise_problem` raises again in the batch's
+    process (the classes' own arguments do not survive pickling). Any other exception goes back as itself."""
+    try:
+        _read_inputs(target, config)
+    except RetargetError as exc:
+        return type(exc).__name__, str(exc)
+    return None
+
+
+def _raise_problem(problem: tuple[str, str] | None) -> None:
+    """Raise the error :func:`input_problem` found, as its own class with its message (nothing when none)."""
+    if problem is None:
+        return
+    from retarget import errors
+
+    name, message = problem
+    cls = getattr(errors, name, RetargetError)
+    if not (isinstance(cls, type) and issubclass(cls, RetargetError)):
+        cls = RetargetError
+    err = cls.__new__(cls)
+    Exception.__init__(err, message)
+    raise err
 
 
 def _run_processes(pool: ProcessPoolExecutor, args: dict, finish) -> None:

@@ -89,3 +89,71 @@ def test_batch_on_a_dask_local_cluster(library, tmp_path):
                        scheduler=cl.scheduler_address)  # fmt: skip
     assert result.counts() == {"ok": 1, "failed": 1, "skipped": 0}
     assert usd.read_animation(result.clips[0].output).num_frames == 151
+
+
+def test_clips_go_longest_first_and_come_back_in_the_order_given(tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    clip = usd.read_animation(SOURCE)
+    usd.write_asset(lib / "a_short.usda", clip.skeleton, clip.frames(0, 30))
+    shutil.copy(SOURCE, lib / "b_long.usda")
+    done = []
+    result = batch([lib / "a_short.usda", lib / "b_long.usda"], ROBOT, tmp_path / "out", jobs=1,
+                   progress=lambda d, n, c: done.append(c.frames))  # fmt: skip
+    assert done == [151, 30]  # the longer file first
+    assert [c.frames for c in result.clips] == [30, 151]  # the results in the order given
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_bad_target_or_config_is_the_same_error_with_workers(library, tmp_path, jobs):
+    from retarget.errors import ConfigError, InputError
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("version = 2\n")
+    with pytest.raises(ConfigError, match="version") as config_error:
+        batch([library / "walk_a.usda", library / "nested"], ROBOT, tmp_path / "out", bad, jobs=jobs)
+    not_usd = tmp_path / "target.usda"
+    not_usd.write_text("not usd")
+    with pytest.raises(InputError, match="target.usda") as target_error:
+        batch([library / "walk_a.usda", library / "nested"], not_usd, tmp_path / "out", jobs=jobs)
+    assert not (tmp_path / "out").exists()  # refused before anything was written
+    reference = {}
+    for name, path, cfg in (("config", ROBOT, bad), ("target", not_usd, None)):  # as one process finds them
+        try:
+            from retarget.batching import _read_inputs
+
+            _read_inputs(str(path), None if cfg is None else str(cfg))
+        except (ConfigError, InputError) as exc:
+            reference[name] = str(exc)
+    assert str(config_error.value) == reference["config"] and str(target_error.value) == reference["target"]
+
+
+WARM_PROBE = """
+import sys
+from retarget import batching
+from retarget.solver import kernels
+batching.warm_up(sys.argv[1], None)
+loaded = (len(kernels.solve_frames.overloads), len(kernels._rectify_pose.overloads))
+kept = len(batching._CACHE["reuse"]._targets)
+result = batching.retarget_clip(sys.argv[2], sys.argv[3], sys.argv[1], None)
+after = (len(kernels.solve_frames.overloads), len(kernels._rectify_pose.overloads))
+misses = sum(kernels.solve_frames.stats.cache_misses.values())
+print(result.status, loaded, kept, after, misses)
+"""
+
+
+def test_a_worker_warms_up_with_what_its_clips_then_use(tmp_path):
+    """warm_up reads the target and loads the compiled kernels for exactly the argument types a clip passes:
+    the clip adds no overload (a type drift in the small solver it loads them with would)."""
+    import os
+    import subprocess
+    import sys
+
+    from retarget.pipeline import retarget
+
+    retarget(SOURCE, ROBOT, frames=(0, 3))  # the solver in numba's cache (else there is nothing to load)
+    argv = [sys.executable, "-c", WARM_PROBE, str(ROBOT), str(SOURCE), str(tmp_path / "walk.usdc")]
+    proc = subprocess.run(argv, capture_output=True, text=True, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split(None, 1)[1].strip() == "(1, 1) 1 (1, 1) 0", proc.stdout
+    assert proc.stdout.startswith("ok")
