@@ -17,13 +17,16 @@ from cold) is shown apart, the median is of the later ones. "per core" is clips/
 (2 for both); the issue asks the Dask path at least as fast per core as the local pool.
 
 The load average before each library is printed: on a machine shared with other work, a second job cannot get a
-second core that is busy, and the walls say so.
+second core that is busy, and the walls say so. The CPU seconds (the command, its fork server and workers) do not
+depend on the load: the CPU of --jobs 2 over that of --jobs 1 is what running in workers adds, and --jobs 1's CPU
+over half of --jobs 2's bounds the scaling two idle cores could give.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -36,14 +39,19 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "CI": "1"}
 
 
-def run_batch(lib: Path, target: Path, out: Path, jobs: int, scheduler: str | None = None) -> float:
-    """Wall seconds of one ``retarget batch`` command (raises if it fails)."""
+def run_batch(lib: Path, target: Path, out: Path, jobs: int, scheduler: str | None = None) -> tuple[float, float]:
+    """Wall and CPU seconds of one ``retarget batch`` command (raises if it fails). The CPU is that of the
+    command, its fork server and its workers (the command waits for the server, which waits for the workers);
+    a Dask cluster's workers are not counted."""
     where = ["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     subprocess.run([sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(target),
                     "--out-dir", str(out), *where, "--quiet"], check=True, cwd=ROOT, capture_output=True,
                    env={**os.environ, **ENV})  # fmt: skip
-    return time.perf_counter() - started
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: int, repeats: int,
@@ -51,7 +59,7 @@ def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: 
     print(f"{name}: load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores")
     rows = {"--jobs 1": [], "--jobs 2": [], "dask, 2 workers": []}
     if scheduler:
-        first = run_batch(lib, target, tmp / f"out_{name}_dask_first", 2, scheduler)
+        first, _ = run_batch(lib, target, tmp / f"out_{name}_dask_first", 2, scheduler)
         print(f"  dask, 2 workers, first batch on the fresh cluster: {copies / first:6.2f} clips/s ({first:.2f} s)")
     for r in range(repeats):
         rows["--jobs 1"].append(run_batch(lib, target, tmp / f"out_{name}_1_{r}", 1))
@@ -59,13 +67,18 @@ def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: 
         if scheduler:
             rows["dask, 2 workers"].append(run_batch(lib, target, tmp / f"out_{name}_d_{r}", 2, scheduler))
     med = {}
-    for label, walls in rows.items():
-        if not walls:
+    for label, runs in rows.items():
+        if not runs:
             continue
+        walls = [w for w, _ in runs]
         med[label] = t = statistics.median(walls)
+        cpu = "" if label.startswith("dask") else f", cpu {statistics.median(c for _, c in runs):.2f} s"
         print(f"  {label:16s} {copies / t:6.2f} clips/s ({copies / t / 2:5.2f} per core), {copies * frames / t:7.0f} "
-              f"frames/s; median {t:.2f} s of {' '.join(f'{w:.2f}' for w in walls)}")  # fmt: skip
-    pairs = [a / b for a, b in zip(rows["--jobs 1"], rows["--jobs 2"], strict=True)]
+              f"frames/s; median {t:.2f} s of {' '.join(f'{w:.2f}' for w in walls)}{cpu}")  # fmt: skip
+    pairs = [a[0] / b[0] for a, b in zip(rows["--jobs 1"], rows["--jobs 2"], strict=True)]
+    cpu1, cpu2 = (statistics.median(c for _, c in rows[k]) for k in ("--jobs 1", "--jobs 2"))
+    print(f"  CPU of --jobs 2 / --jobs 1: {cpu2 / cpu1:.2f} (what the workers' start-ups add); on two idle cores "
+          f"--jobs 2 could not beat {cpu1 / (cpu2 / 2):.2f}x")  # fmt: skip
     print(f"  scaling 1 -> 2 jobs: {med['--jobs 1'] / med['--jobs 2']:.2f}x (ratio of medians); side by side "
           f"{statistics.median(pairs):.2f}x, from {min(pairs):.2f}x to {max(pairs):.2f}x")  # fmt: skip
     if "dask, 2 workers" in med:

@@ -62,7 +62,7 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed. An output that
     exists is refused before any work unless --skip-existing (keep it) or --force (replace it).
     """
-    from retarget.batching import batch, start_fork_server
+    from retarget.batching import batch, start_fork_server, stop_fork_server
 
     start_fork_server(jobs, scheduler)  # its imports overlap this process's
     from retarget.io import formats
@@ -86,6 +86,7 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
                        ext=f".{fmt}", progress=progress, scheduler=scheduler, summary=summary, layer=layer,
                        meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
     finally:
+        stop_fork_server()
         if bar is not None:
             bar.render_finish()
     json_path, csv_path = summary, summary.with_suffix(".csv")

@@ -387,6 +387,20 @@ def start_fork_server(jobs: int | None = None, scheduler: str | None = None) -> 
         _worker_context()
 
 
+def stop_fork_server() -> None:
+    """End the fork server (its workers have ended with their batch) and wait for it, so that its CPU time and
+    its workers' count as this process's children's: a command calls it when its batch is done (a later batch
+    of the same process would start a new one). Nothing when none runs or this Python has no such call."""
+    from multiprocessing import forkserver
+
+    stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
+    if stop is not None:
+        try:
+            stop()
+        except OSError:  # gone already
+            pass
+
+
 def _worker_context():
     """The multiprocessing context of the workers, its server started (idempotent).
 
