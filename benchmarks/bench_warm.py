@@ -130,12 +130,12 @@ def main() -> None:
     med = statistics.median
     phases = list(dict.fromkeys(p for runs in rows.values() for _, _, ph in runs for p in ph if p != "total"))
     phases.sort(key=lambda p: p.endswith(" cpu"))  # the wall of every phase, then their CPU
-    print(f"{'':<20s}" + "".join(f"{name:>14s}" for name in rows))
+    print(f"{'':<28s}" + "".join(f"{name:>14s}" for name in rows))
     for label, pick in (("wall s", lambda r: r[0]), ("cpu s", lambda r: r[1])):
-        print(f"{label:<20s}" + "".join(f"{med(pick(r) for r in runs):14.3f}" for runs in rows.values()))
+        print(f"{label:<28s}" + "".join(f"{med(pick(r) for r in runs):14.3f}" for runs in rows.values()))
     for p in phases:  # a build without --timings: "-"
         cells = [[r[2][p] for r in runs if p in r[2]] for runs in rows.values()]
-        print(f"  {p:<18s}" + "".join(f"{med(c):14.3f}" if c else f"{'-':>14s}" for c in cells))
+        print(f"  {p:<26s}" + "".join(f"{med(c):14.3f}" if c else f"{'-':>14s}" for c in cells))
 
 
 if __name__ == "__main__":
