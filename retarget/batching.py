@@ -315,10 +315,12 @@ def _checked_batch(
             check_output_path(path, inputs, force=force or skip_existing)  # (in a new out-dir: after mkdir)
     if summary is not None and Path(summary).suffix.lower() == ".csv":
         raise OutputError(f"{summary}: the summary is JSON (a .csv of the same name is written beside it)")
-    from retarget.io.usd import check_layer
+    if layer is not None:  # (without a layer there is nothing to check, and no need of usd-core's module here)
+        from retarget.io.usd import check_layer
 
+        for dst in outputs:
+            check_layer(dst, layer)
     for dst in outputs:
-        check_layer(dst, layer)
         if not (skip_existing or force) and os.path.lexists(dst):
             raise OutputError(f"{dst}: exists (use --skip-existing to keep it or --force to overwrite)")
         for src in inputs:
