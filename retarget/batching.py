@@ -406,17 +406,18 @@ def stop_fork_server() -> None:
 def _worker_context():
     """The multiprocessing context of the workers, its server started (idempotent).
 
-    Workers fork from a server process that has imported the heavy modules once (and started no threads),
-    instead of each importing pxr, numpy and numba on its own. Starting it early lets its imports overlap the
-    checks :func:`batch` makes before any work.
+    Workers fork from a server process that has imported the heavy modules and loaded the compiled solver once
+    (:mod:`retarget.solver.preload`; it starts no threads), instead of each importing pxr, numpy and numba and
+    loading the kernels on its own. Starting it early lets its imports overlap the checks :func:`batch` makes
+    before any work.
     """
     import multiprocessing
     from multiprocessing import forkserver
 
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
-                                "retarget.io.bvh", "retarget.solver.cache_load", "retarget.solver.precompile",
-                                "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom", "pxr.UsdUtils"])  # fmt: skip
+                                "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
+                                "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
     with _one_thread_each():  # the server's environment is the workers'
         forkserver.ensure_running()
     return ctx

@@ -157,3 +157,27 @@ def test_a_worker_warms_up_with_what_its_clips_then_use(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split(None, 1)[1].strip() == "(1, 1) 1 (1, 1) 0", proc.stdout
     assert proc.stdout.startswith("ok")
+
+
+def kernel_state() -> tuple[int, int, bool]:
+    """In a worker: the solve kernel's overloads in memory, the loads from numba's cache that gave them, and
+    whether the fork server it came from had loaded them before forking it."""
+    import sys
+
+    from retarget.solver import kernels
+
+    preload = sys.modules.get("retarget.solver.preload")
+    hits = sum(kernels.solve_frames.stats.cache_hits.values())
+    return len(kernels.solve_frames.overloads), hits, preload is not None and preload.LOADED
+
+
+def test_workers_start_with_the_kernels_the_fork_server_loaded(tmp_path):
+    from retarget import batching
+    from retarget.pipeline import retarget
+
+    retarget(SOURCE, ROBOT, frames=(0, 3))  # the solver in numba's cache (else there is nothing to load)
+    batching.stop_fork_server()  # a new server, which preloads the cached kernels
+    with batching._pool(2, str(ROBOT), None) as pool:
+        states = {pool.submit(kernel_state).result() for _ in range(4)}
+    batching.stop_fork_server()
+    assert states == {(1, 1, True)}  # loaded once, by the server, before it forked the workers
