@@ -14,9 +14,9 @@ import io
 import os
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -274,7 +274,7 @@ def batch(
         allow_partial: retarget clips whose automatic map misses an arm, a leg or the head (default: such a clip
             fails with the missing part named, as ``retarget run`` refuses it).
     """
-    from retarget.outputs import check_output_path, same_file
+    from retarget.outputs import same_file
 
     started = time.perf_counter()
     out = Path(out_dir)
@@ -285,17 +285,32 @@ def batch(
     clips = [c for c in find_clips(sources, exclude=out) if not same_file(c, target)]  # the target is no clip
     if not clips:
         raise InputError(f"no clips to retarget in {', '.join(map(str, sources))} besides the target")
-    if scheduler is None and (jobs or os.cpu_count() or 1) > 1 and len(clips) > 1:
-        _worker_context()
     target = str(Path(target))
     config = None if config is None else str(Path(config))
-    if config is not None:
-        from retarget.config import load_config
+    workers = 1 if scheduler is not None else min(jobs or os.cpu_count() or 1, len(clips))
+    with ExitStack() as stack:
+        # the workers start now and warm up (imports, the target, the config, the compiled solver) while this
+        # process checks the inputs and outputs
+        pool = stack.enter_context(_pool(workers, target, config)) if workers > 1 else None
+        return _checked_batch(clips, target, out, config, pool, started, skip_existing=skip_existing, force=force,
+                              ext=ext, progress=progress, scheduler=scheduler, summary=summary, layer=layer,
+                              meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
 
-        load_config(config)  # fail before any work on a bad config
-    from retarget.io import load
 
-    load(target)  # and on a bad target
+def _checked_batch(
+    clips: list[Path], target: str, out: Path, config: str | None, pool: ProcessPoolExecutor | None, started: float,
+    *, skip_existing: bool, force: bool, ext: str, progress: Progress | None, scheduler: str | None,
+    summary: str | os.PathLike | None, layer: str | None, meters_per_unit: float | None, allow_partial: bool,
+) -> BatchResult:  # fmt: skip
+    """:func:`batch` once its clips are found (and its workers, ``pool``, started): check everything, then
+    retarget the clips that are to be, longest first, in ``pool`` (or on ``scheduler``, or here)."""
+    from retarget.outputs import check_output_path, same_file
+
+    # fail before any work on a bad config or target: read here, or by a worker (which keeps them) while this
+    # process checks the outputs, so that it imports neither numba nor usd-core
+    problem = None if pool is None else pool.submit(input_problem, target, config)
+    if pool is None:
+        _read_inputs(target, config)
     inputs = [*clips, Path(target), *([Path(config)] if config else [])]
     outputs = output_names(clips, out, ext)
     summaries = [] if summary is None else [Path(summary), Path(summary).with_suffix(".csv")]
@@ -307,15 +322,19 @@ def batch(
             check_output_path(path, inputs, force=force or skip_existing)  # (in a new out-dir: after mkdir)
     if summary is not None and Path(summary).suffix.lower() == ".csv":
         raise OutputError(f"{summary}: the summary is JSON (a .csv of the same name is written beside it)")
-    from retarget.io.usd import check_layer
+    if layer is not None:  # (without a layer there is nothing to check, and no need of usd-core's module here)
+        from retarget.io.usd import check_layer
 
+        for dst in outputs:
+            check_layer(dst, layer)
     for dst in outputs:
-        check_layer(dst, layer)
         if not (skip_existing or force) and os.path.lexists(dst):
             raise OutputError(f"{dst}: exists (use --skip-existing to keep it or --force to overwrite)")
         for src in inputs:
             if same_file(src, dst):
                 raise OutputError(f"{dst}: refusing to overwrite an input file ({src})")
+    if problem is not None:
+        _raise_problem(problem.result())
     client = None if scheduler is None else _dask_client(scheduler)  # connected before anything is written
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
@@ -340,15 +359,16 @@ def batch(
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
+    todo.sort(key=lambda k: -_size(clips[k]))  # longest first: no long clip left alone at the end
     args = {k: (str(clips[k]), str(outputs[k]), target, config, force, layer, meters_per_unit, allow_partial)
             for k in todo}  # fmt: skip
     if client is not None:
         _run_dask(client, args, finish)
-    elif (jobs or os.cpu_count() or 1) <= 1 or len(todo) <= 1:
+    elif pool is None:
         for k in todo:
             finish(k, retarget_clip(*args[k]))
     else:
-        _run_processes(min(jobs or os.cpu_count() or 1, len(todo)), args, finish)
+        _run_processes(pool, args, finish)
     result = BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started)
     if summary is not None:
         result.write_summary(summary, inputs=inputs, force=True)
@@ -370,43 +390,144 @@ def _one_thread_each():
                 os.environ[k] = v
 
 
+def start_fork_server(jobs: int | None = None, scheduler: str | None = None) -> None:
+    """Start the fork server batch workers come from, now, when a batch of ``jobs`` (default: one per core)
+    would have workers (no ``scheduler``): a command calls it first, so that the server's imports overlap the
+    command's own. Idempotent; :func:`batch` starts it anyway."""
+    if scheduler is None and (jobs or os.cpu_count() or 1) > 1:
+        _worker_context()
+
+
+def stop_fork_server() -> None:
+    """End the fork server (its workers have ended with their batch) and wait for it, so that its CPU time and
+    its workers' count as this process's children's: a command calls it when its batch is done (a later batch
+    of the same process would start a new one). Nothing when none runs or this Python has no such call."""
+    from multiprocessing import forkserver
+
+    stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
+    if stop is not None:
+        try:
+            stop()
+        except OSError:  # gone already
+            pass
+
+
 def _worker_context():
     """The multiprocessing context of the workers, its server started (idempotent).
 
-    Workers fork from a server process that has imported the heavy modules once (and started no threads),
-    instead of each importing pxr, numpy and numba on its own. Starting it early lets its imports overlap the
-    checks :func:`batch` makes before any work.
+    Workers fork from a server process that has imported the heavy modules and loaded the compiled solver once
+    (:mod:`retarget.solver.preload`; it starts no threads), instead of each importing pxr, numpy and numba and
+    loading the kernels on its own. Starting it early lets its imports overlap the checks :func:`batch` makes
+    before any work.
     """
     import multiprocessing
     from multiprocessing import forkserver
 
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
-                                "pxr.Usd", "pxr.UsdSkel"])  # fmt: skip
+                                "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
+                                "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
     with _one_thread_each():  # the server's environment is the workers'
         forkserver.ensure_running()
     return ctx
 
 
-def _run_processes(jobs: int, args: dict, finish) -> None:
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=_worker_context(), initializer=_die_with_parent,
-                             initargs=(os.getpid(),)) as pool:  # fmt: skip
-        pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
-        try:
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    k = pending.pop(fut)
-                    try:
-                        r = fut.result()
-                    except Exception as exc:  # the worker died (killed, out of memory): this clip failed
-                        r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
-                    finish(k, r)
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            _kill_workers(pool)
-            raise
+def _size(path: Path) -> int:
+    """Bytes of a clip file: how long it is, near enough to order the work (0 when it cannot be read)."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+@contextmanager
+def _pool(workers: int, target: str, config: str | None) -> Iterator[ProcessPoolExecutor]:
+    """``workers`` worker processes, started at once (forked from the warm fork server, then each warming up,
+    :func:`_start_worker`), ended with the block: left at once, whatever was not done is cancelled and the
+    workers are ended (a worker must not write after the batch stopped)."""
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_worker_context(), initializer=_start_worker,
+                               initargs=(os.getpid(), target, config))  # fmt: skip
+    try:
+        for _ in range(workers):  # each submission starts a process while none is idle
+            pool.submit(os.getpid)
+        yield pool
+    except BaseException:
+        _kill_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _start_worker(parent: int, target: str, config: str | None) -> None:
+    """Worker initializer: end with the batch's process (:func:`_die_with_parent`), then :func:`warm_up`."""
+    _die_with_parent(parent)
+    warm_up(target, config)
+
+
+def warm_up(target: str, config: str | None) -> None:
+    """Make this process ready for its first clip of a batch onto ``target`` with ``config``: read both into
+    the worker's :class:`retarget.pipeline.Reuse` and load the compiled solver from numba's cache
+    (:func:`retarget.solver.cache_load.load_kernels`). Never raises: a bad target or config is the batch's to
+    refuse (and each clip's to report), and anything not done here is done by the first clip."""
+    try:
+        from retarget.solver.cache_load import load_kernels
+
+        _read_inputs(target, config)
+        load_kernels()
+    except Exception:  # noqa: BLE001, S110 - see above: the first clip meets the same problem and reports it
+        pass
+
+
+def _read_inputs(target: str, config: str | None) -> None:
+    """Read the batch's config and target into this process's :class:`retarget.pipeline.Reuse` (for its
+    clips); a bad one raises the error ``retarget run`` would."""
+    reuse = _reuse(target, config)
+    found = reuse.config(config)
+    reuse.target(target, found.target.skeleton if found is not None else None)
+
+
+def input_problem(target: str, config: str | None) -> tuple[str, str] | None:
+    """:func:`_read_inputs` in a worker: ``None`` when both are good, else the error's class name (of
+    :mod:`retarget.errors`) and its one-line message, which :func:`_raise_problem` raises again in the batch's
+    process (the classes' own arguments do not survive pickling). Any other exception goes back as itself."""
+    try:
+        _read_inputs(target, config)
+    except RetargetError as exc:
+        return type(exc).__name__, str(exc)
+    return None
+
+
+def _raise_problem(problem: tuple[str, str] | None) -> None:
+    """Raise the error :func:`input_problem` found, as its own class with its message (nothing when none)."""
+    if problem is None:
+        return
+    from retarget import errors
+
+    name, message = problem
+    cls = getattr(errors, name, RetargetError)
+    if not (isinstance(cls, type) and issubclass(cls, RetargetError)):
+        cls = RetargetError
+    err = cls.__new__(cls)
+    Exception.__init__(err, message)
+    raise err
+
+
+def _run_processes(pool: ProcessPoolExecutor, args: dict, finish) -> None:
+    pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
+    try:
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                k = pending.pop(fut)
+                try:
+                    r = fut.result()
+                except Exception as exc:  # the worker died (killed, out of memory): this clip failed
+                    r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
+                finish(k, r)
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        raise
 
 
 PARENT_POLL_SECONDS = 0.5
@@ -474,7 +595,9 @@ def _dask_client(address: str):
 def _run_dask(client, args: dict, finish) -> None:
     distributed = _dask()
     with client:
-        futures = {client.submit(retarget_clip, *a, pure=False): k for k, a in args.items()}
+        # in the order given (longest first): a higher priority runs earlier
+        futures = {client.submit(retarget_clip, *a, pure=False, priority=len(args) - rank): k
+                   for rank, (k, a) in enumerate(args.items())}  # fmt: skip
         for fut in distributed.as_completed(futures):
             k = futures[fut]
             try:
