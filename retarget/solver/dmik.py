@@ -164,6 +164,12 @@ class SolverSettings:
             steps up to rounding. Only with the single objective (every ``depth_falloff`` 1); ignored otherwise.
             ``None``: whichever is faster, the aggregated pass when the bones see more than
             :data:`AGGREGATE_ABOVE` effectors per joint (``benchmarks/bench_scaling.py``).
+        extrapolate: a fraction in ``[0, 1]``. From the third frame of a clip on, the warm start is also tried
+            carried on by this fraction of the change between the two frames before (each local rotation by that
+            fraction of its relative turn, root translations linearly), and the frame starts from whichever of the
+            two has the lower objective. 0: the previous frame's pose only. Full extrapolation (1) overshoots into
+            other minima on the CMU benchmark (a knee turns the other way); 0.7 halves the gap to the converged
+            solve at 10 passes (``benchmarks/bench_solver.py``).
     """
 
     iterations: int = _setting(
@@ -191,6 +197,9 @@ class SolverSettings:
     )
     acceleration: int = _setting(3, "integer", "Anderson history depth of the passes; 0: off", 0, 8)
     aggregate: bool | None = _setting(None, "boolean", "per-subtree moments for a pass; unset: whichever is faster")
+    extrapolate: float = _setting(
+        0.7, "number", "warm start carried on by this fraction of the previous frame's change; 0: off", 0.0, 1.0
+    )
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
@@ -201,6 +210,8 @@ class SolverSettings:
             raise SolverError(f"dampening should be in (0, 180] degrees, got {self.dampening!r}")
         if self.basis_length is not None and not (self.basis_length > 0):
             raise SolverError(f"basis_length should be > 0 metres or None, got {self.basis_length!r}")
+        if not 0.0 <= self.extrapolate <= 1.0:
+            raise SolverError(f"extrapolate should be a fraction in [0, 1], got {self.extrapolate!r}")
         if not 0 <= self.acceleration <= 8:
             raise SolverError(f"acceleration should be a history depth in [0, 8], got {self.acceleration!r}")
 
@@ -316,6 +327,7 @@ class DmikSolver:
                 float(st.acceleration if self.global_objective else 0),
                 float(self.global_objective),
                 float(self.aggregate),
+                st.extrapolate,
             ]
         )
         assert len(cfg) == CFG_WIDTH

@@ -30,9 +30,10 @@ from retarget.solver.qcp import rotation_from_entries
 # one call per pass (``_pass``), not one per bone; below a pass only scalar and tuple helpers are called.
 
 # cfg (CFG_WIDTH,): basis length s (metres), dampening (radians), tolerance (metres), translate the root (0/1),
-# stabilize (0/1), Anderson history depth, one global objective (0/1), aggregated pass (0/1)
-_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE = range(8)
-CFG_WIDTH = 8
+# stabilize (0/1), Anderson history depth, one global objective (0/1), aggregated pass (0/1), warm-start
+# extrapolation (the fraction of the previous frame's change carried on)
+_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE, _EXTRAPOLATE = range(9)
+CFG_WIDTH = 9
 # glob (J, GLOB_WIDTH): a joint's skeleton-space rotation (xyzw, at 0) and position (at _GPOS)
 _GPOS = 4
 GLOB_WIDTH = 7
@@ -463,6 +464,26 @@ def _unchart(order, parents, rot0, x, rot, trans):
 
 
 @njit(cache=True, error_model="numpy")
+def _extrapolate(rot0, rot1, trans0, trans1, fraction, rot, trans):
+    """The pose one frame on from ``rot1`` (J, 4), ``trans1`` (J, 3) (the frame before), carrying on
+    ``fraction`` of each joint's change from ``rot0``, ``trans0`` (two frames before): the local rotation
+    ``q1 (q0^-1 q1)^fraction`` (the shorter way round) and the translation ``t1 + fraction (t1 - t0)``, metres."""
+    for j in range(rot1.shape[0]):
+        q1 = get4(rot1, j)
+        d = qmul(qconj(get4(rot0, j)), q1)
+        if d[3] < 0.0:
+            d = (-d[0], -d[1], -d[2], -d[3])
+        if fraction != 1.0:
+            s = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            half = fraction * np.arctan2(s, d[3])
+            c = np.sin(half) / s if s > 1e-12 else fraction
+            d = (d[0] * c, d[1] * c, d[2] * c, np.cos(half))
+        put4(rot, j, qnormalize(qmul(q1, d)))
+        for k in range(3):
+            trans[j, k] = trans1[j, k] + fraction * (trans1[j, k] - trans0[j, k])
+
+
+@njit(cache=True, error_model="numpy")
 def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
              params, cfg, goal_pos, goal_rot, rot, trans):  # fmt: skip
     """The objective F (square metres) of a pose (``rot`` (J, 4), ``trans`` (J, 3)) for the goals."""
@@ -494,6 +515,41 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     """
     n = parents.shape[0]
     ne = eff_joint.shape[0]
+    s2 = cfg[_BASIS] * cfg[_BASIS]
+    aggregate = cfg[_AGGREGATE] > 0.0
+    # working arrays, shared by the frames
+    ok = np.empty((ne, 2), dtype=np.bool_)
+    goal = np.empty((ne, GOAL_WIDTH))
+    glob = np.empty((n, GLOB_WIDTH))
+    eff = np.empty((ne, EFF_WIDTH))
+    err = np.empty(ne)
+    prev = np.empty(ne)
+    cand_err = np.empty(ne)
+    best_rot = np.empty((n, 4))
+    best_trans = np.empty((n, 3))
+    moved_rot = np.empty((n, 4))
+    moved_trans = np.empty((n, 3))
+    plain_rot = np.empty((n, 4))
+    plain_trans = np.empty((n, 3))
+    plain_eff = np.empty((ne, EFF_WIDTH))
+    base = np.empty((n, 4))
+    mom = np.empty((n if aggregate else 0, MOM_WIDTH))
+    # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart and every frame)
+    depth = int(cfg[_ACCEL])
+    dim = 3 * order.shape[0]
+    for i in range(order.shape[0]):
+        if parents[order[i]] < 0:
+            dim += 3
+    x = np.empty(dim)
+    g = np.empty(dim)
+    cand = np.empty(dim)
+    f_prev = np.empty(dim)
+    g_prev = np.empty(dim)
+    rows = max(depth, 1)
+    d_f = np.empty((rows, dim))
+    d_g = np.empty((rows, dim))
+    gram = np.empty((rows, rows))
+    coef = np.empty(rows)
     for f in range(goal_pos.shape[0]):
         # one frame, in place in rot[f], trans[f] (warm start: the frame before, or rot0, trans0), residuals in
         # pos_err[f] (metres), ori_err[f] (degrees), the passes used in passes[f]
@@ -505,47 +561,34 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
             _copy2(rot[f - 1], r)
             _copy2(trans[f - 1], t)
         budget = first_iterations if f == 0 else iterations
-        ok = np.empty((ne, 2), dtype=np.bool_)
-        goal = np.empty((ne, GOAL_WIDTH))
         _prepare_goals(eff_wpos, eff_wori, gp, gr, ok, goal)
-        glob = np.empty((n, GLOB_WIDTH))
-        eff = np.empty((ne, EFF_WIDTH))
-        err = np.empty(ne)
-        prev = np.empty(ne)
-        s2 = cfg[_BASIS] * cfg[_BASIS]
         _rectify_pose(kinds, params, r)
         _forward(parents, r, t, glob)
         _place_effectors(eff_joint, eff_offset, goal, glob, eff)
         best = _effector_errors(goal, eff, s2, prev)
-        best_rot = r.copy()
-        best_trans = t.copy()
-        # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart)
-        depth = int(cfg[_ACCEL])
-        dim = 3 * order.shape[0]
-        for i in range(order.shape[0]):
-            if parents[order[i]] < 0:
-                dim += 3
-        base = r.copy()
-        x = np.empty(dim)
+        if f >= 2 and cfg[_EXTRAPOLATE] > 0.0:
+            # the warm start carried on by the change between the two frames before, kept if it fits better
+            _extrapolate(rot[f - 2], rot[f - 1], trans[f - 2], trans[f - 1], cfg[_EXTRAPOLATE], moved_rot,
+                         moved_trans)  # fmt: skip
+            _rectify_pose(kinds, params, moved_rot)
+            _forward(parents, moved_rot, moved_trans, glob)
+            _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+            moved = _effector_errors(goal, eff, s2, err)
+            if moved < best:
+                best = moved
+                _copy2(moved_rot, r)
+                _copy2(moved_trans, t)
+                _copy1(err, prev)
+            else:
+                _forward(parents, r, t, glob)
+                _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+        _copy2(r, best_rot)
+        _copy2(t, best_trans)
+        _copy2(r, base)
         _chart(order, parents, base, r, t, x)
-        g = np.empty(dim)
-        cand = np.empty(dim)
-        f_prev = np.empty(dim)
-        g_prev = np.empty(dim)
-        rows = max(depth, 1)
-        d_f = np.empty((rows, dim))
-        d_g = np.empty((rows, dim))
-        gram = np.empty((rows, rows))
-        coef = np.empty(rows)
-        plain_rot = r.copy()
-        plain_trans = t.copy()
-        plain_eff = eff.copy()
-        cand_err = np.empty(ne)
         count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
         used = 0
         current = True  # whether glob holds the frames of r/t (a pass leaves its descendants' frames stale)
-        aggregate = cfg[_AGGREGATE] > 0.0
-        mom = np.empty((n if aggregate else 0, MOM_WIDTH))
         for _ in range(budget):
             if not current:
                 _forward(parents, r, t, glob)

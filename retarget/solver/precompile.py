@@ -36,7 +36,8 @@ from collections.abc import Iterator
 import numpy as np
 
 HELPER_SHARE = ("_rectified", "anderson_mix", "_final_errors", "_prepare_goals", "_rectify_pose", "_forward",
-                "_place_effectors", "_effector_errors", "_chart", "_unchart", "_copy1", "_copy2")  # fmt: skip
+                "_place_effectors", "_effector_errors", "_chart", "_unchart", "_extrapolate", "_copy1",
+                "_copy2")  # fmt: skip
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
 constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
 from the end of the list while it waits."""
@@ -71,6 +72,7 @@ def _signatures(solver) -> dict[str, tuple]:
         "_chart": (t["order"], t["parents"], f64_2, f64_2, f64_2, f64_1),
         "_unchart": (t["order"], t["parents"], f64_2, f64_1, f64_2, f64_2),
         "_final_errors": (t["eff_joint"], t["eff_wori"], f64_2, ok, f64_2, f64_2, f64_2, f64_1, f64_1),
+        "_extrapolate": (f64_2, f64_2, f64_2, f64_2, typeof(0.0), f64_2, f64_2),
         "_copy1": (f64_1, f64_1),
         "_copy2": (f64_2, f64_2),
         "_rectified": (typeof(solver._kinds[0]), typeof(solver._params[0]), typeof((0.0,) * 4)),
