@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from retarget.constraints.compiled import KIND_CONE, PARAM_WIDTH, pack_cone, violation_deg
+from retarget.errors import SolverError
 from retarget.rotations import (
     matrix_to_quat,
     quat_angle_between,
@@ -323,7 +324,8 @@ def test_sequence_is_frame_by_frame_warm_start():
     sk = branched()
     rng = np.random.default_rng(7)
     effectors = [Effector("l3"), Effector("r3")]
-    solver = DmikSolver(sk, effectors, settings=SolverSettings(iterations=4, first_frame_iterations=30))
+    settings = SolverSettings(iterations=4, first_frame_iterations=30, extrapolate=0.0)
+    solver = DmikSolver(sk, effectors, settings=settings)
     poses = [random_pose(sk, rng, 0.3)]
     for _ in range(5):
         poses.append(quat_normalize(quat_multiply(poses[-1], quat_from_rotvec(rng.normal(size=(8, 3)) * 0.05))))
@@ -337,6 +339,74 @@ def test_sequence_is_frame_by_frame_warm_start():
         assert np.allclose(one.rotations, seq.rotations[f]) and np.allclose(one.translations, seq.translations[f])
         assert int(one.passes) == seq.passes[f]
         r, t = one.rotations, one.translations
+
+
+def circling_goals(sk: Skeleton, frames: int) -> np.ndarray:
+    """``(frames, 1, 3)`` goals of the tip of ``chain(5, 0.2)``: once round a circle above the root, smoothly."""
+    a = np.linspace(0.0, 2.0 * np.pi, frames)
+    return np.stack([0.35 * np.cos(a), 0.75 + 0.1 * np.sin(2 * a), 0.35 * np.sin(a)], axis=-1)[:, None]
+
+
+def test_an_extrapolated_warm_start_tracks_smooth_motion_closer():
+    sk = chain(5, 0.2)
+    path = circling_goals(sk, 120)
+    errors = {}
+    for fraction in (0.0, 0.7):
+        settings = SolverSettings(translate_root=False, iterations=2, tolerance=0.0, extrapolate=fraction)
+        result = DmikSolver(sk, [Effector("j5", orientation_weight=0.0)], settings=settings).solve_sequence(path)
+        errors[fraction] = result.position_error[10:].mean()
+    assert errors[0.7] < 0.6 * errors[0.0], errors
+
+
+@pytest.mark.parametrize("constrained", [False, True])
+def test_a_frame_starts_from_the_better_of_the_last_pose_and_its_extrapolation(constrained):
+    # each frame of a sequence is the one-frame solve from whichever start fits its goals better: the previous
+    # frame's pose, or that pose carried on by the change from the frame before (goals that turn back, where
+    # carrying the motion on overshoots, and goals that go on, where it pays: both starts get picked)
+    sk = branched()
+    rng = np.random.default_rng(11)
+    limits = cones(sk, 40.0) if constrained else None
+    effectors = [Effector("l3"), Effector("r3", 1.0, 0.5), Effector("trunk", 0.5, 0.0)]
+    solver = DmikSolver(sk, effectors, limits, SolverSettings(iterations=2, tolerance=0.0, extrapolate=1.0))
+    poses = [random_pose(sk, rng, 0.3)]
+    for f in range(30):
+        turn = 0.15 if f % 6 < 3 else -0.3  # steady, then turning back
+        poses.append(quat_normalize(quat_multiply(poses[-1], quat_from_rotvec(np.full((8, 3), turn / 3)))))
+    goals = [goals_of(sk, p, ["l3", "r3", "trunk"]) for p in poses]
+    pos, rot = np.array([g[0] for g in goals]), np.array([g[1] for g in goals])
+    seq = solver.solve_sequence(pos, rot)
+    picked = set()
+    for f in range(2, len(pos)):
+        r0, r1 = seq.rotations[f - 2], seq.rotations[f - 1]
+        t0, t1 = seq.translations[f - 2], seq.translations[f - 1]
+        moved = quat_multiply(r1, quat_multiply(quat_conjugate(r0), r1))
+        starts = [(r1, t1), (moved, 2 * t1 - t0)]
+        inside = [solver.solve(r, t, pos[f], rot[f], iterations=0) for r, t in starts]
+        fits = [solver.objective(s.rotations, s.translations, pos[f], rot[f]) for s in inside]
+        best = int(np.argmin(fits))
+        picked.add(best)
+        one = solver.solve(*starts[best], pos[f], rot[f])
+        np.testing.assert_allclose(one.rotations, seq.rotations[f], atol=1e-9)
+        np.testing.assert_allclose(one.translations, seq.translations[f], atol=1e-9)
+    assert picked == {0, 1}
+
+
+def test_rectify_brings_every_frame_of_a_clip_inside_at_once():
+    from retarget.constraints.compiled import rectify_all
+
+    sk = branched()
+    kinds, params = cones(sk, 20.0)
+    solver = DmikSolver(sk, [Effector("l3")], (kinds, params))
+    q = np.random.default_rng(12).normal(size=(25, sk.num_joints, 4))
+    out = solver.rectify(q)
+    assert out.shape == q.shape and np.all(q != out)  # the input is left as it was
+    unit = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    expected = rectify_all(kinds, params, unit)
+    same_hemisphere = np.sign(np.sum(out * expected, axis=-1, keepdims=True))
+    np.testing.assert_allclose(out, expected * same_hemisphere, atol=1e-12)
+    assert violation_deg(kinds, params, out).max() < 1e-7 and violation_deg(kinds, params, q).max() > 10.0
+    with pytest.raises(SolverError):
+        solver.rectify(q[0])
 
 
 def test_a_missing_goal_rests_and_reports_nan():

@@ -441,12 +441,13 @@ class DmikSolver:
 
     def rectify(self, rotations: np.ndarray) -> np.ndarray:
         """``(F, J, 4)`` local rotations, each frame normalised (``w >= 0``) and brought inside the joint limits
-        by the solve's own compiled kernel (no other kernel to compile on a first run)."""
+        by the solve's own compiled kernel (no other kernel to compile on a first run), in one call for the clip."""
         from retarget.solver.kernels import _rectify_pose
 
         out = np.array(rotations, dtype=np.float64, order="C", copy=True)
-        for frame in out:
-            _rectify_pose(self._kinds, self._params, frame)
+        if out.ndim != 3 or out.shape[1:] != (self.skeleton.num_joints, 4):
+            raise SolverError(f"rotations should be (F, {self.skeleton.num_joints}, 4), got {out.shape}")
+        _rectify_pose(self._kinds, self._params, out.reshape(-1, 4))
         return out
 
     def violation_deg(self, rotations: np.ndarray) -> np.ndarray:

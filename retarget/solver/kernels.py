@@ -394,12 +394,17 @@ def _rectified(kind, row, q):
 
 @njit(cache=True, error_model="numpy")
 def _rectify_pose(kinds, params, rot):
-    """Normalise every local rotation and bring it inside its joint's constraint."""
-    for j in range(kinds.shape[0]):
-        q = qnormalize(get4(rot, j))
+    """Normalise every local rotation and bring it inside its joint's constraint: ``rot`` (J, 4) one pose, or
+    (F * J, 4) the poses of F frames one after another (joint ``j`` of frame ``f`` in row ``f * J + j``), so that
+    a clip is one call of this kernel, not one per frame."""
+    n = kinds.shape[0]
+    j = 0
+    for i in range(rot.shape[0]):
+        q = qnormalize(get4(rot, i))
         if kinds[j] != KIND_NONE:
             q = _rectified(kinds[j], params[j], q)
-        put4(rot, j, q)
+        put4(rot, i, q)
+        j = j + 1 if j + 1 < n else 0
 
 
 @njit(cache=True, error_model="numpy")
