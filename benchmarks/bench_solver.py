@@ -139,22 +139,46 @@ def main() -> None:
           f"{len(names)} effectors; goals move {step:.1f} mm per frame on average; "
           f"NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}, {args.repeats} repeats")  # fmt: skip
 
+    plain = {"extrapolate": 0.0, "polish": 0}  # the passes alone, as before the warm-start and polish
     rows = [
-        ("5 passes", SolverSettings(iterations=5, tolerance=0.0), {}),
-        ("10 passes", SolverSettings(iterations=10, tolerance=0.0), {}),
+        ("5 passes", SolverSettings(iterations=5, tolerance=0.0, **plain), {}),
+        ("10 passes", SolverSettings(iterations=10, tolerance=0.0, **plain), {}),
+        ("20 passes", SolverSettings(iterations=20, tolerance=0.0, **plain), {}),
         ("20 passes (default)", SolverSettings(tolerance=0.0), {}),
-        ("40 passes", SolverSettings(iterations=40, tolerance=0.0), {}),
-        ("up to 60, tolerance 1e-5 m", SolverSettings(iterations=60), {}),
-        ("20, no acceleration", SolverSettings(tolerance=0.0, acceleration=0), {}),
-        ("40, no acceleration", SolverSettings(iterations=40, tolerance=0.0, acceleration=0), {}),
-        ("100, no acceleration", SolverSettings(iterations=100, tolerance=0.0, acceleration=0), {}),
-        ("20, falloff 0.5", SolverSettings(tolerance=0.0), {"falloff": 0.5}),
-        ("20, intermediary weight 1", SolverSettings(tolerance=0.0), {"intermediary_weight": 1.0}),
-        ("20, acceleration depth 5", SolverSettings(tolerance=0.0, acceleration=5), {}),
-        ("20, humanoid preset limits", SolverSettings(tolerance=0.0), {"limits": True}),
-        ("10, limits", SolverSettings(iterations=10, tolerance=0.0), {"limits": True}),
-        ("12, limits", SolverSettings(iterations=12, tolerance=0.0), {"limits": True}),
-        ("15, limits", SolverSettings(iterations=15, tolerance=0.0), {"limits": True}),
+        ("7 + polish", SolverSettings(iterations=7, tolerance=0.0, polish=1), {}),
+        ("40 passes", SolverSettings(iterations=40, tolerance=0.0, **plain), {}),
+        ("up to 60, tolerance 1e-5 m", SolverSettings(iterations=60, **plain), {}),
+        ("20, no acceleration", SolverSettings(iterations=20, tolerance=0.0, acceleration=0, **plain), {}),
+        ("40, no acceleration", SolverSettings(iterations=40, tolerance=0.0, acceleration=0, **plain), {}),
+        ("100, no acceleration", SolverSettings(iterations=100, tolerance=0.0, acceleration=0, **plain), {}),
+        ("20, falloff 0.5", SolverSettings(iterations=20, tolerance=0.0, **plain), {"falloff": 0.5}),
+        (
+            "20, intermediary weight 1",
+            SolverSettings(iterations=20, tolerance=0.0, **plain),
+            {"intermediary_weight": 1.0},
+        ),
+        ("20, acceleration depth 5", SolverSettings(iterations=20, tolerance=0.0, acceleration=5, **plain), {}),
+        ("20, humanoid preset limits", SolverSettings(iterations=20, tolerance=0.0, **plain), {"limits": True}),
+        ("10, limits", SolverSettings(iterations=10, tolerance=0.0, **plain), {"limits": True}),
+        ("15, limits", SolverSettings(iterations=15, tolerance=0.0, **plain), {"limits": True}),
+        ("20, limits (default)", SolverSettings(tolerance=0.0), {"limits": True}),
+        ("10, limits, extrapolated", SolverSettings(iterations=10, tolerance=0.0), {"limits": True}),
+        (
+            "10 + polish, limits",
+            SolverSettings(iterations=10, tolerance=0.0, extrapolate=0.0, polish=1),
+            {"limits": True},
+        ),
+        (
+            "7 + polish, limits",
+            SolverSettings(iterations=7, tolerance=0.0, polish=1, extrapolate=0.85),
+            {"limits": True},
+        ),
+        (
+            "8 + polish, limits",
+            SolverSettings(iterations=8, tolerance=0.0, polish=1, extrapolate=0.85),
+            {"limits": True},
+        ),
+        ("7 + polish, limits, tol 1e-5", SolverSettings(iterations=7, polish=1, extrapolate=0.85), {"limits": True}),
     ]
     if args.rows:
         rows = [row for row in rows if re.search(args.rows, row[0])]
@@ -181,7 +205,7 @@ def main() -> None:
     for label, settings, kw in rows:
         key = tuple(sorted(kw.items()))
         if key not in references:
-            ref_solver = make(target, SolverSettings(iterations=args.reference, tolerance=0.0), **kw)
+            ref_solver = make(target, SolverSettings(iterations=args.reference, tolerance=0.0, **plain), **kw)
             ref = ref_solver.solve_sequence(tpos, rot)
             references[key] = (effector_points(ref_solver, ref), ref)
             gerr = ref.position_error[1:] * 1e3

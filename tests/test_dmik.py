@@ -391,6 +391,64 @@ def test_a_frame_starts_from_the_better_of_the_last_pose_and_its_extrapolation(c
     assert picked == {0, 1}
 
 
+@pytest.mark.parametrize("translate", [False, True])
+def test_the_gauss_newton_polish_converges_where_the_passes_crawl(translate):
+    # from a start near reachable goals, three passes each ended by a Gauss-Newton step come orders of magnitude
+    # closer than the passes alone (the step is exact for the objective's full Hessian, so it converges fast)
+    sk = branched()
+    rng = np.random.default_rng(3)
+    effectors = [Effector("l3"), Effector("r3", 1.0, 0.5), Effector("trunk", 0.5, 0.0)]
+    for _ in range(4):
+        pose = random_pose(sk, rng, 0.3)
+        pos, rot = goals_of(sk, pose, ["l3", "r3", "trunk"])
+        start = quat_normalize(quat_multiply(pose, quat_from_rotvec(rng.normal(size=(8, 3)) * 0.05)))
+        fits = {}
+        for polish in (0, 3):
+            settings = SolverSettings(iterations=3, tolerance=0.0, polish=polish, translate_root=translate)
+            solver = DmikSolver(sk, effectors, settings=settings)
+            result = solver.solve(start, None, pos, rot)
+            fits[polish] = solver.objective(result.rotations, result.translations, pos, rot)
+        assert fits[3] < 1e-3 * fits[0], fits
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), angle=st.floats(5.0, 90.0), budget=st.integers(1, 12))
+def test_the_polish_keeps_the_limits_and_never_worsens_the_start(seed, angle, budget):
+    rng = np.random.default_rng(seed)
+    sk = branched()
+    kinds, params = cones(sk, angle)
+    effectors = [Effector("l3"), Effector("r3", 1.0, (1.0, 0.0, 1.0)), Effector("l2", 0.5, 0.0)]
+    solver = DmikSolver(sk, effectors, (kinds, params), SolverSettings(polish=2))
+    start = random_pose(sk, rng, 1.0)
+    pos, rot = rng.normal(size=(3, 3)), quat_from_rotvec(rng.normal(size=(3, 3)) * 2)
+    inside = solver.solve(start, None, pos, rot, iterations=0)
+    result = solver.solve(start, None, pos, rot, iterations=budget)
+    assert violation_deg(kinds, params, result.rotations).max() < 1e-7
+    before = solver.objective(inside.rotations, inside.translations, pos, rot)
+    assert solver.objective(result.rotations, result.translations, pos, rot) <= before * (1 + 1e-12)
+
+
+def test_the_polish_turns_a_hinge_about_its_axis_only():
+    from retarget.constraints.hinge import pack_hinge
+    from retarget.constraints.layout import KIND_HINGE
+
+    sk = chain(3, 0.3)
+    kinds = np.zeros(sk.num_joints, dtype=np.int64)
+    params = np.zeros((sk.num_joints, PARAM_WIDTH))
+    for j in (1, 2):  # two knees bending about x, from straight to 150 degrees
+        kinds[j] = KIND_HINGE
+        params[j] = pack_hinge(sk.rest_rotations[j], (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), 0.0, np.radians(150.0))
+    solver = DmikSolver(sk, [Effector("j3", orientation_weight=0.0)], (kinds, params),
+                        SolverSettings(translate_root=False, polish=3, iterations=3))  # fmt: skip
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        goal = rng.normal(size=(1, 3)) * 0.4 + (0.0, 0.4, 0.0)
+        result = solver.solve(None, None, goal)
+        assert violation_deg(kinds, params, result.rotations).max() < 1e-7
+        for j in (1, 2):  # the knees turned about x alone
+            assert np.abs(result.rotations[j, 1:3]).max() < 1e-9
+
+
 def test_rectify_brings_every_frame_of_a_clip_inside_at_once():
     from retarget.constraints.compiled import rectify_all
 

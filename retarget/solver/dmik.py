@@ -170,6 +170,14 @@ class SolverSettings:
             two has the lower objective. 0: the previous frame's pose only. Full extrapolation (1) overshoots into
             other minima on the CMU benchmark (a knee turns the other way); 0.7 halves the gap to the converged
             solve at 10 passes (``benchmarks/bench_solver.py``).
+        polish: Gauss-Newton steps ending a frame's passes (after each of the last ``polish`` passes, or one once
+            the passes settle), on the single objective only: one step on every visited bone at once from the
+            full Hessian of :math:`F` (see :func:`retarget.solver.kernels._gauss_newton`), rectified, kept only if
+            it lowers :math:`F`. On the CMU benchmark 7 passes and one step come 5x closer to the converged
+            solve than 10 passes, at the same speed; but on the sample robot (hinge knees and elbows held at their
+            ranges) it makes the motion less smooth (``benchmarks/bench_quality.py``: jitter 1.73 against 1.33),
+            hence off by default. Skipped on skeletons of more than
+            :data:`retarget.solver.kernels.POLISH_MAX_COORDINATES` coordinates.
     """
 
     iterations: int = _setting(
@@ -200,6 +208,8 @@ class SolverSettings:
     extrapolate: float = _setting(
         0.7, "number", "warm start carried on by this fraction of the previous frame's change; 0: off", 0.0, 1.0
     )
+
+    polish: int = _setting(0, "integer", "Gauss-Newton steps ending the passes of a frame; 0: none", 0, 100)
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
@@ -328,6 +338,7 @@ class DmikSolver:
                 float(self.global_objective),
                 float(self.aggregate),
                 st.extrapolate,
+                float(st.polish),
             ]
         )
         assert len(cfg) == CFG_WIDTH

@@ -31,9 +31,9 @@ from retarget.solver.qcp import rotation_from_entries
 
 # cfg (CFG_WIDTH,): basis length s (metres), dampening (radians), tolerance (metres), translate the root (0/1),
 # stabilize (0/1), Anderson history depth, one global objective (0/1), aggregated pass (0/1), warm-start
-# extrapolation (the fraction of the previous frame's change carried on)
-_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE, _EXTRAPOLATE = range(9)
-CFG_WIDTH = 9
+# extrapolation (the fraction of the previous frame's change carried on), Gauss-Newton steps ending the passes
+_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE, _EXTRAPOLATE, _POLISH = range(10)
+CFG_WIDTH = 10
 # glob (J, GLOB_WIDTH): a joint's skeleton-space rotation (xyzw, at 0) and position (at _GPOS)
 _GPOS = 4
 GLOB_WIDTH = 7
@@ -41,6 +41,9 @@ GLOB_WIDTH = 7
 # diag(w) G^T (row-major 3x3, at _WG)
 _WP, _WSUM, _T, _WG = 0, 1, 2, 5
 GOAL_WIDTH = 14
+POLISH_MAX_COORDINATES = 600
+"""The Gauss-Newton polish is skipped on skeletons with more coordinates than this (its normal equations are a
+dense (D, D) array: 2.9 MB at 600; about 200 visited bones)."""
 # eff (E, EFF_WIDTH): the effector point (3, at _P) and its orientation covariance R diag(w) G^T (row-major 3x3,
 # at _N)
 _P, _N = 0, 3
@@ -469,6 +472,296 @@ def _unchart(order, parents, rot0, x, rot, trans):
 
 
 @njit(cache=True, error_model="numpy")
+def _effector_bones(order, start, list_eff, n_eff, anc_start, anc_bone):
+    """Invert the traversal's CSR lists (the effectors each visited bone sees) into, per effector, the visited
+    bones that see it: ``anc_bone[anc_start[e]:anc_start[e + 1]]`` are indices into ``order``."""
+    for e in range(n_eff + 1):
+        anc_start[e] = 0
+    for li in range(list_eff.shape[0]):
+        anc_start[list_eff[li] + 1] += 1
+    for e in range(n_eff):
+        anc_start[e + 1] += anc_start[e]
+    fill = anc_start[:n_eff].copy()
+    for i in range(order.shape[0]):
+        for li in range(start[i], start[i + 1]):
+            e = list_eff[li]
+            anc_bone[fill[e]] = i
+            fill[e] += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _coupled_coordinates(order, parents, coord, dim, above_start, below_start):
+    """For each of the ``dim`` coordinates of :func:`_chart`'s layout (0: none), the later coordinates of its bone
+    and of the visited bones above it, and the earlier ones of its bone and of the visited bones below it: CSR
+    lists ``(above, below)``, their starts written to ``above_start``, ``below_start`` (D + 1,)."""
+    visited = np.full(parents.shape[0], -1, dtype=np.int64)
+    width = np.empty(order.shape[0], dtype=np.int64)
+    for i in range(order.shape[0]):
+        visited[order[i]] = i
+        width[i] = 6 if parents[order[i]] < 0 else 3
+    na = np.zeros(dim, dtype=np.int64)
+    nb = np.zeros(dim, dtype=np.int64)
+    above = np.empty(0, dtype=np.int64)
+    below = np.empty(0, dtype=np.int64)
+    above_start[0] = 0
+    below_start[0] = 0
+    for fill in range(2):  # count, then fill
+        for c in range(dim):
+            na[c] = 0
+            nb[c] = 0
+        for i in range(order.shape[0] if dim > 0 else 0):
+            a = order[i]
+            while a >= 0:
+                ia = visited[a]
+                if ia >= 0:
+                    for c in range(coord[i], coord[i] + width[i]):
+                        for c2 in range(max(coord[ia], c + 1), coord[ia] + width[ia]):
+                            if fill == 1:
+                                above[above_start[c] + na[c]] = c2
+                                below[below_start[c2] + nb[c2]] = c
+                            na[c] += 1
+                            nb[c2] += 1
+                a = parents[a]
+        if fill == 0:
+            for c in range(dim):
+                above_start[c + 1] = above_start[c] + na[c]
+                below_start[c + 1] = below_start[c] + nb[c]
+            above = np.empty(above_start[dim], dtype=np.int64)
+            below = np.empty(below_start[dim], dtype=np.int64)
+    return above, below
+
+
+@njit(cache=True, error_model="numpy")
+def _normal_equations(order, parents, coord, eff_joint, anc_start, anc_bone, kinds, params, goal, glob, eff, s2,
+                      translate, exact, above_start, above, below_start, below, hess, grad):  # fmt: skip
+    """The Gauss-Newton system of :func:`_gauss_newton` into ``hess`` (its Cholesky factor, lower triangle, in
+    place) and ``grad``; ``exact`` adds the residuals' own curvature (the full Hessian of :math:`F`: the
+    goals a retarget cannot reach leave large residuals, and without it the steps fall short). False when the
+    damped system is not positive definite. A hinge (not a root) turns about its axis only: its turn across the
+    axis is held by a stiffness far above the system's."""
+    dim = grad.shape[0]
+    for a in range(dim):
+        grad[a] = 0.0
+        for c in range(dim):
+            hess[a, c] = 0.0
+    for e in range(eff_joint.shape[0]):
+        lo, hi = anc_start[e], anc_start[e + 1]
+        if hi == lo:
+            continue
+        w = goal[e, _WP]
+        px, py, pz = eff[e, _P], eff[e, _P + 1], eff[e, _P + 2]
+        rx, ry, rz = px - goal[e, _T], py - goal[e, _T + 1], pz - goal[e, _T + 2]
+        # orientation: Q = s^2 sum_A w_A (I - X_A X_A^T) and the gradient -s^2 sum_A X_A x (w_A Y_A)
+        q00 = q01 = q02 = q11 = q12 = q22 = 0.0
+        c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+        ox = oy = oz = 0.0
+        if goal[e, _WSUM] > 0.0:
+            m = qmatrix(get4(glob, eff_joint[e]))
+            for ax in range(3):
+                wy0, wy1, wy2 = goal[e, _WG + 3 * ax], goal[e, _WG + 3 * ax + 1], goal[e, _WG + 3 * ax + 2]
+                wa = np.sqrt(wy0 * wy0 + wy1 * wy1 + wy2 * wy2)
+                if wa <= 0.0:
+                    continue
+                x0, x1, x2 = m[ax], m[3 + ax], m[6 + ax]
+                q00 += s2 * wa * (1.0 - x0 * x0)
+                q01 -= s2 * wa * x0 * x1
+                q02 -= s2 * wa * x0 * x2
+                q11 += s2 * wa * (1.0 - x1 * x1)
+                q12 -= s2 * wa * x1 * x2
+                q22 += s2 * wa * (1.0 - x2 * x2)
+                ox -= s2 * (x1 * wy2 - x2 * wy1)
+                oy -= s2 * (x2 * wy0 - x0 * wy2)
+                oz -= s2 * (x0 * wy1 - x1 * wy0)
+                if exact:
+                    # s^2 w_A (X d^T - (d.X) I), d = X - Y: the axis's curvature under nested turns
+                    d0, d1, d2 = wa * x0 - wy0, wa * x1 - wy1, wa * x2 - wy2
+                    dx = d0 * x0 + d1 * x1 + d2 * x2
+                    c00 += s2 * (x0 * d0 - dx)
+                    c01 += s2 * x0 * d1
+                    c02 += s2 * x0 * d2
+                    c10 += s2 * x1 * d0
+                    c11 += s2 * (x1 * d1 - dx)
+                    c12 += s2 * x1 * d2
+                    c20 += s2 * x2 * d0
+                    c21 += s2 * x2 * d1
+                    c22 += s2 * (x2 * d2 - dx)
+        for ia in range(lo, hi):
+            i = anc_bone[ia]
+            b = order[i]
+            ca = coord[i]
+            ux, uy, uz = px - glob[b, _GPOS], py - glob[b, _GPOS + 1], pz - glob[b, _GPOS + 2]
+            grad[ca] += w * (uy * rz - uz * ry) + ox
+            grad[ca + 1] += w * (uz * rx - ux * rz) + oy
+            grad[ca + 2] += w * (ux * ry - uy * rx) + oz
+            if translate and parents[b] < 0 and w > 0.0:
+                ct = ca + 3
+                grad[ct] += w * rx
+                grad[ct + 1] += w * ry
+                grad[ct + 2] += w * rz
+                for k in range(3):
+                    hess[ct + k, ct + k] += w
+            for ib in range(lo, hi):
+                i2 = anc_bone[ib]
+                b2 = order[i2]
+                cb = coord[i2]
+                vx, vy, vz = px - glob[b2, _GPOS], py - glob[b2, _GPOS + 1], pz - glob[b2, _GPOS + 2]
+                uv = ux * vx + uy * vy + uz * vz
+                # w ((u.v) I - v u^T) + Q, block (a, b)
+                hess[ca, cb] += w * (uv - vx * ux) + q00
+                hess[ca, cb + 1] += -w * vx * uy + q01
+                hess[ca, cb + 2] += -w * vx * uz + q02
+                hess[ca + 1, cb] += -w * vy * ux + q01
+                hess[ca + 1, cb + 1] += w * (uv - vy * uy) + q11
+                hess[ca + 1, cb + 2] += -w * vy * uz + q12
+                hess[ca + 2, cb] += -w * vz * ux + q02
+                hess[ca + 2, cb + 1] += -w * vz * uy + q12
+                hess[ca + 2, cb + 2] += w * (uv - vz * uz) + q22
+                if exact:
+                    # the residual times the second derivative of the point under the turns of a over b:
+                    # w (l r^T - (r.l) I) with l = p - o of the lower bone, transposed when a is the lower one;
+                    # for a = b its symmetric part; plus the orientation's C alike
+                    if b == b2:
+                        lx, ly, lz = ux, uy, uz
+                    elif b < b2:
+                        lx, ly, lz = vx, vy, vz
+                    else:
+                        lx, ly, lz = ux, uy, uz
+                    rl = rx * lx + ry * ly + rz * lz
+                    m00, m01, m02 = w * (lx * rx - rl) + c00, w * lx * ry + c01, w * lx * rz + c02
+                    m10, m11, m12 = w * ly * rx + c10, w * (ly * ry - rl) + c11, w * ly * rz + c12
+                    m20, m21, m22 = w * lz * rx + c20, w * lz * ry + c21, w * (lz * rz - rl) + c22
+                    if b == b2:
+                        m01 = m10 = 0.5 * (m01 + m10)
+                        m02 = m20 = 0.5 * (m02 + m20)
+                        m12 = m21 = 0.5 * (m12 + m21)
+                    elif b > b2:
+                        m01, m10 = m10, m01
+                        m02, m20 = m20, m02
+                        m12, m21 = m21, m12
+                    hess[ca, cb] += m00
+                    hess[ca, cb + 1] += m01
+                    hess[ca, cb + 2] += m02
+                    hess[ca + 1, cb] += m10
+                    hess[ca + 1, cb + 1] += m11
+                    hess[ca + 1, cb + 2] += m12
+                    hess[ca + 2, cb] += m20
+                    hess[ca + 2, cb + 1] += m21
+                    hess[ca + 2, cb + 2] += m22
+                if translate and parents[b2] < 0 and w > 0.0:
+                    # H_{a tau} = J_a^T J_tau = w [u_a]x (and its transpose below, in the pair (b2, b))
+                    ct = cb + 3
+                    hess[ca, ct + 1] -= w * uz
+                    hess[ca, ct + 2] += w * uy
+                    hess[ca + 1, ct] += w * uz
+                    hess[ca + 1, ct + 2] -= w * ux
+                    hess[ca + 2, ct] -= w * uy
+                    hess[ca + 2, ct + 1] += w * ux
+                    hess[ct + 1, ca] -= w * uz
+                    hess[ct + 2, ca] += w * uy
+                    hess[ct, ca + 1] += w * uz
+                    hess[ct + 2, ca + 1] -= w * ux
+                    hess[ct, ca + 2] -= w * uy
+                    hess[ct + 1, ca + 2] += w * ux
+    trace = 0.0
+    for a in range(dim):
+        trace += hess[a, a]
+    stiff = 1e6 * trace / max(dim, 1)
+    for i in range(order.shape[0]):
+        b = order[i]
+        if kinds[b] == KIND_HINGE and parents[b] >= 0:
+            ax = qrot(get4(glob, b), (params[b, HINGE_AXIS], params[b, HINGE_AXIS + 1], params[b, HINGE_AXIS + 2]))
+            c = coord[i]
+            for k in range(3):
+                for k2 in range(3):
+                    hess[c + k, c + k2] += stiff * ((1.0 if k == k2 else 0.0) - ax[k] * ax[k2])
+    # Marquardt damping (hinges' stiffness apart), then Cholesky in place (lower triangle)
+    if not (trace > 0.0):
+        return False
+    for a in range(dim):
+        hess[a, a] += 1e-3 * hess[a, a] + 1e-9 * trace / dim
+    # the coordinates are ordered children first and two bones are coupled only when one is above the other, so
+    # the factor has no fill-in: column c has entries in the rows of its bone and the bones above (``above``), and
+    # row c in the columns of its bone and the bones below (``below``), CSR lists of coordinates
+    for c in range(dim):
+        v = hess[c, c]
+        for kk in range(below_start[c], below_start[c + 1]):
+            k = below[kk]
+            v -= hess[c, k] * hess[c, k]
+        if not (v > 0.0):
+            return False
+        d = np.sqrt(v)
+        hess[c, c] = d
+        for rr in range(above_start[c], above_start[c + 1]):
+            r = above[rr]
+            v = hess[r, c]
+            for kk in range(below_start[c], below_start[c + 1]):
+                k = below[kk]
+                v -= hess[r, k] * hess[c, k]
+            hess[r, c] = v / d
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_start, above, below_start, below, kinds,
+                  params, cfg, goal, glob, eff, hess, grad, rot, trans):  # fmt: skip
+    r"""One damped Gauss-Newton step on :math:`F` for every visited bone at once, applied to ``rot`` (J, 4),
+    ``trans`` (J, 3) in place (unrectified; ``glob`` and ``eff`` must hold the current frames).
+
+    The unknowns are a turn :math:`\omega_b` (radians, skeleton space) of each visited bone's subtree about its
+    origin :math:`o_b` and, for a free root, a move :math:`\tau` (metres). To first order an effector point moves by
+    :math:`\sum_b \omega_b \times (p - o_b) + \tau` and an effector axis :math:`X_A` by
+    :math:`(\sum_b \omega_b) \times X_A`, so with :math:`u_b = p - o_b` the normal equations have the blocks
+    :math:`H_{ab} = \sum_e w_e ((u_a \cdot u_b) I - u_b u_a^\top) + s^2 \sum_A w_A (I - X_A X_A^\top)`, the gradient
+    :math:`g_b = \sum_e w_e\, u_b \times (p - t) - s^2 \sum_A w_A X_A \times Y_A`, and for :math:`\tau`:
+    :math:`H_{\tau\tau} = \sum w_e I`, :math:`H_{\tau b} = -\sum w_e [u_b]_\times`, :math:`g_\tau = \sum w_e (p - t)`.
+    ``coord (T,)`` is the first coordinate of each visited bone's turn in :func:`_chart`'s layout (a root's move
+    follows it), ``hess`` (D, D) and ``grad`` (D,) are work arrays, D those coordinates. Returns False when
+    the system is singular (nothing is changed then)."""
+    dim = grad.shape[0]
+    s2 = cfg[_BASIS] * cfg[_BASIS]
+    translate = cfg[_TRANSLATE] > 0.0
+    for attempt in range(2):
+        if _normal_equations(order, parents, coord, eff_joint, anc_start, anc_bone, kinds, params, goal, glob, eff, s2,
+                             translate, attempt == 0, above_start, above, below_start, below, hess, grad):  # fmt: skip
+            break
+    else:
+        return False
+    for r in range(dim):
+        v = -grad[r]
+        for kk in range(below_start[r], below_start[r + 1]):
+            k = below[kk]
+            v -= hess[r, k] * grad[k]
+        grad[r] = v / hess[r, r]
+    for r in range(dim - 1, -1, -1):
+        v = grad[r]
+        for kk in range(above_start[r], above_start[r + 1]):
+            k = above[kk]
+            v -= hess[k, r] * grad[k]
+        grad[r] = v / hess[r, r]
+    # apply: a bone's turn in its parent's frame, before its local rotation; a root's move to its translation
+    k = 0
+    for i in range(order.shape[0]):
+        b = order[i]
+        p = parents[b]
+        wx, wy, wz = grad[k], grad[k + 1], grad[k + 2]
+        k += 3
+        if p >= 0:
+            wx, wy, wz = qrot(qconj(get4(glob, p)), (wx, wy, wz))
+        ang = np.sqrt(wx * wx + wy * wy + wz * wz)
+        if ang > 1e-15:
+            h = np.sin(0.5 * ang) / ang
+            put4(rot, b, qnormalize(qmul((wx * h, wy * h, wz * h, np.cos(0.5 * ang)), get4(rot, b))))
+        if p < 0:
+            if translate:
+                # the root turned about its origin: its translation is the origin, moved by tau alone
+                trans[b, 0] += grad[k]
+                trans[b, 1] += grad[k + 1]
+                trans[b, 2] += grad[k + 2]
+            k += 3
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def _extrapolate(rot0, rot1, trans0, trans1, fraction, rot, trans):
     """The pose one frame on from ``rot1`` (J, 4), ``trans1`` (J, 3) (the frame before), carrying on
     ``fraction`` of each joint's change from ``rot0``, ``trans0`` (two frames before): the local rotation
@@ -541,10 +834,24 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     mom = np.empty((n if aggregate else 0, MOM_WIDTH))
     # Anderson acceleration state, in coordinates about ``base`` (re-based at every restart and every frame)
     depth = int(cfg[_ACCEL])
-    dim = 3 * order.shape[0]
+    coord = np.empty(order.shape[0], dtype=np.int64)
+    dim = 0
     for i in range(order.shape[0]):
-        if parents[order[i]] < 0:
-            dim += 3
+        coord[i] = dim
+        dim += 6 if parents[order[i]] < 0 else 3
+    # the Gauss-Newton polish of the last passes (only on the single objective)
+    polish = int(cfg[_POLISH]) if cfg[_GLOBAL] > 0.0 else 0
+    anc_start = np.empty(ne + 1, dtype=np.int64)
+    anc_bone = np.empty(list_eff.shape[0], dtype=np.int64)
+    _effector_bones(order, start, list_eff, ne, anc_start, anc_bone)
+    if dim > POLISH_MAX_COORDINATES:
+        polish = 0
+    solved = np.int64(dim if polish > 0 else 0)  # the coordinates of the polish's system (none without it)
+    hess = np.empty((solved, solved))
+    above_start = np.empty(solved + 1, dtype=np.int64)
+    below_start = np.empty(solved + 1, dtype=np.int64)
+    above, below = _coupled_coordinates(order, parents, coord, solved, above_start, below_start)
+    grad = np.empty(dim)
     x = np.empty(dim)
     g = np.empty(dim)
     cand = np.empty(dim)
@@ -635,15 +942,49 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                         current = False  # glob holds the candidate's frames
                         count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
                     _chart(order, parents, base, r, t, x)
-            if total < best or cfg[_GLOBAL] == 0.0:
-                best = total
-                _copy2(r, best_rot)
-                _copy2(t, best_trans)
             change = 0.0
             for e in range(ne):
                 change = max(change, abs(err[e] - prev[e]))
                 prev[e] = err[e]
-            if change <= cfg[_TOL]:
+            settled = change <= cfg[_TOL]
+            # the polish: the last passes' Gauss-Newton steps, or one once the passes settle earlier
+            if used > budget - polish or (settled and polish > 0 and used <= budget - polish):
+                if not current:
+                    _forward(parents, r, t, glob)
+                    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                _copy2(r, plain_rot)
+                _copy2(t, plain_trans)
+                _copy2(eff, plain_eff)
+                current = False
+                if _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_start, above,
+                                 below_start, below, kinds, params, cfg, goal, glob, eff, hess, grad, r,
+                                 t):  # fmt: skip
+                    for b in order:
+                        if kinds[b] != KIND_NONE:
+                            put4(r, b, _rectified(kinds[b], params[b], get4(r, b)))
+                    _forward(parents, r, t, glob)
+                    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                    current = True
+                    cand_total = _effector_errors(goal, eff, s2, cand_err)
+                    if cand_total < total:
+                        total = cand_total
+                        _copy1(cand_err, err)
+                        if depth > 0:  # restart the acceleration about the polished pose
+                            _copy2(r, base)
+                            count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
+                            _chart(order, parents, base, r, t, x)
+                    else:
+                        _copy2(plain_rot, r)
+                        _copy2(plain_trans, t)
+                        _copy2(plain_eff, eff)
+                        current = False
+                else:
+                    current = True
+            if total < best or cfg[_GLOBAL] == 0.0:
+                best = total
+                _copy2(r, best_rot)
+                _copy2(t, best_trans)
+            if settled:
                 break
         _copy2(best_rot, r)
         _copy2(best_trans, t)
