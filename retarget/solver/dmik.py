@@ -67,7 +67,10 @@ history restarts from it. On the CMU benchmark this cuts the tracking error at 2
 
 Iterations. Passes repeat until no effector's error changes by more than ``tolerance`` between two passes, or
 the budget is spent; the pose with the lowest :math:`F` is returned, so the result is never worse than the
-warm start (brought inside the constraints first) whatever the constraints do.
+warm start (brought inside the constraints first) whatever the constraints do. The warm start of a frame is the
+previous frame's pose or, when it fits better, that pose carried on by part of the change from the frame before
+(``SolverSettings.extrapolate``); the passes may end in Gauss-Newton steps on every bone at once
+(``SolverSettings.polish``); ``docs/dmik.md`` section 2b has both, with their figures.
 
 A clip is one compiled loop over frames on flat arrays (:func:`retarget.solver.kernels.solve_frames`) that
 warm-starts each frame from the previous solution; one frame is solved as a clip of one. This module is the
@@ -427,7 +430,8 @@ class DmikSolver:
         rotations: np.ndarray | None = None,
         translations: np.ndarray | None = None,
     ) -> SolveResult:
-        """Solve every frame of a clip, each warm-started from the previous frame's solution.
+        """Solve every frame of a clip, each warm-started from the previous frame's solution (or from it carried on
+        by ``settings.extrapolate`` of the change from the frame before, when that fits the frame's goals better).
 
         Args:
             goal_positions: ``(F, E, 3)`` goals, skeleton space, metres.
