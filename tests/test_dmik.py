@@ -268,13 +268,14 @@ def test_cone_constraints_hold_for_every_result():
     angle=st.floats(2.0, 120.0),
     budget=st.integers(0, 40),
     acceleration=st.sampled_from([0, 3]),
+    polish=st.sampled_from([0, 2]),
 )
-def test_a_solve_never_leaves_a_constraint_nor_worsens_the_start(seed, angle, budget, acceleration):
+def test_a_solve_never_leaves_a_constraint_nor_worsens_the_start(seed, angle, budget, acceleration, polish):
     rng = np.random.default_rng(seed)
     sk = branched()
     kinds, params = cones(sk, angle)
     effectors = [Effector("l3"), Effector("r3", 1.0, (1.0, 0.0, 1.0)), Effector("l2", 0.5, 0.0)]
-    solver = DmikSolver(sk, effectors, (kinds, params), SolverSettings(acceleration=acceleration))
+    solver = DmikSolver(sk, effectors, (kinds, params), SolverSettings(acceleration=acceleration, polish=polish))
     start = random_pose(sk, rng, 1.0)
     pos, rot = rng.normal(size=(3, 3)), quat_from_rotvec(rng.normal(size=(3, 3)) * 2)
     inside = solver.solve(start, None, pos, rot, iterations=0)
@@ -409,23 +410,6 @@ def test_the_gauss_newton_polish_converges_where_the_passes_crawl(translate):
             result = solver.solve(start, None, pos, rot)
             fits[polish] = solver.objective(result.rotations, result.translations, pos, rot)
         assert fits[3] < 1e-3 * fits[0], fits
-
-
-@settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), angle=st.floats(5.0, 90.0), budget=st.integers(1, 12))
-def test_the_polish_keeps_the_limits_and_never_worsens_the_start(seed, angle, budget):
-    rng = np.random.default_rng(seed)
-    sk = branched()
-    kinds, params = cones(sk, angle)
-    effectors = [Effector("l3"), Effector("r3", 1.0, (1.0, 0.0, 1.0)), Effector("l2", 0.5, 0.0)]
-    solver = DmikSolver(sk, effectors, (kinds, params), SolverSettings(polish=2))
-    start = random_pose(sk, rng, 1.0)
-    pos, rot = rng.normal(size=(3, 3)), quat_from_rotvec(rng.normal(size=(3, 3)) * 2)
-    inside = solver.solve(start, None, pos, rot, iterations=0)
-    result = solver.solve(start, None, pos, rot, iterations=budget)
-    assert violation_deg(kinds, params, result.rotations).max() < 1e-7
-    before = solver.objective(inside.rotations, inside.translations, pos, rot)
-    assert solver.objective(result.rotations, result.translations, pos, rot) <= before * (1 + 1e-12)
 
 
 def test_the_polish_turns_a_hinge_about_its_axis_only():

@@ -761,6 +761,18 @@ def _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_s
     return True
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _fit(order, parents, kinds, params, eff_joint, eff_offset, goal, s2, rot, trans, glob, eff, err):
+    """Bring the visited bones of a pose (``rot`` (J, 4), ``trans`` (J, 3)) inside their constraints, place the
+    joints (``glob``) and effectors (``eff``) and return the objective F, each effector's error in ``err``."""
+    for b in order:
+        if kinds[b] != KIND_NONE:
+            put4(rot, b, _rectified(kinds[b], params[b], get4(rot, b)))
+    _forward(parents, rot, trans, glob)
+    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+    return _effector_errors(goal, eff, s2, err)
+
+
 @njit(cache=True, error_model="numpy")
 def _extrapolate(rot0, rot1, trans0, trans1, fraction, rot, trans):
     """The pose one frame on from ``rot1`` (J, 4), ``trans1`` (J, 3) (the frame before), carrying on
@@ -882,10 +894,8 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
             # the warm start carried on by the change between the two frames before, kept if it fits better
             _extrapolate(rot[f - 2], rot[f - 1], trans[f - 2], trans[f - 1], cfg[_EXTRAPOLATE], moved_rot,
                          moved_trans)  # fmt: skip
-            _rectify_pose(kinds, params, moved_rot)
-            _forward(parents, moved_rot, moved_trans, glob)
-            _place_effectors(eff_joint, eff_offset, goal, glob, eff)
-            moved = _effector_errors(goal, eff, s2, err)
+            moved = _fit(order, parents, kinds, params, eff_joint, eff_offset, goal, s2, moved_rot, moved_trans, glob,
+                         eff, err)  # fmt: skip
             if moved < best:
                 best = moved
                 _copy2(moved_rot, r)
@@ -923,12 +933,8 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                     _copy2(t, plain_trans)
                     _copy2(eff, plain_eff)
                     _unchart(order, parents, base, cand, r, t)
-                    for b in order:
-                        if kinds[b] != KIND_NONE:
-                            put4(r, b, _rectified(kinds[b], params[b], get4(r, b)))
-                    _forward(parents, r, t, glob)
-                    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
-                    cand_total = _effector_errors(goal, eff, s2, cand_err)
+                    cand_total = _fit(order, parents, kinds, params, eff_joint, eff_offset, goal, s2, r, t, glob, eff,
+                                      cand_err)  # fmt: skip
                     if cand_total < total:
                         total = cand_total
                         _copy1(cand_err, err)
@@ -959,13 +965,9 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                 if _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_start, above,
                                  below_start, below, kinds, params, cfg, goal, glob, eff, hess, grad, r,
                                  t):  # fmt: skip
-                    for b in order:
-                        if kinds[b] != KIND_NONE:
-                            put4(r, b, _rectified(kinds[b], params[b], get4(r, b)))
-                    _forward(parents, r, t, glob)
-                    _place_effectors(eff_joint, eff_offset, goal, glob, eff)
+                    cand_total = _fit(order, parents, kinds, params, eff_joint, eff_offset, goal, s2, r, t, glob, eff,
+                                      cand_err)  # fmt: skip
                     current = True
-                    cand_total = _effector_errors(goal, eff, s2, cand_err)
                     if cand_total < total:
                         total = cand_total
                         _copy1(cand_err, err)
