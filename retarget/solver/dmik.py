@@ -67,7 +67,10 @@ history restarts from it. On the CMU benchmark this cuts the tracking error at 2
 
 Iterations. Passes repeat until no effector's error changes by more than ``tolerance`` between two passes, or
 the budget is spent; the pose with the lowest :math:`F` is returned, so the result is never worse than the
-warm start (brought inside the constraints first) whatever the constraints do.
+warm start (brought inside the constraints first) whatever the constraints do. The warm start of a frame is the
+previous frame's pose or, when it fits better, that pose carried on by part of the change from the frame before
+(``SolverSettings.extrapolate``); the passes may end in Gauss-Newton steps on every bone at once
+(``SolverSettings.polish``); ``docs/dmik.md`` section 2b has both, with their figures.
 
 A clip is one compiled loop over frames on flat arrays (:func:`retarget.solver.kernels.solve_frames`) that
 warm-starts each frame from the previous solution; one frame is solved as a clip of one. This module is the
@@ -164,6 +167,20 @@ class SolverSettings:
             steps up to rounding. Only with the single objective (every ``depth_falloff`` 1); ignored otherwise.
             ``None``: whichever is faster, the aggregated pass when the bones see more than
             :data:`AGGREGATE_ABOVE` effectors per joint (``benchmarks/bench_scaling.py``).
+        extrapolate: a fraction in ``[0, 1]``. From the third frame of a clip on, the warm start is also tried
+            carried on by this fraction of the change between the two frames before (each local rotation by that
+            fraction of its relative turn, root translations linearly), and the frame starts from whichever of the
+            two has the lower objective. 0: the previous frame's pose only. Full extrapolation (1) overshoots into
+            other minima on the CMU benchmark (a knee turns the other way); 0.7 halves the gap to the converged
+            solve at 10 passes (``benchmarks/bench_solver.py``).
+        polish: Gauss-Newton steps ending a frame's passes (after each of the last ``polish`` passes, or one once
+            the passes settle), on the single objective only: one step on every visited bone at once from the
+            full Hessian of :math:`F` (see :func:`retarget.solver.kernels._gauss_newton`), rectified, kept only if
+            it lowers :math:`F`. On the CMU benchmark 7 passes and one step come 5x closer to the converged
+            solve than 10 passes, at the same speed; but on the sample robot (hinge knees and elbows held at their
+            ranges) it makes the motion less smooth (``benchmarks/bench_quality.py``: jitter 1.73 against 1.33),
+            hence off by default. Skipped on skeletons of more than
+            :data:`retarget.solver.kernels.POLISH_MAX_COORDINATES` coordinates.
     """
 
     iterations: int = _setting(
@@ -191,6 +208,11 @@ class SolverSettings:
     )
     acceleration: int = _setting(3, "integer", "Anderson history depth of the passes; 0: off", 0, 8)
     aggregate: bool | None = _setting(None, "boolean", "per-subtree moments for a pass; unset: whichever is faster")
+    extrapolate: float = _setting(
+        0.7, "number", "warm start carried on by this fraction of the previous frame's change; 0: off", 0.0, 1.0
+    )
+
+    polish: int = _setting(0, "integer", "Gauss-Newton steps ending the passes of a frame; 0: none", 0, 100)
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.first_frame_iterations < 0:
@@ -201,6 +223,8 @@ class SolverSettings:
             raise SolverError(f"dampening should be in (0, 180] degrees, got {self.dampening!r}")
         if self.basis_length is not None and not (self.basis_length > 0):
             raise SolverError(f"basis_length should be > 0 metres or None, got {self.basis_length!r}")
+        if not 0.0 <= self.extrapolate <= 1.0:
+            raise SolverError(f"extrapolate should be a fraction in [0, 1], got {self.extrapolate!r}")
         if not 0 <= self.acceleration <= 8:
             raise SolverError(f"acceleration should be a history depth in [0, 8], got {self.acceleration!r}")
 
@@ -316,6 +340,8 @@ class DmikSolver:
                 float(st.acceleration if self.global_objective else 0),
                 float(self.global_objective),
                 float(self.aggregate),
+                st.extrapolate,
+                float(st.polish),
             ]
         )
         assert len(cfg) == CFG_WIDTH
@@ -404,7 +430,8 @@ class DmikSolver:
         rotations: np.ndarray | None = None,
         translations: np.ndarray | None = None,
     ) -> SolveResult:
-        """Solve every frame of a clip, each warm-started from the previous frame's solution.
+        """Solve every frame of a clip, each warm-started from the previous frame's solution (or from it carried on
+        by ``settings.extrapolate`` of the change from the frame before, when that fits the frame's goals better).
 
         Args:
             goal_positions: ``(F, E, 3)`` goals, skeleton space, metres.
@@ -429,12 +456,13 @@ class DmikSolver:
 
     def rectify(self, rotations: np.ndarray) -> np.ndarray:
         """``(F, J, 4)`` local rotations, each frame normalised (``w >= 0``) and brought inside the joint limits
-        by the solve's own compiled kernel (no other kernel to compile on a first run)."""
+        by the solve's own compiled kernel (no other kernel to compile on a first run), in one call for the clip."""
         from retarget.solver.kernels import _rectify_pose
 
         out = np.array(rotations, dtype=np.float64, order="C", copy=True)
-        for frame in out:
-            _rectify_pose(self._kinds, self._params, frame)
+        if out.ndim != 3 or out.shape[1:] != (self.skeleton.num_joints, 4):
+            raise SolverError(f"rotations should be (F, {self.skeleton.num_joints}, 4), got {out.shape}")
+        _rectify_pose(self._kinds, self._params, out.reshape(-1, 4))
         return out
 
     def violation_deg(self, rotations: np.ndarray) -> np.ndarray:
