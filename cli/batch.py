@@ -96,6 +96,6 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
     click.echo(f"{counts['ok']} retargeted, {counts['skipped']} skipped, {counts['failed']} failed in "
                f"{result.seconds:.1f} s; summary: {json_path}, {csv_path}")  # fmt: skip
     if counts["failed"]:
-        for c in result.failed:
-            click.echo(f"failed: {c.source}: {c.error}", err=True)
+        for c in result.failed:  # the error names its file already (batching.clip_error), mostly
+            click.echo(f"failed: {c.error if c.error.startswith(c.source) else f'{c.source}: {c.error}'}", err=True)
         sys.exit(1)

@@ -64,6 +64,8 @@ def test_batch_cli_summary_and_exit_code(library, tmp_path):
                                       "--target", str(ROBOT), "--out-dir", str(out), "--jobs", "1"])  # fmt: skip
     assert result.exit_code == 1
     assert "1 retargeted, 0 skipped, 1 failed" in result.output
+    (failed,) = [line for line in result.output.splitlines() if line.startswith("failed: ")]
+    assert failed.startswith(f"failed: {library / 'broken.usda'}: not a readable"), failed  # named once, not twice
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] == 1 and summary["failed"] == 1 and len(summary["clips"]) == 2
     csv = (out / "summary.csv").read_text().splitlines()
