@@ -170,7 +170,9 @@ def cli() -> None:
 
 def main() -> None:
     """Console entry point: user mistakes print one line and exit 1, never a traceback; a bug prints one line
-    and exits 70 (``--debug`` or ``RETARGET_DEBUG=1``: the traceback too); Ctrl-C exits 130."""
+    and exits 70 (``--debug`` or ``RETARGET_DEBUG=1``: the traceback too); Ctrl-C exits 130. Warnings are
+    printed at the end of a command that did its work (exit 0, or a batch's exit 1 when some clips failed: the
+    others' warnings still count), never after a refusal."""
     import logging
 
     logging.getLogger("trimesh").setLevel(logging.ERROR)
@@ -182,8 +184,11 @@ def main() -> None:
         warnings.showwarning = lambda message, *args, **kw: held.append(f"warning: {message}")
     _handle_termination()
     try:
-        code = cli.main(prog_name="retarget", standalone_mode=False)
-        for line in dict.fromkeys(held) if code in (0, None) else ():
+        try:
+            code, done = cli.main(prog_name="retarget", standalone_mode=False), False
+        except SystemExit as exc:  # a command that did its work and exits non-zero (batch: some clips failed)
+            code, done = exc.code, True
+        for line in dict.fromkeys(held) if code in (0, None) or done else ():
             click.echo(line, err=True)
     except click.exceptions.Abort as exc:
         term = exc.__cause__ or exc.__context__

@@ -1,7 +1,10 @@
 """`retarget batch` and `retarget.batch`: many clips, parallel workers, failures isolated, resumable, Dask."""
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -73,6 +76,22 @@ def test_batch_cli_summary_and_exit_code(library, tmp_path):
     ok = CliRunner().invoke(cli, ["batch", str(library / "walk_a.usda"), "--target", str(ROBOT),
                                   "--out-dir", str(out), "--skip-existing"])  # fmt: skip
     assert ok.exit_code == 0 and "0 retargeted, 1 skipped" in ok.output
+
+
+def test_a_failed_clip_does_not_hide_the_other_clips_warnings(tmp_path):
+    """A batch where one clip fails exits 1, and still says what the good clips' retargets warned about (here
+    a clip without authored units), as it does when none fails."""
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    text = SOURCE.read_text()
+    (lib / "nounits.usda").write_text("\n".join(ln for ln in text.splitlines() if "metersPerUnit" not in ln))
+    (lib / "bad.bvh").write_text("HIERARCHY\nROOT x\n")
+    argv = [sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
+            str(tmp_path / "out"), "--jobs", "1"]  # fmt: skip
+    proc = subprocess.run(argv, capture_output=True, text=True, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert proc.returncode == 1, proc.stderr
+    assert "failed: " in proc.stderr and "bad.bvh" in proc.stderr
+    assert "nounits.usda: no authored metersPerUnit" in proc.stderr, proc.stderr
 
 
 def test_batch_bad_target_or_config_fails_before_work(library, tmp_path):
