@@ -212,7 +212,12 @@ def retarget_clip(
         except Exception as exc:
             found = ClipResult(source, output, "failed", clip_error(source, exc),
                                seconds=round(time.perf_counter() - started, 3))  # fmt: skip
-    return replace(found, warnings=tuple(dict.fromkeys(" ".join(str(w.message).split()) for w in caught)))
+    return replace(found, warnings=_messages(caught))
+
+
+def _messages(caught) -> tuple[str, ...]:
+    """The one-line messages of the caught warnings (``warnings.catch_warnings(record=True)``), each once."""
+    return tuple(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
 
 
 def clip_error(source: str, exc: BaseException) -> str:
@@ -334,7 +339,10 @@ def _checked_batch(
             if same_file(src, dst):
                 raise OutputError(f"{dst}: refusing to overwrite an input file ({src})")
     if problem is not None:
-        _raise_problem(problem.result())
+        found, said = problem.result()
+        for line in said:  # what reading the target and config warned about, said here as a serial batch does
+            warnings.warn(line, UserWarning, stacklevel=2)
+        _raise_problem(found)
     client = None if scheduler is None else _dask_client(scheduler)  # connected before anything is written
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
@@ -468,14 +476,24 @@ def warm_up(target: str, config: str | None) -> None:
     """Make this process ready for its first clip of a batch onto ``target`` with ``config``: read both into
     the worker's :class:`retarget.pipeline.Reuse` and load the compiled solver from numba's cache
     (:func:`retarget.solver.cache_load.load_kernels`). Never raises: a bad target or config is the batch's to
-    refuse (and each clip's to report), and anything not done here is done by the first clip."""
-    try:
-        from retarget.solver.cache_load import load_kernels
+    refuse (and each clip's to report), and anything not done here is done by the first clip. What reading
+    them warns about is kept (:data:`_WARM_UP_WARNINGS`) for :func:`input_problem` to send to the batch's
+    process, never printed here: a worker has no terminal of its own."""
+    global _WARM_UP_WARNINGS
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            from retarget.solver.cache_load import load_kernels
 
-        _read_inputs(target, config)
-        load_kernels()
-    except Exception:  # noqa: BLE001, S110 - see above: the first clip meets the same problem and reports it
-        pass
+            _read_inputs(target, config)
+            load_kernels()
+        except Exception:  # noqa: BLE001, S110 - see above: the first clip meets the same problem and reports it
+            pass
+    _WARM_UP_WARNINGS = _messages(caught)
+
+
+_WARM_UP_WARNINGS: tuple[str, ...] = ()
+"""What this worker's :func:`warm_up` warned about (one line each), for :func:`input_problem`."""
 
 
 def _read_inputs(target: str, config: str | None) -> None:
@@ -486,15 +504,20 @@ def _read_inputs(target: str, config: str | None) -> None:
     reuse.target(target, found.target.skeleton if found is not None else None)
 
 
-def input_problem(target: str, config: str | None) -> tuple[str, str] | None:
-    """:func:`_read_inputs` in a worker: ``None`` when both are good, else the error's class name (of
-    :mod:`retarget.errors`) and its one-line message, which :func:`_raise_problem` raises again in the batch's
-    process (the classes' own arguments do not survive pickling). Any other exception goes back as itself."""
-    try:
-        _read_inputs(target, config)
-    except RetargetError as exc:
-        return type(exc).__name__, str(exc)
-    return None
+def input_problem(target: str, config: str | None) -> tuple[tuple[str, str] | None, tuple[str, ...]]:
+    """:func:`_read_inputs` in a worker: ``(problem, warnings)``. ``problem`` is ``None`` when both are good,
+    else the error's class name (of :mod:`retarget.errors`) and its one-line message, which
+    :func:`_raise_problem` raises again in the batch's process (the classes' own arguments do not survive
+    pickling); ``warnings`` what reading them warned about, in this call or in the worker's :func:`warm_up`
+    (which kept them read), one line each. Any other exception goes back as itself."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            _read_inputs(target, config)
+            problem = None
+        except RetargetError as exc:
+            problem = type(exc).__name__, str(exc)
+    return problem, tuple(dict.fromkeys((*_WARM_UP_WARNINGS, *_messages(caught))))
 
 
 def _raise_problem(problem: tuple[str, str] | None) -> None:

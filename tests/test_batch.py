@@ -94,6 +94,23 @@ def test_a_failed_clip_does_not_hide_the_other_clips_warnings(tmp_path):
     assert "nounits.usda: no authored metersPerUnit" in proc.stderr, proc.stderr
 
 
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_the_targets_warnings_are_said_once_by_the_batch_with_or_without_workers(tmp_path, jobs):
+    """A target without authored units warns (in the batch's process, once), whether the batch's process or a
+    worker read it; no worker prints it on its own."""
+    target = tmp_path / "character.usda"
+    text = (SAMPLE_DATA / "target_character.usda").read_text()
+    target.write_text("\n".join(ln for ln in text.splitlines() if "metersPerUnit" not in ln))
+    clips = [tmp_path / "a.usda", tmp_path / "b.usda"]
+    for clip in clips:
+        shutil.copy(SOURCE, clip)
+    with pytest.warns(UserWarning) as said:
+        result = batch(clips, target, tmp_path / "out", jobs=jobs)
+    assert result.counts()["ok"] == 2
+    lines = [str(w.message) for w in said if "no authored metersPerUnit" in str(w.message)]
+    assert len(lines) == 1 and str(target) in lines[0], [str(w.message) for w in said]
+
+
 def test_batch_bad_target_or_config_fails_before_work(library, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("version = 2\n")
