@@ -129,6 +129,24 @@ def test_sample_walk_in_pieces_with_a_long_stand_and_smoothing(monkeypatch):
     _same(whole, parts, 256)
 
 
+def test_a_clip_resampled_from_a_fractional_start_goes_in_pieces(monkeypatch):
+    """``frames=(7, None), fps=50`` of a 30 frames/s clip: time codes 11.67, 12.67, ... whose steps of 1 differ in
+    their last bits. The clip is still evenly spaced: it goes in pieces (the goals keep the first frame's initial
+    rotations alone), with the whole clip's output."""
+    clip = load(SAMPLE_DATA / "source_walk.usda").animation
+    long = _repeat(clip, np.tile(np.arange(clip.num_frames), 8))
+    target = str(SAMPLE_DATA / "target_character.usda")
+    whole = retarget(long, target, frames=(7, None), fps=50)
+    steps = np.diff(whole.source.time_codes)
+    assert not np.all(steps == steps[0])  # the case: not bit for bit even
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "LONG_FRAMES", 0)
+        m.setattr(pipeline, "PIECE_FRAMES", 256)
+        parts = retarget(long, target, frames=(7, None), fps=50)
+    assert len(parts.goals.initial_rotations) == 1 < len(whole.goals.initial_rotations)
+    _same(whole, parts, 256)
+
+
 def test_long_clip_through_the_cli_in_pieces(tmp_path, monkeypatch):
     """``retarget run`` of a long clip written to USD: the file read back holds the whole path's values."""
     clip = load(SAMPLE_DATA / "source_walk.usda").animation
