@@ -353,7 +353,7 @@ class Retargeter:
                                    solve_cpu_seconds, warm_up_seconds, resolved)  # fmt: skip
             report = build_report(rig, clip, out, tracks, goals, outcome)
         return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
-                      rig.ground, effs.names)  # fmt: skip
+                      goals.ground, effs.names)  # fmt: skip
 
     def _solve(self, pos_skel, rot_skel, start, into, at: int, progress, total: int):
         """Solve the goals ``pos_skel`` ``(n, E, 3)``, ``rot_skel`` ``(n, E, 4)`` (skeleton space) in

@@ -102,6 +102,7 @@ def _same(whole, parts, piece: int) -> None:
     assert (whole.goals.ground, whole.goals.source_ground, whole.goals.floor) == (
         parts.goals.ground, parts.goals.source_ground, parts.goals.floor)  # fmt: skip
     assert np.abs(whole.goals.positions - parts.goals.positions).max() < 1e-6
+    assert whole.ground == parts.ground == whole.goals.ground
     assert _timeless(parts.report.to_json()) == _timeless(whole.report.to_json())
     contact = whole.goals.source_contact.any(axis=1)
     cuts = np.arange(piece, a.num_frames, piece)
@@ -126,6 +127,16 @@ def test_sample_walk_in_pieces_with_a_long_stand_and_smoothing(monkeypatch):
     cfg = replace(cfg, retarget=replace(cfg.retarget, smoothing=0.05))
     whole, parts = _whole_and_pieces(monkeypatch, long, target, cfg)
     assert whole.goals.source_contact[3 * n : 3 * n + 1200].any(axis=0).any()
+    _same(whole, parts, 256)
+
+
+def test_cmu_onto_its_own_skeleton_in_pieces(monkeypatch, cmu_bvh):
+    """A BVH onto its own skeleton stands on the clip's own ground (both rests rooted at the hips: the two files
+    share the convention, :attr:`retarget.rig.Rig.shared_ground`), above the target's rest ground: the result's
+    ``ground`` is the clip's in pieces as on the whole clip."""
+    clip = load(cmu_bvh).animation.frames(0, 600)
+    whole, parts = _whole_and_pieces(monkeypatch, clip, clip.skeleton)
+    assert whole.goals.ground > 0.05  # the case: the clip's ground is not the rig's (0: a rest rooted at the hips)
     _same(whole, parts, 256)
 
 
