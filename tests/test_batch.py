@@ -1,7 +1,10 @@
 """`retarget batch` and `retarget.batch`: many clips, parallel workers, failures isolated, resumable, Dask."""
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -64,6 +67,8 @@ def test_batch_cli_summary_and_exit_code(library, tmp_path):
                                       "--target", str(ROBOT), "--out-dir", str(out), "--jobs", "1"])  # fmt: skip
     assert result.exit_code == 1
     assert "1 retargeted, 0 skipped, 1 failed" in result.output
+    (failed,) = [line for line in result.output.splitlines() if line.startswith("failed: ")]
+    assert failed.startswith(f"failed: {library / 'broken.usda'}: not a readable"), failed  # named once, not twice
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] == 1 and summary["failed"] == 1 and len(summary["clips"]) == 2
     csv = (out / "summary.csv").read_text().splitlines()
@@ -71,6 +76,39 @@ def test_batch_cli_summary_and_exit_code(library, tmp_path):
     ok = CliRunner().invoke(cli, ["batch", str(library / "walk_a.usda"), "--target", str(ROBOT),
                                   "--out-dir", str(out), "--skip-existing"])  # fmt: skip
     assert ok.exit_code == 0 and "0 retargeted, 1 skipped" in ok.output
+
+
+def test_a_failed_clip_does_not_hide_the_other_clips_warnings(tmp_path):
+    """A batch where one clip fails exits 1, and still says what the good clips' retargets warned about (here
+    a clip without authored units), as it does when none fails."""
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    text = SOURCE.read_text()
+    (lib / "nounits.usda").write_text("\n".join(ln for ln in text.splitlines() if "metersPerUnit" not in ln))
+    (lib / "bad.bvh").write_text("HIERARCHY\nROOT x\n")
+    argv = [sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
+            str(tmp_path / "out"), "--jobs", "1"]  # fmt: skip
+    proc = subprocess.run(argv, capture_output=True, text=True, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert proc.returncode == 1, proc.stderr
+    assert "failed: " in proc.stderr and "bad.bvh" in proc.stderr
+    assert "nounits.usda: no authored metersPerUnit" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_the_targets_warnings_are_said_once_by_the_batch_with_or_without_workers(tmp_path, jobs):
+    """A target without authored units warns (in the batch's process, once), whether the batch's process or a
+    worker read it; no worker prints it on its own."""
+    target = tmp_path / "character.usda"
+    text = (SAMPLE_DATA / "target_character.usda").read_text()
+    target.write_text("\n".join(ln for ln in text.splitlines() if "metersPerUnit" not in ln))
+    clips = [tmp_path / "a.usda", tmp_path / "b.usda"]
+    for clip in clips:
+        shutil.copy(SOURCE, clip)
+    with pytest.warns(UserWarning) as said:
+        result = batch(clips, target, tmp_path / "out", jobs=jobs)
+    assert result.counts()["ok"] == 2
+    lines = [str(w.message) for w in said if "no authored metersPerUnit" in str(w.message)]
+    assert len(lines) == 1 and str(target) in lines[0], [str(w.message) for w in said]
 
 
 def test_batch_bad_target_or_config_fails_before_work(library, tmp_path):

@@ -102,6 +102,7 @@ def _same(whole, parts, piece: int) -> None:
     assert (whole.goals.ground, whole.goals.source_ground, whole.goals.floor) == (
         parts.goals.ground, parts.goals.source_ground, parts.goals.floor)  # fmt: skip
     assert np.abs(whole.goals.positions - parts.goals.positions).max() < 1e-6
+    assert whole.ground == parts.ground == whole.goals.ground
     assert _timeless(parts.report.to_json()) == _timeless(whole.report.to_json())
     contact = whole.goals.source_contact.any(axis=1)
     cuts = np.arange(piece, a.num_frames, piece)
@@ -126,6 +127,34 @@ def test_sample_walk_in_pieces_with_a_long_stand_and_smoothing(monkeypatch):
     cfg = replace(cfg, retarget=replace(cfg.retarget, smoothing=0.05))
     whole, parts = _whole_and_pieces(monkeypatch, long, target, cfg)
     assert whole.goals.source_contact[3 * n : 3 * n + 1200].any(axis=0).any()
+    _same(whole, parts, 256)
+
+
+def test_cmu_onto_its_own_skeleton_in_pieces(monkeypatch, cmu_bvh):
+    """A BVH onto its own skeleton stands on the clip's own ground (both rests rooted at the hips: the two files
+    share the convention, :attr:`retarget.rig.Rig.shared_ground`), above the target's rest ground: the result's
+    ``ground`` is the clip's in pieces as on the whole clip."""
+    clip = load(cmu_bvh).animation.frames(0, 600)
+    whole, parts = _whole_and_pieces(monkeypatch, clip, clip.skeleton)
+    assert whole.goals.ground > 0.05  # the case: the clip's ground is not the rig's (0: a rest rooted at the hips)
+    _same(whole, parts, 256)
+
+
+def test_a_clip_resampled_from_a_fractional_start_goes_in_pieces(monkeypatch):
+    """``frames=(7, None), fps=50`` of a 30 frames/s clip: time codes 11.67, 12.67, ... whose steps of 1 differ in
+    their last bits. The clip is still evenly spaced: it goes in pieces (the goals keep the first frame's initial
+    rotations alone), with the whole clip's output."""
+    clip = load(SAMPLE_DATA / "source_walk.usda").animation
+    long = _repeat(clip, np.tile(np.arange(clip.num_frames), 8))
+    target = str(SAMPLE_DATA / "target_character.usda")
+    whole = retarget(long, target, frames=(7, None), fps=50)
+    steps = np.diff(whole.source.time_codes)
+    assert not np.all(steps == steps[0])  # the case: not bit for bit even
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "LONG_FRAMES", 0)
+        m.setattr(pipeline, "PIECE_FRAMES", 256)
+        parts = retarget(long, target, frames=(7, None), fps=50)
+    assert len(parts.goals.initial_rotations) == 1 < len(whole.goals.initial_rotations)
     _same(whole, parts, 256)
 
 
