@@ -17,6 +17,13 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
 * hands, head, feet: ``|(p - p_hips)/leg|`` source vs output, mean, % of a leg; ``copy``: the same for a rest-aware
   rotation copy the benchmark makes itself (each target bone turned by its source joint's world rotation delta
   from the source's reference pose, the target's own bone lengths, no IK);
+* fmid: the feet the same way from the midpoint of the two hip (thigh) joints instead of the hips joint: what the
+  legs hang from. The hips joint sits at a different place over the hip joints on different skeletons (the sample
+  robot's pelvis origin 18% of a leg above them, the walk's Hips 8%, CMU's 12% and 6% behind), so ``feet%`` also
+  holds that difference of build, which no pose of the legs removes; ``fmid%`` is the retarget's figure;
+* reach/mid: the best an exact two-bone leg (the target's thigh and shin) could do, % of a leg, with the output's
+  hip joints where they are, aiming at the source's foot from the hips joint / from the hip joints' midpoint,
+  scaled onto the target's leg: how far that goal lies beyond the leg's reach (near 0: the legs can reach);
 * slide: output foot (ankle) horizontal speed on source contact frames, leg/s, beside the source's (source contact:
   foot within 3% leg of its clip minimum height and moving < 0.25 leg/s horizontally);
 * float: mean output ankle height above its standing rest height on those frames, % leg; pen: how far the lowest
@@ -27,8 +34,9 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
   must be driven: otherwise ``MAP WRONG``.
 
 A row that breaks a quality target (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
-slack, feet <= 3% leg, the map right) is marked ``!`` with the reasons (B bone, H hands, D head, F feet, M map,
-E error, O: a variant's output differs from the original clip's by more than 1 mm or 0.5 deg).
+slack, feet from the hip joints ``fmid`` <= 3% leg, the map right) is marked ``!`` with the reasons (B bone,
+H hands, D head, F feet, M map, E error, O: a variant's output differs from the original clip's by more than 1 mm
+or 0.5 deg).
 
 Then the identity check: each clip onto its own skeleton (the same variant written rest-only to
 USD) with the default config: mean joint position error (mm) and mean bone direction error (deg) over all joints
@@ -264,6 +272,7 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
     for key, roles in ENDS.items():
         row[key] = 100 * float(np.mean([np.linalg.norm(rel_s[r] @ turn.T - rel_o[r], axis=-1) for r in roles]))
         row[f"copy_{key}"] = 100 * float(np.mean([np.linalg.norm(rel_s[r] - copy[r], axis=-1) for r in roles]))
+    row.update(feet_from_hip_joints(s, s_leg, o, t_leg, turn, tgt_rest, t_roles))
     # feet on the ground
     dt = 1.0 / src.fps
     slide_o, slide_s, floats, pens = [], [], [], []
@@ -291,6 +300,48 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
     jit_o = np.mean([np.linalg.norm(np.diff(o[r], 2, axis=0), axis=-1).mean() for r in joints]) / dt**2 / t_leg
     row["jitter"] = float(jit_o / jit_s) if jit_s > 0 else float("nan")
     return row
+
+
+def two_bone_reach(hip: np.ndarray, goal: np.ndarray, thigh: float, shin: float) -> np.ndarray:
+    """The nearest point ``(F, 3)`` to ``goal`` ``(F, 3)`` an exact two-bone leg (bone lengths ``thigh`` and
+    ``shin``, metres) rooted at ``hip`` ``(F, 3)`` can put its ankle on: the goal itself when its distance from the
+    hip lies in ``[|thigh - shin|, thigh + shin]``, else the point of that shell on the hip-to-goal line."""
+    d = goal - hip
+    dist = np.linalg.norm(d, axis=-1, keepdims=True)
+    return hip + _unit(d) * np.clip(dist, abs(thigh - shin), thigh + shin)
+
+
+def feet_from_hip_joints(s: dict, s_leg: float, o: dict, t_leg: float, turn: np.ndarray, tgt_rest: Motion,
+                         t_roles: dict) -> dict:  # fmt: skip
+    """The feet figures that tell the retarget from the skeletons' build, % of a leg (mean over frames and feet).
+
+    ``s``/``o``: role -> ``(F, 3)`` world positions of source and output, metres; ``turn`` ``(3, 3)`` the heading
+    that lines up the two hips; ``s_leg``/``t_leg`` the legs, metres.
+
+    * ``feet_mid``: ``|(p_foot - m) / leg|`` source vs output, ``m`` the midpoint of the two thigh joints (the hip
+      joints, where a leg hangs from) on each skeleton, instead of the hips (pelvis) joint, which sits at a
+      different height above the hip joints on different skeletons (the sample robot's pelvis origin 18% of a leg
+      above its hip pitch joints, a human's Hips near their level);
+    * ``reach`` / ``reach_mid``: the best an exact two-bone leg (the target's rest thigh and shin lengths) could
+      do with the output's hip joints where they are, aiming at the source's hips-relative foot (from the hips
+      joint, from the hip joints' midpoint) scaled onto the target's leg: how far that goal lies outside what the
+      leg can reach. Near zero: the legs can reach, and ``feet``/``feet_mid`` above it are the retarget's."""
+    tp = tgt_rest.rest[:, :3, 3]
+    mid_s = 0.5 * (s["left_thigh"] + s["right_thigh"])
+    mid_o = 0.5 * (o["left_thigh"] + o["right_thigh"])
+    out = {"feet_mid": [], "reach": [], "reach_mid": []}
+    for side in ("left", "right"):
+        foot, knee, hip = (t_roles[f"{side}_{p}"] for p in ("foot", "shin", "thigh"))
+        thigh = float(np.linalg.norm(tp[tgt_rest.index(knee)] - tp[tgt_rest.index(hip)]))
+        shin = float(np.linalg.norm(tp[tgt_rest.index(foot)] - tp[tgt_rest.index(knee)]))
+        f = f"{side}_foot"
+        rel_s_mid = (s[f] - mid_s) / s_leg @ turn.T
+        out["feet_mid"].append(np.linalg.norm(rel_s_mid - (o[f] - mid_o) / t_leg, axis=-1))
+        for key, base_s, base_o in (("reach", s["hips"], o["hips"]), ("reach_mid", mid_s, mid_o)):
+            goal = base_o + (s[f] - base_s) / s_leg @ turn.T * t_leg
+            best = two_bone_reach(o[f"{side}_thigh"], goal, thigh, shin)
+            out[key].append(np.linalg.norm(goal - best, axis=-1) / t_leg)
+    return {k: 100 * float(np.mean(v)) for k, v in out.items()}
 
 
 def _cut(m: Motion, f: int) -> Motion:
@@ -428,7 +479,7 @@ def _flags(row: dict, problems: list[str]) -> list[str]:
         flags.append("H")
     if row["head"] > row["copy_head"] + COPY_SLACK:
         flags.append("D")
-    if row["feet"] > 3:
+    if row["feet_mid"] > 3:  # the retarget's figure: feet% also holds the two skeletons' build (module doc)
         flags.append("F")
     if problems:
         flags.append("M")
@@ -473,7 +524,8 @@ def main() -> None:
                 output(by_name[src.base], tgt_name, tgt_path)
             return outputs[src.base, tgt_name]
 
-        head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} "
+        head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} {'fmid%':>5s} "
+                f"{'reach/mid%':>10s} "
                 f"{'copy h/d/f %':>14s} {'slide/src leg/s':>15s} {'float%':>6s} {'pen%':>5s} {'jit':>5s} "
                 f"{'head°':>6s} {'orig mm/°':>12s} {'s':>5s}  flags")  # fmt: skip
         print(head)
@@ -503,15 +555,18 @@ def main() -> None:
                     flags.append("O")
                 broken += bool(flags)
                 copy = f"{row['copy_hands']:4.1f}/{row['copy_head']:4.1f}/{row['copy_feet']:4.1f}"
+                reach = f"{row['reach']:4.1f}/{row['reach_mid']:4.1f}"
                 slide = f"{_fmt(row['slide'], '6.3f')}/{_fmt(row['src_slide'], '6.3f')}"
                 print(f"{name:52s} {row['bone_mean']:5.1f} {row['bone_p95']:5.1f} {row['hands']:5.1f} "
-                      f"{row['head']:5.1f} {row['feet']:5.1f} {copy:>14s} {slide:>15s} {_fmt(row['float'], '6.1f')} "
+                      f"{row['head']:5.1f} {row['feet']:5.1f} {row['feet_mid']:5.1f} {reach:>10s} {copy:>14s} "
+                      f"{slide:>15s} {_fmt(row['float'], '6.1f')} "
                       f"{_fmt(row['pen'], '5.1f')} {_fmt(row['jitter'], '5.2f')} {row['heading']:6.1f} {orig:>12s} "
                       f"{wall:5.2f}"
                       + ("  ! " + "".join(flags) if flags else "")
                       + (f"  MAP WRONG: {'; '.join(problems[:3])}" if problems else ""))  # fmt: skip
         print(f"\n{broken} pair(s) outside the quality targets (! B bone mean > 5 deg, H hands / D head farther than "
-              "the rotation copy, F feet > 3% leg, M map wrong, E error, O output differs from the original clip's);\n"
+              "the rotation copy, F feet from the hip joints (fmid) > 3% leg, M map wrong, E error, O output differs "
+              "from the original clip's);\n"
               "orig: mean joint position (mm) and bone direction (deg) difference from the original clip's output on "
               "the same target (target: <= 1 mm, 0.5 deg)")  # fmt: skip
         if args.no_identity:

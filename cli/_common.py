@@ -97,8 +97,8 @@ def summary_lines(report: dict) -> list[str]:
 
 
 def _feet_lines(feet: list[dict]) -> list[str]:
-    """One line per foot effector: contact frames, slide, float, penetration and hips-relative error, each
-    beside the source's own figure (in parentheses)."""
+    """One line per foot effector: contact frames, slide, float, penetration and the error relative to the hips
+    joint and to the hip joints' midpoint, the first four beside the source's own figure (in parentheses)."""
     out = []
     for i, f in enumerate(feet):
         head = "feet" if i == 0 else ""
@@ -108,6 +108,12 @@ def _feet_lines(feet: list[dict]) -> list[str]:
             f"({f['source_float_mm']:.1f} mm), sink {f['penetration_mm']:.1f} mm = {100 * f['penetration_leg']:.2f}% "
             f"({f['source_penetration_mm']:.1f} mm), from hips {f['hips_relative_error_mm']:.0f} mm = "
             f"{100 * f['hips_relative_error_leg']:.1f}% leg"
+            + (
+                f", from the hip joints {f['hip_joints_relative_error_mm']:.0f} mm = "
+                f"{100 * f['hip_joints_relative_error_leg']:.1f}%"
+                if f.get("hip_joints_relative_error_leg") is not None
+                else ""
+            )
         )
     if feet:
         out.append("                (in parentheses: the source's own figures over the same contact frames)")

@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from retarget.goals import foot_ground, foot_tracks
+from retarget.goals import foot_ground, foot_tracks, legs
 from retarget.rotations import quat_angle_between, quat_rotate
 
 
@@ -89,6 +89,15 @@ class Tracks:
         self.source = np.zeros((frames, k + 2, 3))
         """``(F, K + 2, 3)`` heading-aligned source: the lowest body joint's height (column 0, y only), the foot
         joints (:attr:`retarget.contacts.Feet.source_joints`), the hips."""
+        found = legs(rig)
+        self.hip_joints = (np.array([g.hip for g in found]), np.array([g.source_hip for g in found]))
+        """The target's and the source's hip (thigh) joints of the legs (:func:`retarget.goals.legs`)."""
+        self.leg_reach = tuple(float(np.mean(r)) if found else 0.0 for r in
+                               ([g.reach for g in found], [g.source_reach for g in found]))  # fmt: skip
+        """Metres: the target's and the source's mean hip-to-ankle chain length (thigh + shin) of those legs."""
+        self.hip_mid = np.zeros((frames, 2, 3)) if len(found) == 2 else None
+        """``(F, 2, 3)`` the midpoint of the two hip joints, the output's then the heading-aligned source's;
+        ``None`` without two legs."""
         self.jitter_sum, self.source_jitter_sum, self.jitter_count, self.source_jitter_count = 0.0, 0.0, 0, 0
         self.max_step, self.source_max_step = 0.0, 0.0
         self._last = None
@@ -103,6 +112,9 @@ class Tracks:
         aligned = quat_rotate(a.heading, src_pos)
         self.source[part, :-1] = foot_tracks(rig, aligned)
         self.source[part, -1] = aligned[:, rig.effectors.source_joints[rig.effectors.root]]
+        if self.hip_mid is not None:
+            self.hip_mid[part, 0] = tgt_pos[:, self.hip_joints[0]].mean(axis=1)
+            self.hip_mid[part, 1] = aligned[:, self.hip_joints[1]].mean(axis=1)
         now = (tgt_pos, src_pos * a.scale, rotations, clip.rotations)
         tgt, src, rot, src_rot = now if self._last is None else (
             np.concatenate([x, y]) for x, y in zip(self._last, now, strict=True))  # fmt: skip
@@ -230,7 +242,15 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
       ground; the source's ground is found from its contacts) on those frames, leg lengths and mm;
     * ``penetration``: how far the joint goes below its standing height on any frame, leg lengths and mm;
     * ``hips_relative``: mean distance between ``(p - p_hips) / leg`` of target and source (heading-aligned), leg
-      lengths and mm (times the target's leg).
+      lengths and mm (times the target's leg), ``p_hips`` the hips (root effector) joint; here (as for the figures
+      above) ``leg`` is the alignment's, the standing hips joint's height above the ankles
+      (:attr:`retarget.alignment.Alignment.target_leg_length`);
+    * ``hip_joints_relative``: mean distance between ``(p - m) / leg`` of target and source, ``m`` the midpoint of
+      the two hip (thigh) joints, what the legs hang from, and ``leg`` the thigh + shin (hip-to-ankle chain,
+      :func:`retarget.goals.legs`, the quality benchmark's leg): the retarget's own figure, leg lengths and mm
+      (``None`` without two legs). The hips joint sits at a different place over the hip joints on different
+      skeletons (the sample robot's pelvis origin 18% of a leg above them, a human's Hips near their level), so
+      ``hips_relative`` also holds that difference of build, which no pose of the legs removes.
 
     Args:
         fps: the clip's frames per second.
@@ -261,6 +281,11 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
         rel_t = (tgt_pos[:, tj] - tgt_pos[:, -1]) / a.target_leg_length
         rel_s = (src_pos[:, sj] - src_pos[:, -1]) / a.source_leg_length
         hips = float(np.linalg.norm(rel_t - rel_s, axis=-1).mean()) if len(rel_t) else 0.0
+        joints, (t_reach, s_reach) = None, tracks.leg_reach
+        if tracks.hip_mid is not None and len(rel_t):
+            rel_t = (tgt_pos[:, tj] - tracks.hip_mid[:, 0]) / t_reach
+            rel_s = (src_pos[:, sj] - tracks.hip_mid[:, 1]) / s_reach
+            joints = float(np.linalg.norm(rel_t - rel_s, axis=-1).mean())
         t_leg, s_leg = a.target_leg_length, a.source_leg_length
         t, s = side["target"], side["source"]
         out.append({
@@ -273,6 +298,8 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
             "source_penetration_leg": round(s["penetration"], 4),
             "source_penetration_mm": round(1000 * s["penetration"] * s_leg, 1),
             "hips_relative_error_leg": round(hips, 4), "hips_relative_error_mm": round(1000 * hips * t_leg, 1),
+            "hip_joints_relative_error_leg": None if joints is None else round(joints, 4),
+            "hip_joints_relative_error_mm": None if joints is None else round(1000 * joints * t_reach, 1),
         })  # fmt: skip
     return out
 

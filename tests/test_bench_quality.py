@@ -80,3 +80,32 @@ def test_a_limb_on_another_limb_is_a_wrong_map():
     segment = right + [{"source": "Hips/LeftUpLeg", "target": "pelvis/spine_01"}]
     assert any("LeftUpLeg(left leg)->spine_01(trunk)" in p for p in B.map_problems(segment, s_labels, t_labels,
                                                                                     s_roles, t_roles))  # fmt: skip
+
+
+def test_feet_from_the_hip_joints_see_the_legs_not_the_pelvis(walk):
+    """``feet%`` measures from the hips joint, ``fmid%`` from the hip joints' midpoint: a pelvis joint placed
+    elsewhere over the hip joints (a robot's pelvis origin, 18% of a leg above them) moves only the first; feet
+    moved off their place under the hip joints move both; the reach baseline stays zero where the legs reach."""
+    base, _, motion = walk
+    roles = V.usd_roles(base)
+    leg = B.leg_length(motion, roles)
+    high = B.Motion(motion.names, motion.parents, motion.world.copy(), motion.rest, motion.fps)
+    high.world[:, motion.index(roles["hips"]), 1, 3] += 0.1 * leg
+    row = B.measure(motion, roles, high, roles, motion)
+    assert row["feet"] == pytest.approx(10.0, abs=0.01) and row["feet_mid"] < 1e-6
+    assert row["reach_mid"] < 0.5
+    lifted = B.Motion(motion.names, motion.parents, motion.world.copy(), motion.rest, motion.fps)
+    for side in ("left", "right"):
+        lifted.world[:, motion.index(roles[f"{side}_foot"]), 1, 3] += 0.05 * leg
+    row = B.measure(motion, roles, lifted, roles, motion)
+    assert row["feet_mid"] == pytest.approx(5.0, abs=0.01) and row["feet"] == pytest.approx(5.0, abs=0.01)
+
+
+def test_an_exact_two_bone_leg_reaches_its_shell():
+    hip = np.zeros((3, 3))
+    goal = np.array([[0.0, -0.5, 0.2], [0.0, -2.0, 0.0], [0.0, -0.05, 0.0]])
+    best = B.two_bone_reach(hip, goal, 0.45, 0.4)
+    assert np.allclose(best[0], goal[0])  # within reach: the goal itself
+    assert np.allclose(best[1], [0.0, -0.85, 0.0])  # beyond: the straight leg towards it
+    assert np.allclose(best[2], [0.0, -0.05, 0.0])  # |thigh - shin| = 0.05: folded exactly that close
+    assert np.allclose(B.two_bone_reach(hip, goal, 0.5, 0.3)[2], [0.0, -0.2, 0.0])  # closer than a fold allows
