@@ -7,7 +7,10 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
   further so that the trunk follows the source trunk's shape (:func:`follow_trunk`);
 * **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
   scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
-  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`);
+  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`); then moved
+  horizontally so that the target's hip joints, where its legs hang from, are where the source's are relative
+  to the source's hips (:func:`hip_joints_shift`; ``scaled`` only, and not a robot model's), the goals above
+  the legs with it;
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
@@ -160,7 +163,7 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     else:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
-    if mode != "fixed" and rig.robot is None:  # the hips carry the hip joints over where the source's are
+    if mode == "scaled" and rig.robot is None:  # the hips carry the hip joints over where the source's are
         shift = hip_joints_shift(rig, init, src_pos)
         root_goal = root_goal + shift
         upper = np.ones(len(t_idx), dtype=bool)
