@@ -48,10 +48,11 @@ def relative_errors(result, pairs):
     """Per (end role, base role): |target (end - base) / target chain - H source (end - base) / source chain|.
 
     The chain is the rest length from base to end, except from the hips, where it is the leg length (the
-    quality benchmark's measure for feet, benchmarks/bench_quality.py). Also returns where the source chain is
-    not stretched beyond 97% of its length.
+    quality benchmark's measure for feet, benchmarks/bench_quality.py), and where the base point is the midpoint
+    of the two thigh joints, what the legs hang from (the benchmark's ``fmid``: the hips joint sits elsewhere
+    over the hip joints on each skeleton, the robot's 18% of a leg above them, the walk's 8%).
     """
-    joints = _role_joints(result, sorted({r for p in pairs for r in p}))
+    joints = _role_joints(result, sorted({r for p in pairs for r in p} | {"left_thigh", "right_thigh"}))
     src_skel, tgt_skel = result.source.skeleton, result.animation.skeleton
     src_pos = quat_rotate(result.alignment.heading, result.source.world_positions())
     tgt_pos = result.animation.world_positions()
@@ -62,8 +63,14 @@ def relative_errors(result, pairs):
             ls, lt = leg_length(src_skel, sb), leg_length(tgt_skel, tb)
         else:
             ls, lt = chain_length(src_skel, se, sb), chain_length(tgt_skel, te, tb)
-        rel_s = (src_pos[:, se] - src_pos[:, sb]) / ls
-        rel_t = (tgt_pos[:, te] - tgt_pos[:, tb]) / lt
+        if base == "hips":
+            thighs = [joints[f"{side}_thigh"] for side in ("left", "right")]
+            s_base = src_pos[:, [j for j, _ in thighs]].mean(axis=1)
+            t_base = tgt_pos[:, [j for _, j in thighs]].mean(axis=1)
+        else:
+            s_base, t_base = src_pos[:, sb], tgt_pos[:, tb]
+        rel_s = (src_pos[:, se] - s_base) / ls
+        rel_t = (tgt_pos[:, te] - t_base) / lt
         if base == "hips":
             # feet stand on the ground: their height is measured from it, above the joint's own rest clearance
             # (an ankle 6 cm up on the target and 5.5 cm on the source both stand flat), not from the hips
@@ -89,7 +96,7 @@ def reach(result, end, base):
 
 @pytest.mark.parametrize("name", list(TARGETS))
 def test_feet_hands_head_follow_the_source(runs, name):
-    """Feet relative to the hips (heights: above the ground) within 2.5% of the leg length where the source leg
+    """Feet relative to the hip joints (heights: above the ground) within 2.5% of the leg length where the source leg
     is not at full stretch (the 95th percentile within three times that: planted feet stand still and the hips
     come down where the legs cannot reach); hands relative to the shoulder within 5% of
     the arm's length, the head relative to the chest within 5% of the neck's (mean; the 95th percentile within
