@@ -157,6 +157,11 @@ class Animation:
         kept[space] = found
         return found, True
 
+    def in_memory(self) -> Animation:
+        """This clip with its poses held (itself; a long BVH held as its motion table,
+        :class:`retarget.io.bvh.MotionTable`, decodes them)."""
+        return self
+
     def frames(self, start: int | None = None, stop: int | None = None) -> Animation:
         """The frames ``start:stop`` (Python slice semantics)."""
         s = slice(start, stop)

@@ -157,16 +157,18 @@ class Retargeter:
 
     def run(
         self, clip: Animation, frames: tuple[int | None, int | None] | None = None,
-        progress: ProgressCallback | None = None,
+        progress: ProgressCallback | None = None, recording: bool = True,
     ) -> Result:  # fmt: skip
-        """Retarget ``clip`` (an animation of the source skeleton)."""
+        """Retarget ``clip`` (an animation of the source skeleton). Not ``recording``: a long clip's arrays that only
+        the recording draws are not kept (:meth:`_run_in_pieces`)."""
         rig, effs = self.rig, self.rig.effectors
         if clip.skeleton.num_joints != rig.source.num_joints:
             raise RetargetError("the clip's skeleton is not the retargeter's source skeleton")
         if frames is not None:
             clip = clip.frames(*frames)
         if self._in_pieces(clip):
-            return self._run_in_pieces(clip, progress)
+            return self._run_in_pieces(clip, progress, recording)
+        clip = clip.in_memory()  # a long BVH held as its motion table (retarget.io.bvh): its poses, decoded
         started = time.perf_counter()
         with phase("goals"):
             goals = build_goals(rig, clip)
@@ -242,7 +244,7 @@ class Retargeter:
         steps = np.diff(clip.time_codes)
         return bool(np.all(steps == steps[0]))
 
-    def _run_in_pieces(self, clip: Animation, progress: ProgressCallback | None) -> Result:
+    def _run_in_pieces(self, clip: Animation, progress: ProgressCallback | None, recording: bool = True) -> Result:
         """:meth:`run` on a long clip in bounded memory: goals, solve, jumps, post-solve steps, world poses and
         the report's inputs piece by piece (:data:`PIECE_FRAMES` frames, a multiple of ``CHUNK_FRAMES``), with the
         same results as the whole-clip path.
@@ -254,9 +256,12 @@ class Retargeter:
         the piece widened by ``margin`` frames (the hips' drop and the goal filter reach that far) and on to the
         ends of any contact that reaches into it (a planted foot is held at its median over the whole contact);
         its post-solve steps run on the piece widened by ``halo`` solved frames (their Gaussian blends and running
-        extrema), one piece behind the solve. Kept over the whole clip: the source clip, the solve's output
-        before its post-solve steps, the output, the per-frame errors and violations (float64), and the goals
-        the recording draws (positions and rotations in float32)."""
+        extrema), one piece behind the solve. Kept over the whole clip: the source clip (a long BVH as its file's
+        motion table, :class:`retarget.io.bvh.MotionTable`: each piece's poses decoded from it), the output, the
+        per-frame errors and violations (float32: each rounded to 6e-8 of itself, a 10 mm error to 1 nm, after the
+        float64 solve) and, when ``recording``, the goals and reached points the recording draws (float32); without
+        ``recording`` the Result's ``reached_positions`` and goal positions, rotations and root positions are
+        read-only NaN of their shapes that take no memory."""
         rig, effs, tgt = self.rig, self.rig.effectors, self.rig.target
         started = time.perf_counter()
         f, fps, j, e = clip.num_frames, clip.fps, tgt.num_joints, len(effs)
@@ -277,11 +282,15 @@ class Retargeter:
         # and the last ``halo`` frames of the one before that (``tail``); the output is float32, as USD stores it
         out_rot, out_trans = np.empty((f, j, 4), np.float32), np.empty((f, j, 3), np.float32)
         now = before = tail = (np.empty((0, j, 4)), np.empty((0, j, 3)))
-        pos_err, rot_err, passes = np.empty((f, e)), np.empty((f, e)), np.empty(f, dtype=np.int64)
-        violation, copied, reached = np.empty((f, j)), np.empty((f, j), np.float32), np.empty((f, e, 3), np.float32)
+        pos_err, rot_err, passes = np.empty((f, e), np.float32), np.empty((f, e), np.float32), np.empty(f, np.int64)
+        violation, copied = np.empty((f, j), np.float32), np.empty((f, j), np.float32)
         tracks = Tracks(rig, f)
-        kept = {"positions": np.empty((f, e, 3), np.float32), "rotations": np.empty((f, e, 4), np.float32),
-                "root_positions": np.empty((f, 3), np.float32)}  # fmt: skip
+        shapes = {"reached": (f, e, 3), "positions": (f, e, 3), "rotations": (f, e, 4), "root_positions": (f, 3)}
+        if recording:
+            kept = {name: np.empty(shape, np.float32) for name, shape in shapes.items()}
+        else:  # nothing to draw: read-only NaN that takes no memory
+            kept = {name: np.broadcast_to(np.float32(np.nan), shape) for name, shape in shapes.items()}
+        reached = kept.pop("reached")
         initial = last = None
         solve_seconds = solve_cpu_seconds = warm_up_seconds = 0.0
         resolved, start, behind = 0, None, None
@@ -295,7 +304,7 @@ class Retargeter:
                     goals = window(lo, hi)
                     mine = _goal_frames(goals, slice(s - lo, stop - lo))
                     pos_skel, rot_skel = skeleton_space(tgt, mine)
-                    for name, array in kept.items():
+                    for name, array in kept.items() if recording else ():
                         array[s:stop] = getattr(mine, name)
                 if s == 0:
                     initial = mine.initial_rotations[:1].copy()
@@ -337,8 +346,9 @@ class Retargeter:
                     out_rot[ps:pe], out_trans[ps:pe] = rot, trans
                     violation[ps:pe] = self.solver.violation_deg(rot)
                     pos, w_rot = rig.target_rest.world_pose(trans, rot)
-                    tj = effs.target_joints
-                    reached[ps:pe] = pos[:, tj] + quat_rotate(w_rot[:, tj], effs.offsets)
+                    if recording:
+                        tj = effs.target_joints
+                        reached[ps:pe] = pos[:, tj] + quat_rotate(w_rot[:, tj], effs.offsets)
                 with phase("report"):
                     tracks.add(clip.at(slice(ps, pe)), rot, pos)
             behind = ((s, stop, lo, hi), goals) if s < f else None
@@ -484,6 +494,7 @@ def retarget(
     start_at_zero: bool = False,
     meters_per_unit: float | None = None,
     cache: Reuse | None = None,
+    recording: bool = True,
 ) -> Result:
     """Retarget a clip onto a target skeleton.
 
@@ -504,6 +515,8 @@ def retarget(
         start_at_zero: move the time codes so that the first retargeted frame is at time code 0.
         meters_per_unit: metres per unit of a BVH source (default: guessed from its height).
         cache: keep the config, the target and the :class:`Retargeter` between calls (:class:`Reuse`).
+        recording: keep what only a rerun recording draws (:meth:`Retargeter.run`; ``False``: a long clip's
+            reached points and goals are not kept).
 
     Returns:
         A :class:`Result` with the target animation, its report and the target's meshes.
@@ -528,7 +541,7 @@ def retarget(
             raise exc.in_file(source) if isinstance(source, str | Path) else exc from None
     if start_at_zero:
         clip = clip.starting_at(0.0)
-    result = retargeter.run(clip, frames, progress)
+    result = retargeter.run(clip, frames, progress, recording)
     return replace(result, target_meshes=meshes)
 
 
@@ -675,7 +688,7 @@ def retarget_file(
             if own or path is None or Path(path) not in outs.paths:  # a shared set may hold them already
                 outs.add(path, extensions)
         check_layer(Path(out), layer)
-        result = retarget(source, target, config, **kwargs)
+        result = retarget(source, target, config, recording=rrd is not None, **kwargs)
         with phase("write"):
             save(result, out, target=target, layer=layer, inputs=inputs, outputs=outs)
         if report is not None:

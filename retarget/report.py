@@ -20,14 +20,12 @@ from retarget.rotations import quat_angle_between, quat_rotate
 
 def stats(values: np.ndarray, scale: float = 1.0, digits: int = 3) -> dict:
     """``{"mean", "max", "p95"}`` of ``values * scale`` (all frames and items), rounded."""
-    v = np.asarray(values, dtype=np.float64).reshape(-1) * scale
+    v = np.array(values, dtype=np.float64).reshape(-1)  # one copy (a long clip's errors: no more)
     if v.size == 0:
         return {"mean": 0.0, "max": 0.0, "p95": 0.0}
-    return {
-        "mean": round(float(v.mean()), digits),
-        "max": round(float(v.max()), digits),
-        "p95": round(float(np.percentile(v, 95)), digits),
-    }
+    v *= scale
+    mean, top = round(float(v.mean()), digits), round(float(v.max()), digits)
+    return {"mean": mean, "max": top, "p95": round(float(np.percentile(v, 95, overwrite_input=True)), digits)}
 
 
 def contact_speed(positions: np.ndarray, contact: np.ndarray, fps: float, leg_length: float) -> float:

@@ -95,7 +95,8 @@ def _same(whole, parts, piece: int) -> None:
     a, b = whole.animation, parts.animation
     assert np.abs(a.translations - b.translations).max() < 1e-6
     assert np.degrees(quat_angle_between(a.rotations, quat_normalize(np.float64(b.rotations)))).max() < 1e-4
-    assert np.allclose(whole.position_error, parts.position_error, rtol=0, atol=1e-9)
+    # a long clip's errors and violations are held in float32 (6e-8 of themselves)
+    assert np.allclose(whole.position_error, parts.position_error, rtol=1e-6, atol=1e-9)
     assert np.allclose(whole.violation, parts.violation, rtol=0, atol=1e-6)
     assert np.abs(whole.reached_positions - parts.reached_positions).max() < 1e-6
     assert np.array_equal(whole.goals.source_contact, parts.goals.source_contact)
@@ -173,3 +174,63 @@ def test_a_clip_onto_its_own_skeleton_in_pieces(monkeypatch):
     long = _repeat(clip, np.tile(np.arange(clip.num_frames), 8))
     whole, parts = _whole_and_pieces(monkeypatch, long, long.skeleton)
     _same(whole, parts, 256)
+
+
+# --- a long clip's memory: a long BVH as its motion table, float32 errors, no recording arrays -----------------
+def test_a_long_bvh_is_held_as_its_motion_table(monkeypatch, cmu_bvh):
+    """A BVH of more than TABLE_FRAMES frames holds only its (F, C) motion values; every pose decoded from them is
+    the one the short clip's read holds, exactly; its world poses are computed piece by piece."""
+    import retarget.io.bvh as bvh
+
+    exact = bvh.read_bvh(cmu_bvh)
+    monkeypatch.setattr(bvh, "TABLE_FRAMES", 0)
+    table = bvh.read_bvh(cmu_bvh)
+    assert isinstance(table, bvh.MotionTable) and table.table.shape == (exact.num_frames, 96)
+    assert table.num_frames == exact.num_frames and np.array_equal(table.time_codes, exact.time_codes)
+    assert table.time_codes_per_second == exact.time_codes_per_second
+    for part in (slice(None), slice(100, 613), np.array([5, 2, 2700])):
+        got = table.at(part)
+        assert type(got) is animation.Animation
+        assert np.array_equal(got.translations, exact.translations[part])
+        assert np.array_equal(got.rotations, exact.rotations[part])
+    assert np.array_equal(table.translations, exact.translations) and np.array_equal(table.rotations, exact.rotations)
+    monkeypatch.setattr(skeleton, "POSE_CHUNK", 97)
+    pos, rot = table.world_pose()
+    exact_pos, exact_rot = exact.world_pose()
+    assert np.array_equal(pos, exact_pos) and np.array_equal(rot, exact_rot)
+    assert np.array_equal(table.world_transforms(), exact.world_transforms())
+    assert np.array_equal(table.frames(10, 20).rotations, exact.rotations[10:20])
+
+
+def test_a_motion_table_in_pieces_without_recording_gives_the_whole_output(monkeypatch, cmu_bvh):
+    """The CMU clip held as its motion table, retargeted in 256-frame pieces without the recording's arrays: the
+    float64 clip's output retargeted whole; with the recording's arrays, those too; and on the whole-clip path
+    (decoded first) the very same values."""
+    import retarget.io.bvh as bvh
+
+    target = str(SAMPLE_DATA / "target_character.usda")
+    whole = retarget(str(cmu_bvh), target)
+    with monkeypatch.context() as m:
+        m.setattr(bvh, "TABLE_FRAMES", 0)
+        table_whole = retarget(str(cmu_bvh), target)
+        assert isinstance(table_whole.source, animation.Animation) and not isinstance(
+            table_whole.source, bvh.MotionTable
+        )
+        m.setattr(pipeline, "LONG_FRAMES", 0)
+        m.setattr(pipeline, "PIECE_FRAMES", 256)
+        parts = retarget(str(cmu_bvh), target, recording=False)
+        drawn = retarget(str(cmu_bvh), target)
+    assert np.array_equal(table_whole.animation.rotations, whole.animation.rotations)
+    assert _timeless(table_whole.report.to_json()) == _timeless(whole.report.to_json())
+    assert isinstance(parts.source, bvh.MotionTable)
+    _same(whole, drawn, 256)
+    b = parts.animation
+    assert np.array_equal(b.rotations, drawn.animation.rotations) and np.array_equal(
+        b.translations, drawn.animation.translations
+    )
+    assert _timeless(parts.report.to_json()) == _timeless(drawn.report.to_json())
+    assert parts.position_error.dtype == np.float32 and np.array_equal(parts.position_error, drawn.position_error)
+    # not kept: NaN of the right shape that holds no memory
+    for name in ("reached_positions", "goals.positions", "goals.rotations", "goals.root_positions"):
+        got, kept = (getattr(r.goals, name[6:]) if "." in name else getattr(r, name) for r in (parts, drawn))
+        assert got.shape == kept.shape and not any(got.strides) and np.isnan(got).all()

@@ -199,7 +199,9 @@ def read_bvh_units(
         skeleton's ``names`` keep the originals.
 
     The file is read line by line and the motion turned into the animation a chunk of frames at a time: memory
-    holds the animation (``(F, J, 7)`` float64) and :data:`MOTION_CHUNK` rows, never the text or its tokens.
+    holds the animation (``(F, J, 7)`` float64) and :data:`MOTION_CHUNK` rows, never the text or its tokens. A clip
+    of more than :data:`TABLE_FRAMES` frames (and no scale channels) is a :class:`MotionTable`: only the motion's
+    ``(F, C)`` values are held, its poses decoded from them when asked.
     """
     p = Path(path)
     check_input_file(p, "BVH")
@@ -229,7 +231,7 @@ def read_bvh_units(
                 raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, the "
                                     f"file is only {size} bytes")  # fmt: skip
             keep = frames if max_frames is None else min(frames, max_frames)
-            clip = _Clip(joints, keep)
+            clip = _Clip(joints, keep, columns)
             _read_motion(p, parser, lines, frames, columns, keep, clip.fill)
     except OSError as exc:
         raise InputError(p, exc.strerror or str(exc)) from None
@@ -315,39 +317,60 @@ def guess_meters_per_unit(height_units: float) -> float:
     return min(COMMON_UNITS.values(), key=lambda m: abs(np.log(height_units * m / 1.7)))
 
 
+TABLE_FRAMES = 16_384
+"""A BVH of more frames (and no scale channels) is held as its motion table (:class:`MotionTable`): ``C`` float64
+values a frame (96 for a CMU clip's 31 joints: 768 bytes, where its ``(J, 7)`` poses take 1,736), the values as
+read, so that every pose decoded from it is the one :func:`read_bvh_units` would hold."""
+
+
+def _poses(joints: list[_Joint], motion: np.ndarray, trans: np.ndarray, rots: np.ndarray, scales) -> None:
+    """The local poses of the motion rows ``motion`` ``(m, C)`` (degrees and file units) into ``trans``
+    ``(m, J, 3)`` (holding the joints' offsets: the position channels replace theirs), ``rots`` ``(m, J, 4)`` and,
+    when not ``None``, ``scales`` ``(m, J, 3)``."""
+    f = len(motion)
+    for k, j in enumerate(joints):
+        for c in (c for c in j.channels if c.endswith("position")):
+            trans[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
+        for c in (c for c in j.channels if c.endswith("scale")):
+            scales[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
+        rot = [c for c in j.channels if c.endswith("rotation")]
+        if rot:
+            order = "".join(c[0] for c in rot)
+            angles = np.radians(motion[:, [j.first_column + j.channels.index(c) for c in rot]])
+            if len(rot) < 3:
+                order += "".join(a for a in "XYZ" if a not in order)[: 3 - len(rot)]
+                angles = np.concatenate([angles, np.zeros((f, 3 - len(rot)))], axis=1)
+            rots[:, k] = euler_to_quat(angles, order)
+
+
 class _Clip:
     """The animation being filled from the motion, a chunk of frames at a time: ``(F, J, 3)`` translations
-    (file units until :meth:`finish`) and ``(F, J, 4)`` rotations, never the whole motion table."""
+    (file units until :meth:`finish`) and ``(F, J, 4)`` rotations, never the whole motion table; or, for more than
+    :data:`TABLE_FRAMES` frames without scale channels, the motion table ``(F, C)`` alone."""
 
-    def __init__(self, joints: list[_Joint], frames: int) -> None:
-        self.joints = joints
-        offsets = np.stack([j.offset for j in joints])
-        self.trans = np.broadcast_to(offsets, (frames, len(joints), 3)).copy()
-        self.rots = quat_identity((frames, len(joints)))
+    def __init__(self, joints: list[_Joint], frames: int, columns: int) -> None:
+        self.joints, self.frames = joints, frames
         scaled = any(c.endswith("scale") for j in joints for c in j.channels)
+        self.table = np.empty((frames, columns)) if frames > TABLE_FRAMES and not scaled else None
+        if self.table is None:
+            offsets = np.stack([j.offset for j in joints])
+            self.trans = np.broadcast_to(offsets, (frames, len(joints), 3)).copy()
+            self.rots = quat_identity((frames, len(joints)))
         self.scales = np.ones((frames, len(joints), 3)) if scaled else None
 
     def fill(self, motion: np.ndarray, start: int) -> None:
         """Frames ``start .. start + len(motion)`` from their motion rows ``(m, C)``, degrees and file units."""
-        f = len(motion)
-        trans, rots = self.trans[start : start + f], self.rots[start : start + f]
-        for k, j in enumerate(self.joints):
-            for c in (c for c in j.channels if c.endswith("position")):
-                trans[:, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
-            for c in (c for c in j.channels if c.endswith("scale")):
-                self.scales[start : start + f, k, "XYZ".index(c[0])] = motion[:, j.first_column + j.channels.index(c)]
-            rot = [c for c in j.channels if c.endswith("rotation")]
-            if rot:
-                order = "".join(c[0] for c in rot)
-                angles = np.radians(motion[:, [j.first_column + j.channels.index(c) for c in rot]])
-                if len(rot) < 3:
-                    order += "".join(a for a in "XYZ" if a not in order)[: 3 - len(rot)]
-                    angles = np.concatenate([angles, np.zeros((f, 3 - len(rot)))], axis=1)
-                rots[:, k] = euler_to_quat(angles, order)
+        part = slice(start, start + len(motion))
+        if self.table is not None:
+            self.table[part] = motion
+            return
+        _poses(
+            self.joints, motion, self.trans[part], self.rots[part], None if self.scales is None else self.scales[part]
+        )
 
     def finish(self, path: Path, frame_time: float, mpu: float | None) -> tuple[Animation, float]:
         joints = self.joints
-        n, f = len(joints), len(self.trans)
+        n, f = len(joints), self.frames
         parents = [j.parent for j in joints]
         offsets = np.stack([j.offset for j in joints])
         names = [j.name for j in joints]
@@ -367,10 +390,60 @@ class _Clip:
                             prim_path="/Root/Skeleton", joint_names=tuple(names))  # fmt: skip
         rate = 1.0 / frame_time
         tcps = float(round(rate)) if abs(rate - round(rate)) < 1e-3 * rate else rate
+        time_codes = np.arange(f, dtype=np.float64)
+        if self.table is not None:
+            return MotionTable(skeleton, joints, self.table, float(mpu), time_codes, tcps), float(mpu)
         self.trans *= mpu
         if self.scales is not None and not np.allclose(self.scales, 1.0, rtol=0, atol=1e-6):
             self.trans = bake_joint_scales(path, "the motion", names, skeleton.parents, self.trans, self.scales)
-        return Animation(skeleton, self.trans, self.rots, np.arange(f, dtype=np.float64), tcps), float(mpu)
+        return Animation(skeleton, self.trans, self.rots, time_codes, tcps), float(mpu)
+
+
+class MotionTable(Animation):
+    """A long BVH clip (:data:`TABLE_FRAMES`) held as its file's motion table: ``table`` ``(F, C)`` float64, the
+    channel values as read (degrees and file units), and ``meters_per_unit``. :meth:`at` (a piece of the clip) and
+    :meth:`in_memory` (all of it) decode the frames asked for into an :class:`Animation` that holds them, the same
+    values :func:`read_bvh_units` gives a short clip; ``translations`` and ``rotations`` decode the whole clip on
+    each use (kept by no one: call :meth:`in_memory` to keep them), and world poses are computed piece by piece
+    (:func:`retarget.skeleton.pose_in_chunks`)."""
+
+    def __init__(self, skeleton: Skeleton, joints: list[_Joint], table: np.ndarray, meters_per_unit: float,
+                 time_codes: np.ndarray, time_codes_per_second: float) -> None:  # fmt: skip
+        for name, value in (("skeleton", skeleton), ("_joints", joints), ("table", table),
+                            ("meters_per_unit", meters_per_unit), ("time_codes", time_codes),
+                            ("time_codes_per_second", float(time_codes_per_second))):  # fmt: skip
+            object.__setattr__(self, name, value)
+
+    def __repr__(self) -> str:
+        return f"MotionTable({self.num_frames} frames of {self.skeleton.num_joints} joints)"
+
+    translations = property(lambda self: self._decode(slice(None))[0], doc="``(F, J, 3)`` metres, decoded.")
+    rotations = property(lambda self: self._decode(slice(None))[1], doc="``(F, J, 4)`` xyzw, decoded.")
+    num_frames = property(lambda self: len(self.table))
+
+    def _decode(self, frames: slice | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(translations (n, J, 3) metres, rotations (n, J, 4))`` of the frames picked."""
+        rows = self.table[frames]
+        offsets = np.stack([j.offset for j in self._joints])
+        trans = np.broadcast_to(offsets, (len(rows), len(offsets), 3)).copy()
+        rots = quat_identity((len(rows), len(offsets)))
+        _poses(self._joints, rows, trans, rots, None)
+        trans *= self.meters_per_unit
+        return trans, rots
+
+    def at(self, frames: slice | np.ndarray) -> Animation:
+        """The frames picked by a slice or an index array, decoded (see :meth:`Animation.at`)."""
+        return Animation(self.skeleton, *self._decode(frames), self.time_codes[frames], self.time_codes_per_second)
+
+    def in_memory(self) -> Animation:
+        """The whole clip decoded, as an :class:`Animation` that holds its poses."""
+        return self.at(slice(None))
+
+    def _chunked(self, space: str) -> bool:
+        return True
+
+    def _world(self, space: str) -> tuple[np.ndarray, bool]:
+        return self.in_memory()._world(space)[0], False
 
 
 def _unique_siblings(names: list[str], parents: list[int]) -> list[str]:
