@@ -728,7 +728,7 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
         return Reference(upright, "built")
     if motion is not None and motion.num_frames:
         frames = np.unique(np.linspace(0, motion.num_frames - 1, min(motion.num_frames, 60)).astype(int))
-        world = motion.world_transforms()[frames, :, :3, 3]
+        world = motion.at(frames).world_transforms()[..., :3, 3]  # those frames' alone (a long clip's: not all)
         scores = [_standing_score(skeleton, world[k], labels) for k in range(len(frames))]
         k = int(np.argmax(scores))
         if scores[k] > 0.0:
@@ -765,7 +765,8 @@ def _rest_facing(skeleton: Skeleton, motion, f: int, labels: Labels) -> Skeleton
     """Frame ``f`` of ``motion`` as a pose, turned about the vertical through its hips to face where the rest
     pose's body faces (+Z when the rest's forward is vertical), so the reference keeps the skeleton's own
     facing, not the actor's at that frame."""
-    pose = reposed(skeleton, motion.translations[f], motion.rotations[f])
+    frame = motion.at(slice(f, f + 1))  # that frame alone (a long BVH's: not its whole clip decoded)
+    pose = reposed(skeleton, frame.translations[0], frame.rotations[0])
     pos = pose.rest_positions()
     at = label_skeleton(pose, pos)
     rest_fwd = labels.forward if abs(labels.forward[1]) < 0.9 else np.array([0.0, 0.0, 1.0])

@@ -234,3 +234,30 @@ def test_a_motion_table_in_pieces_without_recording_gives_the_whole_output(monke
     for name in ("reached_positions", "goals.positions", "goals.rotations", "goals.root_positions"):
         got, kept = (getattr(r.goals, name[6:]) if "." in name else getattr(r, name) for r in (parts, drawn))
         assert got.shape == kept.shape and not any(got.strides) and np.isnan(got).all()
+
+
+def test_a_long_bvh_in_pieces_with_a_recording(tmp_path, monkeypatch, cmu_bvh):
+    """``retarget_file`` with a recording of the CMU clip held as its motion table, in 256-frame pieces: the
+    recording's arrays are kept (the whole clip's values) and the ``.rrd`` read back shows the feet's contacts."""
+    from test_viz import Rrd, planted_frames
+
+    import retarget.io.bvh as bvh
+    from retarget.pipeline import retarget_file
+
+    target = SAMPLE_DATA / "target_character.usda"
+    whole = retarget(str(cmu_bvh), str(target))
+    monkeypatch.setattr(bvh, "TABLE_FRAMES", 0)
+    monkeypatch.setattr(pipeline, "LONG_FRAMES", 0)
+    monkeypatch.setattr(pipeline, "PIECE_FRAMES", 256)
+    rrd = tmp_path / "long.rrd"
+    result = retarget_file(cmu_bvh, target, tmp_path / "long.usdc", rrd=rrd, report=tmp_path / "long.json")
+    assert isinstance(result.source, bvh.MotionTable)
+    assert np.abs(whole.reached_positions - result.reached_positions).max() < 1e-6
+    assert np.abs(whole.goals.positions - result.goals.positions).max() < 1e-6
+    names, shown = list(result.effector_names), Rrd(rrd)
+    planted = [foot for foot in result.report["feet"] if foot["contact_frames"]]
+    assert planted
+    for foot in planted:
+        _, values = shown.temporal(f"contacts/{foot['name']}", "Scalars:scalars")
+        contact = whole.goals.source_contact[:, names.index(foot["name"])]
+        np.testing.assert_array_equal(planted_frames(np.concatenate(values)), contact)
