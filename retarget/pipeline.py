@@ -64,7 +64,9 @@ class Result:
         animation: the target animation (its skeleton is the target's).
         report: quality and speed figures (:class:`retarget.report.Report`; ``to_json()`` for the file).
         goals: the effector goals that were solved for.
-        source: the source animation as it was used (after ``frames``).
+        source: the source animation as it was used (after ``frames``); ``None`` for a long clip retargeted
+            without ``recording`` (:meth:`Retargeter.run`: only the recording draws it, and it is freed before the
+            output is written).
         alignment: heading, reference pose and scale.
         position_error: ``(F, E)`` metres.
         orientation_error: ``(F, E)`` degrees.
@@ -84,7 +86,7 @@ class Result:
     animation: Animation
     report: Report
     goals: Goals
-    source: Animation
+    source: Animation | None
     alignment: Alignment
     position_error: np.ndarray
     orientation_error: np.ndarray
@@ -261,7 +263,7 @@ class Retargeter:
         per-frame errors and violations (float32: each rounded to 6e-8 of itself, a 10 mm error to 1 nm, after the
         float64 solve) and, when ``recording``, the goals and reached points the recording draws (float32); without
         ``recording`` the Result's ``reached_positions`` and goal positions, rotations and root positions are
-        read-only NaN of their shapes that take no memory."""
+        read-only NaN of their shapes that take no memory, and its ``source`` is ``None``."""
         rig, effs, tgt = self.rig, self.rig.effectors, self.rig.target
         started = time.perf_counter()
         f, fps, j, e = clip.num_frames, clip.fps, tgt.num_joints, len(effs)
@@ -361,8 +363,8 @@ class Retargeter:
             outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
                                    solve_cpu_seconds, warm_up_seconds, resolved)  # fmt: skip
             report = build_report(rig, clip, out, tracks, goals, outcome)
-        return Result(out, report, goals, clip, rig.alignment, pos_err, rot_err, passes, violation, reached,
-                      rig.ground, effs.names)  # fmt: skip
+        return Result(out, report, goals, clip if recording else None, rig.alignment, pos_err, rot_err, passes,
+                      violation, reached, rig.ground, effs.names)  # fmt: skip
 
     def _solve(self, pos_skel, rot_skel, start, into, at: int, progress, total: int):
         """Solve the goals ``pos_skel`` ``(n, E, 3)``, ``rot_skel`` ``(n, E, 4)`` (skeleton space) in
@@ -516,7 +518,7 @@ def retarget(
         meters_per_unit: metres per unit of a BVH source (default: guessed from its height).
         cache: keep the config, the target and the :class:`Retargeter` between calls (:class:`Reuse`).
         recording: keep what only a rerun recording draws (:meth:`Retargeter.run`; ``False``: a long clip's
-            reached points and goals are not kept).
+            reached points, goals and source are not kept).
 
     Returns:
         A :class:`Result` with the target animation, its report and the target's meshes.

@@ -222,7 +222,7 @@ def test_a_motion_table_in_pieces_without_recording_gives_the_whole_output(monke
         drawn = retarget(str(cmu_bvh), target)
     assert np.array_equal(table_whole.animation.rotations, whole.animation.rotations)
     assert _timeless(table_whole.report.to_json()) == _timeless(whole.report.to_json())
-    assert isinstance(parts.source, bvh.MotionTable)
+    assert parts.source is None and isinstance(drawn.source, bvh.MotionTable)
     _same(whole, drawn, 256)
     b = parts.animation
     assert np.array_equal(b.rotations, drawn.animation.rotations) and np.array_equal(
