@@ -41,6 +41,23 @@ add ~250 MB at the end. The largest ``VmRSS`` (``/proc/self/status``, sampled ev
 in-process ``retarget_file`` of the hour: read 1.02 GB, solve 2.09 GB, report 2.34 GB, write 2.37 GB. The source
 alone leaves no room for the rest under 1.5 GB: meeting it needs the source read in pieces too (or held as its
 file's channels) and the USD layer filled piece by piece.
+
+With a long BVH held as its motion table (:class:`retarget.io.bvh.MotionTable`, 768 bytes a frame, the values as
+read: the same results), the pieces' errors and violations in float32, and without a recording (``retarget run``
+without ``--rrd``) neither the reached points, the goals nor the source kept (the source freed before the write),
+``--multiples 1,10,hour``, one run, the machine at load 5-6 (a full test suite beside it)::
+
+        clip   frames   wall s  frames/s  peak MB
+           1     2752     8.45       326      291
+          10    27520    41.63       661      429
+        hour   432000   597.34       723     1412
+
+The hour at 1.41 GB, within the issue's 1.5 GB, at the 10x clip's frames/s (723 against 661). With the source
+still kept through the write, the hour alone (``--multiples hour``, load ~5) took 1527 MB; the largest ``VmRSS``
+per phase then (``benchmarks/long_phases.py``, in-process): read 512, goals and solve 1226, report 1374, write
+1486 MB. What is still held over the hour: the motion table (332 MB), the output (float32, 266 MB), the errors and
+violations (float32, 114 MB) and, until the report, the copied pose's violations (38 MB) and the feet's tracks
+(114 MB); the USD layer adds ~0.3 GB during the write.
 """
 
 from __future__ import annotations
