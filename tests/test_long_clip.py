@@ -261,3 +261,24 @@ def test_a_long_bvh_in_pieces_with_a_recording(tmp_path, monkeypatch, cmu_bvh):
         _, values = shown.temporal(f"contacts/{foot['name']}", "Scalars:scalars")
         contact = whole.goals.source_contact[:, names.index(foot["name"])]
         np.testing.assert_array_equal(planted_frames(np.concatenate(values)), contact)
+
+
+def test_motion_tables_of_variants_decode_as_read(tmp_path, monkeypatch, cmu_bvh):
+    """Variants written as BVH (centimetres with a ground root bone and UE5 names; the walk in millimetres):
+    held as motion tables, every pose and world pose is the short read's, exactly."""
+    import variants as V
+
+    import retarget.io.bvh as bvh
+
+    cmu = V.rename(V.ground_root(V.original("cmu", bvh.read_bvh(cmu_bvh, max_frames=300), V.CMU_LABELS)), "ue5")
+    walk = V.original("walk", load(SAMPLE_DATA / "source_walk.usda").animation, V.WALK_LABELS)
+    for v, units in ((cmu, 100.0), (walk, 1000.0)):
+        path = V.write_bvh(v, tmp_path / f"{v.name}.bvh", units)
+        exact = bvh.read_bvh(path)
+        with monkeypatch.context() as m:
+            m.setattr(bvh, "TABLE_FRAMES", 0)
+            table = bvh.read_bvh(path)
+        assert isinstance(table, bvh.MotionTable) and table.skeleton.up_axis == exact.skeleton.up_axis
+        kept = table.in_memory()
+        assert np.array_equal(kept.translations, exact.translations) and np.array_equal(kept.rotations, exact.rotations)
+        assert all(np.array_equal(a, b) for a, b in zip(table.world_pose(), exact.world_pose(), strict=True))
