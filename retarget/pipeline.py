@@ -240,11 +240,12 @@ class Retargeter:
     def _in_pieces(self, clip: Animation) -> bool:
         """Whether ``clip`` is retargeted :data:`PIECE_FRAMES` frames at a time (:meth:`_run_in_pieces`): a human
         target's clip longer than :data:`LONG_FRAMES` whose frames are evenly spaced (every part then has the
-        clip's frame rate)."""
+        clip's frame rate; within rounding: a clip resampled from a fractional start, ``--frames 7: --fps 50``,
+        has steps of 1 that differ in their last bits)."""
         if self.rig.robot is not None or clip.num_frames <= LONG_FRAMES:
             return False
         steps = np.diff(clip.time_codes)
-        return bool(np.all(steps == steps[0]))
+        return bool(np.allclose(steps, steps[0], rtol=1e-9, atol=0.0))
 
     def _run_in_pieces(self, clip: Animation, progress: ProgressCallback | None, recording: bool = True) -> Result:
         """:meth:`run` on a long clip in bounded memory: goals, solve, jumps, post-solve steps, world poses and
@@ -364,7 +365,7 @@ class Retargeter:
                                    solve_cpu_seconds, warm_up_seconds, resolved)  # fmt: skip
             report = build_report(rig, clip, out, tracks, goals, outcome)
         return Result(out, report, goals, clip if recording else None, rig.alignment, pos_err, rot_err, passes,
-                      violation, reached, rig.ground, effs.names)  # fmt: skip
+                      violation, reached, goals.ground, effs.names)  # fmt: skip
 
     def _solve(self, pos_skel, rot_skel, start, into, at: int, progress, total: int):
         """Solve the goals ``pos_skel`` ``(n, E, 3)``, ``rot_skel`` ``(n, E, 4)`` (skeleton space) in
