@@ -88,7 +88,7 @@ import numpy as np
 from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH
 from retarget.errors import SolverError
 from retarget.skeleton import Skeleton
-from retarget.solver.kernels import CFG_WIDTH, evaluate, solve_frames
+from retarget.solver.kernels import CFG_WIDTH, evaluate, polish_work, solve_frames
 
 AGGREGATE_ABOVE = 3.0
 """Effector entries per joint (the sum over the visited bones of the effectors they see, over the joints) above
@@ -347,6 +347,11 @@ class DmikSolver:
         assert len(cfg) == CFG_WIDTH
         return cfg
 
+    def _polish_work(self, cfg: np.ndarray):
+        """The polish's work arrays for the solve kernel, ``None`` without a polish (then it is not compiled)."""
+        return polish_work(np.asarray(self.skeleton.parents, dtype=np.int64), self._order, self._start,
+                           self._list_eff, self.num_effectors, cfg)  # fmt: skip
+
     def _model(self):
         return (
             np.asarray(self.skeleton.parents, dtype=np.int64),
@@ -419,8 +424,9 @@ class DmikSolver:
         passes = np.zeros(1, dtype=np.int64)
         budget = self.settings.iterations if iterations is None else int(iterations)
         # a clip of one frame: the same compiled kernel as solve_sequence, none other to compile on a first run
-        solve_frames(*self._model(), self._config(tolerance), gp[None], gr[None], r, t, budget, budget, rot, trans,
-                     pos_err, ori_err, passes)  # fmt: skip
+        cfg = self._config(tolerance)
+        solve_frames(*self._model(), cfg, gp[None], gr[None], r, t, budget, budget, rot, trans, pos_err, ori_err,
+                     passes, self._polish_work(cfg))  # fmt: skip
         return SolveResult(rot[0], trans[0], pos_err[0], ori_err[0], np.asarray(passes[0]))
 
     def solve_sequence(
@@ -450,8 +456,9 @@ class DmikSolver:
         pos_err, ori_err = np.empty((f, m)), np.empty((f, m))
         passes = np.zeros(f, dtype=np.int64)
         st = self.settings
-        solve_frames(*self._model(), self._config(), gp, gr, r0, t0, st.first_frame_iterations, st.iterations,
-                     rot, trans, pos_err, ori_err, passes)  # fmt: skip
+        cfg = self._config()
+        solve_frames(*self._model(), cfg, gp, gr, r0, t0, st.first_frame_iterations, st.iterations, rot, trans,
+                     pos_err, ori_err, passes, self._polish_work(cfg))  # fmt: skip
         return SolveResult(rot, trans, pos_err, ori_err, passes)
 
     def rectify(self, rotations: np.ndarray) -> np.ndarray:

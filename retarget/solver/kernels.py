@@ -761,7 +761,7 @@ def _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_s
     return True
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _fit(order, parents, kinds, params, eff_joint, eff_offset, goal, s2, rot, trans, glob, eff, err):
     """Bring the visited bones of a pose (``rot`` (J, 4), ``trans`` (J, 3)) inside their constraints, place the
     joints (``glob``) and effectors (``eff``) and return the objective F, each effector's error in ``err``."""
@@ -808,10 +808,33 @@ def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset
     return _effector_errors(goal, eff, cfg[_BASIS] * cfg[_BASIS], np.empty(ne))
 
 
+def polish_work(parents, order, start, list_eff, n_eff, cfg):
+    """The Gauss-Newton polish's work arrays for :func:`solve_frames` (``polish_work``), or ``None`` when the
+    solve has no polish (``cfg``'s polish 0, not the single objective, or more than
+    :data:`POLISH_MAX_COORDINATES` coordinates). A tuple ``(anc_start, anc_bone, above_start, above, below_start,
+    below, hess (D, D), grad (D,))``: the visited bones each effector sees (:func:`_effector_bones`), the coupled
+    coordinates (:func:`_coupled_coordinates`) and the normal equations' arrays, D the coordinates of
+    :func:`_chart`'s layout. Called from Python, so that these kernels are compiled only for a solve that polishes."""
+    if cfg[_POLISH] <= 0.0 or cfg[_GLOBAL] <= 0.0:
+        return None
+    width = np.where(parents[order] < 0, 6, 3).astype(np.int64)
+    dim = int(width.sum())
+    if dim > POLISH_MAX_COORDINATES:
+        return None
+    coord = np.concatenate(([0], np.cumsum(width)[:-1])).astype(np.int64)
+    anc_start = np.empty(n_eff + 1, dtype=np.int64)
+    anc_bone = np.empty(list_eff.shape[0], dtype=np.int64)
+    _effector_bones(order, start, list_eff, n_eff, anc_start, anc_bone)
+    above_start = np.empty(dim + 1, dtype=np.int64)
+    below_start = np.empty(dim + 1, dtype=np.int64)
+    above, below = _coupled_coordinates(order, parents, coord, dim, above_start, below_start)
+    return anc_start, anc_bone, above_start, above, below_start, below, np.empty((dim, dim)), np.empty(dim)
+
+
 @njit(cache=True, error_model="numpy")
 def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
                  params, cfg, goal_pos, goal_rot, rot0, trans0, first_iterations, iterations, rot, trans, pos_err,
-                 ori_err, passes):  # fmt: skip
+                 ori_err, passes, polish_work):  # fmt: skip
     """Solve frames ``goal_pos`` (F, E, 3), ``goal_rot`` (F, E, 4) in order, each warm-started from the one
     before (the first from ``rot0`` (J, 4), ``trans0`` (J, 3)); results go to ``rot`` (F, J, 4), ``trans``
     (F, J, 3), ``pos_err`` (metres), ``ori_err`` (degrees) (F, E) and ``passes`` (F,). The first frame has
@@ -851,19 +874,11 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     for i in range(order.shape[0]):
         coord[i] = dim
         dim += 6 if parents[order[i]] < 0 else 3
-    # the Gauss-Newton polish of the last passes (only on the single objective)
-    polish = int(cfg[_POLISH]) if cfg[_GLOBAL] > 0.0 else 0
-    anc_start = np.empty(ne + 1, dtype=np.int64)
-    anc_bone = np.empty(list_eff.shape[0], dtype=np.int64)
-    _effector_bones(order, start, list_eff, ne, anc_start, anc_bone)
-    if dim > POLISH_MAX_COORDINATES:
-        polish = 0
-    solved = np.int64(dim if polish > 0 else 0)  # the coordinates of the polish's system (none without it)
-    hess = np.empty((solved, solved))
-    above_start = np.empty(solved + 1, dtype=np.int64)
-    below_start = np.empty(solved + 1, dtype=np.int64)
-    above, below = _coupled_coordinates(order, parents, coord, solved, above_start, below_start)
-    grad = np.empty(dim)
+    # the Gauss-Newton polish of the last passes: only with its work arrays (see polish_work); with None, numba
+    # prunes every branch on it before typing, so the polish is not compiled into a solve that does not use it
+    polish = 0
+    if polish_work is not None:
+        polish = int(cfg[_POLISH])
     x = np.empty(dim)
     g = np.empty(dim)
     cand = np.empty(dim)
@@ -954,7 +969,8 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                 prev[e] = err[e]
             settled = change <= cfg[_TOL]
             # the polish: the last passes' Gauss-Newton steps, or one once the passes settle earlier
-            if used > budget - polish or (settled and polish > 0 and used <= budget - polish):
+            if polish_work is not None and (used > budget - polish or (settled and used <= budget - polish)):
+                anc_start, anc_bone, above_start, above, below_start, below, hess, grad = polish_work
                 if not current:
                     _forward(parents, r, t, glob)
                     _place_effectors(eff_joint, eff_offset, goal, glob, eff)

@@ -35,13 +35,14 @@ from collections.abc import Iterator
 
 import numpy as np
 
-HELPER_SHARE = ("_rectified", "anderson_mix", "_final_errors", "_prepare_goals", "_rectify_pose", "_forward",
-                "_place_effectors", "_effector_errors", "_chart", "_unchart", "_extrapolate", "_effector_bones",
-                "_coupled_coordinates", "_normal_equations", "_copy1", "_copy2")  # fmt: skip
+HELPER_SHARE = ("_rectified", "_forward", "_place_effectors", "_effector_errors", "_fit", "anderson_mix",
+                "_final_errors", "_prepare_goals", "_rectify_pose", "_chart", "_unchart", "_extrapolate", "_copy1",
+                "_copy2")  # fmt: skip
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
 constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
-from the end of the list while it waits."""
-CALLS = {"_rectify_pose": "_rectified"}
+from the end of the list while it waits. The polish's kernels (``_gauss_newton`` and what it calls) are not
+here: a solve without the polish does not compile them (see :func:`retarget.solver.kernels.polish_work`)."""
+CALLS = {"_rectify_pose": "_rectified", "_fit": "_rectified"}
 """Kernels of :data:`HELPER_SHARE` that call another of it: this process takes one only once the helper has
 reported what it calls (else it would compile the callee too, which a slow helper, on numba 0.61, made it do)."""
 MAIN_SHARE = ("rotation_from_entries",)
@@ -57,7 +58,6 @@ def _signatures(solver) -> dict[str, tuple]:
     from numba import typeof
 
     f64_1, f64_2 = typeof(np.empty(1)), typeof(np.empty((1, 1)))
-    i64_1 = typeof(np.empty(1, dtype=np.int64))
     ok = typeof(np.empty((1, 2), dtype=np.bool_))
     names = ("parents", "order", "start", "list_eff", "list_factor", "eff_joint", "eff_offset", "eff_wpos", "eff_wori",
              "kinds", "params")  # fmt: skip
@@ -74,11 +74,8 @@ def _signatures(solver) -> dict[str, tuple]:
         "_unchart": (t["order"], t["parents"], f64_2, f64_1, f64_2, f64_2),
         "_final_errors": (t["eff_joint"], t["eff_wori"], f64_2, ok, f64_2, f64_2, f64_2, f64_1, f64_1),
         "_extrapolate": (f64_2, f64_2, f64_2, f64_2, typeof(0.0), f64_2, f64_2),
-        "_effector_bones": (t["order"], t["start"], t["list_eff"], typeof(0), i64_1, i64_1),
-        "_coupled_coordinates": (t["order"], t["parents"], i64_1, typeof(0), i64_1, i64_1),
-        "_normal_equations": (t["order"], t["parents"], i64_1, t["eff_joint"], i64_1, i64_1, t["kinds"], t["params"],
-                              f64_2, f64_2, f64_2, typeof(0.0), typeof(True), typeof(True), i64_1, i64_1, i64_1,
-                              i64_1, f64_2, f64_1),
+        "_fit": (t["order"], t["parents"], t["kinds"], t["params"], t["eff_joint"], t["eff_offset"], f64_2,
+                 typeof(0.0), f64_2, f64_2, f64_2, f64_2, f64_1),
         "_copy1": (f64_1, f64_1),
         "_copy2": (f64_2, f64_2),
         "_rectified": (typeof(solver._kinds[0]), typeof(solver._params[0]), typeof((0.0,) * 4)),
