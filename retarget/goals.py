@@ -133,11 +133,9 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
-    if contacts is None:
-        source_contact = source_contacts(rig.feet, src_pos, clip.fps, cfg.contacts == "speed")
-        src_ground = source_ground(rig.feet, src_pos, source_contact, rig.source_body)
-    else:
-        source_contact, src_ground, feet_lowest = contacts
+    if contacts is None:  # the same way as on a long clip's whole, from the feet's tracks
+        contacts = tracked_contacts(rig, foot_tracks(rig, src_pos), clip.fps)
+    source_contact, src_ground, feet_lowest = contacts
     ground = clip_ground(rig, src_ground)
     # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
     # origin), by the leg ratio; vertically see hips_height
@@ -177,8 +175,7 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
         still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
         pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground, still), source_contact
         if not still and rig.feet.effectors:  # the feet go as low as the source's own do, scaled
-            lowest = float(src_pos[:, rig.feet.source_joints, 1].min()) if contacts is None else feet_lowest
-            low = lowest - src_ground
+            low = feet_lowest - src_ground
             floor = ground + min(0.0, height_ratio(rig) * low)
         if rig.robot is not None:  # a robot's soles, from its collision geoms, on its floor
             from retarget.robot_feet import ground_soles
@@ -319,9 +316,16 @@ def source_contacts_of(rig: Rig, clip: Animation, chunk: int) -> tuple[np.ndarra
     for start in range(0, clip.num_frames, chunk):
         part = slice(start, start + chunk)
         kept[part] = foot_tracks(rig, quat_rotate(rig.alignment.heading, clip.at(part).world_pose()[0]))
-    contact = source_contacts(_tracked_feet(rig), kept, clip.fps, rig.config.retarget.contacts == "speed")
-    lowest = float(kept[:, 1:, 1].min()) if kept.shape[1] > 1 and len(kept) else 0.0
-    return contact, foot_ground(rig, kept, contact), lowest
+    return tracked_contacts(rig, kept, clip.fps)
+
+
+def tracked_contacts(rig: Rig, tracks: np.ndarray, fps: float) -> tuple[np.ndarray, float, float]:
+    """``(source_contact (F, E) bool, source ground height in metres, the foot joints' lowest height in metres)``
+    from the source's :func:`foot_tracks` ``(F, K + 1, 3)`` (heading-aligned world) at ``fps`` frames per second:
+    what :func:`build_goals` takes as ``contacts``."""
+    contact = source_contacts(_tracked_feet(rig), tracks, fps, rig.config.retarget.contacts == "speed")
+    lowest = float(tracks[:, 1:, 1].min()) if tracks.shape[1] > 1 and len(tracks) else 0.0
+    return contact, foot_ground(rig, tracks, contact), lowest
 
 
 def foot_tracks(rig: Rig, src_pos: np.ndarray) -> np.ndarray:
