@@ -195,8 +195,7 @@ def retarget_clip(
     message``), and nothing is left written. ``layer``, ``meters_per_unit`` and ``allow_partial`` are those of
     :func:`batch`."""
     started = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+    with _caught_warnings() as caught:
         try:
             from retarget.pipeline import retarget_file
 
@@ -212,12 +211,18 @@ def retarget_clip(
         except Exception as exc:
             found = ClipResult(source, output, "failed", clip_error(source, exc),
                                seconds=round(time.perf_counter() - started, 3))  # fmt: skip
-    return replace(found, warnings=_messages(caught))
+    return replace(found, warnings=tuple(caught))
 
 
-def _messages(caught) -> tuple[str, ...]:
-    """The one-line messages of the caught warnings (``warnings.catch_warnings(record=True)``), each once."""
-    return tuple(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
+@contextmanager
+def _caught_warnings() -> Iterator[list[str]]:
+    """Catch every warning of the block (each shown once, as by default): the list it gives holds their
+    one-line messages, each once, when the block ends."""
+    said: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield said
+    said.extend(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
 
 
 def clip_error(source: str, exc: BaseException) -> str:
@@ -480,8 +485,7 @@ def warm_up(target: str, config: str | None) -> None:
     them warns about is kept (:data:`_WARM_UP_WARNINGS`) for :func:`input_problem` to send to the batch's
     process, never printed here: a worker has no terminal of its own."""
     global _WARM_UP_WARNINGS
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+    with _caught_warnings() as caught:
         try:
             from retarget.solver.cache_load import load_kernels
 
@@ -489,7 +493,7 @@ def warm_up(target: str, config: str | None) -> None:
             load_kernels()
         except Exception:  # noqa: BLE001, S110 - see above: the first clip meets the same problem and reports it
             pass
-    _WARM_UP_WARNINGS = _messages(caught)
+    _WARM_UP_WARNINGS = tuple(caught)
 
 
 _WARM_UP_WARNINGS: tuple[str, ...] = ()
@@ -510,14 +514,13 @@ def input_problem(target: str, config: str | None) -> tuple[tuple[str, str] | No
     :func:`_raise_problem` raises again in the batch's process (the classes' own arguments do not survive
     pickling); ``warnings`` what reading them warned about, in this call or in the worker's :func:`warm_up`
     (which kept them read), one line each. Any other exception goes back as itself."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+    with _caught_warnings() as caught:
         try:
             _read_inputs(target, config)
             problem = None
         except RetargetError as exc:
             problem = type(exc).__name__, str(exc)
-    return problem, tuple(dict.fromkeys((*_WARM_UP_WARNINGS, *_messages(caught))))
+    return problem, tuple(dict.fromkeys((*_WARM_UP_WARNINGS, *caught)))
 
 
 def _raise_problem(problem: tuple[str, str] | None) -> None:
