@@ -141,12 +141,19 @@ def bake_joint_scales(path: Path, where: str, names, parents: np.ndarray, transl
         value = ", ".join(f"{v:.6g}" for v in scales[f, j])
         raise InputError(path, f"{where} scales joint {names[j]!r} by ({value}) at frame {f}; only a "
                                f"uniform positive joint scale is supported")  # fmt: skip
-    uniform = scales.mean(axis=-1)
-    cumulative = np.empty_like(uniform)
     parents = np.asarray(parents)
-    for j, p in enumerate(parents):
-        cumulative[:, j] = uniform[:, j] * (cumulative[:, p] if p >= 0 else 1.0)
+    cumulative = cumulative_scales(parents, scales.mean(axis=-1))
     out = np.array(translations, dtype=np.float64)
     child = np.flatnonzero(parents >= 0)
     out[:, child] *= cumulative[:, parents[child]][..., None]
     return out
+
+
+def cumulative_scales(parents: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+    """``(F, J)`` each joint's uniform scale ``uniform`` ``(F, J)`` times all its ancestors' (``parents``
+    ``(J,)``, parents first): how much farther than its offset each child of the joint sits (see
+    :func:`bake_joint_scales`; the USD writer divides it out again)."""
+    cumulative = np.empty_like(uniform, dtype=np.float64)
+    for j, p in enumerate(np.asarray(parents)):
+        cumulative[:, j] = uniform[:, j] * (cumulative[:, p] if p >= 0 else 1.0)
+    return cumulative

@@ -20,7 +20,14 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.io import composed_files as composed_files  # the format-neutral one, for this module's users
-from retarget.io.asset import AssetInfo, SkelAsset, UnitsWarning, bake_joint_scales, check_input_file
+from retarget.io.asset import (
+    AssetInfo,
+    SkelAsset,
+    UnitsWarning,
+    bake_joint_scales,
+    check_input_file,
+    cumulative_scales,
+)
 from retarget.io.formats import extensions, is_a
 from retarget.mesh import SkinnedMesh
 from retarget.outputs import (
@@ -764,9 +771,7 @@ def _author_animation(stage, anim_path: str, animation: Animation, mpu: float, r
     below_scaled, folded = None, None
     if rest_scales is not None:
         parents = animation.skeleton.parents
-        cumulative = np.ones(len(parents))
-        for j, p in enumerate(parents):
-            cumulative[j] = rest_scales[j].mean() * (cumulative[p] if p >= 0 else 1.0)
+        cumulative = cumulative_scales(parents, rest_scales.mean(axis=-1)[None])[0]
         below_scaled = np.flatnonzero(parents >= 0)
         folded = cumulative[parents[below_scaled]][:, None].astype(np.float32)
         constant = Vt.Vec3hArray.FromNumpy(np.ascontiguousarray(np.broadcast_to(rest_scales, shape), np.float16))
