@@ -155,17 +155,22 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     if rig.target_reference.kind != "rest":  # a rest that does not stand has no place: the world origin
         root_goal[:, [0, 2]] -= ref_pos[t_root, [0, 2]]
     init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
+    shifted = mode == "scaled" and rig.robot is None  # the hips carry the hip joints over where the source's are
+    # (F, J, 3) the target's joints in the copied pose (world, metres; its root at its rest place), for both uses
+    posed = (
+        rig.target.world_pose(rig.target.rest_translations, init)[0] if cfg.proportions == "chain" or shifted else None
+    )
+    legs = sorted(leg_effectors(rig.target, effs))
     if cfg.proportions == "chain":
-        legs = sorted(leg_effectors(rig.target, effs))
-        pos_goal = chain_goals(rig.target, effs, init, src_pos, root_goal, legs, a.scale)
+        pos_goal = chain_goals(effs, posed, src_pos, root_goal, legs, a.scale)
     else:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
-    if mode == "scaled" and rig.robot is None:  # the hips carry the hip joints over where the source's are
-        shift = hip_joints_shift(rig, init, src_pos)
+    if shifted:
+        shift = hip_joints_shift(rig, posed, src_pos)
         root_goal = root_goal + shift
         upper = np.ones(len(t_idx), dtype=bool)
-        upper[sorted(leg_effectors(rig.target, effs))] = False
+        upper[legs] = False
         pos_goal[:, upper] += shift[:, None]
 
     pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
@@ -447,7 +452,7 @@ def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) 
     return spread_drop(np.max(drops, axis=0), fps)
 
 
-def hip_joints_shift(rig: Rig, copied: np.ndarray, src_pos: np.ndarray) -> np.ndarray:
+def hip_joints_shift(rig: Rig, posed: np.ndarray, src_pos: np.ndarray) -> np.ndarray:
     """Metres ``(F, 3)`` (horizontal, y = 0) to move the hips goal by so that the midpoint of the target's two hip
     (thigh) joints lies where the source's does relative to the source's hips, scaled by the alignment's scale
     (the leg goals' scale, :func:`chain_goals`): the legs hang from the hip joints, and the foot goals are the
@@ -459,18 +464,18 @@ def hip_joints_shift(rig: Rig, copied: np.ndarray, src_pos: np.ndarray) -> np.nd
     legs elsewhere over the feet: CMU's feet were 6.9% of a leg off where they are under the robot's hip joints
     (2.1% with this), 3.8% under the character's (3.0%). Heights are left to :func:`hips_height` (placing the hip
     joints' height instead, scaled by the standing hip joints' heights ratio, left CMU under the character 2.9% off
-    and put it under the robot 2.7% off, against 2.1%). ``copied`` ``(F, J, 4)`` the target's local rotations
-    copied from the goals (:func:`copy_rotations`: the hip joints' place under the hips as the goals turn them),
+    and put it under the robot 2.7% off, against 2.1%). ``posed`` ``(F, J, 3)`` the target's joints' world
+    positions (metres) in the local rotations copied from the goals (:func:`copy_rotations`: the hip joints'
+    place under the hips as the goals turn them),
     ``src_pos`` ``(F, J_source, 3)`` the source's heading-aligned joint positions, metres. Zero without two legs
     (:func:`legs`); zero on a clip onto its own skeleton, whose copied pose puts the hip joints where the source's
     are."""
     found = legs(rig)
     if len(found) < 2:
-        return np.zeros((len(copied), 3))
+        return np.zeros((len(posed), 3))
     effs = rig.effectors
     s_root, t_root = effs.source_joints[effs.root], effs.target_joints[effs.root]
-    world = rig.target.world_pose(rig.target.rest_translations, copied)[0]
-    target = world[:, [g.hip for g in found]].mean(axis=1) - world[:, t_root]  # hip joints' midpoint from the hips
+    target = posed[:, [g.hip for g in found]].mean(axis=1) - posed[:, t_root]  # hip joints' midpoint from the hips
     source = src_pos[:, [g.source_hip for g in found]].mean(axis=1) - src_pos[:, s_root]
     shift = rig.alignment.scale * source - target
     shift[:, 1] = 0.0
@@ -478,21 +483,20 @@ def hip_joints_shift(rig: Rig, copied: np.ndarray, src_pos: np.ndarray) -> np.nd
 
 
 def chain_goals(
-    target: Skeleton, effectors: EffectorMap, copied: np.ndarray, src_pos: np.ndarray, root_goal: np.ndarray,
-    legs: list[int], scale: float,
+    effectors: EffectorMap, posed: np.ndarray, src_pos: np.ndarray, root_goal: np.ndarray, legs: list[int],
+    scale: float,
 ) -> np.ndarray:  # fmt: skip
     """Position goals ``(F, E, 3)`` (target world) that follow the target's own proportions: where the effector
-    joints are when ``target`` takes the rotations copied from the source (``copied``, ``(F, J, 4)`` local) with
-    its root effector's joint on ``root_goal`` ``(F, 3)``.
+    joints are when the target takes the rotations copied from the source (``posed`` ``(F, J, 3)``: its joints'
+    world positions in that pose, metres) with its root effector's joint on ``root_goal`` ``(F, 3)``.
 
     Lengths are the target's, directions the source's, and bones the source lacks (a zero-length joint, an
     unmapped spine joint) keep their reference pose, so every goal is reachable. The legs' effectors ``legs``
     are the exception: ``scale`` is their own length ratio, so their goals are the source's offsets from the root
     (``src_pos`` ``(F, J_source, 3)``), scaled, which keeps the source's stride and contacts.
     """
-    world = target.world_pose(target.rest_translations, copied)[0]  # (F, J, 3)
     t_idx, s_idx, e_root = effectors.target_joints, effectors.source_joints, effectors.root
-    out = world[:, t_idx] + (root_goal - world[:, t_idx[e_root]])[:, None]
+    out = posed[:, t_idx] + (root_goal - posed[:, t_idx[e_root]])[:, None]
     if legs:
         offset = src_pos[:, s_idx[legs]] - src_pos[:, s_idx[e_root], None]
         out[:, legs] = root_goal[:, None] + scale * offset
