@@ -26,32 +26,25 @@ from retarget.errors import (
 __version__ = "0.1.0"
 
 _LAZY = {"Animation": "retarget.animation", "SkelAsset": "retarget.io", "load": "retarget.io", "save": "retarget.io",
-         "Skeleton": "retarget.skeleton"}  # fmt: skip
+         "Skeleton": "retarget.skeleton", "retarget": "retarget.pipeline", "Retargeter": "retarget.pipeline",
+         "Result": "retarget.pipeline", "batch": "retarget.batching"}  # fmt: skip
 """Names imported from their module on first use: ``import retarget`` (and ``retarget.errors``, which every
 command imports to turn errors into one line) stays light, without numpy."""
 
 
 def __getattr__(name: str):
-    # the entry points import the pipeline lazily, so ``import retarget`` stays light
     if name in _LAZY:
         import importlib
 
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
-    if name == "retarget":
-        from retarget.pipeline import retarget
-
-        return retarget
-    if name == "batch":
-        from retarget.batching import batch
-
-        return batch
-    if name in ("Retargeter", "Result"):
-        from retarget import pipeline
-
-        return getattr(pipeline, name)
     raise AttributeError(f"module 'retarget' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    # the lazy names are listed (for completion and ``help``) before their modules are imported
+    return sorted(set(globals()) | set(_LAZY))
 
 
 __all__ = [

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -30,3 +32,15 @@ def test_the_command_installs_as_retarget_cli_not_cli():
     assert all("retarget_cli." in name for name, _ in module.COMMANDS.values())
     for name, _ in module.COMMANDS.values():
         assert importlib.import_module(name).command is not None
+
+
+def test_the_package_lists_its_lazy_names_before_importing_them():
+    """``dir(retarget)`` and ``__all__`` name every public entry point, and ``import retarget`` stays light: each
+    lazy name imports its module only when used."""
+    code = (
+        "import sys, retarget; names = dir(retarget); "
+        "print(all(n in names for n in retarget.__all__), 'numpy' in sys.modules, "
+        "all(getattr(retarget, n) is not None for n in retarget.__all__))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["True", "False", "True"]
