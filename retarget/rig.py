@@ -82,6 +82,7 @@ def effector_map(source: Skeleton, target: Skeleton, config: Config) -> Effector
         root = int(hits[0])
     else:
         root = int(np.argmin(target.depth[target_joints]))
+        _warn_limb_root(target, int(target_joints[root]), effs[root].label, config.path)
     return EffectorMap(
         target_joints=target_joints,
         source_joints=_frozen([source.index(e.source) for e in effs], np.int64),
@@ -93,6 +94,20 @@ def effector_map(source: Skeleton, target: Skeleton, config: Config) -> Effector
         orientation_weights=_frozen([e.orientation_weights for e in effs], np.float64),
         root=root,
     )
+
+
+def _warn_limb_root(target: Skeleton, joint: int, label: str, path: str) -> None:
+    """Warn when the root motion would follow a limb: the effector nearest the root (``joint``, no
+    ``[retarget] root_joint`` given) carries fewer than half the target's joints below it (a hand, a foot: not the
+    hips), so the whole body floats to follow it while nothing holds the hips or the feet."""
+    if 2 * (len(target.descendants[joint]) + 1) < target.num_joints:
+        import warnings
+
+        warnings.warn(
+            f"{path or 'config'}: the root motion follows effector {label!r} ({target.names[joint]}), a limb's "
+            "joint: the body floats to reach it; map the hips and the feet, or set [retarget] root_joint",
+            stacklevel=3,
+        )
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,6 +3,7 @@ has one) the head must be mapped, else `run` exits 1 naming the missing part, un
 --allow-partial is given."""
 
 import re
+import warnings
 
 import pytest
 import variants as V
@@ -82,4 +83,27 @@ def test_g1_refuses_a_source_without_a_left_arm(tmp_path, g1_xml):
     assert "left arm" in res.output and "right arm" in res.output and str(src) in res.output
     assert "head" not in res.output  # G1 has no head body: none is required
     res = _run(src, g1_xml, "-o", tmp_path / "m.npz", "--allow-partial")
+    assert res.exit_code == 0, res.output
+
+
+def test_a_config_that_drives_only_a_hand_warns_that_the_body_floats(tmp_path, test_robot):
+    """A user's config keeps one hand effector and no root joint: the root motion then follows the hand (the
+    effector nearest the root), which the run does, with a warning naming it; the full map gives none."""
+    cfg = tmp_path / "map.toml"
+    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(test_robot), "-o", str(cfg)]).exit_code == 0
+    text = cfg.read_text()
+    blocks = text.split("\n[[effector]]  #")
+    hand = next(b for b in blocks[1:] if "left_hand" in b.splitlines()[0])
+    hand = re.split(r"\n\[(?!\[)", hand)[0]  # the effector's own lines, not a table after it
+    rest = re.search(r"\n\[(?!\[)", blocks[-1])
+    head = re.sub(r"(?m)^root_joint = .*$", "", blocks[0])
+    cfg.write_text(head + "\n[[effector]]  #" + hand + "\n" + (blocks[-1][rest.start() :] if rest else ""))
+    with pytest.warns(UserWarning, match=r"map\.toml: the root motion follows effector 'left_hand'"):
+        res = _run(SOURCE, test_robot, "-o", tmp_path / "m.npz", "-c", cfg, "--frames", "0:10")
+    assert res.exit_code == 0, res.output
+    full = tmp_path / "full.toml"
+    assert CliRunner().invoke(cli, ["map", str(SOURCE), str(test_robot), "-o", str(full)]).exit_code == 0
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*root motion follows")
+        res = _run(SOURCE, test_robot, "-o", tmp_path / "f.npz", "-c", full, "--frames", "0:10")
     assert res.exit_code == 0, res.output
