@@ -121,8 +121,10 @@ ROBOT_LABELS: dict[str, tuple[str, str, int]] = {
 }  # fmt: skip
 """The joints of ``sample_data/target_robot.usda`` (no neck, no clavicles)."""
 
-ARM_PARTS = frozenset({"clavicle", "upper_arm", "forearm", "hand", "finger", "thumb", "upper_arm_seg", "forearm_seg"})
-LEG_PARTS = frozenset({"hip_joint", "thigh", "shin", "foot", "toe", "thigh_seg", "shin_seg"})
+ARM_PARTS = frozenset({"clavicle", "upper_arm", "forearm", "hand", "finger", "thumb", "upper_arm_seg", "forearm_seg",
+                       "upper_arm_twist", "forearm_twist"})  # fmt: skip
+LEG_PARTS = frozenset({"hip_joint", "thigh", "shin", "foot", "toe", "thigh_seg", "shin_seg", "thigh_twist",
+                       "shin_twist"})  # fmt: skip
 
 
 def limb_of(label: tuple[str, str, int]) -> str:
@@ -144,12 +146,21 @@ class Variant:
         animation: the clip on the variant's skeleton; its world joint motion equals the original's.
         labels: ``(part, side, k)`` of each joint (see the module doc), in joint order.
         origin: for each joint, the name of the original joint it is (``""`` for a joint the variant added).
+        turn_deg: the whole world motion turned by this many degrees about +y (a skeleton facing elsewhere):
+            the original joints move as the original's turned by it.
+        exact: ``False`` when the variant loses information (joints merged, fingers replaced): its original
+            joints then move only near the original's.
+        bvh: keyword arguments of :func:`write_bvh` when the variant is a BVH matter (rotation order, position
+            channels, units), so the benchmark writes it as BVH that way; ``None`` otherwise.
     """
 
     name: str
     animation: Animation
     labels: tuple[tuple[str, str, int], ...]
     origin: tuple[str, ...]
+    turn_deg: float = 0.0
+    exact: bool = True
+    bvh: dict | None = None
 
     @property
     def skeleton(self) -> Skeleton:
@@ -215,8 +226,8 @@ def _world_rooted(anim: Animation) -> Animation:
 def _with(v: Variant, suffix: str, skel: Skeleton, t, r, labels=None, origin=None) -> Variant:
     a = v.animation
     anim = Animation(skel, t, r, a.time_codes, a.time_codes_per_second)
-    return Variant(f"{v.name}+{suffix}" if suffix else v.name, anim, tuple(labels or v.labels),
-                   tuple(origin or v.origin))  # fmt: skip
+    return replace(v, name=f"{v.name}+{suffix}" if suffix else v.name, animation=anim,
+                   labels=tuple(labels or v.labels), origin=tuple(origin or v.origin))  # fmt: skip
 
 
 def _world_rotations(skel: Skeleton, rotations: np.ndarray) -> np.ndarray:
@@ -349,8 +360,9 @@ def x_rest(v: Variant) -> Variant:
     return zero_rest(v, turn, "x_rest")
 
 
-def split_bone(v: Variant, joint: str, name_part: str, fraction: float = 0.5) -> Variant:
-    """A segment joint inserted on the bone from ``joint`` to its main child, ``fraction`` of the way along."""
+def split_bone(v: Variant, joint: str, name_part: str, fraction: float = 0.5, label=None) -> Variant:
+    """A segment joint inserted on the bone from ``joint`` to its main child, ``fraction`` of the way along
+    (labelled ``label``, by default ``("<part>_seg", side, 0)``); it does not turn: ``joint`` carries the motion."""
     skel, a = v.skeleton, v.animation
     j = skel.index(joint)
     k = _main_child(skel, v.labels, j)
@@ -369,7 +381,7 @@ def split_bone(v: Variant, joint: str, name_part: str, fraction: float = 0.5) ->
     rt, rr = split(skel.rest_translations, skel.rest_rotations)
     t, r = split(a.translations, a.rotations)
     part, side, _ = v.labels[j]
-    labels = [*v.labels, (f"{part}_seg", side, 0)]
+    labels = [*v.labels, label or (f"{part}_seg", side, 0)]
     origin = [*v.origin, ""]
     return _reorder(v, "", order, parents, rt, rr, t, r, labels, origin, name_part)
 
@@ -423,8 +435,8 @@ def ground_root(v: Variant, animated: bool = True) -> Variant:
     paths = Skeleton.from_offsets(["root", *skel.names], list(parents), rt).joint_paths
     new = replace(skel, joint_paths=paths, parents=parents, rest_translations=rt, rest_rotations=rr)
     anim = Animation(new, t, r, a.time_codes, a.time_codes_per_second)
-    return Variant(f"{v.name}+{'root' if animated else 'static_root'}", anim, (("root", "", 0), *v.labels),
-                   ("", *v.origin))  # fmt: skip
+    return replace(v, name=f"{v.name}+{'root' if animated else 'static_root'}", animation=anim,
+                   labels=(("root", "", 0), *v.labels), origin=("", *v.origin))  # fmt: skip
 
 
 def _heading(hips_rot: np.ndarray, v: Variant, skel: Skeleton) -> np.ndarray:
@@ -567,7 +579,7 @@ def style_names(v: Variant, style: str) -> list[str]:
 
 def _opaque_names(v: Variant) -> list[str]:
     """glTF-style numbering: ``torso_joint_N`` along the trunk, ``arm_joint_S_N`` / ``leg_joint_S_N`` along limbs."""
-    arm = {"clavicle", "upper_arm", "upper_arm_seg", "forearm", "forearm_seg", "hand", "finger", "thumb"}
+    arm = ARM_PARTS
     counters: dict[str, int] = {}
     out = []
     for part, side, _ in v.labels:
@@ -667,21 +679,28 @@ def write_usd(v: Variant, out: str | Path, *, rest_only: bool = False) -> Path:
     return write_asset(out, safe, anim)
 
 
-def _quat_to_euler_zxy(q: np.ndarray) -> np.ndarray:
-    """``(..., 3)`` angles ``(z, x, y)`` in degrees with ``R = Rz(z) @ Rx(x) @ Ry(y)`` (BVH ``Z X Y`` channels)."""
+def quat_to_euler(q: np.ndarray, order: str = "ZXY") -> np.ndarray:
+    """``(..., 3)`` intrinsic Tait-Bryan angles in degrees, ``R = R_a(a) @ R_b(b) @ R_c(c)`` for ``order = "abc"``
+    (``"ZXY"``: ``(z, x, y)``), as BVH channels list them; the inverse of
+    :func:`retarget.rotations.euler_to_quat` (which takes radians)."""
+    i, j, k = ("XYZ".index(c) for c in order.upper())
+    s = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
     m = quat_to_matrix(q)
-    x = np.arcsin(np.clip(m[..., 2, 1], -1.0, 1.0))
-    z = np.arctan2(-m[..., 0, 1], m[..., 1, 1])
-    y = np.arctan2(-m[..., 2, 0], m[..., 2, 2])
-    return np.degrees(np.stack([z, x, y], axis=-1))
+    b = np.arcsin(np.clip(s * m[..., i, k], -1.0, 1.0))
+    a = np.arctan2(-s * m[..., j, k], m[..., k, k])
+    c = np.arctan2(-s * m[..., i, j], m[..., i, i])
+    return np.degrees(np.stack([a, b, c], axis=-1))
 
 
-def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0) -> Path:
-    """Write the variant as BVH (names kept as they are: ``mixamorig:``, ``DEF-``, ``.L``), Y-up, centimetres.
+def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0, order: str = "ZXY",
+              positions: bool = False) -> Path:  # fmt: skip
+    """Write the variant as BVH (names kept as they are: ``mixamorig:``, ``DEF-``, ``.L``), Y-up, centimetres
+    (``units_per_meter`` 1000: millimetres).
 
     BVH has no rest rotations: its rest is the zero-rotation pose of the offsets; the motion (root position and
-    every joint's rotation, ``Zrotation Xrotation Yrotation``) is exact, so the world motion is the variant's.
-    The skeleton must be Y-up with non-root translations constant (true of every variant).
+    every joint's rotation, channels in ``order``) is exact, so the world motion is the variant's. ``positions``:
+    position channels on every joint (their constant offsets), as some exporters write. The skeleton must be Y-up
+    with non-root translations constant (true of every variant).
     """
     skel, a = v.skeleton, v.animation
     if not np.allclose(skel.skeleton_to_world, np.eye(4)):
@@ -692,6 +711,9 @@ def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0) -> Pa
     order: list[int] = []  # depth-first, the order of the motion's columns
     moving = np.any(np.abs(a.translations - skel.rest_translations) > 1e-9, axis=(0, 2))
     moving[0] = True  # joints whose translation is animated get position channels
+    if positions:
+        moving[:] = True
+    rot_chans = " ".join(f"{c}rotation" for c in order.upper())
 
     def joint(j: int, depth: int) -> None:
         order.append(j)
@@ -701,7 +723,7 @@ def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0) -> Pa
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
         chans = "6 Xposition Yposition Zposition" if moving[j] else "3"
-        lines.append(f"{pad}  CHANNELS {chans} Zrotation Xrotation Yrotation")
+        lines.append(f"{pad}  CHANNELS {chans} {rot_chans}")
         for k in skel.children[j]:
             joint(k, depth + 1)
         if not skel.children[j]:
@@ -709,7 +731,7 @@ def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0) -> Pa
         lines.append(f"{pad}}}")
 
     joint(0, 0)
-    euler = _quat_to_euler_zxy(a.rotations)  # (F, J, 3)
+    euler = quat_to_euler(a.rotations, order)  # (F, J, 3)
     cols = []
     for j in order:
         if moving[j]:
@@ -720,4 +742,410 @@ def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0) -> Pa
     lines += [" ".join(f"{x:.6f}" for x in row) for row in rows]
     out = Path(out)
     out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+# --- more kinds real files have (the evaluator's variants) ----------------------------------------------------
+# Rest poses (A-pose, palms forward, bent knees and elbows), twist and roll bones (in the chain as Daz Genesis has
+# them, leaves beside the chain as UE5 and 3ds Max Biped have them), Biped and Daz naming, 1 and 5 spine joints,
+# two necks, a head end joint, five three-joint fingers, a skeleton facing +x or -z, names whose sides lie, other
+# joint orders, BVH with other rotation orders, position channels on every joint, and millimetres.
+
+_LIMB_WORDS["biped"] = {
+    "hip_joint": "Bip01 {S} Hip", "clavicle": "Bip01 {S} Clavicle", "upper_arm": "Bip01 {S} UpperArm",
+    "forearm": "Bip01 {S} Forearm", "hand": "Bip01 {S} Hand", "finger": "Bip01 {S} Finger1{k1}",
+    "thumb": "Bip01 {S} Finger0", "thigh": "Bip01 {S} Thigh", "shin": "Bip01 {S} Calf", "foot": "Bip01 {S} Foot",
+    "toe": "Bip01 {S} Toe0", "upper_arm_twist": "Bip01 {S} UpperArmTwist", "forearm_twist": "Bip01 {S} ForeArmRoll",
+    "thigh_twist": "Bip01 {S} ThighTwist", "shin_twist": "Bip01 {S} CalfTwist",
+}  # fmt: skip
+_LIMB_WORDS["daz"] = {
+    "hip_joint": "{S}Hip", "clavicle": "{S}Collar", "upper_arm": "{S}ShldrBend", "upper_arm_twist": "{S}ShldrTwist",
+    "forearm": "{S}ForearmBend", "forearm_twist": "{S}ForearmTwist", "hand": "{S}Hand", "finger": "{S}Index{k}",
+    "thumb": "{S}Thumb1", "thigh": "{S}ThighBend", "thigh_twist": "{S}ThighTwist", "shin": "{S}Shin",
+    "shin_twist": "{S}ShinTwist", "foot": "{S}Foot", "toe": "{S}Toe",
+}  # fmt: skip
+_LIMB_WORDS["ue5"].update({"upper_arm_twist": "upperarm_twist_01_{S}", "forearm_twist": "lowerarm_twist_01_{S}",
+                           "thigh_twist": "thigh_twist_01_{S}", "shin_twist": "calf_twist_01_{S}"})  # fmt: skip
+_TRUNK_WORDS["biped"] = ("Bip01", "Bip01 Pelvis", lambda k, n: "Bip01 Spine" + (str(k) if k else ""),
+                         lambda k: "Bip01 Neck" + (str(k) if k else ""), "Bip01 Head")  # fmt: skip
+_TRUNK_WORDS["daz"] = ("root", "hip", lambda k, n: (["abdomenLower", "abdomenUpper", "chestLower", "chestUpper"][k]
+                                                    if n <= 4 else f"spine{k + 1}"),
+                       lambda k: ["neckLower", "neckUpper"][k] if k < 2 else f"neck{k + 1}", "head")  # fmt: skip
+_SIDE_WORDS_MORE = {"biped": {"left": "L", "right": "R"}, "daz": {"left": "l", "right": "r"}}
+
+MORE_STYLES = ("biped", "daz")
+"""3ds Max Biped (``Bip01 L UpperArm``, ``Bip01 L Forearm``, ``Bip01 Pelvis``, ``Bip01 Spine1``; names with
+spaces, so written as BVH) and Daz Genesis (``lShldrBend``/``lShldrTwist``, ``lThighBend``, ``abdomenLower``)."""
+
+
+def more_names(v: Variant, style: str, swap_sides: bool = False) -> list[str]:
+    """The joint names of ``v`` in any style of :data:`STYLES` or :data:`MORE_STYLES`; ``swap_sides`` names every
+    left joint as a right one and the other way round (names that lie about the side)."""
+    swap = {"left": "right", "right": "left"}
+    labels = [(p, swap.get(sd, sd) if swap_sides else sd, k) for p, sd, k in v.labels]
+    if style not in MORE_STYLES:
+        return style_names(replace(v, labels=tuple(labels)), style)
+    root, hips, spine, neck, head = _TRUNK_WORDS[style]
+    n_spine = sum(1 for p, _, _ in labels if p == "spine")
+    out = []
+    for part, side, k in labels:
+        if part in ("root", "hips", "spine", "neck", "head"):
+            out.append({"root": root, "hips": hips, "head": head}.get(part) or
+                       (spine(k, n_spine) if part == "spine" else neck(k)))  # fmt: skip
+        elif part in ("head_end",):
+            out.append(head + "Nub" if style == "biped" else "head_end")
+        else:
+            word = _SIDE_WORDS_MORE[style][side]
+            out.append(_LIMB_WORDS[style][part].format(S=word, k=k + 1, k1=str(k) if k else ""))
+    if len(set(out)) != len(out):
+        raise ValueError(f"style {style} gives duplicate names: {out}")
+    return out
+
+
+def rename_more(v: Variant, style: str, swap_sides: bool = False) -> Variant:
+    """The joints renamed in any style (:func:`more_names`); topology, rest and motion unchanged."""
+    skel, a = v.skeleton, v.animation
+    new = Skeleton.from_offsets(more_names(v, style, swap_sides), list(skel.parents), skel.rest_translations)
+    suffix = style + ("_mirror_names" if swap_sides else "")
+    return _with(v, suffix, replace(skel, joint_paths=new.joint_paths), a.translations, a.rotations)
+
+
+def _body_axes(v: Variant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World ``(up, left, forward)`` unit vectors of the rest (up +y; left from the right to the left hip joint)."""
+    pos = v.skeleton.rest_positions()
+    r = v.roles
+    left = pos[v.skeleton.index(r["left_thigh"])] - pos[v.skeleton.index(r["right_thigh"])]
+    up = np.array([0.0, 1.0, 0.0])
+    left = left - np.dot(left, up) * up
+    left /= np.linalg.norm(left)
+    return up, left, np.cross(left, up)
+
+
+def rest_turned(v: Variant, turns: list[tuple[str, np.ndarray]], suffix: str) -> Variant:
+    """A new rest: each ``(joint, q)`` turns that joint's rest by the world rotation ``q`` (xyzw) about the
+    joint, everything below it turning along; applied in the order given. The motion (absolute local rotations)
+    is untouched, so the world motion is the original's and only the rest differs."""
+    skel = v.skeleton
+    world = _world_rotations(skel, skel.rest_rotations)
+    for name, q in turns:
+        j = skel.index(name)
+        below = [j, *sorted(skel.descendants[j])]
+        world[below] = quat_multiply(np.asarray(q, dtype=np.float64), world[below])
+    rr = world.copy()
+    kids = skel.parents >= 0
+    rr[kids] = quat_multiply(quat_conjugate(world[skel.parents[kids]]), world[kids])
+    a = v.animation
+    return _with(v, suffix, replace(skel, rest_rotations=rr), a.translations, a.rotations)
+
+
+def a_pose(v: Variant) -> Variant:
+    """An A-pose rest: the upper arms 45 degrees below horizontal."""
+    return replace(arms_down(v, 45.0), name=f"{v.name}+a_pose")
+
+
+def palms_forward(v: Variant) -> Variant:
+    """A T-pose rest with the palms forward: each arm turned 90 degrees about its own (sideways) bone."""
+    _, left, _ = _body_axes(v)
+    q = quat_from_axis_angle(left, -np.pi / 2)  # about left by -90: palm normal -up -> forward
+    return rest_turned(v, [(v.roles[f"{s}_upper_arm"], q) for s in ("left", "right")], "palms_forward")
+
+
+def bent_limbs(v: Variant, deg: float = 25.0) -> Variant:
+    """A rest with bent knees (the feet back) and bent elbows (the hands forward), ``deg`` each."""
+    up, left, _ = _body_axes(v)
+    a = np.radians(deg)
+    turns = [(v.roles[f"{s}_shin"], quat_from_axis_angle(left, a)) for s in ("left", "right")]
+    turns += [(v.roles["left_forearm"], quat_from_axis_angle(up, -a)),
+              (v.roles["right_forearm"], quat_from_axis_angle(up, a))]  # fmt: skip
+    return rest_turned(v, turns, "bent_limbs")
+
+
+def chain_twists(v: Variant, parts: tuple[str, ...] = ("upper_arm", "forearm", "thigh")) -> Variant:
+    """Twist bones in the limb chains (Daz Genesis' ``lShldrBend -> lShldrTwist -> lForearmBend``): each bone of
+    ``parts`` split in two, the second joint carrying the bone's twist about its own axis and the first the rest
+    (swing), so the world motion is unchanged to rounding."""
+    from retarget.rotations import swing_twist
+
+    for side in ("left", "right"):
+        for part in parts:
+            joint = v.roles[f"{side}_{part}"]
+            v = split_bone(v, joint, f"{joint}Twist", label=(f"{part}_twist", side, 0))
+            skel = v.skeleton
+            j = skel.index(joint)
+            n = next(k for k in skel.children[j] if v.labels[k][0] == f"{part}_twist")
+            axis = skel.rest_translations[skel.children[n][0]]
+            axis = axis / np.linalg.norm(axis)
+            t, r = v.animation.translations, v.animation.rotations.copy()
+            delta = quat_multiply(quat_conjugate(skel.rest_rotations[j]), r[:, j])  # L_rest^-1 L(t)
+            _, twist = swing_twist(delta, axis)  # about the bone, in the joint's own frame
+            r[:, j] = quat_multiply(r[:, j], quat_conjugate(twist))
+            r[:, n] = twist
+            v = _with(v, "", skel, t, r)
+    return replace(v, name=f"{v.name}+chain_twists")
+
+
+def leaf_twists(v: Variant, parts: tuple[str, ...] = ("upper_arm", "forearm", "thigh")) -> Variant:
+    """Twist bones beside the chain (UE5's ``upperarm_twist_01_l``, Biped's ``UpperArmTwist``): a leaf child of
+    each bone of ``parts`` halfway along it, turning half the child's twist (an animated helper whose motion the
+    original does not have)."""
+    from retarget.rotations import swing_twist
+
+    for side in ("left", "right"):
+        for part in parts:
+            skel, a = v.skeleton, v.animation
+            j = skel.index(v.roles[f"{side}_{part}"])
+            k = _main_child(skel, v.labels, j)
+            n = skel.num_joints
+            parents = np.append(skel.parents, j)
+            order = list(range(k)) + [n] + list(range(k, n))  # listed before the chain's child
+            rt = np.concatenate([skel.rest_translations, 0.5 * skel.rest_translations[k : k + 1]])
+            rr = np.concatenate([skel.rest_rotations, quat_identity((1,))])
+            axis = skel.rest_translations[k] / np.linalg.norm(skel.rest_translations[k])
+            _, twist = swing_twist(quat_multiply(quat_conjugate(skel.rest_rotations[k]), a.rotations[:, k]), axis)
+            half = quat_slerp_identity(twist, 0.5)
+            t = np.concatenate([a.translations, np.broadcast_to(rt[-1], (a.num_frames, 1, 3))], axis=1)
+            r = np.concatenate([a.rotations, half[:, None]], axis=1)
+            labels = [*v.labels, (f"{part}_twist", side, 0)]
+            v = _reorder(v, "", order, parents, rt, rr, t, r, labels, [*v.origin, ""], f"leaf_{side}_{part}")
+    return replace(v, name=f"{v.name}+leaf_twists")
+
+
+def quat_slerp_identity(q: np.ndarray, fraction: float) -> np.ndarray:
+    """``fraction`` of the rotations ``q`` (``(..., 4)``), from the identity."""
+    from retarget.rotations import quat_from_rotvec, quat_to_rotvec
+
+    return quat_from_rotvec(fraction * quat_to_rotvec(q))
+
+
+def spine_count(v: Variant, n: int) -> Variant:
+    """The spine (the joints from the hips' child to the chest) with ``n`` joints.
+
+    More: the longest spine bones split (exact: the new joints do not turn). Fewer (``n`` = 1): the joints below
+    the chest merged into it, each child keeping its world rotation and its rest offset (the spine's bending
+    between them is lost, ``exact`` False), as a rig with one spine bone has it."""
+
+    def spine(x: Variant) -> list[int]:
+        return [j for j, (p, _, _) in enumerate(x.labels) if p == "spine"]
+
+    out = v
+    while len(spine(out)) < n:
+        skel = out.skeleton
+        pos = skel.rest_positions()
+        inner = [j for j in spine(out) if out.labels[_main_child(skel, out.labels, j)][0] == "spine"]
+        j = max(inner, key=lambda j: np.linalg.norm(pos[_main_child(skel, out.labels, j)] - pos[j]))
+        out = split_bone(out, skel.names[j], f"spine_split{len(spine(out))}_", label=("spine", "", 99))
+    while len(spine(out)) > n:
+        out = merge_joint(out, spine(out)[0])
+    return replace(_renumbered(out, "spine", "Spine"), name=f"{v.name}+spine{n}")
+
+
+def _renumbered(v: Variant, part: str, word: str) -> Variant:
+    """The joints labelled ``part`` numbered from the hips up (``k`` = 0, 1, ...) and named ``word``,
+    ``word1``, ``word2`` ..., as files with such chains name them."""
+    skel = v.skeleton
+    chain = sorted((j for j, (p, _, _) in enumerate(v.labels) if p == part), key=lambda j: skel.depth[j])
+    labels, names = list(v.labels), list(skel.names)
+    for k, j in enumerate(chain):
+        labels[j] = (part, "", k)
+        names[j] = word + (str(k) if k else "")
+    paths = Skeleton.from_offsets(names, list(skel.parents), skel.rest_translations).joint_paths
+    return _with(v, "", replace(skel, joint_paths=paths), v.animation.translations, v.animation.rotations, labels)
+
+
+def merge_joint(v: Variant, j: int) -> Variant:
+    """Joint ``j`` removed, its children hung from its parent with their world rotations kept and their rest
+    offsets (``T_j + R(rest_j) T_k``, constant): positions below move as far as ``j`` turned from its rest."""
+    skel, a = v.skeleton, v.animation
+    p = int(skel.parents[j])
+    rt, rr = skel.rest_translations.copy(), skel.rest_rotations.copy()
+    t, r = a.translations.copy(), a.rotations.copy()
+    parents = skel.parents.copy()
+    for k in skel.children[j]:
+        rt[k] = rt[j] + quat_rotate(rr[j], rt[k])
+        rr[k] = quat_multiply(rr[j], rr[k])
+        t[:, k] = rt[k]
+        r[:, k] = quat_multiply(r[:, j], r[:, k])
+        parents[k] = p
+    keep = [i for i in range(skel.num_joints) if i != j]
+    out = _reorder(v, "", keep, parents, rt, rr, t, r, v.labels, v.origin)
+    return replace(out, exact=False)
+
+
+def more_necks(v: Variant, n: int = 2) -> Variant:
+    """The neck with ``n`` joints (the neck bone split; exact)."""
+    out = v
+    while sum(1 for p, _, _ in out.labels if p == "neck") < n:
+        necks = [j for j, (p, _, _) in enumerate(out.labels) if p == "neck"]
+        out = split_bone(out, out.skeleton.names[necks[-1]], f"neck_split{len(necks)}_", label=("neck", "", 99))
+    return replace(_renumbered(out, "neck", "Neck"), name=f"{v.name}+necks{n}")
+
+
+def head_end(v: Variant, length: float = 0.18) -> Variant:
+    """A leaf joint ``length`` metres above the head in the rest (Mixamo's ``HeadTop_End``); exact."""
+    skel, a = v.skeleton, v.animation
+    j = skel.index(v.roles["head"])
+    world = _world_rotations(skel, skel.rest_rotations)
+    off = quat_rotate(quat_conjugate(world[j]), np.array([0, length, 0]))
+    n = skel.num_joints
+    parents = np.append(skel.parents, j)
+    rt = np.concatenate([skel.rest_translations, off[None]])
+    rr = np.concatenate([skel.rest_rotations, quat_identity((1,))])
+    t = np.concatenate([a.translations, np.broadcast_to(off, (a.num_frames, 1, 3))], axis=1)
+    r = np.concatenate([a.rotations, quat_identity((a.num_frames, 1))], axis=1)
+    out = _reorder(v, "head_end", list(range(n + 1)), parents, rt, rr, t, r, [*v.labels, ("head_end", "", 0)],
+                   [*v.origin, ""], "HeadTop_End")  # fmt: skip
+    return out
+
+
+FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")
+
+
+def five_fingers(v: Variant) -> Variant:
+    """Five fingers of three joints on each hand (``LeftHandIndex1..3``, Mixamo-style), the original's finger
+    joints removed (``exact`` False when it had some: their motion is lost). The fingers lie along the forearm
+    in the rest, side by side across the palm, the thumb forward; they curl slowly in the motion."""
+    had = any(p in ("finger", "thumb") for p, _, _ in v.labels)
+    out = remove_parts(v, ("finger", "thumb"), "")
+    up, left, fwd = _body_axes(out)
+    for side in ("left", "right"):
+        skel, a = out.skeleton, out.animation
+        h = skel.index(out.roles[f"{side}_hand"])
+        pos = skel.rest_positions()
+        d = pos[h] - pos[skel.index(out.roles[f"{side}_forearm"])]
+        d /= np.linalg.norm(d)
+        hand_world = _world_rotations(skel, skel.rest_rotations)[h]
+        inv = quat_conjugate(hand_world)
+        names, parents, rt, labels = list(skel.names), list(skel.parents), list(skel.rest_translations), list(
+            out.labels)  # fmt: skip
+        curl_axis = np.cross(d, up) if side == "left" else np.cross(up, d)
+        for i, finger in enumerate(FINGERS):
+            base = 0.03 * d + 0.03 * fwd if i == 0 else 0.09 * d + (2.5 - i) * 0.02 * fwd
+            step = (d + fwd) / np.linalg.norm(d + fwd) if i == 0 else d
+            prev = h
+            for k, length in enumerate((0.035, 0.025, 0.02)):
+                off = base if k == 0 else step * length
+                names.append(f"{side.title()}Hand{finger}{k + 1}")
+                parents.append(prev)
+                rt.append(quat_rotate(inv, off))
+                labels.append(("thumb" if i == 0 else "finger", side, k))
+                prev = len(names) - 1
+        m = len(names) - skel.num_joints
+        rt = np.array(rt)
+        rr = np.concatenate([skel.rest_rotations, quat_identity((m,))])
+        # a slow curl about the fingers' own sideways axis (in the hand's frame)
+        ang = 0.3 * (1 - np.cos(np.linspace(0, 4 * np.pi, a.num_frames)))
+        curl = quat_from_axis_angle(quat_rotate(inv, curl_axis), ang)
+        t = np.concatenate([a.translations, np.broadcast_to(rt[skel.num_joints :], (a.num_frames, m, 3))], axis=1)
+        r = np.concatenate([a.rotations, np.repeat(curl[:, None], m, axis=1)], axis=1)
+        paths = Skeleton.from_offsets(names, parents, rt).joint_paths
+        new = replace(skel, joint_paths=paths, parents=np.array(parents), rest_translations=rt, rest_rotations=rr)
+        out = _with(out, "", new, t, r, labels, [*out.origin, *([""] * m)])
+    return replace(out, name=f"{v.name}+fingers15", exact=v.exact and not had)
+
+
+def facing(v: Variant, deg: float) -> Variant:
+    """The whole clip and its rest turned ``deg`` degrees about +y (the originals face +z: 90 faces +x, 180 -z)."""
+    skel, a = v.skeleton, v.animation
+    q = quat_from_axis_angle(np.array([0, 1.0, 0]), np.radians(deg))
+    roots = skel.parents < 0
+    rt, rr = skel.rest_translations.copy(), skel.rest_rotations.copy()
+    rt[roots] = quat_rotate(q, rt[roots])
+    rr[roots] = quat_multiply(q, rr[roots])
+    t, r = a.translations.copy(), a.rotations.copy()
+    t[:, roots] = quat_rotate(q, t[:, roots])
+    r[:, roots] = quat_multiply(q, r[:, roots])
+    name = {90: "facing_x", 180: "facing_neg_z", 270: "facing_neg_x"}.get(int(deg), f"yaw{deg:g}")
+    out = _with(v, name, replace(skel, rest_translations=rt, rest_rotations=rr), t, r)
+    return replace(out, turn_deg=v.turn_deg + deg)
+
+
+def reordered(v: Variant, how: str) -> Variant:
+    """The joints listed in another order: ``"bfs"`` breadth first (siblings before children), ``"reversed"``
+    depth first with each joint's children in reversed order (the CMU legs after the spine and arms)."""
+    skel = v.skeleton
+    roots = [j for j in range(skel.num_joints) if skel.parents[j] < 0]
+    order: list[int] = []
+    if how == "bfs":
+        level = roots
+        while level:
+            order += level
+            level = [k for j in level for k in skel.children[j]]
+    else:
+
+        def visit(j: int) -> None:
+            order.append(j)
+            for k in reversed(skel.children[j]):
+                visit(k)
+
+        for j in roots:
+            visit(j)
+    a = v.animation
+    return _reorder(v, f"order_{how}", order, skel.parents, skel.rest_translations, skel.rest_rotations,
+                    a.translations, a.rotations, v.labels, v.origin)  # fmt: skip
+
+
+def as_bvh(v: Variant, suffix: str, **kwargs) -> Variant:
+    """The variant to be written as BVH with :func:`write_bvh` ``kwargs`` (``order``, ``positions``,
+    ``units_per_meter``)."""
+    return replace(v, name=f"{v.name}+{suffix}", bvh=kwargs)
+
+
+def make_more_variants(base: Variant) -> list[Variant]:
+    """The evaluator's variants of ``base`` (kinds :func:`make_variants` lacks), one name each."""
+    out = [a_pose(base), palms_forward(base), bent_limbs(base)]
+    out.append(rename_more(chain_twists(base), "daz"))
+    out.append(rename(leaf_twists(base), "ue5"))
+    out.append(rename_more(leaf_twists(ground_root(base)), "biped"))
+    out += [spine_count(base, 1), spine_count(base, 5), more_necks(base, 3), head_end(base), five_fingers(base)]
+    out += [facing(base, 90), facing(base, 180)]
+    out.append(rename_more(base, "leftright", swap_sides=True))
+    out += [reordered(base, "bfs"), reordered(base, "reversed")]
+    out.append(as_bvh(base, "bvh_xyz_positions", order="XYZ", positions=True))
+    out.append(as_bvh(base, "bvh_zxy_mm", order="ZXY", units_per_meter=1000.0))
+    # combinations
+    out.append(rename_more(facing(bent_limbs(a_pose(base)), 90), "daz", swap_sides=True))
+    out.append(five_fingers(head_end(chain_twists(spine_count(base, 5)))))
+    return out
+
+
+# --- non-humanoid skeletons ---------------------------------------------------------------------------------
+
+
+def non_humanoids() -> dict[str, Skeleton]:
+    """Skeletons that are not humanoids (rest only, metres, Y-up): a quadruped, a snake chain, a 2-bone
+    cylinder. A retarget onto them must be refused."""
+    out = {}
+    # quadruped: spine along +z at 0.6 m, four three-joint legs hanging down, neck and head forward, a tail
+    names, parents, offs = ["pelvis"], [-1], [[0, 0.6, 0]]
+
+    def add(name, parent, off):
+        names.append(name)
+        parents.append(names.index(parent))
+        offs.append(off)
+
+    add("spine1", "pelvis", [0, 0.02, 0.25])
+    add("spine2", "spine1", [0, 0.02, 0.25])
+    add("neck", "spine2", [0, 0.15, 0.15])
+    add("head", "neck", [0, 0.1, 0.12])
+    add("tail1", "pelvis", [0, 0, -0.15])
+    add("tail2", "tail1", [0, -0.05, -0.15])
+    for end, at in (("front", "spine2"), ("back", "pelvis")):
+        for s, x in (("l", 0.12), ("r", -0.12)):
+            add(f"{end}_upper_leg_{s}", at, [x, -0.05, 0])
+            add(f"{end}_lower_leg_{s}", f"{end}_upper_leg_{s}", [0, -0.25, 0.02])
+            add(f"{end}_foot_{s}", f"{end}_lower_leg_{s}", [0, -0.25, -0.02])
+            add(f"{end}_toe_{s}", f"{end}_foot_{s}", [0, -0.03, 0.06])
+    out["quadruped"] = Skeleton.from_offsets(names, parents, np.array(offs, dtype=np.float64))
+    out["snake"] = Skeleton.from_offsets([f"seg{i}" for i in range(12)], [-1, *range(11)],
+                                         np.array([[0, 0.05, 0]] + [[0, 0, 0.12]] * 11))  # fmt: skip
+    out["cylinder"] = Skeleton.from_offsets(["base", "middle", "top"], [-1, 0, 1],
+                                            np.array([[0, 0, 0], [0, 0.5, 0], [0, 0.5, 0]]))  # fmt: skip
+    return out
+
+
+def all_more_by_name(frames: int | None = 300) -> dict[str, Variant]:
+    """Every real source and its :func:`make_more_variants`, by name."""
+    out = {}
+    for base in load_sources(frames):
+        out.update({v.name: v for v in [base, *make_more_variants(base)]})
     return out
