@@ -100,9 +100,9 @@ class Mapping:
     def problem(self) -> str | None:
         """Why the map is not a whole humanoid map (one line), or ``None`` when every required part matched."""
         if not self.target_humanoid:
-            return "the target is not a humanoid skeleton (no two legs found): map its joints in a config"
+            return "the target is not a humanoid skeleton (no two legs below a spine found): map its joints in a config"
         if not self.source_humanoid:
-            return "the source is not a humanoid skeleton (no two legs found): map its joints in a config"
+            return "the source is not a humanoid skeleton (no two legs below a spine found): map its joints in a config"
         if self.missing:
             roles = ", ".join(REQUIRED[m] for m in self.missing)
             return f"no joint for the {', '.join(self.missing)} (roles {roles}): map it in a config"

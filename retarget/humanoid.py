@@ -61,6 +61,10 @@ REQUIRED = {
 }  # fmt: skip
 """The body parts a humanoid map needs, each by the role that must be matched for it."""
 
+LEGS_FROM_SPINE_DEGREES = 115.0
+"""A humanoid's feet lie more than this from its spine's direction, seen from the hips (standing about 180, sitting
+on air about 135); a quadruped's hang across its spine (about 90)."""
+
 FORWARD_SHARE = 0.3
 """A heel-to-toe step gives the body's forward only when its level part is at least this share of its length."""
 
@@ -105,7 +109,8 @@ _LIMB_WORDS: dict[str, tuple[tuple[str, float], ...]] = {
     "wrist": (("hand", 3.0),), "hand": (("hand", 2.0),),
 }  # fmt: skip
 _HIPS_WORDS = {"hips", "pelvis", "hip"}
-_GROUND_WORDS = {"root", "ground", "reference", "master", "world"}
+_GROUND_WORDS = {"root", "ground", "reference", "master", "world", "bip"}
+"""Words of a root bone's name; ``bip``: 3ds Max Biped's ``Bip01``, the root above ``Bip01 Pelvis``."""
 _FINGER_WORDS = {"finger", "fingers", "thumb", "index", "middle", "ring", "pinky", "pinkie", "little", "metacarpal",
                  "digit"}  # fmt: skip
 _TWIST_WORDS = {"twist", "roll"}
@@ -225,7 +230,10 @@ class Labels:
         unsure: roles chosen on weak evidence.
         ground_root: the root joint, when it is a bone on the ground above the hips (Unreal's ``root``).
         up, forward, left: ``(3,)`` unit world vectors of the body in the pose labelled.
-        humanoid: whether two legs were found (else the roles hold what names alone could say).
+        humanoid: whether two legs were found and they point away from the trunk in the pose labelled
+            (:meth:`_Labeller.legs_hang`; else the roles hold what names alone could say, or a quadruped's).
+        has_legs: whether two legs were found, whatever the pose (a rest sitting with the legs forward has them:
+            its reference pose comes from its motion).
         segments: limb role -> the segment bones that continue its bone (Rigify's ``upper_arm.L.001``), in order.
         body: the joints of the body: all but the ground root and helper bones (IK targets, controls), which
             may lie on or below the floor; the lowest of these stands on the ground.
@@ -244,6 +252,7 @@ class Labels:
     humanoid: bool = True
     segments: dict[str, tuple[int, ...]] = field(default_factory=dict)
     body: tuple[int, ...] = ()
+    has_legs: bool = True
 
     def joint_roles(self) -> dict[int, str]:
         """joint -> role for every labelled joint: limb parts, split joints, spine (``spine``/``chest``), neck
@@ -291,6 +300,7 @@ class _Labeller:
             i if not i.segment or n[:-4] in names else replace(i, segment=0)
             for n, i in zip(skeleton.names, self.info, strict=True)
         ]
+        self.info = self._chain_twists(self.info)
         self.length = skeleton.bone_lengths
         n = skeleton.num_joints
         # longest path (metres) from each joint down through structural (non-helper) joints, and its end
@@ -305,6 +315,21 @@ class _Labeller:
                 self.count[j] = self.count[c] + 1
                 self.end[j] = self.end[c]
         self.size = max(self._diameter(), 1e-9)
+
+    def _chain_twists(self, info: list[NameInfo]) -> list[NameInfo]:
+        """A twist or roll bone inside a limb chain (Daz's ``lShldrBend -> lShldrTwist -> lForearmBend``: the
+        chain goes on below it) is a segment of that limb's bone, as Rigify's ``.001`` are, not a helper beside
+        the chain: the limb is found through it and it takes no role. Twist leaves (Unreal's
+        ``upperarm_twist_01_l``) stay helpers."""
+        structural = [False] * len(info)
+        for j in range(len(info) - 1, -1, -1):
+            below = any(structural[c] for c in self.skel.children[j])
+            structural[j] = not info[j].helper or (info[j].twist and below and not info[j].finger)
+        out = list(info)
+        for j, i in enumerate(info):
+            if i.helper and structural[j]:
+                out[j] = replace(i, words=tuple(w for w in i.words if w not in _TWIST_WORDS), segment=max(i.segment, 1))
+        return out
 
     def _diameter(self) -> float:
         """The longest leaf-to-leaf path through the skeleton's bones, metres (pose-free size)."""
@@ -423,8 +448,24 @@ class _Labeller:
                 chain.append(j)
             if chain:
                 segments[role] = tuple(chain)
+        humanoid = legs is not None and self.legs_hang(hips, chest, head, legs_found)
         return Labels(roles, tuple(spine), tuple(neck), fraction, split, frozenset(r for r in unsure if r in roles),
-                      ground, up, forward, left, legs is not None, segments, body)  # fmt: skip
+                      ground, up, forward, left, humanoid, segments, body, legs is not None)  # fmt: skip
+
+    def legs_hang(self, hips, chest, head, leg_parts) -> bool:
+        """Whether the legs point away from the trunk, as a humanoid's do in any pose it is built in (standing,
+        lying along an axis, sitting: more than :data:`LEGS_FROM_SPINE_DEGREES` from hips->chest to hips->feet);
+        a quadruped's hind legs hang across its spine, its front legs are the pair on the chest."""
+        top = chest if chest is not None else head
+        feet = [p.get("foot", p.get("toe")) for p in leg_parts]
+        if hips is None or top is None or None in feet or not feet:
+            return True
+        spine = self.pos[top] - self.pos[hips]
+        legs = np.mean([self.pos[f] for f in feet], axis=0) - self.pos[hips]
+        if np.linalg.norm(spine) < 1e-9 or np.linalg.norm(legs) < 1e-9:
+            return True
+        cos = float(np.dot(spine, legs) / (np.linalg.norm(spine) * np.linalg.norm(legs)))
+        return cos < np.cos(np.radians(LEGS_FROM_SPINE_DEGREES))
 
     def named_hips(self) -> int | None:
         named = [j for j, i in enumerate(self.info) if i.side is None and any(i.says(w) for w in _HIPS_WORDS)]
@@ -672,7 +713,7 @@ def _standing_score(skeleton: Skeleton, positions: np.ndarray, labels: Labels) -
     negative when it does not stand."""
     hips = labels.roles.get("hips")
     top = labels.spine[-1] if labels.spine else labels.roles.get("head")
-    if hips is None or top is None or not labels.humanoid:
+    if hips is None or top is None or not labels.has_legs:
         return -1.0
     spine = _unit(positions[top] - positions[hips])
     if spine[1] < np.cos(np.radians(STAND_UP_DEGREES)):
@@ -720,7 +761,7 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
         raise ConfigError(None, "reference", f"must be 'auto', 'rest' or a frame number, got {choice!r}")
     rest = skeleton.rest_positions()
     labels = label_skeleton(skeleton, rest)
-    if not labels.humanoid or _standing_score(skeleton, rest, labels) > 0.0:
+    if not labels.has_legs or _standing_score(skeleton, rest, labels) > 0.0:
         return Reference(skeleton, "rest")
     upright = _upright(skeleton, labels)
     if _standing_score(upright, upright.rest_positions(), labels) > 0.0:

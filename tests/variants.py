@@ -692,15 +692,15 @@ def quat_to_euler(q: np.ndarray, order: str = "ZXY") -> np.ndarray:
     return np.degrees(np.stack([a, b, c], axis=-1))
 
 
-def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0, order: str = "ZXY",
+def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0, rotation_order: str = "ZXY",
               positions: bool = False) -> Path:  # fmt: skip
     """Write the variant as BVH (names kept as they are: ``mixamorig:``, ``DEF-``, ``.L``), Y-up, centimetres
     (``units_per_meter`` 1000: millimetres).
 
     BVH has no rest rotations: its rest is the zero-rotation pose of the offsets; the motion (root position and
-    every joint's rotation, channels in ``order``) is exact, so the world motion is the variant's. ``positions``:
-    position channels on every joint (their constant offsets), as some exporters write. The skeleton must be Y-up
-    with non-root translations constant (true of every variant).
+    every joint's rotation, channels in ``rotation_order``) is exact, so the world motion is the variant's.
+    ``positions``: position channels on every joint (their constant offsets), as some exporters write. The skeleton
+    must be Y-up with non-root translations constant (true of every variant).
     """
     skel, a = v.skeleton, v.animation
     if not np.allclose(skel.skeleton_to_world, np.eye(4)):
@@ -713,7 +713,7 @@ def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0, order
     moving[0] = True  # joints whose translation is animated get position channels
     if positions:
         moving[:] = True
-    rot_chans = " ".join(f"{c}rotation" for c in order.upper())
+    rot_chans = " ".join(f"{c}rotation" for c in rotation_order.upper())
 
     def joint(j: int, depth: int) -> None:
         order.append(j)
@@ -731,7 +731,7 @@ def write_bvh(v: Variant, out: str | Path, units_per_meter: float = 100.0, order
         lines.append(f"{pad}}}")
 
     joint(0, 0)
-    euler = quat_to_euler(a.rotations, order)  # (F, J, 3)
+    euler = quat_to_euler(a.rotations, rotation_order)  # (F, J, 3)
     cols = []
     for j in order:
         if moving[j]:
@@ -844,17 +844,23 @@ def a_pose(v: Variant) -> Variant:
 
 
 def palms_forward(v: Variant) -> Variant:
-    """A T-pose rest with the palms forward: each arm turned 90 degrees about its own (sideways) bone."""
+    """A T-pose rest with the palms forward (from the originals' palms down): each forearm supinated, turned 90
+    degrees about its own (sideways) bone with the hand and fingers; the upper arm keeps its turn."""
     _, left, _ = _body_axes(v)
     q = quat_from_axis_angle(left, -np.pi / 2)  # about left by -90: palm normal -up -> forward
-    return rest_turned(v, [(v.roles[f"{s}_upper_arm"], q) for s in ("left", "right")], "palms_forward")
+    return rest_turned(v, [(v.roles[f"{s}_forearm"], q) for s in ("left", "right")], "palms_forward")
 
 
 def bent_limbs(v: Variant, deg: float = 25.0) -> Variant:
-    """A rest with bent knees (the feet back) and bent elbows (the hands forward), ``deg`` each."""
+    """A relaxed rest: knees bent ``deg`` (the thighs forward by half of it, the shins back by half, the feet
+    flat as they stood) and elbows bent ``deg`` (the hands forward)."""
     up, left, _ = _body_axes(v)
     a = np.radians(deg)
-    turns = [(v.roles[f"{s}_shin"], quat_from_axis_angle(left, a)) for s in ("left", "right")]
+    turns = []
+    for s in ("left", "right"):
+        turns += [(v.roles[f"{s}_thigh"], quat_from_axis_angle(left, -a / 2)),
+                  (v.roles[f"{s}_shin"], quat_from_axis_angle(left, a)),
+                  (v.roles[f"{s}_foot"], quat_from_axis_angle(left, -a / 2))]  # fmt: skip
     turns += [(v.roles["left_forearm"], quat_from_axis_angle(up, -a)),
               (v.roles["right_forearm"], quat_from_axis_angle(up, a))]  # fmt: skip
     return rest_turned(v, turns, "bent_limbs")
@@ -1085,14 +1091,14 @@ def reordered(v: Variant, how: str) -> Variant:
 
 
 def as_bvh(v: Variant, suffix: str, **kwargs) -> Variant:
-    """The variant to be written as BVH with :func:`write_bvh` ``kwargs`` (``order``, ``positions``,
+    """The variant to be written as BVH with :func:`write_bvh` ``kwargs`` (``rotation_order``, ``positions``,
     ``units_per_meter``)."""
     return replace(v, name=f"{v.name}+{suffix}", bvh=kwargs)
 
 
 def make_more_variants(base: Variant) -> list[Variant]:
     """The evaluator's variants of ``base`` (kinds :func:`make_variants` lacks), one name each."""
-    out = [a_pose(base), palms_forward(base), bent_limbs(base)]
+    out = [a_pose(base), palms_forward(five_fingers(base)), bent_limbs(base)]
     out.append(rename_more(chain_twists(base), "daz"))
     out.append(rename(leaf_twists(base), "ue5"))
     out.append(rename_more(leaf_twists(ground_root(base)), "biped"))
@@ -1100,8 +1106,8 @@ def make_more_variants(base: Variant) -> list[Variant]:
     out += [facing(base, 90), facing(base, 180)]
     out.append(rename_more(base, "leftright", swap_sides=True))
     out += [reordered(base, "bfs"), reordered(base, "reversed")]
-    out.append(as_bvh(base, "bvh_xyz_positions", order="XYZ", positions=True))
-    out.append(as_bvh(base, "bvh_zxy_mm", order="ZXY", units_per_meter=1000.0))
+    out.append(as_bvh(base, "bvh_xyz_positions", rotation_order="XYZ", positions=True))
+    out.append(as_bvh(base, "bvh_zxy_mm", rotation_order="ZXY", units_per_meter=1000.0))
     # combinations
     out.append(rename_more(facing(bent_limbs(a_pose(base)), 90), "daz", swap_sides=True))
     out.append(five_fingers(head_end(chain_twists(spine_count(base, 5)))))
