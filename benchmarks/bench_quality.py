@@ -377,6 +377,15 @@ def output_difference(a: Motion, b: Motion, joints: list[tuple[int, int]], bones
     return mm, float(_angle(pa[:, j] - pa[:, p], pb[:, j] - pb[:, p]).mean())
 
 
+def _turned(m: Motion, deg: float) -> Motion:
+    """``m`` turned ``deg`` degrees about +y through the origin (what a target facing elsewhere receives)."""
+    if not deg:
+        return m
+    turn = np.eye(4)
+    turn[:3, :3] = _yaw(deg)
+    return Motion(m.names, m.parents, turn @ m.world, turn @ m.rest, m.fps)
+
+
 def _bones(m: Motion, keep: list[int]) -> list[tuple[int, int]]:
     """Bones (child, parent) of ``m`` among the joints ``keep`` (as positions in ``keep``), non-zero length."""
     where = {j: k for k, j in enumerate(keep)}
@@ -404,6 +413,7 @@ class Clip:
     own_target: Path | None = None  # the same skeleton written rest-only to USD, for the identity check
     base: str = ""  # the original clip this is a variant of (itself for an original)
     origin: dict | None = None  # joint name in ``own_target`` -> the original joint's name there ("" if added)
+    variant: V.Variant | None = None  # the variant it was written from (its turn and whether it is exact)
 
 
 def _needs_bvh(v: V.Variant) -> bool:
@@ -415,13 +425,13 @@ def make_clips(frames: int, folder: Path) -> list[Clip]:
     """The sources and their variants, written to ``folder``; the originals keep their own files."""
     clips = []
     for base in V.load_sources(frames):
-        for v in [base, *V.make_variants(base)]:
+        for v in [base, *V.make_variants(base), *V.make_more_variants(base)]:
             tag = v.name.replace("+", "_")
             own = V.write_usd(v, folder / f"{tag}.rest.usda", rest_only=True)
             if v is base:
                 path = V.CMU_BVH if base.name == "cmu" else V.SAMPLE_DATA / "source_walk.usda"
-            elif _needs_bvh(v):
-                path = V.write_bvh(v, folder / f"{tag}.bvh")
+            elif _needs_bvh(v) or v.bvh is not None:
+                path = V.write_bvh(v, folder / f"{tag}.bvh", **(v.bvh or {}))
             else:
                 path = V.write_usd(v, folder / f"{tag}.usda")
             rename = (lambda n: n) if path.suffix == ".bvh" else V.usd_name
@@ -430,7 +440,7 @@ def make_clips(frames: int, folder: Path) -> list[Clip]:
             origin = {
                 V.usd_name(n): V.usd_name(o) if o else "" for n, o in zip(v.skeleton.names, v.origin, strict=True)
             }
-            clips.append(Clip(v.name, path, labels, roles, own, base.name, origin))
+            clips.append(Clip(v.name, path, labels, roles, own, base.name, origin, v))
     return clips
 
 
@@ -551,7 +561,7 @@ def main() -> None:
                     print(_error_row(name, exc))
                     continue
                 flags = _flags(row, problems)
-                if src.base != src.name and (mm > 1.0 or deg > 0.5):
+                if src.base != src.name and src.variant.exact and (mm > 1.0 or deg > 0.5):  # lossy: no O
                     flags.append("O")
                 broken += bool(flags)
                 copy = f"{row['copy_hands']:4.1f}/{row['copy_head']:4.1f}/{row['copy_feet']:4.1f}"
@@ -582,7 +592,7 @@ def main() -> None:
                 continue
             try:
                 _, o_motion, _, _ = output(src, tgt.name, tgt.own_target)
-                ref = original_output(src, "self", src.own_target)
+                ref = _turned(original_output(src, "self", src.own_target), tgt.variant.turn_deg)  # facing +x
                 keep = [(o_motion.index(n), ref.index(o)) for n, o in tgt.origin.items() if o]
                 mm, deg = output_difference(o_motion, ref, keep, _bones(ref, [k for _, k in keep]))
             except Exception as exc:  # noqa: BLE001
