@@ -169,6 +169,7 @@ def align_rest(
     src_shape_rot = matrix_to_quat(src_shape.rest_transforms()[:, :3, :3])
     low = tgt_pos[list(tgt_body), 1].min() if tgt_body else tgt_pos[:, 1].min()
     floor_band = low + FOOT_BAND * leg_length(target, t_root, tgt_body)
+    forearm_turns = _forearm_turns(source, target, mapping)
     for j in sorted(mapped):
         kids = _first_mapped_descendants(target, j, mapped, tgt_pos)
         if not kids:
@@ -198,6 +199,11 @@ def align_rest(
         u = u / np.linalg.norm(u, axis=1, keepdims=True)
         v = v / w[:, None]
         turn = _kabsch(u, v, w)
+        if j in forearm_turns:  # the palm as the source's: its forearm turned so about its own (aligned) bone
+            (s_elbow, s_wrist), deg = forearm_turns[j]
+            axis = src_dir_pos[s_wrist] - src_dir_pos[s_elbow]
+            if np.linalg.norm(axis) > 1e-9:
+                turn = quat_multiply(quat_from_axis_angle(axis / np.linalg.norm(axis), np.radians(deg)), turn)
         world_rot = matrix_to_quat(world[j, :3, :3])
         new_world = quat_multiply(turn, world_rot)
         ref[j] = quat_multiply(quat_conjugate(parent_rot), new_world)
@@ -209,6 +215,26 @@ def align_rest(
         scale = tgt_leg / src_leg if src_leg > 1e-6 and tgt_leg > 1e-6 else 1.0
     sole = _sole(src_shape, tgt_shape, src_body, tgt_body, s_ankle, t_ankle, float(scale))
     return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg, sole)
+
+
+def _forearm_turns(source: Skeleton, target: Skeleton, mapping: dict[int, int]) -> dict[int, tuple[tuple, float]]:
+    """Target forearm joint -> ((source elbow, source wrist), degrees): the turn about the forearm's bone that gives
+    the target's forearm the source's turn from neutral (:func:`retarget.humanoid.forearm_turn`, from the thumbs:
+    a source whose rest holds the palms forward drives a target whose rest holds them down). Bone directions are
+    copied, a bone's own turn is not, so without this the target's palms would turn 90 degrees the wrong way."""
+    from retarget.humanoid import forearm_turn, label_skeleton
+
+    s_lab, t_lab = label_skeleton(source), label_skeleton(target)
+    out = {}
+    for side in ("left", "right"):
+        j, s_elbow = t_lab.roles.get(f"{side}_forearm"), s_lab.roles.get(f"{side}_forearm")
+        s_wrist = s_lab.roles.get(f"{side}_hand")
+        if j is None or s_elbow is None or s_wrist is None or mapping.get(j) != s_elbow:
+            continue
+        deg = forearm_turn(source, s_lab, side) - forearm_turn(target, t_lab, side)
+        if abs(deg) > 1e-9:
+            out[j] = ((s_elbow, s_wrist), deg)
+    return out
 
 
 def _trunk_and_legs(skeleton: Skeleton, joints: np.ndarray) -> np.ndarray:

@@ -674,6 +674,37 @@ class _Labeller:
         return None
 
 
+FOREARM_TURN_MIN_DEG = 30.0
+"""A forearm turned less than this from neutral (:func:`forearm_turn`) is taken as neutral."""
+
+
+def forearm_turn(skeleton: Skeleton, labels: Labels, side: str) -> float:
+    """Degrees the forearm of ``side`` is turned about its own bone (elbow to wrist) from neutral in the
+    skeleton's rest pose (a reference pose), read from the thumb; positive turns right-handed about that bone.
+
+    Neutral is where the thumb side of the hand faces the body's forward (a T-pose with the palms down, an
+    arms-down rest with the palms to the thighs). A rest with the palms forward (the anatomical position) is
+    supinated 90 degrees. The thumb is the hand's descendant named so (``LThumb``, ``thumb_01_l``), its farthest
+    joint from the wrist; without one, with a thumb at the wrist (CMU's), or turned less than
+    :data:`FOREARM_TURN_MIN_DEG`, the forearm is taken as neutral: 0. The preset measures the forearm's twist
+    range from neutral, and rest alignment turns a target's forearm to the source's turn."""
+    elbow, wrist = labels.roles.get(f"{side}_forearm"), labels.roles.get(f"{side}_hand")
+    if elbow is None or wrist is None:
+        return 0.0
+    thumbs = [j for j in sorted(skeleton.descendants[wrist]) if "thumb" in parse_name(skeleton.names[j]).words]
+    if not thumbs:
+        return 0.0
+    pos = skeleton.rest_positions()
+    axis = _unit(pos[wrist] - pos[elbow])
+    tip = max(thumbs, key=lambda j: np.linalg.norm(pos[j] - pos[wrist]))
+    thumb = pos[tip] - pos[wrist] - np.dot(pos[tip] - pos[wrist], axis) * axis
+    neutral = labels.forward - np.dot(labels.forward, axis) * axis
+    if np.linalg.norm(thumb) < 1e-6 or np.linalg.norm(neutral) < 1e-6:
+        return 0.0
+    deg = float(np.degrees(np.arctan2(np.dot(np.cross(neutral, thumb), axis), np.dot(neutral, thumb))))
+    return deg if abs(deg) >= FOREARM_TURN_MIN_DEG else 0.0
+
+
 # --- the reference pose --------------------------------------------------------------------------------------
 
 STAND_UP_DEGREES = 35.0

@@ -391,7 +391,8 @@ def _reorder(v, suffix, order, parents, rt, rr, t, r, labels, origin, new_name="
     skel = v.skeleton
     inv = {old: new for new, old in enumerate(order)}
     par = [inv[int(parents[o])] if parents[o] >= 0 else -1 for o in order]
-    names = list(skel.names) + [f"{new_name}{i}" for i in range(len(order) - skel.num_joints)]
+    added = len(order) - skel.num_joints
+    names = list(skel.names) + ([new_name] if added == 1 else [f"{new_name}{i}" for i in range(added)])
     paths = Skeleton.from_offsets([names[o] for o in order], par, rt[order]).joint_paths
     new = replace(skel, joint_paths=paths, parents=np.array(par), rest_translations=rt[order], rest_rotations=rr[order])
     return _with(v, suffix, new, t[:, order], r[:, order], [labels[o] for o in order], [origin[o] for o in order])
@@ -863,7 +864,13 @@ def bent_limbs(v: Variant, deg: float = 25.0) -> Variant:
                   (v.roles[f"{s}_foot"], quat_from_axis_angle(left, -a / 2))]  # fmt: skip
     turns += [(v.roles["left_forearm"], quat_from_axis_angle(up, -a)),
               (v.roles["right_forearm"], quat_from_axis_angle(up, a))]  # fmt: skip
-    return rest_turned(v, turns, "bent_limbs")
+    out = rest_turned(v, turns, "bent_limbs")
+    # standing on the same floor: the hips lowered as far as the bent legs raised the feet (the rest's root only)
+    skel = out.skeleton
+    rise = skel.rest_positions()[:, 1].min() - v.skeleton.rest_positions()[:, 1].min()
+    rt = skel.rest_translations.copy()
+    rt[skel.parents < 0, 1] -= rise
+    return _with(out, "", replace(skel, rest_translations=rt), out.animation.translations, out.animation.rotations)
 
 
 def chain_twists(v: Variant, parts: tuple[str, ...] = ("upper_arm", "forearm", "thigh")) -> Variant:

@@ -46,7 +46,7 @@ from retarget.constraints.base import Constraint
 from retarget.constraints.frames import bone_directions
 from retarget.constraints.hinge import Hinge
 from retarget.constraints.kusudama import Cone, Kusudama, pack_swing_twist, swing_nearest
-from retarget.humanoid import Labels, label_skeleton, role_kind, role_side
+from retarget.humanoid import Labels, forearm_turn, label_skeleton, role_kind, role_side
 from retarget.skeleton import Skeleton
 
 
@@ -271,7 +271,7 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
             out[j] = _hinge(b, parent_dir, -fwd, -10.0, 150.0) if robot else _capsule(
                 b, parent_dir, -fwd, limits["bend"], limits["width"], limits["twist"])  # fmt: skip
         elif kind == "forearm":
-            twist = _shifted(limits["twist"], -_forearm_turn(skeleton, labels, side, fwd))
+            twist = _shifted(limits["twist"], -forearm_turn(skeleton, labels, side))
             out[j] = _hinge(b, parent_dir, fwd, -10.0, 155.0) if robot else _capsule(
                 b, parent_dir, fwd, limits["bend"], limits["width"], twist)  # fmt: skip
         elif kind == "thigh":
@@ -287,39 +287,6 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
         for j in segments:  # a segment bone continues its bone (Rigify's thigh.L.001): held at its rest turn
             out.setdefault(j, Hinge(tuple(dirs[j]), -SEGMENT_TURN_DEG, SEGMENT_TURN_DEG))
     return out
-
-
-FOREARM_TURN_MIN_DEG = 30.0
-"""A rest forearm turned less than this from neutral (:func:`_forearm_turn`) is taken as neutral."""
-
-
-def _forearm_turn(skeleton: Skeleton, labels: Labels, side: str, fwd: np.ndarray) -> float:
-    """Degrees the rest forearm of ``side`` is turned about its own bone from neutral, read from the thumb.
-
-    The forearm twist range (pronation and supination) is measured from neutral, where the thumb side of the
-    hand faces forward (a T-pose with the palms down, an arms-down rest with the palms to the thighs). A rest
-    with the palms forward (the anatomical position) is supinated 90 degrees: its range lies that far the other
-    way. The thumb is the hand's descendant named so (``LThumb``, ``thumb_01_l``); without one (or turned less
-    than :data:`FOREARM_TURN_MIN_DEG`) the rest is taken as neutral, 0.
-    """
-    from retarget.humanoid import parse_name
-
-    elbow, wrist = labels.roles.get(f"{side}_forearm"), labels.roles.get(f"{side}_hand")
-    if elbow is None or wrist is None:
-        return 0.0
-    thumbs = [j for j in sorted(skeleton.descendants[wrist]) if "thumb" in parse_name(skeleton.names[j]).words]
-    if not thumbs:
-        return 0.0
-    pos = skeleton.rest_positions()
-    axis = _unit(pos[wrist] - pos[elbow])
-    tip = max(thumbs, key=lambda j: np.linalg.norm(pos[j] - pos[wrist]))
-    thumb = pos[tip] - pos[wrist]
-    thumb = thumb - np.dot(thumb, axis) * axis
-    neutral = fwd - np.dot(fwd, axis) * axis
-    if np.linalg.norm(thumb) < 1e-6 or np.linalg.norm(neutral) < 1e-6:
-        return 0.0
-    deg = _signed_angle(_unit(neutral), _unit(thumb), axis)
-    return deg if abs(deg) >= FOREARM_TURN_MIN_DEG else 0.0
 
 
 def _shifted(twist: tuple[float, float], deg: float) -> tuple[float, float]:
