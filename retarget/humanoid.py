@@ -407,7 +407,7 @@ class _Labeller:
         legs, arms = self.find_limbs()
         roles: dict[str, int] = {}
         unsure: set[str] = set()
-        hips = legs[0] if legs else self.named_hips()
+        hips = self.hips_above_legs(legs[0]) if legs else self.named_hips()
         chest = arms[0] if arms else None
         head = self.find_head(hips, chest, legs, arms)
         if hips is not None:
@@ -466,6 +466,19 @@ class _Labeller:
             return True
         cos = float(np.dot(spine, legs) / (np.linalg.norm(spine) * np.linalg.norm(legs)))
         return cos < np.cos(np.radians(LEGS_FROM_SPINE_DEGREES))
+
+    def _says_hips(self, j: int) -> bool:
+        return self.info[j].side is None and any(self.info[j].says(w) for w in _HIPS_WORDS)
+
+    def hips_above_legs(self, branch: int) -> int:
+        """The hips: the joint the legs branch from, unless that is a spine joint below a joint named the hips
+        (3ds Max Biped hangs the thighs from ``Bip01 Spine``, under ``Bip01 Pelvis``): then the named one, and
+        the branch is the first spine joint."""
+        if self._says_hips(branch):
+            return branch
+        above = self.skel.chain(branch)[1:]
+        named = [j for j in above if self._says_hips(j)]
+        return named[0] if named and any(self.info[branch].says(w) for w in ("spine", "torso", "abdomen")) else branch
 
     def named_hips(self) -> int | None:
         named = [j for j, i in enumerate(self.info) if i.side is None and any(i.says(w) for w in _HIPS_WORDS)]

@@ -28,7 +28,8 @@ from retarget_cli.main import cli
 FRAMES = 60
 
 KINDS = ["a_pose", "fingers15+palms_forward", "bent_limbs", "chain_twists+daz", "leaf_twists+ue5",
-         "root+leaf_twists+biped", "spine1", "spine5", "necks3", "head_end", "fingers15", "facing_x", "facing_neg_z",
+         "root+leaf_twists+biped", "root+legs_from_spine+biped", "spine1", "spine5", "necks3", "head_end", "fingers15",
+         "facing_x", "facing_neg_z",
          "leftright_mirror_names", "order_bfs", "order_reversed", "bvh_xyz_positions", "bvh_zxy_mm",
          "a_pose+bent_limbs+facing_x+daz_mirror_names", "spine5+chain_twists+head_end+fingers15"]  # fmt: skip
 """Every kind of :func:`variants.make_more_variants`, as the suffix of its name."""
@@ -41,7 +42,7 @@ def more() -> dict[str, V.Variant]:
 
 def _variant(more: dict, name: str) -> V.Variant:
     if name not in more:
-        pytest.skip(f"{name.split('+', 1)[0]} clip not available")
+        pytest.skip(f"{name} not made (no {name.split('+', 1)[0]} clip, or a kind it cannot have)")
     return more[name]
 
 
@@ -51,10 +52,14 @@ def _unturned(points: np.ndarray, deg: float) -> np.ndarray:
 
 
 def test_the_catalogue_has_every_kind(more):
+    """Every variant is one of :data:`KINDS`, and each base has every kind (CMU's spine starts at its hips, so
+    only it has Biped's legs hung from the spine)."""
     for base in ("walk", "cmu"):
-        if base in more:
-            assert {f"{base}+{k}" for k in KINDS} == set(more) - {"walk", "cmu"} - {
-                n for n in more if not n.startswith(base)}  # fmt: skip
+        if base not in more:
+            continue
+        made = {n.split("+", 1)[1] for n in more if n.startswith(base + "+")}
+        expect = set(KINDS) - ({"root+legs_from_spine+biped"} if base == "walk" else set())
+        assert made == expect, (base, made ^ expect)
 
 
 def test_every_more_variant_keeps_the_world_motion(more):
@@ -195,6 +200,8 @@ def test_the_map_puts_every_limb_on_its_limb(more, kind):
     for base in ("walk", "cmu"):
         if base not in more:
             continue
+        if f"{base}+{kind}" not in more:
+            continue
         v, b = more[f"{base}+{kind}"], more[base]
         assert _map_problems(v, b) == [], (v.name, "as source")
         assert _map_problems(b, v) == [], (v.name, "as target")
@@ -236,7 +243,11 @@ SOURCE_KNOWN = {
     "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
 }
 """Variants as a source whose output still differs from the original's (strict: they fail today)."""
-TARGET_KNOWN = {"cmu+bent_limbs": BENT, "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT}
+TARGET_KNOWN = {
+    "cmu+bent_limbs": BENT,
+    "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
+    "cmu+root+legs_from_spine+biped": "legs hung from the first spine joint turn with the solved spine: 9 mm",
+}
 """Variants as a target that do not yet receive the clip as the original does (strict: they fail today)."""
 
 

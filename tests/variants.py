@@ -166,6 +166,10 @@ class Variant:
     def skeleton(self) -> Skeleton:
         return self.animation.skeleton
 
+    def limb_of_joint(self, j: int) -> str:
+        """:func:`limb_of` joint ``j``'s label."""
+        return limb_of(self.labels[j])
+
     @property
     def roles(self) -> dict[str, str]:
         """Role -> joint name in this variant (only roles the skeleton has)."""
@@ -1097,6 +1101,32 @@ def reordered(v: Variant, how: str) -> Variant:
                     a.translations, a.rotations, v.labels, v.origin)  # fmt: skip
 
 
+def legs_from_spine(v: Variant) -> Variant:
+    """The legs hung from the first spine joint instead of the hips (3ds Max Biped's ``Bip01 L Thigh`` under
+    ``Bip01 Spine``): each leg's top joint keeps its world motion (its local rotation and offset re-expressed in
+    the spine joint's frame; the offset is animated unless the spine joint sits on the hips, as CMU's does)."""
+    skel, a = v.skeleton, v.animation
+    hips = skel.index(v.roles["hips"])
+    spine = next(k for k in skel.children[hips] if v.labels[k][0] == "spine")
+    legs = [k for k in skel.children[hips] if v.limb_of_joint(k).endswith("leg")]
+    parents = skel.parents.copy()
+    rt, rr = skel.rest_translations.copy(), skel.rest_rotations.copy()
+    t, r = a.translations.copy(), a.rotations.copy()
+    for k in legs:
+        parents[k] = spine
+        inv_rest, inv = quat_conjugate(rr[spine]), quat_conjugate(r[:, spine])
+        rt[k] = quat_rotate(inv_rest, rt[k] - rt[spine])
+        rr[k] = quat_multiply(inv_rest, rr[k])
+        t[:, k] = quat_rotate(inv, t[:, k] - t[:, spine])
+        r[:, k] = quat_multiply(inv, r[:, k])
+    # parents before children: the spine joint, then the legs, then the rest in their order
+    order = [j for j in range(skel.num_joints) if j not in legs and not any(j in skel.descendants[k] for k in legs)]
+    at = order.index(spine) + 1
+    moved = [j for k in legs for j in [k, *sorted(skel.descendants[k])]]
+    order = order[:at] + moved + order[at:]
+    return _reorder(v, "legs_from_spine", order, parents, rt, rr, t, r, v.labels, v.origin)
+
+
 def as_bvh(v: Variant, suffix: str, **kwargs) -> Variant:
     """The variant to be written as BVH with :func:`write_bvh` ``kwargs`` (``rotation_order``, ``positions``,
     ``units_per_meter``)."""
@@ -1109,6 +1139,10 @@ def make_more_variants(base: Variant) -> list[Variant]:
     out.append(rename_more(chain_twists(base), "daz"))
     out.append(rename(leaf_twists(base), "ue5"))
     out.append(rename_more(leaf_twists(ground_root(base)), "biped"))
+    hips = base.skeleton.index(base.roles["hips"])
+    if any(base.labels[k][0] == "spine" and np.allclose(base.skeleton.rest_translations[k], 0.0)
+           for k in base.skeleton.children[hips]):  # fmt: skip
+        out.append(rename_more(legs_from_spine(ground_root(base)), "biped"))  # Biped's spine starts at the pelvis
     out += [spine_count(base, 1), spine_count(base, 5), more_necks(base, 3), head_end(base), five_fingers(base)]
     out += [facing(base, 90), facing(base, 180)]
     out.append(rename_more(base, "leftright", swap_sides=True))
