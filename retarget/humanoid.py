@@ -408,7 +408,7 @@ class _Labeller:
         roles: dict[str, int] = {}
         unsure: set[str] = set()
         hips = self.hips_above_legs(legs[0]) if legs else self.named_hips()
-        chest = arms[0] if arms else None
+        chest = self.chest_below_neck(arms[0], hips) if arms else None
         head = self.find_head(hips, chest, legs, arms)
         if hips is not None:
             roles["hips"] = hips
@@ -479,6 +479,18 @@ class _Labeller:
         above = self.skel.chain(branch)[1:]
         named = [j for j in above if self._says_hips(j)]
         return named[0] if named and any(self.info[branch].says(w) for w in ("spine", "torso", "abdomen")) else branch
+
+    def chest_below_neck(self, branch: int, hips: int | None) -> int:
+        """The chest: the joint the arms branch from, unless that is named a neck (3ds Max Biped hangs the
+        clavicles from ``Bip01 Neck``): then the joint below the neck joints, above the hips (the spine's top)."""
+        if not self.info[branch].says("neck"):
+            return branch
+        for j in self.skel.chain(branch)[1:]:
+            if j == hips:
+                return branch
+            if not self.info[j].says("neck"):
+                return j
+        return branch
 
     def named_hips(self) -> int | None:
         named = [j for j, i in enumerate(self.info) if i.side is None and any(i.says(w) for w in _HIPS_WORDS)]

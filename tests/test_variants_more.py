@@ -28,8 +28,8 @@ from retarget_cli.main import cli
 FRAMES = 60
 
 KINDS = ["a_pose", "fingers15+palms_forward", "bent_limbs", "chain_twists+daz", "leaf_twists+ue5",
-         "root+leaf_twists+biped", "root+legs_from_spine+biped", "spine1", "spine5", "necks3", "head_end", "fingers15",
-         "facing_x", "facing_neg_z",
+         "root+leaf_twists+biped", "root+legs_from_spine+biped", "arms_from_neck+biped", "spine1", "spine5", "necks3",
+         "head_end", "fingers15", "facing_x", "facing_neg_z",
          "leftright_mirror_names", "order_bfs", "order_reversed", "bvh_xyz_positions", "bvh_zxy_mm",
          "a_pose+bent_limbs+facing_x+daz_mirror_names", "spine5+chain_twists+head_end+fingers15"]  # fmt: skip
 """Every kind of :func:`variants.make_more_variants`, as the suffix of its name."""
@@ -52,13 +52,13 @@ def _unturned(points: np.ndarray, deg: float) -> np.ndarray:
 
 
 def test_the_catalogue_has_every_kind(more):
-    """Every variant is one of :data:`KINDS`, and each base has every kind (CMU's spine starts at its hips, so
-    only it has Biped's legs hung from the spine)."""
+    """Every variant is one of :data:`KINDS`, and each base has every kind (CMU's spine starts at its hips and its
+    neck at its chest, so only it has Biped's legs hung from the spine and arms from the neck)."""
     for base in ("walk", "cmu"):
         if base not in more:
             continue
         made = {n.split("+", 1)[1] for n in more if n.startswith(base + "+")}
-        expect = set(KINDS) - ({"root+legs_from_spine+biped"} if base == "walk" else set())
+        expect = set(KINDS) - ({"root+legs_from_spine+biped", "arms_from_neck+biped"} if base == "walk" else set())
         assert made == expect, (base, made ^ expect)
 
 
@@ -171,6 +171,8 @@ def test_every_more_variant_is_labelled_right(more):
             assert got.get(role) == joint, (name, role, got.get(role), joint)
         for role, j in labels.roles.items():
             assert V.limb_of(v.labels[j]) == _limb(role), (name, role, names[j])
+        # the chest tops the spine (Biped's arms hang from its neck: the chest is still the spine's top)
+        assert labels.spine and names[labels.spine[-1]] == v.roles["chest"], (name, [names[j] for j in labels.spine])
 
 
 def _map_problems(source: V.Variant, target: V.Variant) -> list[str]:

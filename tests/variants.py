@@ -1103,28 +1103,46 @@ def reordered(v: Variant, how: str) -> Variant:
 
 def legs_from_spine(v: Variant) -> Variant:
     """The legs hung from the first spine joint instead of the hips (3ds Max Biped's ``Bip01 L Thigh`` under
-    ``Bip01 Spine``): each leg's top joint keeps its world motion (its local rotation and offset re-expressed in
-    the spine joint's frame; the offset is animated unless the spine joint sits on the hips, as CMU's does)."""
-    skel, a = v.skeleton, v.animation
+    ``Bip01 Spine``), with their world motion (:func:`reparented`)."""
+    skel = v.skeleton
     hips = skel.index(v.roles["hips"])
     spine = next(k for k in skel.children[hips] if v.labels[k][0] == "spine")
     legs = [k for k in skel.children[hips] if v.limb_of_joint(k).endswith("leg")]
+    return reparented(v, legs, spine, "legs_from_spine")
+
+
+def arms_from_neck(v: Variant) -> Variant:
+    """The clavicles hung from the first neck joint instead of the chest (3ds Max Biped's ``Bip01 L Clavicle``
+    under ``Bip01 Neck``), with their world motion (:func:`reparented`)."""
+    skel = v.skeleton
+    chest = skel.index(v.roles["chest"])
+    neck = next(k for k in skel.children[chest] if v.labels[k][0] == "neck")
+    arms = [k for k in skel.children[chest] if v.limb_of_joint(k).endswith("arm")]
+    return reparented(v, arms, neck, "arms_from_neck")
+
+
+def reparented(v: Variant, joints: list[int], parent: int, suffix: str) -> Variant:
+    """``joints`` (children of one joint) hung from ``parent`` instead, each keeping its world motion: its local
+    rotation and offset re-expressed in the new parent's frame (the offset is animated unless ``parent`` sits
+    where their old parent does and does not move from it, as CMU's spine and neck joints start where their
+    parents are)."""
+    skel, a = v.skeleton, v.animation
     parents = skel.parents.copy()
     rt, rr = skel.rest_translations.copy(), skel.rest_rotations.copy()
     t, r = a.translations.copy(), a.rotations.copy()
-    for k in legs:
-        parents[k] = spine
-        inv_rest, inv = quat_conjugate(rr[spine]), quat_conjugate(r[:, spine])
-        rt[k] = quat_rotate(inv_rest, rt[k] - rt[spine])
+    for k in joints:
+        parents[k] = parent
+        inv_rest, inv = quat_conjugate(rr[parent]), quat_conjugate(r[:, parent])
+        rt[k] = quat_rotate(inv_rest, rt[k] - rt[parent])
         rr[k] = quat_multiply(inv_rest, rr[k])
-        t[:, k] = quat_rotate(inv, t[:, k] - t[:, spine])
+        t[:, k] = quat_rotate(inv, t[:, k] - t[:, parent])
         r[:, k] = quat_multiply(inv, r[:, k])
-    # parents before children: the spine joint, then the legs, then the rest in their order
-    order = [j for j in range(skel.num_joints) if j not in legs and not any(j in skel.descendants[k] for k in legs)]
-    at = order.index(spine) + 1
-    moved = [j for k in legs for j in [k, *sorted(skel.descendants[k])]]
+    # parents before children: the new parent, then the moved joints, then the rest in their order
+    moved = [j for k in joints for j in [k, *sorted(skel.descendants[k])]]
+    order = [j for j in range(skel.num_joints) if j not in moved]
+    at = order.index(parent) + 1
     order = order[:at] + moved + order[at:]
-    return _reorder(v, "legs_from_spine", order, parents, rt, rr, t, r, v.labels, v.origin)
+    return _reorder(v, suffix, order, parents, rt, rr, t, r, v.labels, v.origin)
 
 
 def as_bvh(v: Variant, suffix: str, **kwargs) -> Variant:
@@ -1143,6 +1161,10 @@ def make_more_variants(base: Variant) -> list[Variant]:
     if any(base.labels[k][0] == "spine" and np.allclose(base.skeleton.rest_translations[k], 0.0)
            for k in base.skeleton.children[hips]):  # fmt: skip
         out.append(rename_more(legs_from_spine(ground_root(base)), "biped"))  # Biped's spine starts at the pelvis
+    chest = base.skeleton.index(base.roles["chest"])
+    if any(base.labels[k][0] == "neck" and np.allclose(base.skeleton.rest_translations[k], 0.0)
+           for k in base.skeleton.children[chest]):  # fmt: skip
+        out.append(rename_more(arms_from_neck(base), "biped"))  # Biped's neck starts at the chest
     out += [spine_count(base, 1), spine_count(base, 5), more_necks(base, 3), head_end(base), five_fingers(base)]
     out += [facing(base, 90), facing(base, 180)]
     out.append(rename_more(base, "leftright", swap_sides=True))
