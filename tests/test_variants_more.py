@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 import variants as V
 from click.testing import CliRunner
+from test_real_skeletons import _limb
 
 from retarget.automap import auto_map
-from retarget.humanoid import label_skeleton, reference_pose, role_kind, role_side
+from retarget.humanoid import label_skeleton, reference_pose
 from retarget.io.bvh import read_bvh_units
 from retarget.pipeline import references, retarget
 from retarget.rotations import quat_from_axis_angle, quat_rotate
@@ -37,7 +38,7 @@ KINDS = ["a_pose", "fingers15+palms_forward", "bent_limbs", "chain_twists+daz", 
 
 @pytest.fixture(scope="module")
 def more() -> dict[str, V.Variant]:
-    return V.all_more_by_name(FRAMES)
+    return V.all_by_name(FRAMES, V.make_more_variants)
 
 
 def _variant(more: dict, name: str) -> V.Variant:
@@ -141,16 +142,6 @@ def test_each_kind_changed_what_it_says(more, tmp_path):
             assert mpu == pytest.approx(unit)
             order = [v.skeleton.names.index(n) for n in anim.skeleton.names]  # BVH lists joints depth first
             assert np.abs(anim.world_positions() - v.animation.world_positions()[:, order]).max() < 1e-4
-
-
-def _limb(role: str) -> str:
-    side = role_side(role)
-    kind = role_kind(role)
-    if kind in V.ARM_PARTS:
-        return f"{side} arm"
-    if kind in V.LEG_PARTS:
-        return f"{side} leg"
-    return "trunk"
 
 
 def test_every_more_variant_is_labelled_right(more):

@@ -647,11 +647,12 @@ def load_sources(frames: int | None = 300) -> list[Variant]:
     return out
 
 
-def all_by_name(frames: int | None = 300) -> dict[str, Variant]:
-    """Every real source (:func:`load_sources`) and every variant of each (:func:`make_variants`), by name."""
+def all_by_name(frames: int | None = 300, catalogue=None) -> dict[str, Variant]:
+    """Every real source (:func:`load_sources`) and every variant of each in ``catalogue`` (a function of the
+    base: :func:`make_variants` by default, or :func:`make_more_variants`), by name."""
     out = {}
     for base in load_sources(frames):
-        out.update({v.name: v for v in [base, *make_variants(base)]})
+        out.update({v.name: v for v in [base, *(catalogue or make_variants)(base)]})
     return out
 
 
@@ -1209,12 +1210,4 @@ def non_humanoids() -> dict[str, Skeleton]:
                                          np.array([[0, 0.05, 0]] + [[0, 0, 0.12]] * 11))  # fmt: skip
     out["cylinder"] = Skeleton.from_offsets(["base", "middle", "top"], [-1, 0, 1],
                                             np.array([[0, 0, 0], [0, 0.5, 0], [0, 0.5, 0]]))  # fmt: skip
-    return out
-
-
-def all_more_by_name(frames: int | None = 300) -> dict[str, Variant]:
-    """Every real source and its :func:`make_more_variants`, by name."""
-    out = {}
-    for base in load_sources(frames):
-        out.update({v.name: v for v in [base, *make_more_variants(base)]})
     return out
