@@ -46,7 +46,7 @@ from retarget.constraints.base import Constraint
 from retarget.constraints.frames import bone_directions
 from retarget.constraints.hinge import Hinge
 from retarget.constraints.kusudama import Cone, Kusudama, pack_swing_twist, swing_nearest
-from retarget.humanoid import Labels, label_skeleton, role_kind, role_side
+from retarget.humanoid import Labels, forearm_turn, label_skeleton, role_kind, role_side
 from retarget.skeleton import Skeleton
 
 
@@ -271,8 +271,9 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
             out[j] = _hinge(b, parent_dir, -fwd, -10.0, 150.0) if robot else _capsule(
                 b, parent_dir, -fwd, limits["bend"], limits["width"], limits["twist"])  # fmt: skip
         elif kind == "forearm":
+            twist = _shifted(limits["twist"], -forearm_turn(skeleton, labels, side))
             out[j] = _hinge(b, parent_dir, fwd, -10.0, 155.0) if robot else _capsule(
-                b, parent_dir, fwd, limits["bend"], limits["width"], limits["twist"])  # fmt: skip
+                b, parent_dir, fwd, limits["bend"], limits["width"], twist)  # fmt: skip
         elif kind == "thigh":
             out[j] = _ball(_HIP, lateral, up, fwd, limits["twist"], b)
         elif kind == "upper_arm":
@@ -286,6 +287,11 @@ def humanoid_preset(skeleton: Skeleton, labels: Labels | None = None) -> dict[in
         for j in segments:  # a segment bone continues its bone (Rigify's thigh.L.001): held at its rest turn
             out.setdefault(j, Hinge(tuple(dirs[j]), -SEGMENT_TURN_DEG, SEGMENT_TURN_DEG))
     return out
+
+
+def _shifted(twist: tuple[float, float], deg: float) -> tuple[float, float]:
+    """A twist range moved by ``deg`` degrees, kept within -180..180."""
+    return float(np.clip(twist[0] + deg, -180.0, 179.0)), float(np.clip(twist[1] + deg, -179.0, 180.0))
 
 
 def hinged(labels: Labels) -> bool:
