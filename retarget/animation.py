@@ -120,7 +120,7 @@ class Animation:
 
     def world_positions(self, space: str = "world") -> np.ndarray:
         """``(F, J, 3)`` joint positions, metres (a long clip's computed in chunks, :meth:`world_pose`)."""
-        if self._chunked(space):
+        if self._chunked(space) or self._composed(space):
             return self.world_pose(space)[0]
         found, kept = self._world(space)
         return found[..., :3, 3].copy() if kept else found[..., :3, 3]
@@ -130,12 +130,21 @@ class Animation:
         xyzw, in ``space`` (see :meth:`world_transforms`). A clip whose transforms :meth:`world_transforms` keeps
         (or would keep) gets them from there; a longer one is computed ``chunk`` frames at a time
         (:func:`retarget.skeleton.pose_in_chunks`), never holding all of its ``(F, J, 4, 4)`` transforms."""
+        if self._composed(space):
+            return self.skeleton.world_pose(self.translations, self.rotations, space)
         if not self._chunked(space):
             found, _ = self._world(space)
             return found[..., :3, 3].copy(), matrix_to_quat(found[..., :3, :3])
         # each chunk's transforms kept, if at all, by its own short-lived Animation
         return pose_in_chunks(self.num_frames, self.skeleton.num_joints, lambda part: self.at(part)._world(space)[0],
                               chunk)  # fmt: skip
+
+    def _composed(self, space: str) -> bool:
+        """Whether this clip's pose in ``space`` is composed as quaternions (:meth:`Skeleton.world_pose`): no
+        transforms kept and no per-frame :attr:`skeleton_to_world`."""
+        return space not in self.__dict__.get("_kept_world", {}) and (
+            space != "world" or self.skeleton_to_world is None
+        )
 
     def _chunked(self, space: str) -> bool:
         """Whether this clip's transforms in ``space`` are too many to keep (and none are kept)."""

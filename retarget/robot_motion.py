@@ -130,7 +130,7 @@ def robot_trajectory(
         qpos[:, cols] = limit_velocity(qpos[:, cols], velocity_limits(skeleton, config, path) / fps)
     trans, rots = robot.pose(skeleton, qpos)
     if floor is not None and robot.free_root is not None:
-        depth = np.maximum(floor - robot.lowest_points(skeleton.forward_kinematics(trans, rots)), 0.0)
+        depth = np.maximum(floor - robot.lowest_points_of_pose(*skeleton.world_pose(trans, rots)), 0.0)
         up = np.linalg.inv(skeleton.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
         a, root = robot.free_root.qpos_address, robot.free_root.skeleton_joint
         qpos[:, a : a + 3] += depth[:, None] * up

@@ -214,11 +214,47 @@ class Skeleton:
         ``(F, J, 4)`` local rotations as ``(F, J, 3)`` joint positions, metres, and ``(F, J, 4)`` joint rotations,
         xyzw, computed ``chunk`` frames at a time (:func:`pose_in_chunks`)."""
         trans = np.asarray(translations)
+        base = self._rigid_base(space)
+        if base is not None:  # composed as quaternions: no (F, J, 4, 4) at all, so nothing to chunk
+            return self.compose_pose(trans, np.asarray(rotations, dtype=np.float64), *base)
 
         def transforms(part: slice) -> np.ndarray:
             return self.forward_kinematics(trans[part] if trans.ndim == 3 else trans, rotations[part], space)
 
         return pose_in_chunks(len(rotations), self.num_joints, transforms, chunk)
+
+    def _rigid_base(self, space: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(rotation (4,) xyzw, translation (3,))`` the roots are placed by in ``space`` when that is a rotation
+        and a translation (always in skeleton space; in the world unless the prims above scale or shear), else
+        ``None``."""
+        if space == "skeleton":
+            return np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3)
+        if space != "world":
+            raise ValueError(f"space must be 'world' or 'skeleton', got {space!r}")
+        m = np.asarray(self.skeleton_to_world, dtype=np.float64)
+        r = m[:3, :3]
+        if not (np.allclose(r.T @ r, np.eye(3), rtol=0.0, atol=1e-12) and np.linalg.det(r) > 0
+                and np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0])):  # fmt: skip
+            return None
+        return matrix_to_quat(r), m[:3, 3].copy()
+
+    def compose_pose(
+        self, translations: np.ndarray, rotations: np.ndarray, base_rotation: np.ndarray, base_translation: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Forward kinematics on quaternions (compiled: :mod:`retarget.fk_kernel`), every frame at once:
+        ``(F, J, 3)`` joint positions (metres) and ``(F, J, 4)`` unit xyzw rotations (``w >= 0``, as
+        :func:`matrix_to_quat` gives them) from ``(F, J, 3)`` (or ``(J, 3)``) local translations and ``(F, J, 4)``
+        unit local rotations, the roots placed by the rigid ``base_rotation`` (4,) and ``base_translation`` (3,).
+        The same values as :meth:`forward_kinematics` to rounding (about 1e-15)."""
+        from retarget.fk_kernel import compose
+
+        f = len(rotations)
+        trans = np.ascontiguousarray(np.broadcast_to(translations, (f, self.num_joints, 3)), dtype=np.float64)
+        rots = np.ascontiguousarray(rotations, dtype=np.float64)
+        pos, rot = np.empty((f, self.num_joints, 3)), np.empty((f, self.num_joints, 4))
+        compose(self.parents.astype(np.int64), trans, rots, np.asarray(base_rotation, dtype=np.float64),
+                np.asarray(base_translation, dtype=np.float64), pos, rot)  # fmt: skip
+        return pos, rot
 
     def rest_transforms(self, space: str = "world") -> np.ndarray:
         """``(J, 4, 4)`` rest-pose joint transforms."""

@@ -144,14 +144,27 @@ class RobotModel:
     def lowest_points(self, world: np.ndarray) -> np.ndarray:
         """``(F,)`` the height of the lowest collision point per frame, from joint transforms ``world``
         ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
+        return self._lowest(world[:, :, 1, :3], world[:, :, 1, 3])
+
+    def lowest_points_of_pose(self, positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """:meth:`lowest_points` from the joints' world pose: ``(F, J, 3)`` positions (metres, Y-up world) and
+        ``(F, J, 4)`` unit xyzw rotations (:meth:`retarget.skeleton.Skeleton.world_pose`)."""
+        x, y, z, w = np.moveaxis(np.asarray(rotations, dtype=np.float64), -1, 0)
+        row = np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1)  # R's y row
+        return self._lowest(row, positions[..., 1])
+
+    def _lowest(self, row: np.ndarray, height: np.ndarray) -> np.ndarray:
+        """``(F,)`` lowest collision point from each joint's rotation's height row ``(F, J, 3)`` and height
+        ``(F, J)``."""
         if not len(self.collision_points):
-            return np.full(len(world), np.inf)
+            return np.full(len(height), np.inf)
         # height = row . (point, 1) with the height row of the point's joint: one product (F, 4J) @ (4J, P)
-        j, p = world.shape[1], len(self.collision_points)
+        f, j, p = len(height), height.shape[1], len(self.collision_points)
         lift = np.zeros((j, 4, p))
         lift[self.collision_joints, :3, np.arange(p)] = self.collision_points
         lift[self.collision_joints, 3, np.arange(p)] = 1.0
-        return (world[:, :, 1, :].reshape(len(world), 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
+        rows = np.concatenate([row, height[..., None]], axis=-1)
+        return (rows.reshape(f, 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
