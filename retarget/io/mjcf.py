@@ -219,6 +219,7 @@ class RobotModel:
         f = rotations.shape[0]
         out = np.broadcast_to(self.qpos0, (f, self.nq)).copy()
         rest = skeleton.rest_rotations
+        hinges = []
         for j, a, s in self._driven():
             if j.kind == "free":
                 out[:, a : a + 3] = translations[:, s]
@@ -226,11 +227,22 @@ class RobotModel:
             elif j.kind == "ball":
                 out[:, a : a + 4] = _wxyz(quat_multiply(quat_conjugate(rest[s]), rotations[:, s]))
             elif j.kind == "hinge":
-                r = quat_multiply(quat_conjugate(rest[s]), rotations[:, s])
-                angle = 2.0 * np.arctan2(r[:, :3] @ np.asarray(j.axis), r[:, 3])
-                angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
-                q = j.qpos0[0] + angle
-                out[:, a] = np.unwrap(q) if j.range is None else np.clip(q, *j.range)
+                hinges.append((j, a, s))
+        if hinges:  # every hinge at once: (F, H) turns about (H, 3) axes from rest
+            joints = np.array([s for _, _, s in hinges])
+            cols = np.array([a for _, a, _ in hinges])
+            axes = np.array([j.axis for j, _, _ in hinges], dtype=np.float64)
+            r = quat_multiply(quat_conjugate(rest[joints]), rotations[:, joints])
+            angle = 2.0 * np.arctan2(np.einsum("fhi,hi->fh", r[..., :3], axes), r[..., 3])
+            angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
+            q = np.array([j.qpos0[0] for j, _, _ in hinges]) + angle
+            lo = np.array([j.range[0] if j.range is not None else -np.inf for j, _, _ in hinges])
+            hi = np.array([j.range[1] if j.range is not None else np.inf for j, _, _ in hinges])
+            free = np.array([j.range is None for j, _, _ in hinges])
+            q = np.clip(q, lo, hi)
+            if free.any():  # hinge angles without limits are unwrapped over frames
+                q[:, free] = np.unwrap(q[:, free], axis=0)
+            out[:, cols] = q
         return out
 
     def pose(self, skeleton: Skeleton, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
