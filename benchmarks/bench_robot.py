@@ -19,10 +19,12 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
   - ``solve``: from the goals to the solved poses. `retarget`: the report's solve (the compiled solve of every
     frame, the jump and self-collision passes; after the warm-up that loads the compiled kernels); mink: its
     ``solve_ik`` loop.
-  - ``run``: what a user waits for from a loaded clip to the trajectory. `retarget`: the whole
-    ``Retargeter.run`` (goals, solve, qpos within the velocity limits and above the floor, and the report with
-    its self-collision count), less its warm-up; mink: the same goals (their building timed on their own) plus
-    its ``solve_ik`` loop (its configuration is the qpos).
+  - ``run``: the whole command, from the files to the written trajectory. `retarget`: ``retarget_file`` as
+    ``retarget run CLIP ROBOT -o motion.npz --report report.json`` runs it (read the BVH and the MJCF, map and
+    set up, goals, solve with its jump and self-collision passes, qpos within the velocity limits and above the
+    floor, the report with its self-collision count, write the npz and the JSON), in this process after a
+    first run that loads the compiled kernels; mink: the same reading, map and goals (`retarget`'s readers and
+    goals), the model compiled, its ``solve_ik`` loop and the qpos written with ``np.savez``.
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -62,6 +64,27 @@ def baseline_weights() -> dict[str, tuple[float, float]]:
 
     return {**DEFAULT_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0), "foot": (30.0, 1.0),
             "shin": (0.0, 0.5), "upper_arm": (0.0, 0.1), "forearm": (0.3, 0.1)}  # fmt: skip
+
+
+def mink_run(bvh: Path, robot: Path, frames: int | None, config, out: Path, iterations: int, position_scale: float):
+    """The baseline as a whole command: read the clip and the robot, map them, build the goals, compile the model,
+    solve with :func:`mink_baseline` and write the qpos (``np.savez``). Returns ``(qpos, solve wall seconds, solve
+    CPU seconds, goals)``."""
+    import mujoco
+
+    from retarget.io import load
+    from retarget.pipeline import make_retargeter
+
+    clip = load(bvh).animation
+    robot_skel = load(robot).skeleton
+    retargeter = make_retargeter(clip, robot_skel, config)
+    if frames:
+        clip = clip.frames(0, frames)
+    goals = retargeter.goals(clip)
+    model = mujoco.MjModel.from_xml_path(str(robot))
+    qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
+    np.savez(out, qpos=qpos, fps=clip.fps)
+    return qpos, wall, cpu, goals
 
 
 def mink_baseline(model, retargeter, goals, iterations: int, fps: float, position_scale: float):
@@ -173,33 +196,40 @@ def main() -> None:
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
     args = parser.parse_args()
 
+    import tempfile
+    from dataclasses import replace
+
     import mujoco
 
     from retarget.automap import auto_config
     from retarget.config import RobotConfig
     from retarget.io import load
-    from retarget.pipeline import Retargeter
+    from retarget.pipeline import make_retargeter, retarget_file
 
     clip = load(args.bvh).animation
+    robot_skel = load(args.robot).skeleton
+    config = replace(auto_config(clip.skeleton, robot_skel), robot=RobotConfig(args.velocity_limit))
+    retargeter = make_retargeter(clip, robot_skel, config)  # as retarget_file makes it, on the whole clip
     if args.frames:
         clip = clip.frames(0, args.frames)
-    robot_skel = load(args.robot).skeleton
-    config = auto_config(clip.skeleton, robot_skel)
-    from dataclasses import replace
-
-    config = replace(config, robot=RobotConfig(args.velocity_limit))
-    retargeter = Retargeter(clip.skeleton, robot_skel, config)
-    retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
     model = mujoco.MjModel.from_xml_path(str(args.robot))
-    runs, run_cpu, goal_cpu, timed = [], [], [], []
+    frames = None if not args.frames else (0, args.frames)
+    work = Path(tempfile.mkdtemp(prefix="bench_robot_"))
+    out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
+
+    def command():  # `retarget run CLIP ROBOT -o motion.npz --report report.json`, in this process
+        return retarget_file(args.bvh, args.robot, out, config, report=report, frames=frames)
+
+    command()  # compile / load the compiled kernels
+    runs, run_cpu, mink_cpu, timed = [], [], [], []
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
         cpu = time.process_time()
-        runs.append(retargeter.run(clip))
-        run_cpu.append(time.process_time() - cpu - runs[-1].report["warm_up_seconds"])
+        runs.append(command())
+        run_cpu.append(time.process_time() - cpu)
         cpu = time.process_time()
-        retargeter.goals(clip)
-        goal_cpu.append(time.process_time() - cpu)
-        timed.append(mink_baseline(model, retargeter, runs[0].goals, args.iterations, clip.fps, args.position_scale))
+        timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
+                              args.position_scale))  # fmt: skip
+        mink_cpu.append(time.process_time() - cpu)
     result = runs[0]
     robot = robot_skel.robot
     goals = result.goals
@@ -224,7 +254,7 @@ def main() -> None:
                                 args.velocity_limit)  # fmt: skip
     rows["mink+daqp"]["solve frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
     rows["mink+daqp"]["solve frames/s wall"] = f / float(np.median([t[1] for t in timed]))
-    rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(goal_cpu) + np.median([t[2] for t in timed]))
+    rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(mink_cpu))
 
     speeds = ["solve frames/s cpu", "solve frames/s wall", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
@@ -236,7 +266,7 @@ def main() -> None:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
     print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
-          f"from a loaded clip to the trajectory (goals, solve, qpos, report) {ratio[2]:.1f}x")  # fmt: skip
+          f"the whole command (read, goals, solve, qpos, report, write) {ratio[2]:.1f}x")  # fmt: skip
 
 
 def _fmt(v) -> str:
