@@ -70,36 +70,51 @@ def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
                 out.append((e, False))
         return out
 
-    pushes = np.zeros((len(contacts), len(joints), 3))
+    # each contact's pushes as rows (frame, its order on the frame, effector, step): the k-th contacts of every
+    # frame are combined at once, in the frames' order of contacts
+    frames, orders, effectors, steps = [], [], [], []
     for t, found in enumerate(contacts):
-        if not found:
-            continue
-        frame: dict[int, np.ndarray] = {}  # effector -> its push on this frame, built up contact by contact
-        for a, b, normal, dist in found:
+        for k, (a, b, normal, dist) in enumerate(found):
             pair = moves.get((a, b))
             if pair is None:
                 pair = moves[(a, b)] = moving(a, b)
-            depth = CLEARANCE - dist
+            if not pair:
+                continue
+            step = normal * (CLEARANCE - dist)
             for e, with_a in pair:
-                step = -normal * depth if with_a else normal * depth  # body1 moves against the normal
-                push = frame.get(e)
-                if push is None:  # the first contact: along = 0, the whole step
-                    frame[e] = step
-                    continue
-                # the deepest contact sets the push along its normal
-                along = float(push @ step) / max(float(step @ step), 1e-12)
-                if along < 1.0:
-                    frame[e] = push + (1.0 - max(along, 0.0)) * step
-        for e, push in frame.items():
-            pushes[t, e] = push
+                frames.append(t)
+                orders.append(k)
+                effectors.append(e)
+                steps.append(-step if with_a else step)  # body1 moves against the normal
+    pushes = np.zeros((len(contacts), len(joints), 3))
+    if not frames:
+        return pushes
+    frames, orders, effectors, steps = np.array(frames), np.array(orders), np.array(effectors), np.array(steps)
+    pushed = np.zeros(pushes.shape[:2], dtype=bool)
+    for k in range(int(orders.max()) + 1):  # a frame's contacts in turn; (frame, effector) is unique within one
+        at = orders == k
+        t, e, step = frames[at], effectors[at], steps[at]
+        push = pushes[t, e]
+        # the first contact: the whole step; then the deepest contact sets the push along its normal
+        along = np.einsum("ij,ij->i", push, step) / np.maximum(np.einsum("ij,ij->i", step, step), 1e-12)
+        grown = push + (1.0 - np.maximum(along, 0.0))[:, None] * step
+        pushes[t, e] = np.where(~pushed[t, e][:, None], step, np.where((along < 1.0)[:, None], grown, push))
+        pushed[t, e] = True
     return pushes
 
 
 def spread(pushes: np.ndarray, fps: float) -> np.ndarray:
-    """Pushes spread over neighbouring frames, never smaller than a frame's own push."""
-    smooth = gaussian_filter(pushes, SPREAD_SECONDS * fps)
-    own = np.linalg.norm(pushes, axis=-1, keepdims=True)
-    return np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), pushes, smooth)
+    """Pushes ``(F, E, 3)`` spread over neighbouring frames, never smaller than a frame's own push (the
+    effectors that are never pushed stay at zero, unfiltered)."""
+    out = pushes.copy()
+    some = np.flatnonzero(np.any(pushes != 0.0, axis=(0, 2)))
+    if not len(some):
+        return out
+    part = pushes[:, some]
+    smooth = gaussian_filter(part, SPREAD_SECONDS * fps)
+    own = np.linalg.norm(part, axis=-1, keepdims=True)
+    out[:, some] = np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), part, smooth)
+    return out
 
 
 def avoid_self_collision(
