@@ -138,3 +138,28 @@ def test_unit_guess():
     assert guess_meters_per_unit(1.7) == 1.0
     assert guess_meters_per_unit(1700) == 0.001
     assert guess_meters_per_unit(30) == pytest.approx(0.0254 / 0.45)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t.replace("0 90 0 0 0 0 0 0 90", "0 90 0 0 nan 0 0 0 90"), "line 20: motion frame 1 holds NaN"),
+        (lambda t: t.replace("1 90 3 10", "1 90 3 inf"), "line 19: motion frame 0 holds NaN or infinite"),
+        (
+            lambda t: t.replace("0 90 0 0 0 0 0 0 90", "0 90 0 0 0 0 0 0 2e9"),
+            "line 20: motion frame 1 holds a value beyond",
+        ),  # fmt: skip
+        # a frame wrapped over two lines: the line that holds the bad value
+        (lambda t: t.replace("0 90 0 0 0 0 0 0 90", "0 90 0 0\n0 0 0 -inf 90"), "line 21: motion frame 1 holds NaN"),
+        # the first bad line is named even when a later one has another problem
+        (lambda t: t.replace("1 90 3 10", "1 90 nan 10").replace("0 0 0 0 90", "0 0 0 0 90 7"), "line 19: .*NaN"),
+        (lambda t: t.replace("1 90 3 10", "1 90 1e10 10").replace("Frames: 2", "Frames: 3"), "line 19: .*beyond"),
+    ],
+)
+def test_bad_values_name_their_line(tmp_path, edit, message):
+    """The motion's values are checked a chunk at a time; the message still names the first line that holds a bad
+    one, before any later problem (too many values, a truncated motion)."""
+    p = _write(tmp_path, edit(TWO_JOINTS.format(order="Xrotation Yrotation Zrotation")))
+    with pytest.raises(InputFileError, match=message) as info:
+        read_bvh(p)
+    assert str(p) in str(info.value) and "\n" not in str(info.value)

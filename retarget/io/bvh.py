@@ -262,12 +262,22 @@ def _is_number(text: str) -> bool:
 def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int, fill) -> None:
     """Read the motion and pass it on as ``fill(rows, first_frame)``, ``rows`` ``(m, columns)`` for at most
     :data:`MOTION_CHUNK` frames at a time, for the first ``keep`` frames. A frame may wrap over several lines,
-    but a line never holds values of two frames: that is a joint whose channel count does not match."""
+    but a line never holds values of two frames: that is a joint whose channel count does not match. The values
+    are checked (finite, within :data:`MAX_ABS_VALUE`) a chunk at a time, before it is passed on or any other
+    problem is reported, naming the first line that holds a bad one."""
     motion = np.empty((min(keep, MOTION_CHUNK), columns))
     frame, filled = 0, 0
     pending = parser.pending[::-1]
     parser.pending = []
     number = parser.line
+    unchecked: list[tuple[int, int, int, int]] = []  # (line number, frame, first column, values) not yet checked
+
+    def check() -> None:
+        if unchecked:
+            first, last = unchecked[0][1] % MOTION_CHUNK, unchecked[-1][1] % MOTION_CHUNK + 1
+            _check_values(p, motion, unchecked, first, last)
+            unchecked.clear()
+
     while True:
         if pending:
             values, pending = pending, []
@@ -280,9 +290,11 @@ def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, kee
             if not values:
                 continue
         if frame >= frames:
+            check()
             raise InputError(p, f"line {number}: values after the {frames} frames declared: a joint's channel "
                                 f"count does not match the motion")  # fmt: skip
         if filled + len(values) > columns:
+            check()
             raise InputError(p, f"line {number}: {filled + len(values) - columns} values more than the {columns} "
                                 f"channels the hierarchy declares, in frame {frame}: a joint's channel count does "
                                 f"not match the motion")  # fmt: skip
@@ -290,24 +302,37 @@ def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, kee
             try:
                 row = np.array(values, dtype=np.float64)
             except ValueError:
+                check()
                 bad = next(v for v in values if not _is_number(v))
                 raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
-            if not np.all(np.isfinite(row)):
-                raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
-            if np.any(np.abs(row) > MAX_ABS_VALUE):
-                raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond "
-                                    f"+-{MAX_ABS_VALUE:g}")  # fmt: skip
             motion[frame % MOTION_CHUNK, filled : filled + len(values)] = row
+            unchecked.append((number, frame, filled, len(values)))
         filled += len(values)
         if filled == columns:
             frame, filled = frame + 1, 0
             if frame <= keep and (frame % MOTION_CHUNK == 0 or frame == keep):
+                check()
                 rows = (frame - 1) % MOTION_CHUNK + 1
                 fill(motion[:rows], frame - rows)
+    check()
     if frame < frames:
         got = frame + filled / columns
         raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, found "
                             f"{got:.4g} frames")  # fmt: skip
+
+
+def _check_values(p: Path, motion: np.ndarray, lines: list[tuple[int, int, int, int]], first: int, last: int):
+    """Refuse the first of ``lines`` (line number, frame, first column, values) whose values in ``motion``
+    (rows ``first:last`` of the chunk hold them) are not finite or beyond :data:`MAX_ABS_VALUE`."""
+    rows = motion[first:last]
+    if np.all(np.isfinite(rows)) and not np.any(np.abs(rows) > MAX_ABS_VALUE):
+        return
+    for number, frame, start, count in lines:
+        row = motion[frame % MOTION_CHUNK, start : start + count]
+        if not np.all(np.isfinite(row)):
+            raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
+        if np.any(np.abs(row) > MAX_ABS_VALUE):
+            raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond +-{MAX_ABS_VALUE:g}")
 
 
 def guess_meters_per_unit(height_units: float) -> float:
