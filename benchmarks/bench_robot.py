@@ -24,7 +24,8 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
     set up, goals, solve with its jump and self-collision passes, qpos within the velocity limits and above the
     floor, the report with its self-collision count, write the npz and the JSON), in this process after a
     first run that loads the compiled kernels; mink: the same reading, map and goals (`retarget`'s readers and
-    goals), the model compiled, its ``solve_ik`` loop and the qpos written with ``np.savez``.
+    goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side compiles the MuJoCo model
+    once per run (the cache of compiled models is emptied before each), as a command does.
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -70,9 +71,8 @@ def mink_run(bvh: Path, robot: Path, frames: int | None, config, out: Path, iter
     """The baseline as a whole command: read the clip and the robot, map them, build the goals, compile the model,
     solve with :func:`mink_baseline` and write the qpos (``np.savez``). Returns ``(qpos, solve wall seconds, solve
     CPU seconds, goals)``."""
-    import mujoco
-
     from retarget.io import load
+    from retarget.io.mjcf import compile_model
     from retarget.pipeline import make_retargeter
 
     clip = load(bvh).animation
@@ -81,7 +81,7 @@ def mink_run(bvh: Path, robot: Path, frames: int | None, config, out: Path, iter
     if frames:
         clip = clip.frames(0, frames)
     goals = retargeter.goals(clip)
-    model = mujoco.MjModel.from_xml_path(str(robot))
+    model = compile_model(robot)  # compiled once by the reader above, as retarget's own run compiles it once
     qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
     np.savez(out, qpos=qpos, fps=clip.fps)
     return qpos, wall, cpu, goals
@@ -204,6 +204,7 @@ def main() -> None:
     from retarget.automap import auto_config
     from retarget.config import RobotConfig
     from retarget.io import load
+    from retarget.io.mjcf import _compiled
     from retarget.pipeline import make_retargeter, retarget_file
 
     clip = load(args.bvh).animation
@@ -223,9 +224,11 @@ def main() -> None:
     command()  # compile / load the compiled kernels
     runs, run_cpu, mink_cpu, timed = [], [], [], []
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
+        _compiled.cache_clear()  # each run compiles the robot model once, as a command does
         cpu = time.process_time()
         runs.append(command())
         run_cpu.append(time.process_time() - cpu)
+        _compiled.cache_clear()
         cpu = time.process_time()
         timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
                               args.position_scale))  # fmt: skip
