@@ -206,6 +206,7 @@ def main() -> None:
     from retarget.io import load
     from retarget.io.mjcf import _compiled
     from retarget.pipeline import make_retargeter, retarget_file
+    from retarget.timings import Timings
 
     clip = load(args.bvh).animation
     robot_skel = load(args.robot).skeleton
@@ -218,10 +219,17 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="bench_robot_"))
     out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
 
+    phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run (retarget.timings)
+
     def command():  # `retarget run CLIP ROBOT -o motion.npz --report report.json`, in this process
-        return retarget_file(args.bvh, args.robot, out, config, report=report, frames=frames)
+        timings = Timings()
+        with timings.activate():
+            found = retarget_file(args.bvh, args.robot, out, config, report=report, frames=frames)
+        phases.append(timings.cpu)
+        return found
 
     command()  # compile / load the compiled kernels
+    phases.clear()
     runs, run_cpu, mink_cpu, timed = [], [], [], []
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
         _compiled.cache_clear()  # each run compiles the robot model once, as a command does
@@ -267,6 +275,9 @@ def main() -> None:
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
+    names = dict.fromkeys(n for p in phases for n in p)
+    print("retarget's run, CPU ms per phase (median): " + ", ".join(
+        f"{n} {1000 * float(np.median([p.get(n, 0.0) for p in phases])):.0f}" for n in names))  # fmt: skip
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
     print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
           f"the whole command (read, goals, solve, qpos, report, write) {ratio[2]:.1f}x")  # fmt: skip
