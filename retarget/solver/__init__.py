@@ -1,5 +1,6 @@
 """The DMIK solver (:mod:`retarget.solver.dmik`) and its minimizer, weighted QCP (:mod:`retarget.solver.qcp`)."""
 
+from retarget import fk_kernel  # noqa: F401  (the skeleton's compiled pose composition, loaded as the kernels are)
 from retarget.solver import cache_load
 from retarget.solver.dmik import DmikSolver, Effector, SolveResult, SolverSettings
 
