@@ -45,3 +45,62 @@ def test_a_long_clip_is_not_kept(monkeypatch):
     a, b = clip.world_transforms(), clip.world_transforms()
     assert np.array_equal(a, b) and a is not b
     assert clip.__dict__.get("_kept_world", {}) == {}
+
+
+def _matrix_pose(skel, trans, rot, space="world"):
+    """The pose from the 4x4 transforms, as world_pose gave it before it composed quaternions."""
+    from retarget.rotations import matrix_to_quat
+
+    m = skel.forward_kinematics(trans, rot, space)
+    return m[..., :3, 3], matrix_to_quat(m[..., :3, :3])
+
+
+def test_world_pose_composed_as_quaternions_is_the_transforms_pose():
+    """Skeleton.world_pose composes quaternions (retarget/fk_kernel.py): the transforms' positions and rotations
+    (w >= 0) to rounding, in the world (a Z-up skeleton's turned and moved root) and in skeleton space, for two
+    roots and for one set of translations for every frame."""
+    from retarget.skeleton import Skeleton
+
+    clip = _clip(25)
+    base = clip.skeleton
+    moved = base.skeleton_to_world.copy()
+    moved[:3, 3] = [0.5, -2.0, 3.0]
+    two_roots = Skeleton(base.joint_paths[:3] + ("Other", "Other/Arm"), np.array([-1, 0, 1, -1, 3]),
+                         base.rest_translations[:5], base.rest_rotations[:5], moved)  # fmt: skip
+    for skel, trans, rot in ((base, clip.translations, clip.rotations),
+                             (two_roots, clip.translations[:, :5], clip.rotations[:, :5]),
+                             (base, base.rest_translations, clip.rotations)):  # fmt: skip
+        for space in ("world", "skeleton"):
+            pos, q = skel.world_pose(trans, rot, space)
+            want_pos, want_q = _matrix_pose(skel, trans, rot, space)
+            assert pos.shape == want_pos.shape and q.shape == want_q.shape
+            np.testing.assert_allclose(pos, want_pos, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(q, want_q, rtol=0, atol=1e-12)
+            assert np.all(q[..., 3] >= 0) and np.allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-14)
+    # the clip's world pose is its skeleton's, and not kept as transforms
+    pos, q = clip.world_pose()
+    np.testing.assert_allclose(pos, _matrix_pose(base, clip.translations, clip.rotations)[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(clip.world_positions(), pos, rtol=0, atol=0)
+    assert "world" not in clip.__dict__.get("_kept_world", {})
+
+
+def test_world_pose_through_a_scaling_or_moving_skeleton_to_world_uses_the_transforms():
+    """Prims above the skeleton that scale it (not a rotation and a translation), or that move per frame: the
+    pose is the transforms' exactly."""
+    from retarget.skeleton import Skeleton
+
+    clip = _clip(10)
+    base = clip.skeleton
+    scaled = Skeleton(base.joint_paths, base.parents, base.rest_translations, base.rest_rotations,
+                      np.diag([2.0, 2.0, 2.0, 1.0]) @ base.skeleton_to_world)  # fmt: skip
+    pos, q = scaled.world_pose(clip.translations, clip.rotations)
+    want_pos, want_q = _matrix_pose(scaled, clip.translations, clip.rotations)
+    assert np.array_equal(pos, want_pos) and np.array_equal(q, want_q)
+    per_frame = np.broadcast_to(np.eye(4), (10, 4, 4)).copy()
+    per_frame[:, 0, 3] = np.arange(10.0)  # the prim above walks along x
+    walking = Animation(base, clip.translations, clip.rotations, clip.time_codes, 30.0, skeleton_to_world=per_frame)
+    m = walking.world_transforms()
+    pos, _ = walking.world_pose()
+    assert np.array_equal(pos, m[..., :3, 3])
+    np.testing.assert_allclose(pos[:, 0, 0] - pos[0, 0, 0], np.arange(10.0) + clip.translations[:, 0, 0]
+                               - clip.translations[0, 0, 0], atol=1e-12)  # fmt: skip

@@ -219,3 +219,29 @@ def test_a_fixed_base_robot_keeps_its_base(tmp_path):
     base = result.animation.world_transforms()[:, 0]
     np.testing.assert_allclose(base, np.broadcast_to(base[0], base.shape), atol=1e-9)
     assert np.ptp(np.load(out)["qpos"][:, 3]) > 0.1  # the legs still move (l_j4, the left knee)
+
+
+def test_qpos_and_lowest_points_from_the_composed_pose(tmp_path, test_robot):
+    """The robot's qpos of a pose (every hinge at once, an unlimited one unwrapped over frames) plays it back,
+    and the lowest collision point read from the composed world pose is the one the transforms give."""
+    text = test_robot.read_text().replace('name="l_j7" axis="0 1 0" range="-10 140"',
+                                          'name="l_j7" axis="0 1 0" limited="false"')  # fmt: skip
+    path = tmp_path / "free_elbow.xml"
+    path.write_text(text)
+    skel = load(path).skeleton
+    robot = skel.robot
+    cols, hinges = robot.hinge_columns()
+    f = 60
+    qpos = np.broadcast_to(robot.qpos0, (f, robot.nq)).copy()
+    rng = np.random.default_rng(5)
+    for c, j in zip(cols, hinges, strict=True):
+        lo, hi = j.range if j.range is not None else (-1.0, 1.0)
+        qpos[:, c] = lo + (hi - lo) * rng.uniform(0.05, 0.95, size=f)
+    elbow = next(k for k, j in enumerate(hinges) if j.name == "l_j7")
+    qpos[:, cols[elbow]] = np.linspace(0.0, 3 * np.pi, f)  # turns on past a half turn: unwrapped, not wrapped
+    trans, rots = robot.pose(skel, qpos)
+    again = robot.qpos(skel, trans, rots)
+    np.testing.assert_allclose(again[:, cols], qpos[:, cols], atol=1e-9)
+    pos, rot = skel.world_pose(trans, rots)
+    np.testing.assert_allclose(robot.lowest_points_of_pose(pos, rot),
+                               robot.lowest_points(skel.forward_kinematics(trans, rots)), atol=1e-12)  # fmt: skip
