@@ -25,7 +25,9 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
     floor, the report with its self-collision count, write the npz and the JSON), in this process after a
     first run that loads the compiled kernels; mink: the same reading, map and goals (`retarget`'s readers and
     goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side compiles the MuJoCo model
-    once per run (the cache of compiled models is emptied before each), as a command does.
+    from its files once per run, as a command in a fresh process does: `retarget`'s cache of compiled models and
+    MuJoCo's asset cache (its processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s
+    for G1) are emptied before each (``--keep-mesh-cache`` keeps MuJoCo's).
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -194,6 +196,11 @@ def main() -> None:
     )
     parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
+    parser.add_argument(
+        "--keep-mesh-cache",
+        action="store_true",
+        help="Let MuJoCo keep its processed meshes between the timed runs (a command in a fresh process has none).",
+    )
     args = parser.parse_args()
 
     import tempfile
@@ -231,12 +238,20 @@ def main() -> None:
     command()  # compile / load the compiled kernels
     phases.clear()
     runs, run_cpu, mink_cpu, timed = [], [], [], []
+
+    def fresh_model() -> None:
+        """Forget the compiled model (retarget's cache) and MuJoCo's processed meshes (its asset cache): the next
+        run compiles the model from its files once, as a command does."""
+        _compiled.cache_clear()
+        if not args.keep_mesh_cache:
+            mujoco.mj_clearCache(mujoco.mj_getCache())
+
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
-        _compiled.cache_clear()  # each run compiles the robot model once, as a command does
+        fresh_model()
         cpu = time.process_time()
         runs.append(command())
         run_cpu.append(time.process_time() - cpu)
-        _compiled.cache_clear()
+        fresh_model()
         cpu = time.process_time()
         timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
                               args.position_scale))  # fmt: skip
