@@ -223,7 +223,8 @@ def main() -> None:
         clip = clip.frames(0, args.frames)
     model = mujoco.MjModel.from_xml_path(str(args.robot))
     frames = None if not args.frames else (0, args.frames)
-    work = Path(tempfile.mkdtemp(prefix="bench_robot_"))
+    scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
+    work = Path(scratch.name)
     out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
 
     phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run (retarget.timings)
@@ -256,6 +257,7 @@ def main() -> None:
         timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
                               args.position_scale))  # fmt: skip
         mink_cpu.append(time.process_time() - cpu)
+    scratch.cleanup()
     result = runs[0]
     robot = robot_skel.robot
     goals = result.goals
