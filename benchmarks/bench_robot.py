@@ -19,10 +19,15 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
   - ``solve``: from the goals to the solved poses. `retarget`: the report's solve (the compiled solve of every
     frame, the jump and self-collision passes; after the warm-up that loads the compiled kernels); mink: its
     ``solve_ik`` loop.
-  - ``run``: what a user waits for from a loaded clip to the trajectory. `retarget`: the whole
-    ``Retargeter.run`` (goals, solve, qpos within the velocity limits and above the floor, and the report with
-    its self-collision count), less its warm-up; mink: the same goals (their building timed on their own) plus
-    its ``solve_ik`` loop (its configuration is the qpos).
+  - ``run``: the whole command, from the files to the written trajectory. `retarget`: ``retarget_file`` as
+    ``retarget run CLIP ROBOT -o motion.npz --report report.json`` runs it (read the BVH and the MJCF, map and
+    set up, goals, solve with its jump and self-collision passes, qpos within the velocity limits and above the
+    floor, the report with its self-collision count, write the npz and the JSON), in this process after a
+    first run that loads the compiled kernels; mink: the same reading, map and goals (`retarget`'s readers and
+    goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side compiles the MuJoCo model
+    from its files once per run, as a command in a fresh process does: `retarget`'s cache of compiled models and
+    MuJoCo's asset cache (its processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s
+    for G1) are emptied before each (``--keep-mesh-cache`` keeps MuJoCo's).
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -62,6 +67,26 @@ def baseline_weights() -> dict[str, tuple[float, float]]:
 
     return {**DEFAULT_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0), "foot": (30.0, 1.0),
             "shin": (0.0, 0.5), "upper_arm": (0.0, 0.1), "forearm": (0.3, 0.1)}  # fmt: skip
+
+
+def mink_run(bvh: Path, robot: Path, frames: int | None, config, out: Path, iterations: int, position_scale: float):
+    """The baseline as a whole command: read the clip and the robot, map them, build the goals, compile the model,
+    solve with :func:`mink_baseline` and write the qpos (``np.savez``). Returns ``(qpos, solve wall seconds, solve
+    CPU seconds, goals)``."""
+    from retarget.io import load
+    from retarget.io.mjcf import compile_model
+    from retarget.pipeline import make_retargeter
+
+    clip = load(bvh).animation
+    robot_skel = load(robot).skeleton
+    retargeter = make_retargeter(clip, robot_skel, config)
+    if frames:
+        clip = clip.frames(0, frames)
+    goals = retargeter.goals(clip)
+    model = compile_model(robot)  # compiled once by the reader above, as retarget's own run compiles it once
+    qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
+    np.savez(out, qpos=qpos, fps=clip.fps)
+    return qpos, wall, cpu, goals
 
 
 def mink_baseline(model, retargeter, goals, iterations: int, fps: float, position_scale: float):
@@ -171,35 +196,68 @@ def main() -> None:
     )
     parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
+    parser.add_argument(
+        "--keep-mesh-cache",
+        action="store_true",
+        help="Let MuJoCo keep its processed meshes between the timed runs (a command in a fresh process has none).",
+    )
     args = parser.parse_args()
+
+    import tempfile
+    from dataclasses import replace
 
     import mujoco
 
     from retarget.automap import auto_config
     from retarget.config import RobotConfig
     from retarget.io import load
-    from retarget.pipeline import Retargeter
+    from retarget.io.mjcf import _compiled
+    from retarget.pipeline import make_retargeter, retarget_file
+    from retarget.timings import Timings
 
     clip = load(args.bvh).animation
+    robot_skel = load(args.robot).skeleton
+    config = replace(auto_config(clip.skeleton, robot_skel), robot=RobotConfig(args.velocity_limit))
+    retargeter = make_retargeter(clip, robot_skel, config)  # as retarget_file makes it, on the whole clip
     if args.frames:
         clip = clip.frames(0, args.frames)
-    robot_skel = load(args.robot).skeleton
-    config = auto_config(clip.skeleton, robot_skel)
-    from dataclasses import replace
-
-    config = replace(config, robot=RobotConfig(args.velocity_limit))
-    retargeter = Retargeter(clip.skeleton, robot_skel, config)
-    retargeter.run(clip.frames(0, 10))  # compile / load the compiled kernels
     model = mujoco.MjModel.from_xml_path(str(args.robot))
-    runs, run_cpu, goal_cpu, timed = [], [], [], []
+    frames = None if not args.frames else (0, args.frames)
+    scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
+    work = Path(scratch.name)
+    out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
+
+    phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run (retarget.timings)
+
+    def command():  # `retarget run CLIP ROBOT -o motion.npz --report report.json`, in this process
+        timings = Timings()
+        with timings.activate():
+            found = retarget_file(args.bvh, args.robot, out, config, report=report, frames=frames)
+        phases.append(timings.cpu)
+        return found
+
+    command()  # compile / load the compiled kernels
+    phases.clear()
+    runs, run_cpu, mink_cpu, timed = [], [], [], []
+
+    def fresh_model() -> None:
+        """Forget the compiled model (retarget's cache) and MuJoCo's processed meshes (its asset cache): the next
+        run compiles the model from its files once, as a command does."""
+        _compiled.cache_clear()
+        if not args.keep_mesh_cache:
+            mujoco.mj_clearCache(mujoco.mj_getCache())
+
     for _ in range(args.repeats):  # in turn, so that the machine's load falls on both
+        fresh_model()
         cpu = time.process_time()
-        runs.append(retargeter.run(clip))
-        run_cpu.append(time.process_time() - cpu - runs[-1].report["warm_up_seconds"])
+        runs.append(command())
+        run_cpu.append(time.process_time() - cpu)
+        fresh_model()
         cpu = time.process_time()
-        retargeter.goals(clip)
-        goal_cpu.append(time.process_time() - cpu)
-        timed.append(mink_baseline(model, retargeter, runs[0].goals, args.iterations, clip.fps, args.position_scale))
+        timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
+                              args.position_scale))  # fmt: skip
+        mink_cpu.append(time.process_time() - cpu)
+    scratch.cleanup()
     result = runs[0]
     robot = robot_skel.robot
     goals = result.goals
@@ -224,7 +282,7 @@ def main() -> None:
                                 args.velocity_limit)  # fmt: skip
     rows["mink+daqp"]["solve frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
     rows["mink+daqp"]["solve frames/s wall"] = f / float(np.median([t[1] for t in timed]))
-    rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(goal_cpu) + np.median([t[2] for t in timed]))
+    rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(mink_cpu))
 
     speeds = ["solve frames/s cpu", "solve frames/s wall", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
@@ -234,9 +292,12 @@ def main() -> None:
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
+    names = dict.fromkeys(n for p in phases for n in p)
+    print("retarget's run, CPU ms per phase (median): " + ", ".join(
+        f"{n} {1000 * float(np.median([p.get(n, 0.0) for p in phases])):.0f}" for n in names))  # fmt: skip
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
     print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
-          f"from a loaded clip to the trajectory (goals, solve, qpos, report) {ratio[2]:.1f}x")  # fmt: skip
+          f"the whole command (read, goals, solve, qpos, report, write) {ratio[2]:.1f}x")  # fmt: skip
 
 
 def _fmt(v) -> str:

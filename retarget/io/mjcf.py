@@ -144,14 +144,27 @@ class RobotModel:
     def lowest_points(self, world: np.ndarray) -> np.ndarray:
         """``(F,)`` the height of the lowest collision point per frame, from joint transforms ``world``
         ``(F, J, 4, 4)`` in the library's Y-up world (``inf`` for a robot without collision geoms)."""
+        return self._lowest(world[:, :, 1, :3], world[:, :, 1, 3])
+
+    def lowest_points_of_pose(self, positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """:meth:`lowest_points` from the joints' world pose: ``(F, J, 3)`` positions (metres, Y-up world) and
+        ``(F, J, 4)`` unit xyzw rotations (:meth:`retarget.skeleton.Skeleton.world_pose`)."""
+        x, y, z, w = np.moveaxis(np.asarray(rotations, dtype=np.float64), -1, 0)
+        row = np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1)  # R's y row
+        return self._lowest(row, positions[..., 1])
+
+    def _lowest(self, row: np.ndarray, height: np.ndarray) -> np.ndarray:
+        """``(F,)`` lowest collision point from each joint's rotation's height row ``(F, J, 3)`` and height
+        ``(F, J)``."""
         if not len(self.collision_points):
-            return np.full(len(world), np.inf)
+            return np.full(len(height), np.inf)
         # height = row . (point, 1) with the height row of the point's joint: one product (F, 4J) @ (4J, P)
-        j, p = world.shape[1], len(self.collision_points)
+        f, j, p = len(height), height.shape[1], len(self.collision_points)
         lift = np.zeros((j, 4, p))
         lift[self.collision_joints, :3, np.arange(p)] = self.collision_points
         lift[self.collision_joints, 3, np.arange(p)] = 1.0
-        return (world[:, :, 1, :].reshape(len(world), 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
+        rows = np.concatenate([row, height[..., None]], axis=-1)
+        return (rows.reshape(f, 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -206,6 +219,7 @@ class RobotModel:
         f = rotations.shape[0]
         out = np.broadcast_to(self.qpos0, (f, self.nq)).copy()
         rest = skeleton.rest_rotations
+        hinges = []
         for j, a, s in self._driven():
             if j.kind == "free":
                 out[:, a : a + 3] = translations[:, s]
@@ -213,11 +227,22 @@ class RobotModel:
             elif j.kind == "ball":
                 out[:, a : a + 4] = _wxyz(quat_multiply(quat_conjugate(rest[s]), rotations[:, s]))
             elif j.kind == "hinge":
-                r = quat_multiply(quat_conjugate(rest[s]), rotations[:, s])
-                angle = 2.0 * np.arctan2(r[:, :3] @ np.asarray(j.axis), r[:, 3])
-                angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
-                q = j.qpos0[0] + angle
-                out[:, a] = np.unwrap(q) if j.range is None else np.clip(q, *j.range)
+                hinges.append((j, a, s))
+        if hinges:  # every hinge at once: (F, H) turns about (H, 3) axes from rest
+            joints = np.array([s for _, _, s in hinges])
+            cols = np.array([a for _, a, _ in hinges])
+            axes = np.array([j.axis for j, _, _ in hinges], dtype=np.float64)
+            r = quat_multiply(quat_conjugate(rest[joints]), rotations[:, joints])
+            angle = 2.0 * np.arctan2(np.einsum("fhi,hi->fh", r[..., :3], axes), r[..., 3])
+            angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
+            q = np.array([j.qpos0[0] for j, _, _ in hinges]) + angle
+            lo = np.array([j.range[0] if j.range is not None else -np.inf for j, _, _ in hinges])
+            hi = np.array([j.range[1] if j.range is not None else np.inf for j, _, _ in hinges])
+            free = np.array([j.range is None for j, _, _ in hinges])
+            q = np.clip(q, lo, hi)
+            if free.any():  # hinge angles without limits are unwrapped over frames
+                q[:, free] = np.unwrap(q[:, free], axis=0)
+            out[:, cols] = q
         return out
 
     def pose(self, skeleton: Skeleton, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
