@@ -20,7 +20,8 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
 * fmid: the feet the same way from the midpoint of the two hip (thigh) joints instead of the hips joint: what the
   legs hang from. The hips joint sits at a different place over the hip joints on different skeletons (the sample
   robot's pelvis origin 18% of a leg above them, the walk's Hips 8%, CMU's 12% and 6% behind), so ``feet%`` also
-  holds that difference of build, which no pose of the legs removes; ``fmid%`` is the retarget's figure;
+  holds that difference of build, which only legs posed otherwise than the source's remove (the hips lowered
+  over the feet, :func:`retarget.goals.hips_over_feet`); ``fmid%`` shows what that costs under the hip joints;
 * reach/mid: the best an exact two-bone leg (the target's thigh and shin) could do, % of a leg, with the output's
   hip joints where they are, aiming at the source's foot from the hips joint / from the hip joints' midpoint,
   scaled onto the target's leg: how far that goal lies beyond the leg's reach (near 0: the legs can reach);
@@ -34,9 +35,9 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
   must be driven: otherwise ``MAP WRONG``.
 
 A row that breaks a quality target (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
-slack, feet from the hip joints ``fmid`` <= 3% leg, the map right) is marked ``!`` with the reasons (B bone,
-H hands, D head, F feet, M map, E error, O: a variant's output differs from the original clip's by more than 1 mm
-or 0.5 deg).
+slack, feet from the hips joint ``feet`` <= 3% leg (issue 15's figure), the map right) is marked ``!`` with the
+reasons (B bone, H hands, D head, F feet, M map, E error, O: a variant's output differs from the original clip's
+by more than 1 mm or 0.5 deg).
 
 Then the identity check: each clip onto its own skeleton (the same variant written rest-only to
 USD) with the default config: mean joint position error (mm) and mean bone direction error (deg) over all joints
@@ -479,7 +480,7 @@ def _flags(row: dict, problems: list[str]) -> list[str]:
         flags.append("H")
     if row["head"] > row["copy_head"] + COPY_SLACK:
         flags.append("D")
-    if row["feet_mid"] > 3:  # the retarget's figure: feet% also holds the two skeletons' build (module doc)
+    if row["feet"] > 3:  # issue 15's figure, from the hips joint (fmid% beside it, module doc)
         flags.append("F")
     if problems:
         flags.append("M")
@@ -565,7 +566,7 @@ def main() -> None:
                       + ("  ! " + "".join(flags) if flags else "")
                       + (f"  MAP WRONG: {'; '.join(problems[:3])}" if problems else ""))  # fmt: skip
         print(f"\n{broken} pair(s) outside the quality targets (! B bone mean > 5 deg, H hands / D head farther than "
-              "the rotation copy, F feet from the hip joints (fmid) > 3% leg, M map wrong, E error, O output differs "
+              "the rotation copy, F feet from the hips joint > 3% leg, M map wrong, E error, O output differs "
               "from the original clip's);\n"
               "orig: mean joint position (mm) and bone direction (deg) difference from the original clip's output on "
               "the same target (target: <= 1 mm, 0.5 deg)")  # fmt: skip

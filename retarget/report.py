@@ -240,9 +240,10 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
       ground; the source's ground is found from its contacts) on those frames, leg lengths and mm;
     * ``penetration``: how far the joint goes below its standing height on any frame, leg lengths and mm;
     * ``hips_relative``: mean distance between ``(p - p_hips) / leg`` of target and source (heading-aligned), leg
-      lengths and mm (times the target's leg), ``p_hips`` the hips (root effector) joint; here (as for the figures
-      above) ``leg`` is the alignment's, the standing hips joint's height above the ankles
-      (:attr:`retarget.alignment.Alignment.target_leg_length`);
+      lengths and mm (times the target's leg), ``p_hips`` the hips (root effector) joint: issue 15's figure, with
+      its ``leg``, each skeleton's thigh + shin (hip-to-ankle chain, :func:`retarget.goals.legs`, as the quality
+      benchmark's); the alignment's leg (:attr:`retarget.alignment.Alignment.target_leg_length`, the standing
+      hips' height above the ankles, the one of the figures above) without two legs;
     * ``hip_joints_relative``: mean distance between ``(p - m) / leg`` of target and source, ``m`` the midpoint of
       the two hip (thigh) joints, what the legs hang from, and ``leg`` the thigh + shin (hip-to-ankle chain,
       :func:`retarget.goals.legs`, the quality benchmark's leg): the retarget's own figure, leg lengths and mm
@@ -276,10 +277,12 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
                 "float": float(height[c].mean() / leg) if c.any() else 0.0,
                 "penetration": float(max(0.0, -height.min()) / leg) if len(height) else 0.0,
             }
-        rel_t = (tgt_pos[:, tj] - tgt_pos[:, -1]) / a.target_leg_length
-        rel_s = (src_pos[:, sj] - src_pos[:, -1]) / a.source_leg_length
-        hips = float(np.linalg.norm(rel_t - rel_s, axis=-1).mean()) if len(rel_t) else 0.0
         joints, (t_reach, s_reach) = None, tracks.leg_reach
+        # the issue's leg (thigh + shin) where both skeletons have legs, else the alignment's
+        t_by, s_by = (t_reach, s_reach) if t_reach > 0 and s_reach > 0 else (a.target_leg_length, a.source_leg_length)
+        rel_t = (tgt_pos[:, tj] - tgt_pos[:, -1]) / t_by
+        rel_s = (src_pos[:, sj] - src_pos[:, -1]) / s_by
+        hips = float(np.linalg.norm(rel_t - rel_s, axis=-1).mean()) if len(rel_t) else 0.0
         if tracks.hip_mid is not None and len(rel_t):
             rel_t = (tgt_pos[:, tj] - tracks.hip_mid[:, 0]) / t_reach
             rel_s = (src_pos[:, sj] - tracks.hip_mid[:, 1]) / s_reach
@@ -295,7 +298,7 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
             "penetration_leg": round(t["penetration"], 4), "penetration_mm": round(1000 * t["penetration"] * t_leg, 1),
             "source_penetration_leg": round(s["penetration"], 4),
             "source_penetration_mm": round(1000 * s["penetration"] * s_leg, 1),
-            "hips_relative_error_leg": round(hips, 4), "hips_relative_error_mm": round(1000 * hips * t_leg, 1),
+            "hips_relative_error_leg": round(hips, 4), "hips_relative_error_mm": round(1000 * hips * t_by, 1),
             "hip_joints_relative_error_leg": None if joints is None else round(joints, 4),
             "hip_joints_relative_error_mm": None if joints is None else round(1000 * joints * t_reach, 1),
         })  # fmt: skip

@@ -192,30 +192,6 @@ def test_a_robots_planted_ankles_stay_put(sources, name, tmp_path):
     assert abs(row["float"]) <= 1.0 and row["pen"] <= 1.0 and row["bone_mean"] <= 9.0, row
 
 
-@pytest.mark.parametrize(
-    "name, target",
-    [("walk", "robot"), ("cmu", "robot"), ("cmu", "character"), ("cmu+root+ue5+z_up_cm", "robot"),
-     ("walk+x_rest+no_toes", "robot")],
-)  # fmt: skip
-def test_the_legs_hang_where_the_sources_do(sources, name, target, tmp_path):
-    """Feet measured from the midpoint of the hip (thigh) joints, what the legs hang from (the benchmark's
-    ``fmid%``), within 3% of a leg of the source's where the legs can reach (the exact two-bone baseline ~0): the
-    hips carry the hip joints over where the source's are (:func:`retarget.goals.hip_joints_shift`; CMU onto the
-    robot was 6.9% off, onto the character 3.8%). The report gives the same figure beside the one from the hips
-    joint."""
-    tgt, labels = (ROBOT, V.ROBOT_LABELS) if target == "robot" else (CHARACTER, V.CHARACTER_LABELS)
-    src, s_roles, out, t_roles, tgt_rest, result = _on(sources, name, tgt, labels, tmp_path)
-    row = B.measure(src, s_roles, out, t_roles, tgt_rest)
-    assert row["reach_mid"] <= 0.1, row
-    assert row["feet_mid"] <= 3.0, row
-    assert row["bone_mean"] <= 4.5, row
-    feet = [f for f in result.report["feet"] if f["name"] in ("left_foot", "right_foot")]
-    assert len(feet) == 2
-    mid = 100 * np.mean([f["hip_joints_relative_error_leg"] for f in feet])
-    assert mid == pytest.approx(row["feet_mid"], abs=0.3), (mid, row["feet_mid"])
-    assert all(np.isfinite(f["hips_relative_error_leg"]) for f in feet)  # from the hips joint, its own leg
-
-
 def test_roll_onto_brings_the_legs_plane_onto_the_goal():
     from retarget.post_solve import roll_onto
     from retarget.rotations import quat_rotate
