@@ -7,9 +7,9 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
   further so that the trunk follows the source trunk's shape (:func:`follow_trunk`);
 * **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
   scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
-  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`), then lowered part
-  of the way toward where the feet hang below the hips joint as the source's do (:func:`hips_over_feet`; not a
-  robot model's), the goals above the feet with it;
+  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`): the leg goals are
+  the source's feet relative to its hips, scaled, so horizontally the feet are where the source's are from the
+  hips joint (issue 15's figure; the legs hang from hip joints placed elsewhere under it on other skeletons);
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
@@ -164,8 +164,6 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
 
     pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
-    if mode != "fixed" and rig.robot is None:  # the hips come down toward where the feet hang from them
-        root_goal, pos_goal = lowered(rig, root_goal, pos_goal, hips_over_feet(rig, root_goal, pos_goal, src_pos))
     floor = ground
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     if cfg.contacts:
@@ -179,9 +177,12 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
 
             pos_goal = ground_soles(rig, pos_goal, rot_goal, contact, clip.fps)
     # a robot model's hips are placed by its own weights (retarget.robot_map) and soles (retarget.robot_feet)
-    if mode != "fixed" and rig.robot is None:
-        drop = hips_give_way(rig, root_goal, rot_goal, pos_goal, src_pos, clip.fps)
-        root_goal, pos_goal = lowered(rig, root_goal, pos_goal, drop)
+    drop = hips_give_way(rig, root_goal, rot_goal, pos_goal, src_pos, clip.fps) if rig.robot is None else None
+    if mode != "fixed" and drop is not None:
+        root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
+        rest = np.ones(len(t_idx), dtype=bool)
+        rest[list(effs.feet)] = False
+        pos_goal[:, rest, 1] -= drop[:, None]
     if cfg.smoothing > 0:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
@@ -439,48 +440,6 @@ def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) 
         want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
         drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
     return spread_drop(np.max(drops, axis=0), fps)
-
-
-HIPS_OVER_FEET = 0.7
-"""Fraction of the way the hips come down from their height (:func:`hips_height`) toward the height that puts
-the feet where the source's are below its hips joint (:func:`hips_over_feet`)."""
-
-
-def hips_over_feet(rig: Rig, root_goal: np.ndarray, pos_goal: np.ndarray, src_pos: np.ndarray) -> np.ndarray:
-    """Metres ``(F,)`` (``>= 0``) to lower the hips goal by, so that the feet hang below the hips joint nearer to
-    where the source's hang below its own, in legs.
-
-    The hips' height scales the source's by the standing hip heights (:func:`hips_height`): straight source legs
-    give straight target legs. But the hips joint sits at another height above the hip joints on different
-    skeletons (the sample robot's pelvis origin 18% of a leg above its hip pitch joints, the walk's Hips 8%, CMU's
-    12%), so the feet, measured from the hips joint in legs (issue 15's figure), were up to 10% of a leg farther
-    below it than the source's. Each foot's goal height (``pos_goal`` ``(F, E, 3)``, on the ground,
-    :func:`retarget.contacts.foot_heights`) plus the source hips' height above the source's foot (``src_pos``
-    ``(F, J_source, 3)``, heading-aligned, metres) times the legs' ratio (:func:`leg_ratio`), averaged over the
-    legs, is where the hips would give the source's figure; the hips (``root_goal`` ``(F, 3)``) come down
-    :data:`HIPS_OVER_FEET` of the way there, never up (where the target's legs are too short for it,
-    :func:`hips_give_way`): the knees bend a little more than the source's. All the way, the walk's feet under the
-    robot's pelvis came to 3.7% of a leg and its bone directions went 1.7 -> 5.5 degrees from the source's; 0.7 of
-    it: 5.7%, 4.2 degrees. Zero on the source's own legs (the same heights)."""
-    found = legs(rig)
-    if not found:
-        return np.zeros(len(root_goal))
-    effs, ratio = rig.effectors, leg_ratio(rig)
-    s_root = effs.source_joints[effs.root]
-    above = [ratio * (src_pos[:, s_root, 1] - src_pos[:, effs.source_joints[g.ankle], 1]) for g in found]
-    want = np.mean([pos_goal[:, g.ankle, 1] + h for g, h in zip(found, above, strict=True)], axis=0)
-    return HIPS_OVER_FEET * np.maximum(root_goal[:, 1] - want, 0.0)
-
-
-def lowered(rig: Rig, root_goal: np.ndarray, pos_goal: np.ndarray, drop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The hips goal ``root_goal`` ``(F, 3)`` and every effector goal but the feet's (``pos_goal`` ``(F, E, 3)``)
-    lowered by ``drop`` ``(F,)`` metres: the feet keep their goals, the body comes down over them."""
-    root_goal = root_goal - drop[:, None] * np.array([0.0, 1.0, 0.0])
-    rest = np.ones(pos_goal.shape[1], dtype=bool)
-    rest[list(rig.effectors.feet)] = False
-    pos_goal = pos_goal.copy()
-    pos_goal[:, rest, 1] -= drop[:, None]
-    return root_goal, pos_goal
 
 
 def chain_goals(

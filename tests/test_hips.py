@@ -1,10 +1,12 @@
 """The hips placed for the target's legs (issue 15 point 2), measured from the written USD read back with usd-core
 as ``benchmarks/bench_quality.py`` measures it: the feet from the hips joint, in each skeleton's legs (thigh +
-shin), beside the bone directions they cost; and the same figure in the run's report.
+shin), beside the bone directions; and the same figure in the run's report.
 
-The bounds are the figures measured with :func:`retarget.goals.hips_over_feet` (docs/quality.md, "Feet relative to
-the hips") plus a margin: before it, from the hips joint the walk's feet were 10.4% of a leg off under the sample
-robot's pelvis, CMU's 11.4%, CMU's 3.6% under the character's hips.
+The bounds are the figures measured (docs/quality.md, "Feet relative to the hips") plus a margin. Horizontally the
+feet are where the source's are from the hips joint (CMU's were 10.3% of a leg off under the robot's pelvis while
+the hips carried the hip joints over the source's, 11.4% in all); what is left is vertical, the build: the robot's
+pelvis sits 18% of a leg above its hip joints, the walk's Hips 8%, and the pelvis height follows the standing hip
+heights' ratio (issue 15 point 2), so straight source legs give straight target legs.
 """
 
 from __future__ import annotations
@@ -18,16 +20,15 @@ import variants as V
 sys.path.insert(0, str(V.ROOT / "benchmarks"))
 import bench_quality as B  # noqa: E402
 
-from retarget.goals import hips_over_feet  # noqa: E402
-from retarget.pipeline import make_retargeter, retarget_file  # noqa: E402
+from retarget.pipeline import retarget_file  # noqa: E402
 
 FRAMES = 300
 TARGETS = {
     "robot": (V.SAMPLE_DATA / "target_robot.usda", V.ROBOT_LABELS),
     "character": (V.SAMPLE_DATA / "target_character.usda", V.CHARACTER_LABELS),
 }
-FEET = {  # % of a leg, the issue's figure (measured: 5.7, 3.8, 3.3, 1.6) and the bone mean it costs (4.2, 4.5, 4.3)
-    ("walk", "robot"): 6.2, ("cmu", "robot"): 4.3, ("cmu", "character"): 3.6, ("walk", "character"): 2.0,
+FEET = {  # % of a leg, the issue's figure (measured: 10.3, 5.3, 3.3, 1.6)
+    ("walk", "robot"): 10.8, ("cmu", "robot"): 5.8, ("cmu", "character"): 3.6, ("walk", "character"): 2.0,
 }  # fmt: skip
 
 
@@ -53,53 +54,32 @@ def _measure(sources, name, target, tmp_path):
     out = tmp_path / "out.usda"
     result = retarget_file(path, tgt, out, frames=(0, FRAMES))
     t_roles = V.roles_from_labels(tuple(labels), tuple(labels.values()))
-    row = B.measure(B.read_source(path, FRAMES), roles, B.read_usd(out), t_roles, B.read_usd(tgt))
+    src, output = B.read_source(path, FRAMES), B.read_usd(out)
+    row = B.measure(src, roles, output, t_roles, B.read_usd(tgt))
+    # the horizontal part of the feet-from-the-hips-joint figure, % of a leg (the benchmark's heading and legs)
+    s = {r: src.positions[:, src.index(roles[r])] for r in ("hips", "left_foot", "right_foot")}
+    o = {r: output.positions[:, output.index(t_roles[r])] for r in ("hips", "left_foot", "right_foot")}
+    s_leg, t_leg, turn = B.leg_length(src, roles), B.leg_length(B.read_usd(tgt), t_roles), B._yaw(row["heading"])
+    flat = [
+        ((s[f] - s["hips"]) / s_leg @ turn.T - (o[f] - o["hips"]) / t_leg)[:, [0, 2]]
+        for f in ("left_foot", "right_foot")
+    ]
+    row["feet_flat"] = 100 * float(np.mean([np.linalg.norm(d, axis=-1).mean() for d in flat]))
     return row, result
 
 
 @pytest.mark.parametrize("pair", sorted(FEET))
 @pytest.mark.parametrize("variant", [False, True])
 def test_the_feet_hang_below_the_hips_joint_as_the_sources_do(sources, pair, variant, tmp_path):
-    """The issue's figure from the hips joint within its bound, the bone directions within 5 degrees, and the
-    report's per-foot ``hips_relative_error_leg`` (the same figure, the product's own) beside the benchmark's."""
+    """The issue's figure from the hips joint within its bound, its horizontal part within 3% of a leg, the bone
+    directions within 5 degrees, and the report's per-foot ``hips_relative_error_leg`` (the same figure, the
+    product's own) beside the benchmark's."""
     name, target = pair
     row, result = _measure(sources, name + ("+variant" if variant else ""), target, tmp_path)
     assert row["feet"] <= FEET[pair], row
+    assert row["feet_flat"] <= 3.0, row
     assert row["bone_mean"] <= 5.0, row
     feet = [f for f in result.report["feet"] if f["name"] in ("left_foot", "right_foot")]
     assert len(feet) == 2
     reported = 100 * np.mean([f["hips_relative_error_leg"] for f in feet])
     assert reported == pytest.approx(row["feet"], abs=0.5), (reported, row["feet"])
-
-
-@pytest.mark.parametrize("name", ["walk", "cmu"])
-def test_the_hips_come_down_only_over_other_legs(sources, name):
-    """On the source's own skeleton the hips stay where the source's are (nothing to lower: the feet already hang
-    from them as the source's); onto the robot, whose pelvis sits 18% of a leg above its hip joints, they come
-    down (a few cm, never up)."""
-    if name not in sources:
-        pytest.skip("the CMU clip is not beside the project")
-    from retarget.goals import build_goals
-    from retarget.io import load
-
-    clip = sources[name][2].animation
-    robot = load(TARGETS["robot"][0]).skeleton
-    drops = {}
-    for who, target in (("self", clip.skeleton), ("robot", robot)):
-        rig = make_retargeter(clip, target, None).rig
-        seen = {}
-
-        def spy(rig, root_goal, pos_goal, src_pos, seen=seen):
-            seen["drop"] = hips_over_feet(rig, root_goal, pos_goal, src_pos)
-            return seen["drop"]
-
-        import retarget.goals as G
-
-        saved, G.hips_over_feet = G.hips_over_feet, spy
-        try:
-            build_goals(rig, clip)
-        finally:
-            G.hips_over_feet = saved
-        drops[who] = seen["drop"]
-    assert np.abs(drops["self"]).max() < 1e-6, np.abs(drops["self"]).max()
-    assert drops["robot"].min() >= 0.0 and 0.01 < drops["robot"].mean() < 0.1, drops["robot"].mean()
