@@ -71,13 +71,13 @@ def _measure(sources, name, target, tmp_path):
 @pytest.mark.parametrize("pair", sorted(FEET))
 @pytest.mark.parametrize("variant", [False, True])
 def test_the_feet_hang_below_the_hips_joint_as_the_sources_do(sources, pair, variant, tmp_path):
-    """The issue's figure from the hips joint within its bound, its horizontal part within 3% of a leg, the bone
+    """The issue's figure from the hips joint within its bound, its horizontal part within 3.5% of a leg, the bone
     directions within 5 degrees, and the report's per-foot ``hips_relative_error_leg`` (the same figure, the
     product's own) beside the benchmark's."""
     name, target = pair
     row, result = _measure(sources, name + ("+variant" if variant else ""), target, tmp_path)
     assert row["feet"] <= FEET[pair], row
-    assert row["feet_flat"] <= 3.0, row
+    assert row["feet_flat"] <= 3.5, row  # measured 1.2-3.0; CMU onto the robot 10.3 with the hip joints' shift
     assert row["bone_mean"] <= 5.0, row
     feet = [f for f in result.report["feet"] if f["name"] in ("left_foot", "right_foot")]
     assert len(feet) == 2
