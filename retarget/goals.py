@@ -48,7 +48,10 @@ SOFT_REACH = 0.97
 (see :func:`hips_give_way`)."""
 OWN_MARGIN = 0.02
 """Fraction of a leg: a target leg up to this much straighter than the source's own (a planted foot held where
-the source's creeps) is left to reach without lowering the hips."""
+the source's creeps) is left to reach without lowering the hips; plus :func:`build_margin`."""
+BUILD_MARGIN = 0.025
+"""Fraction of a leg: at most this much more straightness for a target whose hips joint sits lower above its hip
+joints than the source's (:func:`build_margin`)."""
 REACH_SMOOTHING = 0.05
 """Seconds: how far a hips drop is spread in time."""
 
@@ -409,6 +412,27 @@ def legs(rig: Rig) -> list[Leg]:
     return out
 
 
+def build_margin(rig: Rig) -> float:
+    """Fraction of a leg, ``[0, BUILD_MARGIN]``: how much lower the target's hips joint sits above its hip joints'
+    midpoint than the source's, each in its standing rest and in its own legs (:func:`legs`). The feet measured from
+    the hips joint (issue 15's figure) need the target's legs that much straighter than the source's: CMU's Hips sit
+    12.1% of a leg above its hip joints, the sample character's 7.7% (with :data:`OWN_MARGIN` alone CMU's feet were
+    3.3% of a leg off under the character's hips joint, 2.8% with this; bone directions 4.3 -> 4.7 degrees from
+    the source's). Zero where the target's sits higher (the sample robot's pelvis, 18%: only bending its knees more
+    than the source's brings its feet nearer, see docs/quality.md) and on the source's own legs."""
+    found = legs(rig)
+    if len(found) < 2:
+        return 0.0
+    effs = rig.effectors
+    s_rest = rig.source_reference.standing_rest.rest_positions()
+    t_rest = rig.target_reference.standing_rest.rest_positions()
+    s_root, t_root = effs.source_joints[effs.root], effs.target_joints[effs.root]
+    s_leg, t_leg = np.mean([g.source_reach for g in found]), np.mean([g.reach for g in found])
+    s_up = (s_rest[s_root, 1] - s_rest[[g.source_hip for g in found], 1].mean()) / s_leg
+    t_up = (t_rest[t_root, 1] - t_rest[[g.hip for g in found], 1].mean()) / t_leg
+    return float(np.clip(s_up - t_up, 0.0, BUILD_MARGIN))
+
+
 def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) -> np.ndarray:
     """Metres ``(F,)`` to lower the hips goal by so that both ankle goals are reachable, softly.
 
@@ -416,15 +440,16 @@ def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) 
     ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
     and ``R`` the leg's length. The distance the leg is asked to span is eased onto ``R``
     (:func:`soft_reach`), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
-    plus ``OWN_MARGIN``, times ``R``: a leg no straighter than the source's is left alone. The hips come down
-    by what that takes, vertically, so the feet keep their goals (the hips give way before the feet). The
-    larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
+    plus ``OWN_MARGIN`` and :func:`build_margin`, times ``R``: a leg no straighter than the source's is left alone.
+    The hips come down by what that takes, vertically, so the feet keep their goals (the hips give way before the
+    feet). The larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
     straightens smoothly and never snaps."""
     found = legs(rig)
     f = len(root_goal)
     if not found:
         return np.zeros(f)
     effs, tgt = rig.effectors, rig.target
+    margin = OWN_MARGIN + build_margin(rig)
     ref = tgt.forward_kinematics(tgt.rest_translations, rig.alignment.reference_rotations)
     t_root = effs.target_joints[effs.root]
     turn = quat_multiply(rot_goal[:, effs.root], quat_conjugate(matrix_to_quat(ref[t_root, :3, :3])))
@@ -436,7 +461,7 @@ def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) 
         dist = np.linalg.norm(d, axis=-1)
         own = np.linalg.norm(src_pos[:, effs.source_joints[leg.ankle]] - src_pos[:, leg.source_hip], axis=-1)
         own = own / leg.source_reach
-        want = np.maximum(soft_reach(dist, leg.reach), np.minimum(dist, (own + OWN_MARGIN) * leg.reach))
+        want = np.maximum(soft_reach(dist, leg.reach), np.minimum(dist, (own + margin) * leg.reach))
         want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
         drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
     return spread_drop(np.max(drops, axis=0), fps)

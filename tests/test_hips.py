@@ -6,7 +6,9 @@ The bounds are the figures measured (docs/quality.md, "Feet relative to the hips
 feet are where the source's are from the hips joint (CMU's were 10.3% of a leg off under the robot's pelvis while
 the hips carried the hip joints over the source's, 11.4% in all); what is left is vertical, the build: the robot's
 pelvis sits 18% of a leg above its hip joints, the walk's Hips 8%, and the pelvis height follows the standing hip
-heights' ratio (issue 15 point 2), so straight source legs give straight target legs.
+heights' ratio (issue 15 point 2), so straight source legs give straight target legs. Onto the character, whose
+hips joint sits lower above its hip joints than CMU's, the legs may be up to 4.5% of a leg straighter than the
+source's before the hips give way (:data:`retarget.goals.OWN_MARGIN`; 3.3% off with 2%).
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ TARGETS = {
     "robot": (V.SAMPLE_DATA / "target_robot.usda", V.ROBOT_LABELS),
     "character": (V.SAMPLE_DATA / "target_character.usda", V.CHARACTER_LABELS),
 }
-FEET = {  # % of a leg, the issue's figure (measured: 10.3, 5.3, 3.3, 1.6)
-    ("walk", "robot"): 10.8, ("cmu", "robot"): 5.8, ("cmu", "character"): 3.6, ("walk", "character"): 2.0,
+FEET = {  # % of a leg, the issue's figure (measured: 10.4, 5.3, 2.8, 1.6): the issue's 3% where only the build is left
+    ("walk", "robot"): 10.9, ("cmu", "robot"): 5.8, ("cmu", "character"): 3.0, ("walk", "character"): 2.0,
 }  # fmt: skip
 
 
