@@ -7,10 +7,9 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
   further so that the trunk follows the source trunk's shape (:func:`follow_trunk`);
 * **root position**: the root effector's joint moves horizontally as the source's does from its rest place,
   scaled by the legs' ratio (``[retarget] root_motion``: ``scaled``, ``in_place`` or ``fixed``), and vertically
-  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`); then moved
-  horizontally so that the target's hip joints, where its legs hang from, are where the source's are relative
-  to the source's hips (:func:`hip_joints_shift`; ``scaled`` only, and not a robot model's), the goals above
-  the legs with it;
+  as the source hips do above the source's ground (:func:`hips_height`, :func:`height_ratio`): the leg goals are
+  the source's feet relative to its hips, scaled, so horizontally the feet are where the source's are from the
+  hips joint (issue 15's figure; the legs hang from hip joints placed elsewhere under it on other skeletons);
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
   copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
   the root scaled; else the source's offsets from the root, scaled, for every effector;
@@ -49,7 +48,10 @@ SOFT_REACH = 0.97
 (see :func:`hips_give_way`)."""
 OWN_MARGIN = 0.02
 """Fraction of a leg: a target leg up to this much straighter than the source's own (a planted foot held where
-the source's creeps) is left to reach without lowering the hips."""
+the source's creeps) is left to reach without lowering the hips; plus :func:`build_margin`."""
+BUILD_MARGIN = 0.025
+"""Fraction of a leg: at most this much more straightness for a target whose hips joint sits lower above its hip
+joints than the source's (:func:`build_margin`)."""
 REACH_SMOOTHING = 0.05
 """Seconds: how far a hips drop is spread in time."""
 
@@ -155,23 +157,14 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     if rig.target_reference.kind != "rest":  # a rest that does not stand has no place: the world origin
         root_goal[:, [0, 2]] -= ref_pos[t_root, [0, 2]]
     init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
-    shifted = mode == "scaled" and rig.robot is None  # the hips carry the hip joints over where the source's are
-    # (F, J, 3) the target's joints in the copied pose (world, metres; its root at its rest place), for both uses
-    posed = (
-        rig.target.world_pose(rig.target.rest_translations, init)[0] if cfg.proportions == "chain" or shifted else None
-    )
-    legs = sorted(leg_effectors(rig.target, effs))
-    if cfg.proportions == "chain":
+    if cfg.proportions == "chain":  # (F, J, 3) the target's joints in the copied pose (world, metres)
+        posed = rig.target.world_pose(rig.target.rest_translations, init)[0]
+        legs = sorted(leg_effectors(rig.target, effs))
         pos_goal = chain_goals(effs, posed, src_pos, root_goal, legs, a.scale)
+        del posed
     else:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
     pos_goal = pos_goal + quat_rotate(rot_goal, effs.offsets)
-    if shifted:
-        shift = hip_joints_shift(rig, posed, src_pos)
-        root_goal = root_goal + shift
-        upper = np.ones(len(t_idx), dtype=bool)
-        upper[legs] = False
-        pos_goal[:, upper] += shift[:, None]
 
     pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
     floor = ground
@@ -419,6 +412,27 @@ def legs(rig: Rig) -> list[Leg]:
     return out
 
 
+def build_margin(rig: Rig) -> float:
+    """Fraction of a leg, ``[0, BUILD_MARGIN]``: how much lower the target's hips joint sits above its hip joints'
+    midpoint than the source's, each in its standing rest and in its own legs (:func:`legs`). The feet measured from
+    the hips joint (issue 15's figure) need the target's legs that much straighter than the source's: CMU's Hips sit
+    12.1% of a leg above its hip joints, the sample character's 7.7% (with :data:`OWN_MARGIN` alone CMU's feet were
+    3.3% of a leg off under the character's hips joint, 2.8% with this; bone directions 4.3 -> 4.7 degrees from
+    the source's). Zero where the target's sits higher (the sample robot's pelvis, 18%: only bending its knees more
+    than the source's brings its feet nearer, see docs/quality.md) and on the source's own legs."""
+    found = legs(rig)
+    if len(found) < 2:
+        return 0.0
+    effs = rig.effectors
+    s_rest = rig.source_reference.standing_rest.rest_positions()
+    t_rest = rig.target_reference.standing_rest.rest_positions()
+    s_root, t_root = effs.source_joints[effs.root], effs.target_joints[effs.root]
+    s_leg, t_leg = np.mean([g.source_reach for g in found]), np.mean([g.reach for g in found])
+    s_up = (s_rest[s_root, 1] - s_rest[[g.source_hip for g in found], 1].mean()) / s_leg
+    t_up = (t_rest[t_root, 1] - t_rest[[g.hip for g in found], 1].mean()) / t_leg
+    return float(np.clip(s_up - t_up, 0.0, BUILD_MARGIN))
+
+
 def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) -> np.ndarray:
     """Metres ``(F,)`` to lower the hips goal by so that both ankle goals are reachable, softly.
 
@@ -426,15 +440,16 @@ def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) 
     ``rot_goal`` ``(F, E, 4)``) carries it; ``D`` its distance to the ankle goal (``pos_goal`` ``(F, E, 3)``)
     and ``R`` the leg's length. The distance the leg is asked to span is eased onto ``R``
     (:func:`soft_reach`), but never below the source leg's own extension (``src_pos``, ``(F, J_source, 3)``)
-    plus ``OWN_MARGIN``, times ``R``: a leg no straighter than the source's is left alone. The hips come down
-    by what that takes, vertically, so the feet keep their goals (the hips give way before the feet). The
-    larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
+    plus ``OWN_MARGIN`` and :func:`build_margin`, times ``R``: a leg no straighter than the source's is left alone.
+    The hips come down by what that takes, vertically, so the feet keep their goals (the hips give way before the
+    feet). The larger of the two legs' drops is taken, then spread over ``REACH_SMOOTHING`` seconds, so the knee
     straightens smoothly and never snaps."""
     found = legs(rig)
     f = len(root_goal)
     if not found:
         return np.zeros(f)
     effs, tgt = rig.effectors, rig.target
+    margin = OWN_MARGIN + build_margin(rig)
     ref = tgt.forward_kinematics(tgt.rest_translations, rig.alignment.reference_rotations)
     t_root = effs.target_joints[effs.root]
     turn = quat_multiply(rot_goal[:, effs.root], quat_conjugate(matrix_to_quat(ref[t_root, :3, :3])))
@@ -446,40 +461,10 @@ def hips_give_way(rig: Rig, root_goal, rot_goal, pos_goal, src_pos, fps: float) 
         dist = np.linalg.norm(d, axis=-1)
         own = np.linalg.norm(src_pos[:, effs.source_joints[leg.ankle]] - src_pos[:, leg.source_hip], axis=-1)
         own = own / leg.source_reach
-        want = np.maximum(soft_reach(dist, leg.reach), np.minimum(dist, (own + OWN_MARGIN) * leg.reach))
+        want = np.maximum(soft_reach(dist, leg.reach), np.minimum(dist, (own + margin) * leg.reach))
         want = np.maximum(want, flat)  # a goal too far sideways is not reached by lowering the hips
         drops.append(np.maximum(-d[:, 1] - np.sqrt(np.maximum(want**2 - flat**2, 0.0)), 0.0))
     return spread_drop(np.max(drops, axis=0), fps)
-
-
-def hip_joints_shift(rig: Rig, posed: np.ndarray, src_pos: np.ndarray) -> np.ndarray:
-    """Metres ``(F, 3)`` (horizontal, y = 0) to move the hips goal by so that the midpoint of the target's two hip
-    (thigh) joints lies where the source's does relative to the source's hips, scaled by the alignment's scale
-    (the leg goals' scale, :func:`chain_goals`): the legs hang from the hip joints, and the foot goals are the
-    source's feet relative to its hips, scaled.
-
-    The hips joint sits elsewhere over the hip joints on different skeletons (the sample robot's pelvis origin
-    straight above its hip pitch joints' midpoint, CMU's Hips 6% of a leg behind its thighs' midpoint in its
-    rest) and tilts with the trunk it carries (:func:`follow_trunk`), so the same hips place hangs the target's
-    legs elsewhere over the feet: CMU's feet were 6.9% of a leg off where they are under the robot's hip joints
-    (2.1% with this), 3.8% under the character's (3.0%). Heights are left to :func:`hips_height` (placing the hip
-    joints' height instead, scaled by the standing hip joints' heights ratio, left CMU under the character 2.9% off
-    and put it under the robot 2.7% off, against 2.1%). ``posed`` ``(F, J, 3)`` the target's joints' world
-    positions (metres) in the local rotations copied from the goals (:func:`copy_rotations`: the hip joints'
-    place under the hips as the goals turn them),
-    ``src_pos`` ``(F, J_source, 3)`` the source's heading-aligned joint positions, metres. Zero without two legs
-    (:func:`legs`); zero on a clip onto its own skeleton, whose copied pose puts the hip joints where the source's
-    are."""
-    found = legs(rig)
-    if len(found) < 2:
-        return np.zeros((len(posed), 3))
-    effs = rig.effectors
-    s_root, t_root = effs.source_joints[effs.root], effs.target_joints[effs.root]
-    target = posed[:, [g.hip for g in found]].mean(axis=1) - posed[:, t_root]  # hip joints' midpoint from the hips
-    source = src_pos[:, [g.source_hip for g in found]].mean(axis=1) - src_pos[:, s_root]
-    shift = rig.alignment.scale * source - target
-    shift[:, 1] = 0.0
-    return shift
 
 
 def chain_goals(
