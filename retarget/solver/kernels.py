@@ -808,19 +808,19 @@ def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset
     return _effector_errors(goal, eff, cfg[_BASIS] * cfg[_BASIS], np.empty(ne))
 
 
-def polish_work(parents, order, start, list_eff, n_eff, cfg):
-    """The Gauss-Newton polish's work arrays for :func:`solve_frames` (``polish_work``), or ``None`` when the
-    solve has no polish (``cfg``'s polish 0, not the single objective, or more than
-    :data:`POLISH_MAX_COORDINATES` coordinates). A tuple ``(anc_start, anc_bone, above_start, above, below_start,
-    below, hess (D, D), grad (D,))``: the visited bones each effector sees (:func:`_effector_bones`), the coupled
-    coordinates (:func:`_coupled_coordinates`) and the normal equations' arrays, D the coordinates of
-    :func:`_chart`'s layout. Called from Python, so that these kernels are compiled only for a solve that polishes."""
-    if cfg[_POLISH] <= 0.0 or cfg[_GLOBAL] <= 0.0:
-        return None
+def polish_coordinates(parents, order) -> int:
+    """D, the polish's coordinates (those of :func:`_chart`'s layout: 3 per visited bone, 6 per visited root)."""
+    return int(np.where(parents[order] < 0, 6, 3).sum())
+
+
+def polish_work(parents, order, start, list_eff, n_eff):
+    """The Gauss-Newton polish's work arrays for :func:`solve_frames` (``polish_work``; a solve without the
+    polish passes ``None``). A tuple ``(anc_start, anc_bone, above_start, above, below_start, below, hess (D, D),
+    grad (D,))``: the visited bones each effector sees (:func:`_effector_bones`), the coupled coordinates
+    (:func:`_coupled_coordinates`) and the normal equations' arrays, D :func:`polish_coordinates`. Called from
+    Python, so that these kernels are compiled only for a solve that polishes."""
     width = np.where(parents[order] < 0, 6, 3).astype(np.int64)
     dim = int(width.sum())
-    if dim > POLISH_MAX_COORDINATES:
-        return None
     coord = np.concatenate(([0], np.cumsum(width)[:-1])).astype(np.int64)
     anc_start = np.empty(n_eff + 1, dtype=np.int64)
     anc_bone = np.empty(list_eff.shape[0], dtype=np.int64)
