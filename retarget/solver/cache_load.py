@@ -70,7 +70,7 @@ def load_kernels() -> bool:
     at once and the first solve compiles it as usual."""
     import numpy as np
 
-    from retarget.solver.compile_cache import polish_is_cached, solver_is_cached
+    from retarget.solver.compile_cache import solver_is_cached
     from retarget.solver.precompile import _helper_solver
 
     if not solver_is_cached():
@@ -79,6 +79,4 @@ def load_kernels() -> bool:
     rest = solver.solve(None, None, np.zeros((solver.num_effectors, 3)))
     solver.solve_sequence(np.zeros((1, solver.num_effectors, 3)), None, rest.rotations, rest.translations)
     solver.rectify(rest.rotations[None])
-    if polish_is_cached():  # the solve of a target without hinges, which polishes by default
-        _helper_solver(polish=1).solve(None, None, np.zeros((solver.num_effectors, 3)))
     return True

@@ -22,17 +22,6 @@ def solver_is_cached() -> bool | None:
         return None
 
 
-def polish_is_cached() -> bool:
-    """Whether numba's cache holds the solve kernel of a solve that polishes (:func:`solver_is_cached` is true
-    for either of the two: with the polish's work arrays, or with ``None`` for them)."""
-    from retarget.solver.kernels import solve_frames
-
-    try:
-        return any(str(key[0][-1]) != "none" for key in solve_frames._cache._cache_file._load_index())
-    except Exception:  # noqa: BLE001 - numba internals: any change means "unknown", never a failure
-        return False
-
-
 def compile_notice() -> str | None:
     """The line to show before a first run (``None`` when the solver is cached or that is unknown)."""
     if solver_is_cached() is False:

@@ -93,6 +93,7 @@ from retarget.solver.kernels import (
     CFG_WIDTH,
     POLISH_MAX_COORDINATES,
     evaluate,
+    no_polish_work,
     polish_coordinates,
     polish_work,
     solve_frames,
@@ -404,11 +405,12 @@ class DmikSolver:
         return cfg
 
     def _polish_work(self):
-        """The polish's work arrays for the solve kernel, built once; ``None`` without the polish (then it is not
-        compiled)."""
-        if self.polish and self._polish_arrays is None:
-            self._polish_arrays = polish_work(np.asarray(self.skeleton.parents, dtype=np.int64), self._order,
-                                              self._start, self._list_eff, self.num_effectors)  # fmt: skip
+        """The polish's work arrays for the solve kernel, built once (empty ones without the polish)."""
+        if self._polish_arrays is None:
+            self._polish_arrays = (
+                polish_work(np.asarray(self.skeleton.parents, dtype=np.int64), self._order, self._start,
+                            self._list_eff, self.num_effectors) if self.polish else no_polish_work()
+            )  # fmt: skip
         return self._polish_arrays
 
     def _model(self):

@@ -37,16 +37,12 @@ import numpy as np
 
 HELPER_SHARE = ("_rectified", "_forward", "_place_effectors", "_effector_errors", "_fit", "anderson_mix",
                 "_final_errors", "_prepare_goals", "_rectify_pose", "_chart", "_unchart", "_extrapolate", "_copy1",
-                "_copy2")  # fmt: skip
+                "_copy2", "_gauss_newton")  # fmt: skip
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
 constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
-from the end of the list while it waits. The polish's kernels (``_gauss_newton`` and what it calls) are not
-here: a solve without the polish does not compile them (see :func:`retarget.solver.kernels.polish_work`)."""
-POLISH_SHARE = ("_effector_bones", "_coupled_coordinates", "_gauss_newton")
-"""The polish's kernels (``_gauss_newton`` compiles the normal equations under it), which the helper compiles
-after :data:`HELPER_SHARE`: a solve that polishes (the default on a target without hinges) waits for them as well
-and takes them first, from the end, while it waits; a solve without the polish neither waits for them nor
-takes them."""
+from the end of the list while it waits, the largest first: the polish (``_gauss_newton``, which compiles the
+normal equations under it; the solve kernel calls it with and without the polish, so that it is compiled once,
+see :func:`retarget.solver.kernels.no_polish_work`)."""
 CALLS = {"_rectify_pose": "_rectified", "_fit": "_rectified"}
 """Kernels of :data:`HELPER_SHARE` that call another of it: this process takes one only once the helper has
 reported what it calls (else it would compile the callee too, which a slow helper, on numba 0.61, made it do)."""
@@ -63,7 +59,7 @@ def _signatures(solver) -> dict[str, tuple]:
     from numba import typeof
 
     f64_1, f64_2 = typeof(np.empty(1)), typeof(np.empty((1, 1)))
-    i64, i64_1 = typeof(1), typeof(np.empty(1, dtype=np.int64))
+    i64_1 = typeof(np.empty(1, dtype=np.int64))
     ok = typeof(np.empty((1, 2), dtype=np.bool_))
     names = ("parents", "order", "start", "list_eff", "list_factor", "eff_joint", "eff_offset", "eff_wpos", "eff_wori",
              "kinds", "params")  # fmt: skip
@@ -88,8 +84,6 @@ def _signatures(solver) -> dict[str, tuple]:
         "_rectify_pose": (t["kinds"], t["params"], f64_2),
         "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["eff_joint"], t["kinds"],
                   t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2, f64_2),
-        "_effector_bones": (t["order"], t["start"], t["list_eff"], i64, i64_1, i64_1),
-        "_coupled_coordinates": (t["order"], t["parents"], i64_1, i64, i64_1, i64_1),
         "_gauss_newton": (t["order"], t["parents"], i64_1, t["eff_joint"], i64_1, i64_1, i64_1, i64_1, i64_1, i64_1,
                           t["kinds"], t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_1, f64_2, f64_2),
     }  # fmt: skip
@@ -143,23 +137,19 @@ class _Helper:
         *lines, self._partial = (self._partial + chunk).split(b"\n")
         self.done.update(line.decode(errors="replace").strip() for line in lines)
 
-    def share(self, solver, first: int, polish: bool = False) -> None:
-        """Until the first ``first`` kernels of :data:`HELPER_SHARE` (and, with ``polish`` and all of them asked
-        for, :data:`POLISH_SHARE`) are in the cache (or the helper ends, or :data:`WAIT_SECONDS` pass): compile,
-        from the end of the list,
-        kernels the helper has not reached (never the one it compiles now, the first it has not reported, nor one
-        calling a kernel it has not reported, see :data:`CALLS`; the polish's only with ``polish``), looking at
-        its reports after each; then wait."""
+    def share(self, solver, first: int) -> None:
+        """Until the first ``first`` kernels of :data:`HELPER_SHARE` are in the cache (or the helper ends, or
+        :data:`WAIT_SECONDS` pass): compile, from the end of the list, kernels the helper has not reached (never
+        the one it compiles now, the first it has not reported, nor one calling a kernel it has not reported, see
+        :data:`CALLS`), looking at its reports after each; then wait."""
         deadline = time.monotonic() + WAIT_SECONDS
-        wanted = HELPER_SHARE + POLISH_SHARE if polish else HELPER_SHARE
-        needed = set(HELPER_SHARE[:first]) | (set(POLISH_SHARE) if polish and first >= len(HELPER_SHARE) else set())
         while True:
             self.poll(0.0)
-            pending = [name for name in HELPER_SHARE + POLISH_SHARE if name not in self.done and name not in self.mine]
-            if not set(pending) & needed or self.ended or time.monotonic() >= deadline:
+            pending = [name for name in HELPER_SHARE if name not in self.done and name not in self.mine]
+            if not set(pending) & set(HELPER_SHARE[:first]) or self.ended or time.monotonic() >= deadline:
                 return
             # never the one it compiles now (the first pending), nor one that calls a kernel it has not reported
-            takeable = [name for name in pending[1:] if name in wanted and CALLS.get(name, "") not in pending]
+            takeable = [name for name in pending[1:] if CALLS.get(name, "") not in pending]
             if takeable:
                 compile_share(solver, (takeable[-1],))
                 self.mine.add(takeable[-1])
@@ -212,30 +202,28 @@ def shared_first_compile(solver) -> Iterator[None]:
         return
     try:
         helper = _helper
-        polish = bool(solver.polish)
         compile_share(solver, MAIN_SHARE)
-        helper.share(solver, 1, polish)  # the constraint code
+        helper.share(solver, 1)  # the constraint code
         compile_share(solver, AFTER_HELPER)
-        helper.share(solver, len(HELPER_SHARE), polish)
+        helper.share(solver, len(HELPER_SHARE))
         yield
     finally:
         stop_helper()
 
 
-def _helper_solver(polish: int = 0):
-    """A small humanoid-free solver with every argument type of a real one (constraints, effectors), with
-    ``polish`` Gauss-Newton steps (0: the solve kernel of a hinged target's solve)."""
+def _helper_solver():
+    """A small humanoid-free solver with every argument type of a real one (constraints, effectors)."""
     from retarget.skeleton import Skeleton
-    from retarget.solver.dmik import DmikSolver, Effector, SolverSettings
+    from retarget.solver.dmik import DmikSolver, Effector
 
     skeleton = Skeleton.from_offsets(["a", "b", "c"], [-1, 0, 1], np.array([[0, 1.0, 0], [0, 0.5, 0], [0, 0.5, 0]]))
-    return DmikSolver(skeleton, [Effector("c"), Effector("b", 0.5, 0.0)], settings=SolverSettings(polish=polish))
+    return DmikSolver(skeleton, [Effector("c"), Effector("b", 0.5, 0.0)])
 
 
 def main(parent: int | None = None) -> None:
-    """The helper process: compile :data:`HELPER_SHARE` and :data:`POLISH_SHARE`, printing each kernel's name
-    when it is in the cache, and end with the process that started it (Linux: ``PR_SET_PDEATHSIG``), so a killed
-    run leaves nothing behind."""
+    """The helper process: compile :data:`HELPER_SHARE`, printing each kernel's name when it is in the cache,
+    and end with the process that started it (Linux: ``PR_SET_PDEATHSIG``), so a killed run leaves nothing
+    behind."""
     import ctypes
     import signal
 
@@ -244,7 +232,7 @@ def main(parent: int | None = None) -> None:
     if parent is not None and os.getppid() != parent:  # it was gone before the signal was asked for
         return
     solver = _helper_solver()
-    for name in HELPER_SHARE + POLISH_SHARE:
+    for name in HELPER_SHARE:
         compile_share(solver, (name,))
         print(name, flush=True)
 
