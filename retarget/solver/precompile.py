@@ -35,14 +35,15 @@ from collections.abc import Iterator
 
 import numpy as np
 
-HELPER_SHARE = ("_rectified", "_forward", "_place_effectors", "_effector_errors", "_fit", "anderson_mix",
-                "_final_errors", "_prepare_goals", "_rectify_pose", "_chart", "_unchart", "_extrapolate", "_copy1",
-                "_copy2", "_gauss_newton")  # fmt: skip
+HELPER_SHARE = ("_rectified", "_gauss_newton", "_forward", "_place_effectors", "_effector_errors", "_fit",
+                "anderson_mix", "_final_errors", "_prepare_goals", "_rectify_pose", "_chart", "_unchart",
+                "_extrapolate", "_copy1", "_copy2")  # fmt: skip
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
-constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
-from the end of the list while it waits, the largest first: the polish (``_gauss_newton``, which compiles the
-normal equations under it; the solve kernel calls it with and without the polish, so that it is compiled once,
-see :func:`retarget.solver.kernels.no_polish_work`)."""
+constraint dispatch under it), which the pass needs, then the polish (``_gauss_newton``, which compiles the
+normal equations under it: the largest leaf, which the solve kernel calls with and without the polish, see
+:func:`retarget.solver.kernels.no_polish_work`), then the other leaves of the solve; this process takes leaves
+from the end of the list while it waits (the small ones: the helper compiles the polish while this process
+compiles the pass)."""
 CALLS = {"_rectify_pose": "_rectified", "_fit": "_rectified"}
 """Kernels of :data:`HELPER_SHARE` that call another of it: this process takes one only once the helper has
 reported what it calls (else it would compile the callee too, which a slow helper, on numba 0.61, made it do)."""
