@@ -140,11 +140,17 @@ def main() -> None:
           f"NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}, {args.repeats} repeats")  # fmt: skip
 
     plain = {"extrapolate": 0.0, "polish": 0}  # the passes alone, as before the warm-start and polish
+    before = {"extrapolate": 0.7, "polish": 0}  # the warm start of the default before the polish
+    limits = {"limits": True}
+
+    def polished(iterations: int, extrapolate: float = 0.85) -> SolverSettings:
+        return SolverSettings(iterations=iterations, tolerance=0.0, polish=1, extrapolate=extrapolate)
+
     rows = [
         ("5 passes", SolverSettings(iterations=5, tolerance=0.0, **plain), {}),
         ("10 passes", SolverSettings(iterations=10, tolerance=0.0, **plain), {}),
         ("20 passes", SolverSettings(iterations=20, tolerance=0.0, **plain), {}),
-        ("20, extrapolated", SolverSettings(iterations=20, tolerance=0.0, polish=0, extrapolate=0.7), {}),
+        ("20, extrapolated", SolverSettings(iterations=20, tolerance=0.0, **before), {}),
         ("default (7 + polish)", SolverSettings(), {}),
         ("7 + polish", SolverSettings(iterations=7, tolerance=0.0, polish=1), {}),
         ("40 passes", SolverSettings(iterations=40, tolerance=0.0, **plain), {}),
@@ -162,48 +168,16 @@ def main() -> None:
         ("20, humanoid preset limits", SolverSettings(iterations=20, tolerance=0.0, **plain), {"limits": True}),
         ("10, limits", SolverSettings(iterations=10, tolerance=0.0, **plain), {"limits": True}),
         ("15, limits", SolverSettings(iterations=15, tolerance=0.0, **plain), {"limits": True}),
-        (
-            "20, limits, extrapolated",
-            SolverSettings(iterations=20, tolerance=0.0, polish=0, extrapolate=0.7),
-            {"limits": True},
-        ),
-        (
-            "20, limits, extrapolated, tol 1e-5 (old default)",
-            SolverSettings(iterations=20, polish=0, extrapolate=0.7),
-            {"limits": True},
-        ),
-        ("limits, default (7 + polish, 0.85)", SolverSettings(), {"limits": True}),
-        (
-            "10, limits, extrapolated",
-            SolverSettings(iterations=10, tolerance=0.0, polish=0, extrapolate=0.7),
-            {"limits": True},
-        ),
-        (
-            "10 + polish, limits",
-            SolverSettings(iterations=10, tolerance=0.0, extrapolate=0.0, polish=1),
-            {"limits": True},
-        ),
-        (
-            "7 + polish, limits",
-            SolverSettings(iterations=7, tolerance=0.0, polish=1, extrapolate=0.85),
-            {"limits": True},
-        ),
-        (
-            "8 + polish, limits",
-            SolverSettings(iterations=8, tolerance=0.0, polish=1, extrapolate=0.85),
-            {"limits": True},
-        ),
-        ("7 + polish, limits, tol 1e-5", SolverSettings(iterations=7, polish=1, extrapolate=0.85), {"limits": True}),
-        (
-            "6 + polish, limits",
-            SolverSettings(iterations=6, tolerance=0.0, polish=1, extrapolate=0.85),
-            {"limits": True},
-        ),
-        (
-            "7 + polish, limits, extrapolate 0.7",
-            SolverSettings(iterations=7, tolerance=0.0, polish=1, extrapolate=0.7),
-            {"limits": True},
-        ),
+        ("20, limits, extrapolated", SolverSettings(iterations=20, tolerance=0.0, **before), limits),
+        ("20, limits, extrapolated, tol 1e-5 (old default)", SolverSettings(iterations=20, **before), limits),
+        ("limits, default (7 + polish, 0.85)", SolverSettings(), limits),
+        ("10, limits, extrapolated", SolverSettings(iterations=10, tolerance=0.0, **before), limits),
+        ("10 + polish, limits", polished(10, extrapolate=0.0), limits),
+        ("7 + polish, limits", polished(7), limits),
+        ("8 + polish, limits", polished(8), limits),
+        ("7 + polish, limits, tol 1e-5", SolverSettings(iterations=7, polish=1, extrapolate=0.85), limits),
+        ("6 + polish, limits", polished(6), limits),
+        ("7 + polish, limits, extrapolate 0.7", polished(7, extrapolate=0.7), limits),
     ]
     if args.rows:
         rows = [row for row in rows if re.search(args.rows, row[0])]
