@@ -63,8 +63,8 @@ def _processes_with_cache(cache_dir) -> list[int]:
 
 def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_path):
     """Both shares are compiled for exactly the argument types the solve then uses (one signature each, so the
-    solve loads them rather than compiling its own; the polish's too, though the robot's solve does not polish:
-    one solve kernel serves both), and no process is left when the run ends."""
+    solve loads them rather than compiling its own), the polish (off by default) is not compiled at all, and no
+    process is left when the run ends."""
     cache = tmp_path / "numba-cache"
     script = (
         "from retarget.pipeline import retarget\n"
@@ -75,14 +75,18 @@ def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_pat
         "for name in HELPER_SHARE + MAIN_SHARE + AFTER_HELPER:\n"
         "    print(name, len(_kernel(name).signatures))\n"
         "from retarget.solver import kernels\n"
-        "print('solve', len(kernels.solve_frames.signatures))\n"
+        "for name in ('_gauss_newton', '_normal_equations', '_coupled_coordinates', '_effector_bones'):\n"
+        "    print('polish:' + name, len(getattr(kernels, name).signatures))\n"
     )
     env = {**_env(cache), "RETARGET_STRICT_PRECOMPILE": "1"}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert _processes_with_cache(cache) == []
     counts = dict(line.split() for line in out.stdout.splitlines())
-    assert "_gauss_newton" in counts and all(n == "1" for n in counts.values()), counts
+    polish = {name: n for name, n in counts.items() if name.startswith("polish:")}
+    shares = {name: n for name, n in counts.items() if name not in polish}
+    assert shares and all(n == "1" for n in shares.values()), shares
+    assert len(polish) == 4 and all(n == "0" for n in polish.values()), polish
 
 
 def test_this_process_compiles_the_pass_on_the_helpers_constraint_code(tmp_path):

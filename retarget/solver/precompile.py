@@ -35,15 +35,13 @@ from collections.abc import Iterator
 
 import numpy as np
 
-HELPER_SHARE = ("_rectified", "_gauss_newton", "_forward", "_place_effectors", "_effector_errors", "_fit",
-                "anderson_mix", "_final_errors", "_prepare_goals", "_rectify_pose", "_chart", "_unchart",
-                "_extrapolate", "_copy1", "_copy2")  # fmt: skip
+HELPER_SHARE = ("_rectified", "_forward", "_place_effectors", "_effector_errors", "_fit", "anderson_mix",
+                "_final_errors", "_prepare_goals", "_rectify_pose", "_chart", "_unchart", "_extrapolate", "_copy1",
+                "_copy2")  # fmt: skip
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
-constraint dispatch under it), which the pass needs, then the polish (``_gauss_newton``, which compiles the
-normal equations under it: the largest leaf, which the solve kernel calls with and without the polish, see
-:func:`retarget.solver.kernels.no_polish_work`), then the other leaves of the solve; this process takes leaves
-from the end of the list while it waits (the small ones: the helper compiles the polish while this process
-compiles the pass)."""
+constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
+from the end of the list while it waits. The polish's kernels (``_gauss_newton`` and what it calls) are not
+here: a solve without the polish does not compile them (see :func:`retarget.solver.kernels.polish_work`)."""
 CALLS = {"_rectify_pose": "_rectified", "_fit": "_rectified"}
 """Kernels of :data:`HELPER_SHARE` that call another of it: this process takes one only once the helper has
 reported what it calls (else it would compile the callee too, which a slow helper, on numba 0.61, made it do)."""
@@ -60,7 +58,6 @@ def _signatures(solver) -> dict[str, tuple]:
     from numba import typeof
 
     f64_1, f64_2 = typeof(np.empty(1)), typeof(np.empty((1, 1)))
-    i64_1 = typeof(np.empty(1, dtype=np.int64))
     ok = typeof(np.empty((1, 2), dtype=np.bool_))
     names = ("parents", "order", "start", "list_eff", "list_factor", "eff_joint", "eff_offset", "eff_wpos", "eff_wori",
              "kinds", "params")  # fmt: skip
@@ -85,8 +82,6 @@ def _signatures(solver) -> dict[str, tuple]:
         "_rectify_pose": (t["kinds"], t["params"], f64_2),
         "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["eff_joint"], t["kinds"],
                   t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2, f64_2),
-        "_gauss_newton": (t["order"], t["parents"], i64_1, t["eff_joint"], i64_1, i64_1, i64_1, i64_1, i64_1, i64_1,
-                          t["kinds"], t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_1, f64_2, f64_2),
     }  # fmt: skip
 
 
