@@ -171,16 +171,18 @@ def align_rest(
     floor_band = low + FOOT_BAND * leg_length(target, t_root, tgt_body)
     for j in sorted(mapped):
         kids = _first_mapped_descendants(target, j, mapped, tgt_pos)
-        if not kids:
+        foot = tgt_pos[j, 1] < floor_band
+        if not kids and not foot:
             continue
         world = target.forward_kinematics(target.rest_translations, ref)
         p = target.parents[j]
         parent_rot = matrix_to_quat(world[p, :3, :3]) if p >= 0 else matrix_to_quat(target.skeleton_to_world[:3, :3])
-        if tgt_pos[j, 1] < floor_band:
+        if foot:
             # a foot: both standing rests stand flat on the ground, whatever the bones' geometry, so it keeps its
             # rest orientation in the world, turned as the source foot turned from its standing rest to its
             # reference pose (nothing when the source's reference is its rest), instead of copying the source
-            # foot's bone direction
+            # foot's bone direction; so does a foot with no mapped joint below it (a source without toes), which
+            # would otherwise keep its rest turn from the shin above it, turned with the source's shin
             s = mapping[j]
             dev = quat_multiply(src_ref_rot[s], quat_conjugate(src_shape_rot[s]))
             dev = quat_multiply(quat_multiply(heading, dev), quat_conjugate(heading))
