@@ -242,6 +242,8 @@ def map_problems(effectors: list[dict], s_labels: dict, t_labels: dict, s_roles:
     t_any = {**{V.usd_name(k): v for k, v in t_labels.items()}, **t_labels}
     for s, t in pairs:
         ls, lt = s_any.get(s), t_any.get(t)
+        if ls is None and s.endswith("_toe") and (s_any.get(s[:-4]) or ("",))[0] == "foot":
+            ls = ("toe", *s_any[s[:-4]][1:])  # a virtual toe the product adds below an ankle (retarget.virtual_toes)
         if ls is None or lt is None:
             bad.append(f"{s}->{t} unknown joint")
         elif V.limb_of(ls) != V.limb_of(lt):

@@ -38,6 +38,7 @@ from retarget.rotations import quat_angle_between, quat_continuous, quat_rotate
 from retarget.skeleton import Skeleton
 from retarget.timings import phase
 from retarget.twist_joints import find_twist_joints, spread_twist
+from retarget.virtual_toes import VirtualToe, virtual_toes, with_toes
 
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
@@ -138,6 +139,8 @@ class Retargeter:
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
         warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
+        self.virtual_toes: tuple[VirtualToe, ...] = ()
+        """The toes added to the source's clips before they are retargeted (:mod:`retarget.virtual_toes`)."""
 
     # the rig's values under the names callers know
     source = property(lambda self: self.rig.source, doc="The source skeleton in its reference pose.")
@@ -164,6 +167,7 @@ class Retargeter:
         """Retarget ``clip`` (an animation of the source skeleton). Not ``recording``: a long clip's arrays that only
         the recording draws are not kept (:meth:`_run_in_pieces`)."""
         rig, effs = self.rig, self.rig.effectors
+        clip = with_toes(clip, self.virtual_toes)
         if clip.skeleton.num_joints != rig.source.num_joints:
             raise RetargetError("the clip's skeleton is not the retargeter's source skeleton")
         if frames is not None:
@@ -577,6 +581,14 @@ def make_retargeter(
             hint = "" if not mapping.target_humanoid else "; or pass --allow-partial"
             raise MappingError(f"{where if isinstance(where, str | Path) else 'input'}: {problem}{hint}")
         config = mapping_config(mapping, target) if robot else default_config(mapping, clip.skeleton, target)
+        # a source whose legs end at the ankle gets virtual toes where the target has toes
+        # (retarget.virtual_toes), then is mapped again with them
+        toes = virtual_toes(build_rig(clip.skeleton, target, config, src_ref, tgt_ref))
+        if toes:
+            found = make_retargeter(with_toes(clip, toes), target, None, reference_frame, allow_partial,
+                                    source_name, target_name)  # fmt: skip
+            found.virtual_toes = toes
+            return found
     return Retargeter(clip.skeleton, target, config, src_ref, tgt_ref)
 
 

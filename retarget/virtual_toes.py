@@ -1,0 +1,91 @@
+"""Virtual toes for a source whose legs end at the ankle, when the target has toes.
+
+A source foot without a toe joint still turns (its ankle's world rotation is known on every frame), but the
+target's toe then has no effector: nothing places it, no toe contact holds it, and the whole leg is solved
+without the toe's pull, so the same motion with and without toe joints came out 1.3-4.1 mm apart. Here each such
+ankle gets a child joint, the virtual toe, that never turns from its rest (a toe with its bend frozen: the same
+clip with its toes frozen to rest came out within 0.005 mm of the original's output, so the bend itself carries
+nothing the output keeps). Its rest offset is the target's own ankle-to-toe vector in its aligned reference pose,
+scaled back onto the source (:attr:`retarget.alignment.Alignment.scale`) and turned into the source's heading:
+the source's foot length and pitch are not known, the target's are the best guess of them. The automatic map then
+labels and maps it as any toe (contacts, goals, the post-solve's toe pitch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from retarget.animation import Animation
+from retarget.rig import Rig
+from retarget.rotations import quat_conjugate, quat_rotate
+
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class VirtualToe:
+    """A toe joint to add to a source skeleton.
+
+    Attributes:
+        ankle: the source ankle's joint index, its parent.
+        name: the new joint's name (the ankle's own, ``_toe`` added).
+        offset: ``(3,)`` its rest local translation in the ankle's frame (skeleton space, metres); its local
+            rotation is the identity, at rest and on every frame.
+    """
+
+    ankle: int
+    name: str
+    offset: np.ndarray
+
+
+def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
+    """The toes to add to ``rig``'s source: one per side whose source ankle (the ``foot`` role) has no joint below
+    it while the target's ankle has a toe (the ``toe`` role); none for a robot bolted to the world."""
+    s_roles, t_roles = rig.source_labels.roles, rig.target_labels.roles
+    if rig.fixed_base:
+        return ()
+    src, tgt, a = rig.source, rig.target, rig.alignment
+    ref = tgt.forward_kinematics(tgt.rest_translations, a.reference_rotations)[:, :3, 3]  # aligned reference, world
+    s_world = src.rest_transforms()  # the source in its reference pose, world
+    names = set(src.names)
+    out = []
+    for side in SIDES:
+        ankle, t_ankle, t_toe = s_roles.get(f"{side}_foot"), t_roles.get(f"{side}_foot"), t_roles.get(f"{side}_toe")
+        if ankle is None or t_ankle is None or t_toe is None or src.children[ankle] or f"{side}_toe" in s_roles:
+            continue
+        v = quat_rotate(quat_conjugate(a.heading), ref[t_toe] - ref[t_ankle]) / a.scale  # source world, metres
+        offset = np.linalg.solve(s_world[ankle, :3, :3], v)  # into the ankle's frame
+        name = f"{src.names[ankle]}_toe"
+        while name in names:
+            name += "_"
+        names.add(name)
+        out.append(VirtualToe(int(ankle), name, offset))
+    return tuple(out)
+
+
+def with_toes(clip: Animation, toes: tuple[VirtualToe, ...]) -> Animation:
+    """``clip`` on its skeleton with the ``toes`` appended as joints (after every other, so parents still come
+    first): rest translation their offset, identity rotation, on every frame. ``clip`` itself when ``toes`` is
+    empty or its skeleton has them already."""
+    skel = clip.skeleton
+    if not toes or skel.names[-1] == toes[-1].name:
+        return clip
+    f, dtype = clip.num_frames, clip.translations.dtype
+    offsets = np.array([t.offset for t in toes])
+    ident = np.tile([0.0, 0.0, 0.0, 1.0], (len(toes), 1))
+    new = replace(
+        skel,
+        joint_paths=skel.joint_paths + tuple(f"{skel.joint_paths[t.ankle]}/{t.name}" for t in toes),
+        parents=np.concatenate([skel.parents, [t.ankle for t in toes]]),
+        rest_translations=np.concatenate([skel.rest_translations, offsets]),
+        rest_rotations=np.concatenate([skel.rest_rotations, ident]),
+        joint_names=None if skel.joint_names is None else skel.joint_names + tuple(t.name for t in toes),
+    )
+    trans = np.concatenate([clip.translations, np.broadcast_to(offsets, (f, *offsets.shape)).astype(dtype)], axis=1)
+    rots = np.concatenate([clip.rotations, np.broadcast_to(ident, (f, *ident.shape)).astype(dtype)], axis=1)
+    scales = clip.scales
+    if scales is not None:
+        scales = np.concatenate([scales, np.ones((f, len(toes), 3), dtype=scales.dtype)], axis=1)
+    return Animation(new, trans, rots, clip.time_codes, clip.time_codes_per_second, scales, clip.skeleton_to_world)

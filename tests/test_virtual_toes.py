@@ -1,0 +1,100 @@
+"""A source without toe joints gives the output the original source gives (issue 14 point 6): its ankles get
+virtual toes (:mod:`retarget.virtual_toes`) where the target has toes. Measured on the written USD read back with
+usd-core, as the quality benchmark's ``orig mm/deg`` column does."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+import numpy as np
+import pytest
+import variants as V
+
+sys.path.insert(0, str(V.ROOT / "benchmarks"))
+import bench_quality as B  # noqa: E402
+
+from retarget.io import load  # noqa: E402
+from retarget.pipeline import make_retargeter, retarget_file  # noqa: E402
+from retarget.samples import sample_paths  # noqa: E402
+from retarget.virtual_toes import virtual_toes, with_toes  # noqa: E402
+
+FRAMES = 300
+
+
+@pytest.fixture(scope="module")
+def bases() -> dict:
+    return {b.name: b for b in V.load_sources(FRAMES)}
+
+
+def _target(name: str):
+    return sample_paths()[f"target_{name}"]
+
+
+def _outputs(base: V.Variant, variant: V.Variant, target: str, folder) -> tuple[B.Motion, B.Motion]:
+    """The original's and the variant's outputs on ``target``, read back from the written USD."""
+    out = []
+    for v in (base, variant):
+        src = V.write_usd(v, folder / f"{v.name.replace('+', '_')}.usda")
+        path = folder / f"{v.name.replace('+', '_')}.on_{target}.usda"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            retarget_file(src, _target(target), path, frames=(0, FRAMES))
+        out.append(B.read_usd(path))
+    return out[0], out[1]
+
+
+def _difference(a: B.Motion, b: B.Motion) -> tuple[float, float]:
+    joints = [(j, j) for j in range(len(a.names))]
+    return B.output_difference(b, a, joints, B._bones(a, list(range(len(a.names)))))
+
+
+@pytest.mark.parametrize(
+    ("clip", "target", "mm", "deg"),
+    # measured 0.68/0.14, 0.17/0.04, 1.04/0.16, 0.70/0.14 (without virtual toes 2.3/0.37, 1.3/0.28, 3.0/0.64,
+    # 2.2/0.52); the rest is the source's own foot length and pitch, which its file no longer holds (the same
+    # clips with their toes' bend frozen to rest come out within 0.005 mm of the originals': the bend is not it)
+    [("walk", "character", 1.0, 0.5), ("walk", "robot", 1.0, 0.5), ("cmu", "character", 1.2, 0.5),
+     ("cmu", "robot", 1.0, 0.5)],
+)  # fmt: skip
+def test_a_source_without_toes_gives_the_originals_output(bases, clip, target, mm, deg, tmp_path):
+    if clip not in bases:
+        pytest.skip("the CMU clip is not beside the project")
+    base = bases[clip]
+    orig, toeless = _outputs(base, V.remove_parts(base, ("toe",), "no_toes"), target, tmp_path)
+    got_mm, got_deg = _difference(orig, toeless)
+    assert got_mm <= mm and got_deg <= deg, (got_mm, got_deg)
+
+
+def test_a_lying_toeless_rest_with_other_names_too(bases, tmp_path):
+    """The x-lying zero-rotation rest whose standing pose is in the motion, without toes, Mixamo names."""
+    base = bases["walk"]
+    v = V.rename(V.remove_parts(V.x_rest(base), ("toe",), "no_toes"), "mixamo")
+    orig, toeless = _outputs(base, v, "character", tmp_path)
+    got_mm, got_deg = _difference(orig, toeless)
+    assert got_mm <= 1.0 and got_deg <= 0.5, (got_mm, got_deg)
+
+
+def test_virtual_toes_are_mapped_as_toes_and_only_where_missing(bases):
+    base = bases["walk"]
+    character = load(_target("character")).skeleton
+    toeless = V.remove_parts(base, ("toe",), "no_toes")
+    found = make_retargeter(toeless.animation, character, None)
+    assert len(found.virtual_toes) == 2
+    names = {t.name for t in found.virtual_toes}
+    effs = found.rig.effectors
+    pairs = zip(effs.source_joints, effs.target_joints, strict=True)
+    mapped = {found.rig.source.names[s]: character.names[t] for s, t in pairs}
+    assert {mapped[n] for n in names} == {"ball_l", "ball_r"}
+    # each lies ahead of and below its ankle in the source's standing reference, as the target's toe does
+    clip = with_toes(toeless.animation, found.virtual_toes)
+    pos = clip.skeleton.rest_positions()
+    for t in found.virtual_toes:
+        d = pos[clip.skeleton.names.index(t.name)] - pos[t.ankle]
+        assert d[1] < 0 and d[2] > 0.05
+    # the world motion of every other joint is unchanged
+    a, b = toeless.animation.world_pose()[0], clip.world_pose()[0][:, : toeless.skeleton.num_joints]
+    assert np.allclose(a, b)
+    # a source with toes gets none; nor does a toeless target
+    assert make_retargeter(base.animation, character, None).virtual_toes == ()
+    assert virtual_toes(make_retargeter(toeless.animation, toeless.skeleton, None).rig) == ()
