@@ -26,6 +26,10 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
   scaled onto the target's leg: how far that goal lies beyond the leg's reach (near 0: the legs can reach);
 * slide: output foot (ankle) horizontal speed on source contact frames, leg/s, beside the source's (source contact:
   foot within 3% leg of its clip minimum height and moving < 0.25 leg/s horizontally);
+* toe piv / heel piv: the pivots, output/source, leg/s (:func:`pivots`): the toe joint's horizontal speed where the
+  source's toe is in contact and its ankle is not (a heel lift pivots on the toe), the heel point's (the ankle's
+  point on the ground in the foot's rest frame) where its ankle is and its toe is not (a toe lift pivots on the
+  heel); targets: no more than the source's and 0.01 leg/s;
 * float: mean output ankle height above its standing rest height on those frames, % leg; pen: how far the lowest
   output ankle goes below its standing height, % leg (targets whose rest stands on y = 0);
 * jit: mean |second difference| of hips, hands, feet and head / dt^2 / leg, output over source;
@@ -293,6 +297,7 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
             if contact.any():
                 floats.append((o[foot][contact, 1] - stand).mean() / t_leg)
             pens.append(max(0.0, stand - o[foot][:, 1].min()) / t_leg)
+    row.update(pivots(src, s_roles, out, t_roles, f, s_leg, t_leg))
     row["slide"] = float(np.mean(slide_o)) if slide_o else float("nan")
     row["src_slide"] = float(np.mean(slide_s)) if slide_s else float("nan")
     row["float"] = 100 * float(np.mean(floats)) if floats else float("nan")
@@ -302,6 +307,50 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
     jit_o = np.mean([np.linalg.norm(np.diff(o[r], 2, axis=0), axis=-1).mean() for r in joints]) / dt**2 / t_leg
     row["jitter"] = float(jit_o / jit_s) if jit_s > 0 else float("nan")
     return row
+
+
+def heel_points(m: Motion, roles: dict[str, str], side: str, f: int) -> np.ndarray:
+    """``(F, 3)`` the heel point of one foot: its ankle's point projected to the ground in the foot's rest frame,
+    the ground being its toe's rest height (the ankle itself without a toe, or when the rest does not stand)."""
+    a = m.index(roles[f"{side}_foot"])
+    toe = roles.get(f"{side}_toe")
+    if toe is None or not stands(m, roles, m.rest[:, :3, 3]):
+        return m.positions[:f, a]
+    drop = np.array([0.0, m.rest[m.index(toe), 1, 3] - m.rest[a, 1, 3], 0.0])  # world, in the rest
+    local = m.rest[a, :3, :3].T @ drop  # in the foot's frame
+    return m.positions[:f, a] + m.world[:f, a, :3, :3] @ local
+
+
+def pivots(src: Motion, s_roles, out: Motion, t_roles, f: int, s_leg: float, t_leg: float) -> dict:
+    """The pivot figures (leg/s), output and source, over both feet: ``pivot_toe`` the toe joint's horizontal speed on
+    the frames where the source's toe is in contact and its ankle is not (a heel lift: the foot pivots on its
+    toe), ``pivot_heel`` the heel point's (:func:`heel_points`) where the ankle is in contact and the toe is not
+    (a toe lift, a heel strike: it pivots on its heel). Contacts are the benchmark's (within ``CONTACT_HEIGHT``
+    of the joint's clip minimum, slower than ``CONTACT_SPEED``), on each source joint; ``nan`` without such
+    frames (a source without toes has no toe contacts, nor heel lifts to see)."""
+    dt = 1.0 / src.fps
+
+    def speed(p, leg):
+        return np.linalg.norm(np.gradient(p[:, [0, 2]], dt, axis=0), axis=-1) / leg
+
+    def contact(p, leg):
+        return (p[:, 1] - p[:, 1].min() < CONTACT_HEIGHT * leg) & (speed(p, leg) < CONTACT_SPEED)
+
+    got = {k: [] for k in ("pivot_toe", "src_pivot_toe", "pivot_heel", "src_pivot_heel")}
+    for side in ("left", "right"):
+        toe_s, toe_o = s_roles.get(f"{side}_toe"), t_roles.get(f"{side}_toe")
+        if toe_s is None:
+            continue
+        ankle = src.positions[:f, src.index(s_roles[f"{side}_foot"])]
+        c_ankle, c_toe = contact(ankle, s_leg), contact(src.positions[:f, src.index(toe_s)], s_leg)
+        heel_lift, toe_lift = c_toe & ~c_ankle, c_ankle & ~c_toe
+        if heel_lift.any() and toe_o is not None:
+            got["pivot_toe"].append(speed(out.positions[:f, out.index(toe_o)], t_leg)[heel_lift])
+            got["src_pivot_toe"].append(speed(src.positions[:f, src.index(toe_s)], s_leg)[heel_lift])
+        if toe_lift.any():
+            got["pivot_heel"].append(speed(heel_points(out, t_roles, side, f), t_leg)[toe_lift])
+            got["src_pivot_heel"].append(speed(heel_points(src, s_roles, side, f), s_leg)[toe_lift])
+    return {k: float(np.concatenate(v).mean()) if v else float("nan") for k, v in got.items()}
 
 
 def two_bone_reach(hip: np.ndarray, goal: np.ndarray, thigh: float, shin: float) -> np.ndarray:
@@ -528,7 +577,8 @@ def main() -> None:
 
         head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} {'fmid%':>5s} "
                 f"{'reach/mid%':>10s} "
-                f"{'copy h/d/f %':>14s} {'slide/src leg/s':>15s} {'float%':>6s} {'pen%':>5s} {'jit':>5s} "
+                f"{'copy h/d/f %':>14s} {'slide/src leg/s':>15s} {'toe piv/src':>13s} {'heel piv/src':>13s} "
+                f"{'float%':>6s} {'pen%':>5s} {'jit':>5s} "
                 f"{'head°':>6s} {'orig mm/°':>12s} {'s':>5s}  flags")  # fmt: skip
         print(head)
         print("-" * len(head))
@@ -559,9 +609,11 @@ def main() -> None:
                 copy = f"{row['copy_hands']:4.1f}/{row['copy_head']:4.1f}/{row['copy_feet']:4.1f}"
                 reach = f"{row['reach']:4.1f}/{row['reach_mid']:4.1f}"
                 slide = f"{_fmt(row['slide'], '6.3f')}/{_fmt(row['src_slide'], '6.3f')}"
+                piv = " ".join(f"{_fmt(row[f'pivot_{k}'], '6.3f')}/{_fmt(row[f'src_pivot_{k}'], '6.3f')}"
+                               for k in ("toe", "heel"))  # fmt: skip
                 print(f"{name:52s} {row['bone_mean']:5.1f} {row['bone_p95']:5.1f} {row['hands']:5.1f} "
                       f"{row['head']:5.1f} {row['feet']:5.1f} {row['feet_mid']:5.1f} {reach:>10s} {copy:>14s} "
-                      f"{slide:>15s} {_fmt(row['float'], '6.1f')} "
+                      f"{slide:>15s} {piv:>27s} {_fmt(row['float'], '6.1f')} "
                       f"{_fmt(row['pen'], '5.1f')} {_fmt(row['jitter'], '5.2f')} {row['heading']:6.1f} {orig:>12s} "
                       f"{wall:5.2f}"
                       + ("  ! " + "".join(flags) if flags else "")

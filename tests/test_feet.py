@@ -233,3 +233,31 @@ def test_roll_onto_brings_the_legs_plane_onto_the_goal():
     axis = np.cross(up, normal)
     assert np.abs(np.sum(quat_rotate(q, axis) * axis, axis=-1) - 1).max() < 1e-9  # a turn about the roll axis
     assert np.allclose(roll_onto(pivot, hip, normal, goal, up, np.zeros(f)), [0, 0, 0, 1])
+
+
+@pytest.mark.parametrize(
+    ("name", "target", "most"),
+    # measured 0.107 and 0.217 leg/s (0.183 and 0.309 while the ankle stayed held through the heel lift), CMU
+    # 0.037 and 0.041 (its source 0.041; it was 0.035 and 0.039: a guard, no gain), the walk whose rest lies along
+    # x as the walk
+    [("walk", "character", 0.13), ("walk", "robot", 0.26), ("walk+x_rest", "character", 0.13),
+     ("cmu", "character", 0.045), ("cmu", "robot", 0.045)],
+)  # fmt: skip
+def test_a_heel_lift_ends_the_ankles_contact_so_the_toe_pivots_less(sources, name, target, most, tmp_path):
+    """Heel and toe are separate contacts: where the toe is planted and the ankle has risen 2% of a leg, the
+    ankle's contact is over (:func:`retarget.goals.heel_lifts_end_ankle_contacts`), so the held ankle no longer
+    drags the planted toe as the foot turns about it. The benchmark's pivot figure, on the written USD: the toe
+    joint's horizontal speed on the source's heel-lift frames (its toe in contact, its ankle not). Still above
+    the source's own (the sample walk's 0.026 leg/s) and 0.01: the foot is not yet turned about the held toe."""
+    tgt, labels = (ROBOT, V.ROBOT_LABELS) if target == "robot" else (CHARACTER, V.CHARACTER_LABELS)
+    if name == "walk+x_rest":  # a zero-rotation rest along x, the standing pose in the motion
+        base = next(b for b in V.load_sources(FRAMES) if b.name == "walk")
+        v = V.x_rest(base)
+        sources = {name: (V.write_usd(v, tmp_path / "walk_x_rest.usda"), V.usd_roles(v))}
+    src, s_roles, out, t_roles, tgt_rest, _ = _on(sources, name, tgt, labels, tmp_path)
+    f = min(len(src.world), len(out.world))
+    row = B.pivots(src, s_roles, out, t_roles, f, B.leg_length(src, s_roles), B.leg_length(tgt_rest, t_roles))
+    assert row["pivot_toe"] <= most, row
+    # the planted ankles still stay put and on the ground (the figures above)
+    full = B.measure(src, s_roles, out, t_roles, tgt_rest)
+    assert full["slide"] <= min(0.01, full["src_slide"]) and full["pen"] <= 1.0, full
