@@ -42,9 +42,11 @@ class VirtualToe:
 
 def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
     """The toes to add to ``rig``'s source: one per side whose source ankle (the ``foot`` role) has no joint below
-    it while the target's ankle has a toe (the ``toe`` role); none for a robot bolted to the world."""
+    it while the target's ankle has a toe (the ``toe`` role) ahead of it; none onto a robot model (MJCF, URDF:
+    its toe is a link whose frame need not lie ahead of the ankle, and a toe pointing elsewhere would turn the
+    source's body frame, which the feet's heel-to-toe direction gives, :mod:`retarget.humanoid`)."""
     s_roles, t_roles = rig.source_labels.roles, rig.target_labels.roles
-    if rig.fixed_base:
+    if rig.fixed_base or rig.robot is not None:
         return ()
     src, tgt, a = rig.source, rig.target, rig.alignment
     ref = tgt.forward_kinematics(tgt.rest_translations, a.reference_rotations)[:, :3, 3]  # aligned reference, world
@@ -56,6 +58,8 @@ def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
         if ankle is None or t_ankle is None or t_toe is None or src.children[ankle] or f"{side}_toe" in s_roles:
             continue
         v = quat_rotate(quat_conjugate(a.heading), ref[t_toe] - ref[t_ankle]) / a.scale  # source world, metres
+        if float(np.dot(v, rig.source_labels.forward)) < 0.5 * float(np.linalg.norm(v)):
+            continue  # not ahead of the ankle in the source's body frame: no toe to guess
         offset = np.linalg.solve(s_world[ankle, :3, :3], v)  # into the ankle's frame
         name = f"{src.names[ankle]}_toe"
         while name in names:
