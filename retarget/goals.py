@@ -50,9 +50,6 @@ SOFT_REACH = 0.97
 OWN_MARGIN = 0.02
 """Fraction of a leg: a target leg up to this much straighter than the source's own (a planted foot held where
 the source's creeps) is left to reach without lowering the hips."""
-HEEL_LIFT = 0.02
-"""Leg lengths: an ankle this much above its floor level while its toe is planted is in a heel lift, no contact
-(:func:`heel_lifts_end_ankle_contacts`)."""
 REACH_SMOOTHING = 0.05
 """Seconds: how far a hips drop is spread in time."""
 
@@ -202,21 +199,6 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor)
 
 
-def toe_pairs(rig: Rig) -> list[tuple[int, int]]:
-    """``(ankle effector, toe effector)`` of each foot effector whose target joint lies below another foot
-    effector's (the toe below its ankle; the nearest such ankle)."""
-    effs, tgt = rig.effectors, rig.target
-    joints = {int(effs.target_joints[k]): k for k in effs.feet}
-    out = []
-    for k in effs.feet:
-        p = int(tgt.parents[int(effs.target_joints[k])])
-        while p >= 0 and p not in joints:
-            p = int(tgt.parents[p])
-        if p >= 0:
-            out.append((joints[p], k))
-    return out
-
-
 def trunk_sections(labels: Labels) -> list[list[int]]:
     """A skeleton's trunk as two chains of joint indices, bottom first: hips up to the chest (the joint the arms
     hang from), and the chest up to the head; a section without its ends is left out."""
@@ -347,28 +329,8 @@ def tracked_contacts(rig: Rig, tracks: np.ndarray, fps: float) -> tuple[np.ndarr
     from the source's :func:`foot_tracks` ``(F, K + 1, 3)`` (heading-aligned world) at ``fps`` frames per second:
     what :func:`build_goals` takes as ``contacts``."""
     contact = source_contacts(_tracked_feet(rig), tracks, fps, rig.config.retarget.contacts == "speed")
-    contact = heel_lifts_end_ankle_contacts(rig, tracks, contact)
     lowest = float(tracks[:, 1:, 1].min()) if tracks.shape[1] > 1 and len(tracks) else 0.0
     return contact, foot_ground(rig, tracks, contact), lowest
-
-
-def heel_lifts_end_ankle_contacts(rig: Rig, tracks: np.ndarray, contact: np.ndarray) -> np.ndarray:
-    """The source's contact state ``(F, E)`` with each ankle's contact ended where its toe is in contact and the
-    ankle has risen more than ``HEEL_LIFT`` of a leg above its floor level (the 2nd percentile of its heights,
-    as :func:`retarget.contacts.detect_contacts` measures them): a heel lift is a contact of the toe alone, not
-    one of the ankle, which moves as the foot turns about its toe. (The contacts' own thresholds, 5% of a leg to
-    enter and 8% to leave, held the ankle still through most of a heel lift: the held ankle dragged the planted
-    toe backwards as the foot turned, 0.18 leg/s on the sample walk onto the character, 0.31 onto the robot.)
-    ``tracks``: the source's :func:`foot_tracks` ``(F, K + 1, 3)``."""
-    pairs = [(a, t) for a, t in toe_pairs(rig) if a in rig.feet.effectors and t in rig.feet.effectors]
-    if not pairs or len(tracks) < 2 or rig.config.retarget.contacts == "speed":
-        return contact
-    out = contact.copy()
-    for a, t in pairs:
-        h = tracks[:, 1 + rig.feet.effectors.index(a), 1]
-        up = h - np.percentile(h, 2) > HEEL_LIFT * rig.feet.source_leg
-        out[:, a] &= ~(up & contact[:, t])
-    return out
 
 
 def foot_tracks(rig: Rig, src_pos: np.ndarray) -> np.ndarray:

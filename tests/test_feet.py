@@ -235,29 +235,19 @@ def test_roll_onto_brings_the_legs_plane_onto_the_goal():
     assert np.allclose(roll_onto(pivot, hip, normal, goal, up, np.zeros(f)), [0, 0, 0, 1])
 
 
-@pytest.mark.parametrize(
-    ("name", "target", "most"),
-    # measured 0.107 and 0.217 leg/s (0.183 and 0.309 while the ankle stayed held through the heel lift), CMU
-    # 0.037 and 0.041 (its source 0.041; it was 0.035 and 0.039: a guard, no gain), the walk whose rest lies along
-    # x as the walk
-    [("walk", "character", 0.13), ("walk", "robot", 0.26), ("walk+x_rest", "character", 0.13),
-     ("cmu", "character", 0.045), ("cmu", "robot", 0.045)],
-)  # fmt: skip
-def test_a_heel_lift_ends_the_ankles_contact_so_the_toe_pivots_less(sources, name, target, most, tmp_path):
-    """Heel and toe are separate contacts: where the toe is planted and the ankle has risen 2% of a leg, the
-    ankle's contact is over (:func:`retarget.goals.heel_lifts_end_ankle_contacts`), so the held ankle no longer
-    drags the planted toe as the foot turns about it. The benchmark's pivot figure, on the written USD: the toe
-    joint's horizontal speed on the source's heel-lift frames (its toe in contact, its ankle not). Still above
-    the source's own (the sample walk's 0.026 leg/s) and 0.01: the foot is not yet turned about the held toe."""
-    tgt, labels = (ROBOT, V.ROBOT_LABELS) if target == "robot" else (CHARACTER, V.CHARACTER_LABELS)
-    if name == "walk+x_rest":  # a zero-rotation rest along x, the standing pose in the motion
-        base = next(b for b in V.load_sources(FRAMES) if b.name == "walk")
-        v = V.x_rest(base)
-        sources = {name: (V.write_usd(v, tmp_path / "walk_x_rest.usda"), V.usd_roles(v))}
-    src, s_roles, out, t_roles, tgt_rest, _ = _on(sources, name, tgt, labels, tmp_path)
-    f = min(len(src.world), len(out.world))
-    row = B.pivots(src, s_roles, out, t_roles, f, B.leg_length(src, s_roles), B.leg_length(tgt_rest, t_roles))
-    assert row["pivot_toe"] <= most, row
-    # the planted ankles still stay put and on the ground (the figures above)
-    full = B.measure(src, s_roles, out, t_roles, tgt_rest)
-    assert full["slide"] <= min(0.01, full["src_slide"]) and full["pen"] <= 1.0, full
+def test_the_pivot_figure_sees_a_planted_toe_that_slides(sources):
+    """The benchmark's pivots (issue 15 point 3): the toe joint's horizontal speed on the source's heel-lift frames
+    (toe in contact, ankle not) and the heel point's on its heel-strike frames (ankle in contact, toe not). The walk
+    against itself gives its own figures; the same walk with its toe dragged 0.1 leg/s gives that much more."""
+    path, roles = sources["walk"]
+    src = B.read_source(path, FRAMES)
+    f, leg = len(src.world), B.leg_length(src, roles)
+    same = B.pivots(src, roles, src, roles, f, leg, leg)
+    assert same["pivot_toe"] == pytest.approx(same["src_pivot_toe"]) and same["src_pivot_toe"] > 0
+    assert same["pivot_heel"] == pytest.approx(same["src_pivot_heel"]) and np.isfinite(same["src_pivot_heel"])
+    dragged = src.world.copy()
+    toe = src.index(roles["left_toe"])
+    dragged[:, toe, 0, 3] += 0.1 * leg * np.arange(f) / src.fps  # the left toe slides along x
+    moved = B.pivots(src, roles, B.Motion(src.names, src.parents, dragged, src.rest, src.fps), roles, f, leg, leg)
+    assert moved["pivot_toe"] > same["pivot_toe"] + 0.02, (moved, same)
+    assert moved["pivot_heel"] == pytest.approx(same["pivot_heel"])  # the heel point is the ankle's, not the toe's
