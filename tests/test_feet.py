@@ -209,3 +209,21 @@ def test_roll_onto_brings_the_legs_plane_onto_the_goal():
     axis = np.cross(up, normal)
     assert np.abs(np.sum(quat_rotate(q, axis) * axis, axis=-1) - 1).max() < 1e-9  # a turn about the roll axis
     assert np.allclose(roll_onto(pivot, hip, normal, goal, up, np.zeros(f)), [0, 0, 0, 1])
+
+
+def test_the_pivot_figure_sees_a_planted_toe_that_slides(sources):
+    """The benchmark's pivots (issue 15 point 3): the toe joint's horizontal speed on the source's heel-lift frames
+    (toe in contact, ankle not) and the heel point's on its heel-strike frames (ankle in contact, toe not). The walk
+    against itself gives its own figures; the same walk with its toe dragged 0.1 leg/s gives that much more."""
+    path, roles = sources["walk"]
+    src = B.read_source(path, FRAMES)
+    f, leg = len(src.world), B.leg_length(src, roles)
+    same = B.pivots(src, roles, src, roles, f, leg, leg)
+    assert same["pivot_toe"] == pytest.approx(same["src_pivot_toe"]) and same["src_pivot_toe"] > 0
+    assert same["pivot_heel"] == pytest.approx(same["src_pivot_heel"]) and np.isfinite(same["src_pivot_heel"])
+    dragged = src.world.copy()
+    toe = src.index(roles["left_toe"])
+    dragged[:, toe, 0, 3] += 0.1 * leg * np.arange(f) / src.fps  # the left toe slides along x
+    moved = B.pivots(src, roles, B.Motion(src.names, src.parents, dragged, src.rest, src.fps), roles, f, leg, leg)
+    assert moved["pivot_toe"] > same["pivot_toe"] + 0.02, (moved, same)
+    assert moved["pivot_heel"] == pytest.approx(same["pivot_heel"])  # the heel point is the ankle's, not the toe's
