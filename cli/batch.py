@@ -55,16 +55,26 @@ from ._common import INPUT, announce_compile, is_terminal, layer_option, meters_
 @meters_per_unit_option
 @click.option("--allow-partial", is_flag=True,
               help="Retarget clips whose automatic map misses an arm, a leg or the head.")  # fmt: skip
+@click.option("--timings", is_flag=True,
+              help="Print what each process (this one, the fork server, each worker) did when, its CPU seconds, "
+                   "the critical path and the serial part of the wall to stderr.")  # fmt: skip
 def command(sources, target, config, out_dir, jobs, skip_existing, force, summary, fmt, scheduler, quiet, layer,
-            meters_per_unit, allow_partial) -> None:  # fmt: skip
+            meters_per_unit, allow_partial, timings) -> None:  # fmt: skip
     """Retarget every clip in SOURCES (files, folders, globs of USD and BVH) onto TARGET.
 
     A clip that fails does not stop the others; the exit code is 1 at the end if any failed. An output that
     exists is refused before any work unless --skip-existing (keep it) or --force (replace it).
     """
-    from retarget.batching import batch, start_fork_server, stop_fork_server
+    import time
 
-    start_fork_server(jobs, scheduler)  # its imports overlap this process's
+    from retarget.timings import Span, process_started, span
+
+    origin = process_started()
+    spans = [Span("batch", "start-up", origin, time.time(), time.process_time())]
+    with span("batch", "start the fork server", spans):
+        from retarget.batching import batch, start_fork_server, stop_fork_server
+
+        start_fork_server(jobs, scheduler)  # its imports overlap this process's
     from retarget.io import formats
 
     fmt = fmt or ("npz" if formats.is_a(target, robot=True) else "usdc")
@@ -95,6 +105,11 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
         click.echo(result.table())
     click.echo(f"{counts['ok']} retargeted, {counts['skipped']} skipped, {counts['failed']} failed in "
                f"{result.seconds:.1f} s; summary: {json_path}, {csv_path}")  # fmt: skip
+    if timings:
+        from retarget.timings import timeline_lines
+
+        for line in timeline_lines([*spans, *result.spans], origin):
+            click.echo(f"timings: {line}", err=True)
     if counts["failed"]:
         for c in result.failed:  # the error names its file already (batching.clip_error), mostly
             click.echo(f"failed: {c.error if c.error.startswith(c.source) else f'{c.source}: {c.error}'}", err=True)

@@ -12,6 +12,7 @@ import csv
 import glob
 import io
 import os
+import sys
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -22,6 +23,7 @@ from pathlib import Path
 
 from retarget.errors import InputError, OutputError, RetargetError
 from retarget.io import formats
+from retarget.timings import Span, process_started, span
 
 WORKER_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -52,6 +54,9 @@ class BatchResult:
 
     clips: tuple[ClipResult, ...]
     seconds: float
+    spans: tuple[Span, ...] = ()
+    """What each process did when (:class:`retarget.timings.Span`: the batch's process, the fork server, each
+    worker's warm-up and clips), for :func:`retarget.timings.timeline_lines`."""
 
     @property
     def failed(self) -> tuple[ClipResult, ...]:
@@ -214,6 +219,21 @@ def retarget_clip(
     return replace(found, warnings=tuple(caught))
 
 
+_SPANS: list[Span] = []
+"""This worker's :class:`~retarget.timings.Span` s not yet sent back to the batch (by :func:`traced_clip`)."""
+
+
+def traced_clip(*args) -> tuple[ClipResult, tuple[Span, ...]]:
+    """:func:`retarget_clip` in a worker, with what this worker did since its last clip came back (its start,
+    warm-up and the fork server's preload, for its first clip; the clip itself)."""
+    with span(f"worker {os.getpid()}", "clip", _SPANS, clips=1):
+        result = retarget_clip(*args)
+    preload = sys.modules.get("retarget.solver.preload")
+    spans = (*_SPANS, *([preload.SPAN] if getattr(preload, "SPAN", None) is not None else ()))
+    _SPANS.clear()
+    return result, spans
+
+
 @contextmanager
 def _caught_warnings() -> Iterator[list[str]]:
     """Catch every warning of the block (each shown once, as by default): the list it gives holds their
@@ -287,6 +307,8 @@ def batch(
     from retarget.outputs import same_file
 
     started = time.perf_counter()
+    trace: list[Span] = []
+    wall, cpu = time.time(), time.process_time()
     out = Path(out_dir)
     if scheduler is not None:
         _dask()  # refuse at once without Dask
@@ -298,23 +320,28 @@ def batch(
     target = str(Path(target))
     config = None if config is None else str(Path(config))
     workers = 1 if scheduler is not None else min(jobs or os.cpu_count() or 1, len(clips))
+    trace.append(Span("batch", "find the clips", wall, time.time(), time.process_time() - cpu))
     with ExitStack() as stack:
         # the workers start now and warm up (imports, the target, the config, the compiled solver) while this
         # process checks the inputs and outputs
-        pool = stack.enter_context(_pool(workers, target, config)) if workers > 1 else None
-        return _checked_batch(clips, target, out, config, pool, started, skip_existing=skip_existing, force=force,
-                              ext=ext, progress=progress, scheduler=scheduler, summary=summary, layer=layer,
-                              meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
+        with span("batch", "start the workers", trace):
+            pool = stack.enter_context(_pool(workers, target, config)) if workers > 1 else None
+        return _checked_batch(clips, target, out, config, pool, started, trace, skip_existing=skip_existing,
+                              force=force, ext=ext, progress=progress, scheduler=scheduler, summary=summary,
+                              layer=layer, meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
 
 
 def _checked_batch(
     clips: list[Path], target: str, out: Path, config: str | None, pool: ProcessPoolExecutor | None, started: float,
-    *, skip_existing: bool, force: bool, ext: str, progress: Progress | None, scheduler: str | None,
+    trace: list[Span], *, skip_existing: bool, force: bool, ext: str, progress: Progress | None, scheduler: str | None,
     summary: str | os.PathLike | None, layer: str | None, meters_per_unit: float | None, allow_partial: bool,
 ) -> BatchResult:  # fmt: skip
     """:func:`batch` once its clips are found (and its workers, ``pool``, started): check everything, then
-    retarget the clips that are to be, longest first, in ``pool`` (or on ``scheduler``, or here)."""
+    retarget the clips that are to be, longest first, in ``pool`` (or on ``scheduler``, or here); what each
+    process did when is added to ``trace``."""
     from retarget.outputs import check_output_path, same_file
+
+    wall, cpu = time.time(), time.process_time()
 
     # fail before any work on a bad config or target: read here, or by a worker (which keeps them) while this
     # process checks the outputs, so that it imports neither numba nor usd-core
@@ -354,6 +381,7 @@ def _checked_batch(
         raise OutputError(f"{out}: folder is not writable")
     for path in summaries:
         check_output_path(path, inputs, force=force or skip_existing)
+    trace.append(Span("batch", "check the inputs and outputs", wall, time.time(), time.process_time() - cpu))
     results: list[ClipResult | None] = [None] * len(clips)
     done = 0
 
@@ -376,13 +404,16 @@ def _checked_batch(
     args = {k: (str(clips[k]), str(outputs[k]), target, config, force, layer, meters_per_unit, allow_partial)
             for k in todo}  # fmt: skip
     if client is not None:
-        _run_dask(client, args, finish)
+        _run_dask(client, args, finish, trace)
     elif pool is None:
         for k in todo:
-            finish(k, retarget_clip(*args[k]))
+            with span("batch", "clip", trace, clips=1):
+                r = retarget_clip(*args[k])
+            finish(k, r)
     else:
-        _run_processes(pool, args, finish)
-    result = BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started)
+        _run_processes(pool, args, finish, trace)
+    result = BatchResult(tuple(r for r in results if r is not None), time.perf_counter() - started,
+                         tuple(dict.fromkeys(trace)))  # fmt: skip
     if summary is not None:
         result.write_summary(summary, inputs=inputs, force=True)
     return result
@@ -473,8 +504,11 @@ def _pool(workers: int, target: str, config: str | None) -> Iterator[ProcessPool
 
 def _start_worker(parent: int, target: str, config: str | None) -> None:
     """Worker initializer: end with the batch's process (:func:`_die_with_parent`), then :func:`warm_up`."""
+    me = f"worker {os.getpid()}"
+    _SPANS.append(Span(me, "forked", process_started(), time.time(), time.process_time()))
     _die_with_parent(parent)
-    warm_up(target, config)
+    with span(me, "warm-up: the target, the config", _SPANS):
+        warm_up(target, config)
 
 
 def warm_up(target: str, config: str | None) -> None:
@@ -538,15 +572,16 @@ def _raise_problem(problem: tuple[str, str] | None) -> None:
     raise err
 
 
-def _run_processes(pool: ProcessPoolExecutor, args: dict, finish) -> None:
-    pending: dict[Future, int] = {pool.submit(retarget_clip, *a): k for k, a in args.items()}
+def _run_processes(pool: ProcessPoolExecutor, args: dict, finish, trace: list[Span]) -> None:
+    pending: dict[Future, int] = {pool.submit(traced_clip, *a): k for k, a in args.items()}
     try:
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
                 k = pending.pop(fut)
                 try:
-                    r = fut.result()
+                    r, spans = fut.result()
+                    trace.extend(spans)
                 except Exception as exc:  # the worker died (killed, out of memory): this clip failed
                     r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
                 finish(k, r)
@@ -618,16 +653,17 @@ def _dask_client(address: str):
         raise RetargetError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 
 
-def _run_dask(client, args: dict, finish) -> None:
+def _run_dask(client, args: dict, finish, trace: list[Span]) -> None:
     distributed = _dask()
     with client:
         # in the order given (longest first): a higher priority runs earlier
-        futures = {client.submit(retarget_clip, *a, pure=False, priority=len(args) - rank): k
+        futures = {client.submit(traced_clip, *a, pure=False, priority=len(args) - rank): k
                    for rank, (k, a) in enumerate(args.items())}  # fmt: skip
         for fut in distributed.as_completed(futures):
             k = futures[fut]
             try:
-                r = fut.result()
+                r, spans = fut.result()
+                trace.extend(spans)
             except Exception as exc:
                 r = ClipResult(args[k][0], args[k][1], "failed", clip_error(args[k][0], exc))
             finish(k, r)

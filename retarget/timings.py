@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 _ACTIVE: list[Timings] = []
 
@@ -90,3 +91,94 @@ def process_age() -> float:
         return max(0.0, time.clock_gettime(time.CLOCK_BOOTTIME) - start_ticks / os.sysconf("SC_CLK_TCK"))
     except (OSError, ValueError, IndexError, AttributeError):
         return 0.0
+
+
+def process_started() -> float:
+    """The wall-clock time (``time.time()``, seconds) this process started: comparable between the processes
+    of one machine, unlike ``perf_counter``."""
+    return time.time() - process_age()
+
+
+@dataclass(frozen=True)
+class Span:
+    """One timed stretch of one process (a batch's, its fork server's or a worker's): ``what`` ran from
+    ``start`` to ``end`` (wall clock, ``time.time()`` seconds) using ``cpu`` seconds of ``process``'s CPU
+    (user + system). ``process`` is its label (``"worker 1234"``: the pid), ``clip`` how many clips it holds."""
+
+    process: str
+    what: str
+    start: float
+    end: float
+    cpu: float
+    clips: int = 0
+
+
+@contextmanager
+def span(process: str, what: str, into: list[Span], clips: int = 0) -> Iterator[None]:
+    """Append the block's :class:`Span` to ``into`` when it ends (raising or not)."""
+    start, cpu = time.time(), time.process_time()
+    try:
+        yield
+    finally:
+        into.append(Span(process, what, start, time.time(), time.process_time() - cpu, clips))
+
+
+def timeline_lines(spans: Iterable[Span], origin: float) -> list[str]:
+    """A batch's timeline from its processes' :class:`Span` s, in seconds since ``origin`` (the batch process's
+    start): one line per span (a worker's clips in one: from its first clip's start to its last's end), each
+    process's CPU, then the critical path and how much of the wall ran serially.
+
+    The critical path, in CPU seconds (which do not depend on how loaded the machine is): the batch process's
+    spans until the workers existed, the fork server's, then the worker whose warm-up and clips took the most.
+    "serial" is the wall time when fewer than two workers ran clips (the start-up, the warm-up, the tail where
+    one worker has no clip left)."""
+    spans = sorted(spans, key=lambda s: s.start)
+    names = {}
+    for s in spans:  # workers numbered in the order they first appear
+        if s.process.startswith("worker ") and s.process not in names:
+            names[s.process] = f"worker {len(names) + 1}"
+    label = {s.process: names.get(s.process, s.process) for s in spans}
+    shown = [s for s in spans if not s.clips]
+    for who in dict.fromkeys(label[s.process] for s in spans if s.clips):  # a process's clips: one line
+        mine = [s for s in spans if s.clips and label[s.process] == who]
+        shown.append(Span(mine[0].process, "clips", mine[0].start, max(s.end for s in mine),
+                          sum(s.cpu for s in mine), sum(s.clips for s in mine)))  # fmt: skip
+    width = max(len(v) for v in label.values())
+    lines = []
+    for s in sorted(shown, key=lambda s: (s.start, s.end)):
+        what = f"{s.clips} clip{'s' * (s.clips != 1)}" if s.clips else s.what
+        lines.append(f"{label[s.process]:<{width}s}  {s.start - origin:6.3f} - {s.end - origin:6.3f} s  "
+                     f"{what} (cpu {s.cpu:.3f} s)")  # fmt: skip
+    cpu: dict[str, float] = {}
+    for s in spans:
+        cpu[label[s.process]] = cpu.get(label[s.process], 0.0) + s.cpu
+    lines.append("cpu per process: " + ", ".join(f"{n} {c:.3f} s" for n, c in cpu.items()))
+    clips = [s for s in spans if s.clips]
+    if not clips:
+        return lines
+    first, end = min(s.start for s in clips), max(s.end for s in spans)
+    runners = {label[s.process] for s in clips}
+    path = sum(s.cpu for s in spans if s.process.startswith("batch") and s.start < first)
+    path += sum(s.cpu for s in spans if s.process == "fork server")
+    path += max(sum(s.cpu for s in spans if label[s.process] == r and (r in names.values() or s.start >= first))
+                for r in runners)  # fmt: skip
+    line = f"critical path {path:.3f} s of cpu (the batch's start, the fork server, the busiest clips' process)"
+    if len(runners) >= 2:
+        serial = end - origin - _time_with(clips, 2, label)
+        line += f"; serial {serial:.3f} s of the {end - origin:.3f} s wall ({serial / max(end - origin, 1e-9):.0%}: "
+        line += "fewer than two workers on clips)"
+    lines.append(line)
+    return lines
+
+
+def _time_with(spans: list[Span], count: int, label: dict[str, str]) -> float:
+    """Wall seconds during which at least ``count`` different processes ran one of ``spans``."""
+    edges = sorted([(s.start, 1, label[s.process]) for s in spans] + [(s.end, -1, label[s.process]) for s in spans])
+    running: dict[str, int] = {}
+    total, last = 0.0, None
+    for t, step, who in edges:
+        if last is not None and sum(1 for v in running.values() if v > 0) >= count:
+            total += t - last
+        running[who] = running.get(who, 0) + step
+        last = t
+    return total

@@ -2,10 +2,14 @@
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
+import time
+import uuid
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
@@ -219,3 +223,77 @@ def test_workers_start_with_the_kernels_the_fork_server_loaded(tmp_path):
         states = {pool.submit(kernel_state).result() for _ in range(4)}
     batching.stop_fork_server()
     assert states == {(1, 1, True)}  # loaded once, by the server, before it forked the workers
+
+
+SPAN_LINE = re.compile(
+    r"^timings: (batch|fork server|worker \d+)\s+(\d+\.\d+) -\s+(\d+\.\d+) s  (.+) \(cpu (\d+\.\d+) s\)$"
+)
+
+
+def _processes_with(marker: str) -> list[int]:
+    """The pids of the processes whose environment holds ``marker`` (Linux ``/proc``; those this test's
+    subprocess started, its fork server and workers inheriting it)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/environ", "rb") as f:
+                    if marker.encode() in f.read():
+                        found.append(int(entry))
+            except OSError:
+                pass
+    return found
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_batch_timings_show_each_process_and_no_process_is_left_running(tmp_path):
+    """``batch --timings`` prints what the batch's process, the fork server and each worker did when (start-up,
+    warm-up, clips) with their CPU, the critical path and the serial part; when the command ends, none of the
+    processes it started runs on."""
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for k in range(4):
+        shutil.copy(SOURCE, lib / f"walk_{k}.usda")
+    marker = f"RETARGET_TEST_MARK={uuid.uuid4().hex}"
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "CI": "1", marker.split("=")[0]: marker.split("=")[1]}
+    argv = [sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(ROBOT), "--out-dir",
+            str(tmp_path / "out"), "--jobs", "2", "-q", "--timings"]  # fmt: skip
+    proc = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "timings:" not in proc.stdout
+    spans = [m.groups() for m in map(SPAN_LINE.match, proc.stderr.splitlines()) if m]
+    who = {s[0] for s in spans}
+    assert who == {"batch", "fork server", "worker 1", "worker 2"}, proc.stderr
+    assert all(float(start) <= float(end) for _, start, end, _, _ in spans), proc.stderr
+    whats = {(p, what) for p, _, _, what, _ in spans}
+    assert {("batch", "start-up"), ("worker 1", "warm-up: the target, the config")} <= whats, proc.stderr
+    clips = {p: int(what.split()[0]) for p, _, _, what, _ in spans if re.fullmatch(r"\d+ clips?", what)}
+    assert sum(clips.values()) == 4 and set(clips) <= {"worker 1", "worker 2"}, proc.stderr
+    server = next(s for s in spans if s[0] == "fork server")
+    first_clip = min(float(start) for p, start, _, what, _ in spans if re.fullmatch(r"\d+ clips?", what))
+    assert float(server[2]) <= first_clip  # the workers fork once the server has preloaded
+    assert re.search(r"^timings: critical path \d+\.\d+ s of cpu .*; serial \d+\.\d+ s of the", proc.stderr, re.M)
+    assert re.search(r"^timings: cpu per process: batch \d+\.\d+ s, .*worker 2 \d+\.\d+ s$", proc.stderr, re.M)
+    time.sleep(0.2)  # a process that was ending as the command returned has gone
+    assert _processes_with(marker) == []
+
+
+def test_batch_outputs_are_those_of_single_runs(tmp_path):
+    """Each output of a two-worker batch is the animation a single ``retarget_file`` run writes for that clip
+    (read back from both files: the same values)."""
+    from retarget.pipeline import retarget_file
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    clip = usd.read_animation(SOURCE)
+    usd.write_asset(lib / "short.usda", clip.skeleton, clip.frames(0, 40))
+    shutil.copy(SOURCE, lib / "long.usda")
+    result = batch([lib], ROBOT, tmp_path / "out", jobs=2, ext=".usda")
+    assert result.counts()["ok"] == 2
+    for name in ("short", "long"):
+        single = tmp_path / f"single_{name}.usda"
+        retarget_file(lib / f"{name}.usda", ROBOT, single)
+        a, b = usd.read_animation(tmp_path / "out" / f"{name}.usda"), usd.read_animation(single)
+        assert a.skeleton.names == b.skeleton.names and a.num_frames == b.num_frames
+        for field in ("translations", "rotations", "scales", "time_codes"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (name, field)

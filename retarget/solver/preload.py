@@ -8,6 +8,10 @@ from __future__ import annotations
 
 LOADED = False
 """Whether the import loaded the kernels (``False`` with the solver not in numba's cache)."""
+SPAN = None
+"""The :class:`retarget.timings.Span` of the importing process from its start until this import ended (the fork
+server's Python start-up, its preload and this load), which its workers inherit and send back with their first
+clip (``None`` if it could not be made)."""
 
 try:
     from retarget.solver.cache_load import load_kernels
@@ -15,3 +19,12 @@ try:
     LOADED = load_kernels()
 except Exception:  # noqa: BLE001 - see the module's docstring
     LOADED = False
+try:
+    import time
+
+    from retarget.timings import Span, process_started
+
+    SPAN = Span("fork server", "start-up, imports, compiled-code load", process_started(), time.time(),
+                time.process_time())  # fmt: skip
+except Exception:  # noqa: BLE001 - see the module's docstring
+    SPAN = None
