@@ -138,3 +138,37 @@ def test_unit_guess():
     assert guess_meters_per_unit(1.7) == 1.0
     assert guess_meters_per_unit(1700) == 0.001
     assert guess_meters_per_unit(30) == pytest.approx(0.0254 / 0.45)
+
+
+def _many_frames(count: int, wrap_at: int | None = None) -> str:
+    """TWO_JOINTS with ``count`` frames of distinct values; frame ``wrap_at`` over two lines."""
+    head = TWO_JOINTS.format(order="Xrotation Yrotation Zrotation").split("MOTION")[0]
+    rows = []
+    for f in range(count):
+        values = [f"{0.01 * f + k:.4f}" for k in range(9)]
+        rows.append(" ".join(values) if f != wrap_at else " ".join(values[:4]) + "\n" + " ".join(values[4:]))
+    return f"{head}MOTION\nFrames: {count}\nFrame Time: 0.0333333\n" + "\n".join(rows) + "\n"
+
+
+def test_many_frames_read_the_same_wrapped_or_not_and_name_the_first_bad_line(tmp_path):
+    """Whole-line frames are converted many at a time (bvh.ROWS_AT_ONCE): the values are those of a frame
+    wrapped over two lines (read line by line), and an error among them names the line a line-by-line read
+    stops at, whatever comes after it."""
+    from retarget.io import bvh
+
+    count = bvh.ROWS_AT_ONCE * 2 + 37
+    plain = read_bvh(_write(tmp_path, _many_frames(count), "plain.bvh"), meters_per_unit=1)
+    wrapped = read_bvh(_write(tmp_path, _many_frames(count, wrap_at=300), "wrapped.bvh"), meters_per_unit=1)
+    assert plain.num_frames == count
+    assert np.array_equal(plain.translations, wrapped.translations)
+    assert np.array_equal(plain.rotations, wrapped.rotations)
+    lines = _many_frames(count).splitlines()
+    first = next(k for k, line in enumerate(lines) if line.startswith("Frame Time")) + 1  # frame 0's, from 0
+    for frame, bad, message in ((5, "x", "not a number: 'x'"), (300, "nan", "frame 300 holds NaN"),
+                                (count - 2, "1e300", "beyond")):  # fmt: skip
+        edited = list(lines)
+        at = first + frame
+        edited[at] = edited[at].replace(edited[at].split()[2], bad, 1)
+        edited[at + 1] += " 7"  # the next line has one value too many: found after, not said first
+        with pytest.raises(InputFileError, match=f"line {at + 1}: .*{message}"):
+            read_bvh(_write(tmp_path, "\n".join(edited) + "\n", f"bad{frame}.bvh"), meters_per_unit=1)

@@ -259,15 +259,42 @@ def _is_number(text: str) -> bool:
     return True
 
 
+ROWS_AT_ONCE = 256
+"""Whole-line frames converted to numbers in one call (their tokens held meanwhile: about 1.3 MB for a CMU
+clip's 96 channels)."""
+
+
 def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int, fill) -> None:
     """Read the motion and pass it on as ``fill(rows, first_frame)``, ``rows`` ``(m, columns)`` for at most
     :data:`MOTION_CHUNK` frames at a time, for the first ``keep`` frames. A frame may wrap over several lines,
-    but a line never holds values of two frames: that is a joint whose channel count does not match."""
+    but a line never holds values of two frames: that is a joint whose channel count does not match.
+
+    Frames that are one line each (the usual layout) are converted :data:`ROWS_AT_ONCE` at a time; a problem
+    among them is found again line by line, so that the error names the first bad line as a frame-by-frame
+    read would."""
     motion = np.empty((min(keep, MOTION_CHUNK), columns))
     frame, filled = 0, 0
     pending = parser.pending[::-1]
     parser.pending = []
     number = parser.line
+    held: list[list[str]] = []  # whole-line frames not yet converted, the last ending at ``frame``
+    held_lines: list[int] = []
+
+    def flush() -> None:
+        if not held:
+            return
+        first = frame - len(held)
+        try:
+            block = np.array([v for values in held for v in values], dtype=np.float64).reshape(len(held), columns)
+        except ValueError:
+            block = None
+        if block is None or not np.all(np.isfinite(block)) or np.any(np.abs(block) > MAX_ABS_VALUE):
+            for k, (values, line) in enumerate(zip(held, held_lines, strict=True)):
+                _motion_row(p, values, line, first + k)  # raises at the first bad line
+        at = first % MOTION_CHUNK
+        motion[at : at + len(held)] = block
+        held.clear(), held_lines.clear()
+
     while True:
         if pending:
             values, pending = pending, []
@@ -280,34 +307,49 @@ def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, kee
             if not values:
                 continue
         if frame >= frames:
+            flush()
             raise InputError(p, f"line {number}: values after the {frames} frames declared: a joint's channel "
                                 f"count does not match the motion")  # fmt: skip
         if filled + len(values) > columns:
+            flush()
             raise InputError(p, f"line {number}: {filled + len(values) - columns} values more than the {columns} "
                                 f"channels the hierarchy declares, in frame {frame}: a joint's channel count does "
                                 f"not match the motion")  # fmt: skip
         if frame < keep:
-            try:
-                row = np.array(values, dtype=np.float64)
-            except ValueError:
-                bad = next(v for v in values if not _is_number(v))
-                raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
-            if not np.all(np.isfinite(row)):
-                raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
-            if np.any(np.abs(row) > MAX_ABS_VALUE):
-                raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond "
-                                    f"+-{MAX_ABS_VALUE:g}")  # fmt: skip
-            motion[frame % MOTION_CHUNK, filled : filled + len(values)] = row
+            if filled == 0 and len(values) == columns:
+                held.append(values), held_lines.append(number)
+            else:
+                flush()
+                motion[frame % MOTION_CHUNK, filled : filled + len(values)] = _motion_row(p, values, number, frame)
         filled += len(values)
         if filled == columns:
             frame, filled = frame + 1, 0
+            if len(held) == ROWS_AT_ONCE:
+                flush()
             if frame <= keep and (frame % MOTION_CHUNK == 0 or frame == keep):
+                flush()
                 rows = (frame - 1) % MOTION_CHUNK + 1
                 fill(motion[:rows], frame - rows)
+    flush()
     if frame < frames:
         got = frame + filled / columns
         raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, found "
                             f"{got:.4g} frames")  # fmt: skip
+
+
+def _motion_row(p: Path, values: list[str], number: int, frame: int) -> np.ndarray:
+    """The numbers of one line of motion (line ``number``, in frame ``frame``), or the error that says what is
+    wrong with them."""
+    try:
+        row = np.array(values, dtype=np.float64)
+    except ValueError:
+        bad = next(v for v in values if not _is_number(v))
+        raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
+    if not np.all(np.isfinite(row)):
+        raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
+    if np.any(np.abs(row) > MAX_ABS_VALUE):
+        raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond +-{MAX_ABS_VALUE:g}")
+    return row
 
 
 def guess_meters_per_unit(height_units: float) -> float:
