@@ -55,6 +55,7 @@ from retarget.constraints.layout import (
 from retarget.constraints.twist import check_range, write_twist
 from retarget.errors import ConstraintError
 from retarget.quat_kernels import any_perpendicular, dot, vec
+from retarget.rotations import cross3
 
 _EPS = 1e-12
 """Slack in cosine space that counts a direction on the boundary as inside, so rectify is idempotent."""
@@ -129,17 +130,17 @@ def _unit(v) -> np.ndarray:
 
 
 def _angle(u, v) -> float:
-    return float(np.arctan2(np.linalg.norm(np.cross(u, v)), np.dot(u, v)))
+    return float(np.arctan2(np.linalg.norm(cross3(u, v)), np.dot(u, v)))
 
 
 def _distance_to_arc(p, a, b) -> float:
     """Angular distance from unit ``p`` to the minor great-circle arc from ``a`` to ``b``."""
-    n = np.cross(a, b)
+    n = cross3(a, b)
     n /= np.linalg.norm(n)
     foot = p - np.dot(p, n) * n
     if np.linalg.norm(foot) > 1e-12:
         foot /= np.linalg.norm(foot)
-        if np.dot(np.cross(a, foot), n) >= 0.0 and np.dot(np.cross(foot, b), n) >= 0.0:
+        if np.dot(cross3(a, foot), n) >= 0.0 and np.dot(cross3(foot, b), n) >= 0.0:
             return float(np.arcsin(min(1.0, abs(np.dot(p, n)))))
     return min(_angle(p, a), _angle(p, b))
 
@@ -167,15 +168,15 @@ def _band(a, ra: float, b, rb: float, names: tuple[str, str]) -> _Band | None:
                          f"{np.degrees(ra + rb):.6g} degrees; consecutive cones need less than 180")  # fmt: skip
     t = 0.5 * (np.pi - ra - rb)
     ca, cb = np.cos(ra + t), np.cos(rb + t)
-    axb = np.cross(a, b)
+    axb = cross3(a, b)
     n = axb / np.linalg.norm(axb)
     m = ((ca - cb * g) * a + (cb - ca * g) * b) / (1.0 - g * g)
     gamma = np.sqrt(max(0.0, 1.0 - float(np.dot(m, m))))
     centres = (_unit(m - gamma * n), _unit(m + gamma * n))
     normals = []
     for c in centres:
-        n_at = np.cross(a, c)
-        n_tb = np.cross(c, b)
+        n_at = cross3(a, c)
+        n_tb = cross3(c, b)
         n_at *= np.sign(np.dot(n_at, b)) or 1.0
         n_tb *= np.sign(np.dot(n_tb, a)) or 1.0
         normals.append((_unit(n_at), _unit(n_tb)))
