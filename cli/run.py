@@ -88,7 +88,20 @@ def _run(
     from retarget.timings import phase
 
     with phase("imports"):
+        from retarget.io.usd import kept_layers
         from retarget.pipeline import retarget_file
+
+    with kept_layers():  # each USD file read once: the target is read to check, retarget, write and validate
+        _retarget_and_say(source, target, out, config, rrd, report, frames, start_at_zero, fps, layer,
+                          meters_per_unit, source_skeleton, target_skeleton, reference_frame, allow_partial, force,
+                          axes, quiet, retarget_file)  # fmt: skip
+
+
+def _retarget_and_say(
+    source, target, out, config, rrd, report, frames, start_at_zero, fps, layer, meters_per_unit, source_skeleton,
+    target_skeleton, reference_frame, allow_partial, force, axes, quiet, retarget_file,
+) -> None:  # fmt: skip
+    from retarget.timings import phase
 
     progress = None if quiet else progress_printer("retargeting")
     announce_compile()

@@ -202,11 +202,13 @@ def retarget_clip(
     started = time.perf_counter()
     with _caught_warnings() as caught:
         try:
+            from retarget.io.usd import kept_layers
             from retarget.pipeline import retarget_file
 
-            result = retarget_file(source, target, output, config, force=force, layer=layer,
-                                   meters_per_unit=meters_per_unit if formats.is_a(source, units=True) else None,
-                                   allow_partial=allow_partial, cache=_reuse(target, config))  # fmt: skip
+            with kept_layers():  # each USD file of the clip parsed once
+                result = retarget_file(source, target, output, config, force=force, layer=layer,
+                                       meters_per_unit=meters_per_unit if formats.is_a(source, units=True) else None,
+                                       allow_partial=allow_partial, cache=_reuse(target, config))  # fmt: skip
             rep = result.report
             found = ClipResult(
                 source, output, "ok", "", rep["frames"], round(time.perf_counter() - started, 3),

@@ -88,6 +88,28 @@ def quiet_usd(fn):
     return quiet
 
 
+_KEPT: list | None = None
+"""The stages and layers read inside :func:`kept_layers`, held until it ends (``None`` outside one)."""
+
+
+@contextlib.contextmanager
+def kept_layers():
+    """Within the block, every USD file read (:func:`open_stage`, :func:`layer_files`) stays open, so that
+    reading it again finds its layers in usd-core's registry instead of parsing the file again: a command
+    reads its target to check its outputs, to retarget onto it, to write over it and to validate the output
+    (the bundled character: 20 ms of parsing each). For one command's span, when the files do not change
+    (usd-core would not see it); nothing here edits a layer it reads. A block inside another is the outer one."""
+    global _KEPT
+    if _KEPT is not None:
+        yield
+        return
+    _KEPT = []
+    try:
+        yield
+    finally:
+        _KEPT = None
+
+
 @quiet_usd
 def open_stage(path: str | os.PathLike):
     """Open a USD stage, turning every failure into an :class:`InputError` naming the file."""
@@ -102,6 +124,8 @@ def open_stage(path: str | os.PathLike):
         raise InputError(p, f"not a readable USD file ({_tf_reason(exc)})") from None
     if stage is None:
         raise InputError(p, "not a readable USD file")
+    if _KEPT is not None:
+        _KEPT.append(stage)
     return stage
 
 
@@ -596,6 +620,8 @@ def layer_files(path: str | os.PathLike) -> tuple[Path, ...]:
         layers, _, _ = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(path)))
     except Exception:  # noqa: BLE001 - an unreadable file is refused by the reader, with its reason
         return ()
+    if _KEPT is not None:
+        _KEPT.extend(layers)
     found = []
     for layer in layers:
         real = getattr(layer, "realPath", "") or ""
