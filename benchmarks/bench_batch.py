@@ -20,12 +20,18 @@ The load average before each library is printed: on a machine shared with other 
 second core that is busy, and the walls say so. The CPU seconds (the command, its fork server and workers) do not
 depend on the load: the CPU of --jobs 2 over that of --jobs 1 is what running in workers adds, and --jobs 1's CPU
 over half of --jobs 2's bounds the scaling two idle cores could give.
+
+Every run is made with ``--timings``: printed per row beside the walls are the median critical path in CPU
+seconds (the command's start, the fork server's start-up, the busiest worker's warm-up and clips: the wall two
+idle cores would take) and the median serial fraction of the wall (when fewer than two processes were on clips);
+the ratio of the two rows' critical paths is the scaling the CPU costs allow, whatever the load.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
 import shutil
 import statistics
@@ -39,19 +45,28 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "CI": "1"}
 
 
-def run_batch(lib: Path, target: Path, out: Path, jobs: int, scheduler: str | None = None) -> tuple[float, float]:
-    """Wall and CPU seconds of one ``retarget batch`` command (raises if it fails). The CPU is that of the
-    command, its fork server and its workers (the command waits for the server, which waits for the workers);
-    a Dask cluster's workers are not counted."""
+CRITICAL = re.compile(r"^timings: critical path (\d+\.\d+) s of cpu[^;\n]*(?:; serial (\d+\.\d+) s of the "
+                      r"(\d+\.\d+) s wall)?", re.M)  # fmt: skip
+
+
+def run_batch(lib: Path, target: Path, out: Path, jobs: int, scheduler: str | None = None) -> tuple[float, ...]:
+    """``(wall, cpu, critical path cpu, serial fraction)`` of one ``retarget batch --timings`` command (raises
+    if it fails). The CPU is that of the command, its fork server and its workers (the command waits for the
+    server, which waits for the workers); a Dask cluster's workers are not counted. The critical path (CPU
+    seconds: the command's start, the fork server, the busiest worker) and the serial fraction of the wall
+    (fewer than two processes on clips; 1 for one job) are the command's ``--timings`` figures."""
     where = ["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(target),
-                    "--out-dir", str(out), *where, "--quiet"], check=True, cwd=ROOT, capture_output=True,
-                   env={**os.environ, **ENV})  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "retarget_cli", "batch", str(lib), "--target", str(target),
+                           "--out-dir", str(out), *where, "--quiet", "--timings"], check=True, cwd=ROOT,
+                          capture_output=True, text=True, env={**os.environ, **ENV})  # fmt: skip
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    found = CRITICAL.search(proc.stderr)
+    path = float(found[1]) if found else float("nan")
+    serial = float(found[2]) / float(found[3]) if found and found[2] else 1.0
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), path, serial
 
 
 def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: int, repeats: int,
@@ -59,7 +74,7 @@ def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: 
     print(f"{name}: load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores")
     rows = {"--jobs 1": [], "--jobs 2": [], "dask, 2 workers": []}
     if scheduler:
-        first, _ = run_batch(lib, target, tmp / f"out_{name}_dask_first", 2, scheduler)
+        first, *_ = run_batch(lib, target, tmp / f"out_{name}_dask_first", 2, scheduler)
         print(f"  dask, 2 workers, first batch on the fresh cluster: {copies / first:6.2f} clips/s ({first:.2f} s)")
     for r in range(repeats):
         rows["--jobs 1"].append(run_batch(lib, target, tmp / f"out_{name}_1_{r}", 1))
@@ -70,15 +85,20 @@ def measure(name: str, lib: Path, target: Path, tmp: Path, copies: int, frames: 
     for label, runs in rows.items():
         if not runs:
             continue
-        walls = [w for w, _ in runs]
+        walls = [r[0] for r in runs]
         med[label] = t = statistics.median(walls)
-        cpu = "" if label.startswith("dask") else f", cpu {statistics.median(c for _, c in runs):.2f} s"
+        cpu = "" if label.startswith("dask") else f", cpu {statistics.median(r[1] for r in runs):.2f} s"
         print(f"  {label:16s} {copies / t:6.2f} clips/s ({copies / t / 2:5.2f} per core), {copies * frames / t:7.0f} "
-              f"frames/s; median {t:.2f} s of {' '.join(f'{w:.2f}' for w in walls)}{cpu}")  # fmt: skip
+              f"frames/s; median {t:.2f} s of {' '.join(f'{w:.2f}' for w in walls)}{cpu}; critical path "
+              f"{statistics.median(r[2] for r in runs):.2f} s of cpu, serial "
+              f"{statistics.median(r[3] for r in runs):.0%} of the wall")  # fmt: skip
     pairs = [a[0] / b[0] for a, b in zip(rows["--jobs 1"], rows["--jobs 2"], strict=True)]
-    cpu1, cpu2 = (statistics.median(c for _, c in rows[k]) for k in ("--jobs 1", "--jobs 2"))
+    cpu1, cpu2 = (statistics.median(r[1] for r in rows[k]) for k in ("--jobs 1", "--jobs 2"))
+    path1, path2 = (statistics.median(r[2] for r in rows[k]) for k in ("--jobs 1", "--jobs 2"))
     print(f"  CPU of --jobs 2 / --jobs 1: {cpu2 / cpu1:.2f} (what the workers' start-ups add); on two idle cores "
           f"--jobs 2 could not beat {cpu1 / (cpu2 / 2):.2f}x")  # fmt: skip
+    print(f"  critical paths (cpu, load-free): --jobs 1 / --jobs 2 = {path1 / path2:.2f}x, what two idle cores "
+          f"would give at these CPU costs")  # fmt: skip
     print(f"  scaling 1 -> 2 jobs: {med['--jobs 1'] / med['--jobs 2']:.2f}x (ratio of medians); side by side "
           f"{statistics.median(pairs):.2f}x, from {min(pairs):.2f}x to {max(pairs):.2f}x")  # fmt: skip
     if "dask, 2 workers" in med:
