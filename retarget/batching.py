@@ -448,14 +448,57 @@ def stop_fork_server() -> None:
     """End the fork server (its workers have ended with their batch) and wait for it, so that its CPU time and
     its workers' count as this process's children's: a command calls it when its batch is done (a later batch
     of the same process would start a new one). Nothing when none runs or this Python has no such call."""
+    import signal
+    import threading
     from multiprocessing import forkserver
 
-    stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
-    if stop is not None:
+    server = getattr(forkserver, "_forkserver", None)
+    stop = getattr(server, "_stop", None)
+    if stop is None:
+        return
+
+    def end() -> None:
         try:
             stop()
         except OSError:  # gone already
             pass
+
+    pid = getattr(server, "_forkserver_pid", None)
+    with signals_held():
+        ending = threading.Thread(target=end, name="stop-fork-server", daemon=True)
+        ending.start()
+        ending.join(STOP_SECONDS)
+        if ending.is_alive() and pid is not None:  # a worker left running holds it: end both (PR_SET_PDEATHSIG)
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+            ending.join()
+
+
+STOP_SECONDS = 5.0
+"""How long :func:`stop_fork_server` waits for the server to end by itself (at once, once its workers have:
+they hold it open) before it kills it, and its workers with it."""
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """Hold Ctrl-C, SIGTERM and SIGHUP off for the block (POSIX, main thread; elsewhere nothing): the ending of
+    the workers and of their fork server runs to its end, and a signal that came meanwhile takes effect right
+    after it. Interrupted half-way, the fork server would wait for this process to let it go while this
+    process waits for it to end, and neither would."""
+    import signal
+    import threading
+
+    held = {getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)}
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _worker_context():
@@ -501,7 +544,8 @@ def _pool(workers: int, target: str, config: str | None) -> Iterator[ProcessPool
         _kill_workers(pool)
         raise
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        with signals_held():
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _start_worker(parent: int, target: str, config: str | None) -> None:

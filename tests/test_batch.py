@@ -297,3 +297,34 @@ def test_batch_outputs_are_those_of_single_runs(tmp_path):
         assert a.skeleton.names == b.skeleton.names and a.num_frames == b.num_frames
         for field in ("translations", "rotations", "scales", "time_codes"):
             assert np.array_equal(getattr(a, field), getattr(b, field)), (name, field)
+
+
+LEFT_RUNNING = """
+import os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from retarget import batching
+pool = ProcessPoolExecutor(max_workers=1, mp_context=batching._worker_context())
+worker = pool.submit(os.getpid).result()  # a worker left running, the pool never shut down
+started = time.perf_counter()
+batching.stop_fork_server()
+waited = time.perf_counter() - started
+time.sleep(0.5)
+try:
+    os.kill(worker, 0)
+    alive = not open(f"/proc/{worker}/stat").read().split(")")[1].split()[0] == "Z"
+except ProcessLookupError:
+    alive = False
+print(f"{waited:.1f}", alive)
+os._exit(0)
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_ending_the_fork_server_does_not_wait_for_ever_on_a_worker_left_running():
+    """A worker that outlives its pool (an interrupt during the pool's shutdown) holds the fork server open, which
+    stop_fork_server would wait for as long as the worker waits for this process: it ends both instead."""
+    proc = subprocess.run([sys.executable, "-c", LEFT_RUNNING], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "NUMBA_NUM_THREADS": "1"})  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    waited, alive = proc.stdout.split()
+    assert alive == "False" and float(waited) < 60, proc.stdout
