@@ -103,7 +103,7 @@ def process_started() -> float:
 class Span:
     """One timed stretch of one process (a batch's, its fork server's or a worker's): ``what`` ran from
     ``start`` to ``end`` (wall clock, ``time.time()`` seconds) using ``cpu`` seconds of ``process``'s CPU
-    (user + system). ``process`` is its label (``"worker 1234"``: the pid), ``clip`` how many clips it holds."""
+    (user + system). ``process`` is its label (``"worker 1234"``: the pid), ``clips`` how many clips it holds."""
 
     process: str
     what: str
