@@ -259,24 +259,41 @@ def _is_number(text: str) -> bool:
     return True
 
 
+ROWS_AT_ONCE = 256
+"""Whole-line frames converted to numbers in one call (their tokens held meanwhile: about 1.3 MB for a CMU
+clip's 96 channels)."""
+
+
 def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, keep: int, fill) -> None:
     """Read the motion and pass it on as ``fill(rows, first_frame)``, ``rows`` ``(m, columns)`` for at most
     :data:`MOTION_CHUNK` frames at a time, for the first ``keep`` frames. A frame may wrap over several lines,
-    but a line never holds values of two frames: that is a joint whose channel count does not match. The values
-    are checked (finite, within :data:`MAX_ABS_VALUE`) a chunk at a time, before it is passed on or any other
-    problem is reported, naming the first line that holds a bad one."""
+    but a line never holds values of two frames: that is a joint whose channel count does not match.
+
+    Frames that are one line each (the usual layout) are converted :data:`ROWS_AT_ONCE` at a time; a problem
+    among them is found again line by line, so that the error names the first bad line as a frame-by-frame
+    read would."""
     motion = np.empty((min(keep, MOTION_CHUNK), columns))
     frame, filled = 0, 0
     pending = parser.pending[::-1]
     parser.pending = []
     number = parser.line
-    unchecked: list[tuple[int, int, int, int]] = []  # (line number, frame, first column, values) not yet checked
+    held: list[list[str]] = []  # whole-line frames not yet converted, the last ending at ``frame``
+    held_lines: list[int] = []
 
-    def check() -> None:
-        if unchecked:
-            first, last = unchecked[0][1] % MOTION_CHUNK, unchecked[-1][1] % MOTION_CHUNK + 1
-            _check_values(p, motion, unchecked, first, last)
-            unchecked.clear()
+    def flush() -> None:
+        if not held:
+            return
+        first = frame - len(held)
+        try:
+            block = np.array([v for values in held for v in values], dtype=np.float64).reshape(len(held), columns)
+        except ValueError:
+            block = None
+        if block is None or not np.all(np.isfinite(block)) or np.any(np.abs(block) > MAX_ABS_VALUE):
+            for k, (values, line) in enumerate(zip(held, held_lines, strict=True)):
+                _motion_row(p, values, line, first + k)  # raises at the first bad line
+        at = first % MOTION_CHUNK
+        motion[at : at + len(held)] = block
+        held.clear(), held_lines.clear()
 
     while True:
         if pending:
@@ -290,49 +307,49 @@ def _read_motion(p: Path, parser: _Parser, lines, frames: int, columns: int, kee
             if not values:
                 continue
         if frame >= frames:
-            check()
+            flush()
             raise InputError(p, f"line {number}: values after the {frames} frames declared: a joint's channel "
                                 f"count does not match the motion")  # fmt: skip
         if filled + len(values) > columns:
-            check()
+            flush()
             raise InputError(p, f"line {number}: {filled + len(values) - columns} values more than the {columns} "
                                 f"channels the hierarchy declares, in frame {frame}: a joint's channel count does "
                                 f"not match the motion")  # fmt: skip
         if frame < keep:
-            try:
-                row = np.array(values, dtype=np.float64)
-            except ValueError:
-                check()
-                bad = next(v for v in values if not _is_number(v))
-                raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
-            motion[frame % MOTION_CHUNK, filled : filled + len(values)] = row
-            unchecked.append((number, frame, filled, len(values)))
+            if filled == 0 and len(values) == columns:
+                held.append(values), held_lines.append(number)
+            else:
+                flush()
+                motion[frame % MOTION_CHUNK, filled : filled + len(values)] = _motion_row(p, values, number, frame)
         filled += len(values)
         if filled == columns:
             frame, filled = frame + 1, 0
+            if len(held) == ROWS_AT_ONCE:
+                flush()
             if frame <= keep and (frame % MOTION_CHUNK == 0 or frame == keep):
-                check()
+                flush()
                 rows = (frame - 1) % MOTION_CHUNK + 1
                 fill(motion[:rows], frame - rows)
-    check()
+    flush()
     if frame < frames:
         got = frame + filled / columns
         raise InputError(p, f"truncated motion: {frames} frames of {columns} channels declared, found "
                             f"{got:.4g} frames")  # fmt: skip
 
 
-def _check_values(p: Path, motion: np.ndarray, lines: list[tuple[int, int, int, int]], first: int, last: int):
-    """Refuse the first of ``lines`` (line number, frame, first column, values) whose values in ``motion``
-    (rows ``first:last`` of the chunk hold them) are not finite or beyond :data:`MAX_ABS_VALUE`."""
-    rows = motion[first:last]
-    if np.all(np.isfinite(rows)) and not np.any(np.abs(rows) > MAX_ABS_VALUE):
-        return
-    for number, frame, start, count in lines:
-        row = motion[frame % MOTION_CHUNK, start : start + count]
-        if not np.all(np.isfinite(row)):
-            raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
-        if np.any(np.abs(row) > MAX_ABS_VALUE):
-            raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond +-{MAX_ABS_VALUE:g}")
+def _motion_row(p: Path, values: list[str], number: int, frame: int) -> np.ndarray:
+    """The numbers of one line of motion (line ``number``, in frame ``frame``), or the error that says what is
+    wrong with them."""
+    try:
+        row = np.array(values, dtype=np.float64)
+    except ValueError:
+        bad = next(v for v in values if not _is_number(v))
+        raise InputError(p, f"line {number}: motion holds a value that is not a number: {bad!r}") from None
+    if not np.all(np.isfinite(row)):
+        raise InputError(p, f"line {number}: motion frame {frame} holds NaN or infinite values")
+    if np.any(np.abs(row) > MAX_ABS_VALUE):
+        raise InputError(p, f"line {number}: motion frame {frame} holds a value beyond +-{MAX_ABS_VALUE:g}")
+    return row
 
 
 def guess_meters_per_unit(height_units: float) -> float:
