@@ -230,8 +230,6 @@ BENT = ("the facing is fitted on the trunk and legs down to the ankles: CMU's be
 SOURCE_KNOWN = {
     "cmu+spine5": "the character's middle spine joint pairs with a split joint nearer its place: 55 mm on CMU",
     "cmu+spine5+chain_twists+head_end+fingers15": "as cmu+spine5",
-    "walk+spine5": "as cmu+spine5: 1.4 mm on the walk",
-    "walk+spine5+chain_twists+head_end+fingers15": "as walk+spine5",
     "cmu+bent_limbs": BENT,
     "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
 }
@@ -239,9 +237,6 @@ SOURCE_KNOWN = {
 TARGET_KNOWN = {
     "cmu+bent_limbs": BENT,
     "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
-    "cmu+root+legs_from_spine+biped": "legs hung from the first spine joint (Biped): the effectors are met "
-    "(0.5 mm) but the hips' goal lies off, the whole body 21 mm from the original's over 300 frames (onto its "
-    "own skeleton too: 20.6 mm), not a limit: the same without the preset",
 }
 """Variants as a target that do not yet receive the clip as the original does (strict: they fail today)."""
 
