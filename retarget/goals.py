@@ -35,6 +35,7 @@ from retarget.humanoid import Labels
 from retarget.rig import EffectorMap, Rig, ankle_pairs, rooted_at_hips
 from retarget.rotations import (
     matrix_to_quat,
+    quat_angle_between,
     quat_between,
     quat_conjugate,
     quat_multiply,
@@ -131,7 +132,9 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     # R_goal = R_src(t) R_src_rest^-1 R_tgt_ref, all in the heading-aligned world
     delta = quat_multiply(src_rot[:, s_idx], quat_conjugate(src_rest_rot[s_idx]))
     # the trunk's goals then follow the source trunk's shape (its joints need not match the target's)
-    delta = follow_trunk(rig, delta, src_pos, quat_rotate(a.heading, rig.source.rest_positions()), ref_pos)
+    delta = follow_trunk(
+        rig, delta, src_pos, quat_rotate(a.heading, rig.source.rest_positions()), ref_pos, clip.rotations
+    )
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
@@ -223,10 +226,26 @@ def _point_at(pos: np.ndarray, chain: list[int], arc: np.ndarray, s: float) -> n
 
 TRUNK_MIN = 0.02
 """Fraction of a trunk section's length: a stretch of it shorter than this has no direction to follow."""
+INERT = 1e-4
+"""Radians: a source trunk joint whose local rotation never turns farther than this from its rest's on a clip
+bends nothing (a bone split in two, a joint without rotation channels); see :func:`bending_joints`."""
+
+
+def bending_joints(rotations: np.ndarray, rest: np.ndarray, chain: list[int]) -> int:
+    """How many joints of a source trunk section ``chain`` (joint indices, bottom first) carry a bend: its first
+    joint, and each other whose local rotation ``rotations`` ``(F, J_source, 4)`` (xyzw) is ever more than
+    :data:`INERT` from its rest's (``rest`` ``(J_source, 4)``). A joint that never turns moves rigidly with its
+    parent: the section bends as one with one joint fewer (a 5-joint spine made of CMU's 3 by splitting bones
+    bends as CMU's does). Against the rest, not the clip's first frame, so that every part of a long clip
+    (:mod:`retarget.pipeline`), a single frame too, counts the same."""
+    if not len(rotations):
+        return len(chain)
+    turned = quat_angle_between(rotations[:, chain[1:]], rest[chain[1:]]).max(axis=0) > INERT
+    return 1 + int(np.count_nonzero(turned))
 
 
 def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.ndarray,
-                 ref_pos: np.ndarray) -> np.ndarray:  # fmt: skip
+                 ref_pos: np.ndarray, src_local: np.ndarray) -> np.ndarray:  # fmt: skip
     """The effectors' world turns ``delta`` ``(F, E, 4)`` (each source joint's turn from its reference pose), with each
     trunk effector's turned further so that its stretch of the target's trunk points as the same stretch of the
     source's trunk does.
@@ -245,8 +264,10 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     points as the source's: nothing changes; nor where the two trunks do not have the same sections (a target
     without a head, as the Unitree G1, whose waist joints take the source's bend); nor in a section where the
     target has as many joints as the source (each takes its source joint's turn, the bend comes with them: turned
-    further, CMU onto the sample character's longer trunk carried the hands 4% of a leg past the rotation copy's);
-    nor the root of a robot bolted to the world."""
+    further, CMU onto the sample character's longer trunk carried the hands 4% of a leg past the rotation copy's),
+    counting only the source joints that bend on the clip (:func:`bending_joints` of its local rotations
+    ``src_local`` ``(F, J_s, 4)``: a bone split by a joint that never turns is still one bone); nor the root of a
+    robot bolted to the world."""
     effs = rig.effectors
     s_sections, t_sections = trunk_sections(rig.source_labels), trunk_sections(rig.target_labels)
     if len(s_sections) != len(t_sections):
@@ -257,7 +278,7 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
     out = delta.copy()
     chest = rig.target_labels.spine[-1] if rig.target_labels.spine else None
     for s_chain, t_chain in zip(s_sections, t_sections, strict=True):
-        if len(t_chain) >= len(s_chain):
+        if len(t_chain) >= bending_joints(src_local, rig.source.rest_rotations, s_chain):
             continue  # a joint for each of the source's: their own turns already bend it as the source's
         s_arc, s_len = _arc_points(src_ref, s_chain)
         t_arc, t_len = _arc_points(ref_pos, t_chain)

@@ -150,3 +150,27 @@ def test_no_variant_maps_a_limb_onto_another_limb(sources, targets):
                 if limb != "trunk":
                     assert limb.startswith(side) and side, (v.name, s, t)
                     assert ("leg" in limb) == any(w in t for w in ("hip", "knee", "ankle")), (v.name, s, t)
+
+
+def test_a_split_spine_bone_bends_as_one_bone():
+    """A trunk joint that never turns (a bone split in two, as the 5-joint spine variants make CMU's and the
+    walk's) does not count as a joint that bends: the walk's trunk has 3, its 5-spine variant too, so onto the
+    character (4) neither is turned further; a joint that does turn counts."""
+    from retarget.goals import bending_joints, trunk_sections
+
+    more = V.all_by_name(FRAMES, V.make_more_variants)
+    counts = {}
+    for name in ("walk", "walk+spine5"):
+        v = more[name]
+        ref = reference_pose(v.skeleton, v.animation)
+        spine = trunk_sections(label_skeleton(ref.skeleton))[0]
+        counts[name] = (len(spine), bending_joints(v.animation.rotations, v.skeleton.rest_rotations, spine))
+    assert counts == {"walk": (3, 3), "walk+spine5": (6, 3)}
+    v = more["walk+spine5"]
+    spine = trunk_sections(label_skeleton(reference_pose(v.skeleton, v.animation).skeleton))[0]
+    rotations = v.animation.rotations.copy()
+    inert = [j for j in spine[1:] if np.allclose(rotations[:, j], v.skeleton.rest_rotations[j])]
+    assert len(inert) == 3
+    rotations[:, inert[0]] = quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.01)
+    assert bending_joints(rotations, v.skeleton.rest_rotations, spine) == 4
+    assert bending_joints(rotations[:0], v.skeleton.rest_rotations, spine) == 6  # no frames: every joint counts
