@@ -239,9 +239,6 @@ SOURCE_KNOWN = {
 TARGET_KNOWN = {
     "cmu+bent_limbs": BENT,
     "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
-    "cmu+root+legs_from_spine+biped": "legs hung from the first spine joint (Biped): the effectors are met "
-    "(0.5 mm) but the hips' goal lies off, the whole body 21 mm from the original's over 300 frames (onto its "
-    "own skeleton too: 20.6 mm), not a limit: the same without the preset",
 }
 """Variants as a target that do not yet receive the clip as the original does (strict: they fail today)."""
 
