@@ -11,8 +11,9 @@ For each effector ``e`` and frame ``t``, in the target's Y-up metre world:
   the source's feet relative to its hips, scaled, so horizontally the feet are where the source's are from the
   hips joint (issue 15's figure; the legs hang from hip joints placed elsewhere under it on other skeletons);
 * **positions**: with ``proportions = "chain"`` where the effector joints are when the target takes the rotations
-  copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the legs' goals the source's offsets from
-  the root scaled; else the source's offsets from the root, scaled, for every effector;
+  copied from the source (:func:`copy_rotations`, :func:`chain_goals`), the head's moved part of the way onto
+  the source's neck directions (:func:`lay_head`), the legs' goals the source's offsets from the root scaled;
+  else the source's offsets from the root, scaled, for every effector;
 * **feet**: heights measured from the ground (:func:`retarget.contacts.foot_heights`), held during source
   contacts (:func:`retarget.contacts.plant_feet`: on the source's own path, or still with ``planting = "still"``),
   a robot's soles on its floor (:mod:`retarget.robot_feet`); the
@@ -132,9 +133,8 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     # R_goal = R_src(t) R_src_rest^-1 R_tgt_ref, all in the heading-aligned world
     delta = quat_multiply(src_rot[:, s_idx], quat_conjugate(src_rest_rot[s_idx]))
     # the trunk's goals then follow the source trunk's shape (its joints need not match the target's)
-    delta = follow_trunk(
-        rig, delta, src_pos, quat_rotate(a.heading, rig.source.rest_positions()), ref_pos, clip.rotations
-    )
+    src_ref_pos = quat_rotate(a.heading, rig.source.rest_positions())
+    delta = follow_trunk(rig, delta, src_pos, src_ref_pos, ref_pos, clip.rotations)
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
@@ -164,6 +164,7 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
         posed = rig.target.world_pose(rig.target.rest_translations, init)[0]
         legs = sorted(leg_effectors(rig.target, effs))
         pos_goal = chain_goals(effs, posed, src_pos, root_goal, legs, a.scale)
+        pos_goal = lay_head(rig, pos_goal, posed, src_pos, src_ref_pos, ref_pos)
         del posed
     else:
         pos_goal = root_goal[:, None] + a.scale * (src_pos[:, s_idx] - src_pos[:, s_root, None])
@@ -294,6 +295,50 @@ def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.n
             now = _point_at(src_pos, s_chain, s_arc, fb * s_len) - _point_at(src_pos, s_chain, s_arc, fa * s_len)
             turned = quat_rotate(delta[:, e], np.broadcast_to(ref_pos[jb] - ref_pos[ja], now.shape))
             out[:, e] = quat_multiply(quat_between(turned, now), delta[:, e])
+    return out
+
+
+HEAD_LAID = 0.4
+"""Fraction of the way the head's position goal is moved from the copied pose's head onto the head laid along the
+source's neck (:func:`lay_head`)."""
+
+
+def lay_head(rig: Rig, pos_goal: np.ndarray, posed: np.ndarray, src_pos: np.ndarray, src_ref: np.ndarray,
+             ref_pos: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Position goals ``pos_goal`` ``(F, E, 3)`` (target world, metres) with the head's moved :data:`HEAD_LAID` of
+    the way from the copied pose's head (``posed`` ``(F, J_t, 3)``, the target's joints in the copied pose) onto
+    the head laid from the copied pose's chest along the source's neck: each stretch of the target's chest-to-head
+    section (:func:`trunk_sections`, its aligned reference ``ref_pos`` ``(J_t, 3)``) keeps its length and points
+    as the same stretch, by fraction of the section's length, of the source's (its reference ``src_ref``
+    ``(J_s, 3)`` for the lengths, its motion ``src_pos`` ``(F, J_s, 3)``; heading-aligned world). The copied
+    turns lay the target's neck as its own reference pose bends it, which the alignment turned as a whole with the
+    chest's other bones (its clavicles): the walk's head on the sample character came 31.67% of a leg from the
+    source's, the benchmark's rotation copy 31.55 (laid fully: 31.59, bone directions 1.47 -> 1.73 degrees; 40%:
+    31.64 and 1.55). Unchanged without a head effector, without both trunk sections on either skeleton, or on a
+    target without a neck joint, whose head is fixed on its chest: laying it turns the chest and the arms with it
+    (CMU's first 60 frames onto the sample robot: upper arms 3.1 degrees off the source's, against 2.9)."""
+    t_sections, s_sections = trunk_sections(rig.target_labels), trunk_sections(rig.source_labels)
+    head = rig.target_labels.roles.get("head")
+    if len(t_sections) != 2 or len(s_sections) != 2 or head is None:
+        return pos_goal
+    t_chain, s_chain = t_sections[1], s_sections[1]
+    s_arc, s_len = _arc_points(src_ref, s_chain)
+    t_arc, t_len = _arc_points(ref_pos, t_chain)
+    if s_len <= 0 or t_len <= 0 or len(t_chain) < 3:
+        return pos_goal
+    hits = [e for e, j in enumerate(rig.effectors.target_joints.tolist()) if j == head]
+    if not hits:
+        return pos_goal
+    laid = posed[:, t_chain[0]].copy()
+    for k in range(len(t_chain) - 1):
+        if t_arc[k + 1] - t_arc[k] <= 0:
+            continue
+        up = _point_at(src_pos, s_chain, s_arc, t_arc[k + 1] / t_len * s_len)
+        d = up - _point_at(src_pos, s_chain, s_arc, t_arc[k] / t_len * s_len)
+        laid += (t_arc[k + 1] - t_arc[k]) * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    out = pos_goal.copy()
+    for e in hits:
+        out[:, e] += HEAD_LAID * (laid - posed[:, head])
     return out
 
 

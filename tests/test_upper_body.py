@@ -174,3 +174,14 @@ def test_a_split_spine_bone_bends_as_one_bone():
     rotations[:, inert[0]] = quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.01)
     assert bending_joints(rotations, v.skeleton.rest_rotations, spine) == 4
     assert bending_joints(rotations[:0], v.skeleton.rest_rotations, spine) == 6  # no frames: every joint counts
+
+
+def test_the_head_is_no_farther_than_the_rotation_copy(tmp_path, sources, targets):
+    """The walk's head on the character, from the written files: its goal moved part of the way onto the source's
+    neck directions (``retarget.goals.lay_head``) brings it within the benchmark's slack of the rotation copy's
+    (31.67% of a leg against the copy's 31.55 over 300 frames without; 31.64 with), the bones still near."""
+    v = sources["walk"]
+    src, out, rest = _run(v, targets["character"], tmp_path)
+    row = B.measure(src, V.usd_roles(v), out, targets["character"].roles, rest)
+    assert row["head"] <= row["copy_head"] + B.COPY_SLACK, row
+    assert row["bone_mean"] < 2.0, row
