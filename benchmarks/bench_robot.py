@@ -14,11 +14,17 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
 
 * frames/s, on one core, the median of ``--repeats`` runs, the two solvers' runs taken in turn so that a change
   in the machine's load falls on both; ``cpu`` from this process's CPU time (steady on a shared machine), ``wall``
-  from the clock. Two spans are timed, each the same on both sides, the one-off compile left out of both:
+  from the clock. Three spans, each printed for both sides (none hidden):
 
   - ``solve``: from the goals to the solved poses. `retarget`: the report's solve (the compiled solve of every
     frame, the jump and self-collision passes; after the warm-up that loads the compiled kernels); mink: its
     ``solve_ik`` loop.
+  - ``per-clip``: everything the command does for a clip except reading the robot model: the whole command's
+    CPU less its ``robot model read`` phase (:mod:`retarget.timings`; the MJCF compiled with its meshes, the
+    skeleton and the visual geoms made from it: what ``retarget batch`` does once per robot). That phase runs the
+    same code on both sides (:func:`retarget.io.load` of the robot), so this row compares the methods' per-clip
+    work: reading the BVH, map, goals, solve, and for `retarget` its qpos within the limits, its report and its
+    files; for mink its qpos written.
   - ``run``: the whole command, from the files to the written trajectory. `retarget`: ``retarget_file`` as
     ``retarget run CLIP ROBOT -o motion.npz --report report.json`` runs it (read the BVH and the MJCF, map and
     set up, goals, solve with its jump and self-collision passes, qpos within the velocity limits and above the
@@ -76,16 +82,22 @@ def mink_run(bvh: Path, robot: Path, frames: int | None, config, out: Path, iter
     from retarget.io import load
     from retarget.io.mjcf import compile_model
     from retarget.pipeline import make_retargeter
+    from retarget.timings import phase
 
-    clip = load(bvh).animation
-    robot_skel = load(robot).skeleton
-    retargeter = make_retargeter(clip, robot_skel, config)
+    with phase("read"):  # the robot's read is its own phase inside, as in retarget's run
+        clip = load(bvh).animation
+        robot_skel = load(robot).skeleton
+    with phase("map and setup"):
+        retargeter = make_retargeter(clip, robot_skel, config)
     if frames:
         clip = clip.frames(0, frames)
-    goals = retargeter.goals(clip)
+    with phase("goals"):
+        goals = retargeter.goals(clip)
     model = compile_model(robot)  # compiled once by the reader above, as retarget's own run compiles it once
-    qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
-    np.savez(out, qpos=qpos, fps=clip.fps)
+    with phase("solve"):
+        qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
+    with phase("write"):
+        np.savez(out, qpos=qpos, fps=clip.fps)
     return qpos, wall, cpu, goals
 
 
@@ -227,13 +239,22 @@ def main() -> None:
     work = Path(scratch.name)
     out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
 
-    phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run (retarget.timings)
+    phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run of retarget (retarget.timings)
+    mink_phases: list[dict[str, float]] = []  # and of mink's
 
     def command():  # `retarget run CLIP ROBOT -o motion.npz --report report.json`, in this process
         timings = Timings()
         with timings.activate():
             found = retarget_file(args.bvh, args.robot, out, config, report=report, frames=frames)
         phases.append(timings.cpu)
+        return found
+
+    def mink_command():
+        timings = Timings()
+        with timings.activate():
+            found = mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
+                             args.position_scale)  # fmt: skip
+        mink_phases.append(timings.cpu)
         return found
 
     command()  # compile / load the compiled kernels
@@ -254,8 +275,7 @@ def main() -> None:
         run_cpu.append(time.process_time() - cpu)
         fresh_model()
         cpu = time.process_time()
-        timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
-                              args.position_scale))  # fmt: skip
+        timed.append(mink_command())
         mink_cpu.append(time.process_time() - cpu)
     scratch.cleanup()
     result = runs[0]
@@ -276,15 +296,20 @@ def main() -> None:
     f = clip.num_frames
     rows["retarget"]["solve frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
     rows["retarget"]["solve frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    model_read = "robot model read"  # the phase of retarget.io.mjcf.read, the same code on both sides
+    rows["retarget"]["per-clip frames/s cpu"] = f / float(
+        np.median([c - p.get(model_read, 0.0) for c, p in zip(run_cpu, phases, strict=True)]))  # fmt: skip
     rows["retarget"]["run frames/s cpu"] = f / float(np.median(run_cpu))
     qpos = timed[0][0]
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
     rows["mink+daqp"]["solve frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
     rows["mink+daqp"]["solve frames/s wall"] = f / float(np.median([t[1] for t in timed]))
+    rows["mink+daqp"]["per-clip frames/s cpu"] = f / float(
+        np.median([c - p.get(model_read, 0.0) for c, p in zip(mink_cpu, mink_phases, strict=True)]))  # fmt: skip
     rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(mink_cpu))
 
-    speeds = ["solve frames/s cpu", "solve frames/s wall", "run frames/s cpu"]
+    speeds = ["solve frames/s cpu", "solve frames/s wall", "per-clip frames/s cpu", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
           f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
@@ -292,12 +317,15 @@ def main() -> None:
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
-    names = dict.fromkeys(n for p in phases for n in p)
-    print("retarget's run, CPU ms per phase (median): " + ", ".join(
-        f"{n} {1000 * float(np.median([p.get(n, 0.0) for p in phases])):.0f}" for n in names))  # fmt: skip
+    for side, runs_phases in (("retarget", phases), ("mink+daqp", mink_phases)):
+        names = dict.fromkeys(n for p in runs_phases for n in p)
+        print(f"{side}'s run, CPU ms per phase (median): " + ", ".join(
+            f"{n} {1000 * float(np.median([p.get(n, 0.0) for p in runs_phases])):.0f}" for n in names))  # fmt: skip
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
-    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
-          f"the whole command (read, goals, solve, qpos, report, write) {ratio[2]:.1f}x")  # fmt: skip
+    print(f"retarget / mink+daqp frames per second of CPU time: solve {ratio[0]:.1f}x ({ratio[1]:.1f}x by the "
+          f"clock); per-clip work, the robot model read left out of both (the same code on both sides) "
+          f"{ratio[2]:.1f}x; the whole command (read the clip and the robot, goals, solve, qpos, report, write) "
+          f"{ratio[3]:.1f}x")  # fmt: skip
 
 
 def _fmt(v) -> str:

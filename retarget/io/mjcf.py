@@ -42,6 +42,7 @@ from retarget.io.asset import AssetInfo, SkelAsset
 from retarget.io.formats import format_of
 from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
 from retarget.skeleton import Skeleton, up_axis_matrix
+from retarget.timings import phase
 
 INSTALL_HINT = "install the robot extra: pip install -e '.[robot]'"
 BALL_CONE_SHARE = 0.9
@@ -437,9 +438,11 @@ def read(
 ) -> SkelAsset:  # fmt: skip
     """The format table's reader (:mod:`retarget.io.formats`): the robot as a :class:`SkelAsset` of its
     :class:`RobotSkeleton` and visual geoms (:func:`robot_meshes`), Z-up metres, without animation or clock.
-    A model holds one robot and is in metres: ``skeleton`` and ``meters_per_unit`` are not used."""
-    robot = read_robot(path)
-    meshes = robot_meshes(compile_model(path), robot)
+    A model holds one robot and is in metres: ``skeleton`` and ``meters_per_unit`` are not used. Timed as the
+    phase ``robot model read`` (:mod:`retarget.timings`): the work a batch does once per robot, not per clip."""
+    with phase("robot model read"):
+        robot = read_robot(path)
+        meshes = robot_meshes(compile_model(path), robot)
     info = AssetInfo("Z", True, 1.0, True, 1.0, False, 0.0, 0.0)  # no clock: a pose, not a clip
     return SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
 
