@@ -11,8 +11,9 @@ nor is an effector without a position goal.
 
 The pushes ``(F, E, 3)`` are spread in time (a Gaussian of :data:`SPREAD_SECONDS`, never below the push of a
 touching frame), so the arm moves out smoothly before the contact and back after it; the frames with a push are
-solved again, each run of them warm-started from the frame before it, and the check repeats on those frames up
-to :data:`ROUNDS` times with the pushes added up.
+solved again (those whose push grew by more than :data:`MIN_PUSH` and the touching ones), each run of them
+warm-started from the frame before it, and the check repeats on those frames up to :data:`ROUNDS` times with
+the pushes added up.
 """
 
 from __future__ import annotations
@@ -29,8 +30,11 @@ SPREAD_SECONDS = 0.04
 solved 1174 frames again instead of 892 and left the hands 0.1 mm further from their goals, with the same
 velocity limits held and no touching frame either way)."""
 ROUNDS = 3
-MIN_PUSH = 1e-3
-"""Metres: frames whose spread push grows by less than this in a round are not solved again."""
+MIN_PUSH = 3e-3
+"""Metres: frames whose spread push grows by less than this in a round are not solved again, unless they touch
+(a touching frame's own push is at least :data:`CLEARANCE`). On CMU onto G1, 3 mm instead of 1 mm solved 200 of
+the 764 frames solved again less, with the same touching frames (1), foot figures and velocity limits, and the
+hands and feet 0.04 mm nearer their goals; 6 mm without the touching frames' rule left 53 frames touching."""
 MAX_PUSH = 0.15
 """Metres: the largest push of one effector goal (added up over the rounds)."""
 
@@ -150,7 +154,9 @@ def avoid_self_collision(
         total += step
         norm = np.linalg.norm(total, axis=-1, keepdims=True)
         total *= np.minimum(1.0, MAX_PUSH / np.maximum(norm, 1e-12))
-        check = np.flatnonzero(np.linalg.norm(step, axis=-1).max(axis=1) > MIN_PUSH)
+        grown = np.linalg.norm(step, axis=-1).max(axis=1)
+        touching = np.array([bool(c) for c in contacts])
+        check = np.flatnonzero((grown > MIN_PUSH) | (touching & (grown > 0.0)))
         for start, stop in _runs(check):
             solver = solvers[0] if start == 0 else solvers[1]
             r0 = rotations[start - 1] if start else rotations[0]
