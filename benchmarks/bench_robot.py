@@ -30,10 +30,13 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
     set up, goals, solve with its jump and self-collision passes, qpos within the velocity limits and above the
     floor, the report with its self-collision count, write the npz and the JSON), in this process after a
     first run that loads the compiled kernels; mink: the same reading, map and goals (`retarget`'s readers and
-    goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side compiles the MuJoCo model
-    from its files once per run, as a command in a fresh process does: `retarget`'s cache of compiled models and
-    MuJoCo's asset cache (its processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s
-    for G1) are emptied before each (``--keep-mesh-cache`` keeps MuJoCo's).
+    goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side reads the MuJoCo model once
+    per run, as a command in a fresh process does: `retarget`'s in-memory models and MuJoCo's asset cache (its
+    processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s for G1) are emptied before
+    each (``--keep-mesh-cache`` keeps MuJoCo's); the model comes from `retarget`'s cache of compiled models on
+    disk (:mod:`retarget.robot_model_cache`, in a temporary folder the warm-up run fills: what every command
+    after the first on a machine sees), or with ``--no-model-cache`` is compiled from its files each time (a
+    first run). Both sides read it through the same code.
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -209,6 +212,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
     parser.add_argument(
+        "--no-model-cache",
+        action="store_true",
+        help="Compile the robot model from its files on every run, as a first run on a machine does (default: "
+        "from retarget's cache of compiled models on disk, in a temporary folder the warm-up run fills).",
+    )
+    parser.add_argument(
         "--keep-mesh-cache",
         action="store_true",
         help="Let MuJoCo keep its processed meshes between the timed runs (a command in a fresh process has none).",
@@ -238,6 +247,13 @@ def main() -> None:
     scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
     work = Path(scratch.name)
     out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
+    from retarget import robot_model_cache
+
+    os.environ.pop(robot_model_cache.DISABLE_VARIABLE, None)
+    if args.no_model_cache:
+        os.environ[robot_model_cache.DISABLE_VARIABLE] = "1"
+    else:  # both sides read the robot through the same cache (retarget.io.load)
+        os.environ[robot_model_cache.FOLDER_VARIABLE] = str(work / "models")
 
     phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run of retarget (retarget.timings)
     mink_phases: list[dict[str, float]] = []  # and of mink's
@@ -262,8 +278,8 @@ def main() -> None:
     runs, run_cpu, mink_cpu, timed = [], [], [], []
 
     def fresh_model() -> None:
-        """Forget the compiled model (retarget's cache) and MuJoCo's processed meshes (its asset cache): the next
-        run compiles the model from its files once, as a command does."""
+        """Forget the compiled model (retarget's in-memory cache) and MuJoCo's processed meshes (its asset cache):
+        the next run reads the model once, as a command does."""
         _compiled.cache_clear()
         if not args.keep_mesh_cache:
             mujoco.mj_clearCache(mujoco.mj_getCache())
@@ -311,9 +327,10 @@ def main() -> None:
 
     speeds = ["solve frames/s cpu", "solve frames/s wall", "per-clip frames/s cpu", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
+    model_source = "compiled from its files every run" if args.no_model_cache else "from the compiled-model cache"
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
           f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
-          f"velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
+          f"velocity limit {args.velocity_limit:g} rad/s; robot model {model_source}")  # fmt: skip
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))

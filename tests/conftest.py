@@ -20,6 +20,10 @@ settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
+# the tests never fill the user's cache of compiled robot models (tests/test_robot_model_cache.py turns it on in
+# a temporary folder)
+os.environ.setdefault("RETARGET_NO_MODEL_CACHE", "1")
+
 ROOT = Path(__file__).resolve().parents[1]
 CMU_BVH = ROOT.parent / "shared" / "data" / "cmu_01_01.bvh"
 SAMPLE_DATA = ROOT / "sample_data"

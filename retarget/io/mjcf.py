@@ -304,8 +304,9 @@ def _xyzw(q: np.ndarray) -> np.ndarray:
 
 def compile_model(path: str | os.PathLike):
     """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputError` with MuJoCo's
-    reason on one line. The last few models are kept (compiling G1 takes a fifth of a second); the file's
-    modification time is part of the key, so an edited model is compiled again."""
+    reason on one line. The last few models are kept in memory; the file's modification time is part of that
+    key, so an edited model is compiled again (or loaded from :mod:`retarget.robot_model_cache`, whose key
+    hashes the files' bytes)."""
     p = Path(path)
     if not p.exists():
         raise InputError(p, "no such file")
@@ -319,12 +320,20 @@ def compile_model(path: str | os.PathLike):
 
 @lru_cache(maxsize=4)
 def _compiled(path: str, mtime_ns: int):
+    """The model as compiled from its files, or as saved by :mod:`retarget.robot_model_cache` from an earlier
+    compile of the same files (a model that needs repairing is never saved: its warning appears every time)."""
+    from retarget import robot_model_cache
+
     mujoco = import_mujoco(path)
     urdf = Path(path).suffix.lower() == ".urdf"
+    key = robot_model_cache.model_key(mujoco, path)
+    model = robot_model_cache.load(mujoco, key)
+    if model is not None:
+        return model
     try:
-        if not urdf:
-            return mujoco.MjModel.from_xml_path(path)
-        return _spec(mujoco, path, urdf, repair=False).compile()
+        model = mujoco.MjModel.from_xml_path(path) if not urdf else _spec(mujoco, path, urdf, repair=False).compile()
+        robot_model_cache.store(mujoco, model, key)
+        return model
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
     try:  # what a kinematic retarget does not need: masses, and the shapes of meshes that are not there
