@@ -120,7 +120,7 @@ def load(mujoco, key: str | None):
 def store(mujoco, model, key: str | None) -> None:
     """Save ``model`` under ``key`` (atomically), then keep the folder under :data:`MAX_BYTES`."""
     from retarget.errors import RetargetError
-    from retarget.outputs import staging
+    from retarget.outputs import remove_leftovers, staging
 
     where = folder()
     if key is None or where is None:
@@ -128,6 +128,7 @@ def store(mujoco, model, key: str | None) -> None:
     path = where / (key + SUFFIX)
     try:
         where.mkdir(parents=True, exist_ok=True)
+        remove_leftovers(path)  # a killed writer's partial file of this model
         with staging(path) as tmp:  # MuJoCo writes a temporary sibling, renamed over the name when complete
             mujoco.mj_saveModel(model, str(tmp), None)
         _bound(where, keep=path)
@@ -140,6 +141,8 @@ def _bound(where: Path, keep: Path) -> None:
     (``keep``, the one just saved, stays even when it alone is larger)."""
     files = []
     for p in where.glob("*" + SUFFIX):
+        if p.name.startswith("."):  # another process's file being written (retarget.outputs.partial_path)
+            continue
         try:
             st = p.stat()
         except OSError:

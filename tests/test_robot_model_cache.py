@@ -143,3 +143,15 @@ def test_g1_from_the_cache_is_the_model_compiled_from_its_files(cache):
         if isinstance(value, np.ndarray) and name.startswith(("geom_", "body_", "jnt_", "mesh_", "qpos0")):
             assert np.array_equal(value, getattr(loaded, name)), name
     assert saved.stat().st_size > 1e6
+
+
+def test_a_killed_writers_partial_file_is_removed(tmp_path, cache):
+    path = _robot(tmp_path)
+    compile_model(path)
+    (saved,) = _saved(cache)
+    saved.unlink()
+    dead = cache / f".{saved.stem}.partial-999999999.mjb"  # no process has that id
+    dead.write_bytes(b"half a model")
+    _compiled.cache_clear()
+    compile_model(path)
+    assert not dead.exists() and _saved(cache) == [saved]
