@@ -34,7 +34,7 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
     per run, as a command in a fresh process does: `retarget`'s in-memory models and MuJoCo's asset cache (its
     processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s for G1) are emptied before
     each (``--keep-mesh-cache`` keeps MuJoCo's); the model comes from `retarget`'s cache of compiled models on
-    disk (:mod:`retarget.robot_model_cache`, in a temporary folder the warm-up run fills: what every command
+    disk (:mod:`retarget.robot_model_cache`, in a temporary folder the first read fills: what every command
     after the first on a machine sees), or with ``--no-model-cache`` is compiled from its files each time (a
     first run). Both sides read it through the same code.
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
@@ -215,7 +215,7 @@ def main() -> None:
         "--no-model-cache",
         action="store_true",
         help="Compile the robot model from its files on every run, as a first run on a machine does (default: "
-        "from retarget's cache of compiled models on disk, in a temporary folder the warm-up run fills).",
+        "from retarget's cache of compiled models on disk, in a temporary folder the first read fills).",
     )
     parser.add_argument(
         "--keep-mesh-cache",
@@ -229,6 +229,7 @@ def main() -> None:
 
     import mujoco
 
+    from retarget import robot_model_cache
     from retarget.automap import auto_config
     from retarget.config import RobotConfig
     from retarget.io import load
@@ -236,6 +237,14 @@ def main() -> None:
     from retarget.pipeline import make_retargeter, retarget_file
     from retarget.timings import Timings
 
+    scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
+    work = Path(scratch.name)
+    out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
+    os.environ.pop(robot_model_cache.DISABLE_VARIABLE, None)
+    if args.no_model_cache:
+        os.environ[robot_model_cache.DISABLE_VARIABLE] = "1"
+    else:  # both sides read the robot through the same cache (retarget.io.load), never the user's own
+        os.environ[robot_model_cache.FOLDER_VARIABLE] = str(work / "models")
     clip = load(args.bvh).animation
     robot_skel = load(args.robot).skeleton
     config = replace(auto_config(clip.skeleton, robot_skel), robot=RobotConfig(args.velocity_limit))
@@ -244,16 +253,6 @@ def main() -> None:
         clip = clip.frames(0, args.frames)
     model = mujoco.MjModel.from_xml_path(str(args.robot))
     frames = None if not args.frames else (0, args.frames)
-    scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
-    work = Path(scratch.name)
-    out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
-    from retarget import robot_model_cache
-
-    os.environ.pop(robot_model_cache.DISABLE_VARIABLE, None)
-    if args.no_model_cache:
-        os.environ[robot_model_cache.DISABLE_VARIABLE] = "1"
-    else:  # both sides read the robot through the same cache (retarget.io.load)
-        os.environ[robot_model_cache.FOLDER_VARIABLE] = str(work / "models")
 
     phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run of retarget (retarget.timings)
     mink_phases: list[dict[str, float]] = []  # and of mink's
