@@ -155,3 +155,25 @@ def test_a_killed_writers_partial_file_is_removed(tmp_path, cache):
     _compiled.cache_clear()
     compile_model(path)
     assert not dead.exists() and _saved(cache) == [saved]
+
+
+def test_a_run_with_the_model_from_the_cache_writes_the_same_trajectory(tmp_path, test_robot, cache, monkeypatch):
+    from click.testing import CliRunner
+    from conftest import SAMPLE_DATA
+
+    from retarget_cli.main import cli
+
+    source = SAMPLE_DATA / "source_walk.usda"
+    monkeypatch.setenv(robot_model_cache.DISABLE_VARIABLE, "1")
+    plain = CliRunner().invoke(cli, ["run", str(source), str(test_robot), "-o", str(tmp_path / "a.npz"), "-q"])
+    assert plain.exit_code == 0, plain.output
+    assert _saved(cache) == []
+    monkeypatch.delenv(robot_model_cache.DISABLE_VARIABLE)
+    for name in ("b.npz", "c.npz"):  # compiled and saved, then loaded from the saved file
+        _compiled.cache_clear()
+        result = CliRunner().invoke(cli, ["run", str(source), str(test_robot), "-o", str(tmp_path / name), "-q"])
+        assert result.exit_code == 0, result.output
+        assert len(_saved(cache)) == 1
+    expected = np.load(tmp_path / "a.npz")["qpos"]
+    for name in ("b.npz", "c.npz"):
+        np.testing.assert_array_equal(np.load(tmp_path / name)["qpos"], expected)
