@@ -14,20 +14,29 @@ Every figure is computed from the two qpos trajectories with mujoco in the same 
 
 * frames/s, on one core, the median of ``--repeats`` runs, the two solvers' runs taken in turn so that a change
   in the machine's load falls on both; ``cpu`` from this process's CPU time (steady on a shared machine), ``wall``
-  from the clock. Two spans are timed, each the same on both sides, the one-off compile left out of both:
+  from the clock. Three spans, each printed for both sides (none hidden):
 
   - ``solve``: from the goals to the solved poses. `retarget`: the report's solve (the compiled solve of every
     frame, the jump and self-collision passes; after the warm-up that loads the compiled kernels); mink: its
     ``solve_ik`` loop.
+  - ``per-clip``: everything the command does for a clip except reading the robot model: the whole command's
+    CPU less its ``robot model read`` phase (:mod:`retarget.timings`; the MJCF compiled with its meshes, the
+    skeleton and the visual geoms made from it: what ``retarget batch`` does once per robot). That phase runs the
+    same code on both sides (:func:`retarget.io.load` of the robot), so this row compares the methods' per-clip
+    work: reading the BVH, map, goals, solve, and for `retarget` its qpos within the limits, its report and its
+    files; for mink its qpos written.
   - ``run``: the whole command, from the files to the written trajectory. `retarget`: ``retarget_file`` as
     ``retarget run CLIP ROBOT -o motion.npz --report report.json`` runs it (read the BVH and the MJCF, map and
     set up, goals, solve with its jump and self-collision passes, qpos within the velocity limits and above the
     floor, the report with its self-collision count, write the npz and the JSON), in this process after a
     first run that loads the compiled kernels; mink: the same reading, map and goals (`retarget`'s readers and
-    goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side compiles the MuJoCo model
-    from its files once per run, as a command in a fresh process does: `retarget`'s cache of compiled models and
-    MuJoCo's asset cache (its processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s
-    for G1) are emptied before each (``--keep-mesh-cache`` keeps MuJoCo's).
+    goals), its ``solve_ik`` loop and the qpos written with ``np.savez``. Each side reads the MuJoCo model once
+    per run, as a command in a fresh process does: `retarget`'s in-memory models and MuJoCo's asset cache (its
+    processed meshes, which make a second compile in a process 0.1 s instead of 0.8 s for G1) are emptied before
+    each (``--keep-mesh-cache`` keeps MuJoCo's); the model comes from `retarget`'s cache of compiled models on
+    disk (:mod:`retarget.robot_model_cache`, in a temporary folder the first read fills: what every command
+    after the first on a machine sees), or with ``--no-model-cache`` is compiled from its files each time (a
+    first run). Both sides read it through the same code.
 * foot slide: mean horizontal speed of the foot bodies while the source foot is planted, mm/s;
 * foot float: mean height of the soles (lowest foot collision point) above the floor while planted, mm;
   penetration: the deepest sole below the floor over the clip, mm;
@@ -76,16 +85,22 @@ def mink_run(bvh: Path, robot: Path, frames: int | None, config, out: Path, iter
     from retarget.io import load
     from retarget.io.mjcf import compile_model
     from retarget.pipeline import make_retargeter
+    from retarget.timings import phase
 
-    clip = load(bvh).animation
-    robot_skel = load(robot).skeleton
-    retargeter = make_retargeter(clip, robot_skel, config)
+    with phase("read"):  # the robot's read is its own phase inside, as in retarget's run
+        clip = load(bvh).animation
+        robot_skel = load(robot).skeleton
+    with phase("map and setup"):
+        retargeter = make_retargeter(clip, robot_skel, config)
     if frames:
         clip = clip.frames(0, frames)
-    goals = retargeter.goals(clip)
+    with phase("goals"):
+        goals = retargeter.goals(clip)
     model = compile_model(robot)  # compiled once by the reader above, as retarget's own run compiles it once
-    qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
-    np.savez(out, qpos=qpos, fps=clip.fps)
+    with phase("solve"):
+        qpos, wall, cpu = mink_baseline(model, retargeter, goals, iterations, clip.fps, position_scale)
+    with phase("write"):
+        np.savez(out, qpos=qpos, fps=clip.fps)
     return qpos, wall, cpu, goals
 
 
@@ -197,6 +212,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="Timed runs of each solver (median frames/s).")
     parser.add_argument("--velocity-limit", type=float, default=20.0, help="rad/s, every hinge.")
     parser.add_argument(
+        "--no-model-cache",
+        action="store_true",
+        help="Compile the robot model from its files on every run, as a first run on a machine does (default: "
+        "from retarget's cache of compiled models on disk, in a temporary folder the first read fills).",
+    )
+    parser.add_argument(
         "--keep-mesh-cache",
         action="store_true",
         help="Let MuJoCo keep its processed meshes between the timed runs (a command in a fresh process has none).",
@@ -208,6 +229,7 @@ def main() -> None:
 
     import mujoco
 
+    from retarget import robot_model_cache
     from retarget.automap import auto_config
     from retarget.config import RobotConfig
     from retarget.io import load
@@ -215,6 +237,14 @@ def main() -> None:
     from retarget.pipeline import make_retargeter, retarget_file
     from retarget.timings import Timings
 
+    scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
+    work = Path(scratch.name)
+    out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
+    os.environ.pop(robot_model_cache.DISABLE_VARIABLE, None)
+    if args.no_model_cache:
+        os.environ[robot_model_cache.DISABLE_VARIABLE] = "1"
+    else:  # both sides read the robot through the same cache (retarget.io.load), never the user's own
+        os.environ[robot_model_cache.FOLDER_VARIABLE] = str(work / "models")
     clip = load(args.bvh).animation
     robot_skel = load(args.robot).skeleton
     config = replace(auto_config(clip.skeleton, robot_skel), robot=RobotConfig(args.velocity_limit))
@@ -223,11 +253,9 @@ def main() -> None:
         clip = clip.frames(0, args.frames)
     model = mujoco.MjModel.from_xml_path(str(args.robot))
     frames = None if not args.frames else (0, args.frames)
-    scratch = tempfile.TemporaryDirectory(prefix="bench_robot_")  # the written files, removed at the end
-    work = Path(scratch.name)
-    out, report, mink_out = work / "motion.npz", work / "report.json", work / "mink.npz"
 
-    phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run (retarget.timings)
+    phases: list[dict[str, float]] = []  # CPU seconds per phase of each timed run of retarget (retarget.timings)
+    mink_phases: list[dict[str, float]] = []  # and of mink's
 
     def command():  # `retarget run CLIP ROBOT -o motion.npz --report report.json`, in this process
         timings = Timings()
@@ -236,13 +264,21 @@ def main() -> None:
         phases.append(timings.cpu)
         return found
 
+    def mink_command():
+        timings = Timings()
+        with timings.activate():
+            found = mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
+                             args.position_scale)  # fmt: skip
+        mink_phases.append(timings.cpu)
+        return found
+
     command()  # compile / load the compiled kernels
     phases.clear()
     runs, run_cpu, mink_cpu, timed = [], [], [], []
 
     def fresh_model() -> None:
-        """Forget the compiled model (retarget's cache) and MuJoCo's processed meshes (its asset cache): the next
-        run compiles the model from its files once, as a command does."""
+        """Forget the compiled model (retarget's in-memory cache) and MuJoCo's processed meshes (its asset cache):
+        the next run reads the model once, as a command does."""
         _compiled.cache_clear()
         if not args.keep_mesh_cache:
             mujoco.mj_clearCache(mujoco.mj_getCache())
@@ -254,8 +290,7 @@ def main() -> None:
         run_cpu.append(time.process_time() - cpu)
         fresh_model()
         cpu = time.process_time()
-        timed.append(mink_run(args.bvh, args.robot, args.frames, config, mink_out, args.iterations,
-                              args.position_scale))  # fmt: skip
+        timed.append(mink_command())
         mink_cpu.append(time.process_time() - cpu)
     scratch.cleanup()
     result = runs[0]
@@ -276,28 +311,37 @@ def main() -> None:
     f = clip.num_frames
     rows["retarget"]["solve frames/s cpu"] = f / float(np.median([r.report["solve_cpu_seconds"] for r in runs]))
     rows["retarget"]["solve frames/s wall"] = float(np.median([r.report["frames_per_second"] for r in runs]))
+    model_read = "robot model read"  # the phase of retarget.io.mjcf.read, the same code on both sides
+    rows["retarget"]["per-clip frames/s cpu"] = f / float(
+        np.median([c - p.get(model_read, 0.0) for c, p in zip(run_cpu, phases, strict=True)]))  # fmt: skip
     rows["retarget"]["run frames/s cpu"] = f / float(np.median(run_cpu))
     qpos = timed[0][0]
     rows["mink+daqp"] = figures(model, robot, qpos, goals_world, body_of, end_eff, feet, contact, fps,
                                 args.velocity_limit)  # fmt: skip
     rows["mink+daqp"]["solve frames/s cpu"] = f / float(np.median([t[2] for t in timed]))
     rows["mink+daqp"]["solve frames/s wall"] = f / float(np.median([t[1] for t in timed]))
+    rows["mink+daqp"]["per-clip frames/s cpu"] = f / float(
+        np.median([c - p.get(model_read, 0.0) for c, p in zip(mink_cpu, mink_phases, strict=True)]))  # fmt: skip
     rows["mink+daqp"]["run frames/s cpu"] = f / float(np.median(mink_cpu))
 
-    speeds = ["solve frames/s cpu", "solve frames/s wall", "run frames/s cpu"]
+    speeds = ["solve frames/s cpu", "solve frames/s wall", "per-clip frames/s cpu", "run frames/s cpu"]
     keys = [*speeds, *[k for k in rows["retarget"] if k not in speeds]]
+    model_source = "compiled from its files every run" if args.no_model_cache else "from the compiled-model cache"
     print(f"{args.bvh.name} onto {args.robot.name}: {clip.num_frames} frames at {fps:g} fps; "
           f"mink: {args.iterations} solve_ik per frame, position costs up to {args.position_scale:g}; "
-          f"velocity limit {args.velocity_limit:g} rad/s")  # fmt: skip
+          f"velocity limit {args.velocity_limit:g} rad/s; robot model {model_source}")  # fmt: skip
     print(f"{'':20s}" + "".join(f"{name:>12s}" for name in rows))
     for k in keys:
         print(f"{k:20s}" + "".join(f"{_fmt(rows[name][k]):>12s}" for name in rows))
-    names = dict.fromkeys(n for p in phases for n in p)
-    print("retarget's run, CPU ms per phase (median): " + ", ".join(
-        f"{n} {1000 * float(np.median([p.get(n, 0.0) for p in phases])):.0f}" for n in names))  # fmt: skip
+    for side, runs_phases in (("retarget", phases), ("mink+daqp", mink_phases)):
+        names = dict.fromkeys(n for p in runs_phases for n in p)
+        print(f"{side}'s run, CPU ms per phase (median): " + ", ".join(
+            f"{n} {1000 * float(np.median([p.get(n, 0.0) for p in runs_phases])):.0f}" for n in names))  # fmt: skip
     ratio = [rows["retarget"][k] / rows["mink+daqp"][k] for k in speeds]
-    print(f"retarget solves {ratio[0]:.1f}x as many frames per second of CPU time ({ratio[1]:.1f}x by the clock); "
-          f"the whole command (read, goals, solve, qpos, report, write) {ratio[2]:.1f}x")  # fmt: skip
+    print(f"retarget / mink+daqp frames per second of CPU time: solve {ratio[0]:.1f}x ({ratio[1]:.1f}x by the "
+          f"clock); per-clip work, the robot model read left out of both (the same code on both sides) "
+          f"{ratio[2]:.1f}x; the whole command (read the clip and the robot, goals, solve, qpos, report, write) "
+          f"{ratio[3]:.1f}x")  # fmt: skip
 
 
 def _fmt(v) -> str:

@@ -42,6 +42,7 @@ from retarget.io.asset import AssetInfo, SkelAsset
 from retarget.io.formats import format_of
 from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
 from retarget.skeleton import Skeleton, up_axis_matrix
+from retarget.timings import phase
 
 INSTALL_HINT = "install the robot extra: pip install -e '.[robot]'"
 BALL_CONE_SHARE = 0.9
@@ -303,8 +304,9 @@ def _xyzw(q: np.ndarray) -> np.ndarray:
 
 def compile_model(path: str | os.PathLike):
     """The compiled ``mujoco.MjModel`` of an MJCF or URDF file, or an :class:`InputError` with MuJoCo's
-    reason on one line. The last few models are kept (compiling G1 takes a fifth of a second); the file's
-    modification time is part of the key, so an edited model is compiled again."""
+    reason on one line. The last few models are kept in memory; the file's modification time is part of that
+    key, so an edited model is compiled again (or loaded from :mod:`retarget.robot_model_cache`, whose key
+    hashes the files' bytes)."""
     p = Path(path)
     if not p.exists():
         raise InputError(p, "no such file")
@@ -318,12 +320,20 @@ def compile_model(path: str | os.PathLike):
 
 @lru_cache(maxsize=4)
 def _compiled(path: str, mtime_ns: int):
+    """The model as compiled from its files, or as saved by :mod:`retarget.robot_model_cache` from an earlier
+    compile of the same files (a model that needs repairing is never saved: its warning appears every time)."""
+    from retarget import robot_model_cache
+
     mujoco = import_mujoco(path)
     urdf = Path(path).suffix.lower() == ".urdf"
+    key = robot_model_cache.model_key(mujoco, path)
+    model = robot_model_cache.load(mujoco, key)
+    if model is not None:
+        return model
     try:
-        if not urdf:
-            return mujoco.MjModel.from_xml_path(path)
-        return _spec(mujoco, path, urdf, repair=False).compile()
+        model = mujoco.MjModel.from_xml_path(path) if not urdf else _spec(mujoco, path, urdf, repair=False).compile()
+        robot_model_cache.store(mujoco, model, key)
+        return model
     except (ValueError, mujoco.FatalError) as exc:
         reason = " ".join(str(exc).split())
     try:  # what a kinematic retarget does not need: masses, and the shapes of meshes that are not there
@@ -437,9 +447,11 @@ def read(
 ) -> SkelAsset:  # fmt: skip
     """The format table's reader (:mod:`retarget.io.formats`): the robot as a :class:`SkelAsset` of its
     :class:`RobotSkeleton` and visual geoms (:func:`robot_meshes`), Z-up metres, without animation or clock.
-    A model holds one robot and is in metres: ``skeleton`` and ``meters_per_unit`` are not used."""
-    robot = read_robot(path)
-    meshes = robot_meshes(compile_model(path), robot)
+    A model holds one robot and is in metres: ``skeleton`` and ``meters_per_unit`` are not used. Timed as the
+    phase ``robot model read`` (:mod:`retarget.timings`): the work a batch does once per robot, not per clip."""
+    with phase("robot model read"):
+        robot = read_robot(path)
+        meshes = robot_meshes(compile_model(path), robot)
     info = AssetInfo("Z", True, 1.0, True, 1.0, False, 0.0, 0.0)  # no clock: a pose, not a clip
     return SkelAsset(str(path), robot, None, meshes, info, tuple(m.name for m in meshes))
 
