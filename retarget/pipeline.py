@@ -165,9 +165,20 @@ class Retargeter:
         progress: ProgressCallback | None = None, recording: bool = True,
     ) -> Result:  # fmt: skip
         """Retarget ``clip`` (an animation of the source skeleton). Not ``recording``: a long clip's arrays that only
-        the recording draws are not kept (:meth:`_run_in_pieces`)."""
+        the recording draws are not kept (:meth:`_run_in_pieces`). The result's :attr:`Result.source` is ``clip``
+        as given (after ``frames``), without the :attr:`virtual_toes` it was retargeted with: the recording draws
+        the source as its file holds it."""
+        found = self._run(with_toes(clip, self.virtual_toes), frames, progress, recording)
+        if not self.virtual_toes or found.source is None or found.source.skeleton is clip.skeleton:
+            return found
+        return replace(found, source=clip if frames is None else clip.frames(*frames))
+
+    def _run(
+        self, clip: Animation, frames: tuple[int | None, int | None] | None, progress: ProgressCallback | None,
+        recording: bool,
+    ) -> Result:  # fmt: skip
+        """:meth:`run` on ``clip`` with its virtual toes."""
         rig, effs = self.rig, self.rig.effectors
-        clip = with_toes(clip, self.virtual_toes)
         if clip.skeleton.num_joints != rig.source.num_joints:
             raise RetargetError("the clip's skeleton is not the retargeter's source skeleton")
         if frames is not None:
