@@ -65,6 +65,10 @@ LEGS_FROM_SPINE_DEGREES = 115.0
 """A humanoid's feet lie more than this from its spine's direction, seen from the hips (standing about 180, sitting
 on air about 135); a quadruped's hang across its spine (about 90)."""
 
+ARM_ALONG_LEGS_DEGREES = 30.0
+"""Legs across the spine are a humanoid's (seated with the legs forward) unless an arm points within this of their
+direction, as a quadruped's front legs do."""
+
 FORWARD_SHARE = 0.3
 """A heel-to-toe step gives the body's forward only when its level part is at least this share of its length."""
 
@@ -448,14 +452,17 @@ class _Labeller:
                 chain.append(j)
             if chain:
                 segments[role] = tuple(chain)
-        humanoid = legs is not None and self.legs_hang(hips, chest, head, legs_found)
+        arm_ends = [self.end[c] for c in arms[1:]] if arms else []
+        humanoid = legs is not None and self.legs_hang(hips, chest, head, legs_found, arm_ends)
         return Labels(roles, tuple(spine), tuple(neck), fraction, split, frozenset(r for r in unsure if r in roles),
                       ground, up, forward, left, humanoid, segments, body, legs is not None)  # fmt: skip
 
-    def legs_hang(self, hips, chest, head, leg_parts) -> bool:
+    def legs_hang(self, hips, chest, head, leg_parts, arm_ends=()) -> bool:
         """Whether the legs point away from the trunk, as a humanoid's do in any pose it is built in (standing,
-        lying along an axis, sitting: more than :data:`LEGS_FROM_SPINE_DEGREES` from hips->chest to hips->feet);
-        a quadruped's hind legs hang across its spine, its front legs are the pair on the chest."""
+        lying along an axis, sitting: more than :data:`LEGS_FROM_SPINE_DEGREES` from hips->chest to hips->feet),
+        or across it while no arm points along them (a rest seated on the floor, its legs forward, its arms to the
+        sides or down: :data:`ARM_ALONG_LEGS_DEGREES`); a quadruped's hind legs hang across its spine, and its front
+        legs, the pair on the chest (``arm_ends``: each arm chain's last joint), point the way they do."""
         top = chest if chest is not None else head
         feet = [p.get("foot", p.get("toe")) for p in leg_parts]
         if hips is None or top is None or None in feet or not feet:
@@ -465,7 +472,16 @@ class _Labeller:
         if np.linalg.norm(spine) < 1e-9 or np.linalg.norm(legs) < 1e-9:
             return True
         cos = float(np.dot(spine, legs) / (np.linalg.norm(spine) * np.linalg.norm(legs)))
-        return cos < np.cos(np.radians(LEGS_FROM_SPINE_DEGREES))
+        if cos < np.cos(np.radians(LEGS_FROM_SPINE_DEGREES)):
+            return True
+        if chest is None or not arm_ends:
+            return False
+        along = np.cos(np.radians(ARM_ALONG_LEGS_DEGREES))
+        for end in arm_ends:
+            arm = self.pos[end] - self.pos[chest]
+            if np.linalg.norm(arm) < 1e-9 or np.dot(arm, legs) > along * np.linalg.norm(arm) * np.linalg.norm(legs):
+                return False
+        return True
 
     def _says_hips(self, j: int) -> bool:
         return self.info[j].side is None and any(self.info[j].says(w) for w in _HIPS_WORDS)

@@ -8,10 +8,12 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import variants as V
 from test_viz import Rrd
 
 from retarget.io import load
+from retarget.rotations import quat_from_axis_angle
 from retarget.samples import sample_paths
 
 FRAMES = 40
@@ -36,3 +38,28 @@ def test_the_recording_draws_a_toeless_source_without_its_virtual_toes(tmp_path)
     assert list(rec.static("world/source/skeleton/joints", "Points3D:labels")) == names
     _, rows = rec.temporal("world/source/skeleton/joints", "Points3D:positions")
     assert len(rows) == 25 and all(np.asarray(r).size == 3 * len(names) for r in rows)
+
+
+def _seated(v: V.Variant, thigh_deg: float, shin_deg: float, name: str) -> V.Variant:
+    """``v`` with a seated rest: the thighs turned ``thigh_deg`` forward, the shins ``shin_deg`` back down."""
+    _, left, _ = V._body_axes(v)
+    turns = []
+    for s in ("left", "right"):
+        turns += [(v.roles[f"{s}_thigh"], quat_from_axis_angle(left, np.radians(-thigh_deg))),
+                  (v.roles[f"{s}_shin"], quat_from_axis_angle(left, np.radians(shin_deg)))]  # fmt: skip
+    return V.rest_turned(v, turns, name)
+
+
+@pytest.mark.parametrize(("thigh", "shin"), [(90.0, 0.0), (90.0, 45.0)], ids=["floor", "car_seat"])
+def test_a_target_whose_rest_sits_with_the_legs_forward_is_a_humanoid(tmp_path, thigh, shin):
+    """The labeller's leg test (legs more than 115 degrees from the spine, seen from the hips) took a humanoid
+    target seated on the floor (90 degrees) or in a car seat (112) for a quadruped: ``retarget run`` refused it
+    as "not a humanoid", which the previous labeller did not. A spine upright in the world is a humanoid's, the
+    quadruped's lies level (``test_a_non_humanoid_target_is_refused_in_one_line`` still refuses it)."""
+    walk = V.load_sources(FRAMES)[0]
+    target = V.write_usd(_seated(walk, thigh, shin, "seated"), tmp_path / "seated.usda", rest_only=True)
+    source = V.write_usd(walk, tmp_path / "walk.usda")
+    out = tmp_path / "out.usda"
+    done = _cli("run", str(source), str(target), "-o", str(out), "-q", "--frames", "0:10")
+    assert done.returncode == 0, done.stderr
+    assert out.exists()
