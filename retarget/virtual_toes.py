@@ -72,14 +72,21 @@ def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
 def with_toes(clip: Animation, toes: tuple[VirtualToe, ...]) -> Animation:
     """``clip`` on its skeleton with the ``toes`` appended as joints (after every other, so parents still come
     first): rest translation their offset, identity rotation, on every frame. ``clip`` itself when ``toes`` is
-    empty or its skeleton has them already."""
+    empty or its skeleton has them already. A clip that holds no poses (a long BVH's motion table,
+    :class:`retarget.io.bvh.MotionTable`) stays so: the frames asked of it are decoded, then given the toes."""
     skel = clip.skeleton
     if not toes or skel.names[-1] == toes[-1].name:
         return clip
-    f, dtype = clip.num_frames, clip.translations.dtype
+    if type(clip) is not Animation and not isinstance(clip, _Toed):
+        return _Toed(clip, toes, _toed_skeleton(skel, toes))
+    return _appended(clip, toes, _toed_skeleton(skel, toes))
+
+
+def _toed_skeleton(skel, toes: tuple[VirtualToe, ...]):
+    """``skel`` with the ``toes`` appended as joints."""
     offsets = np.array([t.offset for t in toes])
     ident = np.tile([0.0, 0.0, 0.0, 1.0], (len(toes), 1))
-    new = replace(
+    return replace(
         skel,
         joint_paths=skel.joint_paths + tuple(f"{skel.joint_paths[t.ankle]}/{t.name}" for t in toes),
         parents=np.concatenate([skel.parents, [t.ankle for t in toes]]),
@@ -87,9 +94,51 @@ def with_toes(clip: Animation, toes: tuple[VirtualToe, ...]) -> Animation:
         rest_rotations=np.concatenate([skel.rest_rotations, ident]),
         joint_names=None if skel.joint_names is None else skel.joint_names + tuple(t.name for t in toes),
     )
+
+
+def _appended(clip: Animation, toes: tuple[VirtualToe, ...], new) -> Animation:
+    """``clip``'s poses with the ``toes``' appended, on the skeleton ``new`` (:func:`_toed_skeleton`)."""
+    f, dtype = clip.num_frames, clip.translations.dtype
+    offsets = np.array([t.offset for t in toes])
+    ident = np.tile([0.0, 0.0, 0.0, 1.0], (len(toes), 1))
     trans = np.concatenate([clip.translations, np.broadcast_to(offsets, (f, *offsets.shape)).astype(dtype)], axis=1)
     rots = np.concatenate([clip.rotations, np.broadcast_to(ident, (f, *ident.shape)).astype(dtype)], axis=1)
     scales = clip.scales
     if scales is not None:
         scales = np.concatenate([scales, np.ones((f, len(toes), 3), dtype=scales.dtype)], axis=1)
     return Animation(new, trans, rots, clip.time_codes, clip.time_codes_per_second, scales, clip.skeleton_to_world)
+
+
+class _Toed(Animation):
+    """A clip that holds no poses (:class:`retarget.io.bvh.MotionTable`) with virtual toes: :meth:`at` (a piece of
+    it) and :meth:`in_memory` (all of it) decode the frames asked for and append the toes' poses; world poses are
+    computed piece by piece, as the clip's own."""
+
+    def __init__(self, base: Animation, toes: tuple[VirtualToe, ...], skeleton) -> None:
+        for name, value in (("skeleton", skeleton), ("_base", base), ("_toes", toes), ("time_codes", base.time_codes),
+                            ("time_codes_per_second", base.time_codes_per_second)):  # fmt: skip
+            object.__setattr__(self, name, value)
+
+    def __repr__(self) -> str:
+        return f"{self._base!r} with {len(self._toes)} virtual toes"
+
+    translations = property(lambda self: self.in_memory().translations, doc="``(F, J, 3)`` metres, decoded.")
+    rotations = property(lambda self: self.in_memory().rotations, doc="``(F, J, 4)`` xyzw, decoded.")
+    num_frames = property(lambda self: self._base.num_frames)
+    scales = property(lambda self: None)
+    skeleton_to_world = property(lambda self: None)
+
+    def at(self, frames) -> Animation:
+        return _appended(self._base.at(frames), self._toes, self.skeleton)
+
+    def in_memory(self) -> Animation:
+        return self.at(slice(None))
+
+    def _composed(self, space: str) -> bool:
+        return False
+
+    def _chunked(self, space: str) -> bool:
+        return True
+
+    def _world(self, space: str) -> tuple[np.ndarray, bool]:
+        return self.in_memory()._world(space)[0], False

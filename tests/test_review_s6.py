@@ -63,3 +63,31 @@ def test_a_target_whose_rest_sits_with_the_legs_forward_is_a_humanoid(tmp_path, 
     done = _cli("run", str(source), str(target), "-o", str(out), "-q", "--frames", "0:10")
     assert done.returncode == 0, done.stderr
     assert out.exists()
+
+
+def test_a_long_toeless_bvh_stays_its_motion_table(tmp_path, monkeypatch):
+    """A long BVH is held as its motion table (:class:`retarget.io.bvh.MotionTable`) and decoded a piece at a
+    time; the virtual toes decoded the whole clip at once, to add their joints (on mapping and again on the run).
+    The toes are now added to each piece decoded: the same output as the clip decoded first, and no more decodes of
+    the whole clip than the same clip with its toes takes (here a piece's window spans the short clip)."""
+    import retarget.io.bvh as bvh
+    import retarget.pipeline as pipeline
+    from retarget.pipeline import retarget
+
+    walk = V.load_sources(None)[0]
+    target = str(sample_paths()["target_character"])
+    monkeypatch.setattr(pipeline, "LONG_FRAMES", 0)
+    monkeypatch.setattr(pipeline, "PIECE_FRAMES", 64)
+    toeless = V.write_bvh(V.remove_parts(walk, ("toe",), "no_toes"), tmp_path / "walk_no_toes.bvh")
+    toed = V.write_bvh(walk, tmp_path / "walk.bvh")
+    whole = retarget(str(toeless), target, recording=False)
+    monkeypatch.setattr(bvh, "TABLE_FRAMES", 0)
+    decode, rows = bvh.MotionTable._decode, []
+    monkeypatch.setattr(bvh.MotionTable, "_decode", lambda self, frames: rows.append(len(self.table[frames]) ==
+                        len(self.table)) or decode(self, frames))  # fmt: skip
+    retarget(str(toed), target, recording=False)
+    with_toes, rows[:] = sum(rows), []
+    table = retarget(str(toeless), target, recording=False)
+    assert sum(rows) == with_toes, (sum(rows), with_toes)
+    assert np.abs(table.animation.rotations - whole.animation.rotations).max() < 1e-9
+    assert np.abs(table.animation.translations - whole.animation.translations).max() < 1e-9
