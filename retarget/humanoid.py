@@ -846,7 +846,9 @@ def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") 
         k = int(np.argmax(scores))
         if scores[k] > 0.0:
             f = int(frames[k])
-            return Reference(_rest_facing(skeleton, motion, f, labels), "frame", f, _upright(skeleton, labels))
+            # neither the rest nor it turned upright stands (a rest seated with the legs forward): the frame's
+            # stance is the skeleton's best
+            return Reference(_rest_facing(skeleton, motion, f, labels), "frame", f)
     return Reference(_upright(skeleton, labels), "built")
 
 

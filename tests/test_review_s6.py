@@ -3,6 +3,7 @@ root-motion warning), each driven as a user would: the ``retarget`` CLI in a sub
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -91,3 +92,19 @@ def test_a_long_toeless_bvh_stays_its_motion_table(tmp_path, monkeypatch):
     assert sum(rows) == with_toes, (sum(rows), with_toes)
     assert np.abs(table.animation.rotations - whole.animation.rotations).max() < 1e-9
     assert np.abs(table.animation.translations - whole.animation.translations).max() < 1e-9
+
+
+def test_a_source_whose_rest_sits_on_the_floor_is_scaled_as_it_stands(tmp_path):
+    """A source rest seated on the floor (legs forward) stands neither as it is nor turned upright, so its
+    reference is a standing frame of its motion; its leg length was still measured on the seated rest turned
+    upright (the hips 0.07 m above the feet): scale 9.9 instead of 0.77, the output metres off. Now on that frame."""
+    walk = V.load_sources(FRAMES)[0]
+    target = str(sample_paths()["target_character"])
+    scales = []
+    for name, v in (("walk", walk), ("seated", _seated(walk, 90.0, 0.0, "seated"))):
+        source, report = V.write_usd(v, tmp_path / f"{name}.usda"), tmp_path / f"{name}.json"
+        done = _cli("run", str(source), target, "-o", str(tmp_path / f"{name}.out.usda"), "--report", str(report),
+                    "-q")  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        scales.append(json.loads(report.read_text())["scale"])
+    assert abs(scales[1] - scales[0]) < 0.01 * scales[0], scales
