@@ -95,26 +95,32 @@ def model_key(mujoco, path: str) -> str | None:
 
 
 def load(mujoco, key: str | None):
-    """The model saved under ``key``, or ``None`` (no such file, or one MuJoCo cannot load: it is removed)."""
+    """The model saved under ``key``, or ``None`` (no such file, or one MuJoCo cannot load: it is removed). A
+    file's name carries its size (:func:`store`): a file of another size (cut short by a full disk, or damaged)
+    is removed unread, so MuJoCo never reads it (it would log a warning into a ``MUJOCO_LOG.TXT`` in the
+    current folder)."""
     where = folder()
     if key is None or where is None:
         return None
-    path = where / (key + SUFFIX)
-    if not path.is_file():
-        return None
-    try:
-        model = mujoco.MjModel.from_binary_path(str(path))
-    except Exception:  # noqa: BLE001 - a truncated or foreign file: compiled from the model's files instead
+    for path in where.glob(f"{key}-*{SUFFIX}"):
+        size = path.name[len(key) + 1 : -len(SUFFIX)]
         try:
-            path.unlink(missing_ok=True)
+            whole = size.isdigit() and path.stat().st_size == int(size)
+            model = mujoco.MjModel.from_binary_path(str(path)) if whole else None
+        except Exception:  # noqa: BLE001 - a foreign file: compiled from the model's files instead
+            model = None
+        if model is None:
+            try:
+                path.unlink(missing_ok=True)
+            except OSError:
+                pass
+            continue
+        try:
+            os.utime(path)  # used now: the last to be removed
         except OSError:
             pass
-        return None
-    try:
-        os.utime(path)  # used now: the last to be removed
-    except OSError:
-        pass
-    return model
+        return model
+    return None
 
 
 def store(mujoco, model, key: str | None) -> None:
@@ -125,12 +131,15 @@ def store(mujoco, model, key: str | None) -> None:
     where = folder()
     if key is None or where is None:
         return
-    path = where / (key + SUFFIX)
+    size = int(mujoco.mj_sizeModel(model))
+    path = where / f"{key}-{size}{SUFFIX}"
     try:
         where.mkdir(parents=True, exist_ok=True)
         remove_leftovers(path)  # a killed writer's partial file of this model
         with staging(path) as tmp:  # MuJoCo writes a temporary sibling, renamed over the name when complete
             mujoco.mj_saveModel(model, str(tmp), None)
+            if os.path.getsize(tmp) != size:  # cut short (a full disk): not kept
+                raise OSError(f"{tmp}: {os.path.getsize(tmp)} bytes written of {size}")
         _bound(where, keep=path)
     except (OSError, ValueError, RetargetError, mujoco.FatalError):  # a full or read-only disk: not kept
         return

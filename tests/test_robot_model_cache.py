@@ -99,7 +99,10 @@ def test_off_with_the_variable(tmp_path, cache, monkeypatch):
     assert _saved(cache) == []
 
 
-def test_a_truncated_file_is_compiled_again(tmp_path, cache):
+def test_a_truncated_file_is_compiled_again(tmp_path, cache, monkeypatch):
+    """A file cut short is removed unread and the model compiled and saved again; MuJoCo, never asked to read
+    it, writes no MUJOCO_LOG.TXT into the current folder."""
+    monkeypatch.chdir(tmp_path)
     path = _robot(tmp_path)
     compile_model(path)
     (saved,) = _saved(cache)
@@ -108,6 +111,7 @@ def test_a_truncated_file_is_compiled_again(tmp_path, cache):
     model = compile_model(path)
     assert model.nbody == 3
     assert saved.stat().st_size > 100  # saved whole again
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_a_model_with_a_missing_mesh_is_never_saved(tmp_path, cache):
