@@ -750,6 +750,9 @@ def forearm_turn(skeleton: Skeleton, labels: Labels, side: str) -> float:
 
 STAND_UP_DEGREES = 35.0
 """A pose stands when its spine (hips to chest) is within this of the world's up."""
+STAND_DROP = 0.7
+"""... and each foot lies at least this many of its leg's lengths below the hips: a stance, knees bent up to
+about 45 degrees; not a seat, whose feet (on a chair: the shin's length) hang about half a leg below the hips."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -798,7 +801,7 @@ def _standing_score(skeleton: Skeleton, positions: np.ndarray, labels: Labels) -
         chain = skeleton.chain(foot, hips)
         leg = float(sum(skeleton.bone_lengths[j] for j in chain[:-1]))
         drop = positions[hips, 1] - positions[foot, 1]
-        if leg <= 1e-9 or drop < 0.5 * leg:
+        if leg <= 1e-9 or drop < STAND_DROP * leg:
             return -1.0
         drops.append(drop / leg)
     return float(spine[1] + (np.mean(drops) if drops else 0.0))

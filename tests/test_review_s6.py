@@ -94,14 +94,17 @@ def test_a_long_toeless_bvh_stays_its_motion_table(tmp_path, monkeypatch):
     assert np.abs(table.animation.translations - whole.animation.translations).max() < 1e-9
 
 
-def test_a_source_whose_rest_sits_on_the_floor_is_scaled_as_it_stands(tmp_path):
+@pytest.mark.parametrize(("thigh", "shin"), [(90.0, 0.0), (90.0, 90.0)], ids=["floor", "chair"])
+def test_a_source_whose_rest_sits_is_scaled_as_it_stands(tmp_path, thigh, shin):
     """A source rest seated on the floor (legs forward) stands neither as it is nor turned upright, so its
     reference is a standing frame of its motion; its leg length was still measured on the seated rest turned
-    upright (the hips 0.07 m above the feet): scale 9.9 instead of 0.77, the output metres off. Now on that frame."""
+    upright (the hips 0.07 m above the feet): scale 9.9 instead of 0.77, the output metres off. Now on that frame.
+    A rest seated on a chair (thighs forward, shins down: the feet half a leg below the hips) is no standing pose
+    either (it was taken as one, and the output was 962 mm off)."""
     walk = V.load_sources(FRAMES)[0]
     target = str(sample_paths()["target_character"])
     scales = []
-    for name, v in (("walk", walk), ("seated", _seated(walk, 90.0, 0.0, "seated"))):
+    for name, v in (("walk", walk), ("seated", _seated(walk, thigh, shin, "seated"))):
         source, report = V.write_usd(v, tmp_path / f"{name}.usda"), tmp_path / f"{name}.json"
         done = _cli("run", str(source), target, "-o", str(tmp_path / f"{name}.out.usda"), "--report", str(report),
                     "-q")  # fmt: skip
