@@ -38,7 +38,7 @@ from retarget.rotations import quat_angle_between, quat_continuous, quat_rotate
 from retarget.skeleton import Skeleton
 from retarget.timings import phase
 from retarget.twist_joints import find_twist_joints, spread_twist
-from retarget.virtual_toes import VirtualToe, virtual_toes, with_toes
+from retarget.virtual_toes import VirtualToe, toeless_ankles, virtual_toes, with_toes
 
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
@@ -594,7 +594,8 @@ def make_retargeter(
         config = mapping_config(mapping, target) if robot else default_config(mapping, clip.skeleton, target)
         # a source whose legs end at the ankle gets virtual toes where the target has toes
         # (retarget.virtual_toes), then is mapped again with them
-        toes = virtual_toes(build_rig(clip.skeleton, target, config, src_ref, tgt_ref))
+        toes = () if robot or not toeless_ankles(src_ref.skeleton, *labels) else (
+            virtual_toes(build_rig(clip.skeleton, target, config, src_ref, tgt_ref)))  # fmt: skip
         if toes:
             found = make_retargeter(with_toes(clip, toes), target, None, reference_frame, allow_partial,
                                     source_name, target_name)  # fmt: skip

@@ -40,12 +40,25 @@ class VirtualToe:
     offset: np.ndarray
 
 
+def toeless_ankles(source, source_labels, target_labels) -> list[tuple[int, int, int]]:
+    """``(source ankle, target ankle, target toe)`` joint indices of each side whose source ankle (the ``foot``
+    role of ``source_labels``, on the skeleton ``source``) has no joint below it while the target has both an ankle
+    and a toe: the sides :func:`virtual_toes` may give a toe (cheap: the labels alone, before any rig is built)."""
+    s_roles, t_roles = source_labels.roles, target_labels.roles
+    out = []
+    for side in SIDES:
+        ankle, t_ankle, t_toe = s_roles.get(f"{side}_foot"), t_roles.get(f"{side}_foot"), t_roles.get(f"{side}_toe")
+        if ankle is None or t_ankle is None or t_toe is None or source.children[ankle] or f"{side}_toe" in s_roles:
+            continue
+        out.append((ankle, t_ankle, t_toe))
+    return out
+
+
 def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
     """The toes to add to ``rig``'s source: one per side whose source ankle (the ``foot`` role) has no joint below
     it while the target's ankle has a toe (the ``toe`` role) ahead of it; none onto a robot model (MJCF, URDF:
     its toe is a link whose frame need not lie ahead of the ankle, and a toe pointing elsewhere would turn the
     source's body frame, which the feet's heel-to-toe direction gives, :mod:`retarget.humanoid`)."""
-    s_roles, t_roles = rig.source_labels.roles, rig.target_labels.roles
     if rig.fixed_base or rig.robot is not None:
         return ()
     src, tgt, a = rig.source, rig.target, rig.alignment
@@ -53,10 +66,7 @@ def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
     s_world = src.rest_transforms()  # the source in its reference pose, world
     names = set(src.names)
     out = []
-    for side in SIDES:
-        ankle, t_ankle, t_toe = s_roles.get(f"{side}_foot"), t_roles.get(f"{side}_foot"), t_roles.get(f"{side}_toe")
-        if ankle is None or t_ankle is None or t_toe is None or src.children[ankle] or f"{side}_toe" in s_roles:
-            continue
+    for ankle, t_ankle, t_toe in toeless_ankles(src, rig.source_labels, rig.target_labels):
         v = quat_rotate(quat_conjugate(a.heading), ref[t_toe] - ref[t_ankle]) / a.scale  # source world, metres
         if float(np.dot(v, rig.source_labels.forward)) < 0.5 * float(np.linalg.norm(v)):
             continue  # not ahead of the ankle in the source's body frame: no toe to guess
@@ -82,10 +92,15 @@ def with_toes(clip: Animation, toes: tuple[VirtualToe, ...]) -> Animation:
     return _appended(clip, toes, _toed_skeleton(skel, toes))
 
 
+def _toe_rest(toes: tuple[VirtualToe, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The ``toes``' local translations ``(T, 3)`` (their offsets) and rotations ``(T, 4)`` (identity), the same at
+    rest and on every frame."""
+    return np.array([t.offset for t in toes]), np.tile([0.0, 0.0, 0.0, 1.0], (len(toes), 1))
+
+
 def _toed_skeleton(skel, toes: tuple[VirtualToe, ...]):
     """``skel`` with the ``toes`` appended as joints."""
-    offsets = np.array([t.offset for t in toes])
-    ident = np.tile([0.0, 0.0, 0.0, 1.0], (len(toes), 1))
+    offsets, ident = _toe_rest(toes)
     return replace(
         skel,
         joint_paths=skel.joint_paths + tuple(f"{skel.joint_paths[t.ankle]}/{t.name}" for t in toes),
@@ -99,8 +114,7 @@ def _toed_skeleton(skel, toes: tuple[VirtualToe, ...]):
 def _appended(clip: Animation, toes: tuple[VirtualToe, ...], new) -> Animation:
     """``clip``'s poses with the ``toes``' appended, on the skeleton ``new`` (:func:`_toed_skeleton`)."""
     f, dtype = clip.num_frames, clip.translations.dtype
-    offsets = np.array([t.offset for t in toes])
-    ident = np.tile([0.0, 0.0, 0.0, 1.0], (len(toes), 1))
+    offsets, ident = _toe_rest(toes)
     trans = np.concatenate([clip.translations, np.broadcast_to(offsets, (f, *offsets.shape)).astype(dtype)], axis=1)
     rots = np.concatenate([clip.rotations, np.broadcast_to(ident, (f, *ident.shape)).astype(dtype)], axis=1)
     scales = clip.scales
