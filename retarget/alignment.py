@@ -16,6 +16,7 @@ them comparable, all computed once from the rest poses and the joint pairs ``(ta
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from retarget.rotations import (
     quat_rotate,
 )
 from retarget.skeleton import Skeleton
+
+if TYPE_CHECKING:
+    from retarget.humanoid import Labels
 
 FOOT_BAND = 0.15
 """Fraction of the leg length above the lowest rest joint in which a joint counts as part of a foot."""
@@ -130,6 +134,7 @@ def align_rest(
     shapes: tuple[Skeleton, Skeleton] | None = None,
     bodies: tuple[tuple[int, ...], tuple[int, ...]] | None = None,
     ankles: tuple[int | None, int | None] = (None, None),
+    labels: tuple[Labels, Labels] | None = None,
 ) -> Alignment:
     """Heading, reference pose and scale for joint ``pairs`` of ``(target index, source index)``.
 
@@ -144,6 +149,8 @@ def align_rest(
             default ``source`` and ``target``.
         bodies: the ``(source, target)`` joints that may stand lowest (see :func:`leg_length`); default all.
         ankles: the ``(source, target)`` ankle joints to measure the legs from, when both are known.
+        labels: the ``(source, target)`` :func:`retarget.humanoid.label_skeleton` labels of ``source`` and
+            ``target``, when the caller has them; default labelled here.
     """
     src_body, tgt_body = bodies if bodies is not None else ((), ())
     src_shape, tgt_shape = shapes if shapes is not None else (source, target)
@@ -169,7 +176,7 @@ def align_rest(
     src_shape_rot = matrix_to_quat(src_shape.rest_transforms()[:, :3, :3])
     low = tgt_pos[list(tgt_body), 1].min() if tgt_body else tgt_pos[:, 1].min()
     floor_band = low + FOOT_BAND * leg_length(target, t_root, tgt_body)
-    forearm_turns = _forearm_turns(source, target, mapping)
+    forearm_turns = _forearm_turns(source, target, mapping, labels)
     for j in sorted(mapped):
         kids = _first_mapped_descendants(target, j, mapped, tgt_pos)
         foot = tgt_pos[j, 1] < floor_band
@@ -219,14 +226,16 @@ def align_rest(
     return Alignment(heading, float(np.degrees(angle)), ref, float(scale), src_leg, tgt_leg, sole)
 
 
-def _forearm_turns(source: Skeleton, target: Skeleton, mapping: dict[int, int]) -> dict[int, tuple[tuple, float]]:
+def _forearm_turns(
+    source: Skeleton, target: Skeleton, mapping: dict[int, int], labels: tuple[Labels, Labels] | None
+) -> dict[int, tuple[tuple, float]]:
     """Target forearm joint -> ((source elbow, source wrist), degrees): the turn about the forearm's bone that gives
     the target's forearm the source's turn from neutral (:func:`retarget.humanoid.forearm_turn`, from the thumbs:
     a source whose rest holds the palms forward drives a target whose rest holds them down). Bone directions are
     copied, a bone's own turn is not, so without this the target's palms would turn 90 degrees the wrong way."""
     from retarget.humanoid import forearm_turn, label_skeleton
 
-    s_lab, t_lab = label_skeleton(source), label_skeleton(target)
+    s_lab, t_lab = labels if labels is not None else (label_skeleton(source), label_skeleton(target))
     out = {}
     for side in ("left", "right"):
         j, s_elbow = t_lab.roles.get(f"{side}_forearm"), s_lab.roles.get(f"{side}_forearm")

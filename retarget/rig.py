@@ -196,7 +196,7 @@ def build_rig(
     alignment = align_rest(src, tgt, pairs, pairs[effs.root], None if scale == "auto" else float(scale),
                            (src_ref.standing_rest, tgt_ref.standing_rest),
                            (tuple(source_body.tolist()), tuple(target_body.tolist())),
-                           ankles[0] if ankles else (None, None))  # fmt: skip
+                           ankles[0] if ankles else (None, None), (src_labels, tgt_labels))  # fmt: skip
     s_rest = src_ref.standing_rest.rest_positions()
     robot = getattr(target, "robot", None)
     # none on a robot bolted to the world, whose feet are not planted on a floor its hips cannot follow
