@@ -92,41 +92,30 @@ def _run(
         from retarget.pipeline import retarget_file
 
     with kept_layers():  # each USD file read once: the target is read to check, retarget, write and validate
-        _retarget_and_say(source, target, out, config, rrd, report, frames, start_at_zero, fps, layer,
-                          meters_per_unit, source_skeleton, target_skeleton, reference_frame, allow_partial, force,
-                          axes, quiet, retarget_file)  # fmt: skip
+        progress = None if quiet else progress_printer("retargeting")
+        announce_compile()
+        result = retarget_file(
+            source, target, out, config=config, frames=frames, progress=progress, rrd=rrd, report=report, force=force,
+            show_axes=axes, source_skeleton=source_skeleton, target_skeleton=target_skeleton,
+            reference_frame=reference_frame, allow_partial=allow_partial,
+            layer=layer, fps=fps, start_at_zero=start_at_zero, meters_per_unit=meters_per_unit,
+        )  # fmt: skip
+        from retarget.io.usd import USD_EXTENSIONS, validation_lines
 
-
-def _retarget_and_say(
-    source, target, out, config, rrd, report, frames, start_at_zero, fps, layer, meters_per_unit, source_skeleton,
-    target_skeleton, reference_frame, allow_partial, force, axes, quiet, retarget_file,
-) -> None:  # fmt: skip
-    from retarget.timings import phase
-
-    progress = None if quiet else progress_printer("retargeting")
-    announce_compile()
-    result = retarget_file(
-        source, target, out, config=config, frames=frames, progress=progress, rrd=rrd, report=report, force=force,
-        show_axes=axes, source_skeleton=source_skeleton, target_skeleton=target_skeleton,
-        reference_frame=reference_frame, allow_partial=allow_partial,
-        layer=layer, fps=fps, start_at_zero=start_at_zero, meters_per_unit=meters_per_unit,
-    )  # fmt: skip
-    from retarget.io.usd import USD_EXTENSIONS, validation_lines
-
-    if out.suffix.lower() in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv) is not USD
-        with phase("write"):
-            lines = validation_lines(out, target)
-        for line in lines:
-            click.echo(f"warning: {line}", err=True)
-    if not quiet:
-        ref = result.report["reference"]
-        click.echo(f"reference pose: source {ref['source']}, target {ref['target']}")
-        for line in summary_lines(result.report):
-            click.echo(line)
-        robot = result.report.get("robot")
-        if robot is not None:
-            fastest = (f"fastest joint {robot['fastest_joint']} at {robot['max_joint_speed_rad_s']:.1f} rad/s"
-                       if robot["fastest_joint"] is not None else "one frame: no joint speeds")  # fmt: skip
-            click.echo(f"robot           qpos of {robot['nq']}, {fastest}, {robot['self_collision_frames']} "
-                       f"self-collision frames")  # fmt: skip
-        click.echo(f"wrote {out}" + "".join(f", {p}" for p in (rrd, report) if p is not None))
+        if out.suffix.lower() in USD_EXTENSIONS:  # a robot's trajectory (.npz, .csv) is not USD
+            with phase("write"):
+                lines = validation_lines(out, target)
+            for line in lines:
+                click.echo(f"warning: {line}", err=True)
+        if not quiet:
+            ref = result.report["reference"]
+            click.echo(f"reference pose: source {ref['source']}, target {ref['target']}")
+            for line in summary_lines(result.report):
+                click.echo(line)
+            robot = result.report.get("robot")
+            if robot is not None:
+                fastest = (f"fastest joint {robot['fastest_joint']} at {robot['max_joint_speed_rad_s']:.1f} rad/s"
+                           if robot["fastest_joint"] is not None else "one frame: no joint speeds")  # fmt: skip
+                click.echo(f"robot           qpos of {robot['nq']}, {fastest}, {robot['self_collision_frames']} "
+                           f"self-collision frames")  # fmt: skip
+            click.echo(f"wrote {out}" + "".join(f", {p}" for p in (rrd, report) if p is not None))
