@@ -17,6 +17,10 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
 * hands, head, feet: ``|(p - p_hips)/leg|`` source vs output, mean, % of a leg; ``copy``: the same for a rest-aware
   rotation copy the benchmark makes itself (each target bone turned by its source joint's world rotation delta
   from the source's reference pose, the target's own bone lengths, no IK);
+* build: how far issue 15's own rules put the feet from where ``feet`` wants them, by the two builds alone
+  (:func:`build_floor`): with the hips' height above the feet scaled by the ratio of the standing heights and a
+  foot in contact at its standing height, its hips-relative position differs from the source's by this much
+  whatever the legs do, % of a leg (0.7-1.4 between the human rigs, 9-11 onto the sample robot);
 * fmid: the feet the same way from the midpoint of the two hip (thigh) joints instead of the hips joint: what the
   legs hang from. The hips joint sits at a different place over the hip joints on different skeletons (the sample
   robot's pelvis origin 18% of a leg above them, the walk's Hips 8%, CMU's 12% and 6% behind), so ``feet%`` also
@@ -41,7 +45,11 @@ automap). Figures (leg = rest thigh->knee + knee->ankle of each skeleton, mean o
 A row that breaks a quality target (bone mean <= 5 deg, hands and head no farther than the copy with 0.1% leg of
 slack, feet from the hips joint ``feet`` <= 3% leg (issue 15's figure), the map right) is marked ``!`` with the
 reasons (B bone, H hands, D head, F feet, M map, E error, O: a variant's output differs from the original clip's
-by more than 1 mm or 0.5 deg).
+by more than 1 mm or 0.5 deg). Issue 15 asks for the feet "on every pair where the legs can reach": where the
+builds alone put them more than 3% off (``build`` > 3) and they are no farther than the rotation copy's (the
+baseline hands and head are held to), the row shows ``f`` instead of ``F``, printed and counted apart, not a
+failure: meeting 3% there means bending the target's knees under a lowered pelvis, against the issue's pelvis
+rule and the bone figure (the hips lowered fully over the walk's feet: 3.7% and 5.5 deg onto the sample robot).
 
 Then the identity check: each clip onto its own skeleton (the same variant written rest-only to
 USD) with the default config: mean joint position error (mm) and mean bone direction error (deg) over all joints
@@ -282,7 +290,7 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
     row.update(feet_from_hip_joints(s, s_leg, o, t_leg, turn, tgt_rest, t_roles))
     # feet on the ground
     dt = 1.0 / src.fps
-    slide_o, slide_s, floats, pens = [], [], [], []
+    slide_o, slide_s, floats, pens, contacts = [], [], [], [], {}
     rest_stands = stands(tgt_rest, t_roles, tgt_rest.rest[:, :3, 3])
     for side in ("left", "right"):
         foot = f"{side}_foot"
@@ -290,6 +298,7 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
         vs = np.linalg.norm(np.gradient(s[foot][:, [0, 2]], dt, axis=0), axis=-1) / s_leg
         vo = np.linalg.norm(np.gradient(o[foot][:, [0, 2]], dt, axis=0), axis=-1) / t_leg
         contact = (ys - ys.min() < CONTACT_HEIGHT * s_leg) & (vs < CONTACT_SPEED)
+        contacts[foot] = contact
         if contact.any():
             slide_o.append(vo[contact].mean())
             slide_s.append(vs[contact].mean())
@@ -299,6 +308,7 @@ def measure(src: Motion, s_roles, out: Motion, t_roles, tgt_rest: Motion) -> dic
                 floats.append((o[foot][contact, 1] - stand).mean() / t_leg)
             pens.append(max(0.0, stand - o[foot][:, 1].min()) / t_leg)
     row.update(pivots(src, s_roles, out, t_roles, f, s_leg, t_leg))
+    row["build"] = build_floor(src, s_roles, s, s_leg, tgt_rest, t_roles, t_leg, contacts)
     row["slide"] = float(np.mean(slide_o)) if slide_o else float("nan")
     row["src_slide"] = float(np.mean(slide_s)) if slide_s else float("nan")
     row["float"] = 100 * float(np.mean(floats)) if floats else float("nan")
@@ -394,6 +404,34 @@ def feet_from_hip_joints(s: dict, s_leg: float, o: dict, t_leg: float, turn: np.
             best = two_bone_reach(o[f"{side}_thigh"], goal, thigh, shin)
             out[key].append(np.linalg.norm(goal - best, axis=-1) / t_leg)
     return {k: 100 * float(np.mean(v)) for k, v in out.items()}
+
+
+def hips_above_feet(m: Motion, roles: dict[str, str], pose: np.ndarray) -> float:
+    """The hips joint's height above the mean of the two ankles in a pose (``(J, 3)`` world positions), metres."""
+    ankles = np.mean([pose[m.index(roles[f"{s}_foot"])][1] for s in ("left", "right")])
+    return float(pose[m.index(roles["hips"])][1] - ankles)
+
+
+def build_floor(src: Motion, s_roles: dict, s: dict, s_leg: float, tgt_rest: Motion, t_roles: dict, t_leg: float,
+                contacts: dict[str, np.ndarray]) -> float:  # fmt: skip
+    """% of a leg: how far issue 15's own rules put the feet from where ``feet`` wants them, by the builds alone.
+
+    The rules: the hips' height above the feet follows the source's scaled by the ratio of the two skeletons'
+    standing heights (hips above ankles in the standing reference, ``H``), and a foot in contact stands at its
+    own standing height. On a source contact frame the output's hips then sit ``d_s * H_t / H_s`` above that
+    ankle (``d_s`` the source's hips above its ankle, metres), so the hips-relative foot differs from the
+    source's, in leg lengths, by ``|d_s / leg_s| * |k - 1|``, ``k = (H_t / leg_t) / (H_s / leg_s)``, whatever
+    the legs do: near zero for two skeletons of one build (a human rig onto another), about a tenth of a leg for
+    a human onto the sample robot, whose pelvis sits 18% of a leg above its hip joints (a human's hips joint 8-12%).
+    The legs can reach the source's hips-relative feet only by lowering the hips below the rule (bending the
+    knees: bones turn), so where this floor is above 3% the ``feet`` figure is the builds' (flag ``f``), not
+    a wrong retarget; ``contacts``: foot role -> ``(F,)`` bool, the source's contact frames."""
+    ref = src.rest[:, :3, 3] if stands(src, s_roles, src.rest[:, :3, 3]) else src.positions[0]
+    h_s = hips_above_feet(src, s_roles, ref) / s_leg
+    h_t = hips_above_feet(tgt_rest, t_roles, tgt_rest.rest[:, :3, 3]) / t_leg
+    k = h_t / h_s
+    gaps = [np.abs(s["hips"][c, 1] - s[foot][c, 1]) / s_leg * abs(k - 1) for foot, c in contacts.items() if c.any()]
+    return 100 * float(np.mean(np.concatenate(gaps))) if gaps else float("nan")
 
 
 def _cut(m: Motion, f: int) -> Motion:
@@ -542,7 +580,8 @@ def _flags(row: dict, problems: list[str]) -> list[str]:
     if row["head"] > row["copy_head"] + COPY_SLACK:
         flags.append("D")
     if row["feet"] > 3:  # issue 15's figure, from the hips joint (fmid% beside it, module doc)
-        flags.append("F")
+        out_of_reach = row["build"] > 3 and row["feet"] <= row["copy_feet"] + COPY_SLACK  # build_floor
+        flags.append("f" if out_of_reach else "F")
     if problems:
         flags.append("M")
     return flags
@@ -586,14 +625,14 @@ def main() -> None:
                 output(by_name[src.base], tgt_name, tgt_path)
             return outputs[src.base, tgt_name]
 
-        head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} {'fmid%':>5s} "
-                f"{'reach/mid%':>10s} "
+        head = (f"{'pair':52s} {'bone°':>5s} {'p95':>5s} {'hand%':>5s} {'head%':>5s} {'feet%':>5s} "
+                f"{'build':>5s} {'fmid%':>5s} {'reach/mid%':>10s} "
                 f"{'copy h/d/f %':>14s} {'slide/src leg/s':>15s} {'toe piv/src':>13s} {'heel piv/src':>13s} "
                 f"{'float%':>6s} {'pen%':>5s} {'jit':>5s} "
                 f"{'head°':>6s} {'orig mm/°':>12s} {'s':>5s}  flags")  # fmt: skip
         print(head)
         print("-" * len(head))
-        broken = 0
+        broken = builds = 0
         for src in clips:
             for tgt in tgts:
                 name = f"{src.name} -> {tgt.name}"
@@ -616,14 +655,16 @@ def main() -> None:
                 flags = _flags(row, problems)
                 if src.base != src.name and src.variant.exact and (mm > 1.0 or deg > 0.5):  # lossy: no O
                     flags.append("O")
-                broken += bool(flags)
+                builds += flags == ["f"]
+                broken += bool(set(flags) - {"f"})
                 copy = f"{row['copy_hands']:4.1f}/{row['copy_head']:4.1f}/{row['copy_feet']:4.1f}"
                 reach = f"{row['reach']:4.1f}/{row['reach_mid']:4.1f}"
                 slide = f"{_fmt(row['slide'], '6.3f')}/{_fmt(row['src_slide'], '6.3f')}"
                 piv = " ".join(f"{_fmt(row[f'pivot_{k}'], '6.3f')}/{_fmt(row[f'src_pivot_{k}'], '6.3f')}"
                                for k in ("toe", "heel"))  # fmt: skip
                 print(f"{name:52s} {row['bone_mean']:5.1f} {row['bone_p95']:5.1f} {row['hands']:5.1f} "
-                      f"{row['head']:5.1f} {row['feet']:5.1f} {row['feet_mid']:5.1f} {reach:>10s} {copy:>14s} "
+                      f"{row['head']:5.1f} {row['feet']:5.1f} {_fmt(row['build'], '5.1f')} {row['feet_mid']:5.1f} "
+                      f"{reach:>10s} {copy:>14s} "
                       f"{slide:>15s} {piv:>27s} {_fmt(row['float'], '6.1f')} "
                       f"{_fmt(row['pen'], '5.1f')} {_fmt(row['jitter'], '5.2f')} {row['heading']:6.1f} {orig:>12s} "
                       f"{wall:5.2f}"
@@ -631,7 +672,8 @@ def main() -> None:
                       + (f"  MAP WRONG: {'; '.join(problems[:3])}" if problems else ""))  # fmt: skip
         print(f"\n{broken} pair(s) outside the quality targets (! B bone mean > 5 deg, H hands / D head farther than "
               "the rotation copy, F feet from the hips joint > 3% leg, M map wrong, E error, O output differs "
-              "from the original clip's);\n"
+              f"from the original clip's); {builds} more only f (feet > 3% where the builds put them out of reach, "
+              "build > 3%, and no farther than the rotation copy's);\n"
               "orig: mean joint position (mm) and bone direction (deg) difference from the original clip's output on "
               "the same target (target: <= 1 mm, 0.5 deg)")  # fmt: skip
         if args.no_identity:

@@ -109,3 +109,23 @@ def test_an_exact_two_bone_leg_reaches_its_shell():
     assert np.allclose(best[1], [0.0, -0.85, 0.0])  # beyond: the straight leg towards it
     assert np.allclose(best[2], [0.0, -0.05, 0.0])  # |thigh - shin| = 0.05: folded exactly that close
     assert np.allclose(B.two_bone_reach(hip, goal, 0.5, 0.3)[2], [0.0, -0.2, 0.0])  # closer than a fold allows
+
+
+def test_the_build_floor_sees_a_pelvis_set_higher_over_the_feet(walk):
+    """``build``: zero onto the same skeleton; a target whose rest hips stand 10% of a leg higher above its ankles
+    (a robot's pelvis over its hip joints) puts a grounded foot about ``d_s / leg * 0.1 / 1.08`` off the source's
+    hips-relative one whatever the legs do; the flag is then ``f`` (out of reach by build), not ``F``, only while
+    the feet are no farther than the rotation copy's."""
+    base, _, motion = walk
+    roles = V.usd_roles(base)
+    assert B.measure(motion, roles, motion, roles, motion)["build"] < 1e-9
+    leg = B.leg_length(motion, roles)
+    tall = B.Motion(motion.names, motion.parents, motion.world, motion.rest.copy(), motion.fps)
+    tall.rest[motion.index(roles["hips"]), 1, 3] += 0.1 * leg  # only the hips joint moves: the legs keep their length
+    row = B.measure(motion, roles, motion, roles, tall)
+    h = B.hips_above_feet(motion, roles, motion.rest[:, :3, 3]) / leg
+    assert row["build"] == pytest.approx(100 * 0.1 / h, rel=0.15)
+    flags = {"bone_mean": 1.0, "hands": 0.0, "copy_hands": 0.0, "head": 0.0, "copy_head": 0.0}
+    assert B._flags({**flags, "feet": 8.0, "build": 9.0, "copy_feet": 9.0}, []) == ["f"]
+    assert B._flags({**flags, "feet": 8.0, "build": 9.0, "copy_feet": 6.0}, []) == ["F"]  # worse than the copy
+    assert B._flags({**flags, "feet": 8.0, "build": 2.0, "copy_feet": 9.0}, []) == ["F"]  # the legs can reach
