@@ -5,10 +5,14 @@ target's toe then has no effector: nothing places it, no toe contact holds it, a
 without the toe's pull, so the same motion with and without toe joints came out 1.3-4.1 mm apart. Here each such
 ankle gets a child joint, the virtual toe, that never turns from its rest (a toe with its bend frozen: the same
 clip with its toes frozen to rest came out within 0.005 mm of the original's output, so the bend itself carries
-nothing the output keeps). Its rest offset is the target's own ankle-to-toe vector in its aligned reference pose,
-scaled back onto the source (:attr:`retarget.alignment.Alignment.scale`) and turned into the source's heading:
-the source's foot length and pitch are not known, the target's are the best guess of them. The automatic map then
-labels and maps it as any toe (contacts, goals, the post-solve's toe pitch).
+nothing the output keeps). The source's foot length and pitch are not in its file: the toe is placed as a human
+foot's ball lies below and ahead of its ankle (:data:`FOOT_LENGTH`, :data:`FOOT_DROP`, fractions of the source's
+own leg), in the horizontal direction of the target's own ankle-to-toe vector in its aligned reference pose (its
+toe-out) turned into the source's heading. (The target's foot scaled back onto the source, length and pitch as
+well, was the guess before: the sample character's feet are 0.21 of its leg long, CMU's 0.16, and the CMU clip
+without its toes came out 1.10 mm from the original's output onto the character, 0.05 mm now; the sample walk's
+feet, 0.18 of a leg with the toe on the floor, 0.68 -> 0.34 mm.) The automatic map then labels and maps it as any
+toe (contacts, goals, the post-solve's toe pitch).
 """
 
 from __future__ import annotations
@@ -18,10 +22,23 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from retarget.animation import Animation
+from retarget.goals import chain_length
 from retarget.rig import Rig
 from retarget.rotations import quat_conjugate, quat_rotate
 
 SIDES = ("left", "right")
+
+FOOT_LENGTH = 0.163
+"""A human foot's ankle-to-ball distance (the ankle joint to the first metatarsophalangeal joint, where a rig's toe
+joint sits) over its leg (hip joint to ankle joint along the thigh and shin). From the segment lengths as fractions
+of standing height H of Drillis, Contini and Bluestein (1964), as tabulated in D. A. Winter, *Biomechanics and
+Motor Control of Human Movement* (4th ed., 2009, fig. 4.1): foot length 0.152 H, ankle height 0.039 H, hip height
+0.530 H (the leg: 0.491 H); the ball at 0.73 of the foot's length from the heel and the ankle above 0.22 of it
+put the ball 0.078 H ahead of the ankle and (:data:`FOOT_DROP`) 0.019 H below it: 0.080 H, 0.163 of the leg.
+(CMU's subject 01: 0.162; the sample walk's rig 0.181.)"""
+FOOT_DROP = 0.039
+"""How far a human foot's ball lies below its ankle, standing, over its leg: the ankle 0.039 H above the floor, the
+metatarsal heads' joint centres about 0.020 H (:data:`FOOT_LENGTH`): 0.019 H, 0.039 of the leg (CMU's: 0.030)."""
 
 
 @dataclass(frozen=True)
@@ -40,17 +57,18 @@ class VirtualToe:
     offset: np.ndarray
 
 
-def toeless_ankles(source, source_labels, target_labels) -> list[tuple[int, int, int]]:
-    """``(source ankle, target ankle, target toe)`` joint indices of each side whose source ankle (the ``foot``
-    role of ``source_labels``, on the skeleton ``source``) has no joint below it while the target has both an ankle
-    and a toe: the sides :func:`virtual_toes` may give a toe (cheap: the labels alone, before any rig is built)."""
+def toeless_ankles(source, source_labels, target_labels) -> list[tuple[str, int, int, int]]:
+    """``(side, source ankle, target ankle, target toe)`` (``"left"``/``"right"``, joint indices) of each side whose
+    source ankle (the ``foot`` role of ``source_labels``, on the skeleton ``source``) has no joint below it while the
+    target has both an ankle and a toe: the sides :func:`virtual_toes` may give a toe (cheap: the labels alone,
+    before any rig is built)."""
     s_roles, t_roles = source_labels.roles, target_labels.roles
     out = []
     for side in SIDES:
         ankle, t_ankle, t_toe = s_roles.get(f"{side}_foot"), t_roles.get(f"{side}_foot"), t_roles.get(f"{side}_toe")
         if ankle is None or t_ankle is None or t_toe is None or source.children[ankle] or f"{side}_toe" in s_roles:
             continue
-        out.append((ankle, t_ankle, t_toe))
+        out.append((side, ankle, t_ankle, t_toe))
     return out
 
 
@@ -66,10 +84,12 @@ def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
     s_world = src.rest_transforms()  # the source in its reference pose, world
     names = set(src.names)
     out = []
-    for ankle, t_ankle, t_toe in toeless_ankles(src, rig.source_labels, rig.target_labels):
+    for side, ankle, t_ankle, t_toe in toeless_ankles(src, rig.source_labels, rig.target_labels):
         v = quat_rotate(quat_conjugate(a.heading), ref[t_toe] - ref[t_ankle]) / a.scale  # source world, metres
         if float(np.dot(v, rig.source_labels.forward)) < 0.5 * float(np.linalg.norm(v)):
             continue  # not ahead of the ankle in the source's body frame: no toe to guess
+        thigh = rig.source_labels.roles.get(f"{side}_thigh")
+        v = human_toe(v, chain_length(src, ankle, thigh) if thigh is not None else 0.0)
         offset = np.linalg.solve(s_world[ankle, :3, :3], v)  # into the ankle's frame
         name = f"{src.names[ankle]}_toe"
         while name in names:
@@ -77,6 +97,19 @@ def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:
         names.add(name)
         out.append(VirtualToe(int(ankle), name, offset))
     return tuple(out)
+
+
+def human_toe(guide: np.ndarray, leg: float) -> np.ndarray:
+    """``(3,)`` a virtual toe's rest offset from its ankle (source world, Y up, metres): :data:`FOOT_LENGTH`
+    ``leg`` long, :data:`FOOT_DROP` ``leg`` below the ankle, ahead of it in the horizontal direction of ``guide``
+    ``(3,)`` (the target's ankle-to-toe vector in the source's world). ``guide`` itself when ``leg`` (the source
+    leg's hip-to-ankle length, metres) is not positive or ``guide`` has no horizontal part."""
+    flat = np.array([guide[0], 0.0, guide[2]])
+    size = float(np.linalg.norm(flat))
+    if leg <= 0.0 or size < 1e-9:
+        return guide
+    ahead = np.sqrt(FOOT_LENGTH**2 - FOOT_DROP**2) * leg
+    return flat / size * ahead - np.array([0.0, FOOT_DROP * leg, 0.0])
 
 
 def with_toes(clip: Animation, toes: tuple[VirtualToe, ...]) -> Animation:

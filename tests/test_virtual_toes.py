@@ -51,11 +51,12 @@ def _difference(a: B.Motion, b: B.Motion) -> tuple[float, float]:
 
 @pytest.mark.parametrize(
     ("clip", "target", "mm", "deg"),
-    # measured 0.68/0.14, 0.17/0.04, 1.04/0.16, 0.70/0.14 (without virtual toes 2.3/0.37, 1.3/0.28, 3.0/0.64,
-    # 2.2/0.52); the rest is the source's own foot length and pitch, which its file no longer holds (the same
-    # clips with their toes' bend frozen to rest come out within 0.005 mm of the originals': the bend is not it)
-    [("walk", "character", 1.0, 0.5), ("walk", "robot", 1.0, 0.5), ("cmu", "character", 1.2, 0.5),
-     ("cmu", "robot", 1.0, 0.5)],
+    # measured 0.27/0.07, 0.22/0.04, 0.12/0.02, 0.23/0.05 (the target's foot scaled back as the toe: 0.68/0.14,
+    # 0.17/0.04, 1.10/0.16, 0.70/0.14; without virtual toes 2.3/0.37, 1.3/0.28, 3.0/0.64, 2.2/0.52); the rest is
+    # the source's own foot length and pitch, which its file no longer holds (the same clips with their toes' bend
+    # frozen to rest come out within 0.005 mm of the originals': the bend is not it)
+    [("walk", "character", 0.5, 0.2), ("walk", "robot", 0.5, 0.2), ("cmu", "character", 0.5, 0.2),
+     ("cmu", "robot", 0.5, 0.2)],
 )  # fmt: skip
 def test_a_source_without_toes_gives_the_originals_output(bases, clip, target, mm, deg, tmp_path):
     if clip not in bases:
