@@ -58,10 +58,14 @@ REFERENCES = ("auto", "rest")
 class SourceConfig:
     """``[source]``: which Skeleton prim of the source file to read (``None``: the file's only skeleton), and
     its reference pose: ``"auto"`` (the rest pose when it stands, else a standing frame of the motion, see
-    :func:`retarget.humanoid.reference_pose`), ``"rest"``, or a frame number."""
+    :func:`retarget.humanoid.reference_pose`), ``"rest"``, or a frame number. ``virtual_toes``: give each source
+    ankle without a joint below it a virtual toe joint, named ``ANKLE_toe``, where the target has toes
+    (:mod:`retarget.virtual_toes`), as a run without a config does; effectors may then name it as a source joint
+    (``retarget map`` writes ``true`` and the toes' effectors for a toeless source)."""
 
     skeleton: str | None = None
     reference: str | int = "auto"
+    virtual_toes: bool = False
 
 
 @dataclass(frozen=True)
@@ -284,7 +288,7 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
     top.finish(["version", "source", "target", "solver", "retarget", "effector", "constraints", "robot"])
 
     config = Config(
-        source=SourceConfig(source.string("skeleton", None), _reference(source)),
+        source=SourceConfig(source.string("skeleton", None), _reference(source), source.boolean("virtual_toes", False)),
         target=TargetConfig(target.string("skeleton", None), _reference(target)),
         solver=_solver(solver),
         retarget=_retarget(retarget),
@@ -292,7 +296,7 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
         path=path,
         robot=_robot(robot),
     )
-    source.finish(["skeleton", "reference"])
+    source.finish(["skeleton", "reference", "virtual_toes"])
     target.finish(["skeleton", "reference"])
     preset, tables = _constraints(constraints)
     return replace(config, constraints=tables, preset=preset)
@@ -463,6 +467,7 @@ def dump_config(config: Config, header: str = "") -> str:
         "[source]",
         _line("skeleton", config.source.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),
         _line("reference", config.source.reference, '"auto" | "rest" | a frame: the standing pose to map from'),
+        _line("virtual_toes", config.source.virtual_toes, "a toe joint ANKLE_toe below each ankle without one"),
         "",
         "[target]",
         _line("skeleton", config.target.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),

@@ -38,7 +38,7 @@ from retarget.rotations import quat_angle_between, quat_continuous, quat_rotate
 from retarget.skeleton import Skeleton
 from retarget.timings import phase
 from retarget.twist_joints import find_twist_joints, spread_twist
-from retarget.virtual_toes import VirtualToe, toeless_ankles, virtual_toes, with_toes
+from retarget.virtual_toes import VirtualToe, automatic_toes, with_toes
 
 JUMP_DEGREES = 20.0
 """A joint turning this much more from one frame to the next than any source joint does marks a jump to solve
@@ -594,11 +594,22 @@ def make_retargeter(
         config = mapping_config(mapping, target) if robot else default_config(mapping, clip.skeleton, target)
         # a source whose legs end at the ankle gets virtual toes where the target has toes
         # (retarget.virtual_toes), then is mapped again with them
-        toes = () if robot or not toeless_ankles(src_ref.skeleton, *labels) else (
-            virtual_toes(build_rig(clip.skeleton, target, config, src_ref, tgt_ref)))  # fmt: skip
+        toes = () if robot else automatic_toes(clip.skeleton, target, config, src_ref, tgt_ref, labels)
         if toes:
             found = make_retargeter(with_toes(clip, toes), target, None, reference_frame, allow_partial,
                                     source_name, target_name)  # fmt: skip
+            found.virtual_toes = toes
+            return found
+    elif config.source.virtual_toes and not is_robot_skeleton(target):
+        # the same toes from a config's `[source] virtual_toes` (what `retarget map` writes for such a source),
+        # found with the effectors on the source's own joints; the config's effectors may then name them
+        labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
+        own = replace(config, effectors=tuple(e for e in config.effectors if clip.skeleton.has_joint(e.source)))
+        toes = automatic_toes(clip.skeleton, target, own, src_ref, tgt_ref, labels)
+        if toes:
+            clip = with_toes(clip, toes)
+            src_ref, tgt_ref = references(clip, target, config, reference_frame)
+            found = Retargeter(clip.skeleton, target, config, src_ref, tgt_ref)
             found.virtual_toes = toes
             return found
     return Retargeter(clip.skeleton, target, config, src_ref, tgt_ref)

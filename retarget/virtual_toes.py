@@ -23,7 +23,7 @@ import numpy as np
 
 from retarget.animation import Animation
 from retarget.goals import chain_length
-from retarget.rig import Rig
+from retarget.rig import Rig, build_rig
 from retarget.rotations import quat_conjugate, quat_rotate
 
 SIDES = ("left", "right")
@@ -70,6 +70,17 @@ def toeless_ankles(source, source_labels, target_labels) -> list[tuple[str, int,
             continue
         out.append((side, ankle, t_ankle, t_toe))
     return out
+
+
+def automatic_toes(skeleton, target, config, source_reference, target_reference, labels) -> tuple[VirtualToe, ...]:
+    """The toes :func:`virtual_toes` gives the source ``skeleton`` onto ``target`` (both
+    :class:`retarget.skeleton.Skeleton`) with ``config`` (a :class:`retarget.config.Config` whose effectors name
+    only the source's own joints), in the reference poses ``source_reference`` and ``target_reference``
+    (:class:`retarget.humanoid.Reference`), labelled ``labels`` (their :class:`retarget.humanoid.Labels`, source
+    first); ``()`` without building a rig when no side may get one (:func:`toeless_ankles`)."""
+    if not toeless_ankles(source_reference.skeleton, *labels):
+        return ()
+    return virtual_toes(build_rig(skeleton, target, config, source_reference, target_reference))
 
 
 def virtual_toes(rig: Rig) -> tuple[VirtualToe, ...]:

@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 import variants as V
+from click.testing import CliRunner
 
 sys.path.insert(0, str(V.ROOT / "benchmarks"))
 import bench_quality as B  # noqa: E402
@@ -18,6 +19,7 @@ from retarget.io import load  # noqa: E402
 from retarget.pipeline import make_retargeter, retarget_file  # noqa: E402
 from retarget.samples import sample_paths  # noqa: E402
 from retarget.virtual_toes import virtual_toes, with_toes  # noqa: E402
+from retarget_cli.main import cli  # noqa: E402
 
 FRAMES = 300
 
@@ -99,3 +101,52 @@ def test_virtual_toes_are_mapped_as_toes_and_only_where_missing(bases):
     # a source with toes gets none; nor does a toeless target
     assert make_retargeter(base.animation, character, None).virtual_toes == ()
     assert virtual_toes(make_retargeter(toeless.animation, toeless.skeleton, None).rig) == ()
+
+
+def _cli(*args, code: int = 0) -> str:
+    result = CliRunner().invoke(cli, [str(a) for a in args])
+    assert result.exit_code == code, result.output
+    return result.output
+
+
+@pytest.mark.parametrize("target", ["character", "robot"])
+def test_map_then_run_with_its_config_keeps_the_virtual_toes(bases, target, tmp_path):
+    """`retarget map` of a toeless source writes `[source] virtual_toes = true` and effectors on the virtual toes;
+    `retarget run -c` with that config gives the plain `run`'s output (without the key the toes were lost:
+    2.3 mm from it onto the character)."""
+    from retarget.config import load_config
+
+    src = V.write_usd(V.remove_parts(bases["walk"], ("toe",), "no_toes"), tmp_path / "toeless.usda")
+    cfg, plain, mapped = tmp_path / "cfg.toml", tmp_path / "plain.usda", tmp_path / "mapped.usda"
+    _cli("map", src, _target(target), "-o", cfg)
+    config = load_config(cfg)
+    assert config.source.virtual_toes
+    assert {e.source for e in config.effectors} >= {"LeftFoot_toe", "RightFoot_toe"}
+    _cli("run", src, _target(target), "-o", plain, "--frames", "0:60", "-q")
+    _cli("run", src, _target(target), "-c", cfg, "-o", mapped, "--frames", "0:60", "-q")
+    a, b = B.read_usd(plain), B.read_usd(mapped)
+    assert a.names == b.names
+    assert np.abs(a.world - b.world).max() < 1e-6
+    # the key off: the effectors name joints the source does not have, refused in one line
+    off = tmp_path / "off.toml"
+    off.write_text(cfg.read_text().replace("virtual_toes = true", "virtual_toes = false"))
+    out = _cli("run", src, _target(target), "-c", off, "-o", tmp_path / "off.usda", code=1)
+    assert "Foot_toe" in out and len(out.strip().splitlines()) == 1, out
+
+
+def test_map_then_run_onto_a_robot_model_without_virtual_toes(bases, g1_xml, tmp_path):
+    """Onto an MJCF robot no virtual toes are made: `map` writes none, and `run -c` with its config gives the plain
+    `run`'s joint trajectory."""
+    from retarget.config import load_config
+
+    src = V.write_usd(V.remove_parts(bases["walk"], ("toe",), "no_toes"), tmp_path / "toeless.usda")
+    cfg = tmp_path / "g1.toml"
+    _cli("map", src, g1_xml, "-o", cfg)
+    assert not load_config(cfg).source.virtual_toes
+    _cli("run", src, g1_xml, "-o", tmp_path / "plain.npz", "--frames", "0:30", "-q")
+    _cli("run", src, g1_xml, "-c", cfg, "-o", tmp_path / "mapped.npz", "--frames", "0:30", "-q")
+    a, b = np.load(tmp_path / "plain.npz"), np.load(tmp_path / "mapped.npz")
+    assert set(a.files) == set(b.files)
+    for key in a.files:
+        if a[key].dtype.kind == "f":
+            assert np.allclose(a[key], b[key], atol=1e-6), key
