@@ -150,3 +150,30 @@ def test_map_then_run_onto_a_robot_model_without_virtual_toes(bases, g1_xml, tmp
     for key in a.files:
         if a[key].dtype.kind == "f":
             assert np.allclose(a[key], b[key], atol=1e-6), key
+
+
+def test_virtual_toes_lie_where_a_human_foot_s_ball_does_on_every_variant(bases):
+    """Each virtual toe lies :data:`~retarget.virtual_toes.FOOT_LENGTH` of the source's leg from its ankle and
+    :data:`~retarget.virtual_toes.FOOT_DROP` of it below, in the source's standing reference; the same world motion
+    in another rest, units, up axis, bone axes or names gets its toes at the same world places on every frame."""
+    from retarget.goals import chain_length
+    from retarget.virtual_toes import FOOT_DROP, FOOT_LENGTH
+
+    character = load(_target("character")).skeleton
+    plain = V.remove_parts(bases["walk"], ("toe",), "no_toes")
+    places = []
+    for v in (plain, V.z_up_cm(plain), V.rename(V.x_rest(plain), "mixamo"), V.bone_axes(plain, "x")):
+        found = make_retargeter(v.animation, character, None)
+        rig, toes = found.rig, found.virtual_toes
+        assert len(toes) == 2, v.name
+        ref = rig.source.rest_positions()  # the source's standing reference, Y-up world, metres
+        for t in toes:
+            side = "left" if rig.source_labels.roles["left_foot"] == t.ankle else "right"
+            leg = chain_length(rig.source, t.ankle, rig.source_labels.roles[f"{side}_thigh"])
+            d = ref[rig.source.names.index(t.name)] - ref[t.ankle]
+            assert np.linalg.norm(d) == pytest.approx(FOOT_LENGTH * leg, rel=1e-6), v.name
+            assert -d[1] == pytest.approx(FOOT_DROP * leg, rel=1e-6), v.name
+        pos = with_toes(v.animation, toes).world_pose()[0]
+        places.append(pos[:, [rig.source.names.index(t.name) for t in toes]])
+    for other in places[1:]:
+        assert np.abs(other - places[0]).max() < 1e-6
