@@ -75,7 +75,7 @@ def test_a_lying_toeless_rest_with_other_names_too(bases, tmp_path):
     v = V.rename(V.remove_parts(V.x_rest(base), ("toe",), "no_toes"), "mixamo")
     orig, toeless = _outputs(base, v, "character", tmp_path)
     got_mm, got_deg = _difference(orig, toeless)
-    assert got_mm <= 1.0 and got_deg <= 0.5, (got_mm, got_deg)
+    assert got_mm <= 0.5 and got_deg <= 0.2, (got_mm, got_deg)  # measured 0.27 / 0.07
 
 
 def test_virtual_toes_are_mapped_as_toes_and_only_where_missing(bases):
