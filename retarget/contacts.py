@@ -48,6 +48,10 @@ FLAT_BAND = 0.03
 LEVEL_PERCENTILE = 10
 """A foot joint's contact level is this percentile of its heights while in contact: where it stands, not where
 a heel starting to lift takes it before the contact ends."""
+PIVOT_HEIGHT, PIVOT_SPEED = 0.03, 0.25
+"""Leg lengths above its standing height, and leg lengths per second: a source ankle in contact higher or faster
+than this has lifted its heel, and its foot turns on its planted toe (:func:`toe_pivots`; the quality benchmark's
+contact rule)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +123,7 @@ def foot_effectors(rest: np.ndarray, body: np.ndarray, source_joints: np.ndarray
     return tuple(k for k, h in enumerate(height) if h < FOOT_BAND * leg)
 
 
-def _runs(x: np.ndarray) -> np.ndarray:
+def runs(x: np.ndarray) -> np.ndarray:
     """``(N, 2)`` start and stop frames of the runs of True in a 1-D bool array."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], x.astype(np.int8), [0]])))
     return edges.reshape(-1, 2)
@@ -129,7 +133,7 @@ def _hysteresis(low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """Contact state per frame: a run of ``high`` frames that holds at least one ``low`` frame (``(F, K)``)."""
     state = np.zeros(low.shape, dtype=bool)
     for col in range(low.shape[1]):
-        for s, e in _runs(high[:, col]):
+        for s, e in runs(high[:, col]):
             state[s:e, col] = low[s:e, col].any()
     return state
 
@@ -140,10 +144,10 @@ def _drop_short(state: np.ndarray, min_frames: int) -> np.ndarray:
     f = len(out)
     for col in range(out.shape[1]):
         x = out[:, col]
-        for s, e in _runs(~x):
+        for s, e in runs(~x):
             if s > 0 and e < f and e - s < min_frames:
                 x[s:e] = True
-        for s, e in _runs(x):
+        for s, e in runs(x):
             if e - s < min_frames:
                 x[s:e] = False
     return out
@@ -168,13 +172,64 @@ def detect_contacts(positions: np.ndarray, fps: float, leg_length: float, speed_
     # capture noise would read as speed: differentiate a lightly smoothed track
     smooth = gaussian_filter(positions, SPEED_SMOOTHING * fps)
     height = (smooth[..., 1] - floor) / leg_length
-    step = np.linalg.norm(np.diff(smooth[..., [0, 2]], axis=0), axis=-1) * fps / leg_length
-    speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]], axis=0)
+    speed = horizontal_speed(smooth, fps) / leg_length
     if speed_only:
         height = np.zeros_like(height)
     low = (height < ENTER_HEIGHT) & (speed < ENTER_SPEED)
     high = (height < EXIT_HEIGHT) & (speed < EXIT_SPEED)
     return _drop_short(_hysteresis(low, high), MIN_FRAMES)
+
+
+def horizontal_speed(positions: np.ndarray, fps: float) -> np.ndarray:
+    """``(F, K)`` horizontal speed (units of ``positions`` per second) of points ``(F, K, 3)`` (Y up): central
+    differences, one-sided at the ends."""
+    if len(positions) < 2:
+        return np.zeros(positions.shape[:2])
+    step = np.linalg.norm(np.diff(positions[..., [0, 2]], axis=0), axis=-1) * fps
+    return np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]], axis=0)
+
+
+def toe_pivots(
+    feet: Feet, pairs: list[tuple[int, int]], src_pos: np.ndarray, contact: np.ndarray, source_ground: float,
+    fps: float,
+) -> np.ndarray:  # fmt: skip
+    """``(F, E)`` bool: the toe effectors on the frames where their toe is the foot's planted contact point: in each
+    toe contact, the frames before its ankle first comes down (a landing on the toe) and after it was last down (a
+    heel lift), or all of it when its ankle never is (a toe-only contact). An ankle is down while in contact, less
+    than ``PIVOT_HEIGHT`` of a leg above its standing height on the source's ground and slower than
+    ``PIVOT_SPEED`` (leg/s, horizontally, central differences): the quality benchmark's rule, whose slide figure
+    is the ankle's speed on those frames. While the ankle is down, and one frame more each side, it is the held
+    point; otherwise the foot turns on its toe (:func:`retarget.post_solve.reach_feet`). A landing on the toe
+    shorter than ``MIN_FRAMES`` is none (the heel and toe coming down together).
+
+    Args:
+        feet: the foot effectors.
+        pairs: ``(ankle effector, toe effector)`` of each foot (:func:`retarget.goals.foot_pairs`).
+        src_pos: ``(F, J_source, 3)`` source joint positions, Y-up world, metres.
+        contact: ``(F, E)`` source contact state (:func:`source_contacts`).
+        source_ground: the source's ground height (:func:`source_ground`), metres.
+        fps: frames per second of the clip.
+    """
+    out = np.zeros(contact.shape, dtype=bool)
+    for ankle, toe in pairs:
+        i = feet.effectors.index(ankle)
+        track = src_pos[:, feet.source_joints[i]]
+        lift = (track[:, 1] - source_ground - feet.source_clearance[i]) / feet.source_leg
+        speed = np.zeros(len(track))
+        if len(track) > 1:
+            speed = np.linalg.norm(np.gradient(track[:, [0, 2]], axis=0), axis=-1) * fps / feet.source_leg
+        down = contact[:, ankle] & (lift < PIVOT_HEIGHT) & (speed < PIVOT_SPEED)
+        for s, e in runs(contact[:, toe]):
+            at = np.flatnonzero(down[s:e])
+            if not len(at):  # a toe-only contact
+                out[s:e, toe] = True
+                continue
+            # a frame's margin each side of the ankle's frames down: its speed there (central differences) must
+            # not see the foot turning
+            if at[0] - 1 >= MIN_FRAMES:  # landing on the toe, before the heel comes down
+                out[s : s + at[0] - 1, toe] = True
+            out[s + at[-1] + 2 : e, toe] = True  # a heel lift, after the ankle was last down
+    return out
 
 
 def source_contacts(feet: Feet, positions: np.ndarray, fps: float, speed_only: bool = False) -> np.ndarray:
@@ -224,7 +279,7 @@ def held_track(free: np.ndarray, contact: np.ndarray, blend: int, stand: float, 
     held = np.zeros((f, 3))  # the weighted sum of their held positions
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 0 -> 1
     band = max(band, 1e-12)
-    for s, e in _runs(contact):
+    for s, e in runs(contact):
         spot = np.median(free[s:e, [0, 2]], axis=0)
         level = min(float(np.median(free[s:e, 1])), stand + band)  # a contact high above standing is no contact
         before = np.arange(max(0, s - blend), s)

@@ -30,7 +30,15 @@ import numpy as np
 
 from retarget.animation import Animation
 from retarget.config import ROOT_MOTIONS
-from retarget.contacts import foot_heights, gaussian_filter, plant_feet, smooth_goals, source_contacts, source_ground
+from retarget.contacts import (
+    foot_heights,
+    gaussian_filter,
+    plant_feet,
+    smooth_goals,
+    source_contacts,
+    source_ground,
+    toe_pivots,
+)
 from retarget.errors import ConfigError
 from retarget.humanoid import Labels
 from retarget.rig import EffectorMap, Rig, ankle_pairs, rooted_at_hips
@@ -75,6 +83,8 @@ class Goals:
             (:func:`retarget.contacts.source_ground`).
         floor: metres, target world: no foot joint ends below it (``ground``, or lower where the held feet keep
             the source's own path and the source's feet go below its ground, :data:`retarget.config.PLANTINGS`).
+        pivot: ``(F, E)`` bool or ``None``: the toe effectors on frames where the held foot turns on its planted
+            toe, its heel lifted (:func:`retarget.contacts.toe_pivots`; :func:`retarget.post_solve.reach_feet`).
     """
 
     positions: np.ndarray
@@ -86,6 +96,7 @@ class Goals:
     ground: float = 0.0
     source_ground: float = 0.0
     floor: float = 0.0
+    pivot: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -173,9 +184,11 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     pos_goal = foot_heights(rig.feet, src_pos, pos_goal, src_ground, ground, height_ratio(rig))
     floor = ground
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
+    pivot = None
     if cfg.contacts:
         still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
         pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground, still), source_contact
+        pivot = pivots_of(rig, foot_tracks(rig, src_pos), source_contact, src_ground, clip.fps)
         if not still and rig.feet.effectors:  # the feet go as low as the source's own do, scaled
             low = feet_lowest - src_ground
             floor = ground + min(0.0, height_ratio(rig) * low)
@@ -193,7 +206,35 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     if cfg.smoothing > 0:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
-    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor)
+    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor, pivot)
+
+
+def pivots_of(rig: Rig, tracks: np.ndarray, contact: np.ndarray, source_ground: float, fps: float):
+    """``(F, E)`` bool, the toe effectors on the frames where the foot turns on its planted toe
+    (:func:`retarget.contacts.toe_pivots`), from the source's :func:`foot_tracks` ``(F, K + 1, 3)``, its contact
+    state ``(F, E)`` and ground (metres) at ``fps``; ``None`` where planted feet are not held still (contacts off,
+    ``planting`` keeping the source's own path, a robot model's soles)."""
+    cfg = rig.config.retarget
+    still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
+    if not cfg.contacts or not still or rig.robot is not None:
+        return None
+    return toe_pivots(_tracked_feet(rig), foot_pairs(rig), tracks, contact, source_ground, fps)
+
+
+def foot_pairs(rig: Rig) -> list[tuple[int, int]]:
+    """``(ankle effector, toe effector)`` of each target foot whose ankle (the foot role's joint) and a joint
+    below it both have a foot effector (:attr:`retarget.rig.EffectorMap.feet`); the first such toe."""
+    effs, out = rig.effectors, []
+    for side in ("left", "right"):
+        ankle = rig.target_labels.roles.get(f"{side}_foot")
+        if ankle is None:
+            continue
+        below = rig.target.descendants[ankle]
+        hits = [k for k in effs.feet if int(effs.target_joints[k]) == ankle]
+        toes = [k for k in effs.feet if int(effs.target_joints[k]) in below]
+        if hits and toes:
+            out.append((hits[0], toes[0]))
+    return out
 
 
 def trunk_sections(labels: Labels) -> list[list[int]]:

@@ -9,10 +9,12 @@ how far rotations lie outside the joint limits (:meth:`retarget.solver.DmikSolve
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from retarget.animation import Animation
-from retarget.contacts import BLEND_SECONDS, gaussian_filter
+from retarget.contacts import BLEND_SECONDS, gaussian_filter, runs
 from retarget.goals import REACH_SMOOTHING, Goals, same_legs, soft_reach, spread_drop
 from retarget.rig import Rig
 from retarget.rotations import (
@@ -43,10 +45,66 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     single-axis joints bends at its pitch joint and the knee, in the leg's plane (:func:`leg_chains`), after its
     roll joint has turned that plane onto a held ankle's goal (:func:`roll_onto`): without the roll the ankle
     keeps the goal's offset from the plane, which creeps as the solve's residual changes (a robot's planted feet
-    slid 0.011-0.016 leg/s)."""
+    slid 0.011-0.016 leg/s).
+
+    A heel lift turns the foot on its planted toe (:attr:`retarget.goals.Goals.pivot`): once the legs reach their
+    goals, the toe stays where it stood on the frame before the lift and the ankle's goal becomes that point less
+    the foot's own (the target's, as turned) toe offset, ``ankle = toe - R_foot(t) v``; the legs reach again,
+    the ankle blending back onto its own goal over ``BLEND_SECONDS`` after the toe leaves the ground."""
     legs = leg_chains(rig)
     if not legs:
         return rotations, translations
+    rotations, translations = _reach(rig, goals, rotations, translations, fps, violation, legs)
+    pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs)
+    if pivoted is not None:
+        rotations, translations = _reach(rig, pivoted, rotations, translations, fps, violation, legs)
+    return rotations, translations
+
+
+def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs):
+    """The goals with each foot turning on its planted toe (``goals.pivot``), from the legs' pose as reached
+    (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``): on each run of pivot frames the toe's
+    goal is where the toe point stood on the frame before it (its first frame at the clip's start) and the
+    ankle's is its reached place moved by what keeps the toe there (the foot turned as solved), held; after the
+    run that move fades out over ``BLEND_SECONDS`` (smoothstep). A run that starts its toe's contact (a toe-only
+    contact) holds the toe on its own held goal. ``None`` without pivot frames; ``legs`` as
+    :func:`leg_chains`."""
+    if goals.pivot is None or not goals.pivot.any():
+        return None
+    tgt, effs = rig.target, rig.effectors
+    pos, w_rot = tgt.world_pose(translations, rotations)
+    positions, contact = goals.positions.copy(), goals.contact.copy()
+    f = len(positions)
+    blend = max(1, int(round(BLEND_SECONDS * fps)))
+    fade = 0.5 + 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 1 -> 0
+    for _, _, ankle, k, toe, *_ in legs:
+        if toe < 0 or not goals.pivot[:, toe].any():
+            continue
+        t_joint = int(effs.target_joints[toe])
+        toe_at = pos[:, t_joint] + quat_rotate(w_rot[:, t_joint], effs.offsets[toe])
+        ankle_at = pos[:, ankle] + quat_rotate(w_rot[:, ankle], effs.offsets[k])
+        shift = np.zeros((f, 3))
+        held = goals.contact[:, toe]
+        for s, e in runs(goals.pivot[:, toe]):
+            lands, lifts = s > 0 and held[s - 1], e < f and held[e]  # the ankle down before / after
+            # where the toe stands with the ankle down: as the heel lifts, or where the heel comes down; a toe-only
+            # contact's own held goal
+            anchor = toe_at[s - 1] if lands else toe_at[e] if lifts else goals.positions[s, toe]
+            shift[s:e] = anchor - toe_at[s:e]
+            positions[s:e, toe] = anchor
+            before = np.arange(max(0, s - blend), s) if not lands else np.arange(0)
+            after = np.arange(e, min(f, e + blend)) if not lifts else np.arange(0)
+            shift[before] = shift[s] * fade[::-1][blend - len(before) :, None]
+            shift[after] = shift[e - 1] * fade[: len(after), None]
+            # met exactly (a held goal), not through the soft reach
+            contact[max(0, s - blend) : min(f, e + blend), k] = True
+        moved = np.any(shift != 0, axis=1)
+        positions[moved, k] = ankle_at[moved] + shift[moved]
+    return replace(goals, positions=positions, contact=contact)
+
+
+def _reach(rig: Rig, goals: Goals, rotations, translations, fps: float, violation, legs):
+    """:func:`reach_feet`'s legs reaching ``goals`` once (``legs``: :func:`leg_chains`)."""
     tgt, offsets = rig.target, rig.effectors.offsets
     pos, w_rot = tgt.world_pose(translations, rotations)  # (F, J, 3), (F, J, 4) world
     blend = max(1.0, BLEND_SECONDS * fps)

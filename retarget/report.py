@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from retarget.goals import foot_ground, foot_tracks, legs
+from retarget.goals import foot_ground, foot_pairs, foot_tracks, legs, pivots_of
 from retarget.rotations import quat_angle_between, quat_rotate
 
 
@@ -235,7 +235,8 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
     """Per foot effector of ``rig`` (a :class:`retarget.rig.Rig`): its source contact frames and, over those
     frames, the target's slide, float, penetration and hips-relative error beside the source's own figures.
 
-    * ``slide``: mean horizontal speed of the joint on the source's contact frames, leg lengths per second;
+    * ``slide``: mean horizontal speed of the joint on the source's contact frames where it is the planted point
+      (an ankle's not while its foot turns on its toe, :func:`retarget.goals.pivots_of`), leg lengths per second;
     * ``float``: mean height above the joint's standing height (its height in the standing rest above the
       ground; the source's ground is found from its contacts) on those frames, leg lengths and mm;
     * ``penetration``: how far the joint goes below its standing height on any frame, leg lengths and mm;
@@ -261,7 +262,11 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
     if not feet.effectors:
         return []
     tgt_pos, src_pos = tracks.target, tracks.source
-    s_stand = foot_ground(rig, src_pos[:, :-1], source_contact) - feet.source_lowest
+    s_ground = foot_ground(rig, src_pos[:, :-1], source_contact)
+    s_stand = s_ground - feet.source_lowest
+    # an ankle is not the planted point while its foot turns on its toe (a heel lift, retarget.contacts.toe_pivots)
+    pivot = pivots_of(rig, src_pos[:, :-1], source_contact, s_ground, fps)
+    turning = {} if pivot is None else {ankle: pivot[:, toe] for ankle, toe in foot_pairs(rig)}
     t_stand = ground - feet.target_lowest + feet.target_sole  # a toeless target stands on its sole
     out = []
     for i, k in enumerate(feet.effectors):
@@ -272,8 +277,9 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
             ("source", src_pos, sj, s_stand + feet.source_heights[i], a.source_leg_length),
         ):
             height = pos[:, j, 1] - stand
+            planted = c & ~turning.get(k, np.zeros_like(c))
             side[who] = {
-                "slide": contact_speed(pos[:, j : j + 1], c[:, None], fps, leg),
+                "slide": contact_speed(pos[:, j : j + 1], planted[:, None], fps, leg),
                 "float": float(height[c].mean() / leg) if c.any() else 0.0,
                 "penetration": float(max(0.0, -height.min()) / leg) if len(height) else 0.0,
             }
