@@ -50,7 +50,7 @@ LEVEL_PERCENTILE = 10
 a heel starting to lift takes it before the contact ends."""
 PIVOT_HEIGHT, PIVOT_SPEED = 0.03, 0.25
 """Leg lengths above its standing height, and leg lengths per second: a source ankle in contact higher or faster
-than this has lifted its heel, and its foot turns on its planted toe (:func:`foot_pivots`; the quality benchmark's
+than this has lifted its heel, and its foot turns on its planted toe (:func:`toe_pivots`; the quality benchmark's
 contact rule)."""
 
 
@@ -189,22 +189,18 @@ def horizontal_speed(positions: np.ndarray, fps: float) -> np.ndarray:
     return np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]], axis=0)
 
 
-def foot_pivots(
+def toe_pivots(
     feet: Feet, pairs: list[tuple[int, int]], src_pos: np.ndarray, contact: np.ndarray, source_ground: float,
     fps: float,
 ) -> np.ndarray:  # fmt: skip
-    """``(F, E)`` bool: the frames where a foot turns on one planted point, on that point's effector: its toe's
-    while its heel is up, its ankle's while its toe is up and its heel down.
-
-    A foot joint is down while in contact, less than ``PIVOT_HEIGHT`` of a leg above its standing height on the
-    source's ground and slower than ``PIVOT_SPEED`` (leg/s, horizontally, central differences): the quality
-    benchmark's rule. In each toe contact the toe pivots before its ankle first comes down (a landing on the toe,
-    ``MIN_FRAMES`` at least: not the heel and toe coming down together) and after the ankle was last down (a heel
-    lift), with a frame's margin each side of the ankle's frames down (the benchmark's ankle slide on those frames
-    must not see the foot turning), or all of it when its ankle never comes down (a toe-only contact). In each
-    ankle contact, while its ankle is down before the toe first comes down (a heel strike) or after it was last
-    down (a toe lift), the foot pivots on its heel. Otherwise the ankle is the held point.
-    :func:`retarget.post_solve.reach_feet` turns the foot on the pivot.
+    """``(F, E)`` bool: the toe effectors on the frames where their toe is the foot's planted contact point: in each
+    toe contact, the frames before its ankle first comes down (a landing on the toe) and after it was last down (a
+    heel lift), or all of it when its ankle never is (a toe-only contact). An ankle is down while in contact, less
+    than ``PIVOT_HEIGHT`` of a leg above its standing height on the source's ground and slower than
+    ``PIVOT_SPEED`` (leg/s, horizontally, central differences): the quality benchmark's rule, whose slide figure
+    is the ankle's speed on those frames. While the ankle is down, and one frame more each side, it is the held
+    point; otherwise the foot turns on its toe (:func:`retarget.post_solve.reach_feet`). A landing on the toe
+    shorter than ``MIN_FRAMES`` is none (the heel and toe coming down together).
 
     Args:
         feet: the foot effectors.
@@ -215,31 +211,24 @@ def foot_pivots(
         fps: frames per second of the clip.
     """
     out = np.zeros(contact.shape, dtype=bool)
-
-    def down(k: int) -> np.ndarray:  # (F,) effector k's joint down
-        i = feet.effectors.index(k)
+    for ankle, toe in pairs:
+        i = feet.effectors.index(ankle)
         track = src_pos[:, feet.source_joints[i]]
         lift = (track[:, 1] - source_ground - feet.source_clearance[i]) / feet.source_leg
         speed = np.zeros(len(track))
         if len(track) > 1:
             speed = np.linalg.norm(np.gradient(track[:, [0, 2]], axis=0), axis=-1) * fps / feet.source_leg
-        return contact[:, k] & (lift < PIVOT_HEIGHT) & (speed < PIVOT_SPEED)
-
-    for ankle, toe in pairs:
-        ankle_down, toe_down = down(ankle), down(toe)
+        down = contact[:, ankle] & (lift < PIVOT_HEIGHT) & (speed < PIVOT_SPEED)
         for s, e in runs(contact[:, toe]):
-            at = np.flatnonzero(ankle_down[s:e])
+            at = np.flatnonzero(down[s:e])
             if not len(at):  # a toe-only contact
                 out[s:e, toe] = True
                 continue
+            # a frame's margin each side of the ankle's frames down: its speed there (central differences) must
+            # not see the foot turning
             if at[0] - 1 >= MIN_FRAMES:  # landing on the toe, before the heel comes down
                 out[s : s + at[0] - 1, toe] = True
             out[s + at[-1] + 2 : e, toe] = True  # a heel lift, after the ankle was last down
-        for s, e in runs(contact[:, ankle]):
-            at = np.flatnonzero(toe_down[s:e])
-            if len(at):  # a heel strike before the toe comes down, a toe lift after it was last down
-                out[s : s + at[0], ankle] = ankle_down[s : s + at[0]]
-                out[s + at[-1] + 1 : e, ankle] = ankle_down[s + at[-1] + 1 : e]
     return out
 
 

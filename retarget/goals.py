@@ -32,12 +32,12 @@ from retarget.animation import Animation
 from retarget.config import ROOT_MOTIONS
 from retarget.contacts import (
     foot_heights,
-    foot_pivots,
     gaussian_filter,
     plant_feet,
     smooth_goals,
     source_contacts,
     source_ground,
+    toe_pivots,
 )
 from retarget.errors import ConfigError
 from retarget.humanoid import Labels
@@ -84,7 +84,7 @@ class Goals:
         floor: metres, target world: no foot joint ends below it (``ground``, or lower where the held feet keep
             the source's own path and the source's feet go below its ground, :data:`retarget.config.PLANTINGS`).
         pivot: ``(F, E)`` bool or ``None``: the toe effectors on frames where the held foot turns on its planted
-            toe, its heel lifted (:func:`retarget.contacts.foot_pivots`; :func:`retarget.post_solve.reach_feet`).
+            toe, its heel lifted (:func:`retarget.contacts.toe_pivots`; :func:`retarget.post_solve.reach_feet`).
     """
 
     positions: np.ndarray
@@ -211,14 +211,14 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
 
 def pivots_of(rig: Rig, tracks: np.ndarray, contact: np.ndarray, source_ground: float, fps: float):
     """``(F, E)`` bool, the toe effectors on the frames where the foot turns on its planted toe
-    (:func:`retarget.contacts.foot_pivots`), from the source's :func:`foot_tracks` ``(F, K + 1, 3)``, its contact
+    (:func:`retarget.contacts.toe_pivots`), from the source's :func:`foot_tracks` ``(F, K + 1, 3)``, its contact
     state ``(F, E)`` and ground (metres) at ``fps``; ``None`` where planted feet are not held still (contacts off,
     ``planting`` keeping the source's own path, a robot model's soles)."""
     cfg = rig.config.retarget
     still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
     if not cfg.contacts or not still or rig.robot is not None:
         return None
-    return foot_pivots(_tracked_feet(rig), foot_pairs(rig), tracks, contact, source_ground, fps)
+    return toe_pivots(_tracked_feet(rig), foot_pairs(rig), tracks, contact, source_ground, fps)
 
 
 def foot_pairs(rig: Rig) -> list[tuple[int, int]]:

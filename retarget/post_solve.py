@@ -62,16 +62,13 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
 
 
 def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs):
-    """The goals with each foot turning on its planted toe or heel (``goals.pivot``), from the legs' pose as
-    reached (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``), or ``None`` without pivot frames;
-    ``legs`` as :func:`leg_chains`.
-
-    On each run of a toe's pivot frames the toe point stays where it stands on the frame its ankle is down next to
-    the run (before a heel lift, after a landing on the toe; a toe-only contact's own held goal), on a run of an
-    ankle's the heel point (the point below the ankle on the ground as the foot stands flat on that frame) where
-    it stands on the frame the toe is down next to it (after a heel strike, before a toe lift). The ankle's goal is
-    its reached place moved by what keeps that point there with the foot turned as solved, met exactly; on the
-    side of the run where the foot is in the air the move fades in or out over ``BLEND_SECONDS`` (smoothstep)."""
+    """The goals with each foot turning on its planted toe (``goals.pivot``), from the legs' pose as reached
+    (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``): on each run of pivot frames the toe's
+    goal is where the toe point stood on the frame before it (its first frame at the clip's start) and the
+    ankle's is its reached place moved by what keeps the toe there (the foot turned as solved), held; after the
+    run that move fades out over ``BLEND_SECONDS`` (smoothstep). A run that starts its toe's contact (a toe-only
+    contact) holds the toe on its own held goal. ``None`` without pivot frames; ``legs`` as
+    :func:`leg_chains`."""
     if goals.pivot is None or not goals.pivot.any():
         return None
     tgt, effs = rig.target, rig.effectors
@@ -81,40 +78,28 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
     blend = max(1, int(round(BLEND_SECONDS * fps)))
     fade = 0.5 + 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 1 -> 0
     for _, _, ankle, k, toe, *_ in legs:
-        if toe < 0:
+        if toe < 0 or not goals.pivot[:, toe].any():
             continue
         t_joint = int(effs.target_joints[toe])
         toe_at = pos[:, t_joint] + quat_rotate(w_rot[:, t_joint], effs.offsets[toe])
         ankle_at = pos[:, ankle] + quat_rotate(w_rot[:, ankle], effs.offsets[k])
         shift = np.zeros((f, 3))
-        for pivot, other in ((toe, k), (k, toe)):  # turning on the toe while the ankle is up, then on the heel
-            for s, e in runs(goals.pivot[:, pivot]):
-                # the frame beside the run where the other point is down too (held, and no pivot of its own)
-                sides = (s - 1, e) if pivot == toe else (e, s - 1)  # a heel lift / a heel strike first
-                down = [i for i in sides if 0 <= i < f and goals.contact[i, pivot] and goals.contact[i, other]]
-                at = down[0] if down else None
-                if pivot == toe:
-                    point = toe_at
-                    anchor = toe_at[at] if at is not None else goals.positions[s, toe]
-                else:
-                    if at is None:
-                        continue
-                    # the heel point in the foot's frame on the frame it stands flat: below the ankle, on the ground
-                    drop = np.array([0.0, goals.ground - pos[at, ankle, 1], 0.0])
-                    local = quat_rotate(quat_conjugate(w_rot[at, ankle]), drop)
-                    point = pos[:, ankle] + quat_rotate(w_rot[:, ankle], local)
-                    anchor = point[at]
-                shift[s:e] = anchor - point[s:e]
-                air_before, air_after = at != s - 1, at != e
-                before = np.arange(max(0, s - blend), s) if air_before else np.arange(0)
-                after = np.arange(e, min(f, e + blend)) if air_after else np.arange(0)
-                shift[before] = shift[s] * fade[::-1][blend - len(before) :, None]
-                shift[after] = shift[e - 1] * fade[: len(after), None]
-                # met exactly (a held goal), not through the soft reach
-                contact[max(0, s - blend) : min(f, e + blend), k] = True
+        held = goals.contact[:, toe]
+        for s, e in runs(goals.pivot[:, toe]):
+            lands, lifts = s > 0 and held[s - 1], e < f and held[e]  # the ankle down before / after
+            # where the toe stands with the ankle down: as the heel lifts, or where the heel comes down; a toe-only
+            # contact's own held goal
+            anchor = toe_at[s - 1] if lands else toe_at[e] if lifts else goals.positions[s, toe]
+            shift[s:e] = anchor - toe_at[s:e]
+            positions[s:e, toe] = anchor
+            before = np.arange(max(0, s - blend), s) if not lands else np.arange(0)
+            after = np.arange(e, min(f, e + blend)) if not lifts else np.arange(0)
+            shift[before] = shift[s] * fade[::-1][blend - len(before) :, None]
+            shift[after] = shift[e - 1] * fade[: len(after), None]
+            # met exactly (a held goal), not through the soft reach
+            contact[max(0, s - blend) : min(f, e + blend), k] = True
         moved = np.any(shift != 0, axis=1)
         positions[moved, k] = ankle_at[moved] + shift[moved]
-        positions[moved, toe] = toe_at[moved] + shift[moved]  # the foot moves as one: no pitch to correct
     return replace(goals, positions=positions, contact=contact)
 
 

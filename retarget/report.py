@@ -264,7 +264,7 @@ def foot_figures(rig, fps: float, tracks: Tracks, source_contact: np.ndarray, gr
     tgt_pos, src_pos = tracks.target, tracks.source
     s_ground = foot_ground(rig, src_pos[:, :-1], source_contact)
     s_stand = s_ground - feet.source_lowest
-    # an ankle is not the planted point while its foot turns on its toe (a heel lift, retarget.contacts.foot_pivots)
+    # an ankle is not the planted point while its foot turns on its toe (a heel lift, retarget.contacts.toe_pivots)
     pivot = pivots_of(rig, src_pos[:, :-1], source_contact, s_ground, fps)
     turning = {} if pivot is None else {ankle: pivot[:, toe] for ankle, toe in foot_pairs(rig)}
     t_stand = ground - feet.target_lowest + feet.target_sole  # a toeless target stands on its sole
