@@ -86,14 +86,16 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
         shift = np.zeros((f, 3))
         held = goals.contact[:, toe]
         for s, e in runs(goals.pivot[:, toe]):
-            lands, lifts = s > 0 and held[s - 1], e < f and held[e]  # the ankle down before / after
+            # the toe in contact with its ankle down just before the run (a heel lift) / just after (a landing)
+            heel_lift, landing = s > 0 and held[s - 1], e < f and held[e]
             # where the toe stands with the ankle down: as the heel lifts, or where the heel comes down; a toe-only
             # contact's own held goal
-            anchor = toe_at[s - 1] if lands else toe_at[e] if lifts else goals.positions[s, toe]
+            anchor = toe_at[s - 1] if heel_lift else toe_at[e] if landing else goals.positions[s, toe]
             shift[s:e] = anchor - toe_at[s:e]
             positions[s:e, toe] = anchor
-            before = np.arange(max(0, s - blend), s) if not lands else np.arange(0)
-            after = np.arange(e, min(f, e + blend)) if not lifts else np.arange(0)
+            # in the air on the other side: the move fades in before the run, out after it
+            before = np.arange(max(0, s - blend), s) if not heel_lift else np.arange(0)
+            after = np.arange(e, min(f, e + blend)) if not landing else np.arange(0)
             shift[before] = shift[s] * fade[::-1][blend - len(before) :, None]
             shift[after] = shift[e - 1] * fade[: len(after), None]
             # met exactly (a held goal), not through the soft reach
@@ -160,15 +162,17 @@ def _reach(rig: Rig, goals: Goals, rotations, translations, fps: float, violatio
         w = held(k)
         d = w * dist + (1.0 - w) * soft_reach(dist, float(np.median(l1 + l2)))
         d = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
-        bend = (kn - h) - np.sum((kn - h) * u, axis=-1, keepdims=True) * u
-        size = np.linalg.norm(bend, axis=-1, keepdims=True)
-        ok = size[:, 0] > 1e-4 * np.median(l1 + l2)
+        # the knee bends to the same side of the leg's plane as it does (normal thigh x shin): a goal moved past
+        # the knee's line (an ankle carried forward as the foot turns on its toe) does not flip it backwards
+        plane = np.cross(kn - h, a - kn)
+        size = np.linalg.norm(plane, axis=-1, keepdims=True)
+        ok = size[:, 0] > 1e-4 * np.median(l1 * l2)
         if not ok.any():
             continue
         # a straight leg has no bend plane of its own: it keeps the last one it had (the first, at the start)
         last = np.maximum.accumulate(np.where(ok, np.arange(len(ok)), -1))
         last = np.where(last < 0, int(np.argmax(ok)), last)
-        bend = (bend / np.maximum(size, 1e-12))[last]
+        bend = np.cross(u, (plane / np.maximum(size, 1e-12))[last])
         bend = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
         bend = bend / np.maximum(np.linalg.norm(bend, axis=-1, keepdims=True), 1e-12)
         cos = np.clip((l1**2 + d**2 - l2**2) / np.maximum(2 * l1 * d, 1e-12), -1.0, 1.0)
