@@ -194,13 +194,15 @@ def toe_pivots(
     fps: float,
 ) -> np.ndarray:  # fmt: skip
     """``(F, E)`` bool: the toe effectors on the frames where their toe is the foot's planted contact point: in each
-    toe contact, the frames before its ankle first comes down (a landing on the toe) and after it was last down (a
-    heel lift), or all of it when its ankle never is (a toe-only contact). An ankle is down while in contact, less
-    than ``PIVOT_HEIGHT`` of a leg above its standing height on the source's ground and slower than
-    ``PIVOT_SPEED`` (leg/s, horizontally, central differences): the quality benchmark's rule, whose slide figure
-    is the ankle's speed on those frames. While the ankle is down, and one frame more each side, it is the held
-    point; otherwise the foot turns on its toe (:func:`retarget.post_solve.reach_feet`). A landing on the toe
-    shorter than ``MIN_FRAMES`` is none (the heel and toe coming down together).
+    toe contact, the frames its ankle is not down: before it first comes down (a landing on the toe), after it
+    was last down (a heel lift), between (the heel up a while), or all of it (a toe-only contact).
+
+    An ankle is down while in contact, less than ``PIVOT_HEIGHT`` of a leg above its standing height on the
+    source's ground and slower than ``PIVOT_SPEED`` (leg/s, horizontally, central differences): the quality
+    benchmark's rule, whose slide figure is the ankle's speed on those frames. While the ankle is down, and one
+    frame more each side, it is the held point; otherwise the foot turns on its toe
+    (:func:`retarget.post_solve.reach_feet`). A landing on the toe or a heel up within a contact shorter than
+    ``MIN_FRAMES`` is none (the heel and toe coming down together, a wobble).
 
     Args:
         feet: the foot effectors.
@@ -220,15 +222,14 @@ def toe_pivots(
             speed = np.linalg.norm(np.gradient(track[:, [0, 2]], axis=0), axis=-1) * fps / feet.source_leg
         down = contact[:, ankle] & (lift < PIVOT_HEIGHT) & (speed < PIVOT_SPEED)
         for s, e in runs(contact[:, toe]):
-            at = np.flatnonzero(down[s:e])
-            if not len(at):  # a toe-only contact
-                out[s:e, toe] = True
-                continue
-            # a frame's margin each side of the ankle's frames down: its speed there (central differences) must
-            # not see the foot turning
-            if at[0] - 1 >= MIN_FRAMES:  # landing on the toe, before the heel comes down
-                out[s : s + at[0] - 1, toe] = True
-            out[s + at[-1] + 2 : e, toe] = True  # a heel lift, after the ankle was last down
+            for a, b in runs(~down[s:e]) + s:
+                # a frame's margin each side of the ankle's frames down: its speed there (central differences)
+                # must not see the foot turning
+                lo, hi = a + (a > s), b - (b < e)
+                # a heel lift (to the contact's end) whatever its length; a landing on the toe or the heel up
+                # within the contact at least MIN_FRAMES (not the heel and toe coming down together)
+                if hi - lo >= (1 if b == e else MIN_FRAMES):
+                    out[lo:hi, toe] = True
     return out
 
 

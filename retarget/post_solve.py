@@ -49,31 +49,38 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
 
     A heel lift turns the foot on its planted toe (:attr:`retarget.goals.Goals.pivot`): once the legs reach their
     goals, the toe stays where it stood on the frame before the lift and the ankle's goal becomes that point less
-    the foot's own (the target's, as turned) toe offset, ``ankle = toe - R_foot(t) v``; the legs reach again,
-    the ankle blending back onto its own goal over ``BLEND_SECONDS`` after the toe leaves the ground."""
+    the foot's own (the target's, as turned) toe offset, ``ankle = toe - R_foot(t) v`` (:func:`pivot_goals`); the
+    legs reach again, the ankle blending back onto its own goal over ``BLEND_SECONDS`` after the toe leaves the
+    ground."""
     legs = leg_chains(rig)
     if not legs:
         return rotations, translations
-    rotations, translations = _reach(rig, goals, rotations, translations, fps, violation, legs)
+    rotations, translations = _reach(rig, goals, None, rotations, translations, fps, violation, legs)
     pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs)
     if pivoted is not None:
-        rotations, translations = _reach(rig, pivoted, rotations, translations, fps, violation, legs)
+        rotations, translations = _reach(rig, *pivoted, rotations, translations, fps, violation, legs)
     return rotations, translations
 
 
 def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs):
     """The goals with each foot turning on its planted toe (``goals.pivot``), from the legs' pose as reached
-    (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``): on each run of pivot frames the toe's
-    goal is where the toe point stood on the frame before it (its first frame at the clip's start) and the
-    ankle's is its reached place moved by what keeps the toe there (the foot turned as solved), held; after the
-    run that move fades out over ``BLEND_SECONDS`` (smoothstep). A run that starts its toe's contact (a toe-only
-    contact) holds the toe on its own held goal. ``None`` without pivot frames; ``legs`` as
-    :func:`leg_chains`."""
+    (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``), with the ``(F, E)`` bool frames of the
+    ankle goals it moved, or ``None`` without pivot frames; ``legs`` as :func:`leg_chains`.
+
+    On each run of pivot frames the toe's goal is where the toe point stands on the frame next to it with the
+    ankle down: the frame before a heel lift, the frame after a landing on the toe, from the one to the other
+    across a heel up within the contact; a toe-only contact's own held goal. The ankle's goal is its reached place
+    moved by what keeps the toe there (the foot turned as solved); on a side of the run where the foot is in the
+    air the move fades in or out over ``BLEND_SECONDS`` (smoothstep). Those ankle goals are reached through the
+    soft reach limit and never by lowering the hips: where the leg cannot reach (a jump's push-off) the toe gives
+    way, not the body (lowering the hips for it moved the whole body by what the toes' contacts decide: a source
+    without toe joints, whose virtual toes leave the ground a frame earlier there, came out 1.25 mm from the
+    original's output on the robot, against 0.17)."""
     if goals.pivot is None or not goals.pivot.any():
         return None
     tgt, effs = rig.target, rig.effectors
     pos, w_rot = tgt.world_pose(translations, rotations)
-    positions, contact = goals.positions.copy(), goals.contact.copy()
+    positions, free = goals.positions.copy(), np.zeros(goals.contact.shape, dtype=bool)
     f = len(positions)
     blend = max(1, int(round(BLEND_SECONDS * fps)))
     fade = 0.5 + 0.5 * np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1))  # 1 -> 0
@@ -88,9 +95,13 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
         for s, e in runs(goals.pivot[:, toe]):
             # the toe in contact with its ankle down just before the run (a heel lift) / just after (a landing)
             heel_lift, landing = s > 0 and held[s - 1], e < f and held[e]
-            # where the toe stands with the ankle down: as the heel lifts, or where the heel comes down; a toe-only
-            # contact's own held goal
-            anchor = toe_at[s - 1] if heel_lift else toe_at[e] if landing else goals.positions[s, toe]
+            # where the toe stands with the ankle down: as the heel lifts, or where the heel comes down (from one
+            # to the other when the heel is up within the contact); a toe-only contact's own held goal
+            if heel_lift and landing:
+                along = (np.arange(s, e) - s + 1)[:, None] / (e - s + 1)
+                anchor = (1 - along) * toe_at[s - 1] + along * toe_at[e]
+            else:
+                anchor = toe_at[s - 1] if heel_lift else toe_at[e] if landing else goals.positions[s, toe]
             shift[s:e] = anchor - toe_at[s:e]
             positions[s:e, toe] = anchor
             # in the air on the other side: the move fades in before the run, out after it
@@ -98,15 +109,15 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
             after = np.arange(e, min(f, e + blend)) if not landing else np.arange(0)
             shift[before] = shift[s] * fade[::-1][blend - len(before) :, None]
             shift[after] = shift[e - 1] * fade[: len(after), None]
-            # met exactly (a held goal), not through the soft reach
-            contact[max(0, s - blend) : min(f, e + blend), k] = True
         moved = np.any(shift != 0, axis=1)
         positions[moved, k] = ankle_at[moved] + shift[moved]
-    return replace(goals, positions=positions, contact=contact)
+        free[moved, k] = True
+    return replace(goals, positions=positions), free
 
 
-def _reach(rig: Rig, goals: Goals, rotations, translations, fps: float, violation, legs):
-    """:func:`reach_feet`'s legs reaching ``goals`` once (``legs``: :func:`leg_chains`)."""
+def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, violation, legs):
+    """:func:`reach_feet`'s legs reaching ``goals`` once (``legs``: :func:`leg_chains`); ``free``: ``(F, E)`` bool
+    or ``None``, ankle goals reached through the soft reach limit and never by lowering the hips, held or not."""
     tgt, offsets = rig.target, rig.effectors.offsets
     pos, w_rot = tgt.world_pose(translations, rotations)  # (F, J, 3), (F, J, 4) world
     blend = max(1.0, BLEND_SECONDS * fps)
@@ -122,7 +133,8 @@ def _reach(rig: Rig, goals: Goals, rotations, translations, fps: float, violatio
         d = goal - pos[:, hip]
         flat = np.linalg.norm(d[:, [0, 2]], axis=-1)
         need = -d[:, 1] - np.sqrt(np.maximum(reach**2 - flat**2, 0.0))
-        drops.append(np.where(goals.contact[:, k], np.maximum(need, 0.0), 0.0))
+        held_k = goals.contact[:, k] if free is None else goals.contact[:, k] & ~free[:, k]
+        drops.append(np.where(held_k, np.maximum(need, 0.0), 0.0))
     drop = spread_drop(np.max(drops, axis=0), fps)
     if np.any(drop > 0):
         up_in_skeleton = np.linalg.inv(tgt.skeleton_to_world[:3, :3]) @ np.array([0.0, 1.0, 0.0])
@@ -159,7 +171,7 @@ def _reach(rig: Rig, goals: Goals, rotations, translations, fps: float, violatio
         u = to_goal / np.maximum(dist, 1e-12)[:, None]
         # a held ankle is met exactly (the hips came down for it); a free one through the soft reach limit,
         # so a goal running out of reach straightens the knee smoothly
-        w = held(k)
+        w = held(k) if free is None else np.where(free[:, k], 0.0, held(k))
         d = w * dist + (1.0 - w) * soft_reach(dist, float(np.median(l1 + l2)))
         d = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-4))
         # the knee bends to the same side of the leg's plane as it does (normal thigh x shin): a goal moved past
