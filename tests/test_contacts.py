@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from retarget.contacts import detect_contacts, held_track, smooth_goals
+from retarget.contacts import MIN_FRAMES, PIVOT_HEIGHT, Feet, detect_contacts, held_track, smooth_goals, toe_pivots
 from retarget.rotations import quat_from_axis_angle
 
 
@@ -76,3 +76,37 @@ def test_smoothing_filters_noise_but_not_held_goals():
     np.testing.assert_array_equal(p2[50:80, 1], pos[50:80, 1])
     np.testing.assert_allclose(np.linalg.norm(r2, axis=-1), 1)
     assert smooth_goals(pos, rot, 60, 0.0, hold)[0] is pos
+
+
+def _foot(leg: float = 0.9) -> Feet:
+    """A foot of two effectors, an ankle (0) standing 8 cm above the ground and its toe (1) 2 cm above it."""
+    j = np.array([0, 1])
+    h = np.array([0.08, 0.02])
+    return Feet((0, 1), 2, j, j, h, h, 0.0, 0.0, leg, leg, 0.0, np.array([True, False]))
+
+
+def test_the_toe_pivots_on_its_toe_where_the_ankle_is_up():
+    """A heel lift (the ankle rising about the planted toe), a toe-only contact and a landing on the toe too short
+    to be one: the toe is the planted point from the frame after the ankle's first frame up (one frame's margin),
+    through the end of its contact."""
+    fps, f = 60.0, 100
+    pos = np.zeros((f, 2, 3))
+    pos[:, 0] = [0.0, 0.08, 0.0]
+    pos[:, 1] = [0.15, 0.02, 0.0]
+    angle = np.radians(np.clip(np.arange(f) - 30, 0, 15) * 3.0)  # the heel lifts from frame 30, 3 deg a frame
+    pos[:45, 0, 0] = 0.15 - 0.15 * np.cos(angle[:45])
+    pos[:45, 0, 1] = 0.08 + 0.15 * np.sin(angle[:45])
+    pos[45:70, 0, 1] = 0.3  # in the air, then the toe alone on the ground (frames 50-59)
+    contact = np.zeros((f, 2), bool)
+    contact[:40, 0] = True  # the ankle's contact outlasts the lift's first frames (its looser exit threshold)
+    contact[:45, 1] = True
+    contact[50:60, 1] = True
+    contact[72:, 0] = contact[70:, 1] = True  # the toe lands two frames before the heel: together, no pivot
+    pos[70:, 0, 1] = 0.08
+    out = toe_pivots(_foot(), [(0, 1)], pos, contact, 0.0, fps)
+    up = np.flatnonzero(pos[:, 0, 1] - 0.08 >= PIVOT_HEIGHT * 0.9)[0]  # the ankle's first frame up
+    assert 30 < up < 40
+    np.testing.assert_array_equal(np.flatnonzero(out[:45, 1]), np.arange(up + 1, 45))
+    assert out[50:60, 1].all() and not out[45:50, 1].any() and not out[60:, 1].any()
+    assert 72 - 70 - 1 < MIN_FRAMES  # the landing on the toe is shorter than a contact
+    assert not out[:, 0].any()  # never on the ankle's effector

@@ -42,6 +42,8 @@ def sources(tmp_path_factory) -> dict:
         if base.name == "walk":
             v = _no_toes_lying(base)
             out["walk+x_rest+no_toes"] = (V.write_usd(v, folder / "walk_lying_no_toes.usda"), V.usd_roles(v))
+            v = V.z_up_cm(V.rename(V.ground_root(base), "ue5"))
+            out["walk+root+ue5+z_up_cm"] = (V.write_usd(v, folder / "walk_root_ue5_z_up_cm.usda"), V.usd_roles(v))
         else:  # a ground root bone, UE5 names, Z up in centimetres
             v = V.z_up_cm(V.rename(V.ground_root(base), "ue5"))
             out["cmu+root+ue5+z_up_cm"] = (V.write_usd(v, folder / "cmu_root_ue5_z_up_cm.usda"), V.usd_roles(v))
@@ -227,3 +229,45 @@ def test_the_pivot_figure_sees_a_planted_toe_that_slides(sources):
     moved = B.pivots(src, roles, B.Motion(src.names, src.parents, dragged, src.rest, src.fps), roles, f, leg, leg)
     assert moved["pivot_toe"] > same["pivot_toe"] + 0.02, (moved, same)
     assert moved["pivot_heel"] == pytest.approx(same["pivot_heel"])  # the heel point is the ankle's, not the toe's
+
+
+HEEL_LIFT = 0.05
+"""Leg lengths: a source ankle this far above its lowest, with its toe in contact, has lifted its heel."""
+
+
+def _toe_on_heel_lifts(src: B.Motion, s_roles, out: B.Motion, t_roles, tgt_rest: B.Motion) -> tuple[float, float]:
+    """Mean horizontal toe speed (leg/s), output and source, on the frames where the source's toe is in contact (the
+    benchmark's rule) and its ankle has risen more than ``HEEL_LIFT`` above its lowest: the heel lifts proper, not
+    the benchmark's pivot frames whose ankle has only just left its contact."""
+    f = min(len(src.world), len(out.world))
+    s_leg, t_leg = B.leg_length(src, s_roles), B.leg_length(tgt_rest, t_roles)
+    speed = lambda p, leg: np.linalg.norm(np.gradient(p[:, [0, 2]], 1 / src.fps, axis=0), axis=-1) / leg  # noqa: E731
+    got, own = [], []
+    for side in ("left", "right"):
+        ankle = src.positions[:f, src.index(s_roles[f"{side}_foot"])]
+        toe = src.positions[:f, src.index(s_roles[f"{side}_toe"])]
+        planted = (toe[:, 1] - toe[:, 1].min() < B.CONTACT_HEIGHT * s_leg) & (speed(toe, s_leg) < B.CONTACT_SPEED)
+        lifted = planted & (ankle[:, 1] - ankle[:, 1].min() > HEEL_LIFT * s_leg)
+        got.append(speed(out.positions[:f, out.index(t_roles[f"{side}_toe"])], t_leg)[lifted])
+        own.append(speed(toe, s_leg)[lifted])
+    return float(np.concatenate(got).mean()), float(np.concatenate(own).mean())
+
+
+@pytest.mark.parametrize(
+    ("name", "target", "pivot", "lifted"),
+    # measured: walk onto the character 0.060 / 0.086 leg/s (without the pivot 0.184 / 0.235), onto the robot
+    # 0.085 / 0.102 (0.309 / 0.370), CMU 0.033 / 0.126 (0.035 / 0.180, its own 0.041 / 0.133)
+    [("walk", "character", 0.09, 0.12), ("walk", "robot", 0.12, 0.15),
+     ("walk+root+ue5+z_up_cm", "character", 0.09, 0.12), ("cmu", "character", None, None)],
+)  # fmt: skip
+def test_a_heel_lift_turns_the_foot_on_its_planted_toe(sources, name, target, pivot, lifted, tmp_path):
+    """Issue 15 point 3: the toe stays planted while the heel lifts (the ankle's goal follows from the held toe and
+    the foot's turn with the target's own foot); the benchmark's toe pivot and the toe's speed over the heel lifts
+    proper, the source's own where no figure is given, and the planted ankle's slide no worse."""
+    path, labels = (CHARACTER, V.CHARACTER_LABELS) if target == "character" else (ROBOT, V.ROBOT_LABELS)
+    src, s_roles, out, t_roles, tgt_rest, _ = _on(sources, name, path, labels, tmp_path)
+    row = B.measure(src, s_roles, out, t_roles, tgt_rest)
+    got, own = _toe_on_heel_lifts(src, s_roles, out, t_roles, tgt_rest)
+    assert row["pivot_toe"] <= (pivot or row["src_pivot_toe"]), (row["pivot_toe"], row["src_pivot_toe"])
+    assert got <= (lifted or own), (got, own)
+    assert row["slide"] <= min(0.01, row["src_slide"]), (row["slide"], row["src_slide"])
