@@ -23,6 +23,11 @@ hold is blended in and out over ``BLEND_SECONDS`` so the foot neither pops nor s
 state, a foot goal never goes below its standing height above the ground, and the pipeline lifts the root on a
 frame where the solved foot still ends below it; it lowers the hips where the legs could not reach the feet
 (:func:`retarget.goals.hips_give_way`).
+
+**Pivots.** Heel and toe are separate contacts: the ankle is the held point while it is down (in contact, near its
+standing height and slow, :func:`toe_pivots`); where its toe is in contact and it is not (a heel lift, a landing
+on the toe) the foot turns on its planted toe, the ankle carried about the held toe with the target's own foot
+(:func:`retarget.post_solve.pivot_goals`).
 """
 
 from __future__ import annotations
