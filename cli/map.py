@@ -51,7 +51,8 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
     motion = src_asset.animation if src_asset.animation is not None else Animation.rest(src)
     src_ref, tgt_ref = references(motion, tgt, None, reference_frame)
     labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
-    mapping = robot_map(src_ref.skeleton, tgt) if robot else auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
+    mapping = (robot_map(src_ref.skeleton, tgt) if robot
+               else auto_map(src_ref.skeleton, tgt_ref.skeleton, labels, motion))  # fmt: skip
     if not mapping.target_humanoid:
         raise click.ClickException(f"{target}: {mapping.problem()}")
     if not mapping.matches:

@@ -8,7 +8,9 @@ same role, so a limb is never mapped onto another limb. Pass each skeleton in it
 
 Spine and neck joints are paired along their chains: bottom with bottom and top (the chest) with top; the joints
 in between by their relative position along the chain, so a 3-joint spine maps onto a 2-joint one without a
-forced pair.
+forced pair. A source joint in between that never turns in the motion (a bone split in two by a joint that never
+bends) pairs with nothing: it only repeats its parent's turn, and its place along the chain would take a target
+joint from the source joint that does bend there.
 
 Example::
 
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from retarget.animation import Animation
 from retarget.config import Config, EffectorConfig, RetargetConfig
 from retarget.constraints.presets import hinged
 from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind
@@ -116,16 +119,20 @@ class Mapping:
         return tuple(m.role for m in self.matches)
 
 
-def auto_map(source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] | None = None) -> Mapping:
+def auto_map(
+    source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] | None = None, motion: Animation | None = None
+) -> Mapping:
     """Match source joints to target joints by humanoid role (see the module docstring); ``labels`` are the
-    two skeletons' labels when already known."""
+    two skeletons' labels when already known; ``motion``: the source's clip, when there is one (its spine and
+    neck joints that never turn pair with nothing, :func:`still_joints`)."""
     src, tgt = labels if labels is not None else (label_skeleton(source), label_skeleton(target))
+    still = still_joints(motion, src.spine[1:-1] + src.neck[1:]) if motion is not None else frozenset()
     pairs: dict[str, tuple[int, int]] = {}
     for role in ROLE_ORDER:
         if role in src.roles and role in tgt.roles:
             pairs[role] = (src.roles[role], tgt.roles[role])
-    spine = _pair_chain(src.spine, tgt.spine, src.fraction, tgt.fraction, "spine", top="chest")
-    neck = _pair_chain(src.neck, tgt.neck, src.fraction, tgt.fraction, "neck", top=None)
+    spine = _pair_chain(src.spine, tgt.spine, src.fraction, tgt.fraction, "spine", "chest", still)
+    neck = _pair_chain(src.neck, tgt.neck, src.fraction, tgt.fraction, "neck", None, still)
     rows = [(role, *pairs[role]) for role in ("hips",) if role in pairs]
     rows += sorted(spine, key=lambda r: tgt.spine.index(r[2])) + sorted(neck, key=lambda r: tgt.neck.index(r[2]))
     for role in ROLE_ORDER:
@@ -155,8 +162,9 @@ def auto_map(source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] |
 
 
 def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, float], tgt_frac: dict[int, float],
-                name: str, top: str | None) -> list[tuple[str, int, int]]:  # fmt: skip
-    """Pair two chains: bottom with bottom, top with top (when ``top`` names that role), the rest by position.
+                name: str, top: str | None, still: frozenset[int]) -> list[tuple[str, int, int]]:  # fmt: skip
+    """Pair two chains: bottom with bottom, top with top (when ``top`` names that role), the rest by position
+    (``src_frac``, ``tgt_frac``: relative arc length along each chain), source joints in ``still`` left out.
 
     Middle roles are named by the target joint's place in its chain: ``spine_2`` is the second target spine joint.
     """
@@ -169,7 +177,7 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
         s_mid, t_mid = s_mid[:-1], t_mid[:-1]
     if s_mid and t_mid:
         out.append((name, s_mid[0], t_mid[0]))
-        s_mid, t_mid = s_mid[1:], t_mid[1:]
+        s_mid, t_mid = [s for s in s_mid[1:] if s not in still], t_mid[1:]
     # the remaining joints: nearest relative position first, keeping both chains' order
     options = sorted((abs(src_frac[s] - tgt_frac[t]), i, k) for i, s in enumerate(s_mid) for k, t in enumerate(t_mid))
     chosen: list[tuple[int, int]] = []
@@ -179,6 +187,25 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
     for i, k in sorted(chosen):
         out.append((f"{name}_{tgt.index(t_mid[k]) + 1}", s_mid[i], t_mid[k]))
     return out
+
+
+STILL_DEG = 1e-3
+"""Degrees: a joint whose local rotation stays within this of its first sampled frame's never turns."""
+
+STILL_FRAMES = 512
+"""At most this many frames, spread over the clip, are read to tell whether a joint turns."""
+
+
+def still_joints(motion: Animation, joints: tuple[int, ...]) -> frozenset[int]:
+    """Which of ``joints`` never turn in ``motion``: their local rotation stays within :data:`STILL_DEG` on up to
+    :data:`STILL_FRAMES` frames spread over the clip (a bone split in two by a joint that never bends). None of a
+    motion of one frame (a rest pose says nothing of what turns)."""
+    if motion.num_frames < 2 or not joints:
+        return frozenset()
+    frames = np.unique(np.linspace(0, motion.num_frames - 1, min(motion.num_frames, STILL_FRAMES)).astype(int))
+    q = motion.at(frames).rotations[:, list(joints)].astype(np.float64)
+    cos = np.abs(np.einsum("fjc,jc->fj", q, q[0])).min(axis=0)
+    return frozenset(j for j, c in zip(joints, cos, strict=True) if c >= np.cos(np.radians(STILL_DEG) / 2))
 
 
 PASSIVE_MAX_DEG = 45.0

@@ -583,7 +583,7 @@ def make_retargeter(
             mapping = robot_map(src_ref.skeleton, target)
         else:
             labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
-            mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
+            mapping = auto_map(src_ref.skeleton, tgt_ref.skeleton, labels, clip)
         problem = mapping.problem()
         if problem is not None and (not allow_partial or not mapping.target_humanoid or not mapping.matches):
             # the file that lacks the part: the target when the source has it

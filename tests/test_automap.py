@@ -249,6 +249,30 @@ def test_spine_chains_of_different_lengths():
     assert got["spine"] == ("spine", "spine_01") and got["chest"] == ("chest", "spine_03") and "spine_2" not in got
 
 
+def test_a_spine_joint_that_never_turns_pairs_with_nothing():
+    """A bone split in two by a joint that never bends in the source's motion: that joint repeats its parent's
+    turn, so it pairs with nothing and the target joint at its place is left to the joints that bend (a rest alone,
+    one frame, says nothing of what turns)."""
+    from retarget.animation import Animation
+    from retarget.rotations import quat_from_rotvec
+
+    source, target = mixamo(), unreal()
+    assert pairs(auto_map(source, target))["spine_2"] == ("mixamorig:Spine1", "spine_02")
+    frames, still = 20, source.index("mixamorig:Spine1")
+    turns = quat_from_rotvec(np.random.default_rng(3).normal(0.0, 0.1, (frames, source.num_joints, 3)))
+    turns[:, still] = source.rest_rotations[still]
+    translations = np.broadcast_to(source.rest_translations, (frames, source.num_joints, 3))
+    motion = Animation(source, translations, turns, np.arange(frames, dtype=float))
+    mapping = auto_map(source, target, None, motion)
+    assert "spine_2" not in pairs(mapping) and "mixamorig:Spine1" in mapping.unmatched_source
+    assert pairs(mapping)["spine"] == ("mixamorig:Spine", "spine_01")
+    assert pairs(mapping)["chest"] == ("mixamorig:Spine2", "spine_03")
+    assert pairs(auto_map(source, target, None, motion.at(slice(0, 1))))["spine_2"][0] == "mixamorig:Spine1"
+    turns[1:, still] = quat_from_rotvec(np.array([0.0, 0.0, 0.01]))  # it turns: it pairs again
+    moving = Animation(source, translations, turns, np.arange(frames, dtype=float))
+    assert pairs(auto_map(source, target, None, moving))["spine_2"] == ("mixamorig:Spine1", "spine_02")
+
+
 def test_default_config_weights_and_round_trip(tmp_path):
     source, target = mixamo(), unreal()
     mapping = auto_map(source, target)

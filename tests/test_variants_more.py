@@ -228,10 +228,6 @@ def _difference(a: np.ndarray, b: np.ndarray, parents: np.ndarray) -> tuple[floa
 BENT = ("the facing is fitted on the trunk and legs down to the ankles: CMU's bent rest knees and feet turn it "
         "0.28 degrees, 3.8 mm as a source and 5.5 mm as a target over two seconds")  # fmt: skip
 SOURCE_KNOWN = {
-    "cmu+spine5": "the character's middle spine joint pairs with the split joint at 0.75 of CMU's upper spine bone "
-    "(nearer its place, 0.63, than the joint at 0.5 that CMU's own map uses), so the rest alignment turns the "
-    "character's lower spine 1.4 degrees otherwise: 1.6 mm",
-    "cmu+spine5+chain_twists+head_end+fingers15": "as cmu+spine5",
     "cmu+bent_limbs": BENT,
     "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
 }
