@@ -3,8 +3,12 @@
 Source and target rest poses differ (T-pose against A-pose, other bone axes, another facing). Three things make
 them comparable, all computed once from the rest poses and the joint pairs ``(target joint, source joint)``:
 
-* a **heading** ``H``: the turn about the vertical that best lays the source's mapped joints (relative to its
-  root) over the target's, so a character facing +Z drives one facing -X;
+* a **heading** ``H``: the turn about the vertical that takes the source's facing onto the target's, so a
+  character facing +Z drives one facing -X. The facing is the body's forward, ``left x up``, from the hip joints'
+  left-right axis (right thigh to left thigh) and the spine's up (hips to chest), in the standing rests: knees
+  and elbows a rest holds bent, arms held out, forward or down, and toes one skeleton lacks do not turn it
+  (:func:`facing_heading`). Without both thighs mapped it is the turn that best lays the mapped trunk and leg
+  joints over the target's (:func:`best_heading`);
 * a **reference pose** of the target: its rest pose with every mapped bone turned to point where the matching
   source rest bone points (after ``H``), except the feet, which keep their rest orientation (both rest poses
   stand flat-footed, whatever the angle of the bone from ankle to toe). Orientation goals are then
@@ -100,6 +104,57 @@ def best_heading(source_points: np.ndarray, target_points: np.ndarray, weights: 
     return float(np.arctan2(cross, dot))
 
 
+HIP_WIDTH_MIN = 0.02
+"""A facing is read from the hip joints only when they lie at least this fraction of the hips-to-chest distance
+apart (else the left-right axis is noise: :func:`facing_heading` gives way to :func:`best_heading`)."""
+
+
+def facing_heading(
+    source_positions: np.ndarray, target_positions: np.ndarray, mapping: dict[int, int], root_pair: tuple[int, int],
+    target_labels: Labels,
+) -> float | None:  # fmt: skip
+    """Angle (rad) about +Y taking the source body's forward onto the target's, or ``None`` when the target's
+    thighs and chest are not all mapped or a body's forward lies near the vertical.
+
+    Forward is ``left x up``: left from the right hip joint to the left one (the ``right_thigh`` and
+    ``left_thigh`` roles of ``target_labels``, and the source joints mapped onto them), up from the hips
+    (``root_pair``) to the chest (the top of the target's spine and its source joint). Both read the trunk alone:
+    bent knees, arms held anywhere and toes do not move them.
+
+    Args:
+        source_positions, target_positions: ``(J, 3)`` world positions of the standing rests, metres.
+        mapping: target joint -> source joint.
+        root_pair: ``(target, source)`` hips.
+        target_labels: the target's :func:`retarget.humanoid.label_skeleton` labels.
+    """
+    t_left, t_right = (target_labels.roles.get(f"{side}_thigh") for side in ("left", "right"))
+    t_chest = target_labels.spine[-1] if target_labels.spine else None
+    if t_chest is None or not {t_left, t_right, t_chest} <= set(mapping):
+        return None
+    t_hips, s_hips = root_pair
+    forwards = []
+    for pos, (left, right, hips, chest) in (
+        (source_positions, (mapping[t_left], mapping[t_right], s_hips, mapping[t_chest])),
+        (target_positions, (t_left, t_right, t_hips, t_chest)),
+    ):
+        across, up = pos[left] - pos[right], pos[chest] - pos[hips]
+        length = np.linalg.norm(up)
+        if length < 1e-9 or np.linalg.norm(across) < HIP_WIDTH_MIN * length:
+            return None
+        forward = np.cross(across, up)
+        forward /= np.linalg.norm(forward) or 1.0
+        if np.hypot(forward[0], forward[2]) < 0.5:  # a body lying down: no facing about the vertical
+            return None
+        forwards.append(forward[None])
+    return best_heading(*forwards)
+
+
+def _labels(skeleton: Skeleton) -> Labels:
+    from retarget.humanoid import label_skeleton
+
+    return label_skeleton(skeleton)
+
+
 def _first_mapped_descendants(skeleton: Skeleton, joint: int, mapped: set[int], positions: np.ndarray) -> list[int]:
     """The mapped joints nearest below ``joint``; a mapped joint at ``joint``'s own place (a zero-length joint,
     as CMU's ``Neck`` and ``LeftShoulder`` at ``Spine1``) gives no direction, so the ones below it count
@@ -163,9 +218,12 @@ def align_rest(
     tgt_idx = np.array(list(mapping.keys()))
     src_idx = np.array([mapping[t] for t in tgt_idx])
     sp, tp = src_shape.rest_positions(), tgt_shape.rest_positions()
-    fit = _trunk_and_legs(tgt_shape, tgt_idx)
-    fit = fit if np.count_nonzero(fit) >= 3 else np.ones(len(tgt_idx), dtype=bool)
-    angle = best_heading(sp[src_idx[fit]] - sp[s_root], tp[tgt_idx[fit]] - tp[t_root])
+    tgt_labels = labels[1] if labels is not None else None
+    angle = facing_heading(sp, tp, mapping, root_pair, tgt_labels or _labels(tgt_shape))
+    if angle is None:
+        fit = _trunk_and_legs(tgt_shape, tgt_idx)
+        fit = fit if np.count_nonzero(fit) >= 3 else np.ones(len(tgt_idx), dtype=bool)
+        angle = best_heading(sp[src_idx[fit]] - sp[s_root], tp[tgt_idx[fit]] - tp[t_root])
     heading = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), angle)
     src_dir_pos = quat_rotate(heading, src_pos)
 

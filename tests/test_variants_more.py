@@ -225,18 +225,10 @@ def _difference(a: np.ndarray, b: np.ndarray, parents: np.ndarray) -> tuple[floa
     return mm, float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean())
 
 
-BENT = ("the facing is fitted on the trunk and legs down to the ankles: CMU's bent rest knees and feet turn it "
-        "0.28 degrees, 3.8 mm as a source and 5.5 mm as a target over two seconds")  # fmt: skip
-SOURCE_KNOWN = {
-    "cmu+bent_limbs": BENT,
-    "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
-}
-"""Variants as a source whose output still differs from the original's (strict: they fail today)."""
-TARGET_KNOWN = {
-    "cmu+bent_limbs": BENT,
-    "cmu+a_pose+bent_limbs+facing_x+daz_mirror_names": BENT,
-}
-"""Variants as a target that do not yet receive the clip as the original does (strict: they fail today)."""
+SOURCE_KNOWN: dict[str, str] = {}
+"""Variants as a source whose output still differs from the original's, with the reason (strict xfails)."""
+TARGET_KNOWN: dict[str, str] = {}
+"""Variants as a target that do not yet receive the clip as the original does, with the reason (strict xfails)."""
 
 
 def _cases(known: dict[str, str]) -> list:
