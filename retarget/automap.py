@@ -9,8 +9,9 @@ same role, so a limb is never mapped onto another limb. Pass each skeleton in it
 Spine and neck joints are paired along their chains: bottom with bottom and top (the chest) with top; the joints
 in between by their relative position along the chain, so a 3-joint spine maps onto a 2-joint one without a
 forced pair. A source joint in between that never turns in the motion (a bone split in two by a joint that never
-bends) pairs with nothing: it only repeats its parent's turn, and its place along the chain would take a target
-joint from the source joint that does bend there.
+bends) pairs only with a target joint that the joints which turn leave: it only repeats its parent's turn, and its
+place along the chain must not take a target joint from the source joint that does bend there (onto its own
+skeleton it still pairs with itself).
 
 Example::
 
@@ -124,7 +125,7 @@ def auto_map(
 ) -> Mapping:
     """Match source joints to target joints by humanoid role (see the module docstring); ``labels`` are the
     two skeletons' labels when already known; ``motion``: the source's clip, when there is one (its spine and
-    neck joints that never turn pair with nothing, :func:`still_joints`)."""
+    neck joints that never turn pair last, :func:`still_joints`)."""
     src, tgt = labels if labels is not None else (label_skeleton(source), label_skeleton(target))
     still = still_joints(motion, src.spine[1:-1] + src.neck[1:]) if motion is not None else frozenset()
     pairs: dict[str, tuple[int, int]] = {}
@@ -164,7 +165,8 @@ def auto_map(
 def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, float], tgt_frac: dict[int, float],
                 name: str, top: str | None, still: frozenset[int]) -> list[tuple[str, int, int]]:  # fmt: skip
     """Pair two chains: bottom with bottom, top with top (when ``top`` names that role), the rest by position
-    (``src_frac``, ``tgt_frac``: relative arc length along each chain), source joints in ``still`` left out.
+    (``src_frac``, ``tgt_frac``: relative arc length along each chain), source joints in ``still`` only onto the
+    target joints that the others leave.
 
     Middle roles are named by the target joint's place in its chain: ``spine_2`` is the second target spine joint.
     """
@@ -177,11 +179,13 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
         s_mid, t_mid = s_mid[:-1], t_mid[:-1]
     if s_mid and t_mid:
         out.append((name, s_mid[0], t_mid[0]))
-        s_mid, t_mid = [s for s in s_mid[1:] if s not in still], t_mid[1:]
-    # the remaining joints: nearest relative position first, keeping both chains' order
-    options = sorted((abs(src_frac[s] - tgt_frac[t]), i, k) for i, s in enumerate(s_mid) for k, t in enumerate(t_mid))
+        s_mid, t_mid = s_mid[1:], t_mid[1:]
+    # the remaining joints: the source's that turn first, then nearest relative position first, keeping both
+    # chains' order
+    options = sorted((s in still, abs(src_frac[s] - tgt_frac[t]), i, k) for i, s in enumerate(s_mid)
+                     for k, t in enumerate(t_mid))  # fmt: skip
     chosen: list[tuple[int, int]] = []
-    for gap, i, k in options:
+    for _, gap, i, k in options:
         if gap <= 0.25 and all((i - ci) * (k - ck) > 0 for ci, ck in chosen):
             chosen.append((i, k))
     for i, k in sorted(chosen):

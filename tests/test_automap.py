@@ -42,6 +42,10 @@ def arm(length: float, down_deg: float) -> tuple[float, float, float]:
 
 
 def mixamo() -> Skeleton:
+    return build(mixamo_rows())
+
+
+def mixamo_rows() -> list[Row]:
     p = "mixamorig:"
     trunk = [
         (f"{p}Hips", None, (0, 1.0, 0)), (f"{p}Spine", f"{p}Hips", (0, 0.1, 0)),
@@ -59,7 +63,7 @@ def mixamo() -> Skeleton:
         (f"{p}LeftFoot", f"{p}LeftLeg", (0, -0.42, 0)), (f"{p}LeftToeBase", f"{p}LeftFoot", (0, -0.06, 0.12)),
         (f"{p}LeftToe_End", f"{p}LeftToeBase", (0, 0, 0.06)),
     ]  # fmt: skip
-    return build(trunk + mirrored(side, ("Left", "Right")))
+    return trunk + mirrored(side, ("Left", "Right"))
 
 
 def unreal(yaw_deg: float = 180.0) -> Skeleton:
@@ -249,28 +253,37 @@ def test_spine_chains_of_different_lengths():
     assert got["spine"] == ("spine", "spine_01") and got["chest"] == ("chest", "spine_03") and "spine_2" not in got
 
 
-def test_a_spine_joint_that_never_turns_pairs_with_nothing():
+def test_a_spine_joint_that_never_turns_leaves_its_place_to_one_that_does():
     """A bone split in two by a joint that never bends in the source's motion: that joint repeats its parent's
-    turn, so it pairs with nothing and the target joint at its place is left to the joints that bend (a rest alone,
-    one frame, says nothing of what turns)."""
+    turn, so the target joint at its place along the chain goes to the source joint that bends there; it pairs
+    only with a target joint the others leave (a rest alone, one frame, says nothing of what turns)."""
     from retarget.animation import Animation
     from retarget.rotations import quat_from_rotvec
 
-    source, target = mixamo(), unreal()
-    assert pairs(auto_map(source, target))["spine_2"] == ("mixamorig:Spine1", "spine_02")
-    frames, still = 20, source.index("mixamorig:Spine1")
+    # the spine: Spine at 0.29 of the chain, Spine1 at 0.41, the split joint at 0.71, the chest; unreal's at 0.59
+    rows = mixamo_rows()
+    assert [r[0] for r in rows[1:4]] == ["mixamorig:Spine", "mixamorig:Spine1", "mixamorig:Spine2"]
+    rows[2:4] = [("mixamorig:Spine1", "mixamorig:Spine", (0, 0.04, 0)), ("mixamorig:Split", "mixamorig:Spine1",
+                 (0, 0.1, 0)), ("mixamorig:Spine2", "mixamorig:Split", (0, 0.1, 0))]  # fmt: skip
+    source, target = build(rows), unreal()
+    assert pairs(auto_map(source, target))["spine_2"] == ("mixamorig:Split", "spine_02")
+    frames, still = 20, source.index("mixamorig:Split")
     turns = quat_from_rotvec(np.random.default_rng(3).normal(0.0, 0.1, (frames, source.num_joints, 3)))
     turns[:, still] = source.rest_rotations[still]
     translations = np.broadcast_to(source.rest_translations, (frames, source.num_joints, 3))
     motion = Animation(source, translations, turns, np.arange(frames, dtype=float))
     mapping = auto_map(source, target, None, motion)
-    assert "spine_2" not in pairs(mapping) and "mixamorig:Spine1" in mapping.unmatched_source
+    assert (
+        pairs(mapping)["spine_2"] == ("mixamorig:Spine1", "spine_02") and "mixamorig:Split" in mapping.unmatched_source
+    )
     assert pairs(mapping)["spine"] == ("mixamorig:Spine", "spine_01")
     assert pairs(mapping)["chest"] == ("mixamorig:Spine2", "spine_03")
-    assert pairs(auto_map(source, target, None, motion.at(slice(0, 1))))["spine_2"][0] == "mixamorig:Spine1"
-    turns[1:, still] = quat_from_rotvec(np.array([0.0, 0.0, 0.01]))  # it turns: it pairs again
+    assert pairs(auto_map(source, target, None, motion.at(slice(0, 1))))["spine_2"][0] == "mixamorig:Split"
+    itself = pairs(auto_map(source, source, None, motion))  # onto its own skeleton, every joint onto itself
+    assert all(s == t for s, t in itself.values()) and ("mixamorig:Split", "mixamorig:Split") in itself.values()
+    turns[1:, still] = quat_from_rotvec(np.array([0.0, 0.0, 0.01]))  # it turns: it takes its place again
     moving = Animation(source, translations, turns, np.arange(frames, dtype=float))
-    assert pairs(auto_map(source, target, None, moving))["spine_2"] == ("mixamorig:Spine1", "spine_02")
+    assert pairs(auto_map(source, target, None, moving))["spine_2"] == ("mixamorig:Split", "spine_02")
 
 
 def test_default_config_weights_and_round_trip(tmp_path):
