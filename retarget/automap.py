@@ -30,7 +30,7 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.config import Config, EffectorConfig, RetargetConfig
 from retarget.constraints.presets import hinged
-from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind
+from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind, still_joints
 from retarget.skeleton import Skeleton
 
 DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
@@ -125,9 +125,9 @@ def auto_map(
 ) -> Mapping:
     """Match source joints to target joints by humanoid role (see the module docstring); ``labels`` are the
     two skeletons' labels when already known; ``motion``: the source's clip, when there is one (its spine and
-    neck joints that never turn pair last, :func:`still_joints`)."""
+    neck joints that never turn pair last, :func:`_still`)."""
     src, tgt = labels if labels is not None else (label_skeleton(source), label_skeleton(target))
-    still = still_joints(motion, src.spine[1:-1] + src.neck[1:]) if motion is not None else frozenset()
+    still = _still(motion, src.spine[1:-1] + src.neck[1:]) if motion is not None else frozenset()
     pairs: dict[str, tuple[int, int]] = {}
     for role in ROLE_ORDER:
         if role in src.roles and role in tgt.roles:
@@ -193,23 +193,18 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
     return out
 
 
-STILL_DEG = 1e-3
-"""Degrees: a joint whose local rotation stays within this of its first sampled frame's never turns."""
-
 STILL_FRAMES = 512
-"""At most this many frames, spread over the clip, are read to tell whether a joint turns."""
+"""At most this many frames, spread over the clip, are read to tell whether a joint turns (:func:`_still`)."""
 
 
-def still_joints(motion: Animation, joints: tuple[int, ...]) -> frozenset[int]:
-    """Which of ``joints`` never turn in ``motion``: their local rotation stays within :data:`STILL_DEG` on up to
-    :data:`STILL_FRAMES` frames spread over the clip (a bone split in two by a joint that never bends). None of a
-    motion of one frame (a rest pose says nothing of what turns)."""
+def _still(motion: Animation, joints: tuple[int, ...]) -> frozenset[int]:
+    """Which of ``joints`` never turn from their rest's in ``motion`` (:func:`retarget.humanoid.still_joints`), on
+    up to :data:`STILL_FRAMES` frames spread over the clip; none of a motion of one frame (a rest pose says nothing
+    of what turns)."""
     if motion.num_frames < 2 or not joints:
         return frozenset()
     frames = np.unique(np.linspace(0, motion.num_frames - 1, min(motion.num_frames, STILL_FRAMES)).astype(int))
-    q = motion.at(frames).rotations[:, list(joints)].astype(np.float64)
-    cos = np.abs(np.einsum("fjc,jc->fj", q, q[0])).min(axis=0)
-    return frozenset(j for j, c in zip(joints, cos, strict=True) if c >= np.cos(np.radians(STILL_DEG) / 2))
+    return still_joints(motion.at(frames).rotations, motion.skeleton.rest_rotations, joints)
 
 
 PASSIVE_MAX_DEG = 45.0

@@ -32,11 +32,10 @@ from retarget.animation import Animation
 from retarget.config import ROOT_MOTIONS
 from retarget.contacts import foot_heights, gaussian_filter, plant_feet, smooth_goals, source_contacts, source_ground
 from retarget.errors import ConfigError
-from retarget.humanoid import Labels
+from retarget.humanoid import Labels, still_joints
 from retarget.rig import EffectorMap, Rig, ankle_pairs, rooted_at_hips
 from retarget.rotations import (
     matrix_to_quat,
-    quat_angle_between,
     quat_between,
     quat_conjugate,
     quat_multiply,
@@ -227,22 +226,18 @@ def _point_at(pos: np.ndarray, chain: list[int], arc: np.ndarray, s: float) -> n
 
 TRUNK_MIN = 0.02
 """Fraction of a trunk section's length: a stretch of it shorter than this has no direction to follow."""
-INERT = 1e-4
-"""Radians: a source trunk joint whose local rotation never turns farther than this from its rest's on a clip
-bends nothing (a bone split in two, a joint without rotation channels); see :func:`bending_joints`."""
 
 
 def bending_joints(rotations: np.ndarray, rest: np.ndarray, chain: list[int]) -> int:
     """How many joints of a source trunk section ``chain`` (joint indices, bottom first) carry a bend: its first
-    joint, and each other whose local rotation ``rotations`` ``(F, J_source, 4)`` (xyzw) is ever more than
-    :data:`INERT` from its rest's (``rest`` ``(J_source, 4)``). A joint that never turns moves rigidly with its
-    parent: the section bends as one with one joint fewer (a 5-joint spine made of CMU's 3 by splitting bones
-    bends as CMU's does). Against the rest, not the clip's first frame, so that every part of a long clip
-    (:mod:`retarget.pipeline`), a single frame too, counts the same."""
+    joint, and each other that turns from its rest's on the clip (local rotations ``rotations`` ``(F, J_source, 4)``
+    xyzw, ``rest`` ``(J_source, 4)``; :func:`retarget.humanoid.still_joints`). A joint that never turns moves
+    rigidly with its parent: the section bends as one with one joint fewer (a 5-joint spine made of CMU's 3 by
+    splitting bones bends as CMU's does). Every part of a long clip (:mod:`retarget.pipeline`), a single frame too,
+    counts the same."""
     if not len(rotations):
         return len(chain)
-    turned = quat_angle_between(rotations[:, chain[1:]], rest[chain[1:]]).max(axis=0) > INERT
-    return 1 + int(np.count_nonzero(turned))
+    return len(chain) - len(still_joints(rotations, rest, chain[1:]))
 
 
 def follow_trunk(rig: Rig, delta: np.ndarray, src_pos: np.ndarray, src_ref: np.ndarray,

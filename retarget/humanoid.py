@@ -813,6 +813,25 @@ def reposed(skeleton: Skeleton, translations: np.ndarray, rotations: np.ndarray)
     return replace(skeleton, rest_translations=translations, rest_rotations=rotations)
 
 
+STILL_RADIANS = 1e-4
+"""Radians: a joint whose local rotation never turns farther than this from its rest's on a clip bends nothing (a
+bone split in two by a joint that never turns, a joint without rotation channels); see :func:`still_joints`."""
+
+
+def still_joints(rotations: np.ndarray, rest: np.ndarray, joints) -> frozenset[int]:
+    """Which of ``joints`` (indices) never turn: their local rotation ``rotations`` ``(F, J, 4)`` (xyzw) stays within
+    :data:`STILL_RADIANS` of their rest's (``rest`` ``(J, 4)``) on every frame. Such a joint moves rigidly with its
+    parent. Against the rest, not the clip's first frame, so that every part of a long clip counts the same; none of
+    no frames."""
+    joints = list(joints)
+    if not len(rotations) or not joints:
+        return frozenset()
+    from retarget.rotations import quat_angle_between
+
+    turned = quat_angle_between(rotations[:, joints], rest[joints]).max(axis=0) > STILL_RADIANS
+    return frozenset(j for j, t in zip(joints, turned.tolist(), strict=True) if not t)
+
+
 def reference_pose(skeleton: Skeleton, motion=None, choice: str | int = "auto") -> Reference:
     """The reference pose of ``skeleton`` (see the module docstring).
 
