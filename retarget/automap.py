@@ -9,9 +9,9 @@ same role, so a limb is never mapped onto another limb. Pass each skeleton in it
 Spine and neck joints are paired along their chains: bottom with bottom and top (the chest) with top; the joints
 in between by their relative position along the chain, so a 3-joint spine maps onto a 2-joint one without a
 forced pair. A source joint in between that never turns in the motion (a bone split in two by a joint that never
-bends) pairs only with a target joint that the joints which turn leave: it only repeats its parent's turn, and its
-place along the chain must not take a target joint from the source joint that does bend there (onto its own
-skeleton it still pairs with itself).
+bends) only repeats its parent's turn: it pairs last, and only with a target joint at its very place along the
+chain (:data:`STILL_GAP`; onto its own skeleton, with itself), so it never takes a target joint from the source
+joint that bends there, nor holds a target joint that the source's own bend should turn.
 
 Example::
 
@@ -165,8 +165,8 @@ def auto_map(
 def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, float], tgt_frac: dict[int, float],
                 name: str, top: str | None, still: frozenset[int]) -> list[tuple[str, int, int]]:  # fmt: skip
     """Pair two chains: bottom with bottom, top with top (when ``top`` names that role), the rest by position
-    (``src_frac``, ``tgt_frac``: relative arc length along each chain), source joints in ``still`` only onto the
-    target joints that the others leave.
+    (``src_frac``, ``tgt_frac``: relative arc length along each chain); source joints in ``still`` last, and only
+    onto a target joint within :data:`STILL_GAP` of their place.
 
     Middle roles are named by the target joint's place in its chain: ``spine_2`` is the second target spine joint.
     """
@@ -185,13 +185,17 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
     options = sorted((s in still, abs(src_frac[s] - tgt_frac[t]), i, k) for i, s in enumerate(s_mid)
                      for k, t in enumerate(t_mid))  # fmt: skip
     chosen: list[tuple[int, int]] = []
-    for _, gap, i, k in options:
-        if gap <= 0.25 and all((i - ci) * (k - ck) > 0 for ci, ck in chosen):
+    for is_still, gap, i, k in options:
+        if gap <= (STILL_GAP if is_still else 0.25) and all((i - ci) * (k - ck) > 0 for ci, ck in chosen):
             chosen.append((i, k))
     for i, k in sorted(chosen):
         out.append((f"{name}_{tgt.index(t_mid[k]) + 1}", s_mid[i], t_mid[k]))
     return out
 
+
+STILL_GAP = 0.02
+"""Fraction of a chain's length: a source joint that never turns pairs only with a target joint this near its
+place along the chain (its own, on a clip onto its own skeleton or a re-expression of it)."""
 
 STILL_FRAMES = 512
 """At most this many frames, spread over the clip, are read to tell whether a joint turns (:func:`_still`)."""

@@ -255,8 +255,9 @@ def test_spine_chains_of_different_lengths():
 
 def test_a_spine_joint_that_never_turns_leaves_its_place_to_one_that_does():
     """A bone split in two by a joint that never bends in the source's motion: that joint repeats its parent's
-    turn, so the target joint at its place along the chain goes to the source joint that bends there; it pairs
-    only with a target joint the others leave (a rest alone, one frame, says nothing of what turns)."""
+    turn, so the target joint near its place along the chain goes to the source joint that bends there, and it
+    pairs only with a target joint at its very place (its own, onto its own skeleton); a rest alone, one frame,
+    says nothing of what turns."""
     from retarget.animation import Animation
     from retarget.rotations import quat_from_rotvec
 
@@ -281,6 +282,10 @@ def test_a_spine_joint_that_never_turns_leaves_its_place_to_one_that_does():
     assert pairs(auto_map(source, target, None, motion.at(slice(0, 1))))["spine_2"][0] == "mixamorig:Split"
     itself = pairs(auto_map(source, source, None, motion))  # onto its own skeleton, every joint onto itself
     assert all(s == t for s, t in itself.values()) and ("mixamorig:Split", "mixamorig:Split") in itself.values()
+    turns[:, source.index("mixamorig:Spine1")] = source.rest_rotations[source.index("mixamorig:Spine1")]
+    rigid = Animation(source, translations, turns.copy(), np.arange(frames, dtype=float))
+    assert "spine_2" not in pairs(auto_map(source, target, None, rigid))  # no joint that bends, none at its place
+    assert all(s == t for s, t in pairs(auto_map(source, source, None, rigid)).values())
     turns[1:, still] = quat_from_rotvec(np.array([0.0, 0.0, 0.01]))  # it turns: it takes its place again
     moving = Animation(source, translations, turns, np.arange(frames, dtype=float))
     assert pairs(auto_map(source, target, None, moving))["spine_2"] == ("mixamorig:Split", "spine_02")
