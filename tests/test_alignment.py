@@ -86,3 +86,27 @@ def test_scale_is_leg_length_ratio():
     assert a.source_leg_length == pytest.approx(leg_length(src, 0)) == pytest.approx(0.95)
     assert a.scale == pytest.approx(0.81 / 0.95)
     assert align_rest(src, tgt, PAIRS, (0, 0), scale=2.0).scale == 2.0
+
+
+def _offsets(skeleton: Skeleton, changes: dict[str, tuple[float, float, float]], yaw_deg: float = 0.0) -> Skeleton:
+    """``skeleton`` (identity rest rotations) with some joints' offsets replaced, then turned ``yaw_deg`` about +Y."""
+    off = skeleton.rest_translations.copy()
+    for name, o in changes.items():
+        off[NAMES.index(name)] = o
+    off = quat_rotate(quat_from_axis_angle(np.array([0, 1.0, 0]), np.radians(yaw_deg)), off)
+    return Skeleton.from_offsets(NAMES, PARENTS, off)
+
+
+def test_the_heading_is_the_trunks_facing_whatever_the_knees_and_arms_do():
+    """The facing comes from the hip joints' left-right axis and the spine's up: a source whose rest bends its
+    knees unevenly (one forward, one out) and holds an arm forward faces as a straight T-pose does, so onto one
+    turned 30 degrees the heading is 30 degrees, to rounding; the legs' points alone would turn it."""
+    bent = _offsets(t_pose(), {"l_shin": (0, -0.43, 0.12), "l_foot": (0, -0.43, -0.12), "r_shin": (-0.08, -0.44, 0),
+                               "r_foot": (0.02, -0.44, -0.03), "l_forearm": (0.05, 0, 0.29)})  # fmt: skip
+    straight = _offsets(t_pose(), {}, 30.0)
+    for src, tgt, deg in ((bent, straight, 30.0), (straight, bent, -30.0)):
+        assert align_rest(src, tgt, PAIRS, (0, 0)).heading_deg == pytest.approx(deg, abs=1e-9)
+    legs = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    s, t = (x.rest_positions()[legs] - x.rest_positions()[0] for x in (bent, straight))
+    fitted = np.degrees(best_heading(s, t))
+    assert abs(fitted - 30.0) > 0.5  # what fitting the trunk's and legs' points gave
