@@ -54,7 +54,8 @@ def command(source: Path, target: Path, out: Path, source_skeleton: str | None, 
     def mapped(motion: Animation):
         src_ref, tgt_ref = references(motion, tgt, None, reference_frame)
         labels = label_skeleton(src_ref.skeleton), label_skeleton(tgt_ref.skeleton)
-        mapping = robot_map(src_ref.skeleton, tgt) if robot else auto_map(src_ref.skeleton, tgt_ref.skeleton, labels)
+        mapping = (robot_map(src_ref.skeleton, tgt) if robot
+                   else auto_map(src_ref.skeleton, tgt_ref.skeleton, labels, motion))  # fmt: skip
         return src_ref, tgt_ref, labels, mapping
 
     src_ref, tgt_ref, labels, mapping = mapped(motion)

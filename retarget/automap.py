@@ -8,7 +8,10 @@ same role, so a limb is never mapped onto another limb. Pass each skeleton in it
 
 Spine and neck joints are paired along their chains: bottom with bottom and top (the chest) with top; the joints
 in between by their relative position along the chain, so a 3-joint spine maps onto a 2-joint one without a
-forced pair.
+forced pair. A source joint in between that never turns in the motion (a bone split in two by a joint that never
+bends) only repeats its parent's turn: it pairs last, and only with a target joint at its very place along the
+chain (:data:`STILL_GAP`; onto its own skeleton, with itself), so it never takes a target joint from the source
+joint that bends there, nor holds a target joint that the source's own bend should turn.
 
 Example::
 
@@ -24,9 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from retarget.animation import Animation
 from retarget.config import Config, EffectorConfig, RetargetConfig
 from retarget.constraints.presets import hinged
-from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind
+from retarget.humanoid import REQUIRED, ROLE_ORDER, Labels, label_skeleton, role_kind, still_joints
 from retarget.skeleton import Skeleton
 
 DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
@@ -116,16 +120,20 @@ class Mapping:
         return tuple(m.role for m in self.matches)
 
 
-def auto_map(source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] | None = None) -> Mapping:
+def auto_map(
+    source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] | None = None, motion: Animation | None = None
+) -> Mapping:
     """Match source joints to target joints by humanoid role (see the module docstring); ``labels`` are the
-    two skeletons' labels when already known."""
+    two skeletons' labels when already known; ``motion``: the source's clip, when there is one (its spine and
+    neck joints that never turn pair last, :func:`_still`)."""
     src, tgt = labels if labels is not None else (label_skeleton(source), label_skeleton(target))
+    still = _still(motion, src.spine[1:-1] + src.neck[1:]) if motion is not None else frozenset()
     pairs: dict[str, tuple[int, int]] = {}
     for role in ROLE_ORDER:
         if role in src.roles and role in tgt.roles:
             pairs[role] = (src.roles[role], tgt.roles[role])
-    spine = _pair_chain(src.spine, tgt.spine, src.fraction, tgt.fraction, "spine", top="chest")
-    neck = _pair_chain(src.neck, tgt.neck, src.fraction, tgt.fraction, "neck", top=None)
+    spine = _pair_chain(src.spine, tgt.spine, src.fraction, tgt.fraction, "spine", "chest", still)
+    neck = _pair_chain(src.neck, tgt.neck, src.fraction, tgt.fraction, "neck", None, still)
     rows = [(role, *pairs[role]) for role in ("hips",) if role in pairs]
     rows += sorted(spine, key=lambda r: tgt.spine.index(r[2])) + sorted(neck, key=lambda r: tgt.neck.index(r[2]))
     for role in ROLE_ORDER:
@@ -155,8 +163,10 @@ def auto_map(source: Skeleton, target: Skeleton, labels: tuple[Labels, Labels] |
 
 
 def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, float], tgt_frac: dict[int, float],
-                name: str, top: str | None) -> list[tuple[str, int, int]]:  # fmt: skip
-    """Pair two chains: bottom with bottom, top with top (when ``top`` names that role), the rest by position.
+                name: str, top: str | None, still: frozenset[int]) -> list[tuple[str, int, int]]:  # fmt: skip
+    """Pair two chains: bottom with bottom, top with top (when ``top`` names that role), the rest by position
+    (``src_frac``, ``tgt_frac``: relative arc length along each chain); source joints in ``still`` last, and only
+    onto a target joint within :data:`STILL_GAP` of their place.
 
     Middle roles are named by the target joint's place in its chain: ``spine_2`` is the second target spine joint.
     """
@@ -170,15 +180,35 @@ def _pair_chain(src: tuple[int, ...], tgt: tuple[int, ...], src_frac: dict[int, 
     if s_mid and t_mid:
         out.append((name, s_mid[0], t_mid[0]))
         s_mid, t_mid = s_mid[1:], t_mid[1:]
-    # the remaining joints: nearest relative position first, keeping both chains' order
-    options = sorted((abs(src_frac[s] - tgt_frac[t]), i, k) for i, s in enumerate(s_mid) for k, t in enumerate(t_mid))
+    # the remaining joints: the source's that turn first, then nearest relative position first, keeping both
+    # chains' order
+    options = sorted((s in still, abs(src_frac[s] - tgt_frac[t]), i, k) for i, s in enumerate(s_mid)
+                     for k, t in enumerate(t_mid))  # fmt: skip
     chosen: list[tuple[int, int]] = []
-    for gap, i, k in options:
-        if gap <= 0.25 and all((i - ci) * (k - ck) > 0 for ci, ck in chosen):
+    for is_still, gap, i, k in options:
+        if gap <= (STILL_GAP if is_still else 0.25) and all((i - ci) * (k - ck) > 0 for ci, ck in chosen):
             chosen.append((i, k))
     for i, k in sorted(chosen):
         out.append((f"{name}_{tgt.index(t_mid[k]) + 1}", s_mid[i], t_mid[k]))
     return out
+
+
+STILL_GAP = 0.02
+"""Fraction of a chain's length: a source joint that never turns pairs only with a target joint this near its
+place along the chain (its own, on a clip onto its own skeleton or a re-expression of it)."""
+
+STILL_FRAMES = 512
+"""At most this many frames, spread over the clip, are read to tell whether a joint turns (:func:`_still`)."""
+
+
+def _still(motion: Animation, joints: tuple[int, ...]) -> frozenset[int]:
+    """Which of ``joints`` never turn from their rest's in ``motion`` (:func:`retarget.humanoid.still_joints`), on
+    up to :data:`STILL_FRAMES` frames spread over the clip; none of a motion of one frame (a rest pose says nothing
+    of what turns)."""
+    if motion.num_frames < 2 or not joints:
+        return frozenset()
+    frames = np.unique(np.linspace(0, motion.num_frames - 1, min(motion.num_frames, STILL_FRAMES)).astype(int))
+    return still_joints(motion.at(frames).rotations, motion.skeleton.rest_rotations, joints)
 
 
 PASSIVE_MAX_DEG = 45.0
