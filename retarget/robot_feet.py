@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from retarget.contacts import BLEND_SECONDS
-from retarget.rotations import quat_rotate
+from retarget.rotations import quat_up_row
 
 
 def sole_drops(rig, rotations: np.ndarray) -> np.ndarray:
@@ -35,8 +35,7 @@ def sole_drops(rig, rotations: np.ndarray) -> np.ndarray:
         if not len(points):
             continue
         local = points - effs.offsets[k]  # from the effector point, in the joint's frame
-        world = quat_rotate(rotations[:, i, None], local[None])  # (F, P, 3), Y up
-        out[:, i] = world[..., 1].min(axis=1)
+        out[:, i] = (quat_up_row(rotations[:, i]) @ local.T).min(axis=1)  # (F, P) heights of the points, Y up
     return out
 
 

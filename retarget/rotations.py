@@ -94,6 +94,13 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return m.reshape(*q.shape[:-1], 3, 3)
 
 
+def quat_up_row(q: np.ndarray) -> np.ndarray:
+    """The middle row ``(..., 3)`` of the rotation matrices of unit quaternions ``q`` (..., 4): ``row @ v`` is the
+    height (Y, the library's up) of the rotated vector ``v``, without building the whole matrices."""
+    x, y, z, w = np.moveaxis(np.asarray(q, dtype=np.float64), -1, 0)
+    return np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1)
+
+
 def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     """Unit quaternions (..., 4) of rotation matrices (..., 3, 3), w >= 0.
 

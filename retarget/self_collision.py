@@ -111,13 +111,22 @@ def spread(pushes: np.ndarray, fps: float) -> np.ndarray:
     """Pushes ``(F, E, 3)`` spread over neighbouring frames, never smaller than a frame's own push (the
     effectors that are never pushed stay at zero, unfiltered)."""
     out = pushes.copy()
-    some = np.flatnonzero(np.any(pushes != 0.0, axis=(0, 2)))
+    pushed = np.any(pushes != 0.0, axis=2)  # (F, E)
+    some = np.flatnonzero(pushed.any(axis=0))
     if not len(some):
         return out
-    part = pushes[:, some]
-    smooth = gaussian_filter(part, SPREAD_SECONDS * fps)
-    own = np.linalg.norm(part, axis=-1, keepdims=True)
-    out[:, some] = np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), part, smooth)
+    sigma = SPREAD_SECONDS * fps
+    reach = int(np.ceil(3 * sigma)) if sigma > 0 and len(pushes) > 1 else 0  # gaussian_filter's radius
+    # only frames within the filter's reach of a push change: each run of them filtered from its own inputs (the
+    # ends padded as on the whole clip, :func:`retarget.contacts.gaussian_filter`), which is the same
+    near = np.convolve(pushed.any(axis=1), np.ones(2 * reach + 1), mode="same") > 0
+    for a, b in _runs(np.flatnonzero(near)):
+        lo, hi = max(0, a - reach), min(len(pushes), b + reach)
+        part = pushes[lo:hi, some]
+        smooth = gaussian_filter(part, sigma)[a - lo : b - lo]
+        part = part[a - lo : b - lo]
+        own = np.linalg.norm(part, axis=-1, keepdims=True)
+        out[a:b, some] = np.where(own >= np.linalg.norm(smooth, axis=-1, keepdims=True), part, smooth)
     return out
 
 

@@ -40,7 +40,7 @@ from retarget.constraints.layout import KIND_HINGE
 from retarget.errors import InputError
 from retarget.io.asset import AssetInfo, SkelAsset
 from retarget.io.formats import format_of
-from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
+from retarget.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_up_row
 from retarget.skeleton import Skeleton, up_axis_matrix
 from retarget.timings import phase
 
@@ -150,9 +150,7 @@ class RobotModel:
     def lowest_points_of_pose(self, positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
         """:meth:`lowest_points` from the joints' world pose: ``(F, J, 3)`` positions (metres, Y-up world) and
         ``(F, J, 4)`` unit xyzw rotations (:meth:`retarget.skeleton.Skeleton.world_pose`)."""
-        x, y, z, w = np.moveaxis(np.asarray(rotations, dtype=np.float64), -1, 0)
-        row = np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1)  # R's y row
-        return self._lowest(row, positions[..., 1])
+        return self._lowest(quat_up_row(rotations), positions[..., 1])
 
     def _lowest(self, row: np.ndarray, height: np.ndarray) -> np.ndarray:
         """``(F,)`` lowest collision point from each joint's rotation's height row ``(F, J, 3)`` and height
@@ -233,8 +231,11 @@ class RobotModel:
             joints = np.array([s for _, _, s in hinges])
             cols = np.array([a for _, a, _ in hinges])
             axes = np.array([j.axis for j, _, _ in hinges], dtype=np.float64)
-            r = quat_multiply(quat_conjugate(rest[joints]), rotations[:, joints])
-            angle = 2.0 * np.arctan2(np.einsum("fhi,hi->fh", r[..., :3], axes), r[..., 3])
+            # r = conj(rest) * rotation is linear in the rotation; only its turn about the axis and its w are read
+            basis = quat_multiply(quat_conjugate(rest[joints])[:, None], np.eye(4)[None])  # (H, 4, 4): conj(rest) e_i
+            forms = np.concatenate([basis[..., :3] @ axes[:, :, None], basis[..., 3:]], axis=-1)  # (H, 4, 2)
+            r = np.einsum("fhi,hik->fhk", rotations[:, joints], forms, optimize=True)
+            angle = 2.0 * np.arctan2(r[..., 0], r[..., 1])
             angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
             q = np.array([j.qpos0[0] for j, _, _ in hinges]) + angle
             lo = np.array([j.range[0] if j.range is not None else -np.inf for j, _, _ in hinges])
@@ -268,8 +269,12 @@ class RobotModel:
             ref = np.array([j.qpos0[0] for j, _, _ in hinges], dtype=np.float64)
             cols = np.array([a for _, a, _ in hinges])
             joints = np.array([s for _, _, s in hinges])
-            rots[:, joints] = quat_multiply(rest[joints], quat_from_axis_angle(axes, qpos[:, cols] - ref))
-        rots /= np.linalg.norm(rots, axis=-1, keepdims=True)
+            # rest * (axis sin(a/2), cos(a/2)) = sin(a/2) rest * (axis, 0) + cos(a/2) rest, for every frame at once
+            unit = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
+            turned = quat_multiply(rest[joints], np.concatenate([unit, np.zeros((len(unit), 1))], axis=-1))
+            half = 0.5 * (qpos[:, cols] - ref)[..., None]
+            rots[:, joints] = np.sin(half) * turned + np.cos(half) * rest[joints]
+        rots /= np.sqrt(np.einsum("fji,fji->fj", rots, rots))[..., None]
         return trans, rots
 
     def body_positions(self, skeleton: Skeleton, world: np.ndarray) -> np.ndarray:
