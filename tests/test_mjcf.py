@@ -199,3 +199,45 @@ def test_self_contacts_memo_gives_what_a_fresh_check_finds(test_robot, tmp_path)
     thick = compile_model(other)
     assert _same_contacts(self_contacts(thick, qpos, memo), self_contacts(thick, qpos))
     assert not _same_contacts(self_contacts(thick, qpos), fresh)
+
+
+def _close_contacts(a, b):
+    return len(a) == len(b) and all(
+        len(x) == len(y)
+        and all(p[:2] == q[:2] and np.allclose(p[2], q[2], atol=1e-9) and abs(p[3] - q[3]) < 1e-9
+                for p, q in zip(x, y, strict=True))  # fmt: skip
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+def test_self_contacts_memo_ignores_where_the_whole_robot_stands(test_robot):
+    # the floor pass lifts the robot after the solve's checks: its contacts between bodies stay what they were
+    from retarget.io.mjcf import self_contacts
+
+    model, robot = compile_model(test_robot), read_robot(test_robot).robot
+    qpos = np.array([random_qpos(model, robot, seed) for seed in range(40)])
+    memo: dict = {}
+    fresh = self_contacts(model, qpos, memo)
+    assert 0 < sum(map(bool, fresh)) < len(qpos)
+    moved = qpos.copy()
+    free = robot.free_root.qpos_address
+    moved[:, free : free + 3] += [0.3, -0.2, 0.05]
+    assert _close_contacts(self_contacts(model, moved, memo), self_contacts(model, moved))
+    assert len([k for k in memo if k != "model"]) == len(qpos)  # none checked again
+
+
+def test_self_contacts_memo_keeps_the_robots_place_beside_a_prop():
+    # a body beside the robot: moving the robot moves it against the prop, so its place is part of the key
+    import mujoco
+
+    from retarget.io.mjcf import self_contacts
+
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body name="bot"><freejoint/><geom size=".1"/><body name="arm" pos="0 0 .3"><joint/>'
+        '<geom size=".02"/></body></body><body name="prop" pos=".5 0 0"><geom size=".1"/></body></worldbody>'
+        "</mujoco>"
+    )  # fmt: skip
+    qpos = np.array([[0.0, 0, 0, 1, 0, 0, 0, 0], [0.35, 0, 0, 1, 0, 0, 0, 0]])
+    memo: dict = {}
+    assert [bool(c) for c in self_contacts(model, qpos[:1], memo)] == [False]
+    assert [bool(c) for c in self_contacts(model, qpos, memo)] == [False, True]  # the robot against the prop

@@ -703,12 +703,35 @@ def _quaternion_columns(model) -> np.ndarray:
     return np.array([[a, a + 1, a + 2, a + 3] for a in firsts], dtype=np.int64).reshape(-1, 4)
 
 
+def _carried_columns(model) -> np.ndarray:
+    """The qpos columns of the root's free joint position when every body but the world's is the robot's (its
+    root's subtree, :func:`robot_root`): moving the whole robot then moves every pair of bodies together, so the
+    contacts between them (directions, depths) stay what they were; none otherwise (a prop or a fixed body beside
+    the robot, whose contacts with it change)."""
+    try:
+        root = robot_root(model)
+    except ValueError:
+        return np.zeros(0, dtype=np.int64)
+    tops = np.arange(model.nbody)
+    parent = np.asarray(model.body_parentid)
+    while np.any(parent[tops[1:]] != 0):  # each body's ancestor below the world
+        tops[1:] = np.where(parent[tops[1:]] != 0, parent[tops[1:]], tops[1:])
+    free = [k for k in range(model.body_jntnum[root]) if model.jnt_type[model.body_jntadr[root] + k] == FREE]
+    if not free or np.any(tops[1:] != root):
+        return np.zeros(0, dtype=np.int64)
+    start = int(model.jnt_qposadr[model.body_jntadr[root] + free[0]])
+    return np.arange(start, start + 3)
+
+
 def _memo_keys(model, qpos: np.ndarray) -> list[bytes]:
     """A key per qpos row: its bytes with every quaternion turned to ``w >= 0`` (``q`` and ``-q`` give MuJoCo the
-    same rotation matrices to the last bit, so the same contacts)."""
+    same rotation matrices to the last bit, so the same contacts), without the root's position where moving the
+    whole robot changes no contact between its bodies (:func:`_carried_columns`: the floor pass lifts frames
+    the solve's checks saw)."""
     q = np.array(qpos, dtype=np.float64)
     for cols in _quaternion_columns(model):
         q[:, cols] *= np.where(q[:, cols[0]] < 0, -1.0, 1.0)[:, None]
+    q[:, _carried_columns(model)] = 0.0
     return [row.tobytes() for row in q]
 
 
