@@ -204,8 +204,10 @@ def test_self_contacts_memo_gives_what_a_fresh_check_finds(test_robot, tmp_path)
 def _close_contacts(a, b):
     return len(a) == len(b) and all(
         len(x) == len(y)
-        and all(p[:2] == q[:2] and np.allclose(p[2], q[2], atol=1e-9) and abs(p[3] - q[3]) < 1e-9
-                for p, q in zip(x, y, strict=True))  # fmt: skip
+        and all(
+            p[:2] == q[:2] and np.allclose(p[2], q[2], atol=1e-9) and abs(p[3] - q[3]) < 1e-9
+            for p, q in zip(x, y, strict=True)
+        )  # fmt: skip
         for x, y in zip(a, b, strict=True)
     )
 
