@@ -235,7 +235,10 @@ class Retargeter:
             reached = out_pos[:, tj] + quat_rotate(out_rot[:, tj], effs.offsets)
             del out_rot
         with phase("report"):
-            copied = self.solver.violation_deg(goals.initial_rotations)
+            if rig.robot is not None and not rig.robot.ball_joints():  # hinges: their own measure (limit_moves)
+                copied = np.zeros(goals.initial_rotations.shape[:-1])
+            else:
+                copied = self.solver.violation_deg(goals.initial_rotations)
             outcome = SolveOutcome(pos_err, rot_err, passes, violation, copied, seconds, solve_seconds,
                                    solve_cpu_seconds, warm_up_seconds, resolved, qpos, touched, memo)  # fmt: skip
             report = build_report(rig, clip, out, out_pos, goals, outcome)

@@ -43,7 +43,8 @@ def limit_moves(skeleton: Skeleton, rotations: np.ndarray, mapped, moved: np.nda
     * a mapped joint that carries the turn of a chain of several hinges and balls (a hip's yaw, roll and pitch
       bodies, a waist; the chain up to the nearest mapped joint above it) says nothing about what their limits
       do, so it is left out (0); as are joints with no limit;
-    * a ball joint keeps the solver's measure of its cone.
+    * a ball joint keeps the solver's measure of its cone: ``moved`` is read only there (a robot without ball
+      joints may pass zeros, as the pipeline does, :meth:`retarget.io.mjcf.RobotModel.ball_joints`).
     """
     robot = skeleton.robot
     out = np.zeros_like(moved)

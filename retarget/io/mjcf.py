@@ -196,6 +196,11 @@ class RobotModel:
         """``(joint, qpos address, skeleton joint)`` of every joint that turns a skeleton joint."""
         return [(j, j.qpos_address, j.skeleton_joint) for j in self.joints if j.skeleton_joint >= 0]
 
+    def ball_joints(self) -> list[RobotJoint]:
+        """The ball joints that turn a skeleton joint, in model order (for the report's limit figures, the only
+        joints whose copied pose is measured by the solver's cones, :func:`retarget.robot_motion.limit_moves`)."""
+        return [j for j in self.joints if j.kind == "ball" and j.skeleton_joint >= 0]
+
     def hinge_columns(self) -> tuple[np.ndarray, list[RobotJoint]]:
         """The qpos columns of the hinge joints and the joints themselves, in model order."""
         hinges = [j for j in self.joints if j.kind == "hinge" and j.skeleton_joint >= 0]
