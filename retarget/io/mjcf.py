@@ -157,13 +157,12 @@ class RobotModel:
         ``(F, J)``."""
         if not len(self.collision_points):
             return np.full(len(height), np.inf)
-        # height = row . (point, 1) with the height row of the point's joint: one product (F, 4J) @ (4J, P)
-        f, j, p = len(height), height.shape[1], len(self.collision_points)
-        lift = np.zeros((j, 4, p))
-        lift[self.collision_joints, :3, np.arange(p)] = self.collision_points
-        lift[self.collision_joints, 3, np.arange(p)] = 1.0
-        rows = np.concatenate([row, height[..., None]], axis=-1)
-        return (rows.reshape(f, 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
+        # a point's height = its joint's height row . point + the joint's height: a product per joint (F, 3) @ (3, P_j)
+        out = np.full(len(height), np.inf)
+        for j in np.unique(self.collision_joints):
+            points = self.collision_points[self.collision_joints == j]
+            np.minimum(out, (row[:, j] @ points.T).min(axis=1) + height[:, j], out=out)
+        return out
 
     @property
     def joint_names(self) -> tuple[str, ...]:
