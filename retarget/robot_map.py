@@ -194,13 +194,16 @@ ROBOT_TOLERANCE = 1e-4
 of the default 1e-5 on CMU onto G1, the same effector errors)."""
 
 
-ROBOT_WEIGHTS = {**DEFAULT_WEIGHTS, **HINGE_ARM_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0),
-                 "foot": (30.0, 1.0), "shin": (0.0, 0.5)}  # fmt: skip
+ROBOT_WEIGHTS = {**DEFAULT_WEIGHTS, **HINGE_ARM_WEIGHTS, "hips": (10.0, 1.0), "hand": (30.0, 1.0), "foot": (30.0, 1.0),
+                 "shin": (0.0, 0.5)}  # fmt: skip
 """Role kind -> (position_weight, orientation_weight) on a robot: those of :data:`retarget.automap.DEFAULT_WEIGHTS`, but
-the head, wrists and ankles held to their places thirty times harder and the pelvis ten times (a robot's segments
-rarely match the human's, and where its hands and feet are matters more than how its links turn; the hips give way
-before the feet do), the knee without a position goal (its place follows from the thigh's turn and the ankle's goal),
-and the arm's links without orientation goals, the elbow held at its place instead
+the wrists and ankles held to their places thirty times harder and the pelvis ten times (a robot's segments rarely
+match the human's, and where its hands and feet are matters more than how its links turn; the hips give way before
+the feet do), the head at its default (a robot's head sits where its own trunk puts it: held at 30 as the hands and
+feet are, its goal pulled the tests' robot's whole body up, its pelvis 24 mm and its planted feet 18 mm above their
+goals and its soles 18.6 mm above the floor, against 7.6 mm at 1 and the hands' and feet's
+error 32.9 against 12.6 mm; G1 maps no head), the knee without a position goal (its place follows from the thigh's
+turn and the ankle's goal), and the arm's links without orientation goals, the elbow held at its place instead
 (:data:`retarget.automap.HINGE_ARM_WEIGHTS`: a robot's arm reaches the hand's goal with its own links; and a link's
 copied turn takes its twist about the bone from the source's rest pose: the same CMU motion from an arms-down rest
 and from its T-pose put G1's left arm on another branch with arm orientations at 0.1, its bodies 36 mm apart on
