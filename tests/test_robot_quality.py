@@ -147,3 +147,13 @@ def test_g1_does_not_depend_on_the_source_rest(g1_xml, cmu_bvh):
         places.append(robot.body_positions(g1, result.animation.world_transforms("skeleton")))
     apart = np.linalg.norm(places[1] - places[0], axis=-1)
     assert apart.mean() < 0.012, apart.mean()
+
+
+def test_a_robots_head_does_not_lift_its_planted_feet_off_their_goals(test_robot, cmu_bvh):
+    # the test robot's head held as hard as its hands and feet pulled its whole body up: the planted feet 20 mm
+    # above their goals on CMU's first 600 frames; with the head at its default weight, 3 mm
+    found = retarget(load(cmu_bvh).animation.frames(0, 600), load(test_robot).skeleton)
+    names, contact = found.effector_names, found.goals.source_contact
+    for foot in (names.index("left_foot"), names.index("right_foot")):
+        assert contact[:, foot].sum() > 100
+        assert found.position_error[contact[:, foot], foot].mean() < 0.008
