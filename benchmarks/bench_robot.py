@@ -71,7 +71,8 @@ def baseline_weights() -> dict[str, tuple[float, float]]:
     """Role kind -> (position, orientation) weight of the baseline's tasks: the robot weights `retarget` used when
     this benchmark was first tuned (arm links turned as the human's at 0.1, the elbow's place at 0.3). `retarget`
     now gives the arm links no orientation goal and holds the elbow's place at 3 (retarget/robot_map.py); the same
-    on mink's tasks makes its QP chatter (foot slide 2.3 m/s, 10 first-frame flips), so it keeps these."""
+    on mink's tasks makes its QP chatter (foot slide 2.3 m/s, 10 first-frame flips), so it keeps these. `retarget`'s
+    head is now at its default weight (1); G1 maps no head, so on G1 that changes nothing for either side."""
     from retarget.automap import DEFAULT_WEIGHTS
 
     return {**DEFAULT_WEIGHTS, "hips": (10.0, 1.0), "head": (30.0, 1.0), "hand": (30.0, 1.0), "foot": (30.0, 1.0),
