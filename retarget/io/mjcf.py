@@ -40,7 +40,7 @@ from retarget.constraints.layout import KIND_HINGE
 from retarget.errors import InputError
 from retarget.io.asset import AssetInfo, SkelAsset
 from retarget.io.formats import format_of
-from retarget.rotations import quat_conjugate, quat_from_axis_angle, quat_multiply, quat_rotate
+from retarget.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_up_row
 from retarget.skeleton import Skeleton, up_axis_matrix
 from retarget.timings import phase
 
@@ -150,22 +150,19 @@ class RobotModel:
     def lowest_points_of_pose(self, positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
         """:meth:`lowest_points` from the joints' world pose: ``(F, J, 3)`` positions (metres, Y-up world) and
         ``(F, J, 4)`` unit xyzw rotations (:meth:`retarget.skeleton.Skeleton.world_pose`)."""
-        x, y, z, w = np.moveaxis(np.asarray(rotations, dtype=np.float64), -1, 0)
-        row = np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1)  # R's y row
-        return self._lowest(row, positions[..., 1])
+        return self._lowest(quat_up_row(rotations), positions[..., 1])
 
     def _lowest(self, row: np.ndarray, height: np.ndarray) -> np.ndarray:
         """``(F,)`` lowest collision point from each joint's rotation's height row ``(F, J, 3)`` and height
         ``(F, J)``."""
         if not len(self.collision_points):
             return np.full(len(height), np.inf)
-        # height = row . (point, 1) with the height row of the point's joint: one product (F, 4J) @ (4J, P)
-        f, j, p = len(height), height.shape[1], len(self.collision_points)
-        lift = np.zeros((j, 4, p))
-        lift[self.collision_joints, :3, np.arange(p)] = self.collision_points
-        lift[self.collision_joints, 3, np.arange(p)] = 1.0
-        rows = np.concatenate([row, height[..., None]], axis=-1)
-        return (rows.reshape(f, 4 * j) @ lift.reshape(4 * j, p)).min(axis=1)
+        # a point's height = its joint's height row . point + the joint's height: a product per joint (F, 3) @ (3, P_j)
+        out = np.full(len(height), np.inf)
+        for j in np.unique(self.collision_joints):
+            points = self.collision_points[self.collision_joints == j]
+            np.minimum(out, (row[:, j] @ points.T).min(axis=1) + height[:, j], out=out)
+        return out
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -197,6 +194,11 @@ class RobotModel:
     def _driven(self) -> list[tuple[RobotJoint, int, int]]:
         """``(joint, qpos address, skeleton joint)`` of every joint that turns a skeleton joint."""
         return [(j, j.qpos_address, j.skeleton_joint) for j in self.joints if j.skeleton_joint >= 0]
+
+    def ball_joints(self) -> list[RobotJoint]:
+        """The ball joints that turn a skeleton joint, in model order (for the report's limit figures, the only
+        joints whose copied pose is measured by the solver's cones, :func:`retarget.robot_motion.limit_moves`)."""
+        return [j for j in self.joints if j.kind == "ball" and j.skeleton_joint >= 0]
 
     def hinge_columns(self) -> tuple[np.ndarray, list[RobotJoint]]:
         """The qpos columns of the hinge joints and the joints themselves, in model order."""
@@ -233,8 +235,11 @@ class RobotModel:
             joints = np.array([s for _, _, s in hinges])
             cols = np.array([a for _, a, _ in hinges])
             axes = np.array([j.axis for j, _, _ in hinges], dtype=np.float64)
-            r = quat_multiply(quat_conjugate(rest[joints]), rotations[:, joints])
-            angle = 2.0 * np.arctan2(np.einsum("fhi,hi->fh", r[..., :3], axes), r[..., 3])
+            # r = conj(rest) * rotation is linear in the rotation; only its turn about the axis and its w are read
+            basis = quat_multiply(quat_conjugate(rest[joints])[:, None], np.eye(4)[None])  # (H, 4, 4): conj(rest) e_i
+            forms = np.concatenate([basis[..., :3] @ axes[:, :, None], basis[..., 3:]], axis=-1)  # (H, 4, 2)
+            r = np.einsum("fhi,hik->fhk", rotations[:, joints], forms, optimize=True)
+            angle = 2.0 * np.arctan2(r[..., 0], r[..., 1])
             angle = (angle + np.pi) % (2.0 * np.pi) - np.pi
             q = np.array([j.qpos0[0] for j, _, _ in hinges]) + angle
             lo = np.array([j.range[0] if j.range is not None else -np.inf for j, _, _ in hinges])
@@ -268,8 +273,12 @@ class RobotModel:
             ref = np.array([j.qpos0[0] for j, _, _ in hinges], dtype=np.float64)
             cols = np.array([a for _, a, _ in hinges])
             joints = np.array([s for _, _, s in hinges])
-            rots[:, joints] = quat_multiply(rest[joints], quat_from_axis_angle(axes, qpos[:, cols] - ref))
-        rots /= np.linalg.norm(rots, axis=-1, keepdims=True)
+            # rest * (axis sin(a/2), cos(a/2)) = sin(a/2) rest * (axis, 0) + cos(a/2) rest, for every frame at once
+            unit = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
+            turned = quat_multiply(rest[joints], np.concatenate([unit, np.zeros((len(unit), 1))], axis=-1))
+            half = 0.5 * (qpos[:, cols] - ref)[..., None]
+            rots[:, joints] = np.sin(half) * turned + np.cos(half) * rest[joints]
+        rots /= np.sqrt(np.einsum("fji,fji->fj", rots, rots))[..., None]
         return trans, rots
 
     def body_positions(self, skeleton: Skeleton, world: np.ndarray) -> np.ndarray:
@@ -698,12 +707,35 @@ def _quaternion_columns(model) -> np.ndarray:
     return np.array([[a, a + 1, a + 2, a + 3] for a in firsts], dtype=np.int64).reshape(-1, 4)
 
 
+def _carried_columns(model) -> np.ndarray:
+    """The qpos columns of the root's free joint position when every body but the world's is the robot's (its
+    root's subtree, :func:`robot_root`): moving the whole robot then moves every pair of bodies together, so the
+    contacts between them (directions, depths) stay what they were; none otherwise (a prop or a fixed body beside
+    the robot, whose contacts with it change)."""
+    try:
+        root = robot_root(model)
+    except ValueError:
+        return np.zeros(0, dtype=np.int64)
+    tops = np.arange(model.nbody)
+    parent = np.asarray(model.body_parentid)
+    while np.any(parent[tops[1:]] != 0):  # each body's ancestor below the world
+        tops[1:] = np.where(parent[tops[1:]] != 0, parent[tops[1:]], tops[1:])
+    free = [k for k in range(model.body_jntnum[root]) if model.jnt_type[model.body_jntadr[root] + k] == FREE]
+    if not free or np.any(tops[1:] != root):
+        return np.zeros(0, dtype=np.int64)
+    start = int(model.jnt_qposadr[model.body_jntadr[root] + free[0]])
+    return np.arange(start, start + 3)
+
+
 def _memo_keys(model, qpos: np.ndarray) -> list[bytes]:
     """A key per qpos row: its bytes with every quaternion turned to ``w >= 0`` (``q`` and ``-q`` give MuJoCo the
-    same rotation matrices to the last bit, so the same contacts)."""
+    same rotation matrices to the last bit, so the same contacts), without the root's position where moving the
+    whole robot changes no contact between its bodies (:func:`_carried_columns`: the floor pass lifts frames
+    the solve's checks saw)."""
     q = np.array(qpos, dtype=np.float64)
     for cols in _quaternion_columns(model):
         q[:, cols] *= np.where(q[:, cols[0]] < 0, -1.0, 1.0)[:, None]
+    q[:, _carried_columns(model)] = 0.0
     return [row.tobytes() for row in q]
 
 
