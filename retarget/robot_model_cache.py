@@ -21,6 +21,8 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 DISABLE_VARIABLE = "RETARGET_NO_MODEL_CACHE"
@@ -106,7 +108,8 @@ def load(mujoco, key: str | None):
         size = path.name[len(key) + 1 : -len(SUFFIX)]
         try:
             whole = size.isdigit() and path.stat().st_size == int(size)
-            model = mujoco.MjModel.from_binary_path(str(path)) if whole else None
+            with _muted(mujoco):  # a damaged file of the right size: no MuJoCo warning, no MUJOCO_LOG.TXT
+                model = mujoco.MjModel.from_binary_path(str(path)) if whole else None
         except Exception:  # noqa: BLE001 - a foreign file: compiled from the model's files instead
             model = None
         if model is None:
@@ -137,12 +140,25 @@ def store(mujoco, model, key: str | None) -> None:
         where.mkdir(parents=True, exist_ok=True)
         remove_leftovers(path)  # a killed writer's partial file of this model
         with staging(path) as tmp:  # MuJoCo writes a temporary sibling, renamed over the name when complete
-            mujoco.mj_saveModel(model, str(tmp), None)
+            with _muted(mujoco):  # a full disk: no MuJoCo warning, no MUJOCO_LOG.TXT in the current folder
+                mujoco.mj_saveModel(model, str(tmp), None)
             if os.path.getsize(tmp) != size:  # cut short (a full disk): not kept
                 raise OSError(f"{tmp}: {os.path.getsize(tmp)} bytes written of {size}")
         _bound(where, keep=path)
     except (OSError, ValueError, RetargetError, mujoco.FatalError):  # a full or read-only disk: not kept
         return
+
+
+@contextmanager
+def _muted(mujoco) -> Iterator[None]:
+    """MuJoCo's warnings dropped within the block: by default it prints them and appends them to a
+    ``MUJOCO_LOG.TXT`` in the current folder, and a cache's failure is never the user's concern."""
+    before = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(before)
 
 
 def _bound(where: Path, keep: Path) -> None:

@@ -1,0 +1,67 @@
+"""Hostile input against the features added since the last attack (session 7): the robot model cache on disk,
+virtual toes, BVH read in blocks of rows, the labeller's refusals, ``--reference-frame``, ``map`` then ``run -c``,
+``batch --timings``, interrupts. Every test drives the CLI on real files it writes, and failed before its fix."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import SAMPLE_DATA
+from conftest import test_robot_xml as robot_xml
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCE = SAMPLE_DATA / "source_walk.usda"
+
+
+def _cli(*args, cwd, env=None, **kw):
+    """``python -m retarget_cli ARGS`` in ``cwd``, with the model cache as ``env`` says (off by default)."""
+    environ = {**os.environ, "CI": "1", "NUMBA_NUM_THREADS": "1", **(env or {})}
+    return subprocess.run([sys.executable, "-m", "retarget_cli", *map(str, args)], capture_output=True, text=True,
+                          env=environ, cwd=cwd, **kw)  # fmt: skip
+
+
+def _cache_env(folder: Path) -> dict:
+    return {"RETARGET_NO_MODEL_CACHE": "0", "RETARGET_MODEL_CACHE_DIR": str(folder)}
+
+
+@pytest.fixture
+def robot(tmp_path) -> Path:
+    path = tmp_path / "bot.xml"
+    path.write_text(robot_xml())
+    return path
+
+
+def test_a_damaged_cached_model_of_the_right_size_is_compiled_again_silently(tmp_path, robot):
+    """A cached model overwritten with zeros (its size kept) made MuJoCo print a warning on stderr and write a
+    MUJOCO_LOG.TXT into the user's current folder."""
+    pytest.importorskip("mujoco")
+    cache, work = tmp_path / "cache", tmp_path / "work"
+    work.mkdir()
+    first = _cli("run", SOURCE, robot, "-o", tmp_path / "a.npz", "-q", cwd=work, env=_cache_env(cache))
+    assert first.returncode == 0, first.stderr
+    (saved,) = cache.glob("*.mjb")
+    saved.write_bytes(b"\0" * saved.stat().st_size)
+    again = _cli("run", SOURCE, robot, "-o", tmp_path / "b.npz", "-q", cwd=work, env=_cache_env(cache))
+    assert again.returncode == 0, again.stderr
+    assert again.stderr == "" and again.stdout == "", again.stderr
+    assert not (work / "MUJOCO_LOG.TXT").exists()
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    assert saved.read_bytes()[:4] != b"\0" * 4  # compiled again and saved over the damaged file
+
+
+def test_a_full_cache_disk_says_nothing(tmp_path, robot, tiny_disk):
+    """A cache folder on a full disk made MuJoCo print ``WARNING: Could not save model`` and write a
+    MUJOCO_LOG.TXT into the user's current folder."""
+    pytest.importorskip("mujoco")
+    (tiny_disk / "filler").write_bytes(b"x" * (90 * 1024))  # a few KiB left: less than the model's 33 KB
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = _cli("run", SOURCE, robot, "-o", tmp_path / "a.npz", "-q", cwd=work, env=_cache_env(tiny_disk / "m"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "", proc.stderr
+    assert not (work / "MUJOCO_LOG.TXT").exists()
+    assert not list((tiny_disk / "m").iterdir())  # no partial file left
