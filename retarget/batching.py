@@ -516,9 +516,31 @@ def _worker_context():
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
                                 "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
                                 "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
-    with _one_thread_each():  # the server's environment is the workers'
+    with _one_thread_each(), _children_ignore_ctrl_c():  # the server's environment is the workers'
         forkserver.ensure_running()
     return ctx
+
+
+@contextmanager
+def _children_ignore_ctrl_c() -> Iterator[None]:
+    """The processes started within the block (the fork server, its resource tracker and so every worker, which
+    inherit it) ignore SIGINT: a terminal's Ctrl-C reaches the whole process group, and the fork server, still
+    importing its preload modules, printed a KeyboardInterrupt traceback. The batch's process ends them itself
+    (:func:`_pool`, :func:`stop_fork_server`). A Ctrl-C within the block is held (blocked, so not dropped) and
+    taken by this process after it. POSIX main thread only; elsewhere nothing."""
+    import signal
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _size(path: Path) -> int:

@@ -5,8 +5,10 @@ virtual toes, BVH read in blocks of rows, the labeller's refusals, ``--reference
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -65,3 +67,67 @@ def test_a_full_cache_disk_says_nothing(tmp_path, robot, tiny_disk):
     assert proc.stderr == "", proc.stderr
     assert not (work / "MUJOCO_LOG.TXT").exists()
     assert not list((tiny_disk / "m").iterdir())  # no partial file left
+
+
+def _descendants(pid: int) -> set[int]:
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    out, todo = set(), [pid]
+    while todo:
+        for k in kids.get(todo.pop(), []):
+            out.add(k)
+            todo.append(k)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_ctrl_c_while_the_batchs_fork_server_imports_is_one_line(tmp_path):
+    """Ctrl-C at a terminal reaches the whole process group: the fork server, still importing its preload
+    modules, printed a KeyboardInterrupt traceback under the batch's ``Interrupted.``."""
+    lib = tmp_path / "clips ü"
+    lib.mkdir()
+    for k in range(3):
+        (lib / f"walk {k}.usda").write_bytes(SOURCE.read_bytes())
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "retarget_cli", "batch", str(lib), "-t", str(SAMPLE_DATA / "target_character.usda"),
+           "-o", str(out), "-j", "2"]  # fmt: skip
+    env = {**os.environ, "CI": "1", "NUMBA_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    deadline, family = time.monotonic() + 60, set()
+    while time.monotonic() < deadline and not any("forkserver" in _cmdline(p) for p in family):
+        family |= _descendants(proc.pid)
+        time.sleep(0.01)
+    assert any("forkserver" in _cmdline(p) for p in family), family
+    time.sleep(0.2)  # the server is importing pxr, numba and the solver (over a second)
+    family |= _descendants(proc.pid)
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C does
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip() == "Interrupted.", err
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(p) for p in family):
+        time.sleep(0.1)
+    assert not [p for p in family if _alive(p)]
+    assert not out.exists() or not any(out.iterdir())
+    assert sorted(p.name for p in lib.iterdir()) == ["walk 0.usda", "walk 1.usda", "walk 2.usda"]
