@@ -100,6 +100,12 @@ def _cmdline(pid: int) -> str:
         return ""
 
 
+def _ctrl_c_as_a_terminal() -> None:
+    """In the child before its exec: SIGINT as a terminal delivers it (a test run started in the background by a
+    shell inherits it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_ctrl_c_while_the_batchs_fork_server_imports_is_one_line(tmp_path):
     """Ctrl-C at a terminal reaches the whole process group: the fork server, still importing its preload
@@ -113,7 +119,7 @@ def test_ctrl_c_while_the_batchs_fork_server_imports_is_one_line(tmp_path):
            "-o", str(out), "-j", "2"]  # fmt: skip
     env = {**os.environ, "CI": "1", "NUMBA_NUM_THREADS": "1"}
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+                            start_new_session=True, preexec_fn=_ctrl_c_as_a_terminal)  # fmt: skip
     deadline, family = time.monotonic() + 60, set()
     while time.monotonic() < deadline and not any("forkserver" in _cmdline(p) for p in family):
         family |= _descendants(proc.pid)
