@@ -113,10 +113,11 @@ def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike 
     inside ``exclude`` (a batch's own output folder, so a second run never retargets its own outputs)."""
     skip = None if exclude is None else os.path.realpath(exclude)
 
+    def clip(q: Path) -> bool:
+        return formats.is_a(q, reads=True, clips=True) and not q.name.startswith(".") and q.is_file()
+
     def wanted(q: Path) -> bool:
-        if not formats.is_a(q, reads=True, clips=True) or q.name.startswith(".") or not q.is_file():
-            return False
-        return skip is None or not Path(os.path.realpath(q)).is_relative_to(skip)
+        return clip(q) and (skip is None or not Path(os.path.realpath(q)).is_relative_to(skip))
 
     out: list[Path] = []
     for s in sources:
@@ -131,6 +132,9 @@ def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike 
                 raise InputError(p, "no such file or folder")
             hits = [p]
         if not hits:
+            if p.is_dir() and any(clip(q) for q in p.rglob("*")):  # its clips are all in the output folder
+                raise InputError(s, f"its clips are inside the output folder {exclude}, whose files a batch never "
+                                    f"reads: give another --out-dir")  # fmt: skip
             raise InputError(s, f"matches no {'/'.join(formats.extensions(reads=True, clips=True))} files")
         out.extend(hits)
     seen, unique = set(), []

@@ -137,3 +137,16 @@ def test_ctrl_c_while_the_batchs_fork_server_imports_is_one_line(tmp_path):
     assert not [p for p in family if _alive(p)]
     assert not out.exists() or not any(out.iterdir())
     assert sorted(p.name for p in lib.iterdir()) == ["walk 0.usda", "walk 1.usda", "walk 2.usda"]
+
+
+def test_a_batch_into_its_own_source_folder_says_why_it_finds_no_clip(tmp_path):
+    """``batch clips -o clips`` said ``clips: matches no .usd/.usda/.usdc/.usdz/.bvh files`` of a folder full of
+    clips: a batch never reads its own output folder, and the message did not say so."""
+    lib = tmp_path / "clips"
+    lib.mkdir()
+    (lib / "walk.usda").write_bytes(SOURCE.read_bytes())
+    proc = _cli("batch", lib, "-t", SAMPLE_DATA / "target_character.usda", "-o", lib, "-q", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(lib) in lines[0] and "output folder" in lines[0] and "--out-dir" in lines[0], lines
+    assert sorted(p.name for p in lib.iterdir()) == ["walk.usda"]
