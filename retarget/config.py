@@ -67,8 +67,8 @@ class SourceConfig:
 @dataclass(frozen=True)
 class TargetConfig:
     """``[target]``: which Skeleton prim of the target file to read (``None``: the file's only skeleton), and
-    its reference pose (as :class:`SourceConfig`; without motion ``"auto"`` builds a standing pose when the rest
-    does not stand)."""
+    its reference pose: ``"auto"`` (builds a standing pose when the rest does not stand) or ``"rest"``, never a
+    frame (a target's motion is never read)."""
 
     skeleton: str | None = None
     reference: str | int = "auto"
@@ -285,7 +285,7 @@ def parse_config(data: dict, path: str | os.PathLike = "") -> Config:
 
     config = Config(
         source=SourceConfig(source.string("skeleton", None), _reference(source)),
-        target=TargetConfig(target.string("skeleton", None), _reference(target)),
+        target=TargetConfig(target.string("skeleton", None), _reference(target, frames=False)),
         solver=_solver(solver),
         retarget=_retarget(retarget),
         effectors=tuple(_effector(t) for t in effectors),
@@ -411,11 +411,17 @@ def _constraints(t: Table) -> tuple[str | None, dict[str, Constraint]]:
     return preset, tables
 
 
-def _reference(t: Table) -> str | int:
-    """``reference``: ``"auto"``, ``"rest"`` or a frame number (0 or more)."""
+def _reference(t: Table, frames: bool = True) -> str | int:
+    """``reference``: ``"auto"``, ``"rest"`` or (``frames``: the source's) a frame number (0 or more). A target's
+    reference is never a frame: a target's motion is never read."""
     value = t.get("reference", "auto")
-    if value in REFERENCES or (type(value) is int and value >= 0):
+    if value in REFERENCES or (frames and type(value) is int and value >= 0):
         return value
+    if type(value) is int and value >= 0:
+        reason = (
+            f"expected {alternatives(REFERENCES)}, got the frame {value}: a target's pose is its rest, never a frame"
+        )
+        raise ConfigError(t.path, t.key("reference"), reason)
     raise ConfigError(
         t.path, t.key("reference"), f"expected {alternatives(REFERENCES)} or a frame number, got {show(value)}"
     )
@@ -466,7 +472,7 @@ def dump_config(config: Config, header: str = "") -> str:
         "",
         "[target]",
         _line("skeleton", config.target.skeleton, "Skeleton prim to read; unset: the file's only skeleton"),
-        _line("reference", config.target.reference, '"auto" | "rest" | a frame: the standing pose to map onto'),
+        _line("reference", config.target.reference, '"auto" | "rest": the standing pose to map onto'),
         "",
         "[solver]",
         *(_line(f.name, getattr(s, f.name), _unit(f.metadata["unit"]) + f.metadata["note"]) for f in fields(s)),

@@ -150,3 +150,21 @@ def test_a_batch_into_its_own_source_folder_says_why_it_finds_no_clip(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(lib) in lines[0] and "output folder" in lines[0] and "--out-dir" in lines[0], lines
     assert sorted(p.name for p in lib.iterdir()) == ["walk.usda"]
+
+
+def test_a_frame_as_the_targets_reference_is_refused(tmp_path):
+    """``[target] reference = 1000000`` (the config ``map`` writes says ``a frame`` is allowed there) was dropped
+    without a word: the run used the target's automatic pose."""
+    config = tmp_path / "c.toml"
+    config.write_text("version = 1\n[target]\nreference = 1000000\n")
+    out = tmp_path / "o.usda"
+    proc = _cli("run", SOURCE, SAMPLE_DATA / "target_character.usda", "-c", config, "-o", out, "-q", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(config) in lines[0] and "target.reference" in lines[0], lines
+    assert not out.exists()
+    mapped = tmp_path / "m.toml"
+    proc = _cli("map", SOURCE, SAMPLE_DATA / "target_character.usda", "-o", mapped, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    target_table = mapped.read_text().split("[target]", 1)[1].split("\n[", 1)[0]
+    assert "a frame" not in target_table, target_table
