@@ -125,7 +125,7 @@ def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike 
         p = Path(s)
         if p.is_dir():
             hits = sorted(q for q in p.rglob("*") if wanted(q))
-        elif any(ch in s for ch in "*?["):
+        elif any(ch in s for ch in "*?[") and not p.exists():  # a file named ``take [2].bvh`` is that file
             hits = sorted(q for q in map(Path, glob.glob(s, recursive=True)) if wanted(q))
         else:
             if not p.exists():

@@ -168,3 +168,16 @@ def test_a_frame_as_the_targets_reference_is_refused(tmp_path):
     assert proc.returncode == 0, proc.stderr
     target_table = mapped.read_text().split("[target]", 1)[1].split("\n[", 1)[0]
     assert "a frame" not in target_table, target_table
+
+
+def test_a_clip_whose_name_holds_glob_characters_is_that_file(tmp_path):
+    """``batch "take [a].usda"`` took the existing file's name for a glob pattern (``[a]`` matching ``a``) and said
+    it matches no files."""
+    folder = tmp_path / "clips ü"
+    folder.mkdir()
+    clip = folder / "take [a] #1.usda"
+    clip.write_bytes(SOURCE.read_bytes())
+    out = tmp_path / "out"
+    proc = _cli("batch", clip, "-t", SAMPLE_DATA / "target_character.usda", "-o", out, "-q", "-j", "1", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert len(list(out.glob("*.usdc"))) == 1, sorted(out.iterdir())
