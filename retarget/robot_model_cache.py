@@ -21,8 +21,6 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 DISABLE_VARIABLE = "RETARGET_NO_MODEL_CACHE"
@@ -101,6 +99,8 @@ def load(mujoco, key: str | None):
     file's name carries its size (:func:`store`): a file of another size (cut short by a full disk, or damaged)
     is removed unread, so MuJoCo never reads it (it would log a warning into a ``MUJOCO_LOG.TXT`` in the
     current folder)."""
+    from retarget.io.mjcf import mujoco_warnings
+
     where = folder()
     if key is None or where is None:
         return None
@@ -108,7 +108,7 @@ def load(mujoco, key: str | None):
         size = path.name[len(key) + 1 : -len(SUFFIX)]
         try:
             whole = size.isdigit() and path.stat().st_size == int(size)
-            with _muted(mujoco):  # a damaged file of the right size: no MuJoCo warning, no MUJOCO_LOG.TXT
+            with mujoco_warnings(mujoco):  # a damaged file of the right size: no MuJoCo warning, no MUJOCO_LOG.TXT
                 model = mujoco.MjModel.from_binary_path(str(path)) if whole else None
         except Exception:  # noqa: BLE001 - a foreign file: compiled from the model's files instead
             model = None
@@ -129,6 +129,7 @@ def load(mujoco, key: str | None):
 def store(mujoco, model, key: str | None) -> None:
     """Save ``model`` under ``key`` (atomically), then keep the folder under :data:`MAX_BYTES`."""
     from retarget.errors import RetargetError
+    from retarget.io.mjcf import mujoco_warnings
     from retarget.outputs import remove_leftovers, staging
 
     where = folder()
@@ -140,25 +141,13 @@ def store(mujoco, model, key: str | None) -> None:
         where.mkdir(parents=True, exist_ok=True)
         remove_leftovers(path)  # a killed writer's partial file of this model
         with staging(path) as tmp:  # MuJoCo writes a temporary sibling, renamed over the name when complete
-            with _muted(mujoco):  # a full disk: no MuJoCo warning, no MUJOCO_LOG.TXT in the current folder
+            with mujoco_warnings(mujoco):  # a full disk: no MuJoCo warning, no MUJOCO_LOG.TXT in the current folder
                 mujoco.mj_saveModel(model, str(tmp), None)
             if os.path.getsize(tmp) != size:  # cut short (a full disk): not kept
                 raise OSError(f"{tmp}: {os.path.getsize(tmp)} bytes written of {size}")
         _bound(where, keep=path)
     except (OSError, ValueError, RetargetError, mujoco.FatalError):  # a full or read-only disk: not kept
         return
-
-
-@contextmanager
-def _muted(mujoco) -> Iterator[None]:
-    """MuJoCo's warnings dropped within the block: by default it prints them and appends them to a
-    ``MUJOCO_LOG.TXT`` in the current folder, and a cache's failure is never the user's concern."""
-    before = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(lambda message: None)
-    try:
-        yield
-    finally:
-        mujoco.set_mju_user_warning(before)
 
 
 def _bound(where: Path, keep: Path) -> None:

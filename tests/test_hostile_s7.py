@@ -181,3 +181,28 @@ def test_a_clip_whose_name_holds_glob_characters_is_that_file(tmp_path):
     proc = _cli("batch", clip, "-t", SAMPLE_DATA / "target_character.usda", "-o", out, "-q", "-j", "1", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert len(list(out.glob("*.usdc"))) == 1, sorted(out.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ('<body name="base" pos="0 0 0.93">', '<body name="base" pos="nan 0 0.93">'),
+        ('range="0 150"', 'range="nan 150"'),
+    ],
+    ids=["position", "range"],
+)
+def test_a_nan_in_a_robot_file_is_refused_in_one_line(tmp_path, old, new):
+    """A NaN in an MJCF: MuJoCo printed ``WARNING: XML contains a 'NaN'`` twice (and wrote MUJOCO_LOG.TXT into
+    the current folder), then the run said ``the rest pose holds NaN or infinite values`` naming no file (a NaN
+    position), or went on and wrote an output (a NaN joint range)."""
+    pytest.importorskip("mujoco")
+    text = robot_xml()
+    assert old in text
+    robot = tmp_path / "nan bot.xml"
+    robot.write_text(text.replace(old, new, 1))
+    out = tmp_path / "o.npz"
+    proc = _cli("run", SOURCE, robot, "-o", out, "-q", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(robot) in lines[0] and "NaN" in lines[0], lines
+    assert proc.stdout == "" and not out.exists() and not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -27,6 +27,8 @@ USD stage. :class:`RobotModel` keeps the map from skeleton joints back to the mo
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -61,6 +63,19 @@ def import_mujoco(path: str | os.PathLike = ""):
     except ImportError:
         raise InputError(path, f"a robot model needs MuJoCo; {INSTALL_HINT}") from None
     return mujoco
+
+
+@contextmanager
+def mujoco_warnings(mujoco) -> Iterator[list[str]]:
+    """MuJoCo's warnings within the block, kept in the list yielded (one line each) instead of printed: by default
+    MuJoCo prints them (not one line) and appends them to a ``MUJOCO_LOG.TXT`` in the current folder."""
+    said: list[str] = []
+    before = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: said.append(" ".join(str(message).split())))
+    try:
+        yield said
+    finally:
+        mujoco.set_mju_user_warning(before)
 
 
 @dataclass(frozen=True)
@@ -321,10 +336,24 @@ def compile_model(path: str | os.PathLike):
 @lru_cache(maxsize=4)
 def _compiled(path: str, mtime_ns: int):
     """The model as compiled from its files, or as saved by :mod:`retarget.robot_model_cache` from an earlier
-    compile of the same files (a model that needs repairing is never saved: its warning appears every time)."""
-    from retarget import robot_model_cache
+    compile of the same files (a model that needs repairing is never saved: its warning appears every time).
+    MuJoCo's warnings are Python warnings naming the file; one about a NaN in the file is an :class:`InputError`."""
+    import warnings
 
     mujoco = import_mujoco(path)
+    with mujoco_warnings(mujoco) as said:
+        model = _compile(mujoco, path)
+    for line in dict.fromkeys(said):
+        if "NaN" in line:  # MuJoCo compiles it as it is: a NaN position, axis or range reaching the solve
+            raise InputError(path, f"the model holds a NaN value (MuJoCo: {line})")
+        warnings.warn(f"{path}: MuJoCo: {line}", stacklevel=2)
+    return model
+
+
+def _compile(mujoco, path: str):
+    """:func:`_compiled`'s model, its MuJoCo warnings left to the caller."""
+    from retarget import robot_model_cache
+
     urdf = Path(path).suffix.lower() == ".urdf"
     key = robot_model_cache.model_key(mujoco, path)
     model = robot_model_cache.load(mujoco, key)
