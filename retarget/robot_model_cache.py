@@ -10,7 +10,8 @@ new key, never a stale model; a model whose named files are not all there is nev
 leave out missing meshes with a warning, which must appear every time).
 
 The folder: ``RETARGET_MODEL_CACHE_DIR``, else ``$XDG_CACHE_HOME/retarget/models``, else
-``~/.cache/retarget/models``. ``RETARGET_NO_MODEL_CACHE=1`` turns the cache off. Writes are atomic (a
+``~/.cache/retarget/models``. ``RETARGET_NO_MODEL_CACHE=1`` turns the cache off (``0``, ``false``, ``no``,
+``off`` or empty leave it on, as ``RETARGET_DEBUG`` reads them). Writes are atomic (a
 temporary sibling renamed over the name, :func:`retarget.outputs.staging`); the folder is kept under
 :data:`MAX_BYTES`, the least recently used models removed first. G1's file is 75 MB. Nothing here ever fails a
 command: an unreadable, truncated or unwritable cache is a compile from the files, as without it.
@@ -37,7 +38,7 @@ _NAMED = re.compile(rb"""\bfile(?:name)?\s*=\s*(?:"([^"]*)"|'([^']*)')""")
 
 def folder() -> Path | None:
     """The cache folder (see the module docstring), ``None`` when the cache is off."""
-    if os.environ.get(DISABLE_VARIABLE, "").strip() not in ("", "0"):
+    if os.environ.get(DISABLE_VARIABLE, "").strip().lower() not in ("", "0", "false", "no", "off"):
         return None
     given = os.environ.get(FOLDER_VARIABLE, "").strip()
     if given:

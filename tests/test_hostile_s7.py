@@ -206,3 +206,27 @@ def test_a_nan_in_a_robot_file_is_refused_in_one_line(tmp_path, old, new):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(robot) in lines[0] and "NaN" in lines[0], lines
     assert proc.stdout == "" and not out.exists() and not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_no_model_cache_false_leaves_the_cache_on(tmp_path, robot):
+    """``RETARGET_NO_MODEL_CACHE=false`` turned the cache off (any value but ``0`` did), where
+    ``RETARGET_DEBUG=false`` means off."""
+    pytest.importorskip("mujoco")
+    cache = tmp_path / "cache"
+    env = {**_cache_env(cache), "RETARGET_NO_MODEL_CACHE": "false"}
+    proc = _cli("run", SOURCE, robot, "-o", tmp_path / "a.npz", "-q", cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert len(list(cache.glob("*.mjb"))) == 1
+    env["RETARGET_NO_MODEL_CACHE"] = "1"
+    proc = _cli(
+        "run",
+        SOURCE,
+        robot,
+        "-o",
+        tmp_path / "b.npz",
+        "-q",
+        cwd=tmp_path,
+        env={**env, "RETARGET_MODEL_CACHE_DIR": str(tmp_path / "c2")},
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert not (tmp_path / "c2").exists()
