@@ -412,10 +412,11 @@ def _constraints(t: Table) -> tuple[str | None, dict[str, Constraint]]:
 
 
 def _reference(t: Table, frames: bool = True) -> str | int:
-    """``reference``: ``"auto"``, ``"rest"`` or (``frames``: the source's) a frame number (0 or more). A target's
-    reference is never a frame: a target's motion is never read."""
+    """``reference``: ``"auto"``, ``"rest"`` or (``frames``: the source's) a frame number (negative: from the
+    end, ``-1`` the last, as ``--reference-frame`` takes it and ``map`` writes it). A target's reference is never a
+    frame: a target's motion is never read."""
     value = t.get("reference", "auto")
-    if value in REFERENCES or (frames and type(value) is int and value >= 0):
+    if value in REFERENCES or (frames and type(value) is int):
         return value
     if type(value) is int and value >= 0:
         reason = (

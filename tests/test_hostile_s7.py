@@ -230,3 +230,23 @@ def test_no_model_cache_false_leaves_the_cache_on(tmp_path, robot):
     )
     assert proc.returncode == 0, proc.stderr
     assert not (tmp_path / "c2").exists()
+
+
+def test_map_with_a_negative_reference_frame_then_run_with_its_config(tmp_path):
+    """``map --reference-frame -1`` wrote ``reference = -1`` (the last frame, as ``run --reference-frame -1`` takes
+    it), which ``run -c`` then refused: ``expected auto | rest or a frame number, got an integer -1``."""
+    target = SAMPLE_DATA / "target_character.usda"
+    config = tmp_path / "m.toml"
+    proc = _cli("map", SOURCE, target, "-o", config, "--reference-frame", "-1", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "reference = -1" in config.read_text()
+    proc = _cli("run", SOURCE, target, "-c", config, "-o", tmp_path / "o.usda", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    direct = _cli("run", SOURCE, target, "--reference-frame", "-1", "-o", tmp_path / "d.usda", cwd=tmp_path)
+    assert direct.returncode == 0, direct.stderr
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("reference pose"))
+    assert "source frame" in line and line in direct.stdout, (proc.stdout, direct.stdout)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(config.read_text().replace("reference = -1", "reference = -100000", 1))
+    proc = _cli("run", SOURCE, target, "-c", bad, "-o", tmp_path / "b.usda", cwd=tmp_path)
+    assert proc.returncode == 1 and "not in the motion" in proc.stderr and str(bad) in proc.stderr, proc.stderr
