@@ -214,3 +214,30 @@ def target_under_scaled_root(target: Path, out: Path, scale: float = 0.5) -> Pat
     stage.GetRootLayer().Save()
     assert Sdf.Layer.FindOrOpen(str(out))
     return out
+
+
+def descendants(pid: int) -> set[int]:
+    """The process ids below ``pid`` (children, theirs, ...), read from /proc."""
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    out, todo = set(), [pid]
+    while todo:
+        for k in kids.get(todo.pop(), []):
+            out.add(k)
+            todo.append(k)
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (exists and is not a zombie)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

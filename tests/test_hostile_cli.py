@@ -14,7 +14,18 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLE_DATA
-from hostile_files import NAMES, bvh_text, chain_bvh, edited, joint_world_metres, start_batch, usd_clip, wrapper
+from hostile_files import (
+    NAMES,
+    alive,
+    bvh_text,
+    chain_bvh,
+    descendants,
+    edited,
+    joint_world_metres,
+    start_batch,
+    usd_clip,
+    wrapper,
+)
 
 from retarget.io import usd
 from retarget_cli.main import cli
@@ -145,31 +156,6 @@ def test_a_clip_that_raises_anything_is_isolated(tmp_path, monkeypatch):
     assert (tmp_path / "out" / "summary.json").exists() and (tmp_path / "out" / "good.usdc").exists()
 
 
-def _descendants(pid: int) -> set[int]:
-    kids: dict[int, list[int]] = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            kids.setdefault(ppid, []).append(int(d))
-    out, todo = set(), [pid]
-    while todo:
-        for k in kids.get(todo.pop(), []):
-            out.add(k)
-            todo.append(k)
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
-
-
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_workers_die_with_a_killed_batch(tmp_path):
     out, proc = start_batch(tmp_path, SOURCE, ROBOT, 8, "--jobs", "2", stdout=subprocess.DEVNULL,
@@ -177,17 +163,17 @@ def test_workers_die_with_a_killed_batch(tmp_path):
     deadline = time.monotonic() + 120
     family: set[int] = set()
     while time.monotonic() < deadline and len(family) < 3:  # forkserver, resource tracker, workers
-        family = _descendants(proc.pid)
+        family = descendants(proc.pid)
         time.sleep(0.2)
     assert len(family) >= 3, family
     time.sleep(1.0)
-    family |= _descendants(proc.pid)
+    family |= descendants(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and any(_alive(p) for p in family):
+    while time.monotonic() < deadline and any(alive(p) for p in family):
         time.sleep(0.2)
-    assert not [p for p in family if _alive(p)]
+    assert not [p for p in family if alive(p)]
     written = sorted(p.name for p in out.iterdir()) if out.exists() else []
     time.sleep(1.5)
     assert (sorted(p.name for p in out.iterdir()) if out.exists() else []) == written  # nothing written after

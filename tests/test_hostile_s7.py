@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from conftest import SAMPLE_DATA
 from conftest import test_robot_xml as robot_xml
+from hostile_files import alive, descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = SAMPLE_DATA / "source_walk.usda"
@@ -69,30 +70,6 @@ def test_a_full_cache_disk_says_nothing(tmp_path, robot, tiny_disk):
     assert not list((tiny_disk / "m").iterdir())  # no partial file left
 
 
-def _descendants(pid: int) -> set[int]:
-    kids: dict[int, list[int]] = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            kids.setdefault(ppid, []).append(int(d))
-    out, todo = set(), [pid]
-    while todo:
-        for k in kids.get(todo.pop(), []):
-            out.add(k)
-            todo.append(k)
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def _cmdline(pid: int) -> str:
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
@@ -122,19 +99,19 @@ def test_ctrl_c_while_the_batchs_fork_server_imports_is_one_line(tmp_path):
                             start_new_session=True, preexec_fn=_ctrl_c_as_a_terminal)  # fmt: skip
     deadline, family = time.monotonic() + 60, set()
     while time.monotonic() < deadline and not any("forkserver" in _cmdline(p) for p in family):
-        family |= _descendants(proc.pid)
+        family |= descendants(proc.pid)
         time.sleep(0.01)
     assert any("forkserver" in _cmdline(p) for p in family), family
     time.sleep(0.2)  # the server is importing pxr, numba and the solver (over a second)
-    family |= _descendants(proc.pid)
+    family |= descendants(proc.pid)
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C does
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert err.strip() == "Interrupted.", err
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and any(_alive(p) for p in family):
+    while time.monotonic() < deadline and any(alive(p) for p in family):
         time.sleep(0.1)
-    assert not [p for p in family if _alive(p)]
+    assert not [p for p in family if alive(p)]
     assert not out.exists() or not any(out.iterdir())
     assert sorted(p.name for p in lib.iterdir()) == ["walk 0.usda", "walk 1.usda", "walk 2.usda"]
 
