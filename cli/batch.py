@@ -111,6 +111,6 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
         for line in timeline_lines([*spans, *result.spans], origin):
             click.echo(f"timings: {line}", err=True)
     if counts["failed"]:
-        for c in result.failed:  # the error names its file already (batching.clip_error), mostly
-            click.echo(f"failed: {c.error if c.error.startswith(c.source) else f'{c.source}: {c.error}'}", err=True)
+        for line in result.failure_lines():
+            click.echo(f"failed: {line}", err=True)
         sys.exit(1)

@@ -72,10 +72,20 @@ class BatchResult:
         """A plain-text table: one row per clip."""
         rows = [("clip", "status", "frames", "s", "mean mm", "max mm", "note")]
         for c in self.clips:
-            rows.append((Path(c.source).name, c.status, str(c.frames), f"{c.seconds:.2f}",
-                         f"{c.position_error_mm_mean:.1f}", f"{c.position_error_mm_max:.1f}", c.error))  # fmt: skip
+            rows.append((_one_line(Path(c.source).name), c.status, str(c.frames), f"{c.seconds:.2f}",
+                         f"{c.position_error_mm_mean:.1f}", f"{c.position_error_mm_max:.1f}",
+                         _one_line(c.error)))  # fmt: skip
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
         return "\n".join("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=False)) + "  " + r[-1] for r in rows)
+
+    def failure_lines(self) -> list[str]:
+        """One line per failed clip: its error, which names its file (:func:`clip_error`), mostly; else the file
+        first. A name holding a newline or a tab is one line too."""
+        out = []
+        for c in self.failed:
+            source, error = _one_line(c.source), _one_line(c.error)
+            out.append(error if error.startswith(source) else f"{source}: {error}")
+        return out
 
     def to_json(self) -> dict:
         return {"seconds": round(self.seconds, 3), **self.counts(), "clips": [asdict(c) for c in self.clips]}
@@ -103,6 +113,11 @@ class BatchResult:
             write_json_atomic(outputs.staged(path), self.to_json())
             write_text_atomic(outputs.staged(csv_path), self.to_csv())
         return path, csv_path
+
+
+def _one_line(text: str) -> str:
+    """``text`` with every run of whitespace (newlines in a file's name among them) one space."""
+    return " ".join(str(text).split())
 
 
 def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike | None = None) -> list[Path]:

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from conftest import SAMPLE_DATA
 from conftest import test_robot_xml as robot_xml
-from hostile_files import alive, descendants
+from hostile_files import alive, bvh_text, descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = SAMPLE_DATA / "source_walk.usda"
@@ -227,3 +227,21 @@ def test_map_with_a_negative_reference_frame_then_run_with_its_config(tmp_path):
     bad.write_text(config.read_text().replace("reference = -1", "reference = -100000", 1))
     proc = _cli("run", SOURCE, target, "-c", bad, "-o", tmp_path / "b.usda", cwd=tmp_path)
     assert proc.returncode == 1 and "not in the motion" in proc.stderr and str(bad) in proc.stderr, proc.stderr
+
+
+def test_a_failed_clip_whose_name_holds_a_newline_is_one_line(tmp_path):
+    """A clip named ``bad<newline>name.bvh`` that failed: its ``failed:`` line broke in two (and named the file
+    twice, the error's name being one line already) and so did its row of the table."""
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    bad = lib / "bad\nname, 'q'.bvh"
+    bad.write_text(bvh_text(motion=["0 nan " + " ".join(["1"] * 22)] * 3))
+    (lib / "good.usda").write_bytes(SOURCE.read_bytes())
+    out = tmp_path / "out"
+    proc = _cli("batch", lib, "-t", SAMPLE_DATA / "target_character.usda", "-o", out, "-j", "1", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    failed = [line for line in proc.stderr.splitlines() if line]
+    assert len(failed) == 1 and failed[0].startswith("failed: ") and "NaN" in failed[0], proc.stderr
+    assert failed[0].count("name, 'q'.bvh") == 1, failed
+    rows = proc.stdout.splitlines()
+    assert len(rows) == 4 and rows[1].startswith("bad name, 'q'.bvh") and rows[2].startswith("good.usda"), rows
