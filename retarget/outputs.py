@@ -111,6 +111,8 @@ def check_output_path(
     if os.path.lexists(out) and not out.is_file():
         raise OutputError(f"{out}: exists and is not a regular file")
     if not parent.is_dir():
+        if os.path.lexists(parent):  # ``clip.bvh/out.usda``
+            raise OutputError(f"{out}: {parent} is a file, not a folder")
         raise OutputError(f"{out}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise OutputError(f"{out}: folder {parent} is not writable")

@@ -245,3 +245,19 @@ def test_a_failed_clip_whose_name_holds_a_newline_is_one_line(tmp_path):
     assert failed[0].count("name, 'q'.bvh") == 1, failed
     rows = proc.stdout.splitlines()
     assert len(rows) == 4 and rows[1].startswith("bad name, 'q'.bvh") and rows[2].startswith("good.usda"), rows
+
+
+def test_an_output_below_a_file_says_the_file_is_not_a_folder(tmp_path):
+    """``-o clip.bvh/out.usda`` said ``folder clip.bvh does not exist`` of a file that exists."""
+    from click.testing import CliRunner
+
+    from retarget_cli.main import cli
+
+    clip = tmp_path / "clip.usda"
+    clip.write_bytes(SOURCE.read_bytes())
+    out = clip / "out.usda"
+    r = CliRunner().invoke(cli, ["run", str(clip), str(SAMPLE_DATA / "target_character.usda"), "-o", str(out), "-q"])
+    assert r.exit_code == 1, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(out) in lines[0] and "is a file, not a folder" in lines[0], lines
+    assert clip.read_bytes() == SOURCE.read_bytes()
