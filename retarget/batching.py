@@ -417,7 +417,7 @@ def _checked_batch(
 
     todo = []
     for k, (src, dst) in enumerate(zip(clips, outputs, strict=True)):
-        if skip_existing and dst.exists():
+        if skip_existing and dst.is_file():  # a folder of the output's name is no output: the clip's write says so
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)

@@ -261,3 +261,18 @@ def test_an_output_below_a_file_says_the_file_is_not_a_folder(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and str(out) in lines[0] and "is a file, not a folder" in lines[0], lines
     assert clip.read_bytes() == SOURCE.read_bytes()
+
+
+def test_skip_existing_does_not_take_a_folder_for_a_done_output(tmp_path):
+    """``batch --skip-existing`` counted a folder named like a clip's output as that clip done (skipped, exit 0)."""
+    out = tmp_path / "out"
+    (out / "walk.usdc").mkdir(parents=True)
+    clip = tmp_path / "walk.usda"
+    clip.write_bytes(SOURCE.read_bytes())
+    target = SAMPLE_DATA / "target_character.usda"
+    proc = _cli("batch", clip, "-t", target, "-o", out, "--skip-existing", "-j", "1", "-q", cwd=tmp_path)
+    assert proc.returncode == 1, (proc.stdout, proc.stderr)
+    assert "0 skipped, 1 failed" in proc.stdout, proc.stdout
+    failed = proc.stderr.strip().splitlines()
+    assert len(failed) == 1 and "walk.usdc" in failed[0] and "folder" in failed[0], failed
+    assert (out / "walk.usdc").is_dir()
