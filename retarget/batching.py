@@ -72,10 +72,20 @@ class BatchResult:
         """A plain-text table: one row per clip."""
         rows = [("clip", "status", "frames", "s", "mean mm", "max mm", "note")]
         for c in self.clips:
-            rows.append((Path(c.source).name, c.status, str(c.frames), f"{c.seconds:.2f}",
-                         f"{c.position_error_mm_mean:.1f}", f"{c.position_error_mm_max:.1f}", c.error))  # fmt: skip
+            rows.append((_one_line(Path(c.source).name), c.status, str(c.frames), f"{c.seconds:.2f}",
+                         f"{c.position_error_mm_mean:.1f}", f"{c.position_error_mm_max:.1f}",
+                         _one_line(c.error)))  # fmt: skip
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
         return "\n".join("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=False)) + "  " + r[-1] for r in rows)
+
+    def failure_lines(self) -> list[str]:
+        """One line per failed clip: its error, which names its file (:func:`clip_error`), mostly; else the file
+        first. A name holding a newline or a tab is one line too."""
+        out = []
+        for c in self.failed:
+            source, error = _one_line(c.source), _one_line(c.error)
+            out.append(error if error.startswith(source) else f"{source}: {error}")
+        return out
 
     def to_json(self) -> dict:
         return {"seconds": round(self.seconds, 3), **self.counts(), "clips": [asdict(c) for c in self.clips]}
@@ -105,6 +115,11 @@ class BatchResult:
         return path, csv_path
 
 
+def _one_line(text: str) -> str:
+    """``text`` with every run of whitespace (newlines in a file's name among them) one space."""
+    return " ".join(str(text).split())
+
+
 def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike | None = None) -> list[Path]:
     """Expand files, folders (recursively) and glob patterns into clip files (the formats that may hold a clip
     in :mod:`retarget.io.formats`: USD and BVH), deduplicated.
@@ -113,10 +128,11 @@ def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike 
     inside ``exclude`` (a batch's own output folder, so a second run never retargets its own outputs)."""
     skip = None if exclude is None else os.path.realpath(exclude)
 
+    def clip(q: Path) -> bool:
+        return formats.is_a(q, reads=True, clips=True) and not q.name.startswith(".") and q.is_file()
+
     def wanted(q: Path) -> bool:
-        if not formats.is_a(q, reads=True, clips=True) or q.name.startswith(".") or not q.is_file():
-            return False
-        return skip is None or not Path(os.path.realpath(q)).is_relative_to(skip)
+        return clip(q) and (skip is None or not Path(os.path.realpath(q)).is_relative_to(skip))
 
     out: list[Path] = []
     for s in sources:
@@ -124,13 +140,16 @@ def find_clips(sources: Iterable[str | os.PathLike], exclude: str | os.PathLike 
         p = Path(s)
         if p.is_dir():
             hits = sorted(q for q in p.rglob("*") if wanted(q))
-        elif any(ch in s for ch in "*?["):
+        elif any(ch in s for ch in "*?[") and not p.exists():  # a file named ``take [2].bvh`` is that file
             hits = sorted(q for q in map(Path, glob.glob(s, recursive=True)) if wanted(q))
         else:
             if not p.exists():
                 raise InputError(p, "no such file or folder")
             hits = [p]
         if not hits:
+            if p.is_dir() and any(clip(q) for q in p.rglob("*")):  # its clips are all in the output folder
+                raise InputError(s, f"its clips are inside the output folder {exclude}, whose files a batch never "
+                                    f"reads: give another --out-dir")  # fmt: skip
             raise InputError(s, f"matches no {'/'.join(formats.extensions(reads=True, clips=True))} files")
         out.extend(hits)
     seen, unique = set(), []
@@ -398,7 +417,7 @@ def _checked_batch(
 
     todo = []
     for k, (src, dst) in enumerate(zip(clips, outputs, strict=True)):
-        if skip_existing and dst.exists():
+        if skip_existing and dst.is_file():  # a folder of the output's name is no output: the clip's write says so
             finish(k, ClipResult(str(src), str(dst), "skipped"))
         else:
             todo.append(k)
@@ -516,9 +535,31 @@ def _worker_context():
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
                                 "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
                                 "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
-    with _one_thread_each():  # the server's environment is the workers'
+    with _one_thread_each(), _children_ignore_ctrl_c():  # the server's environment is the workers'
         forkserver.ensure_running()
     return ctx
+
+
+@contextmanager
+def _children_ignore_ctrl_c() -> Iterator[None]:
+    """The processes started within the block (the fork server, its resource tracker and so every worker, which
+    inherit it) ignore SIGINT: a terminal's Ctrl-C reaches the whole process group, and the fork server, still
+    importing its preload modules, printed a KeyboardInterrupt traceback. The batch's process ends them itself
+    (:func:`_pool`, :func:`stop_fork_server`). A Ctrl-C within the block is held (blocked, so not dropped) and
+    taken by this process after it. POSIX main thread only; elsewhere nothing."""
+    import signal
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _size(path: Path) -> int:

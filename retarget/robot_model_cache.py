@@ -10,7 +10,8 @@ new key, never a stale model; a model whose named files are not all there is nev
 leave out missing meshes with a warning, which must appear every time).
 
 The folder: ``RETARGET_MODEL_CACHE_DIR``, else ``$XDG_CACHE_HOME/retarget/models``, else
-``~/.cache/retarget/models``. ``RETARGET_NO_MODEL_CACHE=1`` turns the cache off. Writes are atomic (a
+``~/.cache/retarget/models``. ``RETARGET_NO_MODEL_CACHE=1`` turns the cache off (``0``, ``false``, ``no``,
+``off`` or empty leave it on, as ``RETARGET_DEBUG`` reads them). Writes are atomic (a
 temporary sibling renamed over the name, :func:`retarget.outputs.staging`); the folder is kept under
 :data:`MAX_BYTES`, the least recently used models removed first. G1's file is 75 MB. Nothing here ever fails a
 command: an unreadable, truncated or unwritable cache is a compile from the files, as without it.
@@ -37,7 +38,7 @@ _NAMED = re.compile(rb"""\bfile(?:name)?\s*=\s*(?:"([^"]*)"|'([^']*)')""")
 
 def folder() -> Path | None:
     """The cache folder (see the module docstring), ``None`` when the cache is off."""
-    if os.environ.get(DISABLE_VARIABLE, "").strip() not in ("", "0"):
+    if os.environ.get(DISABLE_VARIABLE, "").strip().lower() not in ("", "0", "false", "no", "off"):
         return None
     given = os.environ.get(FOLDER_VARIABLE, "").strip()
     if given:
@@ -99,6 +100,8 @@ def load(mujoco, key: str | None):
     file's name carries its size (:func:`store`): a file of another size (cut short by a full disk, or damaged)
     is removed unread, so MuJoCo never reads it (it would log a warning into a ``MUJOCO_LOG.TXT`` in the
     current folder)."""
+    from retarget.io.mjcf import mujoco_warnings
+
     where = folder()
     if key is None or where is None:
         return None
@@ -106,7 +109,8 @@ def load(mujoco, key: str | None):
         size = path.name[len(key) + 1 : -len(SUFFIX)]
         try:
             whole = size.isdigit() and path.stat().st_size == int(size)
-            model = mujoco.MjModel.from_binary_path(str(path)) if whole else None
+            with mujoco_warnings(mujoco):  # a damaged file of the right size: no MuJoCo warning, no MUJOCO_LOG.TXT
+                model = mujoco.MjModel.from_binary_path(str(path)) if whole else None
         except Exception:  # noqa: BLE001 - a foreign file: compiled from the model's files instead
             model = None
         if model is None:
@@ -126,6 +130,7 @@ def load(mujoco, key: str | None):
 def store(mujoco, model, key: str | None) -> None:
     """Save ``model`` under ``key`` (atomically), then keep the folder under :data:`MAX_BYTES`."""
     from retarget.errors import RetargetError
+    from retarget.io.mjcf import mujoco_warnings
     from retarget.outputs import remove_leftovers, staging
 
     where = folder()
@@ -137,7 +142,8 @@ def store(mujoco, model, key: str | None) -> None:
         where.mkdir(parents=True, exist_ok=True)
         remove_leftovers(path)  # a killed writer's partial file of this model
         with staging(path) as tmp:  # MuJoCo writes a temporary sibling, renamed over the name when complete
-            mujoco.mj_saveModel(model, str(tmp), None)
+            with mujoco_warnings(mujoco):  # a full disk: no MuJoCo warning, no MUJOCO_LOG.TXT in the current folder
+                mujoco.mj_saveModel(model, str(tmp), None)
             if os.path.getsize(tmp) != size:  # cut short (a full disk): not kept
                 raise OSError(f"{tmp}: {os.path.getsize(tmp)} bytes written of {size}")
         _bound(where, keep=path)
