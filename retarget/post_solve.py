@@ -223,8 +223,10 @@ def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, vi
     # never pops
     before = violation(rotations)
     share = np.zeros((len(out), len(legs)))
+    bent = sorted({j for hip, knee, ankle, *_, roll in legs for j in (hip, knee, ankle, roll) if j >= 0})
+    trial = rotations.copy()  # the other joints as they are: violation is per joint, only the legs' are read
     for t in (0.25, 0.5, 0.75, 1.0):
-        trial = quat_slerp(rotations, out, t)
+        trial[:, bent] = quat_slerp(rotations[:, bent], out[:, bent], t)
         after = violation(trial)
         for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
             joints = [hip, knee, ankle] + [roll] * (roll >= 0)
