@@ -56,16 +56,18 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     if not legs:
         return rotations, translations
     rotations, translations = _reach(rig, goals, None, rotations, translations, fps, violation, legs)
-    pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs)
-    if pivoted is not None:
-        rotations, translations = _reach(rig, *pivoted, rotations, translations, fps, violation, legs)
-    return rotations, translations
+    if goals.pivot is None or not goals.pivot.any():
+        return rotations, translations
+    pose = rig.target.world_pose(translations, rotations)  # the legs as reached: one FK for the goals and the reach
+    pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs, pose)
+    return _reach(rig, *pivoted, rotations, translations, fps, violation, legs, pose)
 
 
-def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs):
+def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs, pose=None):
     """The goals with each foot turning on its planted toe (``goals.pivot``), from the legs' pose as reached
     (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``), with the ``(F, E)`` bool frames of the
-    ankle goals it moved, or ``None`` without pivot frames; ``legs`` as :func:`leg_chains`.
+    ankle goals it moved, or ``None`` without pivot frames; ``legs`` as :func:`leg_chains`; ``pose``: the world pose
+    of ``(translations, rotations)`` when the caller has it (``(F, J, 3)`` metres, ``(F, J, 4)``), else computed.
 
     On each run of pivot frames the toe's goal is where the toe point stands on the frame next to it with the
     ankle down: the frame before a heel lift, the frame after a landing on the toe, from the one to the other
@@ -79,7 +81,7 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
     if goals.pivot is None or not goals.pivot.any():
         return None
     tgt, effs = rig.target, rig.effectors
-    pos, w_rot = tgt.world_pose(translations, rotations)
+    pos, w_rot = tgt.world_pose(translations, rotations) if pose is None else pose
     positions, free = goals.positions.copy(), np.zeros(goals.contact.shape, dtype=bool)
     f = len(positions)
     blend = max(1, int(round(BLEND_SECONDS * fps)))
@@ -115,11 +117,12 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
     return replace(goals, positions=positions), free
 
 
-def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, violation, legs):
+def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, violation, legs, pose=None):
     """:func:`reach_feet`'s legs reaching ``goals`` once (``legs``: :func:`leg_chains`); ``free``: ``(F, E)`` bool
-    or ``None``, ankle goals reached through the soft reach limit and never by lowering the hips, held or not."""
+    or ``None``, ankle goals reached through the soft reach limit and never by lowering the hips, held or not;
+    ``pose``: the world pose of ``(translations, rotations)`` when the caller has it (as :func:`pivot_goals`)."""
     tgt, offsets = rig.target, rig.effectors.offsets
-    pos, w_rot = tgt.world_pose(translations, rotations)  # (F, J, 3), (F, J, 4) world
+    pos, w_rot = tgt.world_pose(translations, rotations) if pose is None else pose  # (F, J, 3), (F, J, 4) world
     blend = max(1.0, BLEND_SECONDS * fps)
 
     def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
