@@ -223,18 +223,25 @@ def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, vi
             out[:, j] = q
     # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
     # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
-    # never pops
-    before = violation(rotations)
-    share = np.zeros((len(out), len(legs)))
+    # never pops. A frame whose legs the bend leaves within 1e-9 (quaternion components) of where they were fits
+    # at every fraction without asking: its trials turn no joint by more than about 4e-9 rad (2e-7 deg), far
+    # inside the 1e-3 deg a trial may add (a second reach leaves most frames away from the pivots so)
     bent = sorted({j for hip, knee, ankle, *_, roll in legs for j in (hip, knee, ankle, roll) if j >= 0})
-    trial = rotations.copy()  # the other joints as they are: violation is per joint, only the legs' are read
-    for t in (0.25, 0.5, 0.75, 1.0):
-        trial[:, bent] = quat_slerp(rotations[:, bent], out[:, bent], t)
-        after = violation(trial)
-        for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
-            joints = [hip, knee, ankle] + [roll] * (roll >= 0)
-            fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
-            share[fits & (share[:, i] == t - 0.25), i] = t
+    asked = np.flatnonzero(np.abs(out[:, bent] - rotations[:, bent]).max(axis=(1, 2)) > 1e-9)
+    share = np.ones((len(out), len(legs)))
+    if len(asked):
+        was, now = rotations[asked], out[asked]
+        before = violation(was)
+        tried = np.zeros((len(asked), len(legs)))
+        trial = was.copy()  # the other joints as they are: violation is per joint, only the legs' are read
+        for t in (0.25, 0.5, 0.75, 1.0):
+            trial[:, bent] = quat_slerp(was[:, bent], now[:, bent], t)
+            after = violation(trial)
+            for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
+                joints = [hip, knee, ankle] + [roll] * (roll >= 0)
+                fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
+                tried[fits & (tried[:, i] == t - 0.25), i] = t
+        share[asked] = tried
     width = max(1, int(round(REACH_SMOOTHING * fps)))
     final = rotations.copy()
     for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
