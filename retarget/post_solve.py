@@ -30,6 +30,11 @@ from retarget.rotations import (
     swing_twist,
 )
 
+UNMOVED = 1e-9
+"""Largest change of a leg joint's local quaternion components (xyzw) by a reach for which the joint limits are not
+asked on that frame: every fraction of such a bend turns no joint by more than about ``4 * UNMOVED`` rad, far inside
+the 1e-3 deg of added violation a bend may bring (:func:`_reach`)."""
+
 
 def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, violation):
     """Local ``(rotations, translations)`` (``(F, J, 4)``, ``(F, J, 3)``) with each leg bent, after the solve,
@@ -223,11 +228,11 @@ def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, vi
             out[:, j] = q
     # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
     # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
-    # never pops. A frame whose legs the bend leaves within 1e-9 (quaternion components) of where they were fits
+    # never pops. A frame whose legs the bend leaves within UNMOVED (quaternion components) of where they were fits
     # at every fraction without asking: its trials turn no joint by more than about 4e-9 rad (2e-7 deg), far
     # inside the 1e-3 deg a trial may add (a second reach leaves most frames away from the pivots so)
     bent = sorted({j for hip, knee, ankle, *_, roll in legs for j in (hip, knee, ankle, roll) if j >= 0})
-    asked = np.flatnonzero(np.abs(out[:, bent] - rotations[:, bent]).max(axis=(1, 2)) > 1e-9)
+    asked = np.flatnonzero(np.abs(out[:, bent] - rotations[:, bent]).max(axis=(1, 2)) > UNMOVED)
     share = np.ones((len(out), len(legs)))
     if len(asked):
         was, now = rotations[asked], out[asked]

@@ -271,3 +271,43 @@ def test_a_heel_lift_turns_the_foot_on_its_planted_toe(sources, name, target, pi
     assert row["pivot_toe"] <= (pivot or row["src_pivot_toe"]), (row["pivot_toe"], row["src_pivot_toe"])
     assert got <= (lifted or own), (got, own)
     assert row["slide"] <= min(0.01, row["src_slide"]), (row["slide"], row["src_slide"])
+
+
+@pytest.mark.parametrize(("name", "target"), [("walk", "character"), ("cmu", "character"), ("cmu", "robot")])
+def test_the_limits_are_asked_only_where_a_reach_moves_the_legs(sources, name, target, monkeypatch, tmp_path):
+    """The legs' limit trials skip the frames a reach leaves within ``UNMOVED`` (the second reach, for the pivots,
+    leaves 28% of CMU's so) and give exactly the legs that asking on every frame gives: the pose as solved, caught
+    on its way into reach_feet, reached with the real solver's limits both ways."""
+    import retarget.pipeline as P
+    from retarget import post_solve
+
+    if name not in sources:
+        pytest.skip("the CMU clip is not beside the project")
+    caught = []
+
+    def catch(*args):
+        caught.append(args)
+        return post_solve.reach_feet(*args)
+
+    monkeypatch.setattr(P, "reach_feet", catch)
+    frames = None if name == "cmu" else (0, FRAMES)
+    retarget_file(sources[name][0], V.SAMPLE_DATA / f"target_{target}.usda", tmp_path / "o.usda", frames=frames)
+    rig, goals, rotations, translations, fps, violation = caught[0]
+    assert goals.pivot is not None and goals.pivot.any()  # the second reach runs
+
+    def reached(unmoved: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        asked = []
+
+        def counted(rot):
+            asked.append(len(rot))
+            return violation(rot)
+
+        monkeypatch.setattr(post_solve, "UNMOVED", unmoved)
+        return (*post_solve.reach_feet(rig, goals, rotations, translations, fps, counted), asked)
+
+    rot, trans, asked = reached(1e-9)
+    every_rot, every_trans, every_asked = reached(-1.0)
+    assert every_asked == [len(rotations)] * 10  # two reaches, each: before and four fractions
+    assert np.array_equal(rot, every_rot) and np.array_equal(trans, every_trans)
+    if name == "cmu":  # measured 1969 of 2752 onto the character
+        assert len(asked) == 10 and asked[5] < 0.85 * len(rotations)
