@@ -30,6 +30,11 @@ from retarget.rotations import (
     swing_twist,
 )
 
+UNMOVED = 1e-9
+"""Largest change of a leg joint's local quaternion components (xyzw) by a reach for which the joint limits are not
+asked on that frame: every fraction of such a bend turns no joint by more than about ``4 * UNMOVED`` rad, far inside
+the 1e-3 deg of added violation a bend may bring (:func:`_reach`)."""
+
 
 def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, violation):
     """Local ``(rotations, translations)`` (``(F, J, 4)``, ``(F, J, 3)``) with each leg bent, after the solve,
@@ -56,16 +61,18 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     if not legs:
         return rotations, translations
     rotations, translations = _reach(rig, goals, None, rotations, translations, fps, violation, legs)
-    pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs)
-    if pivoted is not None:
-        rotations, translations = _reach(rig, *pivoted, rotations, translations, fps, violation, legs)
-    return rotations, translations
+    if goals.pivot is None or not goals.pivot.any():
+        return rotations, translations
+    pose = rig.target.world_pose(translations, rotations)  # the legs as reached: one FK for the goals and the reach
+    pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs, pose)
+    return _reach(rig, *pivoted, rotations, translations, fps, violation, legs, pose)
 
 
-def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs):
+def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs, pose=None):
     """The goals with each foot turning on its planted toe (``goals.pivot``), from the legs' pose as reached
     (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``), with the ``(F, E)`` bool frames of the
-    ankle goals it moved, or ``None`` without pivot frames; ``legs`` as :func:`leg_chains`.
+    ankle goals it moved, or ``None`` without pivot frames; ``legs`` as :func:`leg_chains`; ``pose``: the world pose
+    of ``(translations, rotations)`` when the caller has it (``(F, J, 3)`` metres, ``(F, J, 4)``), else computed.
 
     On each run of pivot frames the toe's goal is where the toe point stands on the frame next to it with the
     ankle down: the frame before a heel lift, the frame after a landing on the toe, from the one to the other
@@ -79,7 +86,7 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
     if goals.pivot is None or not goals.pivot.any():
         return None
     tgt, effs = rig.target, rig.effectors
-    pos, w_rot = tgt.world_pose(translations, rotations)
+    pos, w_rot = tgt.world_pose(translations, rotations) if pose is None else pose
     positions, free = goals.positions.copy(), np.zeros(goals.contact.shape, dtype=bool)
     f = len(positions)
     blend = max(1, int(round(BLEND_SECONDS * fps)))
@@ -115,11 +122,12 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
     return replace(goals, positions=positions), free
 
 
-def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, violation, legs):
+def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, violation, legs, pose=None):
     """:func:`reach_feet`'s legs reaching ``goals`` once (``legs``: :func:`leg_chains`); ``free``: ``(F, E)`` bool
-    or ``None``, ankle goals reached through the soft reach limit and never by lowering the hips, held or not."""
+    or ``None``, ankle goals reached through the soft reach limit and never by lowering the hips, held or not;
+    ``pose``: the world pose of ``(translations, rotations)`` when the caller has it (as :func:`pivot_goals`)."""
     tgt, offsets = rig.target, rig.effectors.offsets
-    pos, w_rot = tgt.world_pose(translations, rotations)  # (F, J, 3), (F, J, 4) world
+    pos, w_rot = tgt.world_pose(translations, rotations) if pose is None else pose  # (F, J, 3), (F, J, 4) world
     blend = max(1.0, BLEND_SECONDS * fps)
 
     def held(e: int) -> np.ndarray:  # (F,) 0..1: how much effector e is held, smoothly
@@ -220,16 +228,25 @@ def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, vi
             out[:, j] = q
     # a bend that would leave the joint limits is taken only as far as it stays inside them: per frame the
     # largest of a few fractions that adds no violation, then a running minimum and a Gaussian, so it
-    # never pops
-    before = violation(rotations)
-    share = np.zeros((len(out), len(legs)))
-    for t in (0.25, 0.5, 0.75, 1.0):
-        trial = quat_slerp(rotations, out, t)
-        after = violation(trial)
-        for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
-            joints = [hip, knee, ankle] + [roll] * (roll >= 0)
-            fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
-            share[fits & (share[:, i] == t - 0.25), i] = t
+    # never pops. A frame whose legs the bend leaves within UNMOVED (quaternion components) of where they were fits
+    # at every fraction without asking: its trials turn no joint by more than about 4e-9 rad (2e-7 deg), far
+    # inside the 1e-3 deg a trial may add (a second reach leaves most frames away from the pivots so)
+    bent = sorted({j for hip, knee, ankle, *_, roll in legs for j in (hip, knee, ankle, roll) if j >= 0})
+    asked = np.flatnonzero(np.abs(out[:, bent] - rotations[:, bent]).max(axis=(1, 2)) > UNMOVED)
+    share = np.ones((len(out), len(legs)))
+    if len(asked):
+        was, now = rotations[asked], out[asked]
+        before = violation(was)
+        tried = np.zeros((len(asked), len(legs)))
+        trial = was.copy()  # the other joints as they are: violation is per joint, only the legs' are read
+        for t in (0.25, 0.5, 0.75, 1.0):
+            trial[:, bent] = quat_slerp(was[:, bent], now[:, bent], t)
+            after = violation(trial)
+            for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
+                joints = [hip, knee, ankle] + [roll] * (roll >= 0)
+                fits = after[:, joints].max(axis=1) <= before[:, joints].max(axis=1) + 1e-3
+                tried[fits & (tried[:, i] == t - 0.25), i] = t
+        share[asked] = tried
     width = max(1, int(round(REACH_SMOOTHING * fps)))
     final = rotations.copy()
     for i, (hip, knee, ankle, *_, roll) in enumerate(legs):
