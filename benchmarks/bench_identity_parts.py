@@ -38,6 +38,7 @@ def switch_off(off: set[str]) -> None:
     """Patch the library so that the default config and the goals leave out the steps ``off``."""
     import retarget.automap as automap
     import retarget.goals as goals
+    from retarget.solver.dmik import PLAIN_ITERATIONS
 
     made = automap.default_config
 
@@ -53,7 +54,8 @@ def switch_off(off: set[str]) -> None:
         if "preset" in off:
             c = replace(c, preset=None)
         if "iterations" in off:
-            c = replace(c, solver=replace(c.solver, iterations=4 * c.solver.iterations))
+            # unset: the budget without the polish (the larger), four times
+            c = replace(c, solver=replace(c.solver, iterations=4 * (c.solver.iterations or PLAIN_ITERATIONS)))
         return c
 
     automap.default_config = config

@@ -140,11 +140,18 @@ def main() -> None:
           f"NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}, {args.repeats} repeats")  # fmt: skip
 
     plain = {"extrapolate": 0.0, "polish": 0}  # the passes alone, as before the warm-start and polish
+    before = {"extrapolate": 0.7, "polish": 0}  # the warm start of the default before the polish
+    limits = {"limits": True}
+
+    def polished(iterations: int, extrapolate: float = 0.85) -> SolverSettings:
+        return SolverSettings(iterations=iterations, tolerance=0.0, polish=1, extrapolate=extrapolate)
+
     rows = [
         ("5 passes", SolverSettings(iterations=5, tolerance=0.0, **plain), {}),
         ("10 passes", SolverSettings(iterations=10, tolerance=0.0, **plain), {}),
         ("20 passes", SolverSettings(iterations=20, tolerance=0.0, **plain), {}),
-        ("20 passes (default)", SolverSettings(tolerance=0.0), {}),
+        ("20, extrapolated", SolverSettings(iterations=20, tolerance=0.0, **before), {}),
+        ("default (7 + polish)", SolverSettings(), {}),
         ("7 + polish", SolverSettings(iterations=7, tolerance=0.0, polish=1), {}),
         ("40 passes", SolverSettings(iterations=40, tolerance=0.0, **plain), {}),
         ("up to 60, tolerance 1e-5 m", SolverSettings(iterations=60, **plain), {}),
@@ -161,30 +168,22 @@ def main() -> None:
         ("20, humanoid preset limits", SolverSettings(iterations=20, tolerance=0.0, **plain), {"limits": True}),
         ("10, limits", SolverSettings(iterations=10, tolerance=0.0, **plain), {"limits": True}),
         ("15, limits", SolverSettings(iterations=15, tolerance=0.0, **plain), {"limits": True}),
-        ("20, limits (default)", SolverSettings(tolerance=0.0), {"limits": True}),
-        ("10, limits, extrapolated", SolverSettings(iterations=10, tolerance=0.0), {"limits": True}),
-        (
-            "10 + polish, limits",
-            SolverSettings(iterations=10, tolerance=0.0, extrapolate=0.0, polish=1),
-            {"limits": True},
-        ),
-        (
-            "7 + polish, limits",
-            SolverSettings(iterations=7, tolerance=0.0, polish=1, extrapolate=0.85),
-            {"limits": True},
-        ),
-        (
-            "8 + polish, limits",
-            SolverSettings(iterations=8, tolerance=0.0, polish=1, extrapolate=0.85),
-            {"limits": True},
-        ),
-        ("7 + polish, limits, tol 1e-5", SolverSettings(iterations=7, polish=1, extrapolate=0.85), {"limits": True}),
+        ("20, limits, extrapolated", SolverSettings(iterations=20, tolerance=0.0, **before), limits),
+        ("20, limits, extrapolated, tol 1e-5 (old default)", SolverSettings(iterations=20, **before), limits),
+        ("limits, default (7 + polish, 0.85)", SolverSettings(), limits),
+        ("10, limits, extrapolated", SolverSettings(iterations=10, tolerance=0.0, **before), limits),
+        ("10 + polish, limits", polished(10, extrapolate=0.0), limits),
+        ("7 + polish, limits", polished(7), limits),
+        ("8 + polish, limits", polished(8), limits),
+        ("7 + polish, limits, tol 1e-5", SolverSettings(iterations=7, polish=1, extrapolate=0.85), limits),
+        ("6 + polish, limits", polished(6), limits),
+        ("7 + polish, limits, extrapolate 0.7", polished(7, extrapolate=0.7), limits),
     ]
     if args.rows:
         rows = [row for row in rows if re.search(args.rows, row[0])]
 
     print("\nreachable goals (the clip on its own skeleton): residuals against the goals")
-    print(f"{'variant':30s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'ends deg':>9s} "
+    print(f"{'variant':48s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'ends deg':>9s} "
           f"{'passes':>7s}")  # fmt: skip
     for label, settings, kw in rows:
         pairs = variants(settings, args.which)
@@ -192,14 +191,14 @@ def main() -> None:
         for (suffix, _), (result, fps) in zip(pairs, timings, strict=True):
             err = result.position_error[1:] * 1e3
             ends_deg = result.orientation_error[1:, :n_ends].mean()
-            print(f"{label + suffix:30s} {fps:9.0f} {err.mean():8.3f} {err.max():8.2f} {err[:, :n_ends].mean():8.3f} "
+            print(f"{label + suffix:48s} {fps:9.0f} {err.mean():8.3f} {err.max():8.2f} {err[:, :n_ends].mean():8.3f} "
                   f"{ends_deg:9.4f} {result.passes[1:].mean():7.1f}", flush=True)  # fmt: skip
 
     target = other_proportions(skeleton)
     tpos = pos * (leg_length(target) / leg_length(skeleton))
     print(f"\nretargeting (other proportions, positions scaled by {leg_length(target) / leg_length(skeleton):.3f}):"
           f" effector points against a {args.reference}-pass solve, and the goal residuals")  # fmt: skip
-    print(f"{'variant':30s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'goal mm':>8s} "
+    print(f"{'variant':48s} {'frames/s':>9s} {'mean mm':>8s} {'max mm':>8s} {'ends mm':>8s} {'goal mm':>8s} "
           f"{'goal ends':>9s} {'passes':>7s}")  # fmt: skip
     references = {}
     for label, settings, kw in rows:
@@ -209,7 +208,7 @@ def main() -> None:
             ref = ref_solver.solve_sequence(tpos, rot)
             references[key] = (effector_points(ref_solver, ref), ref)
             gerr = ref.position_error[1:] * 1e3
-            print(f"{'  converged ' + str(dict(kw) or ''):30s} {'':9s} {'':8s} {'':8s} {'':8s} {gerr.mean():8.2f} "
+            print(f"{'  converged ' + str(dict(kw) or ''):48s} {'':9s} {'':8s} {'':8s} {'':8s} {gerr.mean():8.2f} "
                   f"{gerr[:, :n_ends].mean():9.2f} {args.reference:7d}")  # fmt: skip
         pairs = variants(settings, args.which)
         solvers = [make(target, st, **kw) for _, st in pairs]
@@ -217,7 +216,7 @@ def main() -> None:
         for (suffix, _), solver, (result, fps) in zip(pairs, solvers, timings, strict=True):
             d = np.linalg.norm(effector_points(solver, result) - references[key][0], axis=-1)[1:] * 1e3
             gerr = result.position_error[1:] * 1e3
-            print(f"{label + suffix:30s} {fps:9.0f} {d.mean():8.3f} {d.max():8.2f} {d[:, :n_ends].mean():8.3f} "
+            print(f"{label + suffix:48s} {fps:9.0f} {d.mean():8.3f} {d.max():8.2f} {d[:, :n_ends].mean():8.3f} "
                   f"{gerr.mean():8.2f} {gerr[:, :n_ends].mean():9.2f} {result.passes[1:].mean():7.1f}",
                   flush=True)  # fmt: skip
 

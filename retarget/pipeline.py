@@ -137,7 +137,7 @@ class Retargeter:
         """``(target joint, source joint)`` pairs below the effectors' joints that no effector drives, matched by
         structure (fingers, :func:`retarget.automap.passive_pairs`): they copy the source's turn after the solve."""
         # later chunks of a clip continue warm: their first frame gets the ordinary budget
-        warm = replace(self.settings, first_frame_iterations=self.settings.iterations)
+        warm = replace(self.settings, first_frame_iterations=self.solver.iterations)
         self._warm_solver = DmikSolver(target, effectors, constraints=(kinds, params), settings=warm)
         self.virtual_toes: tuple[VirtualToe, ...] = ()
         """The toes added to the source's clips before they are retargeted (:mod:`retarget.virtual_toes`)."""

@@ -115,8 +115,11 @@ class Table:
             raise self.fail(name, f"expected one of {alternatives(allowed)}, got {show(value)}")
         return value
 
-    def integer(self, name: str, default: int, low: int, high: int) -> int:
-        value = self.data.get(name, default)
+    def integer(self, name: str, default: int | None, low: int, high: int) -> int | None:
+        """Key ``name`` as an integer in ``[low, high]``, or ``default`` (which may be ``None``) when absent."""
+        if name not in self.data:
+            return default
+        value = self.data[name]
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(name, f"expected an integer {low} to {high}, got {show(value)}")
         if not low <= value <= high:

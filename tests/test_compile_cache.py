@@ -62,31 +62,78 @@ def _processes_with_cache(cache_dir) -> list[int]:
 
 
 def test_a_first_compile_is_shared_with_a_helper_that_is_gone_afterwards(tmp_path):
-    """Both shares are compiled for exactly the argument types the solve then uses (one signature each, so the
-    solve loads them rather than compiling its own), the polish (off by default) is not compiled at all, and no
-    process is left when the run ends."""
+    """Both shares and the polish's step are compiled for exactly the argument types the solve then uses (one
+    signature each, so the solve loads them rather than compiling its own), one solve kernel serves a solve that
+    polishes (a target without hinges) and one that does not (the robot), and no process is left when the run
+    ends."""
     cache = tmp_path / "numba-cache"
     script = (
+        "import numpy as np\n"
         "from retarget.pipeline import retarget\n"
-        "from retarget.solver.precompile import AFTER_HELPER, HELPER_SHARE, MAIN_SHARE, _helper_solver, _kernel\n"
-        "from retarget.solver.precompile import compile_share\n"
-        "compile_share(_helper_solver(), HELPER_SHARE)  # what the helper process compiles, here\n"
+        "from retarget.solver.precompile import AFTER_HELPER, HELPER_LAST, HELPER_SHARE, MAIN_SHARE\n"
+        "from retarget.solver.precompile import _helper_solver, _kernel, compile_share\n"
+        "compile_share(_helper_solver(), HELPER_SHARE + HELPER_LAST)  # what the helper process compiles, here\n"
         f"retarget({str(SOURCE)!r}, {str(ROBOT)!r}, frames=(0, 3))\n"
-        "for name in HELPER_SHARE + MAIN_SHARE + AFTER_HELPER:\n"
+        "solver = _helper_solver()\n"
+        "assert solver.polish == 1\n"
+        "solver.solve(None, None, np.zeros((solver.num_effectors, 3)))\n"
+        "for name in HELPER_SHARE + HELPER_LAST + MAIN_SHARE + AFTER_HELPER:\n"
         "    print(name, len(_kernel(name).signatures))\n"
         "from retarget.solver import kernels\n"
-        "for name in ('_gauss_newton', '_normal_equations', '_coupled_coordinates', '_effector_bones'):\n"
-        "    print('polish:' + name, len(getattr(kernels, name).signatures))\n"
+        "print('solve', len(kernels.solve_frames.signatures))\n"
     )
     env = {**_env(cache), "RETARGET_STRICT_PRECOMPILE": "1"}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert _processes_with_cache(cache) == []
     counts = dict(line.split() for line in out.stdout.splitlines())
-    polish = {name: n for name, n in counts.items() if name.startswith("polish:")}
-    shares = {name: n for name, n in counts.items() if name not in polish}
-    assert shares and all(n == "1" for n in shares.values()), shares
-    assert len(polish) == 4 and all(n == "0" for n in polish.values()), polish
+    assert "_gauss_newton" in counts and "solve" in counts, counts
+    assert all(n == "1" for n in counts.values()), counts
+
+
+def test_the_solve_kernel_calls_the_polish_without_compiling_it_in(tmp_path):
+    """The solve kernel's machine code holds none of the polish's (numba would optimise and generate it again
+    in every kernel that links it: seconds more of a first run's compile in its own process), a solve that
+    polishes loads the step from the cache where another process (the first-compile helper) compiled it, and a
+    solve without the polish never compiles or loads it."""
+    cache = tmp_path / "numba-cache"
+    helper = (
+        "from retarget.solver.precompile import HELPER_LAST, _helper_solver, compile_share\n"
+        "compile_share(_helper_solver(), HELPER_LAST)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", helper], env=_env(cache), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    script = (
+        "import numpy as np\n"
+        "from retarget.solver import kernels\n"
+        "from retarget.solver.dmik import SolverSettings\n"
+        "from retarget.solver.precompile import _helper_solver\n"
+        "plain = _helper_solver()\n"
+        "plain = type(plain)(plain.skeleton, plain.effectors, settings=SolverSettings(polish=0))\n"
+        "plain.solve(None, None, np.zeros((plain.num_effectors, 3)))\n"
+        "print('after_plain', len(kernels._gauss_newton.signatures))\n"
+        "solver = _helper_solver()\n"
+        "goals = np.array([[0.3, 1.5, 0.2], [0.1, 1.0, 0.1]])\n"
+        "print('polished', solver.polish, solver.solve(None, None, goals).passes)\n"
+        "stats = kernels._gauss_newton.stats\n"
+        "print('step', sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
+        "(library,) = [o.library for o in kernels.solve_frames.overloads.values()]\n"
+        "linked, todo = set(), [library]\n"
+        "while todo:  # the code numba links into the solve kernel, and into what it links\n"
+        "    for lib in todo.pop()._linking_libraries:\n"
+        "        if lib.name not in linked:\n"
+        "            linked.add(lib.name)\n"
+        "            todo.append(lib)\n"
+        "print('linked', *sorted(linked))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], env=_env(cache), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    lines = {line.split()[0]: line.split()[1:] for line in out.stdout.splitlines()}
+    assert lines["after_plain"] == ["0"]  # a solve without the polish: nothing of it compiled or loaded
+    assert lines["polished"][0] == "1"
+    assert lines["step"] == ["1", "0"]  # loaded from the other process's compile, never compiled here
+    assert {"_pass", "_fit", "_forward"} <= set(lines["linked"])  # the pass and the leaves are linked
+    assert not {"_gauss_newton", "_normal_equations"} & set(lines["linked"]), lines["linked"]
 
 
 def test_this_process_compiles_the_pass_on_the_helpers_constraint_code(tmp_path):

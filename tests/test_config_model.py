@@ -30,6 +30,8 @@ def other_value(f: dataclasses.Field):
     if m["kind"] == "boolean":
         return not default if default is not None else False
     if m["kind"] == "integer":
+        if default is None:
+            return m["low"] + 1
         return default + 1 if default < m["high"] else default - 1
     if default is None:
         return 0.125

@@ -506,7 +506,9 @@ def test_compiled_pass_is_the_seven_point_pairs():
     sk = chain(4)
     rng = np.random.default_rng(8)
     effectors = [Effector("j4", 1.0, (1.0, 0.5, 0.0)), Effector("j2", 0.7, 1.0)]
-    solver = DmikSolver(sk, effectors, settings=SolverSettings(translate_root=False, stabilize=False, acceleration=0))
+    solver = DmikSolver(
+        sk, effectors, settings=SolverSettings(translate_root=False, stabilize=False, acceleration=0, polish=0)
+    )
     for _ in range(5):
         start = random_pose(sk, rng, 0.4)
         pos, rot = rng.normal(size=(2, 3)) * 0.5, quat_from_rotvec(rng.normal(size=(2, 3)))
@@ -615,7 +617,9 @@ def test_aggregated_pass_takes_the_per_effector_steps(seed):
     for translate in (False, True):
         poses = []
         for aggregate in (False, True):
-            settings = SolverSettings(translate_root=translate, acceleration=0, tolerance=0.0, aggregate=aggregate)
+            settings = SolverSettings(
+                translate_root=translate, acceleration=0, tolerance=0.0, aggregate=aggregate, polish=0
+            )
             solver = DmikSolver(sk, effectors, constraints, settings)
             poses.append([solver.solve(start, None, pos, rot, iterations=it) for it in (1, 6)])
         for per_effector, aggregated in zip(*poses, strict=True):

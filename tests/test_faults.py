@@ -76,7 +76,7 @@ def test_ctrl_c_during_run(tmp_path):
     # many passes per frame, so the solve is still running when the signal comes
     mapped = _cli("map", CMU_BVH, ROBOT, "-o", cfg)
     assert mapped.returncode == 0, mapped.stderr
-    text = re.sub(r"(?m)^iterations = \d+", "iterations = 2000", cfg.read_text())
+    text = re.sub(r"(?m)^(# )?iterations = .*$", "iterations = 2000", cfg.read_text())
     cfg.write_text(re.sub(r"(?m)^tolerance = \S+", "tolerance = 0.0", text))
     source = tmp_path / "clip.bvh"
     shutil.copy(CMU_BVH, source)

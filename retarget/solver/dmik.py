@@ -86,14 +86,35 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from retarget.constraints.compiled import KIND_NONE, PARAM_WIDTH
+from retarget.constraints.layout import KIND_HINGE
 from retarget.errors import SolverError
 from retarget.skeleton import Skeleton
-from retarget.solver.kernels import CFG_WIDTH, evaluate, polish_work, solve_frames
+from retarget.solver.kernels import (
+    CFG_WIDTH,
+    POLISH_MAX_COORDINATES,
+    PolishStep,
+    evaluate,
+    no_polish_work,
+    polish_coordinates,
+    polish_work,
+    solve_frames,
+)
 
 AGGREGATE_ABOVE = 3.0
 """Effector entries per joint (the sum over the visited bones of the effectors they see, over the joints) above
 which the aggregated pass is the faster (it costs about as much as the per-effector pass at 2.5 to 3 per joint:
 ``benchmarks/bench_scaling.py``; the CMU humanoid of ``bench_solver.py`` has 2.6)."""
+PLAIN_ITERATIONS = 20
+"""The pass budget per frame when ``SolverSettings.iterations`` is unset and the frame ends without the polish."""
+POLISHED_ITERATIONS = 7
+"""The pass budget per frame when ``SolverSettings.iterations`` is unset and the passes end in the polish: on the
+CMU benchmark with the humanoid limits 7 passes and the polish come closer to the converged solve than 20 passes
+without (0.17 against 0.19 mm) in a third of the time (``benchmarks/bench_solver.py``)."""
+PLAIN_EXTRAPOLATE = 0.7
+"""The warm start's extrapolated fraction when ``SolverSettings.extrapolate`` is unset, without the polish."""
+POLISHED_EXTRAPOLATE = 0.85
+"""The same with the polish: at 7 passes and the polish, 0.85 is 0.17 mm from the converged solve on the CMU
+benchmark, 0.7 is 0.27 mm (``benchmarks/bench_solver.py``)."""
 
 # --- the Python API --------------------------------------------------------------------------------------
 
@@ -152,7 +173,8 @@ class SolverSettings:
     """How hard and how carefully to solve; the config's ``[solver]`` table holds one (every field is a key there).
 
     Attributes:
-        iterations: pass budget per frame (and of :meth:`DmikSolver.solve`).
+        iterations: pass budget per frame (and of :meth:`DmikSolver.solve`); ``None``: :data:`POLISHED_ITERATIONS`
+            when the frame ends in the polish, else :data:`PLAIN_ITERATIONS` (the solver's ``iterations``).
         first_frame_iterations: pass budget of the first frame of :meth:`DmikSolver.solve_sequence`.
         tolerance: metres; stop when no effector's error (the weighted RMS distance of its point pairs)
             changes by more than this between two passes.
@@ -172,19 +194,26 @@ class SolverSettings:
             fraction of its relative turn, root translations linearly), and the frame starts from whichever of the
             two has the lower objective. 0: the previous frame's pose only. Full extrapolation (1) overshoots into
             other minima on the CMU benchmark (a knee turns the other way); 0.7 halves the gap to the converged
-            solve at 10 passes (``benchmarks/bench_solver.py``).
+            solve at 10 passes (``benchmarks/bench_solver.py``). ``None``: :data:`POLISHED_EXTRAPOLATE` with the
+            polish, else :data:`PLAIN_EXTRAPOLATE`.
         polish: Gauss-Newton steps ending a frame's passes (after each of the last ``polish`` passes, or one once
             the passes settle), on the single objective only: one step on every visited bone at once from the
             full Hessian of :math:`F` (see :func:`retarget.solver.kernels._gauss_newton`), rectified, kept only if
-            it lowers :math:`F`. On the CMU benchmark 7 passes and one step come 5x closer to the converged
-            solve than 10 passes, at the same speed; but on the sample robot (hinge knees and elbows held at their
-            ranges) it makes the motion less smooth (``benchmarks/bench_quality.py``: jitter 1.73 against 1.33),
-            hence off by default. Skipped on skeletons of more than
+            it lowers :math:`F`. On the CMU benchmark with the humanoid limits 7 passes and one step come closer
+            to the converged solve than 20 passes without, in a third of the time. ``None`` (the default): 1,
+            unless a visited bone other than a root is a hinge: on the sample robot (hinge knees and elbows held
+            at their ranges) the polish makes the motion less smooth (``benchmarks/bench_quality.py``: jitter
+            1.73 against 1.33), so a hinged target is solved by passes alone. Skipped on skeletons of more than
             :data:`retarget.solver.kernels.POLISH_MAX_COORDINATES` coordinates.
     """
 
-    iterations: int = _setting(
-        20, "integer", "DMIK passes per frame, each frame warm-started from the previous", 1, 100_000
+    iterations: int | None = _setting(
+        None,
+        "integer",
+        f"DMIK passes per frame, warm-started from the previous; unset: {POLISHED_ITERATIONS} with the polish, "
+        f"{PLAIN_ITERATIONS} without",
+        1,
+        100_000,
     )
     first_frame_iterations: int = _setting(
         200, "integer", "passes for the first frame (from the rest pose)", 1, 1_000_000
@@ -208,14 +237,21 @@ class SolverSettings:
     )
     acceleration: int = _setting(3, "integer", "Anderson history depth of the passes; 0: off", 0, 8)
     aggregate: bool | None = _setting(None, "boolean", "per-subtree moments for a pass; unset: whichever is faster")
-    extrapolate: float = _setting(
-        0.7, "number", "warm start carried on by this fraction of the previous frame's change; 0: off", 0.0, 1.0
+    extrapolate: float | None = _setting(
+        None,
+        "number",
+        f"warm start carried on by this fraction of the previous frame's change; 0: off; unset: "
+        f"{POLISHED_EXTRAPOLATE} with the polish, {PLAIN_EXTRAPOLATE} without",
+        0.0,
+        1.0,
     )
 
-    polish: int = _setting(0, "integer", "Gauss-Newton steps ending the passes of a frame; 0: none", 0, 100)
+    polish: int | None = _setting(
+        None, "integer", "Gauss-Newton steps ending the passes of a frame; 0: none; unset: 1 unless hinges", 0, 100
+    )
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.first_frame_iterations < 0:
+        if (self.iterations is not None and self.iterations < 0) or self.first_frame_iterations < 0:
             raise SolverError(f"iteration budgets should be >= 0, got {self.iterations}, {self.first_frame_iterations}")
         if not (self.tolerance >= 0):
             raise SolverError(f"tolerance should be >= 0 metres, got {self.tolerance!r}")
@@ -223,7 +259,7 @@ class SolverSettings:
             raise SolverError(f"dampening should be in (0, 180] degrees, got {self.dampening!r}")
         if self.basis_length is not None and not (self.basis_length > 0):
             raise SolverError(f"basis_length should be > 0 metres or None, got {self.basis_length!r}")
-        if not 0.0 <= self.extrapolate <= 1.0:
+        if self.extrapolate is not None and not 0.0 <= self.extrapolate <= 1.0:
             raise SolverError(f"extrapolate should be a fraction in [0, 1], got {self.extrapolate!r}")
         if not 0 <= self.acceleration <= 8:
             raise SolverError(f"acceleration should be a history depth in [0, 8], got {self.acceleration!r}")
@@ -322,6 +358,28 @@ class DmikSolver:
         lengths = skeleton.bone_lengths[skeleton.bone_lengths > 1e-9]
         s = self.settings.basis_length
         self.basis_length = float(s if s is not None else (lengths.mean() if len(lengths) else 1.0))
+        st = self.settings
+        polish = st.polish
+        if polish is None:
+            # the polish roughens motion on hinges held at their ranges (a robot's knees and elbows): not there
+            hinged = np.any((kinds[self._order] == KIND_HINGE) & (np.asarray(skeleton.parents)[self._order] >= 0))
+            polish = 0 if hinged else 1
+        parents = np.asarray(skeleton.parents, dtype=np.int64)
+        if not self.global_objective or polish_coordinates(parents, self._order) > POLISH_MAX_COORDINATES:
+            polish = 0
+        self.polish = int(polish)
+        """Gauss-Newton steps ending a frame's passes: ``settings.polish``, or when unset 1 unless a visited bone
+        other than a root is a hinge; 0 when the solve cannot polish (a shielding falloff, or more than
+        :data:`retarget.solver.kernels.POLISH_MAX_COORDINATES` coordinates)."""
+        self._polish_arrays = None  # built by the first solve that polishes (see _polish_work)
+        self.iterations = int(st.iterations if st.iterations is not None else
+                              (POLISHED_ITERATIONS if self.polish else PLAIN_ITERATIONS))  # fmt: skip
+        """Pass budget per frame: ``settings.iterations``, or when unset :data:`POLISHED_ITERATIONS` with the
+        polish and :data:`PLAIN_ITERATIONS` without."""
+        self.extrapolate = float(st.extrapolate if st.extrapolate is not None else
+                                 (POLISHED_EXTRAPOLATE if self.polish else PLAIN_EXTRAPOLATE))  # fmt: skip
+        """The warm start's extrapolated fraction: ``settings.extrapolate``, or when unset
+        :data:`POLISHED_EXTRAPOLATE` with the polish and :data:`PLAIN_EXTRAPOLATE` without."""
 
     @property
     def num_effectors(self) -> int:
@@ -340,17 +398,23 @@ class DmikSolver:
                 float(st.acceleration if self.global_objective else 0),
                 float(self.global_objective),
                 float(self.aggregate),
-                st.extrapolate,
-                float(st.polish),
+                self.extrapolate,
+                float(self.polish),
             ]
         )
         assert len(cfg) == CFG_WIDTH
         return cfg
 
-    def _polish_work(self, cfg: np.ndarray):
-        """The polish's work arrays for the solve kernel, ``None`` without a polish (then it is not compiled)."""
-        return polish_work(np.asarray(self.skeleton.parents, dtype=np.int64), self._order, self._start,
-                           self._list_eff, self.num_effectors, cfg)  # fmt: skip
+    def _polish_work(self):
+        """The solve kernel's last two arguments: the polish's work arrays, built once (empty ones without the
+        polish), and its step (:class:`~retarget.solver.kernels.PolishStep`, called through its address)."""
+        if self._polish_arrays is None:
+            self._polish_arrays = (
+                polish_work(np.asarray(self.skeleton.parents, dtype=np.int64), self._order, self._start,
+                            self._list_eff, self.num_effectors) if self.polish else no_polish_work(),
+                PolishStep(self.polish > 0),
+            )  # fmt: skip
+        return self._polish_arrays
 
     def _model(self):
         return (
@@ -409,7 +473,7 @@ class DmikSolver:
             goal_positions: ``(E, 3)`` goal of each effector point, skeleton space, metres.
             goal_rotations: ``(E, 4)`` goal orientation of each effector's joint frame, skeleton space, xyzw;
                 ``None``: no orientation goals.
-            iterations: pass budget; ``None``: ``settings.iterations``.
+            iterations: pass budget; ``None``: the solver's :attr:`iterations`.
             tolerance: metres; ``None``: ``settings.tolerance``.
 
         Returns:
@@ -422,11 +486,11 @@ class DmikSolver:
         rot, trans = np.empty((1, n, 4)), np.empty((1, n, 3))
         pos_err, ori_err = np.empty((1, m)), np.empty((1, m))
         passes = np.zeros(1, dtype=np.int64)
-        budget = self.settings.iterations if iterations is None else int(iterations)
+        budget = self.iterations if iterations is None else int(iterations)
         # a clip of one frame: the same compiled kernel as solve_sequence, none other to compile on a first run
         cfg = self._config(tolerance)
         solve_frames(*self._model(), cfg, gp[None], gr[None], r, t, budget, budget, rot, trans, pos_err, ori_err,
-                     passes, self._polish_work(cfg))  # fmt: skip
+                     passes, *self._polish_work())  # fmt: skip
         return SolveResult(rot[0], trans[0], pos_err[0], ori_err[0], np.asarray(passes[0]))
 
     def solve_sequence(
@@ -457,8 +521,8 @@ class DmikSolver:
         passes = np.zeros(f, dtype=np.int64)
         st = self.settings
         cfg = self._config()
-        solve_frames(*self._model(), cfg, gp, gr, r0, t0, st.first_frame_iterations, st.iterations, rot, trans,
-                     pos_err, ori_err, passes, self._polish_work(cfg))  # fmt: skip
+        solve_frames(*self._model(), cfg, gp, gr, r0, t0, st.first_frame_iterations, self.iterations, rot, trans,
+                     pos_err, ori_err, passes, *self._polish_work())  # fmt: skip
         return SolveResult(rot, trans, pos_err, ori_err, passes)
 
     def rectify(self, rotations: np.ndarray) -> np.ndarray:

@@ -16,8 +16,10 @@ Per-frame state is packed into rows whose offsets are the named constants below 
 
 from __future__ import annotations
 
+import numba.experimental.function_type  # noqa: F401 - types a PolishStep argument (WrapperAddressProtocol)
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core.types import WrapperAddressProtocol
 
 from retarget.constraints.compiled import KIND_NONE, rectify_quat
 from retarget.constraints.layout import HINGE_AXIS, KIND_HINGE
@@ -471,64 +473,42 @@ def _unchart(order, parents, rot0, x, rot, trans):
             k += 3
 
 
-@njit(cache=True, error_model="numpy")
-def _effector_bones(order, start, list_eff, n_eff, anc_start, anc_bone):
+def _effector_bones(order, start, list_eff, n_eff):
     """Invert the traversal's CSR lists (the effectors each visited bone sees) into, per effector, the visited
-    bones that see it: ``anc_bone[anc_start[e]:anc_start[e + 1]]`` are indices into ``order``."""
-    for e in range(n_eff + 1):
-        anc_start[e] = 0
-    for li in range(list_eff.shape[0]):
-        anc_start[list_eff[li] + 1] += 1
-    for e in range(n_eff):
-        anc_start[e + 1] += anc_start[e]
-    fill = anc_start[:n_eff].copy()
-    for i in range(order.shape[0]):
-        for li in range(start[i], start[i + 1]):
-            e = list_eff[li]
-            anc_bone[fill[e]] = i
-            fill[e] += 1
+    bones that see it: ``(anc_start (E + 1,), anc_bone (L,))``, ``anc_bone[anc_start[e]:anc_start[e + 1]]``
+    indices into ``order``, ascending. Numpy, run once per solver: no kernel to compile on a first run."""
+    bone = np.repeat(np.arange(order.shape[0], dtype=np.int64), np.diff(start))
+    by_effector = np.lexsort((bone, list_eff))
+    anc_start = np.concatenate(([0], np.cumsum(np.bincount(list_eff, minlength=n_eff)))).astype(np.int64)
+    return anc_start, np.ascontiguousarray(bone[by_effector], dtype=np.int64)
 
 
-@njit(cache=True, error_model="numpy")
-def _coupled_coordinates(order, parents, coord, dim, above_start, below_start):
+def _coupled_coordinates(order, parents, coord, dim):
     """For each of the ``dim`` coordinates of :func:`_chart`'s layout (0: none), the later coordinates of its bone
-    and of the visited bones above it, and the earlier ones of its bone and of the visited bones below it: CSR
-    lists ``(above, below)``, their starts written to ``above_start``, ``below_start`` (D + 1,)."""
+    and of the visited bones above it, and the earlier ones of its bone and of the visited bones below it, ascending:
+    CSR lists ``(above_start (D + 1,), above, below_start (D + 1,), below)``. Numpy, run once per solver."""
     visited = np.full(parents.shape[0], -1, dtype=np.int64)
-    width = np.empty(order.shape[0], dtype=np.int64)
+    visited[order] = np.arange(order.shape[0])
+    width = np.where(parents[order] < 0, 6, 3)
+    lows, highs = [np.empty(0, dtype=np.int64)], [np.empty(0, dtype=np.int64)]
     for i in range(order.shape[0]):
-        visited[order[i]] = i
-        width[i] = 6 if parents[order[i]] < 0 else 3
-    na = np.zeros(dim, dtype=np.int64)
-    nb = np.zeros(dim, dtype=np.int64)
-    above = np.empty(0, dtype=np.int64)
-    below = np.empty(0, dtype=np.int64)
-    above_start[0] = 0
-    below_start[0] = 0
-    for fill in range(2):  # count, then fill
-        for c in range(dim):
-            na[c] = 0
-            nb[c] = 0
-        for i in range(order.shape[0] if dim > 0 else 0):
-            a = order[i]
-            while a >= 0:
-                ia = visited[a]
-                if ia >= 0:
-                    for c in range(coord[i], coord[i] + width[i]):
-                        for c2 in range(max(coord[ia], c + 1), coord[ia] + width[ia]):
-                            if fill == 1:
-                                above[above_start[c] + na[c]] = c2
-                                below[below_start[c2] + nb[c2]] = c
-                            na[c] += 1
-                            nb[c2] += 1
-                a = parents[a]
-        if fill == 0:
-            for c in range(dim):
-                above_start[c + 1] = above_start[c] + na[c]
-                below_start[c + 1] = below_start[c] + nb[c]
-            above = np.empty(above_start[dim], dtype=np.int64)
-            below = np.empty(below_start[dim], dtype=np.int64)
-    return above, below
+        mine = np.arange(coord[i], coord[i] + width[i])
+        a = int(order[i])
+        while a >= 0:
+            ia = visited[a]
+            if ia >= 0:
+                low, high = np.meshgrid(mine, np.arange(coord[ia], coord[ia] + width[ia]), indexing="ij")
+                keep = high > low
+                lows.append(low[keep])
+                highs.append(high[keep])
+            a = int(parents[a])
+    low, high = np.concatenate(lows), np.concatenate(highs)
+    up = np.lexsort((high, low))
+    down = np.lexsort((low, high))
+    above_start = np.concatenate(([0], np.cumsum(np.bincount(low, minlength=dim)))).astype(np.int64)
+    below_start = np.concatenate(([0], np.cumsum(np.bincount(high, minlength=dim)))).astype(np.int64)
+    return (above_start, np.ascontiguousarray(high[up], dtype=np.int64), below_start,
+            np.ascontiguousarray(low[down], dtype=np.int64))  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
@@ -701,6 +681,18 @@ def _normal_equations(order, parents, coord, eff_joint, anc_start, anc_bone, kin
     return True
 
 
+def _read(dtype, ndim: int):
+    """The numba type of a C-contiguous array that a kernel only reads (mutable arrays convert to it)."""
+    return types.Array(dtype, ndim, "C", readonly=True)
+
+
+POLISH_SIGNATURE = types.boolean(*(_read(types.int64, 1),) * 11, _read(types.float64, 2), _read(types.float64, 1),
+                                 *(_read(types.float64, 2),) * 3, types.float64[:, ::1], types.float64[::1],
+                                 types.float64[:, ::1], types.float64[:, ::1])  # fmt: skip
+"""The one signature :func:`_gauss_newton` is compiled for and :func:`solve_frames` calls it with (through a
+:class:`PolishStep`): the arrays it only reads typed read-only, so that any caller's arrays convert to them."""
+
+
 @njit(cache=True, error_model="numpy")
 def _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_start, above, below_start, below, kinds,
                   params, cfg, goal, glob, eff, hess, grad, rot, trans):  # fmt: skip
@@ -808,33 +800,67 @@ def evaluate(parents, order, start, list_eff, list_factor, eff_joint, eff_offset
     return _effector_errors(goal, eff, cfg[_BASIS] * cfg[_BASIS], np.empty(ne))
 
 
-def polish_work(parents, order, start, list_eff, n_eff, cfg):
-    """The Gauss-Newton polish's work arrays for :func:`solve_frames` (``polish_work``), or ``None`` when the
-    solve has no polish (``cfg``'s polish 0, not the single objective, or more than
-    :data:`POLISH_MAX_COORDINATES` coordinates). A tuple ``(anc_start, anc_bone, above_start, above, below_start,
-    below, hess (D, D), grad (D,))``: the visited bones each effector sees (:func:`_effector_bones`), the coupled
-    coordinates (:func:`_coupled_coordinates`) and the normal equations' arrays, D the coordinates of
-    :func:`_chart`'s layout. Called from Python, so that these kernels are compiled only for a solve that polishes."""
-    if cfg[_POLISH] <= 0.0 or cfg[_GLOBAL] <= 0.0:
-        return None
+def polish_coordinates(parents, order) -> int:
+    """D, the polish's coordinates (those of :func:`_chart`'s layout: 3 per visited bone, 6 per visited root)."""
+    return int(np.where(parents[order] < 0, 6, 3).sum())
+
+
+def no_polish_work():
+    """The polish's work arrays of a solve without the polish: empty, of the same types as :func:`polish_work`'s
+    (one compiled :func:`solve_frames` for both)."""
+    start, empty = np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return start, empty, start, empty, start, empty, np.empty((0, 0)), np.empty(0)
+
+
+class PolishStep(WrapperAddressProtocol):
+    """The polish's Gauss-Newton step (:func:`_gauss_newton`) as an argument of :func:`solve_frames`, which calls it
+    through its address (numba's first-class functions) rather than linking it.
+
+    Why: numba links the code of every kernel a kernel calls into that kernel and optimises and generates the
+    machine code of the whole again. Linked, the step (the normal equations are the largest code of the solver)
+    added 2.5-3 s of compile to the solve kernel in the first run's own process. Called through its address it
+    is compiled once, by itself, in the first-compile helper process while this process compiles the solve
+    (:mod:`retarget.solver.precompile`), and the solve kernel stays as small as without the polish.
+
+    ``enabled`` False (a solve without the polish): no address (-1, which numba allows for a function never
+    called), so nothing is compiled or loaded for it. A call is once per frame at most, not per pass of a bone,
+    so the indirect call costs nothing measurable."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = bool(enabled)
+
+    def signature(self):
+        return POLISH_SIGNATURE
+
+    def __wrapper_address__(self) -> int:
+        if not self.enabled:
+            return -1
+        from retarget.solver.precompile import wait_for_helper
+
+        wait_for_helper("_gauss_newton")  # a first run: the helper process compiles it into numba's cache
+        result = _gauss_newton.get_compile_result(POLISH_SIGNATURE)  # loads it from the cache, or compiles
+        return result.library.get_pointer_to_function(result.fndesc.llvm_cfunc_wrapper_name)
+
+
+def polish_work(parents, order, start, list_eff, n_eff):
+    """The Gauss-Newton polish's work arrays for :func:`solve_frames` (``polish_work``; a solve without the
+    polish passes :func:`no_polish_work`). A tuple
+    ``(anc_start, anc_bone, above_start, above, below_start, below, hess (D, D),
+    grad (D,))``: the visited bones each effector sees (:func:`_effector_bones`), the coupled coordinates
+    (:func:`_coupled_coordinates`) and the normal equations' arrays, D :func:`polish_coordinates`. Called from
+    Python (numpy), once per solver."""
     width = np.where(parents[order] < 0, 6, 3).astype(np.int64)
     dim = int(width.sum())
-    if dim > POLISH_MAX_COORDINATES:
-        return None
     coord = np.concatenate(([0], np.cumsum(width)[:-1])).astype(np.int64)
-    anc_start = np.empty(n_eff + 1, dtype=np.int64)
-    anc_bone = np.empty(list_eff.shape[0], dtype=np.int64)
-    _effector_bones(order, start, list_eff, n_eff, anc_start, anc_bone)
-    above_start = np.empty(dim + 1, dtype=np.int64)
-    below_start = np.empty(dim + 1, dtype=np.int64)
-    above, below = _coupled_coordinates(order, parents, coord, dim, above_start, below_start)
+    anc_start, anc_bone = _effector_bones(order, start, list_eff, n_eff)
+    above_start, above, below_start, below = _coupled_coordinates(order, parents, coord, dim)
     return anc_start, anc_bone, above_start, above, below_start, below, np.empty((dim, dim)), np.empty(dim)
 
 
 @njit(cache=True, error_model="numpy")
 def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_offset, eff_wpos, eff_wori, kinds,
                  params, cfg, goal_pos, goal_rot, rot0, trans0, first_iterations, iterations, rot, trans, pos_err,
-                 ori_err, passes, polish_work):  # fmt: skip
+                 ori_err, passes, polish_work, polish_step):  # fmt: skip
     """Solve frames ``goal_pos`` (F, E, 3), ``goal_rot`` (F, E, 4) in order, each warm-started from the one
     before (the first from ``rot0`` (J, 4), ``trans0`` (J, 3)); results go to ``rot`` (F, J, 4), ``trans``
     (F, J, 3), ``pos_err`` (metres), ``ori_err`` (degrees) (F, E) and ``passes`` (F,). The first frame has
@@ -874,11 +900,10 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     for i in range(order.shape[0]):
         coord[i] = dim
         dim += 6 if parents[order[i]] < 0 else 3
-    # the Gauss-Newton polish of the last passes: only with its work arrays (see polish_work); with None, numba
-    # prunes every branch on it before typing, so the polish is not compiled into a solve that does not use it
-    polish = 0
-    if polish_work is not None:
-        polish = int(cfg[_POLISH])
+    # the Gauss-Newton polish of the last passes (cfg's polish steps; its work arrays empty without it): one
+    # compiled solve for the solves with and without the polish, so that a first run that does both (the demo's
+    # character and robot) compiles it once
+    polish = int(cfg[_POLISH])
     x = np.empty(dim)
     g = np.empty(dim)
     cand = np.empty(dim)
@@ -969,7 +994,7 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                 prev[e] = err[e]
             settled = change <= cfg[_TOL]
             # the polish: the last passes' Gauss-Newton steps, or one once the passes settle earlier
-            if polish_work is not None and (used > budget - polish or (settled and used <= budget - polish)):
+            if polish > 0 and (used > budget - polish or (settled and used <= budget - polish)):
                 anc_start, anc_bone, above_start, above, below_start, below, hess, grad = polish_work
                 if not current:
                     _forward(parents, r, t, glob)
@@ -978,9 +1003,8 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                 _copy2(t, plain_trans)
                 _copy2(eff, plain_eff)
                 current = False
-                if _gauss_newton(order, parents, coord, eff_joint, anc_start, anc_bone, above_start, above,
-                                 below_start, below, kinds, params, cfg, goal, glob, eff, hess, grad, r,
-                                 t):  # fmt: skip
+                if polish_step(order, parents, coord, eff_joint, anc_start, anc_bone, above_start, above,
+                               below_start, below, kinds, params, cfg, goal, glob, eff, hess, grad, r, t):  # fmt: skip
                     cand_total = _fit(order, parents, kinds, params, eff_joint, eff_offset, goal, s2, r, t, glob, eff,
                                       cand_err)  # fmt: skip
                     current = True

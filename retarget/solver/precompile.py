@@ -40,8 +40,12 @@ HELPER_SHARE = ("_rectified", "_forward", "_place_effectors", "_effector_errors"
                 "_copy2")  # fmt: skip
 """Kernels the helper process compiles, in this order: first the constraint code (``_rectified`` compiles the
 constraint dispatch under it), which the pass needs, then the leaves of the solve; this process takes leaves
-from the end of the list while it waits. The polish's kernels (``_gauss_newton`` and what it calls) are not
-here: a solve without the polish does not compile them (see :func:`retarget.solver.kernels.polish_work`)."""
+from the end of the list while it waits."""
+HELPER_LAST = ("_gauss_newton",)
+"""Kernels the helper compiles after :data:`HELPER_SHARE`, while this process compiles the solve kernel: the
+polish's step (which compiles the normal equations under it), which the solve calls through its address
+(:class:`retarget.solver.kernels.PolishStep`), so it is needed only when the solve starts to run and this
+process never takes it (it waits for it, :func:`wait_for_helper`)."""
 CALLS = {"_rectify_pose": "_rectified", "_fit": "_rectified"}
 """Kernels of :data:`HELPER_SHARE` that call another of it: this process takes one only once the helper has
 reported what it calls (else it would compile the callee too, which a slow helper, on numba 0.61, made it do)."""
@@ -56,6 +60,8 @@ WAIT_SECONDS = 20.0
 def _signatures(solver) -> dict[str, tuple]:
     """Each kernel's argument types, as :func:`retarget.solver.kernels.solve_frames` passes them for ``solver``."""
     from numba import typeof
+
+    from retarget.solver.kernels import POLISH_SIGNATURE
 
     f64_1, f64_2 = typeof(np.empty(1)), typeof(np.empty((1, 1)))
     ok = typeof(np.empty((1, 2), dtype=np.bool_))
@@ -82,6 +88,7 @@ def _signatures(solver) -> dict[str, tuple]:
         "_rectify_pose": (t["kinds"], t["params"], f64_2),
         "_pass": (t["order"], t["start"], t["parents"], t["list_eff"], t["list_factor"], t["eff_joint"], t["kinds"],
                   t["params"], cfg_t, f64_2, f64_2, f64_2, f64_2, f64_2, f64_2),
+        "_gauss_newton": POLISH_SIGNATURE,  # with its return type, as PolishStep asks for it (numba's cache key)
     }  # fmt: skip
 
 
@@ -186,6 +193,16 @@ def stop_helper() -> None:
         _helper = None
 
 
+def wait_for_helper(name: str) -> None:
+    """Wait until the helper process, if one runs, has compiled the kernel ``name`` into numba's cache (or has
+    ended, or :data:`WAIT_SECONDS` passed), so that this process loads it rather than compiling it too."""
+    if _helper is None:
+        return
+    deadline = time.monotonic() + WAIT_SECONDS
+    while name not in _helper.done and not _helper.ended and time.monotonic() < deadline:
+        _helper.poll(deadline - time.monotonic())
+
+
 @contextlib.contextmanager
 def shared_first_compile(solver) -> Iterator[None]:
     """Within the context, a first compile is shared with the helper process (started here unless a command
@@ -217,9 +234,9 @@ def _helper_solver():
 
 
 def main(parent: int | None = None) -> None:
-    """The helper process: compile :data:`HELPER_SHARE`, printing each kernel's name when it is in the cache,
-    and end with the process that started it (Linux: ``PR_SET_PDEATHSIG``), so a killed run leaves nothing
-    behind."""
+    """The helper process: compile :data:`HELPER_SHARE`, then :data:`HELPER_LAST`, printing each kernel's name
+    when it is in the cache, and end with the process that started it (Linux: ``PR_SET_PDEATHSIG``), so a killed
+    run leaves nothing behind."""
     import ctypes
     import signal
 
@@ -228,7 +245,7 @@ def main(parent: int | None = None) -> None:
     if parent is not None and os.getppid() != parent:  # it was gone before the signal was asked for
         return
     solver = _helper_solver()
-    for name in HELPER_SHARE:
+    for name in HELPER_SHARE + HELPER_LAST:
         compile_share(solver, (name,))
         print(name, flush=True)
 
