@@ -33,6 +33,10 @@ def test_the_first_run_says_it_compiles_and_the_second_does_not(tmp_path):
     first = subprocess.run([*argv, "-o", str(tmp_path / "a.usda")], env=_env(cache), capture_output=True, text=True)
     assert first.returncode == 0, first.stderr
     assert "compiling the solver, once: about" in first.stderr
+    if (os.cpu_count() or 1) >= 2:  # the helper compiled the polish too, though the robot's solve does not polish
+        probe = "from retarget.solver.kernels import _gauss_newton as k; print(len(k._cache._cache_file._load_index()))"
+        out = subprocess.run([sys.executable, "-c", probe], env=_env(cache), capture_output=True, text=True)
+        assert out.returncode == 0 and out.stdout.strip() == "1", (out.stdout, out.stderr)
     second = subprocess.run([*argv, "-o", str(tmp_path / "b.usda")], env=_env(cache), capture_output=True, text=True)
     assert second.returncode == 0, second.stderr
     assert "compiling" not in second.stderr

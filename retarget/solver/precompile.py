@@ -209,7 +209,10 @@ def shared_first_compile(solver) -> Iterator[None]:
     started it already); nothing happens when the solver is already in numba's cache or one core is free.
     Before the context's body (the solve, which compiles the top kernel), this process compiles
     :data:`MAIN_SHARE`, then :data:`AFTER_HELPER` once the helper has the constraint code, helping with the
-    helper's leaves while it waits, and waits for the rest of them."""
+    helper's leaves while it waits, and waits for the rest of them. After the body it waits for
+    :data:`HELPER_LAST` too (a solve that polishes waited for it already): a first run whose solve does not
+    polish (a hinged robot) still leaves the whole solver in the cache, so that a later run of another target
+    neither compiles the polish in its own process nor says again that it compiles."""
     if _helper is None and not start_helper():
         yield
         return
@@ -220,6 +223,8 @@ def shared_first_compile(solver) -> Iterator[None]:
         compile_share(solver, AFTER_HELPER)
         helper.share(solver, len(HELPER_SHARE))
         yield
+        for name in HELPER_LAST:
+            wait_for_helper(name)
     finally:
         stop_helper()
 
