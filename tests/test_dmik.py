@@ -3,6 +3,8 @@ normalisation, and the compiled pass against an explicit numpy version of the se
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -368,7 +370,9 @@ def test_a_frame_starts_from_the_better_of_the_last_pose_and_its_extrapolation(c
     rng = np.random.default_rng(11)
     limits = cones(sk, 40.0) if constrained else None
     effectors = [Effector("l3"), Effector("r3", 1.0, 0.5), Effector("trunk", 0.5, 0.0)]
-    solver = DmikSolver(sk, effectors, limits, SolverSettings(iterations=2, tolerance=0.0, extrapolate=1.0))
+    # every frame the same budget (else a frame left far behind gets the first frame's: kernels.LAG_FLOOR)
+    settings = SolverSettings(iterations=2, first_frame_iterations=2, tolerance=0.0, extrapolate=1.0)
+    solver = DmikSolver(sk, effectors, limits, settings)
     poses = [random_pose(sk, rng, 0.3)]
     for f in range(30):
         turn = 0.15 if f % 6 < 3 else -0.3  # steady, then turning back
@@ -651,3 +655,24 @@ def test_the_faster_pass_is_picked_by_the_effectors_per_joint():
     leaves = [Effector(j) for j in range(n, 2 * n)]
     assert DmikSolver(sk, leaves).aggregate
     assert not DmikSolver(sk, leaves, settings=SolverSettings(aggregate=False)).aggregate
+
+
+@pytest.mark.parametrize("polish", [0, 1])
+def test_a_frame_whose_goals_jumped_gets_the_first_frames_budget(polish):
+    # smooth motion is tracked on the ordinary budget; a frame whose goals jump (a cut, a capture glitch) is still
+    # far off when its budget is spent, and gets the first frame's: it ends as close as the first frame does
+    sk = branched()
+    effectors = [Effector("l3"), Effector("r3", 1.0, 0.5), Effector("trunk", 0.5, 0.0)]
+    rng = np.random.default_rng(5)
+    start, other = random_pose(sk, rng, 0.3), random_pose(sk, rng, 0.5)
+    steps = [quat_normalize(quat_multiply(start, quat_from_rotvec(np.full((8, 3), 0.01 * f)))) for f in range(6)]
+    poses = steps[:3] + [other] + [quat_normalize(quat_multiply(other, quat_from_rotvec(np.full((8, 3), 0.01))))]
+    goals = [goals_of(sk, p, ["l3", "r3", "trunk"]) for p in poses]
+    pos, rot = np.array([g[0] for g in goals]), np.array([g[1] for g in goals])
+    budget = SolverSettings(iterations=3, first_frame_iterations=200, polish=polish, extrapolate=0.0)
+    seq = DmikSolver(sk, effectors, settings=budget).solve_sequence(pos, rot)
+    assert seq.passes[1] <= 3 and seq.passes[2] <= 3 and seq.passes[4] <= 3  # tracking: the ordinary budget
+    assert seq.passes[3] > 3  # the jump: more
+    assert seq.position_error[3].max() < 1e-4
+    same = DmikSolver(sk, effectors, settings=replace(budget, first_frame_iterations=3)).solve_sequence(pos, rot)
+    assert same.passes[3] <= 3 and same.position_error[3].max() > 1e-3  # without it the jump is not caught up

@@ -43,6 +43,12 @@ GLOB_WIDTH = 7
 # diag(w) G^T (row-major 3x3, at _WG)
 _WP, _WSUM, _T, _WG = 0, 1, 2, 5
 GOAL_WIDTH = 14
+LAG_RATIO = 10.0
+LAG_FLOOR = 25e-6
+"""A frame of a clip whose objective is still above ``LAG_RATIO`` times the frame before's plus ``LAG_FLOOR``
+(square metres, an RMS error of 5 mm) per unit of goal weight when its pass budget is spent gets the first
+frame's budget: its goals jumped (a cut, a capture glitch: CMU's frame 0 is 0.64 m from frame 1) and 7 passes
+with the polish, made to track motion, are far from enough (the frame after CMU's glitch stayed 177 mm off)."""
 POLISH_MAX_COORDINATES = 600
 """The Gauss-Newton polish is skipped on skeletons with more coordinates than this (its normal equations are a
 dense (D, D) array: 2.9 MB at 600; about 200 visited bones)."""
@@ -864,7 +870,8 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     """Solve frames ``goal_pos`` (F, E, 3), ``goal_rot`` (F, E, 4) in order, each warm-started from the one
     before (the first from ``rot0`` (J, 4), ``trans0`` (J, 3)); results go to ``rot`` (F, J, 4), ``trans``
     (F, J, 3), ``pos_err`` (metres), ``ori_err`` (degrees) (F, E) and ``passes`` (F,). The first frame has
-    ``first_iterations`` passes at most, the others ``iterations``; one frame is solved as a clip of one.
+    ``first_iterations`` passes at most, the others ``iterations`` (``first_iterations`` when a frame's goals
+    jumped, see :data:`LAG_FLOOR`); one frame is solved as a clip of one.
 
     A frame: its goals (in skeleton space) are prepared and the warm start is brought inside the constraints;
     then passes (:func:`_pass`, Anderson-accelerated) until no effector's error changes by more than the
@@ -914,6 +921,7 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
     d_g = np.empty((rows, dim))
     gram = np.empty((rows, rows))
     coef = np.empty(rows)
+    last = 0.0  # the objective the frame before ended at
     for f in range(goal_pos.shape[0]):
         # one frame, in place in rot[f], trans[f] (warm start: the frame before, or rot0, trans0), residuals in
         # pos_err[f] (metres), ori_err[f] (degrees), the passes used in passes[f]
@@ -951,7 +959,7 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
         count = np.int64(-1)  # not a literal: one compiled anderson_mix, not two
         used = 0
         current = True  # whether glob holds the frames of r/t (a pass leaves its descendants' frames stale)
-        for _ in range(budget):
+        while used < budget:
             if not current:
                 _forward(parents, r, t, glob)
             _pass(order, start, parents, list_eff, list_factor, eff_joint, kinds, params, cfg, goal, r, t, glob,
@@ -1028,6 +1036,15 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
                 _copy2(t, best_trans)
             if settled:
                 break
+            if used == budget and f > 0 and budget < first_iterations:
+                # a frame still far behind the frame before once its budget is spent (its goals jumped: a cut, a
+                # capture glitch) gets the first frame's budget, once; a frame tracking smooth motion never does
+                weight = 0.0
+                for e in range(ne):
+                    weight += goal[e, _WP] + goal[e, _WSUM]
+                if best > LAG_RATIO * last + LAG_FLOOR * weight:
+                    budget = first_iterations
+        last = best
         _copy2(best_rot, r)
         _copy2(best_trans, t)
         _forward(parents, r, t, glob)
