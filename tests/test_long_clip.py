@@ -36,6 +36,22 @@ def _timeless(value):
     return value
 
 
+def _same_report(a, b) -> bool:
+    """Two reports (:func:`_timeless`) the same, a number within one unit of its last written digit: a figure
+    that lies on a rounding boundary (55.565 mm, held in float32 in pieces: 3e-6 mm off) may round either way."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same_report(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return isinstance(b, list) and len(a) == len(b) and all(_same_report(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float | int) and not isinstance(b, bool):
+        written = [repr(float(v)) for v in (a, b)]
+        if any("e" in w or "n" in w for w in written):  # 1e-05, inf, nan: as written
+            return written[0] == written[1]
+        digits = max(len(w.partition(".")[2]) for w in written)
+        return abs(a - b) <= 10.0**-digits * 1.000001
+    return a == b
+
+
 def test_world_pose_chunks_match_whole(monkeypatch):
     clip = load(SAMPLE_DATA / "source_walk.usda").animation
     whole_pos, whole_rot = clip.world_pose()
@@ -104,7 +120,7 @@ def _same(whole, parts, piece: int) -> None:
         parts.goals.ground, parts.goals.source_ground, parts.goals.floor)  # fmt: skip
     assert np.abs(whole.goals.positions - parts.goals.positions).max() < 1e-6
     assert whole.ground == parts.ground == whole.goals.ground
-    assert _timeless(parts.report.to_json()) == _timeless(whole.report.to_json())
+    assert _same_report(_timeless(parts.report.to_json()), _timeless(whole.report.to_json()))
     contact = whole.goals.source_contact.any(axis=1)
     cuts = np.arange(piece, a.num_frames, piece)
     assert len(cuts) and np.any(contact[cuts] & contact[cuts - 1]), "no piece boundary inside a contact"
