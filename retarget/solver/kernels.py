@@ -844,7 +844,10 @@ class PolishStep(WrapperAddressProtocol):
         from retarget.solver.precompile import wait_for_helper
 
         wait_for_helper("_gauss_newton")  # a first run: the helper process compiles it into numba's cache
-        result = _gauss_newton.get_compile_result(POLISH_SIGNATURE)  # loads it from the cache, or compiles
+        # with its return type, as the helper compiles it (numba's cache key; older numba's get_compile_result
+        # would compile for the argument types alone, another key): loads it from the cache, or compiles
+        _gauss_newton.compile(POLISH_SIGNATURE)
+        result = _gauss_newton.get_compile_result(POLISH_SIGNATURE)
         return result.library.get_pointer_to_function(result.fndesc.llvm_cfunc_wrapper_name)
 
 
