@@ -224,7 +224,7 @@ def test_resolve_gives_full_paths(tmp_path):
 def test_defaults():
     config = load_config_text("version = 1\n")
     assert config == Config.default()
-    assert config.solver == SolverConfig(None, 200, 1e-5, 5.0, True)
+    assert config.solver == SolverConfig(None, 200, None, 5.0, True)
     assert config.retarget == RetargetConfig("auto", "scaled", "chain", True, None, 0.0, None)
     assert config.effectors == () and config.constraints == {} and config.preset is None
     e = EffectorConfig("a", "b")

@@ -106,10 +106,17 @@ which the aggregated pass is the faster (it costs about as much as the per-effec
 ``benchmarks/bench_scaling.py``; the CMU humanoid of ``bench_solver.py`` has 2.6)."""
 PLAIN_ITERATIONS = 20
 """The pass budget per frame when ``SolverSettings.iterations`` is unset and the frame ends without the polish."""
-POLISHED_ITERATIONS = 7
+POLISHED_ITERATIONS = 8
 """The pass budget per frame when ``SolverSettings.iterations`` is unset and the passes end in the polish: on the
-CMU benchmark with the humanoid limits 7 passes and the polish come closer to the converged solve than 20 passes
-without (0.17 against 0.19 mm) in a third of the time (``benchmarks/bench_solver.py``)."""
+CMU benchmark with the humanoid limits up to 8 passes (stopped at :data:`POLISHED_TOLERANCE`, 6.3 on average)
+and the polish come closer to the converged solve than 20 passes without (0.14 against 0.19 mm) in a third of
+the time (``benchmarks/bench_solver.py``)."""
+PLAIN_TOLERANCE = 1e-5
+"""Metres: the early stop when ``SolverSettings.tolerance`` is unset and the frame ends without the polish."""
+POLISHED_TOLERANCE = 5e-5
+"""The same with the polish, which takes the rest of the way from a frame whose passes have slowed down: on the
+CMU benchmark 8 passes at most stopped at 5e-5 m are 0.14 mm from the converged solve with 6.3 passes a frame,
+7 passes at 1e-5 m (all 7 every frame) 0.17 mm (``benchmarks/bench_solver.py``)."""
 PLAIN_EXTRAPOLATE = 0.7
 """The warm start's extrapolated fraction when ``SolverSettings.extrapolate`` is unset, without the polish."""
 POLISHED_EXTRAPOLATE = 0.85
@@ -177,7 +184,8 @@ class SolverSettings:
             when the frame ends in the polish, else :data:`PLAIN_ITERATIONS` (the solver's ``iterations``).
         first_frame_iterations: pass budget of the first frame of :meth:`DmikSolver.solve_sequence`.
         tolerance: metres; stop when no effector's error (the weighted RMS distance of its point pairs)
-            changes by more than this between two passes.
+            changes by more than this between two passes; ``None``: :data:`POLISHED_TOLERANCE` when the frame
+            ends in the polish, else :data:`PLAIN_TOLERANCE` (the solver's ``tolerance``).
         dampening: degrees, the largest rotation of one bone in one pass (not for a free root).
         stabilize: undo a bone's step when it raises the bone's weighted deviation (after rectification).
         translate_root: move the root(s) rigidly as well as turning them.
@@ -218,8 +226,14 @@ class SolverSettings:
     first_frame_iterations: int = _setting(
         200, "integer", "passes for the first frame (from the rest pose)", 1, 1_000_000
     )
-    tolerance: float = _setting(
-        1e-5, "number", "stop a frame once a pass changes no effector error by more", 0.0, 1.0, "metres"
+    tolerance: float | None = _setting(
+        None,
+        "number",
+        f"stop a frame once a pass changes no effector error by more; unset: {POLISHED_TOLERANCE:g} with the "
+        f"polish, {PLAIN_TOLERANCE:g} without",
+        0.0,
+        1.0,
+        "metres",
     )
     dampening: float = _setting(
         5.0, "number", "largest rotation of one bone in one pass", 0.0, 180.0, "degrees", low_open=True
@@ -253,7 +267,7 @@ class SolverSettings:
     def __post_init__(self) -> None:
         if (self.iterations is not None and self.iterations < 0) or self.first_frame_iterations < 0:
             raise SolverError(f"iteration budgets should be >= 0, got {self.iterations}, {self.first_frame_iterations}")
-        if not (self.tolerance >= 0):
+        if self.tolerance is not None and not (self.tolerance >= 0):
             raise SolverError(f"tolerance should be >= 0 metres, got {self.tolerance!r}")
         if not (0 < self.dampening <= 180):
             raise SolverError(f"dampening should be in (0, 180] degrees, got {self.dampening!r}")
@@ -380,6 +394,10 @@ class DmikSolver:
                                  (POLISHED_EXTRAPOLATE if self.polish else PLAIN_EXTRAPOLATE))  # fmt: skip
         """The warm start's extrapolated fraction: ``settings.extrapolate``, or when unset
         :data:`POLISHED_EXTRAPOLATE` with the polish and :data:`PLAIN_EXTRAPOLATE` without."""
+        self.tolerance = float(st.tolerance if st.tolerance is not None else
+                               (POLISHED_TOLERANCE if self.polish else PLAIN_TOLERANCE))  # fmt: skip
+        """Metres, the early stop of a frame's passes: ``settings.tolerance``, or when unset
+        :data:`POLISHED_TOLERANCE` with the polish and :data:`PLAIN_TOLERANCE` without."""
 
     @property
     def num_effectors(self) -> int:
@@ -392,7 +410,7 @@ class DmikSolver:
             [
                 self.basis_length,
                 np.radians(st.dampening),
-                st.tolerance if tolerance is None else tolerance,
+                self.tolerance if tolerance is None else tolerance,
                 float(st.translate_root),
                 float(st.stabilize),
                 float(st.acceleration if self.global_objective else 0),
@@ -474,7 +492,7 @@ class DmikSolver:
             goal_rotations: ``(E, 4)`` goal orientation of each effector's joint frame, skeleton space, xyzw;
                 ``None``: no orientation goals.
             iterations: pass budget; ``None``: the solver's :attr:`iterations`.
-            tolerance: metres; ``None``: ``settings.tolerance``.
+            tolerance: metres; ``None``: the solver's :attr:`tolerance`.
 
         Returns:
             The pose and residuals. A starting pose outside the constraints is first brought inside them. A goal
