@@ -398,13 +398,18 @@ class DmikSolver:
                                (POLISHED_TOLERANCE if self.polish else PLAIN_TOLERANCE))  # fmt: skip
         """Metres, the early stop of a frame's passes: ``settings.tolerance``, or when unset
         :data:`POLISHED_TOLERANCE` with the polish and :data:`PLAIN_TOLERANCE` without."""
+        self.long_tolerance = float(st.tolerance if st.tolerance is not None else PLAIN_TOLERANCE)
+        """Metres, the early stop of a frame with the first frame's budget (the first of a clip, one whose goals
+        jumped, a :meth:`solve` of one frame): ``settings.tolerance``, or when unset :data:`PLAIN_TOLERANCE`
+        (a frame from far away converges fully; only the frames tracking motion stop at the looser one)."""
 
     @property
     def num_effectors(self) -> int:
         return len(self.effectors)
 
     def _config(self, tolerance: float | None = None) -> np.ndarray:
-        """The kernels' ``cfg`` array, in the order of :mod:`retarget.solver.kernels`' ``_BASIS .. _AGGREGATE``."""
+        """The kernels' ``cfg`` array, in the order of :mod:`retarget.solver.kernels`' ``_BASIS .. _TOL_LONG``;
+        ``tolerance`` (metres) replaces both tolerances."""
         st = self.settings
         cfg = np.array(
             [
@@ -418,6 +423,7 @@ class DmikSolver:
                 float(self.aggregate),
                 self.extrapolate,
                 float(self.polish),
+                self.long_tolerance if tolerance is None else tolerance,
             ]
         )
         assert len(cfg) == CFG_WIDTH
@@ -492,7 +498,8 @@ class DmikSolver:
             goal_rotations: ``(E, 4)`` goal orientation of each effector's joint frame, skeleton space, xyzw;
                 ``None``: no orientation goals.
             iterations: pass budget; ``None``: the solver's :attr:`iterations`.
-            tolerance: metres; ``None``: the solver's :attr:`tolerance`.
+            tolerance: metres; ``None``: the solver's :attr:`long_tolerance` (a frame solved by itself has the
+                first frame's budget).
 
         Returns:
             The pose and residuals. A starting pose outside the constraints is first brought inside them. A goal

@@ -8,7 +8,7 @@ one) and :func:`evaluate` (the objective of a pose). The model is passed as arra
   ``list_factor (L,)`` the effectors each visited bone sees (CSR) with their falloff factors;
 * ``eff_joint (E,)``, ``eff_offset (E, 3)`` metres in the joint frame, ``eff_wpos (E,)``, ``eff_wori (E, 3)``;
 * ``kinds (J,)``, ``params (J, PARAM_WIDTH)`` the packed joint constraints (:mod:`retarget.constraints.compiled`);
-* ``cfg (CFG_WIDTH,)`` the settings, indexed by the ``_BASIS ... _AGGREGATE`` constants below.
+* ``cfg (CFG_WIDTH,)`` the settings, indexed by the ``_BASIS ... _TOL_LONG`` constants below.
 
 Per-frame state is packed into rows whose offsets are the named constants below (``GOAL_WIDTH``,
 ``EFF_WIDTH``, ``GLOB_WIDTH``).
@@ -33,9 +33,10 @@ from retarget.solver.qcp import rotation_from_entries
 
 # cfg (CFG_WIDTH,): basis length s (metres), dampening (radians), tolerance (metres), translate the root (0/1),
 # stabilize (0/1), Anderson history depth, one global objective (0/1), aggregated pass (0/1), warm-start
-# extrapolation (the fraction of the previous frame's change carried on), Gauss-Newton steps ending the passes
-_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE, _EXTRAPOLATE, _POLISH = range(10)
-CFG_WIDTH = 10
+# extrapolation (the fraction of the previous frame's change carried on), Gauss-Newton steps ending the passes,
+# the tolerance (metres) of a frame with the first frame's budget (the first, and one whose goals jumped)
+_BASIS, _DAMP, _TOL, _TRANSLATE, _STABILIZE, _ACCEL, _GLOBAL, _AGGREGATE, _EXTRAPOLATE, _POLISH, _TOL_LONG = range(11)
+CFG_WIDTH = 11
 # glob (J, GLOB_WIDTH): a joint's skeleton-space rotation (xyzw, at 0) and position (at _GPOS)
 _GPOS = 4
 GLOB_WIDTH = 7
@@ -1003,7 +1004,8 @@ def solve_frames(parents, order, start, list_eff, list_factor, eff_joint, eff_of
             for e in range(ne):
                 change = max(change, abs(err[e] - prev[e]))
                 prev[e] = err[e]
-            settled = change <= cfg[_TOL]
+            # a frame with the first frame's budget (the first, or one whose goals jumped) converges further
+            settled = change <= (cfg[_TOL] if budget < first_iterations else cfg[_TOL_LONG])
             # the polish: the last passes' Gauss-Newton steps, or one once the passes settle earlier
             if polish > 0 and (used > budget - polish or (settled and used <= budget - polish)):
                 anc_start, anc_bone, above_start, above, below_start, below, hess, grad = polish_work
