@@ -676,3 +676,34 @@ def test_a_frame_whose_goals_jumped_gets_the_first_frames_budget(polish):
     assert seq.position_error[3].max() < 1e-4
     same = DmikSolver(sk, effectors, settings=replace(budget, first_frame_iterations=3)).solve_sequence(pos, rot)
     assert same.passes[3] <= 3 and same.position_error[3].max() > 1e-3  # without it the jump is not caught up
+
+
+def test_the_polished_default_stops_tracking_frames_early_and_the_first_frame_late():
+    # with the polish a frame of smooth motion stops at POLISHED_TOLERANCE; a frame with the first frame's budget
+    # (the first, from the rest pose) converges to PLAIN_TOLERANCE, as a solver with the tight tolerance set does
+    from retarget.solver.dmik import PLAIN_TOLERANCE, POLISHED_TOLERANCE
+
+    sk = branched()
+    rng = np.random.default_rng(0)
+    a, b = random_pose(sk, rng, 0.8), random_pose(sk, rng, 0.5)
+    names = ["l3", "r3", "trunk", "l2", "r2"]
+    clip = [goals_of(sk, quat_normalize(a + (b - a) * s), names) for s in np.linspace(0.0, 1.0, 40)]
+    pos, rot = np.array([c[0] for c in clip]), np.array([c[1] for c in clip])
+    pos[:, 0] *= 1.1  # the left hand a little out of reach: residuals stay, as when retargeting
+    effectors = [Effector("l3"), Effector("r3", 1.0, 0.5), Effector("trunk", 0.5, 0.0), Effector("l2", 0.3, 0.0),
+                 Effector("r2", 0.3, 0.0)]  # fmt: skip
+    default = DmikSolver(sk, effectors)
+    assert default.polish == 1
+    assert (default.tolerance, default.long_tolerance) == (POLISHED_TOLERANCE, PLAIN_TOLERANCE)
+    tight = DmikSolver(sk, effectors, settings=SolverSettings(tolerance=PLAIN_TOLERANCE))
+    loose = DmikSolver(sk, effectors, settings=SolverSettings(tolerance=POLISHED_TOLERANCE))
+    assert (tight.tolerance, tight.long_tolerance) == (PLAIN_TOLERANCE, PLAIN_TOLERANCE)
+    got = {name: s.solve_sequence(pos, rot) for name, s in [("default", default), ("tight", tight), ("loose", loose)]}
+    # the first frame: the tight tolerance's passes and pose, more passes than the loose tolerance's
+    assert got["default"].passes[0] == got["tight"].passes[0] > got["loose"].passes[0]
+    np.testing.assert_array_equal(got["default"].rotations[0], got["tight"].rotations[0])
+    # the frames tracking motion: fewer passes than the tight tolerance's, some before the budget is spent
+    assert got["default"].passes[1:].sum() < got["tight"].passes[1:].sum()
+    assert got["default"].passes[1:].min() < default.iterations
+    hinged = DmikSolver(sk, effectors, settings=SolverSettings(polish=0))
+    assert (hinged.tolerance, hinged.long_tolerance) == (PLAIN_TOLERANCE, PLAIN_TOLERANCE)
