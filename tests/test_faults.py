@@ -77,7 +77,7 @@ def test_ctrl_c_during_run(tmp_path):
     mapped = _cli("map", CMU_BVH, ROBOT, "-o", cfg)
     assert mapped.returncode == 0, mapped.stderr
     text = re.sub(r"(?m)^(# )?iterations = .*$", "iterations = 2000", cfg.read_text())
-    cfg.write_text(re.sub(r"(?m)^tolerance = \S+", "tolerance = 0.0", text))
+    cfg.write_text(re.sub(r"(?m)^(# )?tolerance = .*$", "tolerance = 0.0", text))
     source = tmp_path / "clip.bvh"
     shutil.copy(CMU_BVH, source)
     before = source.read_bytes()
