@@ -148,8 +148,9 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     rot_goal = quat_multiply(delta, ref_rot[t_idx])
 
     s_root, t_root = s_idx[effs.root], t_idx[effs.root]
+    tracks = foot_tracks(rig, src_pos)
     if contacts is None:  # the same way as on a long clip's whole, from the feet's tracks
-        contacts = tracked_contacts(rig, foot_tracks(rig, src_pos), clip.fps)
+        contacts = tracked_contacts(rig, tracks, clip.fps)
     source_contact, src_ground, feet_lowest = contacts
     ground = clip_ground(rig, src_ground)
     # horizontally the root moves from its rest place (a rest that does not stand has no place: the world
@@ -185,9 +186,9 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     contact = np.zeros(pos_goal.shape[:2], dtype=bool)
     pivot = None
     if cfg.contacts:
-        still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
+        still = feet_held_still(rig)
         pos_goal, contact = plant_feet(rig.feet, source_contact, pos_goal, clip.fps, ground, still), source_contact
-        pivot = pivots_of(rig, foot_tracks(rig, src_pos), source_contact, src_ground, clip.fps)
+        pivot = pivots_of(rig, tracks, source_contact, src_ground, clip.fps)
         if not still and rig.feet.effectors:  # the feet go as low as the source's own do, scaled
             low = feet_lowest - src_ground
             floor = ground + min(0.0, height_ratio(rig) * low)
@@ -208,14 +209,19 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
     return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor, pivot)
 
 
+def feet_held_still(rig: Rig) -> bool:
+    """Whether ``rig``'s planted feet are held still (``planting = "still"``, or ``"auto"`` between legs that
+    differ, :func:`same_legs`) rather than kept on the source's own path (:func:`retarget.contacts.plant_feet`)."""
+    cfg = rig.config.retarget
+    return cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
+
+
 def pivots_of(rig: Rig, tracks: np.ndarray, contact: np.ndarray, source_ground: float, fps: float):
     """``(F, E)`` bool, the toe effectors on the frames where the foot turns on its planted toe
     (:func:`retarget.contacts.toe_pivots`), from the source's :func:`foot_tracks` ``(F, K + 1, 3)``, its contact
     state ``(F, E)`` and ground (metres) at ``fps``; ``None`` where planted feet are not held still (contacts off,
     ``planting`` keeping the source's own path, a robot model's soles)."""
-    cfg = rig.config.retarget
-    still = cfg.planting == "still" or (cfg.planting == "auto" and not same_legs(rig))
-    if not cfg.contacts or not still or rig.robot is not None:
+    if not rig.config.retarget.contacts or not feet_held_still(rig) or rig.robot is not None:
         return None
     return toe_pivots(_tracked_feet(rig), foot_pairs(rig), tracks, contact, source_ground, fps)
 

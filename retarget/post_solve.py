@@ -64,15 +64,14 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     if goals.pivot is None or not goals.pivot.any():
         return rotations, translations
     pose = rig.target.world_pose(translations, rotations)  # the legs as reached: one FK for the goals and the reach
-    pivoted = pivot_goals(rig, goals, rotations, translations, fps, legs, pose)
+    pivoted = pivot_goals(rig, goals, pose, fps, legs)
     return _reach(rig, *pivoted, rotations, translations, fps, violation, legs, pose)
 
 
-def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.ndarray, fps: float, legs, pose=None):
-    """The goals with each foot turning on its planted toe (``goals.pivot``), from the legs' pose as reached
-    (local ``rotations`` ``(F, J, 4)``, ``translations`` ``(F, J, 3)``), with the ``(F, E)`` bool frames of the
-    ankle goals it moved, or ``None`` without pivot frames; ``legs`` as :func:`leg_chains`; ``pose``: the world pose
-    of ``(translations, rotations)`` when the caller has it (``(F, J, 3)`` metres, ``(F, J, 4)``), else computed.
+def pivot_goals(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], fps: float, legs):
+    """The goals with each foot turning on its planted toe (``goals.pivot``, which has pivot frames), from the
+    legs' pose as reached (``pose``: the target's world positions ``(F, J, 3)``, metres, and rotations ``(F, J, 4)``
+    xyzw), with the ``(F, E)`` bool frames of the ankle goals it moved; ``legs`` as :func:`leg_chains`.
 
     On each run of pivot frames the toe's goal is where the toe point stands on the frame next to it with the
     ankle down: the frame before a heel lift, the frame after a landing on the toe, from the one to the other
@@ -83,10 +82,8 @@ def pivot_goals(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.
     way, not the body (lowering the hips for it moved the whole body by what the toes' contacts decide: a source
     without toe joints, whose virtual toes leave the ground a frame earlier there, came out 1.25 mm from the
     original's output on the robot, against 0.17)."""
-    if goals.pivot is None or not goals.pivot.any():
-        return None
-    tgt, effs = rig.target, rig.effectors
-    pos, w_rot = tgt.world_pose(translations, rotations) if pose is None else pose
+    effs = rig.effectors
+    pos, w_rot = pose
     positions, free = goals.positions.copy(), np.zeros(goals.contact.shape, dtype=bool)
     f = len(positions)
     blend = max(1, int(round(BLEND_SECONDS * fps)))
