@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -12,6 +13,39 @@ import click
 
 INPUT = click.Path(path_type=Path)
 """An input file; its existence and format are checked by the library, so a bad one exits 1 with one line."""
+
+
+CTRL_C: list[int] = []
+"""The signals of every Ctrl-C this process took (:func:`on_ctrl_c`): some libraries swallow the
+KeyboardInterrupt it raises (trimesh's optional imports catch BaseException; numba turns one inside its import
+into an ImportError), so the commands check this record too (:func:`check_interrupted`)."""
+
+
+def on_ctrl_c(signum, frame) -> None:
+    """SIGINT handler: record the Ctrl-C, then raise KeyboardInterrupt as Python's own handler does; inside
+    pxr's Python code (its imports) only record it, to be raised at the next :func:`check_interrupted`: pxr's
+    module loader catches it and prints it, traceback and all, as a warning."""
+    CTRL_C.append(signum)
+    if not _inside_pxr(frame):
+        raise KeyboardInterrupt
+
+
+_PXR_FOLDER = f"{os.sep}pxr{os.sep}"
+
+
+def _inside_pxr(frame) -> bool:
+    while frame is not None:
+        if _PXR_FOLDER in frame.f_code.co_filename:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def check_interrupted() -> None:
+    """Raise KeyboardInterrupt when a Ctrl-C came that a library swallowed: the command stops here instead of
+    running to its end."""
+    if CTRL_C:
+        raise KeyboardInterrupt
 
 
 def echo_json(obj) -> None:
@@ -60,13 +94,17 @@ def layer_option(fn):
                              "instead of a flattened copy of the target.")(fn)  # fmt: skip
 
 
-def progress_printer(label: str):
-    """A ``progress(done, total)`` callback: a bar on a terminal, nothing in a pipe."""
-    if not is_terminal():
-        return None
+def progress_printer(label: str, show: bool = True):
+    """A ``progress(done, total)`` callback: a bar on a terminal (when ``show``), nothing in a pipe; either way
+    it stops the work when a Ctrl-C came that a library swallowed (:func:`check_interrupted`), so that the
+    command's partial files are removed instead of finished."""
     state = {}
+    bar_shown = show and is_terminal()
 
     def update(done: int, total: int) -> None:
+        check_interrupted()
+        if not bar_shown:
+            return
         bar = state.get("bar")
         if bar is None:
             bar = state["bar"] = click.progressbar(length=total, label=label, file=sys.stderr, show_eta=True)

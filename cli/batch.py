@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from ._common import INPUT, announce_compile, is_terminal, layer_option, meters_per_unit_option
+from ._common import INPUT, announce_compile, check_interrupted, is_terminal, layer_option, meters_per_unit_option
 
 
 @click.command("batch")
@@ -77,6 +77,7 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
         start_fork_server(jobs, scheduler)  # its imports overlap this process's
     from retarget.io import formats
 
+    check_interrupted()  # the imports are done: a Ctrl-C they swallowed stops the batch before any work
     fmt = fmt or ("npz" if formats.is_a(target, robot=True) else "usdc")
     if not quiet:
         announce_compile()
@@ -85,6 +86,7 @@ def command(sources, target, config, out_dir, jobs, skip_existing, force, summar
         bar = click.progressbar(length=1, label="clips", file=sys.stderr, show_pos=True)
 
     def progress(done: int, total: int, clip) -> None:
+        check_interrupted()
         if bar is None:
             return
         bar.length = total

@@ -51,8 +51,11 @@ class LazyGroup(click.Group):
     def invoke(self, ctx: click.Context):
         from retarget.errors import RetargetError
 
+        from ._common import CTRL_C, check_interrupted
+
         args = [a for a in ctx.meta.get(ARGS_KEY, []) if a != "--debug"]
         try:
+            check_interrupted()  # a Ctrl-C while the command's module was imported, swallowed there
             return super().invoke(ctx)
         except RetargetError as exc:
             raise click.ClickException(_one_line(str(exc))) from None
@@ -67,6 +70,8 @@ class LazyGroup(click.Group):
             where = f"{exc.filename}: " if exc.filename else ""
             raise click.ClickException(_one_line(f"{where}{exc.strerror or exc}")) from None
         except Exception as exc:
+            if CTRL_C:  # a Ctrl-C a library turned into another error (numba: ImportError)
+                raise KeyboardInterrupt from None
             report_internal_error(exc, args)
             raise click.exceptions.Exit(EXIT_INTERNAL) from None
 
@@ -79,7 +84,7 @@ class LazyGroup(click.Group):
 
 DEBUG_VARIABLE = "RETARGET_DEBUG"
 """Set to 1 (like ``retarget --debug``) to see the full traceback of an internal error."""
-EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 70, 130
+EXIT_BAD_INPUT, EXIT_INTERNAL = 1, 70
 """Exit codes: a mistake in the input or on the command line; a bug (``EX_SOFTWARE``); Ctrl-C. SIGTERM and
 SIGHUP exit 128 + the signal's number, after removing the partial files of the interrupted write."""
 
@@ -151,13 +156,34 @@ def _terminate(signum, frame) -> None:
 
 
 def _handle_termination() -> None:
-    """SIGTERM and SIGHUP unwind the stack like Ctrl-C, so every partial file is removed before exit."""
+    """SIGTERM and SIGHUP unwind the stack like Ctrl-C, so every partial file is removed before exit; Ctrl-C
+    is recorded as well as raised (:func:`retarget_cli._common.on_ctrl_c`), unless this process was started
+    with it ignored."""
     import signal
 
+    from . import EARLY_CTRL_C, _record_early_ctrl_c
+    from ._common import CTRL_C, on_ctrl_c
+
+    if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _record_early_ctrl_c):
+        signal.signal(signal.SIGINT, on_ctrl_c)
+        CTRL_C.extend(EARLY_CTRL_C)  # raised by the group's first check_interrupted
     for name in ("SIGTERM", "SIGHUP"):
         sig = getattr(signal, name, None)
         if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, None):
             signal.signal(sig, _terminate)
+
+
+def _exit_interrupted() -> None:
+    """Print ``Interrupted.`` and end the process by SIGINT after a Ctrl-C, everything partial already removed.
+
+    Python ends a process whose KeyboardInterrupt was not handled by SIGINT once it has finalised, and a shell
+    shows that as status 130; a shell loop around the command (``for f in *.bvh; do retarget run ...``) stops
+    only when its command ended so, not when it exited 130. It did so anyway, at random: a Ctrl-C raised inside
+    code a library runs through Python's C API (pxr's imports) marks the interrupt unhandled whatever catches it
+    later. So the KeyboardInterrupt goes on out of :func:`main`, its traceback silenced."""
+    click.echo("Interrupted.", err=True)
+    sys.excepthook = lambda *args: None
+    raise KeyboardInterrupt from None
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -170,9 +196,9 @@ def cli() -> None:
 
 def main() -> None:
     """Console entry point: user mistakes print one line and exit 1, never a traceback; a bug prints one line
-    and exits 70 (``--debug`` or ``RETARGET_DEBUG=1``: the traceback too); Ctrl-C exits 130. Warnings are
-    printed at the end of a command that did its work (exit 0, or a batch's exit 1 when some clips failed: the
-    others' warnings still count), never after a refusal."""
+    and exits 70 (``--debug`` or ``RETARGET_DEBUG=1``: the traceback too); Ctrl-C prints one line and ends it
+    by SIGINT (status 130 in a shell). Warnings are printed at the end of a command that did its work (exit 0,
+    or a batch's exit 1 when some clips failed: the others' warnings still count), never after a refusal."""
     import logging
 
     logging.getLogger("trimesh").setLevel(logging.ERROR)
@@ -195,8 +221,7 @@ def main() -> None:
         if isinstance(term, Terminated):
             click.echo("Terminated.", err=True)
             sys.exit(128 + term.signum)
-        click.echo("Interrupted.", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+        _exit_interrupted()
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
@@ -204,8 +229,7 @@ def main() -> None:
         click.echo("Terminated.", err=True)
         sys.exit(128 + exc.signum)
     except KeyboardInterrupt:
-        click.echo("Interrupted.", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+        _exit_interrupted()
     except BrokenPipeError:
         # the reader went away (``| head``): stop quietly, without Python's flush error at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -10,6 +10,7 @@ from ._common import (
     FRAMES,
     INPUT,
     announce_compile,
+    check_interrupted,
     layer_option,
     meters_per_unit_option,
     progress_printer,
@@ -91,8 +92,9 @@ def _run(
         from retarget.io.usd import kept_layers
         from retarget.pipeline import retarget_file
 
+    check_interrupted()  # a Ctrl-C the imports swallowed stops the run before any work
     with kept_layers():  # each USD file read once: the target is read to check, retarget, write and validate
-        progress = None if quiet else progress_printer("retargeting")
+        progress = progress_printer("retargeting", show=not quiet)
         announce_compile()
         result = retarget_file(
             source, target, out, config=config, frames=frames, progress=progress, rrd=rrd, report=report, force=force,

@@ -529,24 +529,32 @@ def _worker_context():
     before any work.
     """
     import multiprocessing
-    from multiprocessing import forkserver
+    from multiprocessing import forkserver, resource_tracker
 
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
                                 "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
                                 "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
-    with _one_thread_each(), _children_ignore_ctrl_c():  # the server's environment is the workers'
-        forkserver.ensure_running()
+    with _one_thread_each():  # the server's environment is the workers'
+        resource_tracker.ensure_running()  # first: starting it unblocks SIGINT (see _children_block_ctrl_c)
+        with _children_block_ctrl_c():
+            forkserver.ensure_running()
     return ctx
 
 
 @contextmanager
-def _children_ignore_ctrl_c() -> Iterator[None]:
+def _children_block_ctrl_c() -> Iterator[None]:
     """The processes started within the block (the fork server, its resource tracker and so every worker, which
-    inherit it) ignore SIGINT: a terminal's Ctrl-C reaches the whole process group, and the fork server, still
+    inherit it) never take SIGINT: a terminal's Ctrl-C reaches the whole process group, and the fork server, still
     importing its preload modules, printed a KeyboardInterrupt traceback. The batch's process ends them itself
-    (:func:`_pool`, :func:`stop_fork_server`). A Ctrl-C within the block is held (blocked, so not dropped) and
-    taken by this process after it. POSIX main thread only; elsewhere nothing."""
+    (:func:`_pool`, :func:`stop_fork_server`).
+
+    SIGINT is blocked in this thread for the block, and a signal mask outlives ``exec`` and ``fork``: the server
+    starts with it blocked (ignored once its imports are done) and its workers inherit the mask. The handler is
+    left as it is: set to ignore, a Ctrl-C that the kernel handed to one of this process's other threads (BLAS,
+    USD's thread pool, which do not block it) was dropped, and the batch ran on. Starting multiprocessing's
+    resource tracker unblocks SIGINT, so it must be running before the block. POSIX main thread only; elsewhere
+    nothing."""
     import signal
     import threading
 
@@ -554,11 +562,9 @@ def _children_ignore_ctrl_c() -> Iterator[None]:
         yield
         return
     before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, handler)
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 

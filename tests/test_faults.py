@@ -83,7 +83,7 @@ def test_ctrl_c_during_run(tmp_path):
     before = source.read_bytes()
     code, _, err = _interrupt_after(["run", source, ROBOT, "-o", tmp_path / "out.usda", "-c", cfg,
                                      "--report", tmp_path / "r.json"], 4.0)  # fmt: skip
-    assert code == 130, err
+    assert code == -signal.SIGINT, err  # ended by the signal, as a shell loop around it needs (status 130)
     assert "Interrupted" in err and "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.bvh", "slow.toml"]
     assert source.read_bytes() == before
@@ -96,7 +96,7 @@ def test_ctrl_c_during_batch_then_resume(tmp_path):
         shutil.copy(SOURCE, lib / f"clip_{k}.usda")
     out = tmp_path / "out"
     code, _, err = _interrupt_after(["batch", lib, "--target", ROBOT, "--out-dir", out, "--jobs", "2"], 6.0)
-    assert code in (0, 130), err  # 0 only if the whole batch beat the signal
+    assert code in (0, -signal.SIGINT), err  # 0 only if the whole batch beat the signal
     assert "Traceback" not in err
     done = sorted(out.glob("*.usdc")) if out.exists() else []
     for p in done:  # every file there is whole

@@ -106,7 +106,7 @@ def test_ctrl_c_while_the_batchs_fork_server_imports_is_one_line(tmp_path):
     family |= descendants(proc.pid)
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C does
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == -signal.SIGINT, err
     assert err.strip() == "Interrupted.", err
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and any(alive(p) for p in family):
