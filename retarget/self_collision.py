@@ -55,45 +55,44 @@ def pushable_effectors(rig) -> np.ndarray:
 def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
     """``(F, E, 3)`` goal displacements (skeleton space, metres) that move the touching limbs apart."""
     tgt, robot, joints = rig.target, rig.robot, rig.effectors.target_joints
+    # the contacts as rows (frame, its order on the frame, body1, body2, normal, distance)
+    count = np.array([len(found) for found in contacts], dtype=np.int64)
+    pushes = np.zeros((len(contacts), len(joints), 3))
+    if not count.sum():
+        return pushes
+    flat = [c for found in contacts for c in found]
+    frames = np.repeat(np.arange(len(contacts)), count)
+    orders = np.arange(len(flat)) - np.repeat(np.cumsum(count) - count, count)
+    body1 = np.array([c[0] for c in flat], dtype=np.int64)
+    body2 = np.array([c[1] for c in flat], dtype=np.int64)
+    normals = np.array([c[2] for c in flat], dtype=np.float64).reshape(-1, 3)
+    dists = np.array([c[3] for c in flat], dtype=np.float64)
+    # (body, body, effector): +1 the effector moves with the first body, -1 with the second, 0 not at all: every
+    # pushable effector at or below one body (its chain from the root passes through it) but not below the other,
+    # or below the deeper one when one body is an ancestor of the other
+    bodies = np.unique(np.concatenate([body1, body2]))
     body_joint = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
     chains = [set(tgt.chain(int(j))) for j in joints]
-    moves: dict[tuple[int, int], list[tuple[int, bool]]] = {}  # (a, b) -> (effector, moves with a) that move
-
-    def moving(a: int, b: int) -> list[tuple[int, bool]]:
-        """The effectors a contact between bodies ``a`` and ``b`` pushes, each with whether it moves with ``a``."""
-        ja, jb = body_joint.get(a), body_joint.get(b)
-        if ja is None or jb is None:
-            return []
-        out = []
-        for e, chain in enumerate(chains):
-            if not pushable[e]:
+    side = np.zeros((len(bodies), len(bodies), len(joints)), dtype=np.int8)
+    for ia, a in enumerate(bodies.tolist()):
+        for ib, b in enumerate(bodies.tolist()):
+            ja, jb = body_joint.get(a), body_joint.get(b)
+            if ja is None or jb is None:
                 continue
-            if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
-                out.append((e, True))
-            elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
-                out.append((e, False))
-        return out
-
-    # each contact's pushes as rows (frame, its order on the frame, effector, step): the k-th contacts of every
-    # frame are combined at once, in the frames' order of contacts
-    frames, orders, effectors, steps = [], [], [], []
-    for t, found in enumerate(contacts):
-        for k, (a, b, normal, dist) in enumerate(found):
-            pair = moves.get((a, b))
-            if pair is None:
-                pair = moves[(a, b)] = moving(a, b)
-            if not pair:
-                continue
-            step = normal * (CLEARANCE - dist)
-            for e, with_a in pair:
-                frames.append(t)
-                orders.append(k)
-                effectors.append(e)
-                steps.append(-step if with_a else step)  # body1 moves against the normal
-    pushes = np.zeros((len(contacts), len(joints), 3))
-    if not frames:
+            for e, chain in enumerate(chains):
+                if not pushable[e]:
+                    continue
+                if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
+                    side[ia, ib, e] = 1
+                elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
+                    side[ia, ib, e] = -1
+    moved = side[np.searchsorted(bodies, body1), np.searchsorted(bodies, body2)]  # (C, E)
+    row, effectors = np.nonzero(moved)
+    if not len(row):
         return pushes
-    frames, orders, effectors, steps = np.array(frames), np.array(orders), np.array(effectors), np.array(steps)
+    step = normals[row] * (CLEARANCE - dists[row])[:, None]
+    steps = np.where((moved[row, effectors] > 0)[:, None], -step, step)  # body1 moves against the normal
+    frames, orders = frames[row], orders[row]
     pushed = np.zeros(pushes.shape[:2], dtype=bool)
     for k in range(int(orders.max()) + 1):  # a frame's contacts in turn; (frame, effector) is unique within one
         at = orders == k

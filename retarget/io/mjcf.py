@@ -768,6 +768,14 @@ def _memo_keys(model, qpos: np.ndarray) -> list[bytes]:
     return [row.tobytes() for row in q]
 
 
+def _kept_geom_pairs(model) -> np.ndarray:
+    """``(G, G)`` bool: whether a contact between two geoms counts as a self-contact, their bodies being robot
+    bodies (not the world) that are neither the same nor parent and child."""
+    parent, body = np.asarray(model.body_parentid), np.asarray(model.geom_bodyid)
+    a, b = body[:, None], body[None, :]
+    return (a != 0) & (b != 0) & (a != b) & (parent[a] != b) & (parent[b] != a)
+
+
 def self_contacts(model, qpos: np.ndarray, memo: dict | None = None):
     """For each frame of ``qpos`` ``(F, nq)``, the contacts MuJoCo's collision detection finds between collision
     geoms of two robot bodies that are not parent and child (contacts with the world are left out): a list per
@@ -780,27 +788,29 @@ def self_contacts(model, qpos: np.ndarray, memo: dict | None = None):
     import mujoco
 
     data = mujoco.MjData(model)
-    parent = np.asarray(model.body_parentid)
-    body = np.asarray(model.geom_bodyid)
     qpos = np.asarray(qpos, dtype=np.float64)
     memo = {} if memo is None else memo
     if memo.get("model") is not model:  # another model's contacts (an edited file compiled again): forgotten
         memo.clear()
         memo["model"] = model
+    kept, body = _kept_geom_pairs(model), np.asarray(model.geom_bodyid)
+    into, kinematics, collision = data.qpos, mujoco.mj_kinematics, mujoco.mj_collision  # looked up once
     out = []
     for q, key in zip(qpos, _memo_keys(model, qpos), strict=True):
         found = memo.get(key)
         if found is None:
-            data.qpos[:] = q
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_collision(model, data)
+            into[:] = q
+            kinematics(model, data)
+            collision(model, data)
             found = []
             if data.ncon:
                 con = data.contact
-                a, b = body[con.geom1], body[con.geom2]
-                keep = np.flatnonzero((a != 0) & (b != 0) & (a != b) & (parent[a] != b) & (parent[b] != a))
-                normals, dists = con.frame[keep, :3], con.dist[keep]
-                found = [(int(a[k]), int(b[k]), normals[i].copy(), float(dists[i])) for i, k in enumerate(keep)]
+                g1, g2 = con.geom1, con.geom2
+                keep = np.flatnonzero(kept[g1, g2])
+                if len(keep):
+                    normals, dists = con.frame[keep, :3], con.dist[keep].tolist()
+                    a, b = body[g1[keep]].tolist(), body[g2[keep]].tolist()
+                    found = list(zip(a, b, normals, dists, strict=True))
             memo[key] = found
         out.append(found)
     return out
