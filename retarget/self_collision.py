@@ -67,26 +67,26 @@ def contact_pushes(rig, contacts, pushable: np.ndarray) -> np.ndarray:
     body2 = np.array([c[1] for c in flat], dtype=np.int64)
     normals = np.array([c[2] for c in flat], dtype=np.float64).reshape(-1, 3)
     dists = np.array([c[3] for c in flat], dtype=np.float64)
-    # (body, body, effector): +1 the effector moves with the first body, -1 with the second, 0 not at all: every
-    # pushable effector at or below one body (its chain from the root passes through it) but not below the other,
-    # or below the deeper one when one body is an ancestor of the other
-    bodies = np.unique(np.concatenate([body1, body2]))
+    # per pair of touching bodies, each effector's side: +1 it moves with the first body, -1 with the second, 0 not
+    # at all: every pushable effector at or below one body (its chain from the root passes through it) but not
+    # below the other, or below the deeper one when one body is an ancestor of the other
+    width = int(max(body1.max(), body2.max())) + 1
+    keys, pair_of = np.unique(body1 * width + body2, return_inverse=True)
     body_joint = {int(b): j for j, b in enumerate(robot.body_ids) if b >= 0}
     chains = [set(tgt.chain(int(j))) for j in joints]
-    side = np.zeros((len(bodies), len(bodies), len(joints)), dtype=np.int8)
-    for ia, a in enumerate(bodies.tolist()):
-        for ib, b in enumerate(bodies.tolist()):
-            ja, jb = body_joint.get(a), body_joint.get(b)
-            if ja is None or jb is None:
+    side = np.zeros((len(keys), len(joints)), dtype=np.int8)
+    for i, (a, b) in enumerate(zip((keys // width).tolist(), (keys % width).tolist(), strict=True)):
+        ja, jb = body_joint.get(a), body_joint.get(b)
+        if ja is None or jb is None:
+            continue
+        for e, chain in enumerate(chains):
+            if not pushable[e]:
                 continue
-            for e, chain in enumerate(chains):
-                if not pushable[e]:
-                    continue
-                if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
-                    side[ia, ib, e] = 1
-                elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
-                    side[ia, ib, e] = -1
-    moved = side[np.searchsorted(bodies, body1), np.searchsorted(bodies, body2)]  # (C, E)
+            if ja in chain and (jb not in chain or tgt.depth[ja] > tgt.depth[jb]):
+                side[i, e] = 1
+            elif jb in chain and (ja not in chain or tgt.depth[jb] > tgt.depth[ja]):
+                side[i, e] = -1
+    moved = side[pair_of.reshape(-1)]  # (C, E)
     row, effectors = np.nonzero(moved)
     if not len(row):
         return pushes
