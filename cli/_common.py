@@ -15,19 +15,59 @@ INPUT = click.Path(path_type=Path)
 """An input file; its existence and format are checked by the library, so a bad one exits 1 with one line."""
 
 
-CTRL_C: list[int] = []
-"""The signals of every Ctrl-C this process took (:func:`on_ctrl_c`): some libraries swallow the
-KeyboardInterrupt it raises (trimesh's optional imports catch BaseException; numba turns one inside its import
-into an ImportError), so the commands check this record too (:func:`check_interrupted`)."""
+STOPS: list[int] = []
+"""The stopping signals this process took (SIGINT for Ctrl-C, SIGTERM, SIGHUP), in order (:func:`on_stop_signal`):
+some libraries swallow the KeyboardInterrupt a Ctrl-C raises (trimesh's optional imports catch BaseException;
+numba turns one inside its import into an ImportError; pxr's module loader prints it as a warning and goes
+on), so the commands check this record too (:func:`check_interrupted`)."""
+
+_STOPPING: list[int] = []
+"""Not empty once the stop was raised (or the command has ended): later signals are only recorded."""
 
 
-def on_ctrl_c(signum, frame) -> None:
-    """SIGINT handler: record the Ctrl-C, then raise KeyboardInterrupt as Python's own handler does; inside
-    pxr's Python code (its imports) only record it, to be raised at the next :func:`check_interrupted`: pxr's
-    module loader catches it and prints it, traceback and all, as a warning."""
-    CTRL_C.append(signum)
-    if not _inside_pxr(frame):
-        raise KeyboardInterrupt
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP arrived: unwinds like Ctrl-C (partial files are removed on the way out)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _stop(signum: int) -> KeyboardInterrupt:
+    """The exception a stopping signal unwinds the command with; later signals only add to :data:`STOPS`."""
+    import signal
+
+    _STOPPING.append(signum)
+    sys.unraisablehook = _quiet  # what objects half made by the unwinding say when collected: not the user's
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+
+
+def _quiet(unraisable) -> None:
+    pass
+
+
+def on_stop_signal(signum, frame) -> None:
+    """Handler of SIGINT, SIGTERM and SIGHUP: record the signal; raise the first one (KeyboardInterrupt for
+    Ctrl-C, :class:`Terminated` for the others) as Python's own Ctrl-C handler does, except inside pxr's Python
+    code (its imports), whose module loader catches it and prints it, traceback and all, as a warning: there it
+    is only recorded, to be raised at the next :func:`check_interrupted`. Once the stop is raised, a second
+    Ctrl-C (or a SIGTERM after it) is only recorded: raised, it cut short the removal of the partial files."""
+    STOPS.append(signum)
+    if not _STOPPING and not _inside_pxr(frame):
+        raise _stop(STOPS[0])
+
+
+def stopped() -> None:
+    """The command has ended (its outcome is decided): from now on the stopping signals are ignored, so that a
+    late one neither prints a traceback while Python shuts down nor, once Python has put back the default
+    handlers for its finalisation, kills the process that was exiting with its own status."""
+    import signal
+
+    _STOPPING.append(0)
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) is on_stop_signal:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 _PXR_FOLDER = f"{os.sep}pxr{os.sep}"
@@ -42,10 +82,10 @@ def _inside_pxr(frame) -> bool:
 
 
 def check_interrupted() -> None:
-    """Raise KeyboardInterrupt when a Ctrl-C came that a library swallowed: the command stops here instead of
-    running to its end."""
-    if CTRL_C:
-        raise KeyboardInterrupt
+    """Raise the stop (KeyboardInterrupt or :class:`Terminated`) of the first stopping signal that came, when
+    one did that a library swallowed: the command stops here instead of running to its end."""
+    if STOPS:
+        raise _stop(STOPS[0])
 
 
 def echo_json(obj) -> None:

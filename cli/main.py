@@ -49,31 +49,41 @@ class LazyGroup(click.Group):
             raise
 
     def invoke(self, ctx: click.Context):
+        from retarget import outputs
         from retarget.errors import RetargetError
 
-        from ._common import CTRL_C, check_interrupted
+        from ._common import STOPS, check_interrupted
 
+        if check_interrupted not in outputs.BEFORE_COMMIT:
+            outputs.BEFORE_COMMIT.append(check_interrupted)  # no output is renamed into place after a stop
         args = [a for a in ctx.meta.get(ARGS_KEY, []) if a != "--debug"]
         try:
             check_interrupted()  # a Ctrl-C while the command's module was imported, swallowed there
-            return super().invoke(ctx)
-        except RetargetError as exc:
-            raise click.ClickException(_one_line(str(exc))) from None
-        except click.UsageError as exc:  # a malformed command line is bad input too
-            exc.exit_code = EXIT_BAD_INPUT
+            value = super().invoke(ctx)
+            check_interrupted()  # a stop a library swallowed, in a command that wrote nothing
+            return value
+        except KeyboardInterrupt:
             raise
-        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
-            raise
-        except BrokenPipeError:
-            raise
-        except OSError as exc:
-            where = f"{exc.filename}: " if exc.filename else ""
-            raise click.ClickException(_one_line(f"{where}{exc.strerror or exc}")) from None
-        except Exception as exc:
-            if CTRL_C:  # a Ctrl-C a library turned into another error (numba: ImportError)
-                raise KeyboardInterrupt from None
-            report_internal_error(exc, args)
-            raise click.exceptions.Exit(EXIT_INTERNAL) from None
+        except BaseException:
+            if STOPS:  # whatever failed after a stop failed because of it (numba: an ImportError; a viewer gone)
+                check_interrupted()
+            try:
+                raise
+            except RetargetError as exc:
+                raise click.ClickException(_one_line(str(exc))) from None
+            except click.UsageError as exc:  # a malformed command line is bad input too
+                exc.exit_code = EXIT_BAD_INPUT
+                raise
+            except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+                raise
+            except BrokenPipeError:
+                raise
+            except OSError as exc:
+                where = f"{exc.filename}: " if exc.filename else ""
+                raise click.ClickException(_one_line(f"{where}{exc.strerror or exc}")) from None
+            except Exception as exc:
+                report_internal_error(exc, args)
+                raise click.exceptions.Exit(EXIT_INTERNAL) from None
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
@@ -143,34 +153,22 @@ def _set_debug(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
     return value
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP arrived: unwinds like Ctrl-C (partial files are removed on the way out)."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _terminate(signum, frame) -> None:
-    raise Terminated(signum)
-
-
 def _handle_termination() -> None:
-    """SIGTERM and SIGHUP unwind the stack like Ctrl-C, so every partial file is removed before exit; Ctrl-C
-    is recorded as well as raised (:func:`retarget_cli._common.on_ctrl_c`), unless this process was started
-    with it ignored."""
+    """Ctrl-C, SIGTERM and SIGHUP are recorded and unwind the stack (:func:`retarget_cli._common.on_stop_signal`),
+    so every partial file is removed before exit; those that came while the command imported
+    (:data:`retarget_cli.EARLY_SIGNALS`) are raised by the group's first check. A signal this process was
+    started with ignored stays ignored."""
     import signal
 
-    from . import EARLY_CTRL_C, _record_early_ctrl_c
-    from ._common import CTRL_C, on_ctrl_c
+    from . import EARLY_SIGNALS, _record_early_signal
+    from ._common import STOPS, on_stop_signal
 
-    if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _record_early_ctrl_c):
-        signal.signal(signal.SIGINT, on_ctrl_c)
-        CTRL_C.extend(EARLY_CTRL_C)  # raised by the group's first check_interrupted
-    for name in ("SIGTERM", "SIGHUP"):
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
         sig = getattr(signal, name, None)
-        if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, None):
-            signal.signal(sig, _terminate)
+        if sig is not None and signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL, None,
+                                                         _record_early_signal):  # fmt: skip
+            signal.signal(sig, on_stop_signal)
+    STOPS.extend(EARLY_SIGNALS)
 
 
 def _exit_interrupted() -> None:
@@ -209,6 +207,8 @@ def main() -> None:
     if not _debug():  # warnings are shown once the command succeeded: a refusal stays one line
         warnings.showwarning = lambda message, *args, **kw: held.append(f"warning: {message}")
     _handle_termination()
+    from ._common import stopped
+
     try:
         try:
             code, done = cli.main(prog_name="retarget", standalone_mode=False), False
@@ -216,25 +216,34 @@ def main() -> None:
             code, done = exc.code, True
         for line in dict.fromkeys(held) if code in (0, None) or done else ():
             click.echo(line, err=True)
-    except click.exceptions.Abort as exc:
-        term = exc.__cause__ or exc.__context__
-        if isinstance(term, Terminated):
-            click.echo("Terminated.", err=True)
-            sys.exit(128 + term.signum)
-        _exit_interrupted()
-    except click.ClickException as exc:
-        exc.show()
-        sys.exit(exc.exit_code)
-    except Terminated as exc:
+    except BaseException as exc:
+        stopped()  # the outcome is decided: a signal from now on is only recorded, never a traceback
+        _end(exc)
+    stopped()
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+def _end(exc: BaseException) -> None:
+    """End the process after ``exc`` ended the command: one line, and its exit status."""
+    from ._common import Terminated
+
+    if isinstance(exc, click.exceptions.Abort):  # click's form of a KeyboardInterrupt
+        exc = exc.__cause__ or exc.__context__ or KeyboardInterrupt()
+    if isinstance(exc, Terminated):
         click.echo("Terminated.", err=True)
         sys.exit(128 + exc.signum)
-    except KeyboardInterrupt:
+    if isinstance(exc, KeyboardInterrupt):
         _exit_interrupted()
-    except BrokenPipeError:
+    if isinstance(exc, click.ClickException):
+        exc.show()
+        sys.exit(exc.exit_code)
+    if isinstance(exc, BrokenPipeError):
         # the reader went away (``| head``): stop quietly, without Python's flush error at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         sys.exit(0)
-    except Exception as exc:
+    if isinstance(exc, SystemExit):
+        raise exc
+    if isinstance(exc, Exception):
         report_internal_error(exc, sys.argv[1:])
         sys.exit(EXIT_INTERNAL)
-    sys.exit(code if isinstance(code, int) else 0)
+    raise exc

@@ -17,7 +17,7 @@ import json
 import os
 import re
 import shutil
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -32,6 +32,11 @@ _STAGED: dict[Path, Path] = {}
 outputs they become."""
 _OWNERS: dict[Path, OutputSet] = {}
 """The :class:`OutputSet` that handed out each partial name of :data:`_STAGED`."""
+
+BEFORE_COMMIT: list[Callable[[], None]] = []
+"""Called, in order, just before an output is renamed into place (:func:`staging`, :meth:`OutputSet.commit`):
+one that raises stops the write, and nothing of it is left. The command registers its Ctrl-C check here, so that
+a Ctrl-C a library swallowed never lets a command write its outputs."""
 
 
 def final_name(path: str | os.PathLike) -> Path:
@@ -202,6 +207,8 @@ def staging(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path
     tmp = partial_path(out, suffix)
     try:
         yield tmp
+        for check in BEFORE_COMMIT:
+            check()
         os.replace(tmp, out)
     except OSError as exc:
         raise OutputError(f"{out}: could not write ({exc.strerror or exc})") from None
@@ -358,6 +365,8 @@ class OutputSet:
         renamed so far (those that did not exist before) and every partial file, and raise."""
         done: list[Path] = []
         try:
+            for check in BEFORE_COMMIT:
+                check()
             for out, tmp in self._staged.items():
                 if not tmp.is_file():
                     raise OutputError(f"{out}: was not written")

@@ -1,5 +1,7 @@
-"""Ctrl-C: the batch's fork server and workers never take it, a Ctrl-C a library swallowed still stops the
-command, and the command ends by SIGINT after its one line (what a shell loop around it needs)."""
+"""Ctrl-C, SIGTERM, SIGHUP: the batch's fork server and workers never take Ctrl-C, a stop a library swallowed
+still stops the command (and none of its outputs is written), a second signal never cuts the removal of the
+partial files short, and the command ends by SIGINT after its one line (what a shell loop around it needs), or
+exits 128 + the signal after "Terminated."."""
 
 from __future__ import annotations
 
@@ -15,8 +17,26 @@ from click.testing import CliRunner
 from conftest import CMU_BVH, SAMPLE_DATA
 from hostile_files import descendants
 
+from retarget import outputs
+from retarget.errors import RetargetError
+
 SOURCE = SAMPLE_DATA / "source_walk.usda"
 TARGET = SAMPLE_DATA / "target_character.usda"
+
+
+@pytest.fixture(autouse=True)
+def _fresh_signal_state():
+    """Each test starts with no stop recorded, and leaves none (nor its hooks) to the next."""
+    from retarget_cli import _common
+
+    hook, checks = sys.unraisablehook, list(outputs.BEFORE_COMMIT)
+    _common.STOPS.clear()
+    _common._STOPPING.clear()
+    yield
+    _common.STOPS.clear()
+    _common._STOPPING.clear()
+    sys.unraisablehook = hook
+    outputs.BEFORE_COMMIT[:] = checks
 
 
 def _blocked_and_ignored(pid: int) -> tuple[int, int]:
@@ -58,11 +78,11 @@ def test_a_ctrl_c_a_library_swallowed_stops_the_command_before_its_work(tmp_path
     from retarget_cli.main import cli
 
     out = tmp_path / "out.usda"
-    _common.CTRL_C.append(signal.SIGINT)
+    _common.STOPS.append(signal.SIGINT)
     try:
         result = CliRunner().invoke(cli, ["run", str(SOURCE), str(TARGET), "-o", str(out), "-q"])
     finally:
-        _common.CTRL_C.clear()
+        _common.STOPS.clear()
     assert isinstance(result.exception, SystemExit) and result.exit_code == 1, result.output  # click's Abort
     assert "Aborted" in result.output
     assert sorted(p.name for p in tmp_path.iterdir()) == []
@@ -75,14 +95,14 @@ def test_a_ctrl_c_turned_into_another_error_is_still_a_ctrl_c(tmp_path, monkeypa
     from retarget_cli.main import cli
 
     def interrupted_import(*args, **kwargs):
-        _common.CTRL_C.append(signal.SIGINT)
+        _common.STOPS.append(signal.SIGINT)
         raise ImportError("numba._devicearray failed to import")
 
     monkeypatch.setattr("retarget.pipeline.retarget_file", interrupted_import)
     try:
         result = CliRunner().invoke(cli, ["run", str(SOURCE), str(TARGET), "-o", str(tmp_path / "o.usda"), "-q"])
     finally:
-        _common.CTRL_C.clear()
+        _common.STOPS.clear()
     assert "Aborted" in result.output and "internal error" not in result.output, result.output
 
 
@@ -106,3 +126,133 @@ def test_ctrl_c_ends_a_run_by_sigint_after_one_line(tmp_path):
     assert err.strip().splitlines()[-1] == "Interrupted." and "Traceback" not in err, err
     assert not out.exists()
     assert not [p for p in family if Path(f"/proc/{p}").exists()]
+
+
+def _script(tmp_path: Path, body: str) -> Path:
+    """A script named ``retarget`` (as the console script is) running ``body``, this test's ``sys.path`` first."""
+    path = tmp_path / "bin" / "retarget"
+    path.parent.mkdir()
+    path.write_text(f"import sys\nsys.path[:0] = {sys.path!r}\n{body}")
+    return path
+
+
+def _run_script(script: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(script), *args], env={**os.environ, "CI": "1"}, cwd=cwd,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+def test_a_sigterm_while_the_command_imports_ends_it_with_its_line_and_143(tmp_path):
+    """SIGTERM (or SIGHUP) before the command installed its handlers killed the process by the signal, without
+    "Terminated."; it is recorded from the first import of the command's package and raised at its first
+    check."""
+    out = tmp_path / "out.usda"
+    script = _script(tmp_path, "import os, signal, retarget_cli\nos.kill(os.getpid(), signal.SIGTERM)\n"
+                               "from retarget_cli.main import main\nmain()\n")  # fmt: skip
+    done = _run_script(script, "run", str(SOURCE), str(TARGET), "-o", str(out), "-q", cwd=tmp_path)
+    assert done.returncode == 128 + signal.SIGTERM, done
+    assert done.stderr.strip().splitlines()[-1] == "Terminated." and "Traceback" not in done.stderr, done.stderr
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bin"]
+
+
+def test_a_sigterm_inside_pxr_code_is_recorded_then_stops_the_command():
+    """pxr's module loader caught the Terminated a SIGTERM raised in its code and printed it as a warning
+    ("Warning: in Tf_PyPostProcessModule ... Error occurred postprocessing module pxr.Vt._vt!"), then the run
+    went on and wrote its files (exit 0). Inside pxr's Python code a stop is now only recorded, as a Ctrl-C
+    was; the next check raises it, as a Terminated."""
+    from retarget_cli import _common
+
+    in_pxr = compile("handler(signal.SIGTERM, sys._getframe())", f"{os.sep}x{os.sep}pxr{os.sep}Tf.py", "exec")
+    exec(in_pxr, {"handler": _common.on_stop_signal, "signal": signal, "sys": sys})  # raises nothing
+    assert _common.STOPS == [signal.SIGTERM]
+    with pytest.raises(_common.Terminated) as stop:
+        _common.check_interrupted()
+    assert stop.value.signum == signal.SIGTERM
+
+
+def test_a_swallowed_sigterm_ends_the_command_with_143_and_writes_nothing(tmp_path):
+    out = tmp_path / "out.usda"
+    script = _script(tmp_path, "import signal\nfrom retarget_cli import _common\nfrom retarget_cli.main import main\n"
+                               "_common.STOPS.append(signal.SIGTERM)\nmain()\n")  # fmt: skip
+    done = _run_script(script, "run", str(SOURCE), str(TARGET), "-o", str(out), "-q", cwd=tmp_path)
+    assert done.returncode == 128 + signal.SIGTERM, done
+    assert done.stderr.strip().splitlines()[-1] == "Terminated.", done.stderr
+    assert not out.exists()
+
+
+def test_a_second_ctrl_c_does_not_cut_the_removal_of_the_partial_files_short(tmp_path, monkeypatch):
+    """Two Ctrl-Cs 50 ms apart: the second raised a KeyboardInterrupt inside the removal of the first one's
+    partial files, and those not yet removed stayed (hidden ``.NAME.partial-PID`` files beside the outputs)."""
+    from retarget_cli import _common
+
+    before = signal.signal(signal.SIGINT, _common.on_stop_signal)
+    real_unlink = Path.unlink
+
+    def unlink_with_a_ctrl_c(self, missing_ok=False):
+        os.kill(os.getpid(), signal.SIGINT)  # the user's second Ctrl-C, while the first one's cleanup runs
+        return real_unlink(self, missing_ok=missing_ok)
+
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with outputs.OutputSet() as files:
+                for name in ("a.usda", "a.rrd", "a.json"):
+                    files.staged(files.add(tmp_path / name)).write_text("partial")
+                monkeypatch.setattr(Path, "unlink", unlink_with_a_ctrl_c)
+                os.kill(os.getpid(), signal.SIGINT)  # the first Ctrl-C
+    finally:
+        monkeypatch.undo()
+        signal.signal(signal.SIGINT, before)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert _common.STOPS == [signal.SIGINT] * 4
+
+
+def test_a_signal_after_the_outcome_is_only_recorded(tmp_path):
+    """A Ctrl-C while Python shut down (threading's _shutdown, an atexit function) printed "Exception ignored
+    in ...", traceback and all, under the command's last line."""
+    out = tmp_path / "out.usda"
+    script = _script(tmp_path, "import atexit, os, signal\nfrom retarget_cli.main import main\n"
+                               "atexit.register(lambda: os.kill(os.getpid(), signal.SIGINT))\nmain()\n")  # fmt: skip
+    done = _run_script(script, "convert", str(SOURCE), str(out), cwd=tmp_path)
+    assert done.returncode == 0, done
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr
+    assert out.exists()
+
+
+def test_an_error_that_follows_a_stop_is_the_stop(tmp_path, monkeypatch):
+    """``view``: the Ctrl-C came while the viewer started, and the command said "Error: the rerun viewer exited
+    with code 1 on starting" (exit 1) instead of stopping."""
+    from retarget_cli import _common
+    from retarget_cli.main import cli
+
+    def viewer_gone(*args, **kwargs):
+        _common.STOPS.append(signal.SIGINT)  # taken inside pxr's code, or a library swallowed it
+        raise RetargetError("the rerun viewer exited with code 1 on starting")
+
+    monkeypatch.setattr("retarget.viz.record.record_files", viewer_gone)
+    result = CliRunner().invoke(cli, ["view", str(SOURCE)])
+    assert "Aborted" in result.output and "viewer" not in result.output, result.output
+
+
+def test_a_swallowed_ctrl_c_never_lets_a_command_write_its_output(tmp_path, monkeypatch):
+    """``map``, ``convert``, ``view`` check for a swallowed Ctrl-C nowhere else: the output is not renamed into
+    place after one (``map`` wrote its config and exited 0)."""
+    import retarget.automap
+    from retarget_cli import _common
+    from retarget_cli.main import cli
+
+    real = retarget.automap.auto_map
+
+    def swallowed(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+        except KeyboardInterrupt:  # as trimesh's optional imports do
+            pass
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(retarget.automap, "auto_map", swallowed)
+    before = signal.signal(signal.SIGINT, _common.on_stop_signal)
+    try:
+        result = CliRunner().invoke(cli, ["map", str(SOURCE), str(TARGET), "-o", str(tmp_path / "m.toml")])
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert "Aborted" in result.output, result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
