@@ -343,6 +343,8 @@ def batch(
     workers = 1 if scheduler is not None else min(jobs or os.cpu_count() or 1, len(clips))
     trace.append(Span("batch", "find the clips", wall, time.time(), time.process_time() - cpu))
     with ExitStack() as stack:
+        if workers > 1:  # run after the pool has ended (LIFO), on the way out of a failed or interrupted batch
+            stack.push(lambda kind, exc, tb: kind is not None and _remove_workers_leftovers(clips, out, ext))
         # the workers start now and warm up (imports, the target, the config, the compiled solver) while this
         # process checks the inputs and outputs
         with span("batch", "start the workers", trace):
@@ -350,6 +352,21 @@ def batch(
         return _checked_batch(clips, target, out, config, pool, started, trace, skip_existing=skip_existing,
                               force=force, ext=ext, progress=progress, scheduler=scheduler, summary=summary,
                               layer=layer, meters_per_unit=meters_per_unit, allow_partial=allow_partial)  # fmt: skip
+
+
+def _remove_workers_leftovers(clips: list[Path], out: Path, ext: str) -> bool:
+    """Remove the partial files of the clips' outputs that workers left (ended by the batch mid-write, after a
+    Ctrl-C or SIGTERM, or killed): the batch leaves only whole files. Those of running processes stay.
+    False: the batch's exception goes on."""
+    from retarget.outputs import remove_leftovers
+
+    try:
+        names = output_names(clips, out, ext)
+    except Exception:  # noqa: BLE001 - the batch's own error says what is wrong with them
+        return False
+    for dst in names:
+        remove_leftovers(dst)
+    return False
 
 
 def _checked_batch(
@@ -536,32 +553,37 @@ def _worker_context():
                                 "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
                                 "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
     with _one_thread_each():  # the server's environment is the workers'
-        resource_tracker.ensure_running()  # first: starting it unblocks SIGINT (see _children_block_ctrl_c)
-        with _children_block_ctrl_c():
+        with _children_block("SIGHUP"):  # the tracker unblocks SIGINT and SIGTERM, which it ignores, not SIGHUP
+            resource_tracker.ensure_running()  # first: starting it unblocks SIGINT (see _children_block)
+        with _children_block("SIGINT", "SIGHUP"):
             forkserver.ensure_running()
     return ctx
 
 
 @contextmanager
-def _children_block_ctrl_c() -> Iterator[None]:
+def _children_block(*names: str) -> Iterator[None]:
     """The processes started within the block (the fork server, its resource tracker and so every worker, which
-    inherit it) never take SIGINT: a terminal's Ctrl-C reaches the whole process group, and the fork server, still
-    importing its preload modules, printed a KeyboardInterrupt traceback. The batch's process ends them itself
-    (:func:`_pool`, :func:`stop_fork_server`).
+    inherit it) never take the signals ``names`` (SIGINT, SIGHUP): a terminal's Ctrl-C, and its hangup, reach
+    the whole process group, and the fork server, still importing its preload modules, printed a
+    KeyboardInterrupt traceback; the resource tracker, killed by a SIGHUP, was started again by the batch's
+    process to unregister its semaphores, and printed a KeyError traceback for each. The batch's process ends
+    them itself (:func:`_pool`, :func:`stop_fork_server`), and removes the partial files of the workers it ended
+    (:func:`batch`).
 
-    SIGINT is blocked in this thread for the block, and a signal mask outlives ``exec`` and ``fork``: the server
-    starts with it blocked (ignored once its imports are done) and its workers inherit the mask. The handler is
-    left as it is: set to ignore, a Ctrl-C that the kernel handed to one of this process's other threads (BLAS,
-    USD's thread pool, which do not block it) was dropped, and the batch ran on. Starting multiprocessing's
-    resource tracker unblocks SIGINT, so it must be running before the block. POSIX main thread only; elsewhere
-    nothing."""
+    The signals are blocked in this thread for the block, and a signal mask outlives ``exec`` and ``fork``: the
+    server starts with them blocked (SIGINT ignored once its imports are done) and its workers inherit the mask.
+    The handlers are left as they are: set to ignore, a Ctrl-C that the kernel handed to one of this process's
+    other threads (BLAS, USD's thread pool, which do not block it) was dropped, and the batch ran on. Starting
+    multiprocessing's resource tracker unblocks SIGINT and SIGTERM, so it must be running before the server's
+    block. POSIX main thread only; elsewhere nothing."""
     import signal
     import threading
 
+    held = {getattr(signal, n) for n in names if hasattr(signal, n)}
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
         yield
         return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
     try:
         yield
     finally:
