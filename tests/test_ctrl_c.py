@@ -50,23 +50,29 @@ def test_the_fork_server_starts_with_ctrl_c_blocked_and_the_batch_keeps_its_hand
     """The fork server imports for a second before it ignores SIGINT itself; it must start with SIGINT blocked
     (it printed a traceback under the batch's one line). Multiprocessing's resource tracker unblocks SIGINT when
     it starts, and the server used to start right after it, unblocked; ignoring SIGINT in the batch's process
-    meanwhile dropped a Ctrl-C that the kernel gave to one of its other threads."""
+    meanwhile dropped a Ctrl-C that the kernel gave to one of its other threads. A hangup (SIGHUP to the process
+    group) killed the resource tracker, which the batch then started again to unregister its semaphores: one
+    KeyError traceback each; the tracker and the server start with SIGHUP blocked."""
     script = f"""
 import signal, sys
 sys.path[:0] = {sys.path!r}
 from retarget import batching
 before = signal.getsignal(signal.SIGINT)
 batching.start_fork_server(2)
-from multiprocessing import forkserver
-print(forkserver._forkserver._forkserver_pid, signal.getsignal(signal.SIGINT) is before, flush=True)
+from multiprocessing import forkserver, resource_tracker
+print(forkserver._forkserver._forkserver_pid, resource_tracker._resource_tracker._pid,
+      signal.getsignal(signal.SIGINT) is before, flush=True)
 sys.stdin.read()
 """
     proc = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                             env={**os.environ, "CI": "1"}, cwd=tmp_path)  # fmt: skip
     try:
-        pid, kept = proc.stdout.readline().split()
+        pid, tracker, kept = proc.stdout.readline().split()
         blocked, _ = _blocked_and_ignored(int(pid))
         assert blocked & (1 << (signal.SIGINT - 1)), f"fork server SigBlk {blocked:x}"
+        assert blocked & (1 << (signal.SIGHUP - 1)), f"fork server SigBlk {blocked:x}"  # so its workers too
+        blocked, _ = _blocked_and_ignored(int(tracker))
+        assert blocked & (1 << (signal.SIGHUP - 1)), f"resource tracker SigBlk {blocked:x}"
         assert kept == "True"
     finally:
         proc.communicate("", timeout=60)
@@ -256,3 +262,29 @@ def test_a_swallowed_ctrl_c_never_lets_a_command_write_its_output(tmp_path, monk
         signal.signal(signal.SIGINT, before)
     assert "Aborted" in result.output, result.output
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_an_interrupted_batch_leaves_no_partial_file_of_its_workers(tmp_path):
+    """The batch ends its workers at once on a Ctrl-C or SIGTERM (SIGTERM to each, by default fatal), and a
+    worker ended mid-write left its hidden ``.CLIP.partial-PID.usdc`` in the output folder. Here every output
+    has such a file of a process that has ended, as a worker ended mid-write leaves; the batch is stopped at
+    its first clip, before most of the clips start (each clip removes its own leftovers when it starts)."""
+    from retarget.batching import batch, output_names
+
+    clips_dir, out = tmp_path / "clips", tmp_path / "out"
+    clips_dir.mkdir(), out.mkdir()
+    clips = []
+    for k in range(6):
+        clips.append(clips_dir / f"walk{k}.usda")
+        clips[-1].write_bytes(SOURCE.read_bytes())
+    ended = subprocess.Popen(["true"])
+    ended.wait()
+    for dst in output_names(clips, out, ".usdc"):
+        (out / f".{dst.stem}.partial-{ended.pid}{dst.suffix}").write_text("half a file")
+
+    def ctrl_c(done, total, clip):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        batch([str(clips_dir)], TARGET, out, jobs=2, progress=ctrl_c)
+    assert not [p.name for p in out.iterdir() if ".partial-" in p.name]
