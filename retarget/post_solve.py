@@ -52,6 +52,11 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     keeps the goal's offset from the plane, which creeps as the solve's residual changes (a robot's planted feet
     slid 0.011-0.016 leg/s).
 
+    A held toe (``held``, smoothly around its contacts) turns the foot about the new ankle so the toe stands at its
+    goal's height, in the horizontal direction of its goal from the ankle rather than the solved foot's: with
+    the ankle and the toe goal held still the toe stands still (the solved foot's turn about the vertical on a
+    planted ankle slid CMU's toes 0.063-0.076 leg/s onto the character, 0.012 / 0.009 now, the ankles as before).
+
     A heel lift turns the foot on its planted toe (:attr:`retarget.goals.Goals.pivot`): once the legs reach their
     goals, the toe stays where it stood on the frame before the lift and the ankle's goal becomes that point less
     the foot's own (the target's, as turned) toe offset, ``ankle = toe - R_foot(t) v`` (:func:`pivot_goals`); the
@@ -200,13 +205,17 @@ def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, vi
         w_hip = quat_multiply(r1, w_thigh)
         w_knee = quat_multiply(r2, quat_multiply(r1, w_shin))
         w_ankle = w_rot[:, ankle]
-        if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
+        if toe >= 0:  # a held toe: the foot turns about the new ankle so the toe stands at its goal's height
             t_joint = int(rig.effectors.target_joints[toe])
             v = pos[:, t_joint] - pos[:, ankle]
             toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], offsets[toe])
             length = np.linalg.norm(v, axis=-1)
             rise = np.clip((toe_goal - new_ankle)[:, 1], -length, length)
-            ahead = v * [1.0, 0.0, 1.0]
+            # the toe's horizontal direction from the ankle is its goal's (the foot turns about the vertical with
+            # it): with the ankle and the toe goal held still the toe stands still, whatever the solved foot's yaw
+            to_toe = toe_goal - new_ankle
+            apart = np.linalg.norm(to_toe[:, [0, 2]], axis=-1) > 1e-3 * length  # else the solved foot's direction
+            ahead = np.where(apart[:, None], to_toe, v) * [1.0, 0.0, 1.0]
             ahead = ahead / np.maximum(np.linalg.norm(ahead, axis=-1, keepdims=True), 1e-12)
             v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
             turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
