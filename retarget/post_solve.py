@@ -30,6 +30,9 @@ from retarget.rotations import (
     swing_twist,
 )
 
+TOE_TURN = 20.0
+"""Degrees: a held toe's foot turns about the vertical onto its goal's direction in full up to this, less beyond,
+none from twice this (:func:`toe_heading`)."""
 UNMOVED = 1e-9
 """Largest change of a leg joint's local quaternion components (xyzw) by a reach for which the joint limits are not
 asked on that frame: every fraction of such a bend turns no joint by more than about ``4 * UNMOVED`` rad, far inside
@@ -52,6 +55,15 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     keeps the goal's offset from the plane, which creeps as the solve's residual changes (a robot's planted feet
     slid 0.011-0.016 leg/s).
 
+    A held toe (smoothly around its contacts) turns the foot about the new ankle so the toe stands at its goal's
+    height, in the horizontal direction of its goal from the ankle rather than the solved foot's
+    (:func:`toe_heading`): with the ankle and the toe goal held still the toe stands still (the solved foot's turn
+    about the vertical on a planted ankle slid CMU's toes 0.063-0.076 leg/s onto the character, 0.012 / 0.009
+    now, the ankles as before). Each toe goal is first turned about the vertical through its ankle's goal by the
+    mean over its contact of its direction's difference from the solved foot's (:func:`toe_goals_turned`): the
+    foot's turn there follows the solved foot's, only its changes within the contact are taken out, so a source
+    whose toes are virtual (their direction the target's own toe-out) gives the original's output.
+
     A heel lift turns the foot on its planted toe (:attr:`retarget.goals.Goals.pivot`): once the legs reach their
     goals, the toe stays where it stood on the frame before the lift and the ankle's goal becomes that point less
     the foot's own (the target's, as turned) toe offset, ``ankle = toe - R_foot(t) v`` (:func:`pivot_goals`); the
@@ -60,7 +72,9 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     legs = leg_chains(rig)
     if not legs:
         return rotations, translations
-    rotations, translations = _reach(rig, goals, None, rotations, translations, fps, violation, legs)
+    pose = rig.target.world_pose(translations, rotations)
+    goals = toe_goals_turned(rig, goals, pose, legs)
+    rotations, translations = _reach(rig, goals, None, rotations, translations, fps, violation, legs, pose)
     if goals.pivot is None or not goals.pivot.any():
         return rotations, translations
     pose = rig.target.world_pose(translations, rotations)  # the legs as reached: one FK for the goals and the reach
@@ -77,11 +91,12 @@ def pivot_goals(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], fps
     ankle down: the frame before a heel lift, the frame after a landing on the toe, from the one to the other
     across a heel up within the contact; a toe-only contact's own held goal. The ankle's goal is its reached place
     moved by what keeps the toe there (the foot turned as solved); on a side of the run where the foot is in the
-    air the move fades in or out over ``BLEND_SECONDS`` (smoothstep). Those ankle goals are reached through the
-    soft reach limit and never by lowering the hips: where the leg cannot reach (a jump's push-off) the toe gives
-    way, not the body (lowering the hips for it moved the whole body by what the toes' contacts decide: a source
-    without toe joints, whose virtual toes leave the ground a frame earlier there, came out 1.25 mm from the
-    original's output on the robot, against 0.17)."""
+    air the move fades in or out over ``BLEND_SECONDS`` (smoothstep), and so does the toe's goal between the
+    anchor and its own held one (the foot turns towards it: a jump would swing the foot). Those ankle goals are
+    reached through the soft reach limit and never by lowering the hips: where the leg cannot reach (a jump's
+    push-off) the toe gives way, not the body (lowering the hips for it moved the whole body by what the toes'
+    contacts decide: a source without toe joints, whose virtual toes leave the ground a frame earlier there, came
+    out 1.25 mm from the original's output on the robot, against 0.17)."""
     effs = rig.effectors
     pos, w_rot = pose
     positions, free = goals.positions.copy(), np.zeros(goals.contact.shape, dtype=bool)
@@ -106,6 +121,7 @@ def pivot_goals(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], fps
                 anchor = (1 - along) * toe_at[s - 1] + along * toe_at[e]
             else:
                 anchor = toe_at[s - 1] if heel_lift else toe_at[e] if landing else goals.positions[s, toe]
+                anchor = np.broadcast_to(anchor, (e - s, 3))
             shift[s:e] = anchor - toe_at[s:e]
             positions[s:e, toe] = anchor
             # in the air on the other side: the move fades in before the run, out after it
@@ -113,10 +129,53 @@ def pivot_goals(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], fps
             after = np.arange(e, min(f, e + blend)) if not landing else np.arange(0)
             shift[before] = shift[s] * fade[::-1][blend - len(before) :, None]
             shift[after] = shift[e - 1] * fade[: len(after), None]
+            # and the toe's goal leaves the anchor as smoothly for its own: the held toe's direction follows it
+            # (:func:`toe_heading`), a jump back onto the contact's own held spot would swing the foot
+            positions[before, toe] += (anchor[0] - goals.positions[s, toe]) * fade[::-1][blend - len(before) :, None]
+            positions[after, toe] += (anchor[-1] - goals.positions[e - 1, toe]) * fade[: len(after), None]
         moved = np.any(shift != 0, axis=1)
         positions[moved, k] = ankle_at[moved] + shift[moved]
         free[moved, k] = True
     return replace(goals, positions=positions), free
+
+
+def toe_goals_turned(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], legs) -> Goals:
+    """The goals with each leg's toe goal ``(F, 3)`` turned about the vertical (Y up) through its ankle joint's goal
+    by the mean, over each of the toe's contacts, of the signed angle from the solved foot's horizontal ankle-to-toe
+    direction (``pose``: the solved world positions ``(F, J, 3)``, metres, and rotations ``(F, J, 4)`` xyzw) to
+    the goal's; between contacts the angle goes linearly from one to the next (``legs`` as :func:`leg_chains`)."""
+    effs = rig.effectors
+    pos, w_rot = pose
+    positions = goals.positions.copy()
+    for _, _, ankle, k, toe, *_ in legs:
+        spans = runs(goals.contact[:, toe]) if toe >= 0 else np.zeros((0, 2), dtype=int)
+        if not len(spans):
+            continue
+        t_joint = int(effs.target_joints[toe])
+        a_goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], effs.offsets[k])
+        a = (pos[:, t_joint] - pos[:, ankle])[:, [0, 2]]
+        b = (goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], effs.offsets[toe]) - a_goal)[:, [0, 2]]
+        angle = np.arctan2(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1], np.sum(a * b, axis=-1))  # about +Y, from a to b
+        knots = np.array([(x, float(np.mean(angle[s:e]))) for s, e in spans for x in (s, e - 1)])
+        turn = quat_from_rotvec(np.interp(np.arange(len(angle)), knots[:, 0], knots[:, 1])[:, None] * [0.0, -1.0, 0.0])
+        positions[:, toe] = a_goal + quat_rotate(turn, goals.positions[:, toe] - a_goal)
+    return replace(goals, positions=positions)
+
+
+def toe_heading(v: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
+    """``(F, 3)`` unit horizontal directions (Y up) from the ankle for a held toe: the solved foot's (``v``, ankle to
+    toe, ``(F, 3)``) turned about the vertical onto the toe goal's (``to_goal``, ankle to toe goal): with the ankle
+    and the toe goal held still the toe stands still, whatever the solved foot's turn about the vertical. The turn
+    is taken in full up to ``TOE_TURN`` degrees and fades to none at twice that, so a goal the foot has left behind
+    (an ankle carried past a toe's held spot as it blends out) never swings the foot round."""
+    a, b = v[:, [0, 2]], to_goal[:, [0, 2]]
+    angle = np.arctan2(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1], np.sum(a * b, axis=-1))  # about +Y, from a to b
+    limit = np.radians(TOE_TURN)
+    angle = np.where(np.linalg.norm(b, axis=-1) > 1e-9, angle, 0.0)
+    angle = angle * np.clip((2 * limit - np.abs(angle)) / limit, 0.0, 1.0)
+    flat = v * [1.0, 0.0, 1.0]
+    flat = flat / np.maximum(np.linalg.norm(flat, axis=-1, keepdims=True), 1e-12)
+    return quat_rotate(quat_from_rotvec(angle[:, None] * np.array([0.0, 1.0, 0.0])), flat)
 
 
 def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, violation, legs, pose=None):
@@ -200,14 +259,13 @@ def _reach(rig: Rig, goals: Goals, free, rotations, translations, fps: float, vi
         w_hip = quat_multiply(r1, w_thigh)
         w_knee = quat_multiply(r2, quat_multiply(r1, w_shin))
         w_ankle = w_rot[:, ankle]
-        if toe >= 0:  # a held toe: the foot pitches about the new ankle so the toe stands at its goal's height
+        if toe >= 0:  # a held toe: the foot turns about the new ankle so the toe stands at its goal's height
             t_joint = int(rig.effectors.target_joints[toe])
             v = pos[:, t_joint] - pos[:, ankle]
             toe_goal = goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], offsets[toe])
             length = np.linalg.norm(v, axis=-1)
             rise = np.clip((toe_goal - new_ankle)[:, 1], -length, length)
-            ahead = v * [1.0, 0.0, 1.0]
-            ahead = ahead / np.maximum(np.linalg.norm(ahead, axis=-1, keepdims=True), 1e-12)
+            ahead = toe_heading(v, toe_goal - new_ankle)
             v_goal = ahead * np.sqrt(length**2 - rise**2)[:, None] + rise[:, None] * np.array([0.0, 1.0, 0.0])
             turn = quat_from_rotvec(quat_to_rotvec(quat_between(v, v_goal)) * held(toe)[:, None])
             w_ankle = quat_multiply(turn, w_ankle)

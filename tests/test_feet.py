@@ -160,6 +160,53 @@ def test_summary_and_report_give_each_foot_beside_the_source(sources, tmp_path):
     assert abs(ankle["float_leg"]) <= 0.01 and ankle["penetration_leg"] <= 0.01
 
 
+@pytest.mark.parametrize(("target", "bound"), [("character", 0.015), ("robot", 0.02)])
+def test_a_planted_toe_stands_still_on_the_whole_cmu_clip(sources, target, bound, tmp_path):
+    """Issue 15 point 3 for the toes, as ``--report`` gives it: each toe's mean horizontal speed over all of its
+    source contact frames, the whole CMU clip. The toe's direction from the held ankle is its held goal's, not the
+    solved foot's: the foot turning about the vertical on a planted ankle slid the toe 0.063-0.076 leg/s (the ankle
+    0.0001-0.003). Measured: 0.012 / 0.009 leg/s onto the character, 0.018 / 0.015 onto the robot (the source's own
+    0.096 / 0.088); what is left is mostly heel-lift frames on which CMU's own toe moves 0.36-0.42 leg/s. The ankles
+    stay as still as before, and a toe leaving its contact does not pop (the toe turned towards a goal that jumped
+    back from its pivot's anchor once went 3.6 leg/s faster than the source's there)."""
+    import json
+
+    if "cmu" not in sources:
+        pytest.skip("the CMU clip is not beside the project")
+    out, report = tmp_path / "o.usdc", tmp_path / "o.json"
+    target_file = V.SAMPLE_DATA / f"target_{target}.usda"
+    res = CliRunner().invoke(cli, ["run", str(V.CMU_BVH), str(target_file), "-o", str(out), "--report", str(report)])
+    assert res.exit_code == 0, res.output
+    feet = {f["name"]: f for f in json.loads(report.read_text())["feet"]}
+    toes = [f for name, f in feet.items() if "toe" in name]
+    assert len(toes) == 2 and all(f["contact_frames"] > 1000 for f in toes), sorted(feet)
+    for f in toes:
+        assert f["slide_leg_per_s"] <= min(bound, f["source_slide_leg_per_s"]), f
+        assert f["penetration_leg"] <= 0.01 and abs(f["float_leg"]) <= 0.01, f
+    for f in feet.values():
+        if f not in toes:
+            assert f["slide_leg_per_s"] <= min(0.005, f["source_slide_leg_per_s"]), f
+    # the releases (the benchmark's contacts): the toe's largest frame-to-frame speed within the source's + 0.5 leg/s
+    path, s_roles = sources["cmu"]
+    src, got = B.read_source(path, None), B.read_usd(out)
+    labels = V.CHARACTER_LABELS if target == "character" else V.ROBOT_LABELS
+    t_roles = V.roles_from_labels(tuple(labels), tuple(labels.values()))
+    s_leg, t_leg = B.leg_length(src, s_roles), B.leg_length(B.read_usd(target_file), t_roles)
+    n = min(len(src.world), len(got.world))
+    for side in ("left", "right"):
+        sp = src.positions[:n, src.index(s_roles[f"{side}_toe"])]
+        op = got.positions[:n, got.index(t_roles[f"{side}_toe"])]
+        speed = np.linalg.norm(np.gradient(sp[:, [0, 2]], 1 / src.fps, axis=0), axis=-1) / s_leg
+        contact = (sp[:, 1] - sp[:, 1].min() < B.CONTACT_HEIGHT * s_leg) & (speed < B.CONTACT_SPEED)
+        vs = np.linalg.norm(np.diff(sp, axis=0), axis=-1) * src.fps / s_leg
+        vo = np.linalg.norm(np.diff(op, axis=0), axis=-1) * src.fps / t_leg
+        ends = np.flatnonzero(np.diff(contact.astype(int)) == -1) + 1
+        assert len(ends) >= 2, side
+        for end in ends:
+            window = slice(max(0, end - 4), min(n - 1, end + 4))
+            assert vo[window].max() <= vs[window].max() + 0.5, (side, end)
+
+
 ROBOT = V.SAMPLE_DATA / "target_robot.usda"
 
 
