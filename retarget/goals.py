@@ -31,9 +31,11 @@ import numpy as np
 from retarget.animation import Animation
 from retarget.config import ROOT_MOTIONS
 from retarget.contacts import (
+    BLEND_SECONDS,
     foot_heights,
     gaussian_filter,
     plant_feet,
+    runs,
     smooth_goals,
     source_contacts,
     source_ground,
@@ -84,6 +86,8 @@ class Goals:
             the source's own path and the source's feet go below its ground, :data:`retarget.config.PLANTINGS`).
         pivot: ``(F, E)`` bool or ``None``: the toe effectors on frames where the held foot turns on its planted
             toe, its heel lifted (:func:`retarget.contacts.toe_pivots`; :func:`retarget.post_solve.reach_feet`).
+        toe_turn: ``(F, E)`` radians about the vertical (+Y) or ``None``: the turn of each held toe's goal about its
+            ankle's goal that the post-solve takes before aiming the toe at it (:func:`toe_turns`).
     """
 
     positions: np.ndarray
@@ -96,6 +100,7 @@ class Goals:
     source_ground: float = 0.0
     floor: float = 0.0
     pivot: np.ndarray | None = None
+    toe_turn: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -203,10 +208,51 @@ def build_goals(rig: Rig, clip: Animation, contacts: tuple[np.ndarray, float, fl
         rest = np.ones(len(t_idx), dtype=bool)
         rest[list(effs.feet)] = False
         pos_goal[:, rest, 1] -= drop[:, None]
+    # before the goal filter, whose ends differ on a long clip's pieces: each frame's goals as on the whole clip
+    turn = toe_turns(rig, pos_goal, rot_goal, contact, ref_pos, ref_rot, clip.fps) if cfg.contacts else None
     if cfg.smoothing > 0:
         pos_goal, rot_goal = smooth_goals(pos_goal, rot_goal, clip.fps, cfg.smoothing, contact)
         init = copy_rotations(rig.target, a.reference_rotations, t_idx, rot_goal)
-    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor, pivot)
+    return Goals(pos_goal, rot_goal, init, root_goal, contact, source_contact, ground, src_ground, floor, pivot, turn)
+
+
+def toe_turns(rig: Rig, pos_goal, rot_goal, contact, ref_pos, ref_rot, fps: float) -> np.ndarray:
+    """``(F, E)`` radians about the vertical (+Y), for each foot's toe effector (:func:`foot_pairs`): over each of
+    its contacts, minus the mean of the signed angle from the ankle's ORIENTATION goal's horizontal ankle-to-toe
+    direction (the target's reference foot turned by ``rot_goal`` ``(F, E, 4)`` xyzw) to the toe goal's from the
+    ankle goal (``pos_goal`` ``(F, E, 3)``, metres, target world; ``ref_pos`` ``(J, 3)``, ``ref_rot`` ``(J, 4)``
+    the target's reference pose, world); off a contact it fades out (smoothstep) over twice ``BLEND_SECONDS``
+    from the contacts on either side (``contact`` ``(F, E)`` bool, ``fps``). Turned by it about its ankle's goal,
+    a held toe's goal keeps only its direction's changes within the contact
+    (:func:`retarget.post_solve.reach_feet`): a source whose toes are virtual (pointing the target's own toe-out)
+    gives the same output as its original. Each frame's value depends only on contacts within twice
+    ``BLEND_SECONDS``, so a long clip's goals built piece by piece agree with the whole clip's."""
+    effs = rig.effectors
+    f = len(pos_goal)
+    out = np.zeros(contact.shape)
+    reach = 2 * max(1, int(round(BLEND_SECONDS * fps)))
+    for k, toe in foot_pairs(rig):
+        spans = runs(contact[:, toe])
+        if not len(spans):
+            continue
+        t_ankle, t_toe = int(effs.target_joints[k]), int(effs.target_joints[toe])
+        local = quat_rotate(quat_conjugate(ref_rot[t_ankle]), ref_pos[t_toe] - ref_pos[t_ankle])
+        a = quat_rotate(rot_goal[:, k], local)[:, [0, 2]]
+        a_goal = pos_goal[:, k] - quat_rotate(rot_goal[:, k], effs.offsets[k])
+        b = (pos_goal[:, toe] - quat_rotate(rot_goal[:, toe], effs.offsets[toe]) - a_goal)[:, [0, 2]]
+        angle = np.arctan2(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1], np.sum(a * b, axis=-1))  # about +Y, from a to b
+        weight, total = np.zeros(f), np.zeros(f)
+        for s, e in spans:
+            mean = -float(np.mean(angle[s:e]))
+            out[s:e, toe] = mean
+            x = np.arange(max(0, s - reach), min(f, e + reach))
+            d = np.where(x < s, s - x, x - (e - 1)).astype(np.float64)
+            w = np.where(d > 0, 0.5 + 0.5 * np.cos(np.pi * d / reach), 0.0)
+            weight[x] += w
+            total[x] += w * mean
+        off = ~contact[:, toe]
+        out[off, toe] = total[off] / np.maximum(1.0, weight[off])
+    return out
 
 
 def feet_held_still(rig: Rig) -> bool:

@@ -60,8 +60,9 @@ def reach_feet(rig: Rig, goals: Goals, rotations: np.ndarray, translations: np.n
     (:func:`toe_heading`): with the ankle and the toe goal held still the toe stands still (the solved foot's turn
     about the vertical on a planted ankle slid CMU's toes 0.063-0.076 leg/s onto the character, 0.012 / 0.009
     now, the ankles as before). Each toe goal is first turned about the vertical through its ankle's goal by the
-    mean over its contact of its direction's difference from the solved foot's (:func:`toe_goals_turned`): the
-    foot's turn there follows the solved foot's, only its changes within the contact are taken out, so a source
+    mean over its contact of its direction's difference from the ankle's orientation goal's
+    (:func:`retarget.goals.toe_turns`, :func:`toe_goals_turned`): the foot's turn there follows the ankle's
+    orientation goal, only the toe goal's changes within the contact are taken out, so a source
     whose toes are virtual (their direction the target's own toe-out) gives the original's output.
 
     A heel lift turns the foot on its planted toe (:attr:`retarget.goals.Goals.pivot`): once the legs reach their
@@ -141,23 +142,18 @@ def pivot_goals(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], fps
 
 def toe_goals_turned(rig: Rig, goals: Goals, pose: tuple[np.ndarray, np.ndarray], legs) -> Goals:
     """The goals with each leg's toe goal ``(F, 3)`` turned about the vertical (Y up) through its ankle joint's goal
-    by the mean, over each of the toe's contacts, of the signed angle from the solved foot's horizontal ankle-to-toe
-    direction (``pose``: the solved world positions ``(F, J, 3)``, metres, and rotations ``(F, J, 4)`` xyzw) to
-    the goal's; between contacts the angle goes linearly from one to the next (``legs`` as :func:`leg_chains`)."""
-    effs = rig.effectors
-    pos, w_rot = pose
+    by :attr:`retarget.goals.Goals.toe_turn` (radians, :func:`retarget.goals.toe_turns`; unchanged where that is
+    ``None``); ``pose``: the solved world positions ``(F, J, 3)``, metres, and rotations ``(F, J, 4)`` xyzw, whose
+    ankle rotation places the ankle joint's goal under its effector's (``legs`` as :func:`leg_chains`)."""
+    if goals.toe_turn is None:
+        return goals
+    w_rot = pose[1]
     positions = goals.positions.copy()
     for _, _, ankle, k, toe, *_ in legs:
-        spans = runs(goals.contact[:, toe]) if toe >= 0 else np.zeros((0, 2), dtype=int)
-        if not len(spans):
+        if toe < 0 or not goals.toe_turn[:, toe].any():
             continue
-        t_joint = int(effs.target_joints[toe])
-        a_goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], effs.offsets[k])
-        a = (pos[:, t_joint] - pos[:, ankle])[:, [0, 2]]
-        b = (goals.positions[:, toe] - quat_rotate(w_rot[:, t_joint], effs.offsets[toe]) - a_goal)[:, [0, 2]]
-        angle = np.arctan2(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1], np.sum(a * b, axis=-1))  # about +Y, from a to b
-        knots = np.array([(x, float(np.mean(angle[s:e]))) for s, e in spans for x in (s, e - 1)])
-        turn = quat_from_rotvec(np.interp(np.arange(len(angle)), knots[:, 0], knots[:, 1])[:, None] * [0.0, -1.0, 0.0])
+        a_goal = goals.positions[:, k] - quat_rotate(w_rot[:, ankle], rig.effectors.offsets[k])
+        turn = quat_from_rotvec(goals.toe_turn[:, toe, None] * np.array([0.0, 1.0, 0.0]))
         positions[:, toe] = a_goal + quat_rotate(turn, goals.positions[:, toe] - a_goal)
     return replace(goals, positions=positions)
 
