@@ -51,6 +51,7 @@ from retarget.rotations import (
     quat_multiply,
     quat_rotate,
     transform_points,
+    yaw_between,
 )
 from retarget.skeleton import Skeleton
 
@@ -237,10 +238,9 @@ def toe_turns(rig: Rig, pos_goal, rot_goal, contact, ref_pos, ref_rot, fps: floa
             continue
         t_ankle, t_toe = int(effs.target_joints[k]), int(effs.target_joints[toe])
         local = quat_rotate(quat_conjugate(ref_rot[t_ankle]), ref_pos[t_toe] - ref_pos[t_ankle])
-        a = quat_rotate(rot_goal[:, k], local)[:, [0, 2]]
         a_goal = pos_goal[:, k] - quat_rotate(rot_goal[:, k], effs.offsets[k])
-        b = (pos_goal[:, toe] - quat_rotate(rot_goal[:, toe], effs.offsets[toe]) - a_goal)[:, [0, 2]]
-        angle = np.arctan2(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1], np.sum(a * b, axis=-1))  # about +Y, from a to b
+        b = pos_goal[:, toe] - quat_rotate(rot_goal[:, toe], effs.offsets[toe]) - a_goal
+        angle = yaw_between(quat_rotate(rot_goal[:, k], local), b)
         weight, total = np.zeros(f), np.zeros(f)
         for s, e in spans:
             mean = -float(np.mean(angle[s:e]))

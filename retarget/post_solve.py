@@ -28,6 +28,7 @@ from retarget.rotations import (
     quat_to_matrix,
     quat_to_rotvec,
     swing_twist,
+    yaw_between,
 )
 
 TOE_TURN = 20.0
@@ -164,10 +165,8 @@ def toe_heading(v: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
     and the toe goal held still the toe stands still, whatever the solved foot's turn about the vertical. The turn
     is taken in full up to ``TOE_TURN`` degrees and fades to none at twice that, so a goal the foot has left behind
     (an ankle carried past a toe's held spot as it blends out) never swings the foot round."""
-    a, b = v[:, [0, 2]], to_goal[:, [0, 2]]
-    angle = np.arctan2(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1], np.sum(a * b, axis=-1))  # about +Y, from a to b
     limit = np.radians(TOE_TURN)
-    angle = np.where(np.linalg.norm(b, axis=-1) > 1e-9, angle, 0.0)
+    angle = np.where(np.linalg.norm(to_goal[:, [0, 2]], axis=-1) > 1e-9, yaw_between(v, to_goal), 0.0)
     angle = angle * np.clip((2 * limit - np.abs(angle)) / limit, 0.0, 1.0)
     flat = v * [1.0, 0.0, 1.0]
     flat = flat / np.maximum(np.linalg.norm(flat, axis=-1, keepdims=True), 1e-12)

@@ -185,6 +185,13 @@ def quat_angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 
+def yaw_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``(...)`` radians: the signed angle about the vertical (+Y, right-handed) from the horizontal part of ``u``
+    ``(..., 3)`` to that of ``v`` ``(..., 3)``; 0 where either is vertical."""
+    a, b = u[..., [0, 2]], v[..., [0, 2]]
+    return np.arctan2(a[..., 1] * b[..., 0] - a[..., 0] * b[..., 1], np.sum(a * b, axis=-1))
+
+
 def quat_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Shortest-arc rotation taking directions ``u`` to ``v`` (..., 3); antiparallel pairs turn about any
     axis orthogonal to ``u``."""

@@ -111,3 +111,13 @@ def test_continuous_removes_sign_flips():
 def test_rotvec_round_trip():
     v = np.array([[0.1, 0.2, -0.3], [0, 0, 0], [3.0, 0, 0]])
     np.testing.assert_allclose(R.quat_to_rotvec(R.quat_from_rotvec(v)), v, atol=1e-12)
+
+
+def test_yaw_between_is_the_signed_turn_about_up():
+    from retarget.rotations import quat_from_rotvec, quat_rotate, yaw_between
+
+    u = np.array([[1.0, 0.3, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    for angle in (0.4, -1.2, 3.0):
+        v = quat_rotate(quat_from_rotvec(np.array([0.0, angle, 0.0])), u) + [0.0, 0.5, 0.0]
+        assert np.allclose(yaw_between(u[:2], v[:2]), angle)
+    assert yaw_between(u[2], u[0]) == 0.0  # a vertical direction has no yaw
