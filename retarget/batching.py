@@ -517,16 +517,24 @@ STOP_SECONDS = 5.0
 they hold it open) before it kills it, and its workers with it."""
 
 
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+"""The signals that stop a command (Ctrl-C, ``kill``, a closed terminal), by name."""
+
+
 @contextmanager
-def signals_held() -> Iterator[None]:
-    """Hold Ctrl-C, SIGTERM and SIGHUP off for the block (POSIX, main thread; elsewhere nothing): the ending of
-    the workers and of their fork server runs to its end, and a signal that came meanwhile takes effect right
-    after it. Interrupted half-way, the fork server would wait for this process to let it go while this
-    process waits for it to end, and neither would."""
+def signals_held(names: tuple[str, ...] = STOP_SIGNALS) -> Iterator[None]:
+    """Block the signals ``names`` in this thread for the block (POSIX, main thread; elsewhere nothing); one
+    that came meanwhile takes effect right after it.
+
+    Around the ending of the workers and of their fork server (all of :data:`STOP_SIGNALS`): it runs to its end.
+    Interrupted half-way, the fork server would wait for this process to let it go while this process waits for
+    it to end, and neither would. Around starting the fork server and its resource tracker
+    (:func:`_worker_context`): a signal mask outlives ``exec`` and ``fork``, so they and every worker start
+    with those signals blocked."""
     import signal
     import threading
 
-    held = {getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)}
+    held = {getattr(signal, n) for n in names if hasattr(signal, n)}
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -552,42 +560,21 @@ def _worker_context():
     ctx.set_forkserver_preload(["retarget.batching", "retarget.pipeline", "retarget.solver.kernels", "retarget.io.usd",
                                 "retarget.io.bvh", "retarget.robot_map", "pxr.Usd", "pxr.UsdSkel", "pxr.UsdGeom",
                                 "pxr.UsdUtils", "retarget.solver.preload"])  # fmt: skip
+    # The fork server, its resource tracker and so every worker never take a Ctrl-C or a hangup: both reach the
+    # whole process group, and the fork server, still importing its preload modules, printed a KeyboardInterrupt
+    # traceback; the resource tracker, killed by a SIGHUP, was started again by this process to unregister its
+    # semaphores, and printed a KeyError traceback for each. This process ends them itself (_pool,
+    # stop_fork_server) and removes the partial files of the workers it ended (batch). They start with the
+    # signals blocked (signals_held); this process's handlers are left as they are: set to ignore, a Ctrl-C that
+    # the kernel handed to one of its other threads (BLAS, USD's thread pool, which do not block it) was dropped,
+    # and the batch ran on. Starting the resource tracker unblocks SIGINT and SIGTERM (which it then ignores), so
+    # it runs before the server's block.
     with _one_thread_each():  # the server's environment is the workers'
-        with _children_block("SIGHUP"):  # the tracker unblocks SIGINT and SIGTERM, which it ignores, not SIGHUP
-            resource_tracker.ensure_running()  # first: starting it unblocks SIGINT (see _children_block)
-        with _children_block("SIGINT", "SIGHUP"):
+        with signals_held(("SIGHUP",)):
+            resource_tracker.ensure_running()
+        with signals_held(("SIGINT", "SIGHUP")):
             forkserver.ensure_running()
     return ctx
-
-
-@contextmanager
-def _children_block(*names: str) -> Iterator[None]:
-    """The processes started within the block (the fork server, its resource tracker and so every worker, which
-    inherit it) never take the signals ``names`` (SIGINT, SIGHUP): a terminal's Ctrl-C, and its hangup, reach
-    the whole process group, and the fork server, still importing its preload modules, printed a
-    KeyboardInterrupt traceback; the resource tracker, killed by a SIGHUP, was started again by the batch's
-    process to unregister its semaphores, and printed a KeyError traceback for each. The batch's process ends
-    them itself (:func:`_pool`, :func:`stop_fork_server`), and removes the partial files of the workers it ended
-    (:func:`batch`).
-
-    The signals are blocked in this thread for the block, and a signal mask outlives ``exec`` and ``fork``: the
-    server starts with them blocked (SIGINT ignored once its imports are done) and its workers inherit the mask.
-    The handlers are left as they are: set to ignore, a Ctrl-C that the kernel handed to one of this process's
-    other threads (BLAS, USD's thread pool, which do not block it) was dropped, and the batch ran on. Starting
-    multiprocessing's resource tracker unblocks SIGINT and SIGTERM, so it must be running before the server's
-    block. POSIX main thread only; elsewhere nothing."""
-    import signal
-    import threading
-
-    held = {getattr(signal, n) for n in names if hasattr(signal, n)}
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _size(path: Path) -> int:
