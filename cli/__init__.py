@@ -11,8 +11,21 @@ import _signal  # first, and the C module: ``signal`` runs Python code, a Ctrl-C
 import os as _os
 import sys as _sys
 
+STOP_SIGNALS = tuple(getattr(_signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(_signal, n))
+"""The signals that stop the command: Ctrl-C, ``kill``, a closed terminal."""
+
 EARLY_SIGNALS: list[int] = []
 """Ctrl-Cs, SIGTERMs and SIGHUPs that came before :func:`retarget_cli.main.main` installed its handlers."""
+
+
+def replace_stop_handlers(handler, replacing: tuple) -> None:
+    """Set ``handler`` for each of :data:`STOP_SIGNALS` whose handler is one of ``replacing``; the others (ignored
+    by nohup or a shell's background job, or set by a program that imported this package) are left alone."""
+    if isinstance(handler, int):  # signal.SIG_IGN and SIG_DFL are enums, which the C module does not take
+        handler = int(handler)
+    for sig in STOP_SIGNALS:
+        if _signal.getsignal(sig) in replacing:
+            _signal.signal(sig, handler)
 
 
 def _record_early_signal(signum, frame) -> None:
@@ -20,7 +33,4 @@ def _record_early_signal(signum, frame) -> None:
 
 
 if _os.path.basename(_sys.argv[0]) in ("retarget", "-m"):
-    for _name in ("SIGINT", "SIGTERM", "SIGHUP"):  # left alone when ignored (nohup, a shell's background job)
-        _sig = getattr(_signal, _name, None)
-        if _sig is not None and _signal.getsignal(_sig) in (_signal.default_int_handler, _signal.SIG_DFL):
-            _signal.signal(_sig, _record_early_signal)
+    replace_stop_handlers(_record_early_signal, (_signal.default_int_handler, _signal.SIG_DFL))

@@ -63,11 +63,10 @@ def stopped() -> None:
     handlers for its finalisation, kills the process that was exiting with its own status."""
     import signal
 
+    from . import replace_stop_handlers
+
     _STOPPING.append(0)
-    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
-        sig = getattr(signal, name, None)
-        if sig is not None and signal.getsignal(sig) is on_stop_signal:
-            signal.signal(sig, signal.SIG_IGN)
+    replace_stop_handlers(signal.SIG_IGN, (on_stop_signal,))
 
 
 _PXR_FOLDER = f"{os.sep}pxr{os.sep}"

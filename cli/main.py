@@ -95,8 +95,9 @@ class LazyGroup(click.Group):
 DEBUG_VARIABLE = "RETARGET_DEBUG"
 """Set to 1 (like ``retarget --debug``) to see the full traceback of an internal error."""
 EXIT_BAD_INPUT, EXIT_INTERNAL = 1, 70
-"""Exit codes: a mistake in the input or on the command line; a bug (``EX_SOFTWARE``); Ctrl-C. SIGTERM and
-SIGHUP exit 128 + the signal's number, after removing the partial files of the interrupted write."""
+"""Exit codes: a mistake in the input or on the command line; a bug (``EX_SOFTWARE``). A Ctrl-C ends the process
+by SIGINT (:func:`_exit_interrupted`); SIGTERM and SIGHUP exit 128 + the signal's number, after removing the
+partial files of the interrupted write."""
 
 
 class InternalError(Exception):
@@ -160,14 +161,10 @@ def _handle_termination() -> None:
     started with ignored stays ignored."""
     import signal
 
-    from . import EARLY_SIGNALS, _record_early_signal
+    from . import EARLY_SIGNALS, _record_early_signal, replace_stop_handlers
     from ._common import STOPS, on_stop_signal
 
-    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
-        sig = getattr(signal, name, None)
-        if sig is not None and signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL, None,
-                                                         _record_early_signal):  # fmt: skip
-            signal.signal(sig, on_stop_signal)
+    replace_stop_handlers(on_stop_signal, (signal.default_int_handler, signal.SIG_DFL, None, _record_early_signal))
     STOPS.extend(EARLY_SIGNALS)
 
 
