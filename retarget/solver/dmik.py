@@ -386,22 +386,24 @@ class DmikSolver:
         other than a root is a hinge; 0 when the solve cannot polish (a shielding falloff, or more than
         :data:`retarget.solver.kernels.POLISH_MAX_COORDINATES` coordinates)."""
         self._polish_arrays = None  # built by the first solve that polishes (see _polish_work)
-        self.iterations = int(st.iterations if st.iterations is not None else
-                              (POLISHED_ITERATIONS if self.polish else PLAIN_ITERATIONS))  # fmt: skip
+        self.iterations = int(self._unless_set(st.iterations, POLISHED_ITERATIONS, PLAIN_ITERATIONS))
         """Pass budget per frame: ``settings.iterations``, or when unset :data:`POLISHED_ITERATIONS` with the
         polish and :data:`PLAIN_ITERATIONS` without."""
-        self.extrapolate = float(st.extrapolate if st.extrapolate is not None else
-                                 (POLISHED_EXTRAPOLATE if self.polish else PLAIN_EXTRAPOLATE))  # fmt: skip
+        self.extrapolate = float(self._unless_set(st.extrapolate, POLISHED_EXTRAPOLATE, PLAIN_EXTRAPOLATE))
         """The warm start's extrapolated fraction: ``settings.extrapolate``, or when unset
         :data:`POLISHED_EXTRAPOLATE` with the polish and :data:`PLAIN_EXTRAPOLATE` without."""
-        self.tolerance = float(st.tolerance if st.tolerance is not None else
-                               (POLISHED_TOLERANCE if self.polish else PLAIN_TOLERANCE))  # fmt: skip
+        self.tolerance = float(self._unless_set(st.tolerance, POLISHED_TOLERANCE, PLAIN_TOLERANCE))
         """Metres, the early stop of a frame's passes: ``settings.tolerance``, or when unset
         :data:`POLISHED_TOLERANCE` with the polish and :data:`PLAIN_TOLERANCE` without."""
         self.long_tolerance = float(st.tolerance if st.tolerance is not None else PLAIN_TOLERANCE)
         """Metres, the early stop of a frame with the first frame's budget (the first of a clip, one whose goals
         jumped, a :meth:`solve` of one frame): ``settings.tolerance``, or when unset :data:`PLAIN_TOLERANCE`
         (a frame from far away converges fully; only the frames tracking motion stop at the looser one)."""
+
+    def _unless_set(self, value, polished, plain):
+        """``value`` (a setting), or when it is unset ``polished`` if this solver's frames end in the polish,
+        else ``plain``."""
+        return value if value is not None else polished if self.polish else plain
 
     @property
     def num_effectors(self) -> int:
